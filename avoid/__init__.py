@@ -1,0 +1,12 @@
+"""radar-avoid core: pure numpy/scipy computation, no I/O.
+
+Subpackages and modules
+-----------------------
+frames      the typed messages exchanged by every node
+detectors   range-profile detectors (CFAR family and Safa et al. 2021), one signature
+beamform    Bartlett and Capon beamformers over per-antenna range bins
+obstacles   detected bins -> clustered, interpolated obstacles
+multipath   image-method geometry (and, later, around-the-corner localisation)
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,74 @@
+"""The ``avoid`` command. Subcommands import their packages lazily, so ``avoid --help`` is fast
+and the core (``avoid/``) never imports the I/O packages at module level."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from avoid.errors import RadarAvoidError
+
+
+def _add_sim(sub) -> None:
+    sim = sub.add_parser("sim", help="FMCW simulator: labelled datasets")
+    simsub = sim.add_subparsers(dest="sim_command", required=True)
+    ds = simsub.add_parser("dataset", help="write a labelled dataset (profiles, labels, bins, meta)")
+    ds.add_argument("--scene", required=True, help="aisle | people | corridor-corner")
+    ds.add_argument("--frames", type=int, required=True, help="number of frames")
+    ds.add_argument("--seed", type=int, required=True, help="random seed of the scene and noise")
+    ds.add_argument("--out", required=True, help="output directory")
+    ds.add_argument("--snr-db", type=float, default=None, help="receiver SNR (scene default)")
+    ds.add_argument("--label-snr-db", type=float, default=None,
+                    help="label every echo above this SNR (scene default)")
+    ds.add_argument("--label-multipath", action="store_true",
+                    help="also label multipath images above the label SNR")
+    ds.add_argument("--n-tx", type=int, default=None, help="TX antennas of the TDM-MIMO array")
+    ds.set_defaults(run="radar_driver.sim.dataset:run_cli")
+
+
+def _add_roc(sub) -> None:
+    roc = sub.add_parser("roc", help="ROC curves of detectors on a labelled dataset")
+    roc.add_argument("--profiles", help="profiles.npy [frames, bins]")
+    roc.add_argument("--labels", help="labels.npy (object array of bin-index arrays)")
+    roc.add_argument("--dataset", help="a dataset directory (profiles.npy + labels.npy)")
+    roc.add_argument("--detector", action="append", required=True, metavar="SPEC",
+                     help="detector spec, e.g. safa:D=9,train=10,guard=5 (repeatable)")
+    roc.add_argument("--tolerance", type=int, default=5, help="match tolerance in bins (default 5)")
+    roc.add_argument("--json", metavar="OUT", help="write the ROC JSON here")
+    roc.add_argument("--plot", metavar="OUT.png", help="draw the ROC curves to a PNG")
+    roc.set_defaults(run="replay.roc:run_cli")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_sim(sub)
+    _add_roc(sub)
+    return parser
+
+
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module_name, _, fn_name = args.run.partition(":")
+    try:
+        import importlib
+
+        fn = getattr(importlib.import_module(module_name), fn_name)
+        return int(fn(args) or 0)
+    except RadarAvoidError as exc:
+        print(f"avoid {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"avoid {args.command}: error: {exc.filename or exc}: no such file", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
