@@ -1,0 +1,507 @@
+"""ROC scoring of range-profile detectors against labelled bins (section V-B of Safa et al. 2021).
+
+A detection within ``tolerance`` bins (``|d - l| <= tolerance``, default 5) of a label can match
+it; matching is one-to-one and of maximum cardinality (Hungarian,
+`scipy.optimize.linear_sum_assignment`). A detection farther than ``tolerance`` from *every*
+label is a false alarm; an unmatched detection near a label is neither a hit nor a false alarm.
+
+- P_D = mean over the frames that have labels of (matched labels / labels). Frames without
+  labels are skipped in the P_D mean (their ratio is undefined) and counted in P_FA, where every
+  detection they hold is a false alarm.
+- P_FA = mean over all frames of (false alarms / bins).
+
+`roc_curve` sweeps the threshold over the scores of one detector; `evaluate` scores several
+detector specs and returns the JSON document of ``avoid roc``; `run_cli` is the CLI glue.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.optimize import linear_sum_assignment
+
+from avoid.errors import DatasetError, InputError
+
+PFA_LEVELS = (0.0025, 0.005, 0.01)
+PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
+
+
+# --------------------------------------------------------------------------- one frame
+
+
+def _as_bins(values, name: str) -> np.ndarray:
+    a = np.asarray(values)
+    if a.ndim != 1:
+        raise InputError(f"{name} must be a 1-D array of bin indexes, got shape {a.shape}")
+    if a.size and not np.issubdtype(a.dtype, np.integer):
+        if not np.issubdtype(a.dtype, np.floating) or not np.all(np.isfinite(a)) or np.any(
+            a != np.round(a)
+        ):
+            raise InputError(f"{name} must hold integer bin indexes, got {a[:5]!r}")
+    return a.astype(np.int64)
+
+
+def match_frame(detected_bins, label_bins, tolerance: int = 5) -> tuple[int, int]:
+    """Match the detections of one frame to its labels, as in section V-B of Safa et al. 2021.
+
+    Parameters
+    ----------
+    detected_bins : array_like of int, shape (n_detections,)
+        Bin indexes detected in the frame.
+    label_bins : array_like of int, shape (n_labels,)
+        Labelled bin indexes of the frame.
+    tolerance : int, optional
+        A detection ``d`` can match a label ``l`` when ``|d - l| <= tolerance`` (default 5).
+
+    Returns
+    -------
+    n_matched_labels : int
+        Size of a maximum one-to-one matching (Hungarian, `linear_sum_assignment` on a cost
+        matrix whose forbidden pairs cost more than any full set of allowed pairs).
+    n_false_alarms : int
+        Detections farther than ``tolerance`` from every label. An unmatched detection that
+        lies near a label is neither a hit nor a false alarm.
+
+    Examples
+    --------
+    >>> match_frame([10, 12, 40], [11], tolerance=5)
+    (1, 1)
+    """
+    d = _as_bins(detected_bins, "detected_bins")
+    lab = _as_bins(label_bins, "label_bins")
+    if d.size == 0:
+        return 0, 0
+    if lab.size == 0:
+        return 0, int(d.size)
+    dist = np.abs(lab[:, None] - d[None, :])
+    allowed = dist <= tolerance
+    n_fa = int(np.count_nonzero(~allowed.any(axis=0)))
+    if not allowed.any():
+        return 0, n_fa
+    forbidden_cost = float(tolerance) * min(lab.size, d.size) + 1.0
+    cost = np.where(allowed, dist.astype(np.float64), forbidden_cost)
+    rows, cols = linear_sum_assignment(cost)
+    return int(np.count_nonzero(allowed[rows, cols])), n_fa
+
+
+def _cluster_matched(label_bins: np.ndarray, det_bins: np.ndarray, tolerance: int) -> int:
+    """Maximum matching size of sorted labels and sorted detections, Hungarian only if needed.
+
+    A greedy matching (each label takes the leftmost free detection within tolerance) is a lower
+    bound; min(labels with a detection, detections with a label) is an upper bound. When they
+    agree the result is exact; otherwise the Hungarian `match_frame` decides.
+    """
+    if det_bins.size == 0:
+        return 0
+    adj = np.abs(label_bins[:, None] - det_bins[None, :]) <= tolerance
+    upper = min(int(adj.any(axis=1).sum()), int(adj.any(axis=0).sum()))
+    greedy, j = 0, 0
+    n_det = det_bins.size
+    for lab in label_bins.tolist():
+        while j < n_det and det_bins[j] < lab - tolerance:
+            j += 1
+        if j < n_det and det_bins[j] <= lab + tolerance:
+            greedy += 1
+            j += 1
+    if greedy == upper:
+        return greedy
+    return match_frame(det_bins, label_bins, tolerance)[0]
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+def _check_scores_labels(scores, labels, tolerance) -> tuple[np.ndarray, list[np.ndarray]]:
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.size == 0:
+        raise InputError(f"scores must be a non-empty 2-D array [frames, bins], got {s.shape}")
+    if np.isnan(s).any():
+        f, b = np.argwhere(np.isnan(s))[0]
+        raise InputError(f"scores contain NaN (first at frame {f}, bin {b})")
+    n_frames, n_bins = s.shape
+    if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
+        raise InputError(f"tolerance must be a non-negative integer of bins, got {tolerance!r}")
+    labs = check_labels(labels, n_frames, n_bins)
+    if not any(lab.size for lab in labs):
+        raise InputError("no frame has a label: P_D is undefined")
+    return s, labs
+
+
+def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
+    """Check one 1-D array of integer bin indexes per frame, each in ``[0, n_bins)``.
+
+    Returns the labels as sorted int64 arrays; raises `InputError` naming the first bad frame.
+    """
+    try:
+        n_labels = len(labels)
+    except TypeError:
+        raise InputError("labels must be a sequence with one array of bin indexes per frame")
+    if n_labels != n_frames:
+        raise InputError(f"labels hold {n_labels} frames but the profiles hold {n_frames}")
+    out = []
+    for i, lab in enumerate(labels):
+        try:
+            a = _as_bins(lab, f"labels of frame {i}")
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"labels of frame {i}: {exc}") from None
+        if a.size and (a.min() < 0 or a.max() >= n_bins):
+            bad = a[(a < 0) | (a >= n_bins)][0]
+            raise InputError(f"labels of frame {i}: bin {bad} is outside 0..{n_bins - 1}")
+        out.append(np.sort(a))
+    return out
+
+
+def _near_mask(labels: list[np.ndarray], n_bins: int, tolerance: int) -> np.ndarray:
+    """Boolean [frames, bins]: the bin lies within ``tolerance`` of some label of its frame."""
+    near = np.zeros((len(labels), n_bins + 1), dtype=np.int32)
+    for f, lab in enumerate(labels):
+        if lab.size:
+            np.add.at(near[f], np.clip(lab - tolerance, 0, n_bins), 1)
+            np.add.at(near[f], np.clip(lab + tolerance + 1, 0, n_bins), -1)
+    return np.cumsum(near, axis=1)[:, :n_bins] > 0
+
+
+def _clusters(lab: np.ndarray, tolerance: int) -> list[np.ndarray]:
+    """Split sorted labels into groups whose windows overlap (gap <= 2 * tolerance)."""
+    if lab.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(lab) > 2 * tolerance) + 1
+    return np.split(lab, cuts)
+
+
+def choose_thresholds(scores, far_mask, n_points: int = 100) -> np.ndarray:
+    """Thresholds of the sweep, ascending and deduplicated, taken from the score distribution.
+
+    Three sets are pooled: (1) order statistics of the scores of the bins that can be false
+    alarms (``far_mask``), picked so that P_FA = (far scores > t) / scores.size takes values
+    log-spaced over 1e-3..2e-2 plus exactly the levels 0.0025, 0.005, 0.01 (max(50, 60% of
+    ``n_points``) targets, fewer where ties or too few far bins leave P_FA unreachable);
+    (2) quantiles of all pooled scores evenly over 0..1 (the rest of ``n_points``), so the curve
+    reaches P_D = 1 and P_FA = 0; (3) a threshold just below the lowest score (everything
+    detected) and the highest score (nothing detected). When ties leave fewer than ``n_points``
+    distinct thresholds, evenly spaced distinct score values are added until there are
+    ``n_points`` or no more distinct values.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    pooled = np.sort(s[np.isfinite(s)].ravel())
+    if pooled.size == 0:
+        raise InputError("scores hold no finite value: no threshold to sweep")
+    far = np.sort(s[far_mask & np.isfinite(s)])[::-1]
+    n_band = max(int(round(0.6 * n_points)), 50)
+    targets = np.concatenate(
+        [np.geomspace(PFA_BAND[0], PFA_BAND[1], n_band - len(PFA_LEVELS)), PFA_LEVELS]
+    )
+    n_fa = np.floor(targets * s.size + 1e-9).astype(np.int64)
+    band = far[n_fa[n_fa < far.size]]
+    spread = np.quantile(pooled, np.linspace(0.0, 1.0, max(n_points - n_band, 2)))
+    ends = [np.nextafter(pooled[0], -np.inf), pooled[-1]]
+    t = np.unique(np.concatenate([band, spread, ends]))
+    if t.size < n_points:
+        distinct = np.unique(np.concatenate([pooled, ends]))
+        if distinct.size > t.size:
+            pick = np.linspace(0, distinct.size - 1, min(n_points, distinct.size)).round()
+            t = np.unique(np.concatenate([t, distinct[pick.astype(np.int64)]]))
+    return t
+
+
+def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None):
+    """ROC points of one detector: P_D and P_FA of section V-B of Safa et al. 2021 per threshold.
+
+    A bin is detected where ``score > threshold``. P_D is the mean over the frames that have
+    labels of matched labels / labels (frames without labels are skipped in that mean); P_FA is
+    the mean over all frames of false alarms / bins. Results equal a per-frame Hungarian
+    `match_frame` at every threshold, computed without it where it cannot matter: false alarms
+    are a survival count of the scores of the bins far from every label; an isolated label (no
+    other label within 2 * tolerance) is hit iff the highest score in its window exceeds the
+    threshold; only groups of labels with overlapping windows are matched explicitly, once per
+    distinct detection set, with the Hungarian assignment only when a greedy lower bound and a
+    degree upper bound disagree.
+
+    Parameters
+    ----------
+    scores : array_like of float, shape (frames, bins)
+        Detector scores (no NaN).
+    labels : sequence of array_like of int
+        One 1-D array of labelled bin indexes per frame. At least one frame must have a label.
+    tolerance : int, optional
+        Match tolerance in bins (default 5).
+    n_points : int, optional
+        Target number of thresholds for `choose_thresholds` (default 100).
+    thresholds : array_like of float, optional
+        Explicit thresholds instead of `choose_thresholds`.
+
+    Returns
+    -------
+    list of tuple (threshold, pd, pfa)
+        One point per distinct threshold, ascending threshold (so descending P_FA).
+
+    Raises
+    ------
+    InputError
+        Bad shapes, NaN scores, labels out of range or not integer, or no label at all.
+    """
+    s, labs = _check_scores_labels(scores, labels, tolerance)
+    near = _near_mask(labs, s.shape[1], int(tolerance))
+    if thresholds is None:
+        t = choose_thresholds(s, ~near, n_points)
+    else:
+        t = np.unique(np.asarray(thresholds, dtype=np.float64))
+    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near)
+    n_labels = np.array([lab.size for lab in labs])
+    labelled = n_labels > 0
+    pd = np.mean(hits[labelled] / n_labels[labelled, None], axis=0)
+    pfa = np.mean(false_alarms / s.shape[1], axis=0)
+    return [(float(a), float(b), float(c)) for a, b, c in zip(t, pd, pfa)]
+
+
+def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
+    """Matched labels and false alarms of every frame at every threshold, each int [frames, T].
+
+    Equal to `match_frame` on ``np.flatnonzero(scores[f] > t)`` for every frame ``f`` and
+    threshold ``t``, without the Hungarian step where it cannot matter (see `roc_curve`).
+    ``scores`` float [frames, bins]; ``labels`` sorted int arrays (`check_labels`);
+    ``thresholds`` ascending.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    t = np.asarray(thresholds, dtype=np.float64)
+    tol = int(tolerance)
+    n_frames, n_bins = s.shape
+    if near is None:
+        near = _near_mask(labels, n_bins, tol)
+    padded = np.pad(s, ((0, 0), (tol, tol)), constant_values=-np.inf)
+    window_max = sliding_window_view(padded, 2 * tol + 1, axis=1).max(axis=-1)
+    hits = np.zeros((n_frames, t.size), dtype=np.int64)
+    false_alarms = np.zeros((n_frames, t.size), dtype=np.int64)
+    for f, lab in enumerate(labels):
+        far = np.sort(s[f][~near[f]])
+        false_alarms[f] = far.size - np.searchsorted(far, t, side="right")
+        lone = []
+        for group in _clusters(lab, tol):
+            if group.size == 1:
+                lone.append(window_max[f, group[0]])
+            else:
+                hits[f] += _group_hits(s[f], group, t, tol)
+        if lone:
+            lone_sorted = np.sort(np.array(lone))
+            hits[f] += lone_sorted.size - np.searchsorted(lone_sorted, t, side="right")
+    return hits, false_alarms
+
+
+def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
+    """Matched labels of one group of overlapping labels at every threshold (ascending)."""
+    n_bins = frame_scores.size
+    lo, hi = max(int(group[0]) - tol, 0), min(int(group[-1]) + tol, n_bins - 1)
+    bins = np.arange(lo, hi + 1)
+    bins = bins[(np.abs(bins[:, None] - group[None, :]) <= tol).any(axis=1)]
+    vals = frame_scores[bins]
+    order = np.argsort(-vals, kind="stable")
+    desc = vals[order]
+    # k(t) = number of window bins with score > t; the detection set is the top k bins.
+    k = desc.size - np.searchsorted(desc[::-1], thresholds, side="right")
+    hits = np.zeros(thresholds.size, dtype=np.int64)
+    full = None
+    for kk in np.unique(k):
+        if full is not None:
+            hits[k == kk] = full
+            continue
+        m = _cluster_matched(group, np.sort(bins[order[:kk]]), tol) if kk else 0
+        hits[k == kk] = m
+        if m == group.size:
+            full = m
+    return hits
+
+
+def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
+    """Highest P_D among the ROC points with P_FA <= each level (section V-B, Safa et al. 2021).
+
+    Parameters
+    ----------
+    points : sequence of (threshold, pd, pfa) or of dicts with keys ``pd`` and ``pfa``
+    levels : sequence of float, optional
+        P_FA levels (default 0.0025, 0.005, 0.01).
+
+    Returns
+    -------
+    dict
+        ``{str(level): pd}``, keys like ``"0.0025"``; the value is None (JSON null) when no
+        point has P_FA <= level.
+    """
+    pairs = [(p["pd"], p["pfa"]) if isinstance(p, dict) else (p[1], p[2]) for p in points]
+    out: dict[str, float | None] = {}
+    for level in levels:
+        ok = [pd for pd, pfa in pairs if pfa <= level]
+        out[str(float(level))] = max(ok) if ok else None
+    return out
+
+
+def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100) -> dict:
+    """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
+
+    Implements section V-B of Safa et al. 2021 via `roc_curve` and `pd_at_pfa`.
+
+    Parameters
+    ----------
+    profiles : array_like of float, shape (frames, bins)
+        Linear-magnitude range profiles.
+    labels : sequence of array_like of int
+        One 1-D array of labelled bin indexes per frame.
+    specs : sequence of str
+        Detector specs of `avoid.detectors`, e.g. ``"safa:D=9,train=10,guard=5"``.
+    tolerance : int, optional
+        Match tolerance in bins (default 5).
+
+    Returns
+    -------
+    dict
+        ``{"frames", "bins", "tolerance", "detectors": [{"spec", "name", "points":
+        [{"threshold", "pd", "pfa"}, ...], "pd_at_pfa": {"0.0025", "0.005", "0.01"}}]}``.
+    """
+    from avoid import detectors
+
+    p = np.asarray(profiles)
+    if p.ndim != 2:
+        raise InputError(f"profiles must be a 2-D array [frames, bins], got shape {p.shape}")
+    check_labels(labels, p.shape[0], p.shape[1])
+    parsed = [detectors.parse_spec(spec) for spec in specs]
+    out = []
+    for spec in parsed:
+        points = roc_curve(detectors.score(p, spec), labels, tolerance, n_points)
+        out.append(
+            {
+                "spec": spec.text,
+                "name": spec.name,
+                "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
+                "pd_at_pfa": pd_at_pfa(points),
+            }
+        )
+    return {"frames": int(p.shape[0]), "bins": int(p.shape[1]), "tolerance": int(tolerance),
+            "detectors": out}
+
+
+# --------------------------------------------------------------------------- plot and CLI
+
+
+def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) -> None:
+    """Draw the ROC curves of an `evaluate` result to a PNG, as the figures of Safa et al. 2021.
+
+    P_D against P_FA, one line with markers per detector, legend with the spec, grid. The P_FA
+    axis spans 0..0.02 (linear) or 1e-4..1 (``log_x``). matplotlib is imported lazily with the
+    Agg backend; `InputError` when it is missing.
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise InputError("--plot needs matplotlib: pip install 'radar-avoid[plot]'") from None
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
+    try:
+        markers = "osD^v<>px*h"
+        for i, det in enumerate(result["detectors"]):
+            pts = sorted(det["points"], key=lambda p: -p["threshold"])
+            ax.plot([p["pfa"] for p in pts], [p["pd"] for p in pts], marker=markers[i % 11],
+                    markersize=3, linewidth=1.2, label=det["spec"])
+        if log_x:
+            ax.set_xscale("log")
+            ax.set_xlim(1e-4, 1.0)
+        else:
+            ax.set_xlim(0.0, 0.02)
+        ax.set_ylim(0.0, 1.02)
+        ax.set_xlabel("$P_{FA}$")
+        ax.set_ylabel("$P_D$")
+        ax.set_title(title or f"ROC, {result['frames']} frames x {result['bins']} bins, "
+                     f"tolerance {result['tolerance']} bins")
+        ax.grid(True, which="both", alpha=0.4)
+        ax.legend(loc="lower right", fontsize="small")
+        fig.tight_layout()
+        fig.savefig(os.fspath(path), format="png")
+    finally:
+        plt.close(fig)
+
+
+def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
+    if not path.is_file():
+        raise DatasetError(f"{what} file {path} does not exist")
+    try:
+        return np.load(path, allow_pickle=allow_pickle)
+    except (OSError, ValueError, EOFError) as exc:
+        raise DatasetError(f"{what} file {path} is not a readable .npy array: {exc}") from None
+
+
+def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Profiles and checked labels from ``--profiles/--labels`` or ``--dataset`` (DatasetError)."""
+    pair = (args.profiles is not None, args.labels is not None)
+    if args.dataset is not None:
+        if any(pair):
+            raise InputError("give either --dataset DIR or --profiles P --labels L, not both")
+        root = Path(args.dataset)
+        if not root.is_dir():
+            raise DatasetError(f"dataset directory {root} does not exist")
+        profiles_path, labels_path = root / "profiles.npy", root / "labels.npy"
+    elif all(pair):
+        profiles_path, labels_path = Path(args.profiles), Path(args.labels)
+    else:
+        raise InputError("give --profiles P and --labels L together, or --dataset DIR")
+    profiles = _load_npy(profiles_path, "profiles", allow_pickle=False)
+    labels = _load_npy(labels_path, "labels", allow_pickle=True)
+    if profiles.ndim != 2 or profiles.size == 0:
+        raise DatasetError(f"{profiles_path}: profiles must be [frames, bins], got {profiles.shape}")
+    if not np.issubdtype(profiles.dtype, np.number) or np.iscomplexobj(profiles):
+        raise DatasetError(f"{profiles_path}: profiles must be real numbers, got {profiles.dtype}")
+    if labels.ndim == 0:
+        raise DatasetError(f"{labels_path}: labels must hold one array per frame")
+    try:
+        labs = check_labels(labels, *profiles.shape)
+    except InputError as exc:
+        raise DatasetError(f"{labels_path}: {exc}") from None
+    return profiles, labs
+
+
+def format_table(result: dict) -> str:
+    """The human table of ``avoid roc``: one row per spec, P_D at each P_FA level."""
+    levels = list(result["detectors"][0]["pd_at_pfa"]) if result["detectors"] else []
+    width = max([len("detector")] + [len(d["spec"]) for d in result["detectors"]])
+    head = f"{'detector':<{width}}  " + "  ".join(f"PD@PFA<={lv:<7}" for lv in levels)
+    rows = [head, "-" * len(head)]
+    for det in result["detectors"]:
+        cells = [("-" if v is None else f"{v:.3f}") for v in det["pd_at_pfa"].values()]
+        rows.append(f"{det['spec']:<{width}}  " + "  ".join(f"{c:<15}" for c in cells))
+    rows.append(f"{result['frames']} frames x {result['bins']} bins, tolerance "
+                f"{result['tolerance']} bins; '-' = no threshold reaches that P_FA")
+    return "\n".join(r.rstrip() for r in rows)
+
+
+def run_cli(args) -> int:
+    """``avoid roc``: load, evaluate, print the table, write the JSON and the PNG when asked."""
+    if args.tolerance < 0:
+        raise InputError(f"--tolerance must be >= 0 bins, got {args.tolerance}")
+    from avoid import detectors
+
+    for spec in args.detector:
+        detectors.parse_spec(spec)  # an unknown detector fails before any file is read
+    profiles, labels = load_roc_inputs(args)
+    result = evaluate(profiles, labels, args.detector, args.tolerance)
+    print(format_table(result))
+    if args.json:
+        try:
+            Path(args.json).write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+        except OSError as exc:
+            raise InputError(f"cannot write --json {args.json}: {exc.strerror}") from None
+    if args.plot:
+        try:
+            plot_roc(result, args.plot)
+        except OSError as exc:
+            raise InputError(f"cannot write --plot {args.plot}: {exc.strerror}") from None
+    return 0
+
+
+__all__ = [
+    "PFA_LEVELS", "check_labels", "choose_thresholds", "evaluate", "format_table",
+    "load_roc_inputs", "match_frame", "pd_at_pfa", "plot_roc", "roc_curve", "run_cli",
+    "sweep_counts",
+]
