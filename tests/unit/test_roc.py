@@ -1,0 +1,292 @@
+"""ROC protocol of section V-B of Safa et al. 2021 (replay/roc.py) and ``avoid roc``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from avoid.cli import main
+from avoid.errors import InputError
+from replay import roc
+from replay.roc import (
+    _cluster_matched,
+    check_labels,
+    evaluate,
+    match_frame,
+    pd_at_pfa,
+    roc_curve,
+    sweep_counts,
+)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+# --------------------------------------------------------------------------- match_frame
+
+
+def test_no_detections():
+    assert match_frame([], [10, 40], 5) == (0, 0)
+
+
+def test_no_labels_every_detection_is_a_false_alarm():
+    assert match_frame([3, 4, 50], [], 5) == (0, 3)
+
+
+def test_adjacent_detections_one_hit_the_other_neither():
+    assert match_frame([9, 11], [10], 5) == (1, 0)
+
+
+def test_detection_at_tolerance_hits_and_one_beyond_is_a_false_alarm():
+    assert match_frame([15], [10], 5) == (1, 0)
+    assert match_frame([5], [10], 5) == (1, 0)
+    assert match_frame([16], [10], 5) == (0, 1)
+    assert match_frame([4], [10], 5) == (0, 1)
+
+
+def test_two_close_labels_one_detection_between():
+    # one label matched, the other missed, and the detection is no false alarm
+    assert match_frame([12], [10, 13], 5) == (1, 0)
+
+
+def test_two_close_labels_two_detections():
+    assert match_frame([11, 12], [10, 13], 5) == (2, 0)
+
+
+def test_matching_is_maximum_not_nearest_first():
+    # nearest-first would give 15 to label 14 and leave label 10 unmatched
+    assert match_frame([15, 19], [10, 14], 5) == (2, 0)
+
+
+def test_mixed_frame():
+    # label 100: hit by 98; 103 near it but unmatched; 120 a false alarm; label 200 missed
+    assert match_frame([98, 103, 120], [100, 200], 5) == (1, 1)
+
+
+def test_zero_tolerance():
+    assert match_frame([10, 11], [10, 12], 0) == (1, 1)
+
+
+def test_non_integer_bins_rejected():
+    with pytest.raises(InputError, match="integer"):
+        match_frame([1.5], [1], 5)
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+def test_roc_curve_known_values_and_frames_without_labels():
+    scores = np.zeros((3, 40))
+    scores[0, [10, 12, 30]] = [3.0, 2.0, 1.0]  # label 11: 10 hits, 12 neither, 30 false alarm
+    scores[1, [5, 25]] = [2.0, 2.0]  # labels 5 and 20: both hit (25 is at the tolerance)
+    scores[2, [7]] = [3.0]  # no label: a false alarm, not in the P_D mean
+    labels = [[11], [5, 20], []]
+    points = roc_curve(scores, labels, tolerance=5, thresholds=[0.5, 1.5, 2.5, 3.5])
+    by_t = {t: (pd, pfa) for t, pd, pfa in points}
+    assert by_t[0.5] == pytest.approx((1.0, (1 + 0 + 1) / 3 / 40))
+    assert by_t[1.5] == pytest.approx((1.0, (0 + 0 + 1) / 3 / 40))
+    assert by_t[2.5] == pytest.approx(((1.0 + 0.0) / 2, (0 + 0 + 1) / 3 / 40))
+    assert by_t[3.5] == pytest.approx((0.0, 0.0))
+
+
+def test_no_label_at_all_is_an_error():
+    with pytest.raises(InputError, match="no frame has a label"):
+        roc_curve(np.ones((2, 10)), [[], []])
+
+
+def _random_case(rng):
+    n_frames, n_bins = int(rng.integers(1, 6)), int(rng.integers(5, 70))
+    tol = int(rng.integers(0, 7))
+    scores = rng.random((n_frames, n_bins)).round(int(rng.integers(1, 4)))  # many ties
+    labels = [rng.integers(0, n_bins, int(rng.integers(0, 9))) for _ in range(n_frames)]
+    return scores, check_labels(labels, n_frames, n_bins), tol
+
+
+def test_fast_sweep_equals_hungarian_on_random_cases():
+    rng = np.random.default_rng(20210)
+    for _ in range(300):
+        scores, labels, tol = _random_case(rng)
+        thresholds = np.unique(np.concatenate([scores.ravel(), [-1.0, 2.0]]))
+        hits, fas = sweep_counts(scores, labels, thresholds, tol)
+        for f in range(scores.shape[0]):
+            for j, t in enumerate(thresholds):
+                want = match_frame(np.flatnonzero(scores[f] > t), labels[f], tol)
+                assert (hits[f, j], fas[f, j]) == want
+
+
+def test_cluster_matching_equals_hungarian_on_random_sets():
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        tol = int(rng.integers(0, 6))
+        lab = np.sort(rng.integers(0, 30, int(rng.integers(1, 7))))
+        det = np.unique(rng.integers(0, 30, int(rng.integers(0, 12))))
+        assert _cluster_matched(lab, det, tol) == match_frame(det, lab, tol)[0]
+
+
+def _simulated(n_frames=60, n_bins=200, seed=3):
+    rng = np.random.default_rng(seed)
+    scores = rng.exponential(1.0, (n_frames, n_bins))
+    labels = []
+    for f in range(n_frames):
+        lab = np.sort(rng.choice(n_bins, 8, replace=False))
+        scores[f, lab] += rng.uniform(0.0, 8.0, lab.size)
+        labels.append(lab)
+    return scores, labels
+
+
+def test_at_least_50_points_spanning_the_band_and_monotonic():
+    scores, labels = _simulated()
+    points = roc_curve(scores, labels)
+    t, pd, pfa = (np.array(c) for c in zip(*points))
+    assert len(points) >= 50
+    assert np.all(np.diff(t) > 0)  # deduplicated, ascending
+    assert np.count_nonzero((pfa >= 1e-3) & (pfa <= 2e-2)) >= 50
+    assert np.all(np.diff(pfa) <= 0)  # a higher threshold never raises P_FA
+    assert np.all(np.diff(pd) <= 0)
+    assert pd[0] == 1.0 and pd[-1] == 0.0 and pfa[-1] == 0.0
+    for level in roc.PFA_LEVELS:  # each level reached exactly when ties allow
+        assert np.isclose(pfa, level).any()
+
+
+def test_tied_scores_still_give_distinct_points():
+    scores, labels = _simulated()
+    points = roc_curve(scores.round(1), labels)
+    assert len(points) == len({p[0] for p in points}) >= 50
+
+
+# --------------------------------------------------------------------------- pd_at_pfa
+
+
+def test_pd_at_pfa_semantics():
+    points = [(3.0, 0.2, 0.0), (2.0, 0.5, 0.0025), (1.5, 0.6, 0.004), (1.0, 0.9, 0.02)]
+    assert pd_at_pfa(points) == {"0.0025": 0.5, "0.005": 0.6, "0.01": 0.6}
+    dicts = [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points]
+    assert pd_at_pfa(dicts, levels=(0.05,)) == {"0.05": 0.9}
+
+
+def test_pd_at_pfa_is_none_when_no_point_qualifies():
+    assert pd_at_pfa([(1.0, 0.9, 0.03)]) == {"0.0025": None, "0.005": None, "0.01": None}
+
+
+# --------------------------------------------------------------------------- evaluate, CLI
+
+
+def _tiny_dataset(n_frames=12, n_bins=96, seed=5):
+    rng = np.random.default_rng(seed)
+    profiles = rng.rayleigh(0.05, (n_frames, n_bins))
+    labels = np.empty(n_frames, dtype=object)
+    for f in range(n_frames):
+        labels[f] = np.sort(rng.choice(np.arange(8, n_bins - 8), 4, replace=False))
+        profiles[f, labels[f]] += rng.uniform(0.2, 1.0, 4)
+    labels[-1] = np.array([], dtype=np.int64)  # a frame without labels
+    return profiles, labels
+
+
+def _check_shape(doc, n_frames, n_bins, specs):
+    assert set(doc) == {"frames", "bins", "tolerance", "detectors"}
+    assert (doc["frames"], doc["bins"], doc["tolerance"]) == (n_frames, n_bins, 5)
+    assert [d["spec"] for d in doc["detectors"]] == specs
+    for det in doc["detectors"]:
+        assert set(det) == {"spec", "name", "points", "pd_at_pfa"}
+        assert det["name"] == det["spec"].partition(":")[0]
+        assert len(det["points"]) >= 50
+        for p in det["points"]:
+            assert set(p) == {"threshold", "pd", "pfa"}
+            assert all(isinstance(v, float) for v in p.values())
+        assert list(det["pd_at_pfa"]) == ["0.0025", "0.005", "0.01"]
+
+
+def test_evaluate_json_shape():
+    profiles, labels = _tiny_dataset()
+    specs = ["os:k=0.7,train=10,guard=5", "ca"]
+    doc = evaluate(profiles, labels, specs)
+    _check_shape(json.loads(json.dumps(doc, allow_nan=False)), 12, 96, specs)
+
+
+def _write(tmp_path, profiles, labels):
+    np.save(tmp_path / "profiles.npy", profiles)
+    np.save(tmp_path / "labels.npy", labels, allow_pickle=True)
+    return tmp_path
+
+
+def test_cli_dataset_json_and_plot(tmp_path, capsys):
+    _write(tmp_path, *_tiny_dataset())
+    out_json, out_png = tmp_path / "roc.json", tmp_path / "roc.png"
+    specs = ["os:k=0.7,train=10,guard=5", "safa:D=9,train=10,guard=5"]
+    argv = ["roc", "--dataset", str(tmp_path), "--json", str(out_json), "--plot", str(out_png)]
+    for spec in specs:
+        argv += ["--detector", spec]
+    assert main(argv) == 0
+    stdout = capsys.readouterr().out
+    assert all(spec in stdout for spec in specs)
+    _check_shape(json.loads(out_json.read_text()), 12, 96, specs)
+    assert out_png.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_cli_profiles_and_labels_pair(tmp_path, capsys):
+    _write(tmp_path, *_tiny_dataset())
+    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"),
+            "--labels", str(tmp_path / "labels.npy"), "--detector", "ca", "--tolerance", "3"]
+    assert main(argv) == 0
+    assert "tolerance 3 bins" in capsys.readouterr().out
+
+
+def _bad_labels(kind):
+    profiles, labels = _tiny_dataset()
+    if kind == "short":
+        labels = labels[:-2]
+    elif kind == "range":
+        labels[0] = np.array([5, 96])
+    elif kind == "float":
+        labels[1] = np.array([5.5])
+    return profiles, labels
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("missing", "does not exist"),
+        ("short", "labels hold 10 frames but the profiles hold 12"),
+        ("range", "bin 96 is outside 0..95"),
+        ("float", "integer"),
+        ("unknown", "unknown detector 'nope'"),
+        ("both", "not both"),
+        ("half", "together"),
+        ("corrupt", "not a readable .npy"),
+    ],
+)
+def test_cli_bad_inputs(tmp_path, capsys, case, message):
+    if case != "missing":
+        _write(tmp_path, *_bad_labels(case))
+    if case == "corrupt":
+        (tmp_path / "profiles.npy").write_bytes(b"not numpy")
+    argv = ["roc", "--dataset", str(tmp_path / ("nowhere" if case == "missing" else "")),
+            "--detector", "nope" if case == "unknown" else "ca"]
+    if case == "both":
+        argv += ["--profiles", str(tmp_path / "profiles.npy")]
+    if case == "half":
+        argv = ["roc", "--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("avoid roc: error: ")
+    assert message in lines[0]
+    assert "Traceback" not in captured.err
+
+
+def test_cli_missing_labels_file(tmp_path, capsys):
+    profiles, _ = _tiny_dataset()
+    np.save(tmp_path / "profiles.npy", profiles)
+    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"),
+            "--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "labels file" in err[0] and "does not exist" in err[0]
+
+
+def test_plot_log_scale(tmp_path):
+    profiles, labels = _tiny_dataset()
+    path = tmp_path / "log.png"
+    roc.plot_roc(evaluate(profiles, labels, ["ca"]), path, log_x=True)
+    assert path.read_bytes()[:8] == PNG_MAGIC
