@@ -450,7 +450,10 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
     profiles = _load_npy(profiles_path, "profiles", allow_pickle=False)
     labels = _load_npy(labels_path, "labels", allow_pickle=True)
     if profiles.ndim != 2 or profiles.size == 0:
-        raise DatasetError(f"{profiles_path}: profiles must be [frames, bins], got {profiles.shape}")
+        raise DatasetError(
+            f"{profiles_path}: profiles must be a non-empty [frames, bins] array, "
+            f"got shape {profiles.shape}"
+        )
     if not np.issubdtype(profiles.dtype, np.number) or np.iscomplexobj(profiles):
         raise DatasetError(f"{profiles_path}: profiles must be real numbers, got {profiles.dtype}")
     if labels.ndim == 0:
