@@ -71,22 +71,51 @@ def training_cells(x: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, n
     return windows[..., :train], windows[..., train + 2 * guard + 1 :]
 
 
-def window_sums(a: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sums of ``a`` over the left and right training cells of each bin, by prefix sums.
+def block_sums(a: np.ndarray, width: int) -> np.ndarray:
+    """Sums of ``width`` consecutive values along the last axis: ``out[..., i] = a[..., i:i+width].sum()``.
 
-    ``a`` is [..., bins] (the bin axis last); O(bins) whatever the window, which is what makes
-    the CA family and the paper's detector O(L) and O(L D).
+    Valid for ``i <= n - width`` (n the length of the last axis); the last ``width - 1`` entries
+    of each row are not meaningful. Computed on the flattened array by doubling (block sums of
+    width 1, 2, 4, ... combined along the binary digits of ``width``): about log2(width) + 1
+    contiguous vector additions and no sequential prefix sum, which is what makes the window
+    sums of the CA family and of the paper's detector cheap.
+    """
+    flat = np.ascontiguousarray(a).reshape(-1)
+    n = flat.shape[0]
+    powers = [flat]  # powers[k] holds block sums of width 2**k
+    while (2 << (len(powers) - 1)) <= width:
+        prev, step = powers[-1], 1 << (len(powers) - 1)
+        nxt = np.empty_like(prev)
+        np.add(prev[: n - step], prev[step:], out=nxt[: n - step])
+        nxt[n - step :] = 0
+        powers.append(nxt)
+    out = None
+    pos = 0
+    for k in range(len(powers) - 1, -1, -1):
+        step = 1 << k
+        if width - pos >= step:
+            if out is None:
+                out = powers[k].copy() if k == 0 else powers[k]
+            else:
+                np.add(out[: n - pos], powers[k][pos:], out=out[: n - pos])
+            pos += step
+    return out.reshape(a.shape)
+
+
+def window_sums(a: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sums of ``a`` over the left and right training cells of each bin (mirrored borders).
+
+    ``a`` is [..., bins] (the bin axis last); O(bins log train) whatever the guard, which is
+    what makes the CA family and the paper's detector O(L) and O(L D).
     """
     half = train + guard
-    pad = [(0, 0)] * (a.ndim - 1) + [(half, half)]
-    padded = np.pad(a, pad, mode="reflect")
-    c = np.concatenate([np.zeros(a.shape[:-1] + (1,), dtype=a.dtype), np.cumsum(padded, axis=-1)], axis=-1)
     n = a.shape[-1]
-    # In padded coordinates the CUT n sits at n + half; its left block is [n, n + train).
-    left = c[..., train : train + n] - c[..., :n]
-    start_r = half + guard + 1
-    right = c[..., start_r + train : start_r + train + n] - c[..., start_r : start_r + n]
-    return left, right
+    pad = [(0, 0)] * (a.ndim - 1) + [(half, half)]
+    sums = block_sums(np.pad(a, pad, mode="reflect"), train)
+    # In padded coordinates the CUT n sits at n + half: its left block starts at n, its right
+    # block at n + train + 2 guard + 1.
+    start_r = train + 2 * guard + 1
+    return sums[..., :n], sums[..., start_r : start_r + n]
 
 
 def sorted_training_cells(x: np.ndarray, train: int, guard: int) -> np.ndarray:

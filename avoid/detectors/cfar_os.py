@@ -1,0 +1,56 @@
+"""Ordered-statistics CFAR (Safa et al. 2021, sec. III-B; Rohling 1983)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from avoid.detectors._common import TINY, as_profiles, check_window, training_cells
+
+
+def os_rank(k: float, n_train_cells: int) -> int:
+    """0-based index of the order statistic for order ``k`` as a fraction of N_tc.
+
+    The k-th element of the ascending training cells with k = ceil(k * N_tc) (1-based), so
+    ``k=1`` is the largest cell and ``k=0.5`` the lower median.
+    """
+    return min(n_train_cells, max(1, math.ceil(k * n_train_cells - 1e-9))) - 1
+
+
+def score_os(profiles, *, train: int = 10, guard: int = 5, k: float = 0.7) -> np.ndarray:
+    """OS-CFAR: S / z_(k), the k-th smallest of the N_tc = 2 * train training cells.
+
+    Parameters
+    ----------
+    profiles : array_like, shape (frames, bins)
+        Linear range-profile magnitudes; each frame is normalised to max 1.
+    train, guard : int
+        Training and guard cells on each side of the cell under test.
+    k : float
+        Order as a fraction of N_tc in (0, 1]; the paper uses 0.5, 0.7 and 0.9.
+
+    Returns
+    -------
+    ndarray, shape (frames, bins)
+        S / z_(k); detected where it exceeds the factor alpha of T = alpha * beta^2.
+
+    Notes
+    -----
+    A selection (``np.partition``) per cell, O(L N_tc): the sorting cost the paper contrasts
+    with its O(L D) detector.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[1.0, 2, 3, 4, 9, 4, 3, 2, 1]])
+    >>> float(score_os(p, train=4, guard=0, k=0.5)[0, 4])  # cells 1,2,3,4,4,3,2,1 -> z_(4) = 2
+    4.5
+    """
+    x = as_profiles(profiles)
+    check_window(x.shape[1], train, guard)
+    left, right = training_cells(x, train, guard)
+    cells = np.concatenate([left, right], axis=-1)
+    r = os_rank(k, cells.shape[-1])
+    noise = np.partition(cells, r, axis=-1)[..., r]
+    return x / np.maximum(noise, TINY)

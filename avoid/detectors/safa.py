@@ -1,0 +1,130 @@
+"""The one-hot, KRX-derived detector of Safa et al. 2021 (sec. IV, eqs. (14)-(21))."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from avoid.detectors._common import as_profiles, block_sums, check_window, mirror_pad
+
+_CHUNK_FRAMES = 32  # keeps the [frames, D, bins] working set in the L2 cache
+_EPS_WEIGHT = 1e-9  # keeps Gamma > 0 when every training cell is at the frame's maximum
+
+
+def onehot_level(xi: np.ndarray, D: int) -> np.ndarray:
+    """Quantiser of eq. (21): the level of each normalised magnitude, 0 = strongest.
+
+    Eq. (21) as printed, i = D - floor(D / xi), gives no valid index for 0 < xi <= 1. The
+    mapping used here keeps its intent (D levels, the strongest bins in the first levels, a
+    sparse code): level ``ell = min(floor(D (1 - xi)), D - 1)``, i.e. uniform slots of width
+    1/D from the top. Levels 0 .. D-2 are the one-hot positions of Phi(xi); the weakest level
+    D-1 (xi <= 1/D) is the zero vector, which is what makes the mean mu_Phi of eq. (13)
+    vanish on noise. Phi(xi) therefore has D - 1 components.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> onehot_level(np.array([1.0, 0.8, 0.3, 0.25, 0.1]), 4).tolist()
+    [0, 0, 2, 3, 3]
+    """
+    return np.minimum(np.floor(D * (1.0 - xi) + 1e-12), D - 1).astype(np.intp)
+
+
+def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, norm: str):
+    n_frames, n_bins = x.shape
+    half = train + guard
+    n_slots = D - 1
+    level = np.pad(onehot_level(x, D), ((0, 0), (half, half)), mode="reflect")
+    width = level.shape[1]
+    if weights == "centroid":
+        # eq. (16) with 1/||X_tc[j]|| replaced by 2 (1 - ||X_tc[j]||), eq. (19); the 2 cancels
+        # in the normalisation by Gamma, eq. (17).
+        w = mirror_pad((1.0 + _EPS_WEIGHT) - x, half).astype(np.float32)
+    else:
+        w = np.ones(level.shape, np.float32)
+    # Row d < D-1 of `coded` holds the weights of the cells whose code is slot d; row D-1
+    # (the zero code's place) holds every weight, so that its window sum is Gamma, eq. (17).
+    coded = np.zeros((n_frames, D, width), np.float32)
+    cell = np.arange(n_frames)[:, None] * (D * width) + np.arange(width)[None, :]
+    np.put(coded, cell + level * width, w)
+    coded[:, n_slots, :] = w
+    # Left block of the CUT at padded index n + half starts at n, the right one at
+    # n + train + 2 guard + 1: one flat addition gives both blocks for every slot and bin.
+    sums = block_sums(coded, train).reshape(-1)
+    start_r = train + 2 * guard + 1
+    both = sums[: sums.size - start_r] + sums[start_r:]
+    totals = np.lib.stride_tricks.as_strided(
+        both, (n_frames, D, n_bins), (D * width * 4, width * 4, 4), writeable=False
+    )  # [F, D, L] view: the training-cell sum of every slot for every CUT
+    inv_gamma = 1.0 / totals[:, n_slots, :]
+    level_cut = level[:, half : half + n_bins]
+    at_cut = np.take_along_axis(totals, level_cut[:, None, :], axis=1)[:, 0] * inv_gamma
+    is_coded = level_cut < n_slots  # Phi(CUT) is one-hot, else the zero vector
+    if norm == "linf":
+        # ||Phi - N||_inf: for a one-hot CUT at slot c it is 1 - N_c, since the other entries
+        # sum to at most 1 - N_c; for a zero CUT it is max_d N_d.
+        peak = totals[:, :n_slots, :].max(axis=1) * inv_gamma
+        return np.where(is_coded, 1.0 - at_cut, peak)
+    sq = np.sum(np.square(totals[:, :n_slots, :]), axis=1) * inv_gamma**2
+    return np.sqrt(np.maximum(np.where(is_coded, sq - 2.0 * at_cut + 1.0, sq), 0.0))
+
+
+def score_safa(
+    profiles,
+    *,
+    train: int = 10,
+    guard: int = 5,
+    D: int = 15,
+    weights: str = "centroid",
+    norm: str = "linf",
+) -> np.ndarray:
+    """Score of the proposed detector: ||Phi(xi) - N_Phi^m||_p of eq. (20).
+
+    Parameters
+    ----------
+    profiles : array_like, shape (frames, bins)
+        Linear range-profile magnitudes; each frame is normalised to max 1, so ||X_tc[j]|| of
+        eqs. (16)-(19) is the normalised magnitude xi_j in [0, 1].
+    train, guard : int
+        Training and guard cells on each side of the cell under test (N_tc = 2 * train).
+    D : int
+        Levels of the one-hot code Phi, eq. (21); see `onehot_level`. The paper uses 4-15.
+    weights : {"centroid", "uniform"}
+        ``centroid``: the weighted centroid of eqs. (16)-(17) with weights 1 - xi_j (eq. (19)).
+        ``uniform``: the ablation of sec. V-F, the plain summary of the training cells of
+        eq. (14), i.e. the mean (1/N_tc) sum_j Phi(X_tc[j]), put on the same [0, 1] scale.
+    norm : {"linf", "l2"}
+        The p of eq. (20): the paper's L-infinity, or the L2 ablation of sec. V-F.
+
+    Returns
+    -------
+    ndarray, shape (frames, bins)
+        The distance of eq. (20): in [0, 1] for ``linf`` (eq. (22)), [0, sqrt 2] for ``l2``.
+        A bin is detected where it exceeds T_2.
+
+    Notes
+    -----
+    Phi is one-hot or zero, so the centroid is computed per level as a windowed sum of the
+    weights of the training cells in that level, with prefix sums: O(L D) per profile, with no
+    sort, as the paper claims. A training cell at the frame's maximum has weight 0 by eq. (19);
+    a tiny epsilon (1e-9) keeps Gamma non-zero when every training cell is.
+
+    References
+    ----------
+    A. Safa et al., "A Low-Complexity Radar Detector Outperforming OS-CFAR for Indoor Drone
+    Obstacle Avoidance", IEEE JSTARS 14, 2021, sec. IV.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.full((1, 32), 0.05); p[0, 16] = 1.0; p[0, 8] = 0.3
+    >>> s = score_safa(p, train=4, guard=1, D=9)
+    >>> [round(float(v), 3) for v in s[0, [16, 8, 0]]]
+    [1.0, 1.0, 0.0]
+    """
+    x = as_profiles(profiles)
+    check_window(x.shape[1], train, guard)
+    out = np.empty_like(x)
+    for start in range(0, x.shape[0], _CHUNK_FRAMES):
+        stop = start + _CHUNK_FRAMES
+        out[start:stop] = _score_chunk(x[start:stop], train, guard, D, weights, norm)
+    return out
