@@ -1,0 +1,306 @@
+"""Seeded simulator scenes: walls, scatterers and the radar's trajectory.
+
+World frame: x, y horizontal (the floor plan of :mod:`avoid.multipath.images`), z down, the
+floor at z = 0 (a point 1 m above the floor has z = -1). A scene is a pure function of time:
+``scene.radar_pose(t_s)`` and ``scene.scatterers(t_s)``; all randomness is drawn once, from
+``numpy.random.default_rng(seed)``, when the scene is built.
+
+Scenes (``SCENES``):
+
+- ``aisle``: a drone flying slowly (0.3 m/s) toward three shelves past benches and chairs,
+  radar pitched down (floor return), side walls for multipath (Safa et al. 2021, V-A).
+- ``people``: an empty room, static radar, two walking people, static clutter that
+  zero-Doppler removal takes away (Safa et al. 2021, V-C).
+- ``corridor-corner``: a corridor with a side opening; one person walks in the side corridor,
+  mostly hidden (direct path occluded), seen through wall reflections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from avoid.errors import InputError
+from avoid.multipath.images import Wall
+
+__all__ = ["RadarPose", "Scatterers", "Scene", "SCENES", "make_scene", "floor_patches"]
+
+
+@dataclass(frozen=True)
+class RadarPose:
+    """Vehicle pose in the world: position [m] (z down), velocity [m/s], yaw/pitch [rad].
+
+    Pitch positive = nose up. The radar's own mount (``RadarConfig.mount``) adds to these.
+    """
+
+    position_m: tuple[float, float, float]
+    velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
+    pitch_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scatterers:
+    """Point scatterers at one instant (arrays over N scatterers).
+
+    Attributes
+    ----------
+    position_m : float[N, 3], world frame, z down [m].
+    velocity_m_s : float[N, 3] [m/s].
+    rcs_m2 : float[N], radar cross-section [m^2] (also used for bistatic paths).
+    target : bool[N], an obstacle to label (False = clutter: floor, static furniture).
+    multipath : bool[N], trace wall images for it (False = direct path only, e.g. floor).
+    object_id : int[N], which object the scatterer belongs to.
+    """
+
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    rcs_m2: np.ndarray
+    target: np.ndarray
+    multipath: np.ndarray
+    object_id: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.rcs_m2.shape[0])
+
+    @staticmethod
+    def concat(parts: list["Scatterers"]) -> "Scatterers":
+        return Scatterers(*(np.concatenate([getattr(p, f) for p in parts])
+                            for f in Scatterers.__dataclass_fields__))
+
+    @staticmethod
+    def make(position_m, rcs_m2, target, multipath=True, velocity_m_s=None, object_id=0):
+        pos = np.atleast_2d(np.asarray(position_m, dtype=float))
+        n = pos.shape[0]
+        vel = np.zeros((n, 3)) if velocity_m_s is None else np.broadcast_to(
+            np.asarray(velocity_m_s, dtype=float), (n, 3)).copy()
+        return Scatterers(pos, vel, np.broadcast_to(np.asarray(rcs_m2, float), (n,)).copy(),
+                          np.full(n, bool(target)), np.full(n, bool(multipath)),
+                          np.broadcast_to(np.asarray(object_id), (n,)).astype(np.int64))
+
+
+@dataclass
+class Scene:
+    """A simulator scene: walls, time-dependent radar pose and scatterers, processing defaults.
+
+    Attributes
+    ----------
+    name : str
+    params : dict
+        The parameters it was built with (written to a dataset's meta.json).
+    walls : tuple of Wall
+    radar_pose : callable t_s -> RadarPose
+    scatterers : callable t_s -> Scatterers
+    snr_db : float
+        Default reference SNR (see :mod:`radar_driver.sim.signal`).
+    label_snr_db : float
+        Default label threshold on the expected profile SNR [dB].
+    profile_mode : str
+    zero_doppler_removal : bool
+    check_occlusion : bool
+        Drop paths blocked by walls (needed where walls hide targets).
+    """
+
+    name: str
+    params: dict
+    walls: tuple[Wall, ...]
+    radar_pose: Callable[[float], RadarPose]
+    scatterers: Callable[[float], Scatterers]
+    snr_db: float = 60.0
+    label_snr_db: float = 6.0
+    profile_mode: str = "noncoherent"
+    zero_doppler_removal: bool = False
+    check_occlusion: bool = False
+
+
+def floor_patches(rng: np.random.Generator, x_range_m, y_range_m, n: int,
+                  sigma0: float) -> Scatterers:
+    """Distributed floor return: ``n`` random static patches on z = 0.
+
+    Each patch has RCS ``sigma0 * area / n`` (sigma0 = backscatter coefficient [m^2/m^2]);
+    the elevation antenna pattern applied by the simulator shapes the return.
+    """
+    x = rng.uniform(*x_range_m, n)
+    y = rng.uniform(*y_range_m, n)
+    area = (x_range_m[1] - x_range_m[0]) * (y_range_m[1] - y_range_m[0])
+    pos = np.stack([x, y, np.zeros(n)], axis=1)
+    return Scatterers.make(pos, sigma0 * area / n, target=False, multipath=False,
+                           object_id=-1)
+
+
+def _box_walls(x0, y0, x1, y1) -> tuple[Wall, ...]:
+    return (Wall((x0, y0), (x1, y0), "south"), Wall((x1, y0), (x1, y1), "east"),
+            Wall((x1, y1), (x0, y1), "north"), Wall((x0, y1), (x0, y0), "west"))
+
+
+def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
+          pitch_rad: float = -0.12, n_obstacles: int = 22, floor_sigma0: float = 0.003,
+          n_floor: int = 150, start_x_m: float = 0.0) -> Scene:
+    """Drone flying along +x toward three shelves past benches and chairs (section V-A).
+
+    Three shelves (x = 9.5, 11, 12.5 m; four scatterers each at different heights),
+    ``n_obstacles - 12`` benches/chairs at random positions ahead (RCS log-uniform in
+    0.02..2 m^2), side walls at y = +-3.5 m and a back wall at x = 15 m for multipath, a
+    floor return from the pitched-down radar.
+    """
+    rng = np.random.default_rng(seed)
+    parts = []
+    oid = 0
+    for xs in (9.5, 11.0, 12.5):
+        ys = rng.uniform(-2.0, 2.0, 4)
+        zs = -rng.uniform(0.3, 1.8, 4)
+        pos = np.stack([xs + rng.uniform(-0.2, 0.2, 4), ys, zs], axis=1)
+        parts.append(Scatterers.make(pos, 10 ** rng.uniform(-1.0, 0.5, 4), True,
+                                     object_id=oid))
+        oid += 1
+    n_other = max(n_obstacles - 12, 0)
+    pos = np.stack([rng.uniform(2.0, 14.0, n_other), rng.uniform(-3.0, 3.0, n_other),
+                    -rng.uniform(0.4, 1.0, n_other)], axis=1)
+    parts.append(Scatterers(pos, np.zeros((n_other, 3)), 10 ** rng.uniform(-1.7, 0.3, n_other),
+                            np.ones(n_other, bool), np.ones(n_other, bool),
+                            np.arange(oid, oid + n_other)))
+    parts.append(floor_patches(rng, (0.3, 18.0), (-3.5, 3.5), n_floor, floor_sigma0))
+    static = Scatterers.concat(parts)
+    walls = (Wall((-2.0, -3.5), (16.0, -3.5), "right"), Wall((-2.0, 3.5), (16.0, 3.5), "left"),
+             Wall((15.0, -3.5), (15.0, 3.5), "back"))
+
+    def pose(t_s: float) -> RadarPose:
+        return RadarPose((start_x_m + speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0),
+                         0.0, pitch_rad)
+
+    params = dict(seed=seed, speed_m_s=speed_m_s, altitude_m=altitude_m, pitch_rad=pitch_rad,
+                  n_obstacles=n_obstacles, floor_sigma0=floor_sigma0, n_floor=n_floor,
+                  start_x_m=start_x_m)
+    return Scene("aisle", params, walls, pose, lambda t_s: static, snr_db=60.0,
+                 label_snr_db=6.0, profile_mode="noncoherent", zero_doppler_removal=False)
+
+
+def _walker(rng, a, b, speed):
+    """Back-and-forth walk between points a and b (float[2]) at ``speed`` m/s."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    d = np.hypot(*(b - a))
+    phase0 = rng.uniform(0, 2 * d)
+
+    def at(t_s: float):
+        s = (phase0 + speed * t_s) % (2 * d)
+        u = (b - a) / d
+        if s < d:
+            return a + u * s, u * speed
+        return b - u * (s - d), -u * speed
+
+    return at
+
+
+def people(seed: int, room_x_m: float = 9.0, room_y_m: float = 7.0, height_m: float = 1.0,
+           walk_speed_m_s: float = 1.2, person_rcs_m2: float = 0.8,
+           n_clutter: int = 8) -> Scene:
+    """Empty room, static radar near the west wall, two people walking (section V-C).
+
+    Radar at (0.3, 0, -height) looking +x. People walk back and forth on seeded straight
+    tracks at ~``walk_speed_m_s``; each is a torso (``person_rcs_m2``) plus a head (0.1 m^2)
+    scatterer, with a small per-frame RCS fluctuation. ``n_clutter`` static scatterers
+    (furniture, sockets, corners; not labelled) stand along the walls; zero-Doppler removal
+    (the scene default) removes them.
+    """
+    rng = np.random.default_rng(seed)
+    y0, y1 = -room_y_m / 2, room_y_m / 2
+    walls = _box_walls(0.0, y0, room_x_m, y1)
+    tracks = []
+    for _ in range(2):
+        a = (rng.uniform(1.5, room_x_m - 1.0), rng.uniform(y0 + 0.8, y1 - 0.8))
+        b = (rng.uniform(1.5, room_x_m - 1.0), rng.uniform(y0 + 0.8, y1 - 0.8))
+        if np.hypot(a[0] - b[0], a[1] - b[1]) < 2.0:
+            b = (min(a[0] + 3.0, room_x_m - 1.0), -a[1])
+        tracks.append(_walker(rng, a, b, walk_speed_m_s * rng.uniform(0.8, 1.1)))
+    side = rng.integers(0, 3, n_clutter)
+    cx = np.where(side == 0, room_x_m - 0.2, rng.uniform(1.0, room_x_m - 0.2, n_clutter))
+    cy = np.where(side == 1, y0 + 0.2, np.where(side == 2, y1 - 0.2,
+                                                 rng.uniform(y0, y1, n_clutter)))
+    cpos = np.stack([cx, cy, -rng.uniform(0.2, 1.5, n_clutter)], axis=1)
+    clutter = Scatterers.make(cpos, 10 ** rng.uniform(-1.0, 0.7, n_clutter), False,
+                              object_id=-2)
+    floor = floor_patches(rng, (0.5, room_x_m), (y0, y1), 60, 0.003)
+    fluct_seed = int(rng.integers(2**31))
+
+    def scat(t_s: float) -> Scatterers:
+        parts = [clutter, floor]
+        frng = np.random.default_rng([fluct_seed, int(round(t_s * 1e6))])
+        for i, tr in enumerate(tracks):
+            xy, v = tr(t_s)
+            pos = np.array([[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]])
+            vel = np.array([[v[0], v[1], 0.0]] * 2)
+            rcs = np.array([person_rcs_m2, 0.1]) * frng.gamma(4.0, 0.25, 2)
+            parts.append(Scatterers(pos, vel, rcs, np.ones(2, bool), np.ones(2, bool),
+                                    np.array([i, i])))
+        return Scatterers.concat(parts)
+
+    params = dict(seed=seed, room_x_m=room_x_m, room_y_m=room_y_m, height_m=height_m,
+                  walk_speed_m_s=walk_speed_m_s, person_rcs_m2=person_rcs_m2,
+                  n_clutter=n_clutter)
+    return Scene("people", params, walls, lambda t_s: RadarPose((0.3, 0.0, -height_m)),
+                 scat, snr_db=60.0, label_snr_db=6.0, profile_mode="noncoherent",
+                 zero_doppler_removal=True)
+
+
+def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.0,
+                    person_rcs_m2: float = 0.8) -> Scene:
+    """A corridor (y in [-1, 1], x from -1 to 12 m) with a side corridor to the right.
+
+    The side opening spans x in [6, 8] and the side corridor runs to y = 10 m. A static radar
+    at (0, 0, -height) looks down the main corridor (+x); a person walks up and down the
+    side corridor (y from 9 to 1.5), mostly out of sight, so the direct path is often
+    occluded while wall reflections reach the radar. Occlusion by walls is checked.
+    """
+    rng = np.random.default_rng(seed)
+    walls = (
+        Wall((-1.0, -1.0), (12.0, -1.0), "main-left"),
+        Wall((-1.0, 1.0), (6.0, 1.0), "main-right-near"),
+        Wall((8.0, 1.0), (12.0, 1.0), "main-right-far"),
+        Wall((12.0, -1.0), (12.0, 1.0), "main-end"),
+        Wall((6.0, 1.0), (6.0, 10.0), "side-near"),
+        Wall((8.0, 1.0), (8.0, 10.0), "side-far"),
+        Wall((6.0, 10.0), (8.0, 10.0), "side-end"),
+    )
+    x_walk = rng.uniform(6.6, 7.4)
+    track = _walker(rng, (x_walk, 9.0), (x_walk, 1.5), walk_speed_m_s)
+    cpos = np.array([[11.8, rng.uniform(-0.8, 0.8), -0.5], [rng.uniform(2, 5), -0.9, -1.2]])
+    clutter = Scatterers.make(cpos, 10 ** rng.uniform(-0.5, 0.5, 2), False, object_id=-2)
+
+    def scat(t_s: float) -> Scatterers:
+        xy, v = track(t_s)
+        person = Scatterers.make([[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
+                                 [person_rcs_m2, 0.1], True, velocity_m_s=(v[0], v[1], 0.0),
+                                 object_id=0)
+        return Scatterers.concat([clutter, person])
+
+    params = dict(seed=seed, height_m=height_m, walk_speed_m_s=walk_speed_m_s,
+                  person_rcs_m2=person_rcs_m2)
+    return Scene("corridor-corner", params, walls, lambda t_s: RadarPose((0.0, 0.0, -height_m)),
+                 scat, snr_db=60.0, label_snr_db=6.0, profile_mode="noncoherent",
+                 zero_doppler_removal=True, check_occlusion=True)
+
+
+SCENES: dict[str, Callable[..., Scene]] = {
+    "aisle": aisle,
+    "people": people,
+    "corridor-corner": corridor_corner,
+}
+
+
+def make_scene(name: str, seed: int, **params) -> Scene:
+    """Build the scene ``name`` from ``seed`` (and scene parameters).
+
+    Raises
+    ------
+    InputError
+        Unknown scene name (the message lists the known ones) or unknown parameter.
+    """
+    if name not in SCENES:
+        raise InputError(f"unknown scene {name!r}; known scenes: {', '.join(SCENES)}")
+    try:
+        return SCENES[name](int(seed), **params)
+    except TypeError as exc:
+        raise InputError(f"scene {name!r}: {exc}") from None

@@ -1,0 +1,265 @@
+"""Scene -> propagation paths -> RadarFrame, with ground-truth labels per frame.
+
+Echo amplitude of a path (the xi of eq. 2)::
+
+    xi = sqrt(rcs) / (R_out * R_back) * 10^(-loss_db * n_reflections / 20)
+         * sqrt(G(dep) G(arr))
+
+with R_out, R_back the unfolded lengths of the outbound and return legs (R^2 for the direct
+path: the R^-4 power law; bistatic paths use the monostatic RCS), and G a Gaussian power
+pattern of the antenna with half-power beamwidths ``hpbw_az_rad`` and ``hpbw_el_rad``, zero
+behind the radar. Paths beyond 0.98 of the unambiguous range, and paths more than 30 dB under
+the noise per chirp, are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Iterator
+
+import numpy as np
+
+from avoid.errors import InputError
+from avoid.frames import RadarConfig, RadarFrame
+from avoid.multipath.images import specular_paths
+from radar_driver.sim.scenes import RadarPose, Scene, make_scene
+from radar_driver.sim.signal import (
+    PROFILE_MODES,
+    Paths,
+    expected_profile_snr_db,
+    frame_outputs,
+    noise_std_for_snr,
+    range_cube,
+)
+
+__all__ = ["Truth", "Simulator", "scene_paths", "radar_frame_dirs"]
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of one frame.
+
+    Attributes
+    ----------
+    seq, t_sample_ns : int
+        As the frame's.
+    labels : int[K]
+        Unique sorted bin indexes to score against: ``direct_labels``, plus
+        ``multipath_labels`` when the simulator labels multipath.
+    direct_labels, multipath_labels : int[.]
+        Bins of target echoes (direct paths / wall images) whose expected profile SNR is at
+        least ``label_snr_db``.
+    path_bin, path_snr_db, path_n_reflections, path_scatterer, path_target : arrays [P]
+        Every simulated path: nearest bin, expected profile SNR, reflections, scatterer
+        index, whether its scatterer is a target.
+    path_azimuth_rad : float[P]
+        Arrival azimuth in the radar frame.
+    radar_pose : RadarPose
+    """
+
+    seq: int
+    t_sample_ns: int
+    labels: np.ndarray
+    direct_labels: np.ndarray
+    multipath_labels: np.ndarray
+    path_bin: np.ndarray
+    path_snr_db: np.ndarray
+    path_n_reflections: np.ndarray
+    path_scatterer: np.ndarray
+    path_target: np.ndarray
+    path_azimuth_rad: np.ndarray
+    radar_pose: RadarPose
+
+
+def radar_frame_dirs(dirs_world: np.ndarray, yaw_rad: float, pitch_rad: float):
+    """Azimuth and elevation [rad] in the radar frame of world unit vectors float[N, 3].
+
+    The radar frame is the world rotated by ``yaw_rad`` about z (down) and then pitched by
+    ``pitch_rad`` (nose up positive). Azimuth is positive to the right, elevation positive up.
+    """
+    d = np.asarray(dirs_world, dtype=float)
+    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
+    x1 = cy * d[:, 0] + sy * d[:, 1]
+    y1 = -sy * d[:, 0] + cy * d[:, 1]
+    z1 = d[:, 2]
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    x2 = cp * x1 - sp * z1
+    z2 = sp * x1 + cp * z1
+    return np.arctan2(y1, x2), np.arctan2(-z2, np.hypot(x2, y1))
+
+
+def _gain(az, el, hpbw_az, hpbw_el):
+    """One-way Gaussian power pattern, 1/2 at +-hpbw/2; zero behind the radar."""
+    g = 2.0 ** (-((az / (hpbw_az / 2)) ** 2) - (el / (hpbw_el / 2)) ** 2)
+    return np.where(np.abs(az) < np.pi / 2, g, 0.0)
+
+
+def scene_paths(scene: Scene, t_s: float, config: RadarConfig, max_order: int = 2,
+                reflection_loss_db: float = 3.0, hpbw_az_rad: float = np.radians(120.0),
+                hpbw_el_rad: float = np.radians(30.0)):
+    """Propagation paths of ``scene`` at time ``t_s`` for the radar ``config``.
+
+    Returns
+    -------
+    paths : Paths
+        Radar-frame angles, amplitudes as in the module docstring.
+    info : dict of arrays [P]
+        ``n_reflections``, ``scatterer``, ``target`` (bool), ``elevation_rad`` (arrival).
+    """
+    pose = scene.radar_pose(t_s)
+    sc = scene.scatterers(t_s)
+    m = config.mount
+    yaw = pose.yaw_rad + m.yaw_rad
+    pitch = pose.pitch_rad + m.pitch_rad
+    cy, sy = np.cos(pose.yaw_rad), np.sin(pose.yaw_rad)
+    off = np.asarray(m.position_m, dtype=float)
+    radar = np.asarray(pose.position_m, dtype=float) + np.array(
+        [cy * off[0] - sy * off[1], sy * off[0] + cy * off[1], off[2]])
+    v_radar = np.asarray(pose.velocity_m_s, dtype=float)
+    sets = []
+    mp = np.nonzero(sc.multipath)[0]
+    dp = np.nonzero(~sc.multipath)[0]
+    if mp.size:
+        sets.append((mp, specular_paths(radar, sc.position_m[mp], scene.walls, max_order,
+                                        scene.check_occlusion)))
+    if dp.size:
+        sets.append((dp, specular_paths(radar, sc.position_m[dp], [], 0)))
+    cols = {k: [] for k in ("len", "amp", "rate", "daz", "aaz", "ael", "nref", "scat")}
+    for idx, ps in sets:
+        s = idx[ps.scatterer]
+        daz, delv = radar_frame_dirs(ps.departure_dir, yaw, pitch)
+        aaz, aelv = radar_frame_dirs(ps.arrival_dir, yaw, pitch)
+        g = np.sqrt(_gain(daz, delv, hpbw_az_rad, hpbw_el_rad)
+                    * _gain(aaz, aelv, hpbw_az_rad, hpbw_el_rad))
+        amp = (np.sqrt(sc.rcs_m2[s]) / (ps.out_length_m * ps.back_length_m)
+               * 10.0 ** (-reflection_loss_db * ps.n_reflections / 20.0) * g)
+        v_t = sc.velocity_m_s[s]
+        rate = (np.sum((ps.out_target_dir + ps.back_target_dir) * v_t, axis=1)
+                - (ps.departure_dir + ps.arrival_dir) @ v_radar)
+        for k, v in zip(cols, (ps.length_m, amp, rate, daz, aaz, aelv, ps.n_reflections, s)):
+            cols[k].append(v)
+    cat = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in cols.items()}
+    scat = cat["scat"].astype(np.int64)
+    paths = Paths(cat["len"], cat["amp"].astype(complex), cat["rate"], cat["daz"], cat["aaz"])
+    info = dict(n_reflections=cat["nref"].astype(np.int64), scatterer=scat,
+                target=sc.target[scat] if scat.size else np.zeros(0, bool),
+                elevation_rad=cat["ael"])
+    return paths, info
+
+
+def _select(paths: Paths, info: dict, keep: np.ndarray):
+    p = Paths(*(np.asarray(getattr(paths, f))[keep] for f in Paths.__dataclass_fields__))
+    return p, {k: v[keep] for k, v in info.items()}
+
+
+class Simulator:
+    """Frames and ground truth of a scene, one :class:`~avoid.frames.RadarFrame` per period.
+
+    Parameters
+    ----------
+    scene : Scene or str
+        A built scene, or a scene name (built with ``seed``).
+    seed : int
+        Seeds the scene (when given by name) and the receiver noise.
+    config : RadarConfig, optional
+        Defaults to ``RadarConfig()`` (Table I) with ``n_tx``.
+    n_tx : int, optional
+        TX antennas when ``config`` is not given (default 1).
+    snr_db : float, optional
+        Reference SNR (post-range-FFT, per chirp and antenna, 1 m^2 at 1 m; see
+        :mod:`radar_driver.sim.signal`); default the scene's.
+    label_snr_db : float, optional
+        Label echoes whose expected profile SNR is >= this [dB]; default the scene's (6 dB).
+    label_multipath : bool
+        Also label target wall images.
+    profile_mode, zero_doppler_removal : optional
+        Profile processing (:func:`radar_driver.sim.signal.frame_outputs`); scene defaults.
+    frame_period_s : float
+        Frame period (default 1/30 s); frame ``seq`` is sampled at ``t0_ns + seq * period``.
+    max_order, reflection_loss_db : int, float
+        Multipath order (0..2, default 2) and loss per wall reflection (default 3 dB).
+    """
+
+    def __init__(self, scene: Scene | str, seed: int = 0, config: RadarConfig | None = None,
+                 n_tx: int | None = None, snr_db: float | None = None,
+                 label_snr_db: float | None = None, label_multipath: bool = False,
+                 profile_mode: str | None = None, zero_doppler_removal: bool | None = None,
+                 frame_period_s: float = 1.0 / 30.0, max_order: int = 2,
+                 reflection_loss_db: float = 3.0, t0_ns: int = 0):
+        self.scene = make_scene(scene, seed) if isinstance(scene, str) else scene
+        if config is None:
+            if n_tx is not None and int(n_tx) < 1:
+                raise InputError(f"n_tx must be >= 1, got {n_tx}")
+            config = RadarConfig(n_tx=int(n_tx or 1))
+        elif n_tx is not None:
+            config = replace(config, n_tx=int(n_tx))
+        self.config = config
+        self.snr_db = float(self.scene.snr_db if snr_db is None else snr_db)
+        self.label_snr_db = float(self.scene.label_snr_db if label_snr_db is None
+                                  else label_snr_db)
+        self.label_multipath = bool(label_multipath)
+        self.profile_mode = profile_mode or self.scene.profile_mode
+        if self.profile_mode not in PROFILE_MODES:
+            raise InputError(f"unknown profile_mode {self.profile_mode!r}; "
+                             f"known: {', '.join(PROFILE_MODES)}")
+        self.zero_doppler_removal = bool(self.scene.zero_doppler_removal
+                                         if zero_doppler_removal is None
+                                         else zero_doppler_removal)
+        if self.profile_mode == "zero-doppler":
+            self.zero_doppler_removal = False
+        if not frame_period_s > 0:
+            raise InputError(f"frame_period_s must be > 0, got {frame_period_s}")
+        self.frame_period_s = float(frame_period_s)
+        self.max_order = int(max_order)
+        self.reflection_loss_db = float(reflection_loss_db)
+        self.t0_ns = int(t0_ns)
+        self.noise_std = noise_std_for_snr(config, self.snr_db)
+        self._rng = np.random.default_rng([int(seed), 0x5EED])
+
+    def paths(self, t_s: float):
+        """Pruned paths and their info at time ``t_s`` (see :func:`scene_paths`)."""
+        paths, info = scene_paths(self.scene, t_s, self.config, self.max_order,
+                                  self.reflection_loss_db)
+        per_chirp_snr = (np.abs(paths.amplitude) ** 2 * 10 ** (self.snr_db / 10))
+        keep = ((np.asarray(paths.length_m) / 2 < 0.98 * self.config.max_range_m)
+                & (per_chirp_snr > 1e-3))
+        return _select(paths, info, keep)
+
+    def frame(self, seq: int) -> tuple[RadarFrame, Truth]:
+        """Simulate frame ``seq`` (noise drawn from the simulator's stream)."""
+        t_ns = self.t0_ns + int(round(seq * self.frame_period_s * 1e9))
+        t_s = (t_ns - self.t0_ns) * 1e-9
+        paths, info = self.paths(t_s)
+        cube = range_cube(self.config, paths, self.noise_std, self._rng)
+        profile, bins = frame_outputs(cube, self.profile_mode, self.zero_doppler_removal)
+        k, snr = expected_profile_snr_db(self.config, paths, self.noise_std, self.profile_mode,
+                                         self.zero_doppler_removal)
+        good = info["target"] & (snr >= self.label_snr_db)
+        direct = np.unique(k[good & (info["n_reflections"] == 0)])
+        multi = np.unique(k[good & (info["n_reflections"] > 0)])
+        labels = np.union1d(direct, multi) if self.label_multipath else direct
+        frame = RadarFrame(self.config.radar_id, int(seq), t_ns, t_ns, profile, self.config,
+                           bins)
+        truth = Truth(int(seq), t_ns, labels.astype(np.int64), direct.astype(np.int64),
+                      multi.astype(np.int64), k, snr, info["n_reflections"], info["scatterer"],
+                      info["target"], np.asarray(paths.arrival_az_rad),
+                      self.scene.radar_pose(t_s))
+        return frame, truth
+
+    def frames(self, n_frames: int, start_seq: int = 0) -> Iterator[tuple[RadarFrame, Truth]]:
+        """Yield ``(RadarFrame, Truth)`` for seq = start_seq .. start_seq + n_frames - 1."""
+        if int(n_frames) < 1:
+            raise InputError(f"frames must be >= 1, got {n_frames}")
+        for seq in range(int(start_seq), int(start_seq) + int(n_frames)):
+            yield self.frame(seq)
+
+    def meta(self) -> dict:
+        """Simulator settings as a JSON-able dict (for a dataset's meta.json)."""
+        return dict(scene=self.scene.name, scene_params=self.scene.params,
+                    snr_db=self.snr_db, label_snr_db=self.label_snr_db,
+                    label_multipath=self.label_multipath, profile_mode=self.profile_mode,
+                    zero_doppler_removal=self.zero_doppler_removal,
+                    frame_period_s=self.frame_period_s, max_order=self.max_order,
+                    reflection_loss_db=self.reflection_loss_db,
+                    snr_definition="post-range-FFT SNR per chirp and virtual antenna of a "
+                                   "1 m^2 scatterer at 1 m on boresight, at a bin centre")
