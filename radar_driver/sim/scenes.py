@@ -251,8 +251,9 @@ def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.
 
     The side opening spans x in [6, 8] and the side corridor runs to y = 10 m. A static radar
     at (0, 0, -height) looks down the main corridor (+x); a person walks up and down the
-    side corridor (y from 9 to 1.5), mostly out of sight, so the direct path is often
-    occluded while wall reflections reach the radar. Occlusion by walls is checked.
+    side corridor and out into the junction (y from 8 to -0.3), mostly out of sight, so the
+    direct path is often occluded while wall reflections reach the radar. Occlusion by walls
+    is checked.
     """
     rng = np.random.default_rng(seed)
     walls = (
@@ -265,7 +266,7 @@ def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.
         Wall((6.0, 10.0), (8.0, 10.0), "side-end"),
     )
     x_walk = rng.uniform(6.6, 7.4)
-    track = _walker(rng, (x_walk, 9.0), (x_walk, 1.5), walk_speed_m_s)
+    track = _walker(rng, (x_walk, 8.0), (x_walk, -0.3), walk_speed_m_s)
     cpos = np.array([[11.8, rng.uniform(-0.8, 0.8), -0.5], [rng.uniform(2, 5), -0.9, -1.2]])
     clutter = Scatterers.make(cpos, 10 ** rng.uniform(-0.5, 0.5, 2), False, object_id=-2)
 

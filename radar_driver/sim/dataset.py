@@ -1,0 +1,214 @@
+"""Labelled simulator datasets (DESIGN.md, "Dataset format"): write, load, CLI.
+
+A dataset directory holds
+
+- ``profiles.npy``: float32 [frames, bins], the range profiles;
+- ``labels.npy``: object array [frames] of sorted unique int64 bin indexes;
+- ``bins.npy``: complex64 [frames, V, bins], the first chirp loop per virtual antenna;
+- ``meta.json``: radar config, scene name and parameters, seed, SNR, label threshold,
+  software version.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import avoid
+from avoid.errors import DatasetError, InputError
+from avoid.frames import RadarConfig
+from radar_driver.sim.scenes import make_scene
+from radar_driver.sim.simulator import Simulator
+
+__all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "run_cli"]
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded dataset: ``profiles`` [F, L], ``labels`` object [F], ``bins`` [F, V, L] or
+    None, and ``meta`` (the parsed meta.json, {} when absent)."""
+
+    profiles: np.ndarray
+    labels: np.ndarray
+    bins: np.ndarray | None
+    meta: dict
+
+
+def config_to_dict(config: RadarConfig) -> dict:
+    """RadarConfig as a JSON-able dict, with the derived range resolution and max range."""
+    d = dataclasses.asdict(config)
+    d["mount"]["position_m"] = list(d["mount"]["position_m"])
+    d["range_resolution_m"] = config.range_resolution_m
+    d["max_range_m"] = config.max_range_m
+    return d
+
+
+def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float | None = None,
+                  label_snr_db: float | None = None, label_multipath: bool = False,
+                  n_tx: int | None = None, config: RadarConfig | None = None,
+                  progress=None, **sim_kwargs) -> Path:
+    """Simulate ``n_frames`` of ``scene`` and write the dataset to ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Created if missing; existing dataset files are overwritten.
+    scene : str
+        A name of :data:`radar_driver.sim.scenes.SCENES`.
+    n_frames, seed : int
+    snr_db, label_snr_db : float, optional
+        Reference SNR and label threshold (None = scene default, see :class:`Simulator`).
+    label_multipath : bool
+        Also label target wall images.
+    n_tx : int, optional
+        TX antennas (virtual array n_rx * n_tx).
+    config : RadarConfig, optional
+        Radar; default ``RadarConfig()`` (Table I).
+    progress : callable (done, total) -> None, optional
+        Called after each frame.
+    **sim_kwargs
+        Passed to :class:`Simulator` (profile_mode, zero_doppler_removal, ...).
+
+    Returns
+    -------
+    Path
+        The dataset directory.
+
+    Raises
+    ------
+    InputError
+        ``n_frames < 1``, unknown scene or a bad parameter.
+    """
+    if int(n_frames) < 1:
+        raise InputError(f"frames must be >= 1, got {n_frames}")
+    sim = Simulator(make_scene(scene, seed), seed=seed, config=config, n_tx=n_tx,
+                    snr_db=snr_db, label_snr_db=label_snr_db,
+                    label_multipath=label_multipath, **sim_kwargs)
+    cfg = sim.config
+    profiles = np.empty((n_frames, cfg.n_samples), dtype=np.float32)
+    bins = np.empty((n_frames, cfg.n_virtual, cfg.n_samples), dtype=np.complex64)
+    labels = np.empty(n_frames, dtype=object)
+    for i, (frame, truth) in enumerate(sim.frames(n_frames)):
+        profiles[i] = frame.profile
+        bins[i] = frame.bins
+        labels[i] = truth.labels.astype(np.int64)
+        if progress is not None:
+            progress(i + 1, n_frames)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    np.save(out / "profiles.npy", profiles)
+    np.save(out / "labels.npy", labels, allow_pickle=True)
+    np.save(out / "bins.npy", bins)
+    meta = dict(format_version=FORMAT_VERSION, software="radar-avoid",
+                software_version=avoid.__version__, frames=int(n_frames), seed=int(seed),
+                radar_config=config_to_dict(cfg), **sim.meta())
+    (out / "meta.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
+    return out
+
+
+def _json_default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _load_npy(path: Path, allow_pickle: bool = False) -> np.ndarray:
+    if not path.is_file():
+        raise DatasetError(f"{path}: missing dataset file")
+    try:
+        return np.load(path, allow_pickle=allow_pickle)
+    except Exception as exc:  # a truncated or foreign file: one clear line
+        raise DatasetError(f"{path}: not a readable .npy file ({exc})") from None
+
+
+def load_dataset(directory) -> Dataset:
+    """Load and validate a dataset directory written by :func:`write_dataset`.
+
+    ``profiles.npy`` and ``labels.npy`` are required; ``bins.npy`` and ``meta.json`` are
+    optional (bins is None, meta is {} when absent).
+
+    Raises
+    ------
+    DatasetError
+        Missing directory or file, unreadable file, ``profiles`` not a finite real 2-D float
+        array, ``labels`` not a 1-D object array of 1-D integer arrays, a label count that
+        differs from the frame count, a label index outside ``0..bins-1``, ``bins`` not
+        complex [frames, V, bins], or a malformed meta.json.
+    """
+    d = Path(directory)
+    if not d.is_dir():
+        raise DatasetError(f"{d}: dataset directory not found")
+    profiles = _load_npy(d / "profiles.npy")
+    if profiles.ndim != 2 or profiles.dtype.kind != "f":
+        raise DatasetError(f"{d / 'profiles.npy'}: expected a float array [frames, bins], got "
+                           f"{profiles.dtype} with shape {profiles.shape}")
+    if not np.all(np.isfinite(profiles)):
+        raise DatasetError(f"{d / 'profiles.npy'}: contains NaN or inf")
+    n_frames, n_bins = profiles.shape
+    raw = _load_npy(d / "labels.npy", allow_pickle=True)
+    if raw.ndim != 1 or raw.dtype != object:
+        raise DatasetError(f"{d / 'labels.npy'}: expected a 1-D object array of index arrays, "
+                           f"got {raw.dtype} with shape {raw.shape}")
+    if raw.shape[0] != n_frames:
+        raise DatasetError(f"{d / 'labels.npy'}: {raw.shape[0]} label arrays for {n_frames} "
+                           "profiles")
+    labels = np.empty(n_frames, dtype=object)
+    for i, lab in enumerate(raw):
+        arr = np.asarray(lab)
+        if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
+            raise DatasetError(f"{d / 'labels.npy'}: frame {i}: expected a 1-D integer array, "
+                               f"got {arr.dtype} with shape {arr.shape}")
+        arr = arr.astype(np.int64)
+        if arr.size and (arr.min() < 0 or arr.max() >= n_bins):
+            raise DatasetError(f"{d / 'labels.npy'}: frame {i}: label index out of range "
+                               f"0..{n_bins - 1} (got {arr.min()}..{arr.max()})")
+        labels[i] = arr
+    bins = None
+    if (d / "bins.npy").exists():
+        bins = _load_npy(d / "bins.npy")
+        if bins.ndim != 3 or bins.dtype.kind != "c" or bins.shape[0] != n_frames \
+                or bins.shape[2] != n_bins:
+            raise DatasetError(f"{d / 'bins.npy'}: expected complex [{n_frames}, V, {n_bins}], "
+                               f"got {bins.dtype} with shape {bins.shape}")
+    meta: dict = {}
+    if (d / "meta.json").exists():
+        try:
+            meta = json.loads((d / "meta.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f"{d / 'meta.json'}: malformed JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{d / 'meta.json'}: expected a JSON object")
+    return Dataset(profiles, labels, bins, meta)
+
+
+def _tty_progress():
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        if done == total or done % 10 == 0:
+            end = "\n" if done == total else ""
+            print(f"\rsim: frame {done}/{total}", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def run_cli(args) -> int:
+    """``avoid sim dataset``: write a dataset; options left None take the scene defaults."""
+    if args.frames < 1:
+        raise InputError(f"--frames must be >= 1, got {args.frames}")
+    out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
+                        label_snr_db=args.label_snr_db,
+                        label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
+                        progress=_tty_progress())
+    print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
+    return 0
