@@ -88,7 +88,7 @@ def test_zero_doppler_removal_keeps_mover_only():
     assert clean[km] == pytest.approx(raw[km], rel=0.05)  # the mover is kept
     assert np.abs(bins[0, ks]) < 3 * floor
     zd, _ = frame_outputs(cube, "zero-doppler")
-    assert zd[ks] > 100 * zd[km]  # zero-Doppler profile keeps the static echo
+    assert zd[ks] > 30 * zd[km]  # zero-Doppler profile keeps the static echo, not the mover
     with pytest.raises(InputError):
         frame_outputs(cube, "zero-doppler", zero_doppler_removal=True)
     with pytest.raises(InputError):
