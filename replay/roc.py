@@ -434,19 +434,22 @@ def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
 
 
 def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Profiles and checked labels from ``--profiles/--labels`` or ``--dataset`` (DatasetError)."""
+    """Profiles and checked labels from ``--profiles/--labels`` or ``--dataset`` (DatasetError).
+
+    ``--dataset DIR`` goes through `radar_driver.sim.dataset.load_dataset` (its checks and
+    messages); the pair is loaded here with the same checks.
+    """
     pair = (args.profiles is not None, args.labels is not None)
     if args.dataset is not None:
         if any(pair):
             raise InputError("give either --dataset DIR or --profiles P --labels L, not both")
-        root = Path(args.dataset)
-        if not root.is_dir():
-            raise DatasetError(f"dataset directory {root} does not exist")
-        profiles_path, labels_path = root / "profiles.npy", root / "labels.npy"
-    elif all(pair):
-        profiles_path, labels_path = Path(args.profiles), Path(args.labels)
-    else:
+        from radar_driver.sim.dataset import load_dataset
+
+        dataset = load_dataset(args.dataset)
+        return dataset.profiles, check_labels(dataset.labels, *dataset.profiles.shape)
+    if not all(pair):
         raise InputError("give --profiles P and --labels L together, or --dataset DIR")
+    profiles_path, labels_path = Path(args.profiles), Path(args.labels)
     profiles = _load_npy(profiles_path, "profiles", allow_pickle=False)
     labels = _load_npy(labels_path, "labels", allow_pickle=True)
     if profiles.ndim != 2 or profiles.size == 0:

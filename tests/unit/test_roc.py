@@ -243,36 +243,58 @@ def _bad_labels(kind):
     return profiles, labels
 
 
-@pytest.mark.parametrize(
-    "case, message",
-    [
-        ("missing", "does not exist"),
-        ("short", "labels hold 10 frames but the profiles hold 12"),
-        ("range", "bin 96 is outside 0..95"),
-        ("float", "integer"),
-        ("unknown", "unknown detector 'nope'"),
-        ("both", "not both"),
-        ("half", "together"),
-        ("corrupt", "not a readable .npy"),
-    ],
-)
-def test_cli_bad_inputs(tmp_path, capsys, case, message):
-    if case != "missing":
-        _write(tmp_path, *_bad_labels(case))
-    if case == "corrupt":
-        (tmp_path / "profiles.npy").write_bytes(b"not numpy")
-    argv = ["roc", "--dataset", str(tmp_path / ("nowhere" if case == "missing" else "")),
-            "--detector", "nope" if case == "unknown" else "ca"]
-    if case == "both":
-        argv += ["--profiles", str(tmp_path / "profiles.npy")]
-    if case == "half":
-        argv = ["roc", "--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]
-    assert main(argv) == 2
+def _one_error_line(capsys) -> str:
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("avoid roc: error: ")
-    assert message in lines[0]
     assert "Traceback" not in captured.err
+    return lines[0]
+
+
+# (case, message of the --profiles/--labels path, message of --dataset via load_dataset)
+BAD = [
+    ("missing", "does not exist", "not found"),
+    ("short", "labels hold 10 frames but the profiles hold 12", "10 label arrays for 12"),
+    ("range", "bin 96 is outside 0..95", "out of range"),
+    ("float", "integer", "integer"),
+    ("corrupt", "not a readable .npy", "not a readable .npy"),
+]
+
+
+@pytest.mark.parametrize("form", ["pair", "dataset"])
+@pytest.mark.parametrize("case, pair_message, dataset_message", BAD)
+def test_cli_bad_inputs(tmp_path, capsys, form, case, pair_message, dataset_message):
+    root = tmp_path / "ds"
+    root.mkdir()
+    if case != "missing":
+        _write(root, *_bad_labels(case))
+    if case == "corrupt":
+        (root / "profiles.npy").write_bytes(b"not numpy")
+    if form == "pair":
+        argv = ["roc", "--profiles", str(root / "profiles.npy"),
+                "--labels", str(root / "labels.npy")]
+    else:
+        argv = ["roc", "--dataset", str(tmp_path / "nowhere" if case == "missing" else root)]
+    assert main(argv + ["--detector", "ca"]) == 2
+    message = pair_message if form == "pair" else dataset_message
+    assert message in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--dataset", "DS", "--detector", "nope"], "unknown detector 'nope'"),
+        (["--dataset", "DS", "--detector", "ca:train=0"], "below its minimum"),
+        (["--dataset", "DS", "--profiles", "DS/profiles.npy", "--detector", "ca"], "not both"),
+        (["--labels", "DS/labels.npy", "--detector", "ca"], "together"),
+        (["--detector", "ca"], "together"),
+    ],
+)
+def test_cli_bad_arguments(tmp_path, capsys, argv, message):
+    _write(tmp_path, *_tiny_dataset())
+    argv = [a.replace("DS", str(tmp_path)) for a in argv]
+    assert main(["roc", *argv]) == 2
+    assert message in _one_error_line(capsys)
 
 
 def test_cli_missing_labels_file(tmp_path, capsys):
@@ -281,8 +303,8 @@ def test_cli_missing_labels_file(tmp_path, capsys):
     argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"),
             "--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "labels file" in err[0] and "does not exist" in err[0]
+    line = _one_error_line(capsys)
+    assert "labels file" in line and "does not exist" in line
 
 
 def test_plot_log_scale(tmp_path):
