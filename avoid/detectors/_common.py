@@ -22,16 +22,18 @@ def as_profiles(profiles) -> np.ndarray:
         raise InputError(f"profiles must be a 2-D array [frames, bins], got {x.ndim}-D shape {x.shape}")
     if x.size == 0:
         raise InputError(f"profiles must not be empty, got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
+    # One pass each for max and min: NaN propagates through both, +-inf shows in one of them.
+    peak = x.max(axis=1, keepdims=True)
+    low = x.min(axis=1)
+    if not (np.all(np.isfinite(peak)) and np.all(np.isfinite(low))):
         bad = np.argwhere(~np.isfinite(x))[0]
         raise InputError(f"profiles contain NaN or inf (first at frame {bad[0]}, bin {bad[1]})")
-    if np.any(x < 0):
+    if np.any(low < 0):
         bad = np.argwhere(x < 0)[0]
         raise InputError(
             f"profiles are linear magnitudes and must be >= 0 (first negative at frame {bad[0]}, "
             f"bin {bad[1]})"
         )
-    peak = x.max(axis=1, keepdims=True)
     if np.any(peak == 0):
         raise InputError(f"frame {int(np.argmin(peak[:, 0]))} is all zeros: nothing to normalise")
     return x / peak
@@ -71,7 +73,7 @@ def training_cells(x: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, n
     return windows[..., :train], windows[..., train + 2 * guard + 1 :]
 
 
-def block_sums(a: np.ndarray, width: int) -> np.ndarray:
+def block_sums(a: np.ndarray, width: int, scratch: np.ndarray | None = None) -> np.ndarray:
     """Sums of ``width`` consecutive values along the last axis: ``out[..., i] = a[..., i:i+width].sum()``.
 
     Valid for ``i <= n - width`` (n the length of the last axis); the last ``width - 1`` entries
@@ -79,19 +81,25 @@ def block_sums(a: np.ndarray, width: int) -> np.ndarray:
     width 1, 2, 4, ... combined along the binary digits of ``width``): about log2(width) + 1
     contiguous vector additions and no sequential prefix sum, which is what makes the window
     sums of the CA family and of the paper's detector cheap.
+
+    ``scratch``, when given, is a C-contiguous array of shape ``(width.bit_length() - 1,
+    a.size)`` and dtype ``a.dtype`` that holds the partial sums (and the result), so that
+    repeated calls allocate nothing.
     """
     flat = np.ascontiguousarray(a).reshape(-1)
     n = flat.shape[0]
+    n_doublings = width.bit_length() - 1
+    if scratch is None:
+        scratch = np.empty((n_doublings, n), dtype=flat.dtype)
     powers = [flat]  # powers[k] holds block sums of width 2**k
-    while (2 << (len(powers) - 1)) <= width:
-        prev, step = powers[-1], 1 << (len(powers) - 1)
-        nxt = np.empty_like(prev)
+    for k in range(n_doublings):
+        prev, step, nxt = powers[-1], 1 << k, scratch[k]
         np.add(prev[: n - step], prev[step:], out=nxt[: n - step])
         nxt[n - step :] = 0
         powers.append(nxt)
     out = None
     pos = 0
-    for k in range(len(powers) - 1, -1, -1):
+    for k in range(n_doublings, -1, -1):
         step = 1 << k
         if width - pos >= step:
             if out is None:

@@ -6,7 +6,7 @@ import numpy as np
 
 from avoid.detectors._common import as_profiles, block_sums, check_window, mirror_pad
 
-_CHUNK_FRAMES = 32  # keeps the [frames, D, bins] working set in the L2 cache
+_CHUNK_FRAMES = 128  # bounds the [frames, D, bins] working set (about 2 MB at D = 15)
 _EPS_WEIGHT = 1e-9  # keeps Gamma > 0 when every training cell is at the frame's maximum
 
 
@@ -18,7 +18,7 @@ def onehot_level(xi: np.ndarray, D: int) -> np.ndarray:
     sparse code): level ``ell = min(floor(D (1 - xi)), D - 1)``, i.e. uniform slots of width
     1/D from the top. Levels 0 .. D-2 are the one-hot positions of Phi(xi); the weakest level
     D-1 (xi <= 1/D) is the zero vector, which is what makes the mean mu_Phi of eq. (13)
-    vanish on noise. Phi(xi) therefore has D - 1 components.
+    vanish on noise. Phi(xi) therefore has D - 1 components. Returns uint8 (D <= 256).
 
     Examples
     --------
@@ -26,10 +26,28 @@ def onehot_level(xi: np.ndarray, D: int) -> np.ndarray:
     >>> onehot_level(np.array([1.0, 0.8, 0.3, 0.25, 0.1]), 4).tolist()
     [0, 0, 2, 3, 3]
     """
-    return np.minimum(np.floor(D * (1.0 - xi) + 1e-12), D - 1).astype(np.intp)
+    # D (1 - xi) >= 0, so truncation is the floor; 1e-12 absorbs rounding just below an integer
+    scaled = np.multiply(xi, -float(D))
+    scaled += D + 1e-12
+    level = scaled.astype(np.uint8)
+    np.minimum(level, D - 1, out=level)
+    return level
 
 
-def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, norm: str):
+class _Workspace:
+    """Buffers of one call, reused by every chunk of frames so that no chunk allocates."""
+
+    def __init__(self, n_frames: int, D: int, width: int, n_bins: int, train: int):
+        self.coded = np.empty((n_frames, D, width), np.float32)
+        self.scratch = np.empty((max(train.bit_length() - 1, 1), self.coded.size), np.float32)
+        self.totals = np.empty(self.coded.size, np.float32)
+        self.slots = np.arange(D - 1, dtype=np.uint8)[None, :, None]
+        # flat index of (frame f, slot 0, bin n) in the [F, D, width] layout
+        self.base = (np.arange(n_frames)[:, None] * (D * width) + np.arange(n_bins)[None, :])
+
+
+def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, norm: str,
+                 ws: _Workspace) -> np.ndarray:
     n_frames, n_bins = x.shape
     half = train + guard
     n_slots = D - 1
@@ -43,26 +61,28 @@ def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, no
         w = np.ones(level.shape, np.float32)
     # Row d < D-1 of `coded` holds the weights of the cells whose code is slot d; row D-1
     # (the zero code's place) holds every weight, so that its window sum is Gamma, eq. (17).
-    coded = np.zeros((n_frames, D, width), np.float32)
-    cell = np.arange(n_frames)[:, None] * (D * width) + np.arange(width)[None, :]
-    np.put(coded, cell + level * width, w)
+    coded = ws.coded[:n_frames]
+    np.multiply(level[:, None, :] == ws.slots, w[:, None, :], out=coded[:, :n_slots, :])
     coded[:, n_slots, :] = w
+    sums = block_sums(coded, train, ws.scratch[: train.bit_length() - 1, : coded.size]).reshape(-1)
     # Left block of the CUT at padded index n + half starts at n, the right one at
     # n + train + 2 guard + 1: one flat addition gives both blocks for every slot and bin.
-    sums = block_sums(coded, train).reshape(-1)
     start_r = train + 2 * guard + 1
-    both = sums[: sums.size - start_r] + sums[start_r:]
+    totals_flat = ws.totals[: sums.size - start_r]
+    np.add(sums[: sums.size - start_r], sums[start_r:], out=totals_flat)
     totals = np.lib.stride_tricks.as_strided(
-        both, (n_frames, D, n_bins), (D * width * 4, width * 4, 4), writeable=False
+        totals_flat, (n_frames, D, n_bins), (D * width * 4, width * 4, 4), writeable=False
     )  # [F, D, L] view: the training-cell sum of every slot for every CUT
     inv_gamma = 1.0 / totals[:, n_slots, :]
     level_cut = level[:, half : half + n_bins]
-    at_cut = np.take_along_axis(totals, level_cut[:, None, :], axis=1)[:, 0] * inv_gamma
+    base = ws.base[:n_frames]
+    at_cut = np.take(totals_flat, base + level_cut.astype(np.intp) * width) * inv_gamma
     is_coded = level_cut < n_slots  # Phi(CUT) is one-hot, else the zero vector
     if norm == "linf":
         # ||Phi - N||_inf: for a one-hot CUT at slot c it is 1 - N_c, since the other entries
         # sum to at most 1 - N_c; for a zero CUT it is max_d N_d.
-        peak = totals[:, :n_slots, :].max(axis=1) * inv_gamma
+        peak = totals[:, :n_slots, :].max(axis=1)
+        peak *= inv_gamma
         return np.where(is_coded, 1.0 - at_cut, peak)
     sq = np.sum(np.square(totals[:, :n_slots, :]), axis=1) * inv_gamma**2
     return np.sqrt(np.maximum(np.where(is_coded, sq - 2.0 * at_cut + 1.0, sq), 0.0))
@@ -124,7 +144,9 @@ def score_safa(
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
     out = np.empty_like(x)
+    n_chunk = min(_CHUNK_FRAMES, x.shape[0])
+    ws = _Workspace(n_chunk, D, x.shape[1] + 2 * (train + guard), x.shape[1], train)
     for start in range(0, x.shape[0], _CHUNK_FRAMES):
         stop = start + _CHUNK_FRAMES
-        out[start:stop] = _score_chunk(x[start:stop], train, guard, D, weights, norm)
+        out[start:stop] = _score_chunk(x[start:stop], train, guard, D, weights, norm, ws)
     return out

@@ -1,0 +1,81 @@
+"""Benchmark of detector scoring: 10,000 profiles x 256 bins on one core.
+
+Targets (issue 2): the paper's detector (safa) >= 20,000 profiles/s and >= 3x faster than our
+OS-CFAR, timed in the same process on the same profiles. Every family is timed as the best of
+several repeats (the VM's timer noise is large); the ratio against OS-CFAR is printed.
+
+    python bench/bench_detectors.py [--frames 10000] [--bins 256] [--repeats 5]
+"""
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+             "VECLIB_MAXIMUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from avoid.detectors import score  # noqa: E402
+
+SPECS = [
+    "safa:D=15,train=10,guard=5",
+    "safa:D=9,train=10,guard=5",
+    "safa:D=4,train=10,guard=5",
+    "safa:D=15,train=10,guard=5,weights=uniform",
+    "safa:D=15,train=10,guard=5,norm=l2",
+    "os:k=0.7,train=10,guard=5",
+    "ca:train=10,guard=5",
+    "go:train=10,guard=5",
+    "so:train=10,guard=5",
+    "or:gamma=1.3,train=10,guard=5",
+    "tsln:gamma=1.8,train=10,guard=5",
+    "cha:m=0.4,train=10,guard=5",
+]
+BASELINE = "os:k=0.7,train=10,guard=5"
+TARGET_RATE = 20_000.0
+TARGET_RATIO = 3.0
+
+
+def best_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=10_000)
+    ap.add_argument("--bins", type=int, default=256)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    # Rayleigh noise with a few strong echoes per frame: the level statistics of a range profile
+    profiles = rng.rayleigh(0.02, (args.frames, args.bins))
+    idx = rng.integers(0, args.bins, (args.frames, 12))
+    np.put_along_axis(profiles, idx, rng.uniform(0.05, 1.0, idx.shape), axis=1)
+    times = {spec: best_time(lambda s=spec: score(profiles, s), args.repeats) for spec in SPECS}
+    base = times[BASELINE]
+    print(f"{args.frames} profiles x {args.bins} bins, best of {args.repeats}, one thread")
+    print(f"{'detector':46s} {'s':>7s} {'profiles/s':>11s} {'vs OS':>6s}")
+    for spec, t in times.items():
+        print(f"{spec:46s} {t:7.3f} {args.frames / t:11.0f} {base / t:6.2f}")
+    t_safa = times[SPECS[0]]
+    rate, ratio = args.frames / t_safa, base / t_safa
+    ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO
+    print(f"safa D=15: {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
+          f"{ratio:.2f}x OS-CFAR (target >= {TARGET_RATIO:.0f}x): {'PASS' if ok else 'FAIL'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
