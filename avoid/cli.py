@@ -22,6 +22,11 @@ def _add_sim(sub) -> None:
                     help="label every echo above this SNR (scene default)")
     ds.add_argument("--label-multipath", action="store_true",
                     help="also label multipath images above the label SNR")
+    ds.add_argument("--label-mode", choices=("echo", "peak"), default="echo",
+                    help="echo: every echo above the label SNR; peak: significant peaks of the "
+                         "noise-free profile, the counterpart of the paper's visual labels")
+    ds.add_argument("--label-prominence-db", type=float, default=3.0,
+                    help="prominence a peak needs with --label-mode peak (default 3 dB)")
     ds.add_argument("--n-tx", type=int, default=None, help="TX antennas of the TDM-MIMO array")
     ds.set_defaults(run="radar_driver.sim.dataset:run_cli")
 

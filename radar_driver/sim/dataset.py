@@ -209,6 +209,7 @@ def run_cli(args) -> int:
     out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
                         label_snr_db=args.label_snr_db,
                         label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
-                        progress=_tty_progress())
+                        progress=_tty_progress(), label_mode=args.label_mode,
+                        label_prominence_db=args.label_prominence_db)
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0

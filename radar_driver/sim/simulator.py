@@ -28,9 +28,13 @@ from radar_driver.sim.signal import (
     Paths,
     expected_profile_snr_db,
     frame_outputs,
+    hann,
     noise_std_for_snr,
     range_cube,
 )
+from scipy.signal import find_peaks
+
+LABEL_MODES = ("echo", "peak")
 
 __all__ = ["Truth", "Simulator", "scene_paths", "radar_frame_dirs"]
 
@@ -172,6 +176,16 @@ class Simulator:
         Label echoes whose expected profile SNR is >= this [dB]; default the scene's (6 dB).
     label_multipath : bool
         Also label target wall images.
+    label_mode : {"echo", "peak"}
+        ``echo`` (default): every target echo whose expected SNR is at least
+        ``label_snr_db``. ``peak``: the simulated counterpart of the paper's visual labelling
+        of "each significant peak" (sec. V-A): a local maximum of the noise-free profile
+        with SNR >= ``label_snr_db`` and a prominence >= ``label_prominence_db`` (in dB of
+        the noise-free profile) is labelled when a target echo (direct, or a wall image when
+        ``label_multipath``) above ``label_snr_db`` lies within one bin of it. An echo hidden
+        in a stronger echo's main lobe, or a ripple on its shoulder, is then not a label.
+    label_prominence_db : float
+        Prominence a peak needs in ``peak`` mode (default 3 dB).
     profile_mode, zero_doppler_removal : optional
         Profile processing (:func:`radar_driver.sim.signal.frame_outputs`); scene defaults.
     frame_period_s : float
@@ -183,6 +197,7 @@ class Simulator:
     def __init__(self, scene: Scene | str, seed: int = 0, config: RadarConfig | None = None,
                  n_tx: int | None = None, snr_db: float | None = None,
                  label_snr_db: float | None = None, label_multipath: bool = False,
+                 label_mode: str = "echo", label_prominence_db: float = 3.0,
                  profile_mode: str | None = None, zero_doppler_removal: bool | None = None,
                  frame_period_s: float = 1.0 / 30.0, max_order: int = 2,
                  reflection_loss_db: float = 3.0, t0_ns: int = 0):
@@ -198,6 +213,10 @@ class Simulator:
         self.label_snr_db = float(self.scene.label_snr_db if label_snr_db is None
                                   else label_snr_db)
         self.label_multipath = bool(label_multipath)
+        if label_mode not in LABEL_MODES:
+            raise InputError(f"unknown label_mode {label_mode!r}; known: {', '.join(LABEL_MODES)}")
+        self.label_mode = label_mode
+        self.label_prominence_db = float(label_prominence_db)
         self.profile_mode = profile_mode or self.scene.profile_mode
         if self.profile_mode not in PROFILE_MODES:
             raise InputError(f"unknown profile_mode {self.profile_mode!r}; "
@@ -230,7 +249,11 @@ class Simulator:
         t_ns = self.t0_ns + int(round(seq * self.frame_period_s * 1e9))
         t_s = (t_ns - self.t0_ns) * 1e-9
         paths, info = self.paths(t_s)
-        cube = range_cube(self.config, paths, self.noise_std, self._rng)
+        if self.label_mode == "peak":
+            clean = range_cube(self.config, paths)
+            cube = clean + range_cube(self.config, Paths.direct([]), self.noise_std, self._rng)
+        else:
+            cube = range_cube(self.config, paths, self.noise_std, self._rng)
         profile, bins = frame_outputs(cube, self.profile_mode, self.zero_doppler_removal)
         k, snr = expected_profile_snr_db(self.config, paths, self.noise_std, self.profile_mode,
                                          self.zero_doppler_removal)
@@ -238,6 +261,9 @@ class Simulator:
         direct = np.unique(k[good & (info["n_reflections"] == 0)])
         multi = np.unique(k[good & (info["n_reflections"] > 0)])
         labels = np.union1d(direct, multi) if self.label_multipath else direct
+        if self.label_mode == "peak":
+            clean_profile, _ = frame_outputs(clean, self.profile_mode, self.zero_doppler_removal)
+            labels = self._significant_peaks(clean_profile, labels)
         frame = RadarFrame(self.config.radar_id, int(seq), t_ns, t_ns, profile, self.config,
                            bins)
         truth = Truth(int(seq), t_ns, labels.astype(np.int64), direct.astype(np.int64),
@@ -245,6 +271,23 @@ class Simulator:
                       info["target"], np.asarray(paths.arrival_az_rad),
                       self.scene.radar_pose(t_s))
         return frame, truth
+
+    def _significant_peaks(self, clean_profile: np.ndarray, echo_bins: np.ndarray) -> np.ndarray:
+        """Peaks of the noise-free profile that are significant and have an echo within 1 bin."""
+        noise_power = self.noise_std**2 * np.sum(hann(self.config.n_samples) ** 2)
+        if self.zero_doppler_removal:
+            noise_power *= 1.0 - 1.0 / self.config.n_chirps
+        if self.profile_mode == "zero-doppler":
+            noise_power /= self.config.n_chirps
+        with np.errstate(divide="ignore"):
+            snr_db = 10.0 * np.log10(np.asarray(clean_profile, float) ** 2 / noise_power)
+        floor_db = self.label_snr_db - 30.0  # a finite floor for the prominence of dB values
+        peaks, _ = find_peaks(np.maximum(snr_db, floor_db), prominence=self.label_prominence_db)
+        peaks = peaks[snr_db[peaks] >= self.label_snr_db]
+        if peaks.size == 0 or echo_bins.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        near = np.abs(peaks[:, None] - echo_bins[None, :]).min(axis=1) <= 1
+        return peaks[near].astype(np.int64)
 
     def frames(self, n_frames: int, start_seq: int = 0) -> Iterator[tuple[RadarFrame, Truth]]:
         """Yield ``(RadarFrame, Truth)`` for seq = start_seq .. start_seq + n_frames - 1."""
@@ -257,7 +300,8 @@ class Simulator:
         """Simulator settings as a JSON-able dict (for a dataset's meta.json)."""
         return dict(scene=self.scene.name, scene_params=self.scene.params,
                     snr_db=self.snr_db, label_snr_db=self.label_snr_db,
-                    label_multipath=self.label_multipath, profile_mode=self.profile_mode,
+                    label_multipath=self.label_multipath, label_mode=self.label_mode,
+                    label_prominence_db=self.label_prominence_db, profile_mode=self.profile_mode,
                     zero_doppler_removal=self.zero_doppler_removal,
                     frame_period_s=self.frame_period_s, max_order=self.max_order,
                     reflection_loss_db=self.reflection_loss_db,
