@@ -23,6 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from avoid.detectors import score  # noqa: E402
+from avoid.detectors import safa  # noqa: E402
+from avoid.detectors._common import as_profiles  # noqa: E402
 
 SPECS = [
     "safa:D=15,train=10,guard=5",
@@ -64,6 +66,13 @@ def main() -> int:
     idx = rng.integers(0, args.bins, (args.frames, 12))
     np.put_along_axis(profiles, idx, rng.uniform(0.05, 1.0, idx.shape), axis=1)
     times = {spec: best_time(lambda s=spec: score(profiles, s), args.repeats) for spec in SPECS}
+    # the numpy implementation of safa, used where the C kernel could not be built
+    fallback = "safa:D=15,train=10,guard=5 (numpy fallback)"
+    times[fallback] = best_time(
+        lambda: safa._score_numpy(as_profiles(profiles), 10, 5, 15, "centroid", "linf"), args.repeats
+    )
+    if safa.KERNEL is None:
+        print("note: the C kernel is not built; 'safa' rows are the numpy fallback")
     base = times[BASELINE]
     print(f"{args.frames} profiles x {args.bins} bins, best of {args.repeats}, one thread")
     print(f"{'detector':46s} {'s':>7s} {'profiles/s':>11s} {'vs OS':>6s}")

@@ -126,12 +126,15 @@ def window_sums(a: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.n
     return sums[..., :n], sums[..., start_r : start_r + n]
 
 
-def sorted_training_cells(x: np.ndarray, train: int, guard: int) -> np.ndarray:
-    """All 2*train training cells of each bin, sorted ascending: [frames, bins, 2*train]."""
-    left, right = training_cells(x, train, guard)
-    cells = np.concatenate([left, right], axis=-1)
-    cells.sort(axis=-1)
-    return cells
+def by_chunks(fn, x: np.ndarray, rows: int = 256) -> np.ndarray:
+    """``fn`` applied to blocks of ``rows`` frames of ``x``, stacked: bounds the memory of the
+    families that copy the training cells of every bin ([rows, bins, 2 train] at a time)."""
+    if x.shape[0] <= rows:
+        return fn(x)
+    out = np.empty(x.shape, dtype=np.float64)
+    for start in range(0, x.shape[0], rows):
+        out[start : start + rows] = fn(x[start : start + rows])
+    return out
 
 
 TINY = 1e-12  # floor for magnitudes that enter a logarithm or a reciprocal

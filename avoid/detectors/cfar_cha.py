@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoid.detectors._common import TINY, as_profiles, check_window, training_cells
+from avoid.detectors._common import TINY, as_profiles, by_chunks, check_window, training_cells
 
 
 def score_cha(profiles, *, train: int = 10, guard: int = 5, m: float = 0.4) -> np.ndarray:
@@ -42,13 +42,13 @@ def score_cha(profiles, *, train: int = 10, guard: int = 5, m: float = 0.4) -> n
     """
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
-    left, right = training_cells(x, train, guard)
-    cells = np.concatenate([left, right], axis=-1)
-    n_cells = cells.shape[-1]
+    n_cells = 2 * train
     n_censored = min(int(np.floor(m * n_cells + 1e-9)), n_cells - 1)
-    if n_censored > 0:
-        kept = np.partition(cells, n_censored, axis=-1)[..., n_censored:]
-    else:
-        kept = cells
-    omega = (n_cells - n_censored) / np.sum(1.0 / np.maximum(kept, TINY), axis=-1)
-    return x / np.maximum(omega, TINY)
+
+    def chunk(xc):
+        cells = np.concatenate(training_cells(xc, train, guard), axis=-1)
+        kept = np.partition(cells, n_censored, axis=-1)[..., n_censored:] if n_censored else cells
+        omega = (n_cells - n_censored) / np.sum(1.0 / np.maximum(kept, TINY), axis=-1)
+        return xc / np.maximum(omega, TINY)
+
+    return by_chunks(chunk, x)

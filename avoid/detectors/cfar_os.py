@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from avoid.detectors._common import TINY, as_profiles, check_window, training_cells
+from avoid.detectors._common import TINY, as_profiles, by_chunks, check_window, training_cells
 
 
 def os_rank(k: float, n_train_cells: int) -> int:
@@ -49,8 +49,10 @@ def score_os(profiles, *, train: int = 10, guard: int = 5, k: float = 0.7) -> np
     """
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
-    left, right = training_cells(x, train, guard)
-    cells = np.concatenate([left, right], axis=-1)
-    r = os_rank(k, cells.shape[-1])
-    noise = np.partition(cells, r, axis=-1)[..., r]
-    return x / np.maximum(noise, TINY)
+    r = os_rank(k, 2 * train)
+
+    def chunk(xc):
+        cells = np.concatenate(training_cells(xc, train, guard), axis=-1)
+        return xc / np.maximum(np.partition(cells, r, axis=-1)[..., r], TINY)
+
+    return by_chunks(chunk, x)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr
 
-from avoid.detectors._common import TINY, as_profiles, check_window, training_cells
+from avoid.detectors._common import TINY, as_profiles, by_chunks, check_window, training_cells
 
 
 def truncation_constants(gamma: float) -> tuple[float, float, float]:
@@ -60,6 +60,12 @@ def truncated_ml(cells: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarra
     return m1 + alpha * sigma_hat, sigma_hat
 
 
+def _truncated_score(x: np.ndarray, train: int, guard: int, gamma: float) -> np.ndarray:
+    """(x - mu_hat) / sigma_hat with the truncated ML estimates from x's training cells."""
+    mu_hat, sigma_hat = truncated_ml(np.concatenate(training_cells(x, train, guard), axis=-1), gamma)
+    return (x - mu_hat) / np.maximum(sigma_hat, TINY)
+
+
 def score_or(profiles, *, train: int = 10, guard: int = 5, gamma: float = 1.3) -> np.ndarray:
     """OR-CFAR score (S - mu_hat) / sigma_hat; detected where it exceeds t, eqs. (3)-(6).
 
@@ -79,9 +85,7 @@ def score_or(profiles, *, train: int = 10, guard: int = 5, gamma: float = 1.3) -
     """
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
-    left, right = training_cells(x, train, guard)
-    mu_hat, sigma_hat = truncated_ml(np.concatenate([left, right], axis=-1), gamma)
-    return (x - mu_hat) / np.maximum(sigma_hat, TINY)
+    return by_chunks(lambda xc: _truncated_score(xc, train, guard, gamma), x)
 
 
 def score_tsln(profiles, *, train: int = 10, guard: int = 5, gamma: float = 1.8) -> np.ndarray:
@@ -101,6 +105,4 @@ def score_tsln(profiles, *, train: int = 10, guard: int = 5, gamma: float = 1.8)
     """
     x = np.log(np.maximum(as_profiles(profiles), TINY))
     check_window(x.shape[1], train, guard)
-    left, right = training_cells(x, train, guard)
-    mu_hat, sigma_hat = truncated_ml(np.concatenate([left, right], axis=-1), gamma)
-    return (x - mu_hat) / np.maximum(sigma_hat, TINY)
+    return by_chunks(lambda xc: _truncated_score(xc, train, guard, gamma), x)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import ctypes
+import importlib.machinery
+from pathlib import Path
+
 import numpy as np
 
 from avoid.detectors._common import as_profiles, block_sums, check_window, mirror_pad
 
-_CHUNK_FRAMES = 128  # bounds the [frames, D, bins] working set (about 2 MB at D = 15)
+_CHUNK_FRAMES = 64  # bounds the [frames, D, bins] working set (about 2 MB at D = 15)
 _EPS_WEIGHT = 1e-9  # keeps Gamma > 0 when every training cell is at the frame's maximum
 
 
@@ -41,7 +45,7 @@ class _Workspace:
         self.coded = np.empty((n_frames, D, width), np.float32)
         self.scratch = np.empty((max(train.bit_length() - 1, 1), self.coded.size), np.float32)
         self.totals = np.empty(self.coded.size, np.float32)
-        self.slots = np.arange(D - 1, dtype=np.uint8)[None, :, None]
+        self.cells = np.arange(n_frames)[:, None] * (D * width) + np.arange(width)[None, :]
         # flat index of (frame f, slot 0, bin n) in the [F, D, width] layout
         self.base = (np.arange(n_frames)[:, None] * (D * width) + np.arange(n_bins)[None, :])
 
@@ -62,7 +66,9 @@ def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, no
     # Row d < D-1 of `coded` holds the weights of the cells whose code is slot d; row D-1
     # (the zero code's place) holds every weight, so that its window sum is Gamma, eq. (17).
     coded = ws.coded[:n_frames]
-    np.multiply(level[:, None, :] == ws.slots, w[:, None, :], out=coded[:, :n_slots, :])
+    coded[:, :n_slots, :] = 0.0
+    cells = ws.cells[:n_frames] + level * np.intp(width)
+    np.put(coded, cells, w)  # the zero code's row D-1 is then overwritten by all weights
     coded[:, n_slots, :] = w
     sums = block_sums(coded, train, ws.scratch[: train.bit_length() - 1, : coded.size]).reshape(-1)
     # Left block of the CUT at padded index n + half starts at n, the right one at
@@ -84,8 +90,54 @@ def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, no
         peak = totals[:, :n_slots, :].max(axis=1)
         peak *= inv_gamma
         return np.where(is_coded, 1.0 - at_cut, peak)
-    sq = np.sum(np.square(totals[:, :n_slots, :]), axis=1) * inv_gamma**2
-    return np.sqrt(np.maximum(np.where(is_coded, sq - 2.0 * at_cut + 1.0, sq), 0.0))
+    # in float64: sq - 2 N_c + 1 cancels near 0, where the square root magnifies float32 errors
+    inv_gamma64 = inv_gamma.astype(np.float64)
+    sq = np.sum(np.square(totals[:, :n_slots, :], dtype=np.float64), axis=1) * inv_gamma64**2
+    at_cut64 = np.take(totals_flat, base + level_cut.astype(np.intp) * width) * inv_gamma64
+    return np.sqrt(np.maximum(np.where(is_coded, sq - 2.0 * at_cut64 + 1.0, sq), 0.0))
+
+
+def _load_kernel():
+    """The compiled sliding-histogram kernel (``_safa_kernel.c``), or None when not built."""
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = here / f"_safa_kernel{suffix}"
+        if path.exists():
+            try:
+                lib = ctypes.CDLL(str(path))
+            except OSError:
+                return None
+            fn = lib.safa_score
+            dbl = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+            i64 = ctypes.c_int64
+            fn.argtypes = [dbl, i64, i64, i64, i64, i64, i64, i64, ctypes.c_double, dbl]
+            fn.restype = ctypes.c_int
+            return fn
+    return None
+
+
+KERNEL = _load_kernel()
+_KERNEL_MAX_PADDED = 4096  # the kernel's stack buffers
+
+
+def _score_kernel(x, train, guard, D, weights, norm) -> np.ndarray:
+    padded = np.ascontiguousarray(mirror_pad(x, train + guard))
+    out = np.empty(x.shape, np.float64)
+    status = KERNEL(padded, x.shape[0], x.shape[1], train, guard, D, int(weights == "centroid"),
+                    int(norm == "l2"), _EPS_WEIGHT, out)
+    if status != 0:  # parameters are checked before; a failure here is a bug
+        raise RuntimeError(f"safa kernel failed with status {status}")
+    return out
+
+
+def _score_numpy(x, train, guard, D, weights, norm) -> np.ndarray:
+    out = np.empty_like(x)
+    n_chunk = min(_CHUNK_FRAMES, x.shape[0])
+    ws = _Workspace(n_chunk, D, x.shape[1] + 2 * (train + guard), x.shape[1], train)
+    for start in range(0, x.shape[0], _CHUNK_FRAMES):
+        stop = start + _CHUNK_FRAMES
+        out[start:stop] = _score_chunk(x[start:stop], train, guard, D, weights, norm, ws)
+    return out
 
 
 def score_safa(
@@ -123,9 +175,12 @@ def score_safa(
 
     Notes
     -----
-    Phi is one-hot or zero, so the centroid is computed per level as a windowed sum of the
-    weights of the training cells in that level, with prefix sums: O(L D) per profile, with no
-    sort, as the paper claims. A training cell at the frame's maximum has weight 0 by eq. (19);
+    Phi is one-hot or zero, so the centroid is a histogram of the weights of the training cells
+    per level: O(L D) per profile, with no sort, as the paper claims. Two implementations give
+    the same scores (to float32 rounding): a small C kernel (``_safa_kernel.c``, built at
+    install when a C compiler is there, as the paper's own C implementation) slides the
+    histogram four cells per bin; the numpy fallback computes every level's window sums with
+    doubling block sums. A training cell at the frame's maximum has weight 0 by eq. (19);
     a tiny epsilon (1e-9) keeps Gamma non-zero when every training cell is.
 
     References
@@ -143,10 +198,6 @@ def score_safa(
     """
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
-    out = np.empty_like(x)
-    n_chunk = min(_CHUNK_FRAMES, x.shape[0])
-    ws = _Workspace(n_chunk, D, x.shape[1] + 2 * (train + guard), x.shape[1], train)
-    for start in range(0, x.shape[0], _CHUNK_FRAMES):
-        stop = start + _CHUNK_FRAMES
-        out[start:stop] = _score_chunk(x[start:stop], train, guard, D, weights, norm, ws)
-    return out
+    if KERNEL is not None and x.shape[1] + 2 * (train + guard) <= _KERNEL_MAX_PADDED:
+        return _score_kernel(x, train, guard, D, weights, norm)
+    return _score_numpy(x, train, guard, D, weights, norm)

@@ -253,3 +253,34 @@ class TestBadInput:
         # Library users catching ValueError keep working.
         with pytest.raises(ValueError):
             score(np.ones(5), "ca")
+
+
+class TestSafaImplementations:
+    """The C kernel and the numpy fallback of the paper's detector give the same scores."""
+
+    @pytest.mark.skipif(
+        __import__("avoid.detectors.safa", fromlist=["KERNEL"]).KERNEL is None,
+        reason="the optional C kernel was not built (no C compiler at install time)",
+    )
+    @pytest.mark.parametrize(
+        "train, guard, D, weights, norm",
+        [
+            (10, 5, 15, "centroid", "linf"),
+            (20, 10, 9, "centroid", "linf"),
+            (16, 4, 4, "uniform", "linf"),
+            (1, 0, 2, "centroid", "l2"),
+            (3, 7, 5, "uniform", "l2"),
+            (10, 5, 256, "centroid", "linf"),
+        ],
+    )
+    def test_kernel_equals_numpy(self, rng, train, guard, D, weights, norm):
+        from avoid.detectors import safa
+        from avoid.detectors._common import as_profiles
+
+        x = as_profiles(rayleigh_profiles(rng, frames=40, bins=200) ** 2)
+        x[:, ::17] = rng.random((40, 12))  # values in every level, ties at 1.0
+        np.testing.assert_allclose(
+            safa._score_kernel(x, train, guard, D, weights, norm),
+            safa._score_numpy(x, train, guard, D, weights, norm),
+            atol=1e-5,
+        )

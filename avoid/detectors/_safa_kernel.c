@@ -1,0 +1,78 @@
+/* Sliding-histogram kernel of the one-hot detector (Safa et al. 2021, eqs. 16-21).
+ *
+ * The same computation as avoid/detectors/safa.py's numpy path, in O(L (D + 4)) per profile:
+ * a histogram of the centroid weights per one-hot slot over the training cells is updated by
+ * four cells as the cell under test moves one bin, then eq. (20) is evaluated on it. Loaded
+ * with ctypes; no Python API, so any C99 compiler builds it.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define MAX_LEVELS 256
+
+static inline int level_of(double xi, int D) {
+    /* the quantiser of safa.onehot_level, with the same floating-point operations */
+    double scaled = xi * -(double)D + ((double)D + 1e-12);
+    int level = (int)scaled;
+    return level < D - 1 ? level : D - 1;
+}
+
+/* x: [frames, padded] normalised magnitudes, mirrored by half = train + guard on each side.
+ * out: [frames, bins]. centroid: weights 1 - xi + eps (eq. 19), else 1. l2: the L2 norm. */
+int safa_score(const double *x, int64_t frames, int64_t bins, int64_t train, int64_t guard,
+               int64_t D, int64_t centroid, int64_t l2, double eps, double *out) {
+    if (D < 2 || D > MAX_LEVELS || train < 1 || guard < 0) return -1;
+    const int64_t half = train + guard, padded = bins + 2 * half;
+    const int64_t start_r = train + 2 * guard + 1, n_slots = D - 1;
+    int level[4096];
+    double weight[4096];
+    if (padded > 4096) return -2;
+    for (int64_t f = 0; f < frames; ++f) {
+        const double *row = x + f * padded;
+        double *res = out + f * bins;
+        for (int64_t i = 0; i < padded; ++i) {
+            level[i] = level_of(row[i], (int)D);
+            weight[i] = centroid ? (1.0 + eps) - row[i] : 1.0;
+        }
+        double hist[MAX_LEVELS] = {0.0};
+        double gamma = 0.0;
+        for (int64_t i = 0; i < train; ++i) {
+            int64_t a = i, b = start_r + i;
+            gamma += weight[a] + weight[b];
+            if (level[a] < n_slots) hist[level[a]] += weight[a];
+            if (level[b] < n_slots) hist[level[b]] += weight[b];
+        }
+        for (int64_t n = 0; n < bins; ++n) {
+            if (n > 0) {
+                /* slide both blocks one bin: drop their first cells, take the next ones */
+                const int64_t drop[2] = {n - 1, n - 1 + start_r};
+                const int64_t take[2] = {n - 1 + train, n - 1 + start_r + train};
+                for (int k = 0; k < 2; ++k) {
+                    int64_t d = drop[k], t = take[k];
+                    gamma += weight[t] - weight[d];
+                    if (level[d] < n_slots) hist[level[d]] -= weight[d];
+                    if (level[t] < n_slots) hist[level[t]] += weight[t];
+                }
+            }
+            const int c = level[n + half];
+            const double inv_gamma = 1.0 / gamma;
+            if (!l2) {
+                if (c < n_slots) {
+                    res[n] = 1.0 - hist[c] * inv_gamma;
+                } else {
+                    double peak = 0.0;
+                    for (int64_t d = 0; d < n_slots; ++d) peak = hist[d] > peak ? hist[d] : peak;
+                    res[n] = peak * inv_gamma;
+                }
+            } else {
+                double sq = 0.0;
+                for (int64_t d = 0; d < n_slots; ++d) sq += hist[d] * hist[d];
+                sq *= inv_gamma * inv_gamma;
+                if (c < n_slots) sq += 1.0 - 2.0 * hist[c] * inv_gamma;
+                res[n] = sqrt(sq > 0.0 ? sq : 0.0);
+            }
+        }
+    }
+    return 0;
+}
