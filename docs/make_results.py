@@ -1,0 +1,140 @@
+"""Regenerate the numbers and figures of docs/RESULTS.md (issue 2, section 6).
+
+    python docs/make_results.py [--frames 500] [--out docs]
+
+Datasets (fixed seeds, written to build/results/, reused when present):
+
+- ``aisle``: the drone flying toward shelves, benches and chairs, labelled like the paper's
+  section V-A: every significant peak of the noise-free profile with a target echo, direct or
+  multipath (``label_mode=peak``, ``label_multipath``, ``label_snr_db=10``), seed 2021;
+- ``aisle-direct``: the same frames labelled with direct echoes only (``label_mode=echo``,
+  ``label_snr_db=6``, the simulator's default), to show what the labelling does;
+- ``people``: two people walking in an empty room, static radar, labelled with the people's
+  direct echoes (the counterpart of the paper's indoor-GPS truth of sec. V-C), seed 2022.
+
+The competitors' own parameter (OS k, CHA m, OR and TS-LN gamma) is chosen per scene on a
+separate tuning dataset (seed + 1000, 200 frames) by P_D at P_FA <= 0.5 %, then every number is
+reported on the held-out dataset: the paper tuned each rival "such that it performs at its best"
+on the evaluation data itself; we do not.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
+from replay.roc import evaluate, plot_roc  # noqa: E402
+
+WINDOWS = [(10, 5), (20, 10), (16, 4)]
+D_VALUES = [4, 9, 15]
+TUNING = {
+    "os": ("k", [0.5, 0.7, 0.9]),
+    "cha": ("m", [0.2, 0.4, 0.65]),
+    "or": ("gamma", [1.0, 1.3, 2.0]),
+    "tsln": ("gamma", [1.0, 1.8, 2.5]),
+}
+SCENES = {
+    "aisle": dict(scene="aisle", seed=2021, label_mode="peak", label_multipath=True, label_snr_db=10.0),
+    "aisle-direct": dict(scene="aisle", seed=2021),
+    "people": dict(scene="people", seed=2022),
+}
+
+
+def dataset(name: str, frames: int, tuning: bool = False) -> Path:
+    kw = dict(SCENES[name])
+    if tuning:
+        kw["seed"] += 1000
+    d = ROOT / "build" / "results" / f"{name}{'-tune' if tuning else ''}-{frames}"
+    if not (d / "meta.json").exists():
+        t0 = time.perf_counter()
+        write_dataset(d, kw.pop("scene"), frames, kw.pop("seed"), **kw)
+        print(f"  simulated {d.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return d
+
+
+def roc(d: Path, specs: list[str]) -> dict:
+    ds = load_dataset(d)
+    return evaluate(ds.profiles, ds.labels, specs, tolerance=5, n_points=120)
+
+
+def tune(name: str) -> dict[str, str]:
+    """The best parameter of each rival on the tuning dataset: {family: "key=value"}."""
+    d = dataset(name, 200, tuning=True)
+    best = {}
+    for fam, (key, values) in TUNING.items():
+        specs = [f"{fam}:{key}={v},train=10,guard=5" for v in values]
+        res = roc(d, specs)
+        scored = [(det["pd_at_pfa"]["0.005"] or 0.0, v) for det, v in zip(res["detectors"], values)]
+        best[fam] = f"{key}={max(scored)[1]}"
+    return best
+
+
+def table(rows: list[tuple[str, dict]]) -> str:
+    out = ["| detector | P_D @ P_FA <= 0.25 % | <= 0.5 % | <= 1 % |", "|---|---|---|---|"]
+    for spec, pd in rows:
+        cells = ["-" if pd[k] is None else f"{pd[k]:.3f}" for k in ("0.0025", "0.005", "0.01")]
+        out.append(f"| `{spec}` | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=500)
+    ap.add_argument("--out", default=str(ROOT / "docs"))
+    args = ap.parse_args()
+    out = Path(args.out)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    (out / "results").mkdir(parents=True, exist_ok=True)
+    md = []
+    for name in SCENES:
+        print(f"{name}:", file=sys.stderr)
+        d = dataset(name, args.frames)
+        meta = json.loads((d / "meta.json").read_text())
+        best = tune(name)
+        rival = {fam: f"{fam}:{p}" for fam, p in best.items()}
+        specs = []
+        for train, guard in WINDOWS:
+            w = f"train={train},guard={guard}"
+            specs += [f"safa:D={D},{w}" for D in D_VALUES]
+            specs += [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")]
+            specs += [f"{f}:{w}" for f in ("ca", "go", "so")]
+        specs += ["safa:D=15,train=10,guard=5,weights=uniform", "safa:D=15,train=10,guard=5,norm=l2"]
+        res = roc(d, specs)
+        res["dataset"] = {k: meta.get(k) for k in ("scene", "seed", "frames", "label_mode",
+                                                    "label_multipath", "label_snr_db", "snr_db")}
+        res["tuned_on_seed"] = SCENES[name]["seed"] + 1000
+        res["tuned"] = best
+        (out / "results" / f"roc-{name}.json").write_text(json.dumps(res, indent=1))
+        by_spec = {det["spec"]: det for det in res["detectors"]}
+        n_labels = sum(len(lab) for lab in load_dataset(d).labels) / res["frames"]
+        md.append(f"### {name}\n\n{res['frames']} frames, {n_labels:.1f} labels per frame, "
+                  f"rivals tuned on seed {res['tuned_on_seed']}: {best}\n")
+        for train, guard in WINDOWS:
+            w = f"train={train},guard={guard}"
+            group = [s for s in specs if s.endswith(w)]
+            md.append(f"(train, guard) = ({train}, {guard}) per side\n\n"
+                      + table([(s, by_spec[s]["pd_at_pfa"]) for s in group]) + "\n")
+            fams = [f"safa:D=15,{w}"] + [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")] + [f"ca:{w}"]
+            plot_roc({**res, "detectors": [by_spec[s] for s in fams]},
+                     out / "figures" / f"roc-{name}-{train}-{guard}.png",
+                     title=f"{name}: all families, train={train}, guard={guard}")
+        abl = ["safa:D=15,train=10,guard=5", "safa:D=15,train=10,guard=5,weights=uniform",
+               "safa:D=15,train=10,guard=5,norm=l2", f"{rival['os']},train=10,guard=5"]
+        md.append("Ablations (sec. V-F), (10, 5)\n\n" + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl]) + "\n")
+        plot_roc({**res, "detectors": [by_spec[s] for s in abl]},
+                 out / "figures" / f"ablation-{name}.png", title=f"{name}: ablations of sec. V-F")
+        dvar = [f"safa:D={D},train=20,guard=10" for D in D_VALUES]
+        plot_roc({**res, "detectors": [by_spec[s] for s in dvar]}, out / "figures" / f"D-{name}.png",
+                 log_x=True, title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17")
+    (out / "results" / "tables.md").write_text("\n".join(md))
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
