@@ -11,7 +11,7 @@ from avoid.errors import RadarAvoidError
 
 def _add_sim(sub) -> None:
     sim = sub.add_parser("sim", help="FMCW simulator: labelled datasets")
-    simsub = sim.add_subparsers(dest="sim_command", required=True)
+    simsub = sim.add_subparsers(dest="sim_command", metavar="{dataset}", required=True)
     ds = simsub.add_parser("dataset", help="write a labelled dataset (profiles, labels, bins, meta)")
     ds.add_argument("--scene", required=True, help="aisle | people | corridor-corner")
     ds.add_argument("--frames", type=int, required=True, help="number of frames")
@@ -44,11 +44,18 @@ def _add_roc(sub) -> None:
     roc.set_defaults(run="replay.roc:run_cli")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's error style: one line on stderr, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid)."
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_sim(sub)
     _add_roc(sub)
     return parser

@@ -58,7 +58,8 @@ class Param:
         try:
             value = self.kind(text) if self.kind is not int else int(text, 10)
         except ValueError:
-            raise SpecError(f"{family}: {key}={text!r} is not a {self.kind.__name__}") from None
+            kind = {int: "an integer", float: "a number"}.get(self.kind, self.kind.__name__)
+            raise SpecError(f"{family}: {key}={text!r} is not {kind}") from None
         self.check(family, key, value)
         return value
 
