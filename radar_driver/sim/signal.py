@@ -36,6 +36,7 @@ scatterer of RCS sigma at range R then has ``snr_db + 10 log10(sigma) - 40 log10
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -103,6 +104,13 @@ def hann(n_samples: int) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(2.0 * np.pi * n / n_samples)
 
 
+@lru_cache(maxsize=8)
+def _hann32(n_samples: int) -> np.ndarray:
+    w = hann(n_samples).astype(np.float32)
+    w.setflags(write=False)
+    return w
+
+
 def noise_std_for_snr(config: RadarConfig, snr_db: float) -> float:
     """Std of the complex ADC noise, sqrt(E|n|^2), for the reference SNR ``snr_db``.
 
@@ -130,23 +138,40 @@ def _slow_phasors(config: RadarConfig, paths: Paths) -> np.ndarray:
     base = np.asarray(paths.amplitude, dtype=complex) * np.exp(
         1j * (-2.0 * np.pi * config.carrier_hz * tau + np.pi * config.slope_hz_per_s * tau**2)
     )
-    slot = (np.arange(config.n_chirps)[:, None] * config.n_tx + np.arange(config.n_tx)[None, :])
-    dphi = -2.0 * np.pi * config.carrier_hz * np.asarray(paths.range_rate_m_s) / c
-    dphi = dphi * config.chirp_period_s  # phase per chirp slot [rad]
-    doppler = np.exp(1j * slot[:, :, None] * dphi[None, None, :])  # [Nc, ntx, P]
+    # phase per chirp slot [cycles]; slot q * n_tx + t is when chirp loop q of TX t is sent
+    cycles = -config.carrier_hz * np.asarray(paths.range_rate_m_s) / c * config.chirp_period_s
+    doppler = _phasor_powers(cycles, config.n_chirps * config.n_tx, time_major=True)
+    doppler = doppler.reshape(config.n_chirps, config.n_tx, -1)  # [Nc, ntx, P]
     tx = np.exp(1j * np.pi * config.n_rx * np.arange(config.n_tx)[:, None]
                 * np.sin(paths.departure_az_rad)[None, :])  # [ntx, P]
     rx = np.exp(1j * np.pi * np.arange(config.n_rx)[:, None]
                 * np.sin(paths.arrival_az_rad)[None, :])  # [nrx, P]
-    return (doppler * (tx * base)[None])[:, :, None, :] * rx[None, None]
+    per_tx = (doppler * (tx * base)[None]).astype(np.complex64)
+    return per_tx[:, :, None, :] * rx.astype(np.complex64)[None, None]
 
 
 def _fast_time(config: RadarConfig, paths: Paths) -> np.ndarray:
     """Complex [P, L]: the beat tone exp(-2j pi alpha tau n T_f) of every path."""
     tau = np.asarray(paths.length_m, dtype=float) / SPEED_OF_LIGHT_M_S
-    n = np.arange(config.n_samples)
     f = config.slope_hz_per_s * tau * config.sample_period_s  # cycles per sample
-    return np.exp(-2j * np.pi * f[:, None] * n[None, :])
+    return _phasor_powers(-f, config.n_samples)
+
+
+def _phasor_powers(cycles: np.ndarray, n: int, time_major: bool = False) -> np.ndarray:
+    """``exp(2j pi cycles[:, None] * arange(n))``, complex128 [P, n], from two small tables.
+
+    With m = hi * B + lo (B = ceil(sqrt(n))) the phasor is exp(2j pi c hi B) exp(2j pi c lo):
+    2 sqrt(n) complex exponentials and n products per path instead of n exponentials.
+    ``time_major`` returns the transpose, [n, P], without a copy.
+    """
+    cycles = np.asarray(cycles, dtype=np.float64)
+    block = max(1, int(np.ceil(np.sqrt(n))))
+    n_hi = -(-n // block)
+    lo = np.exp(2j * np.pi * np.arange(block)[:, None] * cycles[None, :])  # [B, P]
+    hi = np.exp(2j * np.pi * (block * np.arange(n_hi))[:, None] * cycles[None, :])  # [H, P]
+    if time_major:
+        return (hi[:, None, :] * lo[None, :, :]).reshape(-1, len(cycles))[:n]
+    return (hi.T[:, :, None] * lo.T[:, None, :]).reshape(len(cycles), -1)[:, :n]
 
 
 def if_signal(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
@@ -178,12 +203,10 @@ def if_signal(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
 def _noise(config: RadarConfig, noise_std: float, rng, rows: int) -> np.ndarray:
     if rng is None:
         raise InputError("noise_std > 0 needs an rng (numpy.random.Generator)")
-    shape = (rows, config.n_samples)
-    s = np.float32(noise_std / np.sqrt(2.0))
-    out = np.empty(shape, dtype=np.complex64)
-    out.real = rng.standard_normal(shape, dtype=np.float32) * s
-    out.imag = rng.standard_normal(shape, dtype=np.float32) * s
-    return out
+    # interleaved (re, im) float32 pairs viewed as complex64: one draw, no strided copies
+    pairs = rng.standard_normal((rows, 2 * config.n_samples), dtype=np.float32)
+    pairs *= np.float32(noise_std / np.sqrt(2.0))
+    return pairs.view(np.complex64)
 
 
 def range_fft(adc: np.ndarray) -> np.ndarray:
@@ -201,8 +224,10 @@ def range_fft(adc: np.ndarray) -> np.ndarray:
     """
     adc = np.asarray(adc)
     n = adc.shape[-1]
-    x = adc * hann(n).astype(np.float32)
-    return (np.fft.ifft(x, axis=-1) * n).astype(np.complex64)
+    x = (adc * _hann32(n)).astype(np.complex64, copy=False)
+    out = np.fft.ifft(x, axis=-1)  # single precision for complex64 input
+    out *= np.float32(n)
+    return out.astype(np.complex64, copy=False)
 
 
 def range_cube(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
