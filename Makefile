@@ -4,25 +4,30 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench clean
+.PHONY: test demo bench results clean
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR.
 demo: $(STAMP)
-	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle
+	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle \
+	    --label-mode peak --label-multipath --label-snr-db 10
 	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=15,train=10,guard=5 \
-	    --detector os:k=0.7,train=10,guard=5 --detector cha:m=0.4,train=10,guard=5 \
+	    --detector os:k=0.5,train=10,guard=5 --detector cha:m=0.2,train=10,guard=5 \
 	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
+	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
+results: $(STAMP)
+	$(BIN)/python docs/make_results.py --frames 500
+
 clean:
-	rm -rf $(VENV) demo
+	rm -rf $(VENV) demo build
