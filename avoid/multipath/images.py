@@ -384,7 +384,8 @@ def specular_paths(radar_m, targets_m, walls, max_order: int = 2,
     starts, ends = walls_to_arrays(walls)
     n_walls = starts.shape[0]
     seqs = wall_sequences(n_walls, max_order)
-    legs = [leg_geometry(radar_m, tgt, walls, s, check_occlusion) for s in seqs]
+    wall_array = np.stack([starts, ends], axis=1)  # checked once, reused by every leg
+    legs = [leg_geometry(radar_m, tgt, wall_array, s, check_occlusion) for s in seqs]
     orders = np.array([len(s) for s in seqs])
     i_out, i_back = np.nonzero(orders[:, None] + orders[None, :] <= max_order)
     n = tgt.shape[0]

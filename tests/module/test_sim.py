@@ -167,3 +167,23 @@ def test_corridor_corner_runs():
     assert frame.profile.shape == (256,)
     with pytest.raises(InputError):
         next(sim.frames(0))
+
+
+def test_adc_noise_is_circular_complex_gaussian():
+    # Given 131,072 ADC noise samples of std 0.3 (fixed seed)
+    from scipy import stats
+
+    from radar_driver.sim.signal import _noise
+
+    cfg = RadarConfig()
+    z = _noise(cfg, 0.3, np.random.default_rng(5), 512).ravel().astype(np.complex128)
+    n = z.size
+    # Then the power is 0.09 within 4 standard errors (E|z|^4 = 2 s^4, so sd = s^2 / sqrt(n))
+    assert np.mean(np.abs(z) ** 2) == pytest.approx(0.09, abs=4 * 0.09 / np.sqrt(n))
+    # and |z| / s is Rayleigh(1/sqrt 2), the phase uniform, re and im Gaussian: KS distances
+    # below the 0.1 % critical value 1.95 / sqrt(n)
+    crit = 1.95 / np.sqrt(n)
+    assert stats.kstest(np.abs(z) / 0.3, stats.rayleigh(scale=np.sqrt(0.5)).cdf).statistic < crit
+    assert stats.kstest(np.angle(z), stats.uniform(-np.pi, 2 * np.pi).cdf).statistic < crit
+    assert stats.kstest(z.real / (0.3 / np.sqrt(2)), "norm").statistic < crit
+    assert abs(np.mean(z.real * z.imag)) < 4 * 0.045 / np.sqrt(n)  # uncorrelated re, im
