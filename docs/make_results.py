@@ -74,6 +74,39 @@ def tune(name: str) -> dict[str, str]:
     return best
 
 
+def example_figure(d: Path, path: Path, frame: int = 250) -> None:
+    """Paper's Figs. 3-4 analogue: one aisle profile with its labels, and the one-hot score."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from avoid.detectors import score
+
+    ds = load_dataset(d)
+    p = ds.profiles[frame] / ds.profiles[frame].max()
+    lab = ds.labels[frame]
+    s = score(ds.profiles[frame : frame + 1], "safa:D=15,train=10,guard=5")[0]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, dpi=100)
+    a.plot(20 * np.log10(p), lw=1)
+    a.plot(lab, 20 * np.log10(p[lab]), "r*", label=f"labels ({lab.size})")
+    a.set_ylabel("profile [dB re max]")
+    a.legend(loc="upper right")
+    a.set_title(f"aisle frame {frame}: range profile and labels (cf. Fig. 3)")
+    b.plot(s, color="purple", lw=1, label="||Phi(x) - N||_inf, D = 15")
+    det = np.flatnonzero(s > 0.95)
+    b.plot(det, s[det], "r.", label="detected, T_2 = 0.95")
+    b.axhline(0.95, color="grey", lw=0.8, ls="--")
+    b.set_xlabel("range bin")
+    b.set_ylabel("score")
+    b.legend(loc="lower right")
+    b.set_title("the paper's detector on it (cf. Fig. 4)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def table(rows: list[tuple[str, dict]]) -> str:
     out = ["| detector | P_D @ P_FA <= 0.25 % | <= 0.5 % | <= 1 % |", "|---|---|---|---|"]
     for spec, pd in rows:
@@ -131,6 +164,7 @@ def main() -> int:
         dvar = [f"safa:D={D},train=20,guard=10" for D in D_VALUES]
         plot_roc({**res, "detectors": [by_spec[s] for s in dvar]}, out / "figures" / f"D-{name}.png",
                  log_x=True, title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17")
+    example_figure(dataset("aisle", args.frames), out / "figures" / "example-aisle.png")
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))
     return 0
