@@ -1,0 +1,240 @@
+"""One interface for every source of `RadarFrame`: simulator, TI UART, TI capture file, DCA1000.
+
+A source is chosen by a spec string ``KIND[:ARGS]`` (DESIGN.md, CLI):
+
+==================================  =========================================================
+``sim:SCENE[,seed=S,n_tx=N,...]``   the FMCW simulator, paced at its frame period
+``ti-uart:CLI_PORT,DATA_PORT[,...]`` a TI mmWave out-of-box demo over its two UARTs
+``ti-capture:FILE[,...]``           a raw byte capture of a TI data port, through the parser
+``dca1000[:key=value,...]``         a TI DCA1000EVM streaming raw ADC over UDP
+==================================  =========================================================
+
+Life cycle: ``open()``, then ``read_frame(timeout_s)`` as often as wanted (it returns a frame,
+or None when none came within the timeout, and never raises on device trouble: the status says
+what is wrong and the source reconnects by itself), ``close()``. ``status`` has the state (not
+connected / no data / ok) and the counters. Sources are context managers and iterate over their
+frames (a finite source, such as a capture file, ends).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass, field, replace
+from enum import Enum
+from typing import Callable, Iterator
+
+from avoid.errors import RadarAvoidError
+from avoid.frames import RadarConfig, RadarFrame
+
+
+class SourceError(RadarAvoidError):
+    """A source spec that cannot be parsed or a source that cannot be opened at all."""
+
+
+class SourceState(str, Enum):
+    NOT_CONNECTED = "not connected"
+    NO_DATA = "no data"
+    OK = "ok"
+
+
+@dataclass
+class SourceStatus:
+    """State and counters of a source; ``as_dict`` is what ``avoid probe --json`` writes."""
+
+    state: SourceState = SourceState.NOT_CONNECTED
+    frames: int = 0  # frames delivered
+    dropped_frames: int = 0  # frames known lost (sequence gaps, incomplete frames)
+    resyncs: int = 0  # times the parser lost and found the stream again
+    bytes_discarded: int = 0  # bytes thrown away while resynchronising
+    reconnects: int = 0  # successful reconnections after a loss
+    last_error: str = ""  # the latest device error, for the user
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["state"] = self.state.value
+        return d
+
+
+Clock = Callable[[], int]  # nanoseconds
+
+
+@dataclass
+class SourceSpec:
+    """A parsed spec: kind, positional arguments and ``key=value`` options (all strings)."""
+
+    kind: str
+    args: list[str] = field(default_factory=list)
+    options: dict[str, str] = field(default_factory=dict)
+    text: str = ""
+
+
+def parse_source_spec(spec: str) -> SourceSpec:
+    """Split ``KIND[:a,b,key=value,...]``; raise `SourceError` for an empty or unknown kind."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise SourceError(f"a source spec must be a non-empty string like 'sim:aisle', got {spec!r}")
+    text = spec.strip()
+    kind, _, rest = text.partition(":")
+    if kind not in SOURCE_KINDS:
+        raise SourceError(f"unknown source {kind!r}; known: {', '.join(SOURCE_KINDS)}")
+    args, options = [], {}
+    for item in filter(None, (s.strip() for s in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if eq:
+            options[key.strip()] = value.strip()
+        else:
+            args.append(item)
+    return SourceSpec(kind, args, options, text)
+
+
+def take_options(spec: SourceSpec, known: dict[str, type], defaults: dict | None = None) -> dict:
+    """The options of ``spec`` converted to the types of ``known``; `SourceError` otherwise."""
+    out = dict(defaults or {})
+    for key, text in spec.options.items():
+        if key not in known:
+            raise SourceError(f"{spec.kind}: unknown option {key!r}; known: {', '.join(known)}")
+        kind = known[key]
+        try:
+            if kind is bool:
+                if text.lower() not in ("0", "1", "true", "false", "yes", "no"):
+                    raise ValueError(text)
+                out[key] = text.lower() in ("1", "true", "yes")
+            else:
+                out[key] = kind(text)
+        except ValueError:
+            raise SourceError(f"{spec.kind}: option {key}={text!r} is not a {kind.__name__}") from None
+    return out
+
+
+class RadarSource(ABC):
+    """Base of every source. Subclasses implement `_open`, `_read` and `_close`."""
+
+    kind: str = ""
+
+    def __init__(self, spec: SourceSpec, clock: Clock | None = None):
+        self.spec = spec
+        self.clock: Clock = clock or time.time_ns
+        self._status = SourceStatus()
+        self.config: RadarConfig | None = None
+        self.frame_period_s: float | None = None
+        self.exhausted = False  # a finite source has delivered its last frame
+
+    # -- interface -----------------------------------------------------------------------
+    def open(self) -> "RadarSource":
+        """Connect; raise `SourceError` only when the source can never work (bad arguments)."""
+        self._open()
+        return self
+
+    def read_frame(self, timeout_s: float | None = None) -> RadarFrame | None:
+        """The next frame, or None when none arrived within ``timeout_s`` (see ``status``)."""
+        if self.exhausted:
+            return None
+        frame = self._read(timeout_s)
+        if frame is not None:
+            self._status.frames += 1
+            self._status.state = SourceState.OK
+        return frame
+
+    def close(self) -> None:
+        self._close()
+        self._status.state = SourceState.NOT_CONNECTED
+
+    @property
+    def status(self) -> SourceStatus:
+        return replace(self._status)
+
+    def __enter__(self) -> "RadarSource":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __iter__(self) -> Iterator[RadarFrame]:
+        while not self.exhausted:
+            frame = self.read_frame(self.frame_period_s or 1.0)
+            if frame is not None:
+                yield frame
+
+    # -- for subclasses ------------------------------------------------------------------
+    @abstractmethod
+    def _open(self) -> None: ...
+
+    @abstractmethod
+    def _read(self, timeout_s: float | None) -> RadarFrame | None: ...
+
+    def _close(self) -> None:
+        pass
+
+
+class SimSource(RadarSource):
+    """The simulator as a source: ``sim:SCENE[,seed=S,n_tx=N,snr_db=X,frames=N,realtime=1]``.
+
+    Frames are stamped from the simulator's own time line starting at the clock's value at
+    ``open``. ``realtime=1`` paces them at the frame period (the default, as a radar would);
+    ``realtime=0`` delivers them as fast as they are made. ``frames=N`` makes it finite.
+    """
+
+    kind = "sim"
+    OPTIONS = {"seed": int, "n_tx": int, "snr_db": float, "frames": int, "realtime": bool,
+               "frame_period_s": float}
+
+    def _open(self) -> None:
+        from radar_driver.sim.scenes import SCENES
+        from radar_driver.sim.simulator import Simulator
+
+        if len(self.spec.args) != 1:
+            raise SourceError(f"sim: expected one scene name (sim:aisle), known: {', '.join(SCENES)}")
+        opts = take_options(self.spec, self.OPTIONS, {"seed": 0, "realtime": True, "frames": 0,
+                                                      "frame_period_s": 1.0 / 30.0})
+        scene = self.spec.args[0]
+        if scene not in SCENES:
+            raise SourceError(f"sim: unknown scene {scene!r}; known: {', '.join(SCENES)}")
+        self._t0_ns = self.clock()
+        self._sim = Simulator(scene, seed=opts["seed"], n_tx=opts.get("n_tx"),
+                              snr_db=opts.get("snr_db"), frame_period_s=opts["frame_period_s"],
+                              t0_ns=self._t0_ns)
+        self._limit = opts["frames"]
+        self._realtime = opts["realtime"]
+        self._seq = 0
+        self.config = self._sim.config
+        self.frame_period_s = opts["frame_period_s"]
+        self._status.state = SourceState.NO_DATA
+
+    def _read(self, timeout_s: float | None) -> RadarFrame | None:
+        if self._limit and self._seq >= self._limit:
+            self.exhausted = True
+            return None
+        due_ns = self._t0_ns + int(round(self._seq * self.frame_period_s * 1e9))
+        if self._realtime:
+            wait_s = (due_ns - self.clock()) / 1e9
+            if timeout_s is not None and wait_s > timeout_s:
+                time.sleep(max(timeout_s, 0.0))
+                self._status.state = SourceState.NO_DATA
+                return None
+            if wait_s > 0:
+                time.sleep(wait_s)
+        frame, _ = self._sim.frame(self._seq)
+        self._seq += 1
+        return replace(frame, t_publish_ns=max(self.clock(), frame.t_sample_ns) if self._realtime
+                       else frame.t_sample_ns)
+
+
+SOURCE_KINDS: dict[str, str] = {
+    "sim": "radar_driver.source:SimSource",
+    "ti-uart": "radar_driver.ti_uart:TiUartSource",
+    "ti-capture": "radar_driver.ti_uart:TiCaptureSource",
+    "dca1000": "radar_driver.dca1000:Dca1000Source",
+}
+
+
+def make_source(spec: str, clock: Clock | None = None) -> RadarSource:
+    """The (unopened) source a spec names; `SourceError` for a bad spec."""
+    import importlib
+
+    parsed = parse_source_spec(spec)
+    module_name, _, cls_name = SOURCE_KINDS[parsed.kind].partition(":")
+    try:
+        cls = getattr(importlib.import_module(module_name), cls_name)
+    except (ImportError, AttributeError) as exc:
+        raise SourceError(f"{parsed.kind}: driver not available ({exc})") from None
+    return cls(parsed, clock=clock)
