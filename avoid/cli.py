@@ -51,6 +51,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_probe(sub) -> None:
+    pr = sub.add_parser("probe", help="read a few frames from a radar source and report")
+    pr.add_argument("source", help="sim:SCENE | ti-uart:CLI_PORT,DATA_PORT | ti-capture:FILE | "
+                                   "dca1000[:key=value,...]")
+    pr.add_argument("--frames", type=int, default=10, help="frames to read (default 10)")
+    pr.add_argument("--timeout", type=float, default=5.0,
+                    help="give up after this many seconds without a frame (default 5)")
+    pr.add_argument("--json", metavar="OUT", help="write the status and the frames as JSON")
+    pr.set_defaults(run="radar_driver.probe:run_cli")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid)."
@@ -58,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_sim(sub)
     _add_roc(sub)
+    _add_probe(sub)
     return parser
 
 

@@ -1,0 +1,85 @@
+"""``avoid probe SOURCE``: read a few frames from any source and show that the radar works."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+
+from radar_driver.source import SourceError, make_source
+
+
+def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
+    """Open ``spec``, read up to ``n_frames`` frames; return (source, frames).
+
+    Raises `SourceError` when the spec is bad, the source cannot be opened, or no frame at all
+    arrives within ``timeout_s`` (the message carries the source's status).
+    """
+    if n_frames < 1:
+        raise SourceError(f"--frames must be >= 1, got {n_frames}")
+    src = make_source(spec)
+    frames = []
+    with src:
+        deadline = time.monotonic() + timeout_s
+        while len(frames) < n_frames and not src.exhausted:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            frame = src.read_frame(min(left, 1.0))
+            if frame is not None:
+                frames.append(frame)
+                deadline = time.monotonic() + timeout_s  # each frame restarts the wait
+        status = src.status
+    if not frames:
+        detail = f" ({status.last_error})" if status.last_error else ""
+        raise SourceError(f"{spec}: no frame within {timeout_s:g} s, status {status.state.value}{detail}")
+    return src, frames, status
+
+
+def summary(spec: str, frames, status) -> str:
+    cfg = frames[0].config
+    lines = [f"source      {spec}", f"status      {status.state.value}"]
+    if len(frames) > 1:
+        dt = np.diff([f.t_sample_ns for f in frames]) / 1e9
+        lines.append(f"frame rate  {1.0 / np.median(dt):.2f} Hz over {len(frames)} frames "
+                     f"(period {np.median(dt) * 1e3:.1f} ms, jitter {np.std(dt) * 1e3:.1f} ms)")
+    else:
+        lines.append("frame rate  - (one frame)")
+    bins = frames[0].bins
+    lines.append(f"range bins  {frames[0].profile.size} x {cfg.range_resolution_m * 100:.2f} cm "
+                 f"= 0 .. {cfg.range_resolution_m * (frames[0].profile.size - 1):.2f} m")
+    lines.append(f"antennas    {cfg.n_rx} RX x {cfg.n_tx} TX"
+                 + (f", per-antenna bins {bins.shape[0]} x {bins.shape[1]}" if bins is not None
+                    else ", no per-antenna bins"))
+    peak = [int(np.argmax(f.profile)) for f in frames]
+    lines.append(f"strongest   bin {peak[-1]} ({peak[-1] * cfg.range_resolution_m:.2f} m) in the last frame")
+    c = status.as_dict()
+    lines.append("counters    " + ", ".join(f"{k} {v}" for k, v in c.items()
+                                          if k not in ("state", "last_error")))
+    if status.last_error:
+        lines.append(f"last error  {status.last_error}")
+    return "\n".join(lines)
+
+
+def to_json(frames, status) -> dict:
+    out = {"status": status.as_dict(), "frames": []}
+    for f in frames:
+        item = {"seq": int(f.seq), "t_sample_ns": int(f.t_sample_ns),
+                "profile": [float(v) for v in f.profile]}
+        if f.bins is not None:
+            item["bins_re"] = np.real(f.bins).astype(float).tolist()
+            item["bins_im"] = np.imag(f.bins).astype(float).tolist()
+        out["frames"].append(item)
+    return out
+
+
+def run_cli(args) -> int:
+    _, frames, status = probe(args.source, args.frames, args.timeout)
+    print(summary(args.source, frames, status))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(to_json(frames, status), fh)
+        print(f"wrote {len(frames)} frames to {args.json}", file=sys.stderr)
+    return 0

@@ -1,0 +1,101 @@
+"""The source interface: spec strings, status, pacing and timeouts (the simulator as a source),
+and `avoid probe` on it."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from avoid.cli import main
+from radar_driver.source import (
+    SourceError,
+    SourceState,
+    make_source,
+    parse_source_spec,
+    take_options,
+)
+
+
+class TestSpecs:
+    def test_parse(self):
+        s = parse_source_spec("ti-uart:/dev/ttyUSB0,/dev/ttyUSB1,baud=921600")
+        assert (s.kind, s.args, s.options) == ("ti-uart", ["/dev/ttyUSB0", "/dev/ttyUSB1"],
+                                               {"baud": "921600"})
+        assert parse_source_spec("dca1000").args == []
+
+    @pytest.mark.parametrize("bad, match", [("", "non-empty"), ("usb:x", "unknown source 'usb'")])
+    def test_bad(self, bad, match):
+        with pytest.raises(SourceError, match=match):
+            parse_source_spec(bad)
+
+    def test_options(self):
+        s = parse_source_spec("sim:aisle,seed=3,realtime=no")
+        assert take_options(s, {"seed": int, "realtime": bool}) == {"seed": 3, "realtime": False}
+        with pytest.raises(SourceError, match="unknown option 'x'"):
+            take_options(parse_source_spec("sim:a,x=1"), {"seed": int})
+        with pytest.raises(SourceError, match="not a int"):
+            take_options(parse_source_spec("sim:a,seed=q"), {"seed": int})
+        with pytest.raises(SourceError, match="not a bool"):
+            take_options(parse_source_spec("sim:a,realtime=maybe"), {"realtime": bool})
+
+
+class TestSimSource:
+    def test_paced_at_frame_period(self):
+        # Given a real-time simulator at 30 frames/s
+        src = make_source("sim:people,seed=2,frames=6")
+        t0 = time.monotonic()
+        with src:
+            frames = list(src)
+            st = src.status
+        elapsed = time.monotonic() - t0
+        # Then 6 frames take at least 5 periods, and are stamped one period apart
+        assert len(frames) == 6 and elapsed >= 5 / 30 - 0.01
+        assert np.all(np.abs(np.diff([f.t_sample_ns for f in frames]) - 33_333_333) <= 1)
+        assert [f.seq for f in frames] == list(range(6))
+        assert st.frames == 6 and st.state is SourceState.OK
+        assert src.exhausted and src.read_frame(0.1) is None
+
+    def test_timeout_reports_no_data_within_the_timeout(self):
+        src = make_source("sim:people,frame_period_s=2.0").open()
+        try:
+            assert src.read_frame(0.5) is not None  # frame 0 is due at once
+            t0 = time.monotonic()
+            assert src.read_frame(0.2) is None
+            assert time.monotonic() - t0 < 0.5
+            assert src.status.state is SourceState.NO_DATA
+        finally:
+            src.close()
+        assert src.status.state is SourceState.NOT_CONNECTED
+
+    def test_as_fast_as_possible(self):
+        with make_source("sim:aisle,frames=3,realtime=0") as src:
+            frames = list(src)
+        assert len(frames) == 3 and frames[0].config.n_rx == 4
+
+    @pytest.mark.parametrize("spec, match", [("sim", "one scene"), ("sim:warehouse", "unknown scene"),
+                                             ("sim:aisle,speed=1", "unknown option")])
+    def test_bad_sim_specs(self, spec, match):
+        with pytest.raises(SourceError, match=match):
+            make_source(spec).open()
+
+
+class TestProbe:
+    def test_probe_json(self, tmp_path, capsys):
+        out = tmp_path / "p.json"
+        rc = main(["probe", "sim:aisle,seed=1,n_tx=2", "--frames", "3", "--json", str(out)])
+        assert rc == 0
+        text = capsys.readouterr().out
+        assert "frame rate  30.00 Hz" in text and "per-antenna bins 8 x 256" in text
+        doc = json.loads(out.read_text())
+        assert doc["status"]["frames"] == 3 and doc["status"]["state"] == "ok"
+        f0 = doc["frames"][0]
+        assert set(f0) == {"seq", "t_sample_ns", "profile", "bins_re", "bins_im"}
+        assert len(f0["profile"]) == 256 and np.array(f0["bins_re"]).shape == (8, 256)
+
+    @pytest.mark.parametrize("argv", [["probe", "nope:x"], ["probe", "sim:aisle", "--frames", "0"],
+                                      ["probe", "sim:aisle,seed=x"]])
+    def test_bad_input_exits_2(self, argv, capsys):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("avoid probe: error:")
