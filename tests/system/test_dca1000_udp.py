@@ -197,12 +197,12 @@ def test_an_fpga_that_never_answers_is_not_connected_not_a_crash():
     try:
         with make_source(_spec(mute.port, fpga_timeout_s=0.05, silence_s=0.1)) as src:
             end = time.monotonic() + 1.0
-            while "no answer" not in src.status.last_error and time.monotonic() < end:
+            while len(mute.commands) < 2 and time.monotonic() < end:  # it retries
                 assert src.read_frame(PERIOD_S) is None
             st = src.status
             assert st.state == SourceState.NOT_CONNECTED and "no answer" in st.last_error
             assert src.counters["fpga_acks"] == 0
-        assert len(mute.commands) >= 2  # retried the aliveness command
+        assert [c for c, _ in mute.commands[:2]] == [CMD_SYSTEM_ALIVENESS] * 2
     finally:
         mute.close()
 
