@@ -73,6 +73,7 @@ RESPONSE_BYTES = 8
 DATA_HEADER_BYTES = 10  # u32 sequence + 48-bit byte count
 DEFAULT_PAYLOAD_BYTES = 1456  # OpenRadar BYTES_IN_PACKET; xwr allows up to 1470
 MAX_DATAGRAM_BYTES = 65536
+_DATA_HEADER = struct.Struct("<IIH")  # u32 seq, 48-bit byte count as u32 + u16
 
 # device -> LVDS lanes; 2-lane parts interleave IIQQ, 4-lane parts one lane per RX
 DEVICES = {"xwr16xx": 2, "xwr18xx": 2, "xwr68xx": 2, "xwr14xx": 4}
@@ -226,7 +227,7 @@ def parse_data_packet(data, n_bytes: int | None = None) -> tuple[int, int, memor
     if (len(mv) - DATA_HEADER_BYTES) % 2:
         raise Dca1000ProtocolError(f"data packet payload of {len(mv) - DATA_HEADER_BYTES} B is "
                                    "not whole int16 words")
-    seq, lo, hi = struct.unpack_from("<IIH", mv)
+    seq, lo, hi = _DATA_HEADER.unpack_from(mv)
     return seq, lo | (hi << 32), mv[DATA_HEADER_BYTES:]
 
 
@@ -341,7 +342,8 @@ class FrameAssembler:
             ``words`` is int16[frame_bytes / 2] (owned by the caller), ``complete`` False when
             bytes are missing (zero-filled).
         """
-        mv = memoryview(payload).cast("B")
+        mv = payload if isinstance(payload, memoryview) and payload.format == "B" else \
+            memoryview(payload).cast("B")
         n = len(mv)
         self.packets += 1
         out: list = []
@@ -882,6 +884,8 @@ class Dca1000Source(RadarSource):
         buf = bytearray(MAX_DATAGRAM_BYTES)
         view = memoryview(buf)
         sock = self._data_sock
+        unpack = _DATA_HEADER.unpack_from
+        asm = self.assembler
         last_packet = None  # monotonic time of the newest packet
         next_start = 0.0  # when to (re)send the start sequence
         lost = False  # the link was up and went silent
@@ -901,31 +905,30 @@ class Dca1000Source(RadarSource):
                 self._status.last_error = (f"dca1000: no data for {o['silence_s']:.2f} s on "
                                            f"{self.data_address[0]}:{self.data_address[1]}")
                 self._emit(self.assembler.reset())
-            try:
-                n = sock.recv_into(buf)
-            except socket.timeout:
-                continue
-            except OSError as exc:
-                if self._stop.is_set():
+            for _ in range(256):  # a burst of packets between housekeeping rounds
+                try:
+                    n = sock.recv_into(buf)
+                except socket.timeout:
                     break
-                self._status.last_error = f"dca1000: data port: {exc}"
-                time.sleep(0.01)
-                continue
-            try:
-                seq, count, payload = parse_data_packet(view, n)
-            except Dca1000ProtocolError:
-                self._status.bytes_discarded += n
-                continue
-            restarts = self.assembler.restarts
-            done = self.assembler.add(seq, count, payload)
-            if lost or (self.assembler.restarts > restarts and last_packet is not None):
-                self._status.reconnects += 1
-                self._status.resyncs += int(self.assembler.restarts > restarts)
-                lost = False
-            last_packet = time.monotonic()
-            self._link = "up"
-            if done:
-                self._emit(done)
+                except OSError as exc:
+                    if not self._stop.is_set():
+                        self._status.last_error = f"dca1000: data port: {exc}"
+                        time.sleep(0.01)
+                    break
+                if n < DATA_HEADER_BYTES or n % 2:  # parse_data_packet inlined (hot path)
+                    self._status.bytes_discarded += n
+                    continue
+                seq, lo, hi = unpack(buf)
+                restarts = asm.restarts
+                done = asm.add(seq, lo | (hi << 32), view[DATA_HEADER_BYTES:n])
+                if lost or (asm.restarts > restarts and last_packet is not None):
+                    self._status.reconnects += 1
+                    self._status.resyncs += int(asm.restarts > restarts)
+                    lost = False
+                last_packet = time.monotonic()
+                self._link = "up"
+                if done:
+                    self._emit(done)
 
     def _emit(self, done: list) -> None:
         if not done:
