@@ -650,13 +650,13 @@ class Dca1000Source(RadarSource):
 
     Options (defaults from the reference section 4, TI's fixed network setup):
 
-    ==================  ==================  ==========================================================
+    ==================  ==================  ======================================================
     ``host``            192.168.33.180      the FPGA's address (config commands go there)
     ``bind``            0.0.0.0             local address of both sockets (192.168.33.30 on the LAN)
     ``cfg_port``        4096                the FPGA's config port
     ``cfg_bind_port``   = cfg_port          local config port (the FPGA answers there; 0 = any)
     ``data_port``       4098                local data port (0 = any: read ``data_address``)
-    ``device``          xwr16xx             xwr16xx | xwr18xx | xwr68xx (2-lane) | xwr14xx (4-lane)
+    ``device``          xwr16xx             xwr16xx, xwr18xx, xwr68xx (2-lane), xwr14xx (4-lane)
     ``samples``         256                 samples per chirp
     ``chirps``          128                 chirp loops per frame
     ``rx``, ``tx``      4, 1                antennas (TDM-MIMO chirps interleaved by TX)
@@ -673,7 +673,7 @@ class Dca1000Source(RadarSource):
                                             reported in ``last_error`` when less)
     ``payload_bytes``   1470                max bytes per packet asked in CONFIG_RECORD
     ``radar_id``        radar0              id of the frames
-    ==================  ==================  ==========================================================
+    ==================  ==================  ======================================================
 
     Bad options or a port that cannot be bound raise `SourceError` at ``open``. An FPGA that
     does not answer is not an error: the status is "not connected" and the start sequence is
