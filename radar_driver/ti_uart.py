@@ -303,9 +303,9 @@ class TiUartSource(_TiStream):
 
     def _close(self) -> None:
         if getattr(self, "_cli", None) is not None:
-            try:
-                self._cli.write(b"sensorStop\n")
-            except (self._serial.SerialException, OSError):
+            try:  # stop the radar, but do not hang a shutdown on a radar that does not answer
+                send_config(self._cli, ["sensorStop"], timeout_s=0.5)
+            except (self._serial.SerialException, OSError, TiCliError):
                 pass
         if hasattr(self, "_data"):
             self._drop()
