@@ -680,8 +680,9 @@ class PacketFramer:
                 continue
             total = fields[1]
             limit = min(n, total)
-            nxt = buf.find(MAGIC, max(8, self._scan - 7), limit) if limit > 8 else -1
-            if nxt > 0:
+            # a magic word that starts before totalPacketLen (it may end after it)
+            nxt = buf.find(MAGIC, max(8, self._scan - 7), min(n, total + 7))
+            if 0 < nxt < total:
                 end, _ = _walk(buf, hb, fields[6], total, nxt)
                 if end is None:
                     self._bad(nxt, f"packet cut at {nxt} of {total} B by the next magic word")
@@ -876,6 +877,8 @@ def profile_scale(info: CfgInfo, device: str, sdk) -> tuple[float, float]:
     """
     dev = _device(device)
     sdk_v = float(sdk) if sdk is not None else float(dev.default_sdk)
+    if sdk_v == 3.0:
+        sdk_v = 3.5  # a bare major 3: the reference SDK 3.5
     n_range, n_dopp = info.n_range_bins, info.n_doppler_bins
     if dev.name == "xwr14xx":
         scale = 1.0 / 512 * (4.0 / 3.0 if info.n_tx_elevation == 1 else 1.0)
