@@ -780,6 +780,7 @@ class Dca1000Source(RadarSource):
         self._queue: collections.deque = collections.deque()
         self._cond = threading.Condition()
         self._queue_dropped = 0
+        self._missing_frames_seen = 0
         self._lock = threading.Lock()
         self.fpga_acks = 0
         self._link = "down"  # down | acked (FPGA answered) | up (data flowing)
@@ -934,6 +935,9 @@ class Dca1000Source(RadarSource):
         if not done:
             return
         t_ns = self.clock()
+        missing = self.assembler.missing_frames  # frames without any packet count as dropped
+        self._status.dropped_frames += missing - self._missing_frames_seen
+        self._missing_frames_seen = missing
         with self._cond:
             for index, words, complete in done:
                 self._queue.append((index, words, complete, t_ns))
