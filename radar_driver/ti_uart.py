@@ -110,7 +110,7 @@ class _TiStream(RadarSource):
             raise SourceError(f"{self.kind}: unknown device {device!r}; known: "
                               f"{', '.join(ti_format.DEVICES)}")
         self.device = device
-        self.sdk = opts.get("sdk") or (2 if device == "xwr14xx" else 3)
+        self.sdk = opts.get("sdk") or ti_format.DEVICES[device].default_sdk
         self.info = ti_format.parse_cfg(lines, device=device) if lines else None
         if self.info is not None:
             self.config = self.info.config

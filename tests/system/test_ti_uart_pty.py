@@ -130,7 +130,7 @@ def sim_packets(device="xwr18xx", n_frames=5):
     cfg = RadarConfig(n_samples=256, n_chirps=32, n_rx=4, n_tx=1)
     lines = ti_format.make_cfg(cfg, device, frame_period_ms=60.0)
     info = ti_format.parse_cfg(lines, device=device)
-    sdk = ti_format.DEVICES[device].default_sdk if hasattr(ti_format.DEVICES[device], "default_sdk") else 3
+    sdk = ti_format.DEVICES[device].default_sdk
     sim = Simulator("aisle", seed=4, config=cfg)
     made = []
     for k in range(n_frames):
