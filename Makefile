@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench results clean
+.PHONY: test demo bench results clean fuzz
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ demo: $(STAMP)
 	    --detector os:k=0.5,train=10,guard=5 --detector cha:m=0.2,train=10,guard=5 \
 	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
 	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"
+
+# >= 1,000,000 random and mutated byte streams through the TI packet framer (about an hour).
+fuzz: $(STAMP)
+	RADAR_AVOID_FUZZ_EXAMPLES=340000 $(BIN)/python -m pytest -q -p no:cacheprovider \
+	    tests/unit/test_ti_fuzz.py
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
