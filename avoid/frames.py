@@ -83,7 +83,8 @@ class RadarFrame:
 
     ``profile`` is float32[L], linear magnitude (detectors normalise it to max 1 per frame,
     as in the paper). ``bins`` is complex64[V, L]: one complex range bin per virtual antenna,
-    for the beamformer, or None when the source has no per-antenna data.
+    for the beamformer, or None when the source has no per-antenna data. ``complete`` is
+    False for a frame that the driver assembled with lost samples zero-filled.
     """
 
     MESSAGE_VERSION: ClassVar[int] = 1
@@ -95,6 +96,7 @@ class RadarFrame:
     profile: np.ndarray
     config: RadarConfig
     bins: np.ndarray | None = None
+    complete: bool = True  # False: samples were lost (e.g. UDP packets) and zero-filled
 
 
 @dataclass(frozen=True)

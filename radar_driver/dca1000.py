@@ -13,7 +13,8 @@ PreSenseRadar/OpenRadar ``mmwave/dataloader/adc.py``):
 Frame assembly (`FrameAssembler`) places each payload at its byte count, so frames need not
 align to packets (the paper's 524,288-byte frame is 360.09 packets of 1456 B). Lost packets are
 found from the sequence numbers (gaps) and the byte counts (bytes of a frame never written);
-their bytes stay zero and the frame is delivered flagged incomplete (`Dca1000Frame.complete`).
+their bytes stay zero and the frame is delivered flagged incomplete (`RadarFrame.complete`
+False; the source's ``assembler.last_missing`` says how many bytes).
 
 Sample orders (`deinterleave`): 2-lane parts (xWR16xx/18xx/68xx) send ``I0 I1 Q0 Q1 ...``
 ("IIQQ"), Q first with ``iq_swap``; 4-lane parts (xWR14xx) send per sample
@@ -47,7 +48,7 @@ __all__ = [
     "CMD_RESET_FPGA", "CMD_RESET_RADAR", "CMD_CONFIG_FPGA", "CMD_START_RECORD",
     "CMD_STOP_RECORD", "CMD_SYSTEM_ALIVENESS", "CMD_CONFIG_RECORD", "CMD_READ_FPGA_VERSION",
     "DEVICES", "DATA_HEADER_BYTES", "DEFAULT_PAYLOAD_BYTES",
-    "Dca1000ProtocolError", "Dca1000Frame", "FrameAssembler", "ClutterFilter",
+    "Dca1000ProtocolError", "FrameAssembler", "ClutterFilter",
     "Dca1000Source", "encode_command", "decode_command", "decode_response", "encode_response",
     "encode_data_packet", "parse_data_packet", "encode_frame_packets", "deinterleave",
     "interleave", "frame_bytes", "frame_from_adc", "config_fpga_payload",
@@ -582,21 +583,9 @@ class ClutterFilter:
         return out
 
 
-@dataclass(frozen=True)
-class Dca1000Frame(RadarFrame):
-    """A `RadarFrame` with the assembly flags of the DCA1000 frame it came from.
-
-    ``complete`` is False when packets were lost and their samples zero-filled;
-    ``missing_bytes`` says how many bytes.
-    """
-
-    complete: bool = True
-    missing_bytes: int = 0
-
-
 def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_ns: int = 0,
                    t_publish_ns: int | None = None, clutter: ClutterFilter | None = None,
-                   complete: bool = True, missing_bytes: int = 0) -> Dca1000Frame:
+                   complete: bool = True) -> RadarFrame:
     """Range FFT of every chirp and virtual antenna, zero-Doppler bins and profile.
 
     Parameters
@@ -609,12 +598,12 @@ def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_
         Stamps of the frame (``t_publish_ns`` defaults to ``t_sample_ns``).
     clutter : ClutterFilter, optional
         Static-clutter removal on the zero-Doppler bins (see `ClutterFilter`).
-    complete, missing_bytes
-        Assembly flags copied into the frame.
+    complete : bool
+        False when the frame was assembled with lost packets zero-filled.
 
     Returns
     -------
-    Dca1000Frame
+    RadarFrame
         ``bins`` complex64[V, L] = mean over chirps of the range FFT (the zero-Doppler column
         of TI's demo, reference section 1.4/4), ``profile`` float32[L] = mean over virtual
         antennas of ``|bins|``. The window and FFT direction are those of
@@ -633,9 +622,9 @@ def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_
         bins = clutter(bins)
     bins = np.ascontiguousarray(bins, dtype=np.complex64)
     profile = np.abs(bins).mean(axis=0).astype(np.float32)
-    return Dca1000Frame(config.radar_id, int(seq), int(t_sample_ns),
-                        int(t_sample_ns if t_publish_ns is None else t_publish_ns), profile,
-                        config, bins, complete=bool(complete), missing_bytes=int(missing_bytes))
+    return RadarFrame(config.radar_id, int(seq), int(t_sample_ns),
+                      int(t_sample_ns if t_publish_ns is None else t_publish_ns), profile,
+                      config, bins, complete=bool(complete))
 
 
 # -- the source -------------------------------------------------------------------------------
@@ -962,11 +951,10 @@ class Dca1000Source(RadarSource):
             return None
         index, words, complete, t_ns = item
         o = self.opts
-        missing = self.assembler.last_missing.get(index, 0)
         if not complete:
             self._status.dropped_frames += 1
         adc = deinterleave(words, o["device"], o["complex"], o["iq_swap"], o["samples"],
                            o["chirps"], o["rx"], o["tx"])
         return frame_from_adc(adc, self.config, seq=index, t_sample_ns=t_ns,
                               t_publish_ns=self.clock(), clutter=self._clutter,
-                              complete=complete, missing_bytes=missing)
+                              complete=complete)

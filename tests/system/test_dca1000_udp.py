@@ -150,7 +150,7 @@ def test_loss_and_reordering_give_counters_and_flagged_frames(fpga):
         frames = _read(src, 4)
         assert [(f.seq, f.complete) for f in frames] == [(0, True), (1, False), (2, True),
                                                          (3, True)]
-        assert frames[1].missing_bytes == 1456
+        assert src.assembler.last_missing[1] == 1456
         c = src.counters
         assert c["lost_packets"] == 1 and c["out_of_order"] == 1 and c["incomplete_frames"] == 1
         assert src.status.dropped_frames == 1 and src.status.frames == 4
