@@ -320,8 +320,8 @@ def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: i
     comp = "compRangeBiasAndRxChanPhase 0.0" + " 1 0" * (dev.max_tx * 4)
     nz, st = int(noise_profile), int(stats)
     if dev.guimonitor_args == 6:  # xWR14xx, SDK 1.x/2.x: SDK 1.2 profile_2d.cfg
-        return ["sensorStop", "flushCfg", "dfeDataOutputMode 1", f"channelCfg {rx_mask} {tx_mask} 0",
-                "adcCfg 2 1", "adcbufCfg 0 1 0 1", profile, *chirps, frame,
+        return ["sensorStop", "flushCfg", "dfeDataOutputMode 1",
+                f"channelCfg {rx_mask} {tx_mask} 0", "adcCfg 2 1", "adcbufCfg 0 1 0 1", profile, *chirps, frame,
                 f"guiMonitor 0 1 {nz} 1 0 {st}", "cfarCfg 0 2 8 4 3 0 1200",
                 f"peakGrouping 1 1 1 1 {config.n_samples - 1}", "multiObjBeamForming 1 0.5",
                 "calibDcRangeSig 0 -5 8 256", "clutterRemoval 0", comp,
@@ -516,7 +516,9 @@ def _walk(buf, header_bytes: int, num_tlvs: int, total: int, limit: int):
     off = header_bytes
     for _ in range(num_tlvs):
         if off + 8 > limit:
-            return (None, f"TLV header at {off} beyond {total}") if off + 8 > total else (None, None)
+            if off + 8 > total:
+                return None, f"TLV header at {off} beyond {total}"
+            return None, None
         _, length = _TL.unpack_from(buf, off)
         end = off + 8 + length
         if end > total:
