@@ -321,7 +321,8 @@ def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: i
     nz, st = int(noise_profile), int(stats)
     if dev.guimonitor_args == 6:  # xWR14xx, SDK 1.x/2.x: SDK 1.2 profile_2d.cfg
         return ["sensorStop", "flushCfg", "dfeDataOutputMode 1",
-                f"channelCfg {rx_mask} {tx_mask} 0", "adcCfg 2 1", "adcbufCfg 0 1 0 1", profile, *chirps, frame,
+                f"channelCfg {rx_mask} {tx_mask} 0", "adcCfg 2 1", "adcbufCfg 0 1 0 1", profile,
+                *chirps, frame,
                 f"guiMonitor 0 1 {nz} 1 0 {st}", "cfarCfg 0 2 8 4 3 0 1200",
                 f"peakGrouping 1 1 1 1 {config.n_samples - 1}", "multiObjBeamForming 1 0.5",
                 "calibDcRangeSig 0 -5 8 256", "clutterRemoval 0", comp,
