@@ -23,10 +23,11 @@ demo: $(STAMP)
 	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
 	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"
 
-# >= 1,000,000 random and mutated byte streams through the TI packet framer (about an hour).
+# >= 1,000,000 random and mutated byte streams through the TI packet framer (a few minutes):
+# 1,000,000 inputs on one long stream, plus 30,000 hypothesis examples (with shrinking).
 fuzz: $(STAMP)
-	RADAR_AVOID_FUZZ_EXAMPLES=340000 $(BIN)/python -m pytest -q -p no:cacheprovider \
-	    tests/unit/test_ti_fuzz.py
+	RADAR_AVOID_FUZZ_INPUTS=1000000 RADAR_AVOID_FUZZ_EXAMPLES=10000 \
+	    $(BIN)/python -m pytest -q -p no:cacheprovider tests/unit/test_ti_fuzz.py
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

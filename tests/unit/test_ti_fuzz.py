@@ -5,8 +5,9 @@ splice of two packets) and random chunking: no exception escapes `feed`, the buf
 bounded, and valid packets that follow are still found.
 
 The short run (``make test``) is deterministic: a few thousand examples in all. The long run
-takes its example count per property from ``RADAR_AVOID_FUZZ_EXAMPLES``; ``make fuzz`` sets
-340,000, i.e. 1,020,000 random and mutated inputs over the three properties.
+takes its example count per property from ``RADAR_AVOID_FUZZ_EXAMPLES`` and the input count of
+the mutation storm from ``RADAR_AVOID_FUZZ_INPUTS``; ``make fuzz`` runs 1,000,000 storm inputs
+and 30,000 hypothesis examples.
 """
 
 import os
@@ -135,3 +136,48 @@ def test_mutated_packets_never_raise_and_recover(device, picks, mutations, cuts,
     frames = [p.frame_number for p in got]
     assert frames[-2:] == [1001, 1002]
     assert framer.packets == len(got)
+
+
+STORM = int(os.environ.get("RADAR_AVOID_FUZZ_INPUTS", "0") or 0) or 20_000
+
+
+def test_mutation_storm_on_one_long_stream():
+    """A million-input run without hypothesis' per-example cost (``make fuzz``).
+
+    One framer reads one endless stream, as on a real port: each input is random bytes or 1-3
+    valid packets with 1-4 random mutations, followed by three sentinel packets, cut into random
+    reads. No exception may escape, the buffer stays under its limit, and after every input the
+    stream is in sync again: the last two sentinels come out. ``RADAR_AVOID_FUZZ_INPUTS`` sets
+    the number of inputs (20,000 in ``make test``).
+    """
+    rng = np.random.default_rng(2026)
+    for device in DEVICES:
+        framer = tf.PacketFramer(device, max_packet_bytes=MAX_PACKET)
+        sentinel = b"".join(SENTINEL[device])
+        base = PACKETS[device]
+        n_inputs = STORM // len(DEVICES)
+        for i in range(n_inputs):
+            if rng.random() < 0.2:
+                data = bytearray(rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8)
+                                 .tobytes().replace(tf.MAGIC, b""))
+            else:
+                data = bytearray(b"".join(base[k] for k in rng.integers(0, 3, rng.integers(1, 4))))
+                for _ in range(int(rng.integers(1, 5))):
+                    kind = ("flip", "insert", "delete", "truncate", "splice", "word")[
+                        int(rng.integers(0, 6))]
+                    pos = int(rng.integers(0, 1 << 20))
+                    arg = {"flip": int(rng.integers(0, 8)),
+                           "insert": rng.integers(0, 256, int(rng.integers(1, 65)),
+                                                  dtype=np.uint8).tobytes(),
+                           "delete": int(rng.integers(1, 65)), "truncate": None,
+                           "splice": int(rng.integers(0, 1 << 20)),
+                           "word": int(rng.integers(0, 1 << 32))}[kind]
+                    data = _mutate(data, (kind, pos, arg), base[int(rng.integers(0, 3))])
+            stream = bytes(data) + sentinel
+            cuts = np.sort(rng.integers(0, len(stream) + 1, int(rng.integers(0, 6))))
+            got = []
+            for piece in np.split(np.frombuffer(stream, np.uint8), cuts):
+                got += framer.feed(piece.tobytes())
+                assert framer.buffered_bytes <= framer.buffer_limit_bytes
+            frames = [p.frame_number for p in got]
+            assert frames[-2:] == [1001, 1002], f"{device} input {i}: out of sync ({frames[-3:]})"
