@@ -244,8 +244,10 @@ class TiUartSource(_TiStream):
         cli_name, data_name = self.spec.args
         try:
             if self._opts["configure"]:
-                self._cli = self._serial.Serial(cli_name, self._opts["cli_baud"], timeout=0.05)
-            self._data = self._serial.Serial(data_name, self._opts["baud"], timeout=0)
+                self._cli = self._serial.Serial(cli_name, self._opts["cli_baud"], timeout=0.05,
+                                                exclusive=True)
+            self._data = self._serial.Serial(data_name, self._opts["baud"], timeout=0,
+                                             exclusive=True)
             if self._cli is not None:
                 send_config(self._cli, self.cfg_lines, self._opts["cli_timeout_s"])
         except (self._serial.SerialException, OSError) as exc:

@@ -271,3 +271,15 @@ def test_send_config_unit():
     assert send_config(p, ["sensorStop", "flushCfg"]) == ["Done", "Done"]
     with pytest.raises(TiCliError, match="not recognized"):
         send_config(p, ["bogus"])
+
+
+def test_busy_port_is_refused(demo):
+    import serial
+
+    # Given another program holding the CLI port exclusively
+    holder = serial.Serial(demo.cli.link, 115200, exclusive=True)
+    try:
+        with pytest.raises(SourceError, match="ti-uart: .*(busy|lock|exclusive|Resource)"):
+            make_source(spec(demo)).open()
+    finally:
+        holder.close()
