@@ -1,0 +1,591 @@
+"""The service configuration: one TOML file, typed and documented keys, layered overrides.
+
+Every section is a frozen dataclass; every key carries metadata (``description``, ``unit``,
+``min``, ``max``, ``choices``) from which `config_docs` generates ``docs/CONFIG.md``.
+
+Layers, later wins: the dataclass defaults < the TOML file < the environment
+(``AVOID_<SECTION>_<KEY>=value``, for systemd's ``EnvironmentFile=``) < the command line
+(``--set section.key=value``). systemd's ``WATCHDOG_USEC`` (when it is meant for this process)
+sets ``service.watchdog_s`` in the environment layer, before the ``AVOID_`` variables.
+
+Unknown sections or keys, wrong types and out-of-range values raise `ConfigError`, one line
+naming where the value came from, the key and the reason::
+
+    systemd/avoid.toml: sectors.confirm_m: expected an integer >= 1, got 'two'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import os
+import re
+import textwrap
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from avoid.errors import RadarAvoidError
+
+ENV_PREFIX = "AVOID_"
+
+
+class ConfigError(RadarAvoidError, ValueError):
+    """A config file, environment variable or ``--set`` override that cannot be accepted."""
+
+
+def _key(default: Any, description: str, *, unit: str = "", min: float | None = None,
+         max: float | None = None, choices: tuple[str, ...] = (), pattern: str = "",
+         secret: bool = False) -> Any:
+    """A dataclass field with the metadata the loader checks and the docs show."""
+    meta = {"description": description, "unit": unit, "min": min, "max": max,
+            "choices": choices, "pattern": pattern, "secret": secret}
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class RadarSection:
+    """The radar source and where it is mounted on the vehicle."""
+
+    source: str = _key("sim:aisle", "Radar source spec KIND[:ARGS]: sim:SCENE, "
+                       "ti-uart:CLI_PORT,DATA_PORT, ti-capture:FILE, dca1000[:k=v] "
+                       "(radar_driver.source.SOURCE_KINDS); "
+                       "name serial ports by /dev/serial/by-id paths")
+    radar_id: str = _key("front", "Name of this radar in the Zenoh keys avoid/radar/<id>/...",
+                         pattern=r"[A-Za-z0-9_-]+")
+    mount_yaw_deg: float = _key(0.0, "Mount yaw of the boresight, clockwise from the nose (FRD)",
+                                unit="deg", min=-180.0, max=180.0)
+    mount_pitch_deg: float = _key(0.0, "Mount pitch of the boresight, up positive", unit="deg",
+                                  min=-90.0, max=90.0)
+    mount_roll_deg: float = _key(0.0, "Mount roll about the boresight", unit="deg",
+                                 min=-180.0, max=180.0)
+    mount_x_m: float = _key(0.0, "Mount position forward of the vehicle origin (FRD x)", unit="m",
+                            min=-10.0, max=10.0)
+    mount_y_m: float = _key(0.0, "Mount position right of the vehicle origin (FRD y)", unit="m",
+                            min=-10.0, max=10.0)
+    mount_z_m: float = _key(0.0, "Mount position below the vehicle origin (FRD z)", unit="m",
+                            min=-10.0, max=10.0)
+
+
+@dataclass(frozen=True)
+class DetectorSection:
+    """The range-bin detector."""
+
+    spec: str = _key("safa:D=15,train=10,guard=5", "Detector spec NAME[:KEY=VALUE,...] "
+                     "(families and parameters: avoid.detectors)")
+    threshold: float = _key(0.95, "Decision threshold on the detector statistic", min=0.0)
+
+
+@dataclass(frozen=True)
+class ObstaclesSection:
+    """Detected range bins to obstacles (azimuth estimation)."""
+
+    beamformer: str = _key("bartlett", "Azimuth estimator", choices=("bartlett", "capon"))
+    fov_deg: float = _key(60.0, "Azimuth search half-width: +-fov_deg around the boresight",
+                          unit="deg", min=1.0, max=90.0)
+
+
+@dataclass(frozen=True)
+class SectorsSection:
+    """Obstacles to the 72 OBSTACLE_DISTANCE sectors (range gates, M-of-N, hold)."""
+
+    min_range_m: float = _key(0.3, "Obstacles nearer than this are ignored (and min_distance)",
+                              unit="m", min=0.01, max=100.0)
+    max_range_m: float = _key(20.0, "Obstacles farther than this are ignored (and max_distance)",
+                              unit="m", min=0.1, max=655.0)
+    confirm_m: int = _key(2, "A sector reports an obstacle seen in confirm_m of the last "
+                          "confirm_n frames", min=1, max=100)
+    confirm_n: int = _key(3, "Window of the M-of-N confirmation, in frames", min=1, max=100)
+    hold_s: float = _key(0.3, "A confirmed obstacle is kept this long after its last detection",
+                         unit="s", min=0.0, max=10.0)
+    ground_margin_m: float = _key(0.5, "Detections within this height above the ground are "
+                                  "dropped", unit="m", min=0.0, max=10.0)
+
+
+@dataclass(frozen=True)
+class MavlinkSection:
+    """The link to the flight controller."""
+
+    url: str = _key("udpout:127.0.0.1:14550", "pymavlink connection string: udpout:HOST:PORT, "
+                    "tcp:HOST:PORT or a serial device path (with baud)")
+    baud: int = _key(921600, "Serial baud rate (ignored for UDP and TCP)", unit="bit/s",
+                     min=1200, max=4000000)
+    rate_hz: float = _key(15.0, "OBSTACLE_DISTANCE send rate while the radar is fresh",
+                          unit="Hz", min=1.0, max=50.0)
+    stale_after_s: float = _key(0.3, "Radar data older than this stops the sending (below the "
+                                "autopilots' 0.5 s timeout)", unit="s", min=0.05, max=0.5)
+    system_id: int = _key(1, "MAVLink system id; 0 = follow the autopilot's heartbeat",
+                          min=0, max=255)
+    component_id: int = _key(196, "MAVLink component id (196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE)",
+                             min=1, max=255)
+    signing_key: str = _key("", "MAVLink 2 signing key, 64 hex digits; empty = unsigned. "
+                            "Prefer AVOID_MAVLINK_SIGNING_KEY in a mode-0600 EnvironmentFile",
+                            pattern=r"(|[0-9A-Fa-f]{64})", secret=True)
+    require_signing: bool = _key(False, "Drop incoming messages that are not signed with "
+                                 "signing_key (needs signing_key)")
+
+
+@dataclass(frozen=True)
+class ZenohSection:
+    """Publishing every message on Zenoh (never a bare default config)."""
+
+    enabled: bool = _key(True, "Publish on Zenoh")
+    mode: str = _key("peer", "Zenoh session mode", choices=("peer", "client", "router"))
+    listen: tuple[str, ...] = _key(("tcp/127.0.0.1:7447",), "Endpoints to listen on "
+                                   "(loopback by default; [] listens nowhere)",
+                                   pattern=r"[a-z0-9]+/\S+")
+    connect: tuple[str, ...] = _key((), "Endpoints to connect to (required in client mode)",
+                                    pattern=r"[a-z0-9]+/\S+")
+    multicast_scouting: bool = _key(False, "UDP multicast scouting (224.0.0.224:7446); off "
+                                    "so nothing is sent on the other interfaces")
+
+
+@dataclass(frozen=True)
+class LogSection:
+    """MCAP logging."""
+
+    enabled: bool = _key(True, "Write MCAP logs")
+    dir: str = _key("logs", "MCAP directory; a relative path is taken under $LOGS_DIRECTORY "
+                    "(systemd LogsDirectory=) when set, else under the working directory")
+
+
+@dataclass(frozen=True)
+class ServiceSection:
+    """Running under systemd."""
+
+    watchdog_s: float = _key(0.0, "systemd watchdog period; pinged every watchdog_s/2 from the "
+                             "main loop. Set from WATCHDOG_USEC when systemd exports it; 0 = off",
+                             unit="s", min=0.0, max=3600.0)
+    status_interval_s: float = _key(5.0, "Period of the STATUS= line sent to systemd", unit="s",
+                                    min=0.1, max=3600.0)
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole service configuration, one frozen section per package."""
+
+    radar: RadarSection = field(default_factory=RadarSection)
+    detector: DetectorSection = field(default_factory=DetectorSection)
+    obstacles: ObstaclesSection = field(default_factory=ObstaclesSection)
+    sectors: SectorsSection = field(default_factory=SectorsSection)
+    mavlink: MavlinkSection = field(default_factory=MavlinkSection)
+    zenoh: ZenohSection = field(default_factory=ZenohSection)
+    log: LogSection = field(default_factory=LogSection)
+    service: ServiceSection = field(default_factory=ServiceSection)
+
+
+def _sections() -> dict[str, type]:
+    hints = get_type_hints(Config)
+    return {f.name: hints[f.name] for f in fields(Config)}
+
+
+def _keys(section_cls: type) -> dict[str, tuple[dataclasses.Field, Any]]:
+    hints = get_type_hints(section_cls)
+    return {f.name: (f, hints[f.name]) for f in fields(section_cls)}
+
+
+def _unknown(name: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(name, known, n=1)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    return f"{hint}known: {', '.join(known)}"
+
+
+def _fmt_num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
+def _expected(tp: Any, meta: Mapping[str, Any]) -> str:
+    """The phrase after 'expected' in an error line."""
+    lo, hi = meta["min"], meta["max"]
+    if meta["choices"]:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    if tp is bool:
+        return "true or false"
+    if tp in (int, float):
+        what = "an integer" if tp is int else "a number"
+        if lo is not None and hi is not None:
+            return f"{what} in [{_fmt_num(lo)}, {_fmt_num(hi)}]"
+        if lo is not None:
+            return f"{what} >= {_fmt_num(lo)}"
+        if hi is not None:
+            return f"{what} <= {_fmt_num(hi)}"
+        return what
+    if tp == tuple[str, ...]:
+        return "a list of strings" + (" like 'tcp/127.0.0.1:7447'" if meta["pattern"] else "")
+    if meta["pattern"]:
+        return f"a string matching {meta['pattern']}"
+    return "a string"
+
+
+def _from_text(raw: str, tp: Any) -> Any:
+    """Parse an environment or ``--set`` string into the field's type (best effort)."""
+    text = raw.strip()
+    if tp is bool:
+        low = text.lower()
+        if low in ("true", "yes", "on", "1"):
+            return True
+        if low in ("false", "no", "off", "0"):
+            return False
+        return raw
+    if tp in (int, float):
+        try:
+            return tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            return raw
+    if tp == tuple[str, ...]:
+        if text.startswith("["):
+            try:
+                return tomllib.loads(f"v = {text}")["v"]
+            except tomllib.TOMLDecodeError:
+                return raw
+        return [item.strip() for item in text.split(",") if item.strip()]
+    if text.startswith(('"', "'")):
+        try:
+            return tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            return raw
+    return raw
+
+
+def _check(value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
+    """Return the value converted to the field's type, or raise ValueError(expected ...)."""
+    bad = ValueError(_expected(tp, meta))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if tp is int or tp is float:
+        if isinstance(value, bool) or not isinstance(value, int if tp is int else (int, float)):
+            raise bad
+        value = tp(value)
+        if not math.isfinite(value):
+            raise bad
+        if (meta["min"] is not None and value < meta["min"]) or (
+                meta["max"] is not None and value > meta["max"]):
+            raise bad
+        return value
+    if tp == tuple[str, ...]:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise bad
+        if meta["pattern"] and not all(re.fullmatch(meta["pattern"], v) for v in value):
+            raise bad
+        return tuple(value)
+    if not isinstance(value, str):
+        raise bad
+    if meta["choices"] and value not in meta["choices"]:
+        raise bad
+    if meta["pattern"] and not re.fullmatch(meta["pattern"], value):
+        raise bad
+    return value
+
+
+def _show(value: Any, meta: Mapping[str, Any]) -> str:
+    if meta.get("secret") and isinstance(value, str):
+        return f"a {len(value)}-character string (not shown)"
+    return repr(value)
+
+
+class _Layers:
+    """Collects checked values per section.key, remembering the source of each."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, dict[str, Any]] = {}
+        self.origin: dict[str, str] = {}
+        self.order: dict[str, int] = {}
+        self.sections = _sections()
+
+    def set(self, origin: str, section: str, key: str, value: Any, *, text: bool) -> None:
+        if section not in self.sections:
+            raise ConfigError(f"{origin}: unknown section {section!r}; "
+                              f"{_unknown(section, list(self.sections))}")
+        keys = _keys(self.sections[section])
+        if key not in keys:
+            raise ConfigError(f"{origin}: {section}.{key}: unknown key; "
+                              f"{_unknown(key, list(keys))}")
+        f, tp = keys[key]
+        parsed = _from_text(value, tp) if text and isinstance(value, str) else value
+        try:
+            checked = _check(parsed, tp, f.metadata)
+        except ValueError as exc:
+            raise ConfigError(f"{origin}: {section}.{key}: expected {exc}, "
+                              f"got {_show(value, f.metadata)}") from None
+        self.values.setdefault(section, {})[key] = checked
+        self.origin[f"{section}.{key}"] = origin
+        self.order[f"{section}.{key}"] = len(self.order) + 1
+
+    def build(self) -> Config:
+        parts = {name: cls(**self.values.get(name, {})) for name, cls in self.sections.items()}
+        config = Config(**parts)
+        _cross_check(config, self)
+        return config
+
+
+def _cross_check(config: Config, layers: _Layers) -> None:
+    """Constraints between keys; the error names the source of the pair's last-set key."""
+
+    def fail(key: str, reason: str, other: str = "") -> None:
+        if layers.order.get(other, 0) > layers.order.get(key, 0):
+            key = other
+        raise ConfigError(f"{layers.origin.get(key, 'defaults')}: {key}: {reason}")
+
+    s = config.sectors
+    if s.min_range_m >= s.max_range_m:
+        fail("sectors.max_range_m", f"min_range_m must be below max_range_m, got "
+             f"{_fmt_num(s.min_range_m)} >= {_fmt_num(s.max_range_m)}", "sectors.min_range_m")
+    if s.confirm_m > s.confirm_n:
+        fail("sectors.confirm_m", f"confirm_m must be <= confirm_n, got {s.confirm_m} > "
+             f"{s.confirm_n}", "sectors.confirm_n")
+    if config.mavlink.require_signing and not config.mavlink.signing_key:
+        fail("mavlink.require_signing", "true needs mavlink.signing_key (64 hex digits)",
+             "mavlink.signing_key")
+    z = config.zenoh
+    if z.enabled and z.mode == "client" and not z.connect:
+        fail("zenoh.connect", "client mode needs at least one endpoint to connect to",
+             "zenoh.mode")
+    _check_spec(config, layers.origin)
+
+
+def _check_spec(config: Config, origin: Mapping[str, str]) -> None:
+    """The detector and source specs, with the parsers their packages use."""
+    from avoid.detectors import parse_spec
+    from radar_driver.source import parse_source_spec
+
+    for key, value, parse in (("detector.spec", config.detector.spec, parse_spec),
+                              ("radar.source", config.radar.source, parse_source_spec)):
+        try:
+            parse(value)
+        except RadarAvoidError as exc:
+            raise ConfigError(f"{origin.get(key, 'defaults')}: {key}: {exc}") from None
+
+
+def _watchdog_from_env(env: Mapping[str, str]) -> float | None:
+    """WatchdogSec in seconds from WATCHDOG_USEC, if systemd meant it for this process."""
+    usec = env.get("WATCHDOG_USEC")
+    if not usec:
+        return None
+    pid = env.get("WATCHDOG_PID")
+    if pid and pid.strip() != str(os.getpid()):
+        return None
+    try:
+        value = int(usec)
+    except ValueError:
+        raise ConfigError(f"environment WATCHDOG_USEC: expected an integer number of "
+                          f"microseconds, got {usec!r}") from None
+    if value <= 0:
+        raise ConfigError(f"environment WATCHDOG_USEC: expected an integer > 0, got {usec!r}")
+    return value / 1e6
+
+
+def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
+                overrides: list[str]) -> Config:
+    """Load the effective configuration.
+
+    Parameters
+    ----------
+    path : str, os.PathLike or None
+        A TOML file with one table per section; None uses the defaults alone.
+    env : Mapping[str, str]
+        The environment (``os.environ``): every ``AVOID_<SECTION>_<KEY>`` variable (upper case)
+        is applied, and ``WATCHDOG_USEC`` sets ``service.watchdog_s`` unless ``WATCHDOG_PID``
+        names another process.
+    overrides : list of str
+        ``section.key=value`` strings from ``--set``, applied last, in order.
+
+    Returns
+    -------
+    Config
+        Defaults < file < environment < overrides.
+
+    Raises
+    ------
+    ConfigError
+        One line with the source, the key and the reason: an unreadable file, invalid TOML,
+        an unknown section or key, a wrong type, a value out of range, or inconsistent keys.
+
+    Notes
+    -----
+    Environment and ``--set`` values are strings: numbers use TOML syntax, booleans accept
+    true/false/yes/no/on/off/1/0, lists accept a TOML list or comma-separated items. In the
+    file every value must have its TOML type.
+    """
+    layers = _Layers()
+    if path is not None:
+        origin = str(path)
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise ConfigError(f"{origin}: cannot read: {exc.strerror or exc}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{origin}: invalid TOML: {exc}") from None
+        for section, table in data.items():
+            if section not in layers.sections:
+                raise ConfigError(f"{origin}: unknown section {section!r}; "
+                                  f"{_unknown(section, list(layers.sections))}")
+            if not isinstance(table, dict):
+                raise ConfigError(f"{origin}: {section}: expected a table [{section}], "
+                                  f"got {table!r}")
+            for key, value in table.items():
+                layers.set(origin, section, key, value, text=False)
+
+    watchdog_s = _watchdog_from_env(env)
+    if watchdog_s is not None:
+        layers.set("environment WATCHDOG_USEC", "service", "watchdog_s", watchdog_s, text=False)
+    section_names = sorted(layers.sections, key=len, reverse=True)
+    for name in sorted(env):
+        if not name.startswith(ENV_PREFIX):
+            continue
+        rest = name[len(ENV_PREFIX):]
+        section = next((s for s in section_names if rest.startswith(s.upper() + "_")), None)
+        origin = f"environment {name}"
+        if section is None:
+            raise ConfigError(f"{origin}: unknown section {rest.partition('_')[0].lower()!r}; "
+                              f"expected {ENV_PREFIX}<SECTION>_<KEY> with a section of "
+                              f"{', '.join(layers.sections)}")
+        key = rest[len(section) + 1:].lower()
+        layers.set(origin, section, key, env[name], text=True)
+
+    for item in overrides:
+        origin = f"--set {item}"
+        dotted, eq, value = item.partition("=")
+        section, dot, key = dotted.strip().partition(".")
+        if not eq or not dot or not section or not key:
+            raise ConfigError(f"{origin}: expected section.key=value")
+        layers.set(origin, section, key, value, text=True)
+    return layers.build()
+
+
+def resolve_log_dir(log: LogSection, env: Mapping[str, str]) -> Path:
+    """The MCAP directory: ``log.dir``, a relative one under ``$LOGS_DIRECTORY`` when set."""
+    path = Path(log.dir)
+    base = env.get("LOGS_DIRECTORY", "").split(":")[0]
+    if not path.is_absolute() and base:
+        return Path(base) / path
+    return path
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return json.dumps(value)
+
+
+def config_to_toml(config: Config, *, comments: bool = False) -> str:
+    """The configuration as TOML text (the effective config written to logs and MCAP files).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration to write.
+    comments : bool
+        Put each key's description, unit and range above it (the example file's form).
+
+    Returns
+    -------
+    str
+        TOML that `load_config` reads back to ``config``, except that a secret (a non-empty
+        ``mavlink.signing_key``) is written as ``""`` with a "redacted" comment.
+    """
+    out: list[str] = []
+    for name, cls in _sections().items():
+        section = getattr(config, name)
+        if out:
+            out.append("")
+        if comments:
+            out.append(f"# {cls.__doc__.strip().splitlines()[0]}")
+        out.append(f"[{name}]")
+        for key, (f, tp) in _keys(cls).items():
+            value = getattr(section, key)
+            meta = f.metadata
+            if comments:
+                out += textwrap.wrap(_doc_line(tp, meta), 98, initial_indent="# ",
+                                     subsequent_indent="# ", break_on_hyphens=False)
+            if meta["secret"] and value:
+                out.append(f'{key} = ""  # redacted: a key is set')
+            else:
+                out.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(out) + "\n"
+
+
+def _type_name(tp: Any) -> str:
+    return {bool: "bool", int: "int", float: "float", str: "string"}.get(tp, "list of strings")
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    if meta["choices"]:
+        return " | ".join(meta["choices"])
+    lo, hi = meta["min"], meta["max"]
+    if lo is not None and hi is not None:
+        return f"{_fmt_num(lo)} .. {_fmt_num(hi)}"
+    if lo is not None:
+        return f">= {_fmt_num(lo)}"
+    if hi is not None:
+        return f"<= {_fmt_num(hi)}"
+    if meta["pattern"]:
+        return f"`{meta['pattern']}`"
+    return ""
+
+
+def _doc_line(tp: Any, meta: Mapping[str, Any]) -> str:
+    extra = [_type_name(tp)]
+    if meta["unit"]:
+        extra.append(meta["unit"])
+    rng = _range_text(meta)
+    if rng:
+        extra.append(rng)
+    return f"{meta['description']} ({', '.join(extra)})"
+
+
+def config_docs() -> str:
+    """Markdown reference of every key, generated from the field metadata (docs/CONFIG.md).
+
+    Returns
+    -------
+    str
+        A title, the precedence rules and one table per section with the key, type, default,
+        unit, range and description.
+    """
+    out = [
+        "# Configuration",
+        "",
+        "Generated from the field metadata in `service/config.py` by `config_docs()`; "
+        "regenerate with `python -m service.config > docs/CONFIG.md` (a test checks it).",
+        "",
+        "One TOML file (`systemd/avoid.toml` is the example, every key at its default), one "
+        "table per section. Precedence, later wins: defaults < the file (`--config FILE`) < "
+        "environment variables `AVOID_<SECTION>_<KEY>` (upper case, e.g. "
+        "`AVOID_MAVLINK_URL`; the `AVOID_` prefix is reserved) < `--set section.key=value` "
+        "on the command line. systemd's `WATCHDOG_USEC` sets `service.watchdog_s` in the "
+        "environment layer. Environment and `--set` values use TOML syntax for numbers, "
+        "true/false (or yes/no/on/off/1/0) for booleans and a TOML list or comma-separated "
+        "items for lists. Unknown sections or keys, wrong types and out-of-range values are "
+        "refused with one line (exit status 2).",
+    ]
+    defaults = Config()
+    for name, cls in _sections().items():
+        out += ["", f"## [{name}]", "", cls.__doc__.strip().splitlines()[0], "",
+                "| Key | Type | Default | Unit | Range | Description |",
+                "|---|---|---|---|---|---|"]
+        for key, (f, tp) in _keys(cls).items():
+            meta = f.metadata
+            default = _toml_value(getattr(getattr(defaults, name), key))
+            cells = [f"`{name}.{key}`", _type_name(tp), f"`{default}`", meta["unit"],
+                     _range_text(meta), meta["description"]]
+            out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.stdout.write(config_docs())
