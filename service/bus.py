@@ -1,0 +1,105 @@
+"""Zenoh transport of the pipeline's messages: loopback-only configs, protobuf payloads.
+
+`zenoh_config` never returns a bare default (which opens multicast scouting and listens on all
+interfaces, reference/mcap-zenoh-systemd.md sec. 2.2): multicast scouting is off and the
+endpoints are the explicit ones given, by default none (same-process only). `Bus` owns one
+session and closes it on exit, on SIGTERM and on errors (a callback-free design: subscribers
+use ring or FIFO channels, read from the application's thread, sec. 2.4).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Iterable
+
+from service import wire
+from service.topics import TOPICS, key
+
+
+def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
+    """A Zenoh config with multicast scouting off and only the given endpoints."""
+    import zenoh
+
+    doc = {"mode": mode, "scouting": {"multicast": {"enabled": False}},
+           "listen": {"endpoints": list(listen)}, "connect": {"endpoints": list(connect)}}
+    return zenoh.Config.from_json5(json.dumps(doc))
+
+
+class Bus:
+    """Publish and subscribe our messages by topic name (`service.topics.TOPICS`)."""
+
+    def __init__(self, listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
+        import zenoh
+
+        self._zenoh = zenoh
+        self.session = zenoh.open(zenoh_config(listen, connect, mode))
+        self._publishers: dict[str, object] = {}
+        self._subscribers: list = []
+
+    def publish(self, name: str, message, radar_id: str = "radar0") -> None:
+        """Encode and put ``message`` on topic ``name``."""
+        message_type = TOPICS[name].message_type
+        if message_type in ("MavlinkTx", "Status"):
+            payload = message  # already bytes (wire.encode_raw)
+        else:
+            _, payload = wire.encode(message)
+        self._publisher(key(name, radar_id), message_type).put(payload)
+
+    def _publisher(self, k: str, message_type: str):
+        pub = self._publishers.get(k)
+        if pub is None:
+            z = self._zenoh
+            enc = z.Encoding.APPLICATION_PROTOBUF.with_schema(wire.schema_name(message_type))
+            # the safety path must not drop silently: block rather than lose a frame
+            pub = self.session.declare_publisher(k, encoding=enc, express=True,
+                                                 congestion_control=z.CongestionControl.BLOCK)
+            self._publishers[k] = pub
+        return pub
+
+    def subscribe(self, name: str, radar_id: str = "*", size: int = 64):
+        """A `Subscription` to topic ``name`` (``radar_id`` ``*`` = every radar)."""
+        z = self._zenoh
+        handler = (z.handlers.RingChannel(size) if TOPICS[name].queue == "ring"
+                   else z.handlers.FifoChannel(size))
+        sub = self.session.declare_subscriber(key(name, radar_id), handler)
+        self._subscribers.append(sub)
+        return Subscription(sub, TOPICS[name].message_type)
+
+    def close(self) -> None:
+        for sub in self._subscribers:
+            try:
+                sub.undeclare()
+            except Exception:  # the session may already be gone; closing must not fail
+                pass
+        self._subscribers.clear()
+        self._publishers.clear()
+        self.session.close()
+
+    def __enter__(self) -> "Bus":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class Subscription:
+    """Decoded messages of one subscriber: `poll` (non-blocking) and `get(timeout_s)`."""
+
+    def __init__(self, sub, message_type: str):
+        self._sub = sub
+        self.message_type = message_type
+
+    def poll(self):
+        sample = self._sub.try_recv()
+        if sample is None:
+            return None
+        return wire.decode(self.message_type, sample.payload.to_bytes())
+
+    def get(self, timeout_s: float):
+        deadline = time.monotonic() + timeout_s
+        while True:
+            msg = self.poll()
+            if msg is not None or time.monotonic() >= deadline:
+                return msg
+            time.sleep(0.0005)

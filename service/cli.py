@@ -1,0 +1,44 @@
+"""CLI glue of `avoid run` and `avoid node`: config layers, logging, the runner."""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+
+from service.config import load_config
+
+
+def _config(args):
+    overrides = list(args.set)
+    for flag, key in (("source", "radar.source"), ("mavlink", "mavlink.url"),
+                      ("detector", "detector.spec")):
+        value = getattr(args, flag, None)
+        if value:
+            overrides.append(f"{key}={value}")
+    return load_config(args.config, os.environ, overrides)
+
+
+def _logging() -> None:
+    # under systemd (JOURNAL_STREAM set) the journal adds the time; a priority prefix instead
+    journal = "JOURNAL_STREAM" in os.environ
+    fmt = "<%(levelno)s>%(name)s: %(message)s" if journal else "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    logging.basicConfig(level=logging.INFO, format=fmt, stream=sys.stderr)
+
+
+def run_cli(args) -> int:
+    from service.runner import run
+
+    cfg = _config(args)
+    _logging()
+    stats = run(cfg, duration_s=args.duration)
+    print(f"done: {stats.line(__import__('time').time_ns())}", file=sys.stderr)
+    return 0
+
+
+def node_cli(args) -> int:
+    from service.runner import run_node
+
+    cfg = _config(args)
+    _logging()
+    return run_node(args.name, cfg, duration_s=args.duration)

@@ -1,0 +1,282 @@
+"""The service: `avoid run` (the whole pipeline in one process) and `avoid node NAME` (one node
+of it as its own process, over Zenoh).
+
+In-process, one loop reads the radar (with a timeout of one frame period, so the watchdog and
+the MAVLink link are serviced even when the radar stalls), runs the detector, the sector map
+and the bridge, and publishes every message on Zenoh when enabled. Time comes from an injected
+clock. The per-frame latency from a frame's arrival to the moment its map is handed to the
+MAVLink link (or, for a split pipeline, published) is measured on every frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avoid.frames import Mount, ObstacleMap, RadarConfig, VehicleState
+from avoid.nodes import DetectorNode, SectorNode
+from avoid.obstacles import ObstacleParams
+from avoid.sectors import SectorMapper, SectorParams
+from service.config import Config
+
+log = logging.getLogger("radar_avoid.service")
+
+NODES = ("radar", "detector", "sectors", "bridge")
+
+
+def _mount(cfg: Config) -> Mount:
+    r = cfg.radar
+    return Mount(math.radians(r.mount_yaw_deg), math.radians(r.mount_pitch_deg),
+                 math.radians(r.mount_roll_deg), (r.mount_x_m, r.mount_y_m, r.mount_z_m))
+
+
+def make_detector(cfg: Config) -> DetectorNode:
+    return DetectorNode(cfg.detector.spec, cfg.detector.threshold,
+                        ObstacleParams(beamformer=cfg.obstacles.beamformer,
+                                       fov_rad=math.radians(cfg.obstacles.fov_deg)))
+
+
+def make_sectors(cfg: Config) -> SectorNode:
+    s = cfg.sectors
+    params = SectorParams(min_range_m=s.min_range_m, max_range_m=s.max_range_m,
+                          fov_rad=math.radians(cfg.obstacles.fov_deg), confirm_m=s.confirm_m,
+                          confirm_n=s.confirm_n, hold_s=s.hold_s, ground_margin_m=s.ground_margin_m)
+    return SectorNode(SectorMapper(params))
+
+
+def make_bridge(cfg: Config):
+    from mavlink.bridge import Bridge, BridgeParams
+
+    m = cfg.mavlink
+    url = m.url
+    if url.startswith("/dev/") and "," not in url:
+        url = f"{url},{m.baud}"
+    params = BridgeParams(rate_hz=m.rate_hz, stale_after_s=m.stale_after_s,
+                          min_cm=int(round(cfg.sectors.min_range_m * 100)),
+                          max_cm=int(round(cfg.sectors.max_range_m * 100)),
+                          system_id=m.system_id or None, component_id=m.component_id,
+                          signing_key_hex=m.signing_key or None,
+                          require_signing=m.require_signing)
+    return Bridge(url, params)
+
+
+def make_source(cfg: Config, clock=None):
+    from radar_driver.source import make_source as _make
+
+    src = _make(cfg.radar.source, clock=clock)
+    return src
+
+
+def with_mount(config: RadarConfig, cfg: Config) -> RadarConfig:
+    from dataclasses import replace
+
+    return replace(config, radar_id=cfg.radar.radar_id, mount=_mount(cfg))
+
+
+@dataclass
+class RunStats:
+    """What the service has done; the status line and the end summary print it."""
+
+    frames: int = 0
+    detections: int = 0
+    maps: int = 0
+    latency_ns: list = field(default_factory=list)
+    nearest_m: float = math.inf
+    started_ns: int = 0
+
+    def latency_ms(self, q: float) -> float:
+        if not self.latency_ns:
+            return float("nan")
+        return float(np.percentile(np.asarray(self.latency_ns[-10_000:]) / 1e6, q))
+
+    def line(self, now_ns: int) -> str:
+        dt = max((now_ns - self.started_ns) / 1e9, 1e-9)
+        near = "none" if not math.isfinite(self.nearest_m) else f"{self.nearest_m:.2f} m"
+        return (f"frames {self.frames} ({self.frames / dt:.1f}/s), detections "
+                f"{self.detections}, nearest {near}, latency p50 {self.latency_ms(50):.2f} ms "
+                f"p99 {self.latency_ms(99):.2f} ms")
+
+
+class Pipeline:
+    """driver -> detector -> sectors -> bridge in one process, stepped by `step`.
+
+    ``bridge`` and ``bus`` are optional (None: no MAVLink, no Zenoh), so tests and replays
+    can run the pure chain; ``clock`` gives nanoseconds (default `time.time_ns`).
+    """
+
+    def __init__(self, cfg: Config, *, source, bridge=None, bus=None, clock=None):
+        self.cfg = cfg
+        self.clock = clock or time.time_ns
+        self.source = source
+        self.detector = make_detector(cfg)
+        self.sectors = make_sectors(cfg)
+        self.bridge = bridge
+        self.bus = bus
+        self.stats = RunStats(started_ns=self.clock())
+        self.last_map: ObstacleMap | None = None
+
+    def step(self, timeout_s: float) -> ObstacleMap | None:
+        """Read one frame (or time out), process it, service the link; the map made, if any."""
+        frame = self.source.read_frame(timeout_s)
+        now = self.clock()
+        obstacle_map = None
+        if frame is not None:
+            arrival = now
+            config = with_mount(frame.config, self.cfg)
+            self.sectors.on_config(config)
+            from dataclasses import replace
+
+            frame = replace(frame, radar_id=config.radar_id, config=config)
+            detections = self.detector.update(frame, self.clock())
+            obstacle_map = self.sectors.update(detections, self.clock())
+            self.stats.frames += 1
+            self.stats.detections += len(detections.detections)
+            self.stats.maps += 1
+            finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
+            self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
+            self.last_map = obstacle_map
+            if self.bus is not None:
+                self.bus.publish("frame", frame, config.radar_id)
+                self.bus.publish("detections", detections, config.radar_id)
+                self.bus.publish("obstacles", obstacle_map)
+        if self.bridge is not None:
+            state = self.bridge.step(self.clock(), obstacle_map)
+            if state is not None:
+                self.sectors.on_vehicle(state)
+                if self.bus is not None:
+                    self.bus.publish("vehicle", state)
+        if frame is not None:
+            self.stats.latency_ns.append(self.clock() - arrival)
+        return obstacle_map
+
+
+class _Stop:
+    """SIGTERM/SIGINT set a flag; the loop notices within one step."""
+
+    def __init__(self):
+        self.requested = False
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+
+def _bus_from(cfg: Config):
+    if not cfg.zenoh.enabled:
+        return None
+    from service.bus import Bus
+
+    return Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
+
+
+def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.0,
+        out=sys.stderr) -> RunStats:
+    """`avoid run`: the whole pipeline until SIGTERM/SIGINT or ``duration_s``."""
+    from service.notify import Notifier
+
+    notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
+    stop = _Stop()
+    source = make_source(cfg).open()
+    bridge = bus = None
+    try:
+        bridge = make_bridge(cfg)
+        bus = _bus_from(cfg)
+        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus)
+        period = source.frame_period_s or 0.1
+        t_end = None if duration_s is None else time.monotonic() + duration_s
+        ready = False
+        next_status = time.monotonic() + status_every_s
+        tty = out.isatty()
+        while not stop.requested and not source.exhausted:
+            if t_end is not None and time.monotonic() >= t_end:
+                break
+            pipe.step(period)
+            notifier.watchdog()
+            if not ready and source.status.state.value == "ok" and bridge.status.connected:
+                notifier.ready()
+                ready = True
+            if time.monotonic() >= next_status:
+                next_status += status_every_s
+                line = pipe.stats.line(time.time_ns())
+                notifier.status(line)
+                print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,
+                      flush=True)
+        notifier.stopping()
+        if tty:
+            print(file=out)
+        return pipe.stats
+    finally:
+        source.close()
+        if bridge is not None:
+            bridge.close()
+        if bus is not None:
+            bus.close()
+
+
+def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
+    """`avoid node NAME`: one node of the pipeline as its own process, over Zenoh."""
+    from service.bus import Bus
+
+    if name not in NODES:
+        from service.config import ConfigError
+
+        raise ConfigError(f"unknown node {name!r}; known: {', '.join(NODES)}")
+    stop = _Stop()
+    t_end = None if duration_s is None else time.monotonic() + duration_s
+    bus = Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
+    clock = time.time_ns
+    try:
+        def alive() -> bool:
+            return not stop.requested and (t_end is None or time.monotonic() < t_end)
+
+        if name == "radar":
+            with make_source(cfg, clock) as src:
+                while alive() and not src.exhausted:
+                    frame = src.read_frame(src.frame_period_s or 0.1)
+                    if frame is not None:
+                        from dataclasses import replace
+
+                        config = with_mount(frame.config, cfg)
+                        bus.publish("frame", replace(frame, radar_id=config.radar_id,
+                                                     config=config), config.radar_id)
+        elif name == "detector":
+            det = make_detector(cfg)
+            sub = bus.subscribe("frame", size=256)
+            while alive():
+                frame = sub.get(0.05)
+                if frame is not None:
+                    bus.publish("detections", det.update(frame, clock()), frame.radar_id)
+        elif name == "sectors":
+            node = make_sectors(cfg)
+            sub_frames = bus.subscribe("frame", size=256)
+            sub_det = bus.subscribe("detections", size=256)
+            sub_veh = bus.subscribe("vehicle")
+            while alive():
+                while (f := sub_frames.poll()) is not None:
+                    node.on_config(f.config)
+                while (v := sub_veh.poll()) is not None:
+                    node.on_vehicle(v)
+                d = sub_det.get(0.05)
+                if d is not None:
+                    bus.publish("obstacles", node.update(d, clock()))
+        elif name == "bridge":
+            bridge = make_bridge(cfg)
+            sub = bus.subscribe("obstacles", size=256)
+            try:
+                while alive():
+                    m = sub.get(0.01)
+                    state = bridge.step(clock(), m)
+                    if state is not None:
+                        bus.publish("vehicle", state)
+            finally:
+                bridge.close()
+        return 0
+    finally:
+        bus.close()
