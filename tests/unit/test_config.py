@@ -236,7 +236,8 @@ class TestErrors:
 
     def test_m_of_n(self, tmp_path):
         path = write(tmp_path, "[sectors]\nconfirm_m = 4\n")
-        self.check(rf"^{path}: sectors\.confirm_m: confirm_m must be <= confirm_n, got 4 > 3$", path)
+        self.check(rf"^{path}: sectors\.confirm_m: confirm_m must be <= confirm_n, got 4 > 3$",
+                   path)
 
     def test_signing_needs_a_key(self):
         self.check(r"mavlink\.require_signing: true needs mavlink\.signing_key",
