@@ -27,6 +27,7 @@ See docs/SECTORS.md for the ground rule and the persistence trade-off.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 
@@ -369,7 +370,10 @@ class SectorParams:
         the floor's clutter (carpet, cables).
     no_agl_min_drop_m : float or None
         Without altitude: a detection at least this far below the vehicle origin is called
-        ground [m] (an assumed minimum flying height); None disables this test.
+        ground [m] (an assumed minimum flying height); None (default) disables this test.
+        With both no-altitude tests off (the default), nothing is rejected without altitude:
+        a floor echo then shows as an obstacle (a false alarm) rather than risking a missed
+        one.
     no_agl_max_depression_rad : float or None
         Without altitude: a detection seen more than this below the horizontal (from the
         vehicle origin) is called ground [rad]; None (default) disables this test.
@@ -391,7 +395,7 @@ class SectorParams:
     nan_azimuth: str = "spread"
     ground_reject: bool = True
     ground_margin_m: float = 0.2
-    no_agl_min_drop_m: float | None = 1.0
+    no_agl_min_drop_m: float | None = None
     no_agl_max_depression_rad: float | None = None
     confirm_m: int = 2
     confirm_n: int = 3
@@ -482,6 +486,30 @@ def ground_mask(
     if params.no_agl_max_depression_rad is not None:
         out |= np.arctan2(-z, h) > params.no_agl_max_depression_rad
     return out
+
+
+def m_of_n_probability(p_hit: float, confirm_m: int, confirm_n: int) -> float:
+    """Probability that at least M of N independent cycles are hits, each with ``p_hit``.
+
+    ``sum_{k=M..N} C(N, k) p^k (1 - p)^(N - k)``: the per-cycle, per-sector false-alarm rate
+    of the `SectorMapper`'s M-of-N rule (with ``hold_s = 0``) when a sector has a false hit
+    with probability ``p_hit`` per cycle, independently from cycle to cycle.
+
+    Examples
+    --------
+    >>> round(m_of_n_probability(1e-2, 2, 3), 8)
+    0.000298
+    >>> m_of_n_probability(0.5, 1, 1)
+    0.5
+    """
+    if not (0.0 <= p_hit <= 1.0):
+        raise InputError(f"p_hit must be in [0, 1], got {p_hit}")
+    if int(confirm_m) != confirm_m or not (1 <= confirm_m <= confirm_n):
+        raise InputError(f"need 1 <= confirm_m <= confirm_n, got {confirm_m}, {confirm_n}")
+    n = int(confirm_n)
+    return float(
+        sum(comb(n, k) * p_hit**k * (1.0 - p_hit) ** (n - k) for k in range(int(confirm_m), n + 1))
+    )
 
 
 # --------------------------------------------------------------------------------------------
