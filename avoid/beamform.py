@@ -147,6 +147,40 @@ def spectrum_peaks(spectrum, angles_rad, *, max_peaks: int = 3, rel_threshold_db
     return np.array(out), p[idx]
 
 
+def spectra_peaks(spectra, angles_rad, *, max_peaks: int = 3, rel_threshold_db: float = 6.0):
+    """`spectrum_peaks` of K spectra at once: [K, A] -> azimuths [K, max_peaks] (NaN-padded).
+
+    The same rule per row (local maxima within ``rel_threshold_db`` of the row's maximum,
+    strongest first, parabolic refinement), vectorised over rows for the per-frame path.
+    """
+    p = np.asarray(spectra, dtype=np.float64)
+    theta = np.asarray(angles_rad, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != theta.size or theta.size < 2:
+        raise InputError(f"spectra [K, {theta.size}] expected, got {p.shape}")
+    k, a = p.shape
+    out = np.full((k, max_peaks), np.nan)
+    if k == 0:
+        return out
+    pad = np.full((k, 1), -np.inf)
+    padded = np.concatenate([pad, p, pad], axis=1)
+    is_max = (p > padded[:, :-2]) & (p >= padded[:, 2:])
+    floor = p.max(axis=1, keepdims=True) * 10 ** (-rel_threshold_db / 10)
+    candidate = np.where(is_max & (p >= floor), p, -np.inf)
+    order = np.argsort(-candidate, axis=1, kind="stable")[:, :max_peaks]
+    best = np.take_along_axis(candidate, order, axis=1)
+    valid = np.isfinite(best)
+    left = np.take_along_axis(padded, order, axis=1)  # padded index i = sample i - 1
+    centre = np.take_along_axis(p, order, axis=1)
+    right = np.take_along_axis(padded, order + 2, axis=1)
+    denom = left - 2.0 * centre + right
+    interior = (order > 0) & (order < a - 1) & (denom < 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        offset = np.where(interior, np.clip(0.5 * (left - right) / denom, -0.5, 0.5), 0.0)
+    step = theta[1] - theta[0]
+    out[valid] = (theta[order] + step * offset)[valid]
+    return out
+
+
 def parabolic_offset(left: float, centre: float, right: float) -> float:
     """Offset in samples, in [-0.5, 0.5], of the vertex of the parabola through three samples."""
     denom = left - 2.0 * centre + right

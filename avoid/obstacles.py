@@ -11,8 +11,10 @@ from avoid.beamform import (
     BEAMFORMERS,
     DEFAULT_FOV_RAD,
     angle_grid,
+    doa_bartlett,
+    doa_capon,
     parabolic_offset,
-    spectrum_peaks,
+    spectra_peaks,
     steering_matrix,
 )
 from avoid.errors import InputError
@@ -39,7 +41,9 @@ class ObstacleParams:
 @lru_cache(maxsize=16)
 def _grid(n_elements: int, fov_rad: float, step_rad: float) -> tuple[np.ndarray, np.ndarray]:
     angles = angle_grid(fov_rad, step_rad)
-    return angles, steering_matrix(n_elements, angles)
+    steering = steering_matrix(n_elements, angles).astype(np.complex64)
+    steering.setflags(write=False)
+    return angles, steering
 
 
 def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -68,6 +72,24 @@ def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
     left = np.where(left_in, left, -np.inf)
     right = np.where(right_in, right, -np.inf)
     return np.flatnonzero(m & (p > left) & (p >= right))
+
+
+def refine_range_bins(profile: np.ndarray, peaks: np.ndarray) -> np.ndarray:
+    """`refine_range_bin` of several peaks at once (fractional bins, float64)."""
+    p = np.asarray(profile, dtype=np.float64)
+    k = np.asarray(peaks, dtype=np.intp)
+    out = k.astype(np.float64)
+    inner = (k > 0) & (k < p.size - 1)
+    if not inner.any():
+        return out
+    ki = k[inner]
+    with np.errstate(divide="ignore"):
+        y = 20.0 * np.log10(np.maximum(np.stack([p[ki - 1], p[ki], p[ki + 1]]), 1e-300))
+    denom = y[0] - 2.0 * y[1] + y[2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = np.where(denom < 0, np.clip(0.5 * (y[0] - y[2]) / denom, -0.5, 0.5), 0.0)
+    out[inner] = ki + off
+    return out
 
 
 def refine_range_bin(profile: np.ndarray, k: int) -> float:
@@ -111,30 +133,24 @@ def frame_obstacles(
     bin_m = frame.config.range_resolution_m
     peaks = cluster_peaks(profile, mask)
     out: list[Detection] = []
+    ranges_m = refine_range_bins(profile, peaks) * bin_m
     if frame.bins is not None and peaks.size:
         bins = np.asarray(frame.bins)
         if bins.ndim != 2 or bins.shape[1] != profile.size:
             raise InputError(f"bins must be [V, {profile.size}], got {bins.shape}")
         angles, steering = _grid(bins.shape[0], params.fov_rad, params.angle_step_rad)
-        beamform = BEAMFORMERS[params.beamformer]
         if params.beamformer == "bartlett":
-            spectra = beamform(bins[:, peaks], steering).T  # [K, A]
+            spectra = doa_bartlett(bins[:, peaks], steering).T  # [K, A]
         else:
-            spectra = [beamform(bins[:, k], steering) for k in peaks]
-        for k, spectrum in zip(peaks, spectra):
-            azimuths, _ = spectrum_peaks(
-                spectrum,
-                angles,
-                max_peaks=params.max_targets_per_bin,
-                rel_threshold_db=params.rel_threshold_db,
-            )
-            r = refine_range_bin(profile, int(k)) * bin_m
-            for az in azimuths:
-                out.append(Detection(int(k), r, float(az), float(scores[k]), float(power[k])))
+            spectra = np.stack([doa_capon(bins[:, k], steering) for k in peaks])
+        azimuths = spectra_peaks(spectra, angles, max_peaks=params.max_targets_per_bin,
+                                 rel_threshold_db=params.rel_threshold_db)
+        for k, r, row in zip(peaks.tolist(), ranges_m.tolist(), azimuths):
+            for az in row[np.isfinite(row)].tolist():
+                out.append(Detection(k, r, az, float(scores[k]), float(power[k])))
     else:
-        for k in peaks:
-            r = refine_range_bin(profile, int(k)) * bin_m
-            out.append(Detection(int(k), r, float("nan"), float(scores[k]), float(power[k])))
+        for k, r in zip(peaks.tolist(), ranges_m.tolist()):
+            out.append(Detection(k, r, float("nan"), float(scores[k]), float(power[k])))
     return Detections(
         radar_id=frame.radar_id,
         seq=frame.seq,

@@ -10,11 +10,15 @@ use ring or FIFO channels, read from the application's thread, sec. 2.4).
 from __future__ import annotations
 
 import json
+import logging
 import time
 from typing import Iterable
 
+from avoid.errors import InputError
 from service import wire
 from service.topics import TOPICS, key
+
+log = logging.getLogger("radar_avoid.bus")
 
 
 def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
@@ -89,12 +93,20 @@ class Subscription:
     def __init__(self, sub, message_type: str):
         self._sub = sub
         self.message_type = message_type
+        self.malformed = 0  # payloads that did not decode (dropped, logged)
 
     def poll(self):
-        sample = self._sub.try_recv()
-        if sample is None:
-            return None
-        return wire.decode(self.message_type, sample.payload.to_bytes())
+        while True:
+            sample = self._sub.try_recv()
+            if sample is None:
+                return None
+            try:
+                return wire.decode(self.message_type, sample.payload.to_bytes())
+            except InputError as exc:
+                self.malformed += 1
+                if self.malformed <= 3 or self.malformed % 1000 == 0:
+                    log.warning("%s on %s dropped (%d so far): %s", self.message_type,
+                                sample.key_expr, self.malformed, exc)
 
     def get(self, timeout_s: float):
         deadline = time.monotonic() + timeout_s

@@ -6,6 +6,11 @@ import logging
 import os
 import sys
 
+# The per-frame products are tiny: BLAS threads only add wake-up latency (milliseconds) to the
+# safety path. Set before numpy is imported by the runner; an explicit setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 from service.config import load_config
 
 

@@ -15,10 +15,11 @@ import math
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from avoid.errors import RadarAvoidError
 from avoid.frames import Mount, ObstacleMap, RadarConfig, VehicleState
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
@@ -74,8 +75,6 @@ def make_source(cfg: Config, clock=None):
 
 
 def with_mount(config: RadarConfig, cfg: Config) -> RadarConfig:
-    from dataclasses import replace
-
     return replace(config, radar_id=cfg.radar.radar_id, mount=_mount(cfg))
 
 
@@ -120,39 +119,52 @@ class Pipeline:
         self.bus = bus
         self.stats = RunStats(started_ns=self.clock())
         self.last_map: ObstacleMap | None = None
+        self._bad_frames = 0
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
-        """Read one frame (or time out), process it, service the link; the map made, if any."""
+        """Read one frame (or time out), process it, service the link; the map made, if any.
+
+        The MAVLink link is served before anything is published on Zenoh: the safety path
+        first. The latency of a frame is from its arrival to the end of the bridge step that
+        took its map.
+        """
         frame = self.source.read_frame(timeout_s)
-        now = self.clock()
-        obstacle_map = None
+        arrival = self.clock()
+        obstacle_map = detections = None
         if frame is not None:
-            arrival = now
             config = with_mount(frame.config, self.cfg)
             self.sectors.on_config(config)
-            from dataclasses import replace
-
             frame = replace(frame, radar_id=config.radar_id, config=config)
-            detections = self.detector.update(frame, self.clock())
-            obstacle_map = self.sectors.update(detections, self.clock())
+            try:
+                detections = self.detector.update(frame, self.clock())
+                obstacle_map = self.sectors.update(detections, self.clock())
+            except RadarAvoidError as exc:
+                # a bad frame or a clock jump (a source restarted): drop it, start the map
+                # afresh, keep running
+                self._bad_frames += 1
+                if self._bad_frames <= 3 or self._bad_frames % 100 == 0:
+                    log.warning("frame %d dropped (%d so far): %s", frame.seq, self._bad_frames,
+                                exc)
+                self.sectors.mapper.reset()
+                frame = None
+        state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
+        if state is not None:
+            self.sectors.on_vehicle(state)
+        if frame is not None:
+            self.stats.latency_ns.append(self.clock() - arrival)
             self.stats.frames += 1
             self.stats.detections += len(detections.detections)
             self.stats.maps += 1
             finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
             self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
             self.last_map = obstacle_map
-            if self.bus is not None:
-                self.bus.publish("frame", frame, config.radar_id)
-                self.bus.publish("detections", detections, config.radar_id)
+        if self.bus is not None:
+            if frame is not None:
+                self.bus.publish("frame", frame, frame.radar_id)
+                self.bus.publish("detections", detections, frame.radar_id)
                 self.bus.publish("obstacles", obstacle_map)
-        if self.bridge is not None:
-            state = self.bridge.step(self.clock(), obstacle_map)
             if state is not None:
-                self.sectors.on_vehicle(state)
-                if self.bus is not None:
-                    self.bus.publish("vehicle", state)
-        if frame is not None:
-            self.stats.latency_ns.append(self.clock() - arrival)
+                self.bus.publish("vehicle", state)
         return obstacle_map
 
 
@@ -241,8 +253,6 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                 while alive() and not src.exhausted:
                     frame = src.read_frame(src.frame_period_s or 0.1)
                     if frame is not None:
-                        from dataclasses import replace
-
                         config = with_mount(frame.config, cfg)
                         bus.publish("frame", replace(frame, radar_id=config.radar_id,
                                                      config=config), config.radar_id)
@@ -251,21 +261,40 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
             sub = bus.subscribe("frame", size=256)
             while alive():
                 frame = sub.get(0.05)
-                if frame is not None:
+                if frame is None:
+                    continue
+                try:
                     bus.publish("detections", det.update(frame, clock()), frame.radar_id)
+                except RadarAvoidError as exc:
+                    log.warning("detector: frame %d of %s dropped: %s", frame.seq, frame.radar_id,
+                                exc)
         elif name == "sectors":
             node = make_sectors(cfg)
             sub_frames = bus.subscribe("frame", size=256)
             sub_det = bus.subscribe("detections", size=256)
             sub_veh = bus.subscribe("vehicle")
-            while alive():
+            def take_configs() -> None:
                 while (f := sub_frames.poll()) is not None:
                     node.on_config(f.config)
+
+            while alive():
+                take_configs()
                 while (v := sub_veh.poll()) is not None:
                     node.on_vehicle(v)
                 d = sub_det.get(0.05)
-                if d is not None:
+                if d is None:
+                    continue
+                # the frame that carries the radar's config may come a moment after its
+                # detections (two publishers): wait a little for it
+                deadline = time.monotonic() + 0.5
+                while d.radar_id not in node.configs and time.monotonic() < deadline:
+                    take_configs()
+                    time.sleep(0.002)
+                try:
                     bus.publish("obstacles", node.update(d, clock()))
+                except RadarAvoidError as exc:
+                    log.warning("sectors: detections %d of %s dropped: %s", d.seq, d.radar_id, exc)
+                    node.mapper.reset()
         elif name == "bridge":
             bridge = make_bridge(cfg)
             sub = bus.subscribe("obstacles", size=256)

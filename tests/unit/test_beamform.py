@@ -105,3 +105,17 @@ class TestPeaks:
         p = np.array([0, 1, 0, 0.2, 0, 0.5, 0, 0, 0.0])
         found, powers = spectrum_peaks(p, theta, max_peaks=3, rel_threshold_db=6.0)
         assert powers.tolist() == [1.0, 0.5]  # 0.2 is 7 dB down
+
+
+def test_batched_peaks_equal_per_spectrum(rng):
+    # Random smooth spectra with several maxima: the vectorised picker agrees row by row
+    st = steering_matrix(8, GRID)
+    x = rng.normal(size=(8, 40)) + 1j * rng.normal(size=(8, 40))
+    spectra = doa_bartlett(x, st).T
+    from avoid.beamform import spectra_peaks
+
+    batch = spectra_peaks(spectra, GRID, max_peaks=3, rel_threshold_db=6.0)
+    for row, spectrum in zip(batch, spectra):
+        one, _ = spectrum_peaks(spectrum, GRID, max_peaks=3, rel_threshold_db=6.0)
+        np.testing.assert_allclose(row[: one.size], one, atol=1e-12)
+        assert np.all(np.isnan(row[one.size:]))
