@@ -14,7 +14,7 @@ import logging
 import time
 from typing import Iterable
 
-from avoid.errors import InputError
+from avoid.errors import InputError, RadarAvoidError
 from service import wire
 from service.topics import TOPICS, key
 
@@ -30,6 +30,10 @@ def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (), mode: 
     return zenoh.Config.from_json5(json.dumps(doc))
 
 
+class BusError(RadarAvoidError):
+    """The Zenoh session could not be opened (an endpoint in use, a bad endpoint)."""
+
+
 class Bus:
     """Publish and subscribe our messages by topic name (`service.topics.TOPICS`)."""
 
@@ -37,7 +41,11 @@ class Bus:
         import zenoh
 
         self._zenoh = zenoh
-        self.session = zenoh.open(zenoh_config(listen, connect, mode))
+        try:
+            self.session = zenoh.open(zenoh_config(listen, connect, mode))
+        except Exception as exc:  # zenoh raises ZError (and others) on a bad or busy endpoint
+            raise BusError(f"zenoh: cannot open a {mode} session listening on {list(listen)}, "
+                           f"connecting to {list(connect)}: {exc}") from None
         self._publishers: dict[str, object] = {}
         self._subscribers: list = []
 

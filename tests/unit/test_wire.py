@@ -53,3 +53,16 @@ def test_bus_drops_malformed_payloads_and_continues():
         bus.publish("frame", frame)
         got = sub.get(2.0)
         assert got is not None and got.seq == 0 and sub.malformed == 1
+
+
+def test_busy_endpoint_is_a_clear_error():
+    import socket
+
+    from service.bus import BusError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(BusError, match=f"cannot open a peer session listening on .*{port}"):
+            Bus(listen=[f"tcp/127.0.0.1:{port}"])

@@ -1,0 +1,191 @@
+"""Benchmark of the service's per-frame path and a compressed soak.
+
+1. Latency: frame arrival -> its map handed to the MAVLink link (a real pymavlink `udpout` to
+   a loopback socket), in-process, 256-bin frames with 8 virtual antennas from the simulator
+   (made beforehand, so their cost is not counted), paced at 30 FPS for 10 s; CPU of the
+   process over that time. Baseline in the same run: the same pipeline with OS-CFAR.
+   Targets: p99 <= 2 ms, CPU <= 5 % of one core.
+2. Split: the same frames through `avoid node detector` and `avoid node sectors` processes
+   over Zenoh on loopback: frame published -> obstacle map received.
+3. Soak: 100,000 frames at full speed (``--soak N``): memory (tracemalloc peak and RSS) and
+   latency p99 of the first and last tenth, no frame lost.
+
+    python bench/bench_pipeline.py [--seconds 10] [--soak 100000] [--no-split]
+"""
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import resource  # noqa: E402
+import socket  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import tracemalloc  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from radar_driver.sim.simulator import Simulator  # noqa: E402
+from service.config import load_config  # noqa: E402
+from service.runner import Pipeline, make_bridge  # noqa: E402
+
+
+class Frames:
+    """A source replaying pre-made frames with fresh stamps, optionally paced."""
+
+    frame_period_s = 1 / 30
+    exhausted = False
+
+    def __init__(self, frames, paced: bool, limit: int):
+        self.frames, self.paced, self.limit, self.i = frames, paced, limit, 0
+        self.t0 = time.monotonic()
+
+    def read_frame(self, timeout_s):
+        if self.i >= self.limit:
+            self.exhausted = True
+            return None
+        if self.paced:
+            due = self.t0 + self.i * self.frame_period_s
+            wait = due - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        f = self.frames[self.i % len(self.frames)]
+        self.i += 1
+        return replace(f, seq=self.i, t_sample_ns=time.time_ns(), t_publish_ns=time.time_ns())
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def paced_run(frames, detector: str, seconds: float, port: int):
+    cfg = load_config(None, {}, [f"detector.spec={detector}", "zenoh.enabled=false",
+                                 f"mavlink.url=udpout:127.0.0.1:{port}"])
+    bridge = make_bridge(cfg)
+    n = int(seconds * 30)
+    pipe = Pipeline(cfg, source=Frames(frames, True, n), bridge=bridge)
+    for _ in range(30):  # warm-up outside the measurement
+        pipe.step(0.1)
+    pipe.stats.latency_ns.clear()
+    pipe.source = Frames(frames, True, n)
+    cpu0, t0 = time.process_time(), time.monotonic()
+    while not pipe.source.exhausted:
+        pipe.step(0.1)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - t0
+    bridge.close()
+    lat = np.asarray(pipe.stats.latency_ns) / 1e6
+    return lat, 100.0 * cpu / wall, bridge.status.sent
+
+
+def split_run(frames, seconds: float):
+    from service.bus import Bus
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    common = ["--set", "zenoh.mode=client", "--set", "zenoh.listen=",
+              "--set", f"zenoh.connect={endpoint}"]
+    lat = []
+    with Bus(listen=[endpoint], mode="router") as bus:
+        procs = [subprocess.Popen([sys.executable, "-m", "avoid.cli", "node", n, *common],
+                                  stderr=subprocess.DEVNULL) for n in ("sectors", "detector")]
+        try:
+            sub = bus.subscribe("obstacles", size=1024)
+            time.sleep(2.0)
+            src = Frames(frames, False, int(seconds * 30))
+            sent = {}
+            t0 = time.monotonic()
+            while not src.exhausted:
+                due = t0 + src.i / 30.0
+                while time.monotonic() < due:  # receive while waiting for the next frame
+                    m = sub.poll()
+                    if m is not None:
+                        lat.append((time.time_ns() - sent[m.t_sample_ns]) / 1e6)
+                    else:
+                        time.sleep(0.0002)
+                f = src.read_frame(0.1)
+                if f is None:
+                    break
+                sent[f.t_sample_ns] = time.time_ns()
+                bus.publish("frame", replace(f, radar_id="front",
+                                             config=replace(f.config, radar_id="front")), "front")
+                while (m := sub.poll()) is not None:
+                    lat.append((time.time_ns() - sent[m.t_sample_ns]) / 1e6)
+            deadline = time.monotonic() + 2.0
+            while len(lat) < len(sent) and time.monotonic() < deadline:
+                m = sub.get(0.1)
+                if m is not None:
+                    lat.append((time.time_ns() - sent[m.t_sample_ns]) / 1e6)
+        finally:
+            for p in procs:
+                p.terminate()
+                p.wait(10)
+    return np.asarray(lat), len(sent)
+
+
+def soak(frames, n: int):
+    cfg = load_config(None, {}, ["zenoh.enabled=false"])
+    pipe = Pipeline(cfg, source=Frames(frames, False, n))
+    tracemalloc.start()
+    t0 = time.monotonic()
+    snap = []
+    while not pipe.source.exhausted:
+        pipe.step(0.1)
+        if pipe.stats.frames in (n // 10, n - 1):
+            snap.append(tracemalloc.get_traced_memory()[0] / 1e6)
+    wall = time.monotonic() - t0
+    tracemalloc.stop()
+    lat = np.asarray(pipe.stats.latency_ns) / 1e6
+    tenth = max(len(lat) // 10, 1)
+    return (pipe.stats.frames, wall, snap, np.percentile(lat[:tenth], 99),
+            np.percentile(lat[-tenth:], 99))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--soak", type=int, default=100_000)
+    ap.add_argument("--no-split", action="store_true")
+    args = ap.parse_args()
+    sim = Simulator("aisle", seed=1, n_tx=2)
+    frames = [sim.frame(i)[0] for i in range(90)]
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    port = rx.getsockname()[1]
+    print(f"in-process, 256 bins x 8 antennas, 30 FPS for {args.seconds:g} s, MAVLink to "
+          f"udpout 127.0.0.1:{port}")
+    results = {}
+    for name, spec in (("safa", "safa:D=15,train=10,guard=5"), ("os (baseline)", "os:k=0.7")):
+        lat, cpu, sent = paced_run(frames, spec, args.seconds, port)
+        results[name] = (lat, cpu)
+        print(f"  {name:14s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "
+              f"{np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms; CPU {cpu:.1f} % of a "
+              f"core; {sent} MAVLink messages sent")
+    lat, cpu = results["safa"]
+    p99 = np.percentile(lat, 99)
+    print(f"  p99 ratio os / safa: {np.percentile(results['os (baseline)'][0], 99) / p99:.2f}")
+    ok = p99 <= 2.0 and cpu <= 5.0
+    print(f"  targets p99 <= 2 ms, CPU <= 5 %: {'met' if ok else 'NOT met'}")
+    if not args.no_split:
+        lat, n = split_run(frames, args.seconds)
+        print(f"split over Zenoh (detector and sectors processes): {lat.size}/{n} maps, latency "
+              f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")
+    frames_done, wall, mem, p99_first, p99_last = soak(frames, args.soak)
+    print(f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f} "
+          f"frames/s); traced memory {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
+          f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
+          f"max RSS {rss_mb():.0f} MB")
+    rx.close()
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

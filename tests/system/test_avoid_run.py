@@ -1,0 +1,91 @@
+"""`avoid run` as a real process: the simulated radar, MAVLink to a loopback peer, sd_notify to
+a fake NOTIFY_SOCKET, SIGTERM; and its bad-input behaviour."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+
+def _env(tmp_path, notify):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    env["NOTIFY_SOCKET"] = notify
+    env["WATCHDOG_USEC"] = "1000000"
+    env["WATCHDOG_PID"] = ""  # the child's pid is unknown in advance: accept for any process
+    return env
+
+
+def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    # Given a MAVLink peer (a UDP socket) and a fake systemd notify socket
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    peer.settimeout(0.2)
+    notify_path = str(tmp_path / "notify")
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(notify_path)
+    notify.settimeout(0.05)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=2,n_tx=2",
+         "--mavlink", f"udpout:127.0.0.1:{peer.getsockname()[1]}", "--set", "zenoh.listen="],
+        env=_env(tmp_path, notify_path), stderr=subprocess.PIPE, text=True)
+    parser = mav.MAVLink(None)
+    got, states = {}, []
+    try:
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and got.get("OBSTACLE_DISTANCE", 0) < 10:
+            try:
+                data = peer.recv(4096)
+                for msg in parser.parse_buffer(data) or []:
+                    got[msg.get_type()] = got.get(msg.get_type(), 0) + 1
+                    if msg.get_type() == "OBSTACLE_DISTANCE":
+                        last = msg
+            except socket.timeout:
+                pass
+            try:
+                while True:
+                    states.append(notify.recv(4096).decode())
+            except (socket.timeout, BlockingIOError):
+                pass
+        # When systemd stops it
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=15)
+        try:
+            while True:
+                states.append(notify.recv(4096).decode())
+        except (socket.timeout, BlockingIOError):
+            pass
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        peer.close()
+        notify.close()
+    # Then OBSTACLE_DISTANCE and HEARTBEAT came, the last map says something about the scene,
+    assert got.get("OBSTACLE_DISTANCE", 0) >= 10 and got.get("HEARTBEAT", 0) >= 1, (got, err)
+    assert last.increment_f == 5.0 and len(last.distances) == 72
+    assert any(d < last.max_distance for d in last.distances), "no obstacle in front of shelves"
+    # systemd was told READY once, pinged, and told STOPPING; the process exited cleanly
+    text = "\n".join(states)
+    assert text.count("READY=1") == 1 and "WATCHDOG=1" in text and "STOPPING=1" in text, text
+    assert proc.returncode == 0, err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["run", "--set", "sectors.confirm_m=two"], "sectors.confirm_m"),
+    (["run", "--set", "nope.key=1"], "nope"),
+    (["run", "--source", "sim:warehouse", "--duration", "1"], "warehouse"),
+    (["node", "planner", "--set", "zenoh.listen="], "planner"),
+])
+def test_bad_input_one_line_exit_2(argv, match):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    proc = subprocess.run([sys.executable, "-m", "avoid.cli", *argv], env=env,
+                          capture_output=True, text=True, timeout=60)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and match in lines[0] and "Traceback" not in proc.stderr
