@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench results clean fuzz
+.PHONY: test demo demo-roc bench results clean fuzz
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
@@ -14,8 +14,14 @@ $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
-# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR.
+# The service as it flies, with no hardware: the simulated flight toward the shelves, the
+# whole pipeline, OBSTACLE_DISTANCE to udpout:127.0.0.1:14550 (where a ground station
+# listens), a live status line and a summary.
 demo: $(STAMP)
+	$(BIN)/avoid run --duration 15 --set zenoh.listen=
+
+# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR.
+demo-roc: $(STAMP)
 	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle \
 	    --label-mode peak --label-multipath --label-snr-db 10
 	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=15,train=10,guard=5 \
