@@ -103,6 +103,7 @@ class _TiStream(RadarSource):
     """Shared part of the two TI sources: the framer and the packet -> frame conversion."""
 
     OPTIONS = {"device": str, "sdk": int, "cfg": str, "radar_id": str}
+    MAX_PENDING = 4  # frames kept when the reader falls behind (older ones are dropped)
 
     def _setup_format(self, opts: dict, lines: list[str] | None) -> None:
         device = opts.get("device", "xwr18xx")
@@ -117,6 +118,7 @@ class _TiStream(RadarSource):
             self.frame_period_s = self.info.frame_period_ms / 1000.0
         self.radar_id = opts.get("radar_id", "radar0")
         self._base_resyncs = self._base_discarded = self._base_dropped = self._mismatches = 0
+        self._flooded = 0
         self.framer = None
         self._new_framer()
         self._pending: deque[RadarFrame] = deque()
@@ -125,7 +127,8 @@ class _TiStream(RadarSource):
         st = self._status
         st.resyncs = self._base_resyncs + self.framer.resyncs
         st.bytes_discarded = self._base_discarded + self.framer.bytes_discarded
-        st.dropped_frames = self._base_dropped + self.framer.dropped_frames + self._mismatches
+        st.dropped_frames = (self._base_dropped + self.framer.dropped_frames + self._mismatches
+                             + self._flooded)
 
     def _new_framer(self) -> None:
         """A fresh framer for a new stream (after a reconnect); its counts carry over."""
@@ -155,6 +158,9 @@ class _TiStream(RadarSource):
                 continue
             if frame is not None:
                 self._pending.append(frame)
+                if len(self._pending) > self.MAX_PENDING:  # a flood: the newest frames win
+                    self._pending.popleft()
+                    self._flooded += 1
         self._counters()
 
 

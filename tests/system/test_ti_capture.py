@@ -51,3 +51,13 @@ def test_probe_on_capture(tmp_path, capsys):
 def test_missing_capture_file(tmp_path, capsys):
     assert main(["probe", f"ti-capture:{tmp_path}/none.bin"]) == 2
     assert "none.bin" in capsys.readouterr().err
+
+
+def test_a_flood_keeps_the_newest_frames_and_counts_the_rest(tmp_path):
+    # Given 6 packets arriving in one read (a reader that fell behind)
+    cap, cfg, _ = write_capture(tmp_path)
+    with make_source(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},chunk=1000000") as src:
+        frames = list(src)
+        st = src.status
+    # Then only the newest 4 of the 5 complete ones are delivered, one counted as dropped
+    assert [f.seq for f in frames] == [1, 2, 3, 4] and st.dropped_frames == 1
