@@ -7,7 +7,7 @@
    Targets: p99 <= 2 ms, CPU <= 5 % of one core.
 2. Split: the same frames through `avoid node detector` and `avoid node sectors` processes
    over Zenoh on loopback: frame published -> obstacle map received.
-3. Soak: 100,000 frames at full speed (``--soak N``): memory (tracemalloc peak and RSS) and
+3. Soak: 100,000 frames at full speed (``--soak N``): resident memory at 10 % and at the end, and
    latency p99 of the first and last tenth, no frame lost.
 
     python bench/bench_pipeline.py [--seconds 10] [--soak 100000] [--no-split]
@@ -24,7 +24,6 @@ import socket  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-import tracemalloc  # noqa: E402
 from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -62,7 +61,7 @@ class Frames:
 
 
 def rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e6  # KiB -> MB
 
 
 def paced_run(frames, detector: str, seconds: float, port: int):
@@ -131,18 +130,22 @@ def split_run(frames, seconds: float):
     return np.asarray(lat), len(sent)
 
 
+def rss_now_mb() -> float:
+    """Resident memory now [MB] (Linux /proc; tracemalloc would slow the loop 3x)."""
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
 def soak(frames, n: int):
     cfg = load_config(None, {}, ["zenoh.enabled=false"])
     pipe = Pipeline(cfg, source=Frames(frames, False, n))
-    tracemalloc.start()
     t0 = time.monotonic()
     snap = []
     while not pipe.source.exhausted:
         pipe.step(0.1)
-        if pipe.stats.frames in (n // 10, n - 1):
-            snap.append(tracemalloc.get_traced_memory()[0] / 1e6)
+        if pipe.stats.frames in (n // 10, n - 1) and len(snap) < 2:
+            snap.append(rss_now_mb())
     wall = time.monotonic() - t0
-    tracemalloc.stop()
     lat = np.asarray(pipe.stats.latency_ns) / 1e6
     tenth = max(len(lat) // 10, 1)
     return (pipe.stats.frames, wall, snap, np.percentile(lat[:tenth], 99),
@@ -180,7 +183,7 @@ def main() -> int:
               f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")
     frames_done, wall, mem, p99_first, p99_last = soak(frames, args.soak)
     print(f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f} "
-          f"frames/s); traced memory {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
+          f"frames/s); RSS {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
           f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
           f"max RSS {rss_mb():.0f} MB")
     rx.close()
