@@ -62,22 +62,23 @@ def _add_probe(sub) -> None:
     pr.set_defaults(run="radar_driver.probe:run_cli")
 
 
+def _config_args(p) -> None:
+    p.add_argument("--config", help="TOML config (systemd/avoid.toml documents every key)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable)")
+
+
 def _add_service(sub) -> None:
     run = sub.add_parser("run", help="run the service: radar -> detector -> sectors -> MAVLink")
-    run.add_argument("--config", help="TOML config (systemd/avoid.toml documents every key)")
+    _config_args(run)
     run.add_argument("--source", help="radar source spec (radar.source)")
     run.add_argument("--mavlink", help="pymavlink connection string (mavlink.url)")
     run.add_argument("--detector", help="detector spec (detector.spec)")
-    run.add_argument("--duration", type=float, help="stop after this many seconds")
-    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                     help="override a config key (repeatable)")
     run.set_defaults(run="service.cli:run_cli")
     node = sub.add_parser("node", help="run one node of the pipeline as its own process (Zenoh)")
     node.add_argument("name", help="radar | detector | sectors | bridge")
-    node.add_argument("--config", help="TOML config")
-    node.add_argument("--duration", type=float, help="stop after this many seconds")
-    node.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                      help="override a config key (repeatable)")
+    _config_args(node)
     node.set_defaults(run="service.cli:node_cli")
 
 

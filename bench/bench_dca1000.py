@@ -19,11 +19,7 @@ without the DSP (``--no-dsp`` reports only the receive side).
     python bench/bench_dca1000.py [--seconds 5] [--fps 30] [--no-dsp]
 """
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS"):
-    os.environ[_var] = "1"
+import _common  # noqa: F401, E402  (before numpy: one BLAS thread, the repo on sys.path)
 
 import argparse  # noqa: E402
 import multiprocessing as mp  # noqa: E402
@@ -31,9 +27,7 @@ import socket  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 

@@ -7,18 +7,13 @@ several repeats (the VM's timer noise is large); the ratio against OS-CFAR is pr
     python bench/bench_detectors.py [--frames 10000] [--bins 256] [--repeats 5]
 """
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS"):
-    os.environ[_var] = "1"
+import _common  # noqa: E402  (before numpy: one BLAS thread, the repo on sys.path)
+from _common import best_time  # noqa: E402
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
@@ -43,15 +38,6 @@ SPECS = [
 BASELINE = "os:k=0.7,train=10,guard=5"
 TARGET_RATE = 20_000.0
 TARGET_RATIO = 3.0
-
-
-def best_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> int:

@@ -8,18 +8,12 @@ two give identical curves, prints the ratio, and fails (exit 1) when the sweep e
     python bench/bench_roc.py [--frames 100] [--bins 254] [--seed 0]
 """
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS"):
-    os.environ[_var] = "1"
+import _common  # noqa: F401, E402  (before numpy: one BLAS thread, the repo on sys.path)
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 

@@ -5,10 +5,7 @@ their first- and second-order wall images. The naive baseline builds the same AD
 one np.exp over [chirps, antennas, samples] per path, in the same process.
 """
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import _common  # noqa: F401, E402  (before numpy: one BLAS thread, the repo on sys.path)
 
 import time  # noqa: E402
 

@@ -10,19 +10,14 @@ packets/s.
     python bench/bench_ti_parser.py [--packets 5000] [--chunk 4096] [--repeats 3]
 """
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS"):
-    os.environ[_var] = "1"
+import _common  # noqa: E402  (before numpy: one BLAS thread, the repo on sys.path)
+from _common import best_time  # noqa: E402
 
 import argparse  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
@@ -87,15 +82,6 @@ def run_naive(stream: bytes, info, chunk: int) -> int:
                 n += 1
                 matched, packet, total = 0, bytearray(), 0
     return n
-
-
-def best_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> int:
