@@ -65,12 +65,11 @@ def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
     m = np.asarray(mask, dtype=bool)
     if p.shape != m.shape or p.ndim != 1:
         raise InputError(f"profile {p.shape} and mask {m.shape} must be equal 1-D arrays")
-    left = np.r_[-np.inf, p[:-1]]
-    right = np.r_[p[1:], -np.inf]
-    left_in = np.r_[False, m[:-1]]
-    right_in = np.r_[m[1:], False]
-    left = np.where(left_in, left, -np.inf)
-    right = np.where(right_in, right, -np.inf)
+    left = np.full(p.shape, -np.inf)
+    right = np.full(p.shape, -np.inf)
+    inside_left = m[1:] & m[:-1]  # bin i and its left neighbour i-1 both detected
+    left[1:] = np.where(inside_left, p[:-1], -np.inf)
+    right[:-1] = np.where(inside_left, p[1:], -np.inf)
     return np.flatnonzero(m & (p > left) & (p >= right))
 
 

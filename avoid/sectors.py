@@ -26,6 +26,8 @@ See docs/SECTORS.md for the ground rule and the persistence trade-off.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from math import comb
 
@@ -448,6 +450,16 @@ class SectorParams:
         return dict(self.fov_rad_by_radar).get(radar_id, self.fov_rad)
 
 
+@functools.lru_cache(maxsize=64)
+def _fov_sectors_cached(mount: Mount, fov_rad: float, roll_rad: float, pitch_rad: float,
+                        n_sectors: int, increment_rad: float, angle_offset_rad: float) -> np.ndarray:
+    """`fov_sectors`, memoised: a radar's coverage changes only with the attitude (read-only)."""
+    out = fov_sectors(mount, fov_rad, roll_rad, pitch_rad, n_sectors=n_sectors,
+                      increment_rad=increment_rad, angle_offset_rad=angle_offset_rad)
+    out.setflags(write=False)
+    return out
+
+
 def ground_mask(
     horizontal_range_m,
     height_m,
@@ -695,7 +707,8 @@ class SectorMapper:
         bearings, ranges = [np.empty(0)], [np.empty(0)]
         for radar_id, dets in detections_by_radar.items():
             cfg = radar_configs[radar_id]
-            seen |= fov_sectors(cfg.mount, p.fov_of(radar_id), roll, pitch, **layout)
+            seen |= _fov_sectors_cached(cfg.mount, p.fov_of(radar_id), float(roll), float(pitch),
+                                        p.n_sectors, p.increment_rad, p.angle_offset_rad)
             b, r = self._radar_points(dets, cfg, roll, pitch, altitude, max_range_m)
             bearings.append(b)
             ranges.append(r)

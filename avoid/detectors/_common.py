@@ -58,7 +58,10 @@ def mirror_pad(x: np.ndarray, half: int) -> np.ndarray:
 
     The mirror excludes the edge bin itself (numpy's ``reflect``): bin -1 is bin 1.
     """
-    return np.pad(x, ((0, 0), (half, half)), mode="reflect")
+    if half == 0:
+        return x.copy()
+    # the same as np.pad(x, ((0, 0), (half, half)), mode="reflect"), without its overhead
+    return np.concatenate([x[:, half:0:-1], x, x[:, -2 : -half - 2 : -1]], axis=1)
 
 
 def training_cells(x: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from avoid.detectors import DETECTORS, detect, parse_spec, score
-from avoid.detectors._common import block_sums, training_cells, window_sums
+from avoid.detectors._common import block_sums, mirror_pad, training_cells, window_sums
 from avoid.detectors.cfar_os import os_rank
 from avoid.detectors.cfar_trunc import truncated_ml, truncation_constants
 from avoid.detectors.safa import onehot_level
@@ -25,6 +25,12 @@ class TestWindows:
         # CUT 5: left 2, 3 and right 7, 8.
         assert left[0, 5].tolist() == [2.0, 3.0]
         assert right[0, 5].tolist() == [7.0, 8.0]
+
+    @pytest.mark.parametrize("half", [0, 1, 2, 5, 15, 39])
+    def test_mirror_pad_is_numpy_reflect(self, rng, half):
+        x = rng.random((3, 40))
+        expect = np.pad(x, ((0, 0), (half, half)), mode="reflect")
+        np.testing.assert_array_equal(mirror_pad(x, half), expect)
 
     def test_window_sums_match_training_cells(self, rng):
         x = rng.random((3, 40))
