@@ -167,11 +167,11 @@ def spectra_peaks(spectra, angles_rad, *, max_peaks: int = 3, rel_threshold_db: 
     floor = p.max(axis=1, keepdims=True) * 10 ** (-rel_threshold_db / 10)
     candidate = np.where(is_max & (p >= floor), p, -np.inf)
     order = np.argsort(-candidate, axis=1, kind="stable")[:, :max_peaks]
-    best = np.take_along_axis(candidate, order, axis=1)
-    valid = np.isfinite(best)
-    left = np.take_along_axis(padded, order, axis=1)  # padded index i = sample i - 1
-    centre = np.take_along_axis(p, order, axis=1)
-    right = np.take_along_axis(padded, order + 2, axis=1)
+    rows = np.arange(k)[:, None]
+    valid = np.isfinite(candidate[rows, order])
+    left = padded[rows, order]  # padded index i = sample i - 1
+    centre = p[rows, order]
+    right = padded[rows, order + 2]
     denom = left - 2.0 * centre + right
     interior = (order > 0) & (order < a - 1) & (denom < 0)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -89,9 +89,11 @@ class BridgeLogic:
             min_cm, max_cm = map_limits_cm(obstacle_map)
         else:
             min_cm, max_cm = self.params.min_cm, self.params.max_cm
-        # Encode now so that a bad map raises here, at the caller's message, not in tick().
-        encode_obstacle_distance(obstacle_map, min_cm=min_cm, max_cm=max_cm,
-                                 time_usec=max(0, obstacle_map.t_sample_ns) // 1000)
+        # Encode now so that a bad map raises here, at the caller's message, not in tick();
+        # tick() sends these fields (a map is encoded once however often it is sent).
+        self._encoded = encode_obstacle_distance(
+            obstacle_map, min_cm=min_cm, max_cm=max_cm,
+            time_usec=max(0, obstacle_map.t_sample_ns) // 1000)
         self._map, self._map_rx_ns, self._limits_cm = obstacle_map, now_ns, (min_cm, max_cm)
 
     def on_vehicle_message(self, msg_type: str, fields: dict, now_ns: int, *,
@@ -198,10 +200,7 @@ class BridgeLogic:
             if self._next_od_ns is None:
                 self._next_od_ns = now_ns
             if now_ns >= self._next_od_ns:
-                min_cm, max_cm = self._limits_cm
-                out.append(("OBSTACLE_DISTANCE", encode_obstacle_distance(
-                    self._map, min_cm=min_cm, max_cm=max_cm,
-                    time_usec=max(0, self._map.t_sample_ns) // 1000)))
+                out.append(("OBSTACLE_DISTANCE", dict(self._encoded)))
                 self._next_od_ns += self._period_ns
                 if self._next_od_ns <= now_ns:
                     self._next_od_ns = now_ns + self._period_ns
