@@ -56,7 +56,17 @@ class Bus:
             payload = message  # already bytes (wire.encode_raw)
         else:
             _, payload = wire.encode(message)
-        self._publisher(key(name, radar_id), message_type).put(payload)
+        self.put(key(name, radar_id), message_type, payload)
+
+    def put(self, k: str, message_type: str, payload: bytes) -> None:
+        """Put an encoded payload on key ``k`` (its encoding names ``message_type``)."""
+        self._publisher(k, message_type).put(payload)
+
+    def subscribe_all(self, key_expr: str = "avoid/**", size: int = 1024):
+        """A FIFO subscriber to raw samples of every key (for the logger): ``poll_raw``."""
+        sub = self.session.declare_subscriber(key_expr, self._zenoh.handlers.FifoChannel(size))
+        self._subscribers.append(sub)
+        return RawSubscription(sub)
 
     def _publisher(self, k: str, message_type: str):
         pub = self._publishers.get(k)
@@ -123,3 +133,18 @@ class Subscription:
             if msg is not None or time.monotonic() >= deadline:
                 return msg
             time.sleep(0.0005)
+
+
+class RawSubscription:
+    """Raw samples: (key, message type from the encoding's schema, payload bytes) or None."""
+
+    def __init__(self, sub):
+        self._sub = sub
+
+    def poll_raw(self):
+        sample = self._sub.try_recv()
+        if sample is None:
+            return None
+        schema = str(sample.encoding).partition(";")[2]
+        message_type = schema.rpartition(".")[2] if schema.startswith(wire.PACKAGE + ".") else ""
+        return str(sample.key_expr), message_type, sample.payload.to_bytes()

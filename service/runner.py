@@ -24,7 +24,9 @@ from avoid.frames import Mount, ObstacleMap, RadarConfig, VehicleState
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.sectors import SectorMapper, SectorParams
+from service import wire
 from service.config import Config
+from service.topics import key
 
 log = logging.getLogger("radar_avoid.service")
 
@@ -103,14 +105,16 @@ class RunStats:
 
 
 class Pipeline:
-    """driver -> detector -> sectors -> bridge in one process, stepped by `step`.
+    """driver -> detector -> sectors -> bridge -> logger in one process, stepped by `step`.
 
-    ``bridge`` and ``bus`` are optional (None: no MAVLink, no Zenoh), so tests and replays
-    can run the pure chain; ``clock`` gives nanoseconds (default `time.time_ns`).
+    ``bridge``, ``bus`` and ``logger`` are optional (None: no MAVLink, no Zenoh, no log), so
+    tests and replays can run the pure chain; ``clock`` gives nanoseconds (default
+    `time.time_ns`).
     """
 
-    def __init__(self, cfg: Config, *, source, bridge=None, bus=None, clock=None):
+    def __init__(self, cfg: Config, *, source, bridge=None, bus=None, logger=None, clock=None):
         self.cfg = cfg
+        self.logger = logger
         self.clock = clock or time.time_ns
         self.source = source
         self.detector = make_detector(cfg)
@@ -158,14 +162,26 @@ class Pipeline:
             finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
             self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
             self.last_map = obstacle_map
-        if self.bus is not None:
-            if frame is not None:
-                self.bus.publish("frame", frame, frame.radar_id)
-                self.bus.publish("detections", detections, frame.radar_id)
-                self.bus.publish("obstacles", obstacle_map)
-            if state is not None:
-                self.bus.publish("vehicle", state)
+        if frame is not None:
+            self._emit("frame", frame, frame.radar_id)
+            self._emit("detections", detections, frame.radar_id)
+            self._emit("obstacles", obstacle_map)
+        if state is not None:
+            self._emit("vehicle", state)
         return obstacle_map
+
+    def _emit(self, name: str, message, radar_id: str = "radar0") -> None:
+        """Encode once; put on Zenoh and write to the log, the very same bytes."""
+        if self.bus is None and self.logger is None:
+            return
+        message_type, payload = wire.encode(message)
+        k = key(name, radar_id)
+        if self.bus is not None:
+            self.bus.put(k, message_type, payload)
+        if self.logger is not None:
+            self.logger.write(k, message_type, payload, log_time_ns=self.clock(),
+                              publish_time_ns=int(message.t_publish_ns),
+                              sequence=int(message.seq) & 0xFFFFFFFF)
 
 
 class _Stop:
