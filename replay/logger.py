@@ -1,0 +1,428 @@
+"""Flight logger: Zenoh payloads -> rotating, crash-tolerant MCAP files.
+
+The payload bytes of every message are written untouched (they already are the protobuf of
+`service.wire`), one MCAP channel per Zenoh key and one schema per message type. Files are
+``<directory>/<prefix>-<UTC %Y%m%dT%H%M%SZ>-<n>.mcap``; ``n`` counts the files of one logger
+(and is bumped past any existing file, which is never overwritten).
+
+Crash behaviour (reference ``mcap-zenoh-systemd.md`` 1.6): a killed writer leaves no summary,
+so `mcap.reader.make_reader` fails on such a file, while `mcap.stream_reader.StreamReader`
+recovers every complete chunk. Small chunks, an early end of the open chunk at every flush and
+an ``fsync`` bound what is lost; see `McapLogger`.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import re
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Callable
+
+from mcap.writer import CompressionType, Writer
+
+import avoid
+from avoid.errors import InputError
+from service import wire
+
+try:  # the compression the installed extras allow, best first
+    import zstandard  # noqa: F401
+
+    COMPRESSION = CompressionType.ZSTD
+except ImportError:  # pragma: no cover - depends on the environment
+    try:
+        import lz4.frame  # noqa: F401
+
+        COMPRESSION = CompressionType.LZ4
+    except ImportError:
+        COMPRESSION = CompressionType.NONE
+
+log = logging.getLogger("radar_avoid.logger")
+
+METADATA_NAME = "radar_avoid"
+_STAMP = "%Y%m%dT%H%M%SZ"
+
+__all__ = ["McapLogger", "COMPRESSION", "METADATA_NAME"]
+
+
+class McapLogger:
+    """Write Zenoh messages to rotating MCAP files that survive a crash up to one chunk.
+
+    Parameters
+    ----------
+    directory : str or Path
+        Output directory, created if missing.
+    prefix : str
+        File name prefix; the quota only ever deletes ``<prefix>-*-<n>.mcap`` files.
+    chunk_size : int
+        Uncompressed bytes after which the open chunk is compressed and written [B]. A chunk
+        is at most ``chunk_size`` plus one message.
+    flush_interval_s : float
+        At the first `write` at least this long after the last flush, the open chunk is ended
+        early, the file flushed and (``fsync=True``) synced to the storage [s].
+    rotate_bytes : int
+        A new file starts once the current one reaches this size [B].
+    rotate_s : float
+        A new file starts once the current one is this old [s].
+    metadata : dict of str to str, optional
+        Added to the ``"radar_avoid"`` metadata record (with ``version``) of every file.
+    attachments : list of (name, media_type, data), optional
+        Written into every file, e.g. ``("config.toml", "application/toml", toml_bytes)``.
+    clock : callable returning int
+        Wall clock [ns since the Unix epoch]: file names, rotation, flushing, attachment times.
+    max_total_bytes : int, optional
+        Disk quota [B]. Before a new file opens, the oldest of our files in ``directory`` are
+        deleted until their total is under it (never the file being written). None: no quota.
+    fsync : bool
+        ``os.fsync`` the file at every flush, so that a power cut (not only a kill) loses at
+        most what came after the last flush.
+    retry_s : float
+        After a write error, a new file is tried at the next rotation time of the failed file
+        or after this long, whichever comes first [s].
+
+    Attributes
+    ----------
+    path : Path or None
+        The file being written (None after `close` or while a write error keeps it closed).
+    paths : list of Path
+        Every file this logger created, oldest first.
+    messages_by_key, bytes_by_key : dict of str to int
+        Messages and payload bytes written per channel (Zenoh key), over all files.
+    files_written : int
+        Files finished with a summary and footer.
+    write_errors : int
+        Failed writes (each logged as one line); ``dropped_messages`` counts what was lost
+        while no file was open.
+
+    Notes
+    -----
+    What one chunk costs at worst with the defaults, at 30 FPS with the default topics
+    (RadarFrame of 256 bins and 8 antennas ~18 kB, Detections ~0.2 kB, ObstacleMap ~0.7 kB at
+    30 Hz each, VehicleState ~0.1 kB at 50 Hz, MavlinkTx at 16 Hz, Status at 1 Hz; ~0.6 MB/s
+    and ~130 messages/s in all): a 128 KiB chunk fills in ~0.22 s and holds ~30 messages
+    (~7 RadarFrames); at its largest it is 128 KiB plus one RadarFrame, ~150 kB uncompressed.
+
+    - ``kill -9`` (the OS survives): only the open chunk is lost, at most ~150 kB, ~0.25 s,
+      ~35 messages. Every complete chunk is read back by `mcap.stream_reader.StreamReader`.
+    - Power cut: what came after the last ``fsync`` (one per ``flush_interval_s``, done at
+      the first write after the interval), i.e. at most ~1 s plus one message period:
+      ~0.6 MB, ~150 messages. With ``fsync=False`` it is what the kernel had not yet written
+      back (Linux: up to ~30 s).
+
+    The logger is single-threaded (no locks). `close` may be called from a signal handler:
+    when it interrupts a `write`, the file is finished as soon as that write returns.
+    """
+
+    def __init__(self, directory, *, prefix: str = "avoid", chunk_size: int = 128 * 1024,
+                 flush_interval_s: float = 1.0, rotate_bytes: int = 256 << 20,
+                 rotate_s: float = 3600.0, metadata: dict[str, str] | None = None,
+                 attachments: list[tuple[str, str, bytes]] | None = None,
+                 clock: Callable[[], int] = time.time_ns, max_total_bytes: int | None = None,
+                 fsync: bool = True, retry_s: float = 10.0):
+        if not re.fullmatch(r"[A-Za-z0-9_.]+", prefix):
+            raise InputError(f"MCAP file prefix must be letters, digits, '_' or '.': {prefix!r}")
+        for name, value in (("chunk_size", chunk_size), ("rotate_bytes", rotate_bytes),
+                            ("flush_interval_s", flush_interval_s), ("rotate_s", rotate_s),
+                            ("retry_s", retry_s)):
+            if not value > 0:
+                raise InputError(f"{name} must be > 0, got {value}")
+        if max_total_bytes is not None and not max_total_bytes > 0:
+            raise InputError(f"max_total_bytes must be > 0 or None, got {max_total_bytes}")
+        self.directory = Path(directory)
+        self.prefix = prefix
+        self.chunk_size = int(chunk_size)
+        self.flush_interval_ns = int(flush_interval_s * 1e9)
+        self.rotate_bytes = int(rotate_bytes)
+        self.rotate_ns = int(rotate_s * 1e9)
+        self.retry_ns = int(retry_s * 1e9)
+        self.max_total_bytes = max_total_bytes
+        self.fsync = bool(fsync)
+        self.metadata = {"version": avoid.__version__, **{str(k): str(v)
+                                                         for k, v in (metadata or {}).items()}}
+        self.attachments = [(str(n), str(m), bytes(d)) for n, m, d in (attachments or [])]
+        self.clock = clock
+        self._name_re = re.compile(re.escape(prefix) + r"-\d{8}T\d{6}Z-(\d+)\.mcap")
+
+        self.path: Path | None = None
+        self.paths: list[Path] = []
+        self.messages_by_key: dict[str, int] = defaultdict(int)
+        self.bytes_by_key: dict[str, int] = defaultdict(int)
+        self.files_written = 0
+        self.write_errors = 0
+        self.dropped_messages = 0
+
+        self._types: dict[str, str] = {}  # key -> message type, over all files
+        self._channels: dict[str, int] = {}  # key -> channel id in the current file
+        self._schemas: dict[str, int] = {}  # message type -> schema id in the current file
+        self._file = None
+        self._writer: Writer | None = None
+        self._n = 0
+        self._opened_ns = 0
+        self._last_flush_ns = 0
+        self._next_open_ns = 0
+        self._busy = False
+        self._close_requested = False
+        self._closed = False
+
+        if self.directory.exists() and not self.directory.is_dir():
+            raise InputError(f"cannot write MCAP files in {self.directory}: not a directory")
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._open()
+        except OSError as exc:
+            self._abandon()
+            raise InputError(f"cannot write MCAP files in {self.directory}: "
+                             f"{exc.strerror or exc}") from None
+
+    # ------------------------------------------------------------------ public API
+
+    def write(self, key: str, message_type: str, payload: bytes, *, log_time_ns: int,
+              publish_time_ns: int, sequence: int = 0) -> None:
+        """Log one message; its payload bytes go into the file untouched.
+
+        Parameters
+        ----------
+        key : str
+            Zenoh key: the MCAP topic; its channel is created on first use.
+        message_type : str
+            A message type of `service.wire` (e.g. ``"RadarFrame"``), the same for every
+            message of one key.
+        payload : bytes
+            The protobuf payload as received.
+        log_time_ns, publish_time_ns : int
+            Receive and publish times [ns since the Unix epoch].
+        sequence : int
+            Publisher sequence number (stored modulo 2**32, as MCAP's uint32).
+
+        Raises
+        ------
+        InputError
+            Unknown message type, or a key already logged with another type. Write errors
+            (disk full) are not raised: they are logged once, counted in ``write_errors``
+            and a new file is tried later (see ``retry_s``).
+        """
+        if self._types.get(key, message_type) != message_type:
+            raise InputError(f"key {key!r} is logged as {self._types[key]}, "
+                             f"not {message_type}")
+        if message_type not in wire.PROTO:
+            raise InputError(f"unknown message type {message_type!r}")
+        if self._closed:
+            self.dropped_messages += 1
+            return
+        self._busy = True
+        try:
+            self._types[key] = message_type
+            now_ns = self.clock()
+            if self._writer is None:
+                if now_ns < self._next_open_ns or not self._try_open():
+                    self.dropped_messages += 1
+                    return
+            elif (now_ns - self._opened_ns >= self.rotate_ns
+                  or self._file.tell() >= self.rotate_bytes):
+                self._rotate()
+                if self._writer is None:
+                    self.dropped_messages += 1
+                    return
+            try:
+                channel_id = self._channels.get(key)
+                if channel_id is None:
+                    channel_id = self._register(key, message_type)
+                self._writer.add_message(channel_id, log_time=int(log_time_ns), data=payload,
+                                         publish_time=int(publish_time_ns),
+                                         sequence=int(sequence) & 0xFFFFFFFF)
+                if now_ns - self._last_flush_ns >= self.flush_interval_ns:
+                    self._flush(now_ns)
+            except OSError as exc:
+                self._failed(exc)
+                self.dropped_messages += 1
+                return
+            self.messages_by_key[key] += 1
+            self.bytes_by_key[key] += len(payload)
+        finally:
+            self._busy = False
+            if self._close_requested:
+                self.close()
+
+    def flush(self) -> None:
+        """End the open chunk, flush the file and (``fsync=True``) sync it to the storage.
+
+        `write` does this by itself every ``flush_interval_s``; call it from an idle loop so
+        that a pause in the messages does not leave the last ones in the open chunk.
+        """
+        if self._writer is None or self._busy:
+            return
+        try:
+            self._flush(self.clock())
+        except OSError as exc:
+            self._failed(exc)
+
+    def close(self) -> None:
+        """Finish the current file (summary, footer) and close it. Idempotent.
+
+        Safe from a signal handler: no locks; when the handler interrupts a `write`, the
+        file is finished when that write returns.
+        """
+        if self._closed:
+            return
+        if self._busy:
+            self._close_requested = True
+            return
+        self._closed = True
+        self._close_requested = False
+        self._finish()
+
+    @property
+    def closed(self) -> bool:
+        """True once `close` has finished the last file."""
+        return self._closed
+
+    def counters(self) -> dict:
+        """The counters as a plain dict (for status messages and tests)."""
+        return dict(path=str(self.path) if self.path else None, files_written=self.files_written,
+                    write_errors=self.write_errors, dropped_messages=self.dropped_messages,
+                    messages_by_key=dict(self.messages_by_key),
+                    bytes_by_key=dict(self.bytes_by_key))
+
+    def __enter__(self) -> McapLogger:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ files
+
+    def _open(self) -> None:
+        """Open the next file (quota first); OSError propagates."""
+        now_ns = self.clock()
+        stamp = time.strftime(_STAMP, time.gmtime(now_ns // 1_000_000_000))
+        self._enforce_quota()
+        while True:
+            path = self.directory / f"{self.prefix}-{stamp}-{self._n}.mcap"
+            self._n += 1
+            try:
+                self._file = open(path, "xb")
+                break
+            except FileExistsError:
+                continue
+        self.path = path
+        self.paths.append(path)
+        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=COMPRESSION)
+        self._channels.clear()
+        self._schemas.clear()
+        self._opened_ns = self._last_flush_ns = now_ns
+        self._writer.start(profile="", library=f"radar_avoid/{avoid.__version__}")
+        self._writer.add_metadata(METADATA_NAME, dict(self.metadata))
+        for name, media_type, data in self.attachments:
+            self._writer.add_attachment(create_time=now_ns, log_time=now_ns, name=name,
+                                        media_type=media_type, data=data)
+        for key, message_type in self._types.items():  # every known channel, in each file
+            self._register(key, message_type)
+        self._file.flush()
+
+    def _try_open(self) -> bool:
+        try:
+            self._open()
+            return True
+        except OSError as exc:
+            self._failed(exc)
+            return False
+
+    def _rotate(self) -> None:
+        self._finish()
+        self._try_open()
+
+    def _register(self, key: str, message_type: str) -> int:
+        schema_id = self._schemas.get(message_type)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(wire.schema_name(message_type), "protobuf",
+                                                     wire.FILE_DESCRIPTOR_SET)
+            self._schemas[message_type] = schema_id
+        channel_id = self._writer.register_channel(key, "protobuf", schema_id)
+        self._channels[key] = channel_id
+        return channel_id
+
+    def _flush(self, now_ns: int) -> None:
+        # mcap 1.6's Writer.flush() ends the open chunk (a chunk with no messages is not
+        # written); a Writer without it only ever writes full chunks.
+        if hasattr(self._writer, "flush"):
+            self._writer.flush()
+        else:  # pragma: no cover - old mcap
+            self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.fileno())
+        self._last_flush_ns = now_ns
+
+    def _finish(self) -> None:
+        """Finish and close the current file, if any; a write error is logged and counted."""
+        if self._writer is None:
+            return
+        try:
+            self._writer.finish()
+            self._file.flush()
+            if self.fsync:
+                os.fsync(self._file.fileno())
+            self._file.close()
+            self.files_written += 1
+            log.info("closed %s", self.path)
+        except OSError as exc:
+            self._failed(exc)
+            return
+        self._file = self._writer = self.path = None
+
+    def _failed(self, exc: OSError) -> None:
+        """One log line and one count per failure; the file (if any) is kept as it is."""
+        self.write_errors += 1
+        now_ns = self.clock()
+        self._next_open_ns = now_ns + self.retry_ns
+        if self._writer is not None:  # the rotation time of the failing file, if sooner
+            self._next_open_ns = min(self._next_open_ns,
+                                     max(self._opened_ns + self.rotate_ns, now_ns))
+        where = self.path or self.directory
+        log.error("MCAP write to %s failed (%s); messages are dropped until a new file opens"
+                  " in %.0f s", where, os.strerror(exc.errno) if exc.errno else exc,
+                  (self._next_open_ns - now_ns) / 1e9)
+        self._abandon()
+
+    def _abandon(self) -> None:
+        """Close the file without finishing it (it stays readable by StreamReader)."""
+        if self._file is not None:
+            try:
+                self._file.close()
+            except OSError:
+                pass  # the buffered tail is lost; the fd is closed anyway
+        self._file = self._writer = self.path = None
+
+    def _our_files(self) -> list[tuple[int, str, int, Path]]:
+        """(mtime_ns, name, size, path) of our files in the directory, oldest first."""
+        found = []
+        for entry in os.scandir(self.directory):
+            if entry.is_file() and self._name_re.fullmatch(entry.name):
+                try:
+                    st = entry.stat()
+                except FileNotFoundError:
+                    continue
+                found.append((st.st_mtime_ns, entry.name, st.st_size, Path(entry.path)))
+        return sorted(found)
+
+    def _enforce_quota(self) -> None:
+        if self.max_total_bytes is None:
+            return
+        files = [f for f in self._our_files() if f[3] != self.path]
+        total = sum(f[2] for f in files)
+        for _, _, size, path in files:
+            if total < self.max_total_bytes:
+                break
+            try:
+                path.unlink()
+                log.info("quota %d B: deleted %s (%d B)", self.max_total_bytes, path, size)
+            except FileNotFoundError:
+                pass
+            except OSError as exc:
+                if exc.errno not in (errno.EACCES, errno.EPERM):
+                    raise
+                log.warning("quota: cannot delete %s (%s)", path, exc.strerror)
+                continue
+            total -= size
