@@ -101,15 +101,16 @@ class McapLogger:
     -----
     What one chunk costs at worst with the defaults, at 30 FPS with the default topics
     (RadarFrame of 256 bins and 8 antennas ~18 kB, Detections ~0.2 kB, ObstacleMap ~0.7 kB at
-    30 Hz each, VehicleState ~0.1 kB at 50 Hz, MavlinkTx at 16 Hz, Status at 1 Hz; ~0.6 MB/s
-    and ~130 messages/s in all): a 128 KiB chunk fills in ~0.22 s and holds ~30 messages
-    (~7 RadarFrames); at its largest it is 128 KiB plus one RadarFrame, ~150 kB uncompressed.
+    30 Hz each, VehicleState ~0.03 kB at 50 Hz, MavlinkTx at 16 Hz, Status at 1 Hz;
+    ~0.59 MB/s and ~157 messages/s in all): a 128 KiB chunk fills in ~0.22 s and holds ~35
+    messages (~7 RadarFrames); at its largest it is 128 KiB plus one RadarFrame, ~150 kB
+    uncompressed (zstd barely shrinks the noisy bins).
 
     - ``kill -9`` (the OS survives): only the open chunk is lost, at most ~150 kB, ~0.25 s,
       ~35 messages. Every complete chunk is read back by `mcap.stream_reader.StreamReader`.
     - Power cut: what came after the last ``fsync`` (one per ``flush_interval_s``, done at
       the first write after the interval), i.e. at most ~1 s plus one message period:
-      ~0.6 MB, ~150 messages. With ``fsync=False`` it is what the kernel had not yet written
+      ~0.6 MB, ~160 messages. With ``fsync=False`` it is what the kernel had not yet written
       back (Linux: up to ~30 s).
 
     The logger is single-threaded (no locks). `close` may be called from a signal handler:
@@ -254,10 +255,15 @@ class McapLogger:
         """
         if self._writer is None or self._busy:
             return
+        self._busy = True
         try:
             self._flush(self.clock())
         except OSError as exc:
             self._failed(exc)
+        finally:
+            self._busy = False
+            if self._close_requested:
+                self.close()
 
     def close(self) -> None:
         """Finish the current file (summary, footer) and close it. Idempotent.

@@ -1,0 +1,326 @@
+"""MCAP flight logger: payloads round-trip byte for byte, rotation, quota, crash recovery up
+to the open chunk, idempotent and signal-safe close, clear errors."""
+
+import errno
+import io
+import logging
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
+from mcap_protobuf.decoder import DecoderFactory
+
+import replay.logger as logger_mod
+from avoid import __version__
+from avoid.errors import InputError
+from avoid.frames import Detection, Detections, ObstacleMap, VehicleState
+from radar_driver.sim.simulator import Simulator
+from replay.logger import McapLogger
+from service import topics, wire
+
+T0_NS = 1_700_000_000_000_000_000
+CONFIG_TOML = b'[detector]\nspec = "safa"\n'
+
+
+class FakeClock:
+    """Wall clock that moves only when told to [ns]."""
+
+    def __init__(self, t_ns=T0_NS):
+        self.t_ns = t_ns
+
+    def __call__(self):
+        return self.t_ns
+
+    def advance(self, dt_s):
+        self.t_ns += int(dt_s * 1e9)
+
+
+def _frame_payload():
+    return wire.encode(Simulator("aisle", seed=1).frame(0)[0])
+
+
+def messages(n_each):
+    """[(key, message_type, payload, seq)] with n_each messages of each of our 6 types."""
+    frame = Simulator("aisle", seed=1).frame(0)[0]
+    out = []
+    for seq in range(n_each):
+        frame_type, frame_payload = wire.encode(replace(frame, seq=seq, t_sample_ns=seq))
+        dets = Detections("radar0", seq, 10 + seq, 11 + seq, "safa:train=8",
+                          (Detection(5, 0.37, -0.2, 0.99, 0.5),
+                           Detection(9, 0.66, float("nan"), 1.0, 1.0)))
+        omap = ObstacleMap(seq, 2, 3, np.r_[np.inf, np.nan, 1.25 + seq, np.full(69, np.inf)],
+                           0.3, 18.0)
+        veh = VehicleState(seq, 2, 3, 0.1, -0.2, 3.0, 1.5 if seq % 2 else None, True)
+        out += [(topics.key("frame"), frame_type, frame_payload, seq),
+                (topics.key("detections"), *wire.encode(dets), seq),
+                (topics.key("obstacles"), *wire.encode(omap), seq),
+                (topics.key("vehicle"), *wire.encode(veh), seq),
+                (topics.key("mavlink_tx"), "MavlinkTx",
+                 wire.encode_raw("MavlinkTx", seq=seq, msg_name="OBSTACLE_DISTANCE",
+                                 packet=bytes([seq % 256]) * 20), seq),
+                (topics.key("status"), "Status",
+                 wire.encode_raw("Status", seq=seq, node="detector", level="info",
+                                 text=f"ok {seq}"), seq)]
+    return out
+
+
+def write_all(log, msgs, clock=None, dt_s=0.0):
+    for i, (key, mtype, payload, seq) in enumerate(msgs):
+        log.write(key, mtype, payload, log_time_ns=T0_NS + 1000 * i,
+                  publish_time_ns=T0_NS + 1000 * i - 7, sequence=seq)
+        if clock is not None:
+            clock.advance(dt_s)
+
+
+def recover(data: bytes):
+    """Messages StreamReader gets out of the bytes of a file cut anywhere (kill -9)."""
+    got = []
+    try:
+        for record in StreamReader(io.BytesIO(data)).records:
+            if isinstance(record, Message):
+                got.append(record)
+    except (McapError, EOFError, ValueError, IndexError):  # the record cut by the crash
+        pass
+    return got
+
+
+def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
+    msgs = messages(200)
+    clock = FakeClock()
+    with McapLogger(tmp_path, clock=clock, metadata={"git_sha": "abc123"},
+                    attachments=[("config.toml", "application/toml", CONFIG_TOML)]) as log:
+        write_all(log, msgs, clock, dt_s=0.01)  # 12 s: the flush interval ends chunks early
+        path = log.path
+    assert log.closed and log.path is None and log.paths == [path] and log.files_written == 1
+    assert path.name.startswith("avoid-20231114T221320Z-0") and path.suffix == ".mcap"
+    assert sum(log.messages_by_key.values()) == len(msgs)
+    assert log.bytes_by_key[topics.key("frame")] == sum(len(m[2]) for m in msgs[::6])
+
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert {s.name for s in summary.schemas.values()} == {
+            wire.schema_name(t) for t in wire.PROTO if t not in ("RadarConfig", "Detection")}
+        for schema in summary.schemas.values():
+            assert schema.encoding == "protobuf" and schema.data == wire.FILE_DESCRIPTOR_SET
+        by_topic = {c.topic: c for c in summary.channels.values()}
+        assert set(by_topic) == {topics.key(name) for name in topics.TOPICS}
+        for name, topic in topics.TOPICS.items():
+            channel = by_topic[topics.key(name)]
+            assert channel.message_encoding == "protobuf"
+            schema = summary.schemas[channel.schema_id]
+            assert schema.name == wire.schema_name(topic.message_type)
+            assert summary.statistics.channel_message_counts[channel.id] == 200
+        assert summary.statistics.message_count == len(msgs)
+        assert summary.statistics.chunk_count >= 12  # >= one early chunk end per second
+        compression = logger_mod.COMPRESSION.name.lower().replace("none", "")
+        assert {c.compression for c in summary.chunk_indexes} == {compression}
+
+        (meta,) = list(reader.iter_metadata())
+        assert meta.name == "radar_avoid"
+        assert meta.metadata == {"version": __version__, "git_sha": "abc123"}
+        (att,) = list(reader.iter_attachments())
+        assert (att.name, att.media_type, att.data) == ("config.toml", "application/toml",
+                                                        CONFIG_TOML)
+
+        decoded = list(reader.iter_decoded_messages(log_time_order=False))
+        assert len(decoded) == len(msgs)
+        for (schema, channel, message, pb), (key, mtype, payload, seq) in zip(decoded, msgs):
+            assert channel.topic == key and schema.name == wire.schema_name(mtype)
+            assert message.data == payload and message.sequence == seq
+            assert pb.SerializeToString() == payload and pb.seq == seq
+
+        raw = list(reader.iter_messages(log_time_order=True))
+        for i, ((_, channel, message), (key, _, payload, _)) in enumerate(zip(raw, msgs)):
+            assert channel.topic == key and message.data == payload
+            assert message.log_time == T0_NS + 1000 * i
+            assert message.publish_time == T0_NS + 1000 * i - 7
+    frame_back = wire.decode("RadarFrame", raw[0][2].data)
+    assert frame_back.seq == 0 and frame_back.profile.shape == (256,)
+
+
+def test_rotation_by_size_gives_complete_files(tmp_path):
+    msgs = messages(300)
+    with McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=256 * 1024,
+                    clock=FakeClock(), fsync=False) as log:
+        write_all(log, msgs)
+    assert len(log.paths) >= 5 and log.files_written == len(log.paths)
+    assert sorted(tmp_path.iterdir()) == sorted(log.paths)
+    total, seqs = 0, []
+    for path in log.paths:
+        assert path.stat().st_size < 256 * 1024 + 16 * 1024 + 20_000  # one chunk of overshoot
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            # every channel is re-registered in every file after the first
+            if path != log.paths[0]:
+                assert len(summary.channels) == len(topics.TOPICS)
+            assert list(reader.iter_metadata())[0].metadata["version"] == __version__
+            assert [a.name for a in reader.iter_attachments()] == []
+            n = 0
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                n += 1
+                if channel.topic == topics.key("frame"):
+                    seqs.append(message.sequence)
+            assert n == summary.statistics.message_count > 0
+            total += n
+    assert total == len(msgs) and seqs == list(range(300))
+
+
+def test_rotation_by_time(tmp_path):
+    clock = FakeClock()
+    with McapLogger(tmp_path, rotate_s=10.0, clock=clock, fsync=False) as log:
+        write_all(log, messages(100), clock, dt_s=0.05)  # 600 messages over 30 s
+    assert len(log.paths) == 3
+    names = [p.name for p in log.paths]
+    assert names[0].endswith("Z-0.mcap") and names[2].endswith("Z-2.mcap")
+    assert names[1].startswith("avoid-20231114T221330Z")  # opened 10 s after the first
+
+
+def test_quota_deletes_oldest_of_our_files_only(tmp_path):
+    foreign = [tmp_path / "notes.mcap", tmp_path / "avoid-latest.mcap"]
+    for p in foreign:
+        p.write_bytes(b"x" * 500_000)
+    quota = 600 * 1024
+    with McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=200 * 1024, fsync=False,
+                    max_total_bytes=quota, clock=FakeClock()) as log:
+        write_all(log, messages(300))
+        current = log.path
+        assert current.exists()
+    left = sorted(p for p in tmp_path.iterdir() if p not in foreign)
+    assert all(p.exists() for p in foreign)
+    assert len(log.paths) >= 8 and current in left
+    assert left == sorted(log.paths[-len(left):])  # the newest survive, the oldest went
+    # before the last file opened, the older ones were under the quota
+    assert sum(p.stat().st_size for p in left if p != current) < quota
+
+
+def test_truncated_file_is_readable_up_to_the_last_complete_chunk(tmp_path):
+    """A kill -9 leaves what the process had handed to the OS: every complete chunk.
+
+    At most the open chunk is lost: it holds under ``chunk_size`` bytes of message records
+    (a record is the payload plus 31 bytes), so at most ``chunk_size // 10_395`` = 6 of these
+    10 kB RadarFrames here (with the defaults, 128 KiB: ~35 messages of the 30 FPS mix).
+    """
+    frame_type, frame = _frame_payload()
+    chunk_size = 64 * 1024
+    record_size = len(frame) + 31
+    max_lost = chunk_size // record_size
+    clock = FakeClock()  # never advances: no flush by interval
+    log = McapLogger(tmp_path, chunk_size=chunk_size, clock=clock)
+    key = topics.key("frame")
+    for seq in range(100):
+        log.write(key, frame_type, frame, log_time_ns=T0_NS + seq, publish_time_ns=T0_NS,
+                  sequence=seq)
+    cut = log.path.read_bytes()  # what kill -9 would leave on disk
+    with pytest.raises(Exception):  # no summary, no footer: the seeking reader gives up
+        list(make_reader(io.BytesIO(cut)).iter_messages())
+    got = recover(cut)
+    lost = 100 - len(got)
+    assert 0 < lost <= max_lost
+    assert [m.sequence for m in got] == list(range(len(got)))
+    assert all(m.data == frame for m in got)
+
+    log.flush()  # ends the open chunk early: now nothing is lost
+    assert [m.sequence for m in recover(log.path.read_bytes())] == list(range(100))
+
+    log.write(key, frame_type, frame, log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=100)
+    assert len(recover(log.path.read_bytes())) == 100  # in the open chunk again
+    clock.advance(1.0)  # the flush interval elapses: the next write ends the chunk
+    log.write(key, frame_type, frame, log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=101)
+    assert len(recover(log.path.read_bytes())) == 102
+    log.close()
+
+
+def test_close_is_idempotent_and_signal_safe(tmp_path):
+    frame_type, frame = _frame_payload()
+    key = topics.key("frame")
+    log = McapLogger(tmp_path, clock=FakeClock())
+    log.write(key, frame_type, frame, log_time_ns=T0_NS, publish_time_ns=T0_NS)
+    path = log.path
+    log.close()
+    log.close()
+    log.write(key, frame_type, frame, log_time_ns=T0_NS, publish_time_ns=T0_NS)  # dropped
+    assert log.files_written == 1 and log.dropped_messages == 1
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == 1
+
+    # A "signal handler" calling close() in the middle of write(): the file is finished as
+    # soon as that write returns, with the interrupted message in it.
+    class InterruptingClock(FakeClock):
+        log = None
+
+        def __call__(self):
+            if self.log is not None and self.log.messages_by_key:
+                self.log.close()
+            return super().__call__()
+
+    clock = InterruptingClock()
+    log = InterruptingClock.log = clock.log = McapLogger(tmp_path / "sig", clock=clock)
+    log.write(key, frame_type, frame, log_time_ns=T0_NS, publish_time_ns=T0_NS)
+    path = log.path
+    log.write(key, frame_type, frame, log_time_ns=T0_NS + 1, publish_time_ns=T0_NS)
+    assert log.closed and log.files_written == 1
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == 2
+
+
+def test_unwritable_directory_is_an_input_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(InputError, match="cannot write MCAP files in .*file/logs"):
+        McapLogger(blocker / "logs")
+    with pytest.raises(InputError, match="not a directory"):
+        McapLogger(blocker)
+    with pytest.raises(InputError, match="key 'k' is logged as Status"):
+        with McapLogger(tmp_path / "ok") as log:
+            log.write("k", "Status", b"", log_time_ns=0, publish_time_ns=0)
+            log.write("k", "RadarFrame", b"", log_time_ns=0, publish_time_ns=0)
+
+
+class FullDisk(io.FileIO):
+    """A file whose writes fail with ENOSPC while ``full`` is set."""
+
+    full = False
+
+    def write(self, b):
+        if FullDisk.full:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(b)
+
+
+def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, caplog):
+    monkeypatch.setattr(logger_mod, "open", lambda p, mode: io.BufferedWriter(FullDisk(p, "xb")),
+                        raising=False)
+    monkeypatch.setattr(FullDisk, "full", False)
+    msgs = messages(40)
+    clock = FakeClock()
+    caplog.set_level(logging.ERROR, logger="radar_avoid.logger")
+    log = McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=50 * 1024, clock=clock,
+                     fsync=False, retry_s=5.0)
+    write_all(log, msgs[:120])  # a few finished files
+    closed = list(log.paths[:-1])
+    assert len(closed) >= 2
+    closed_bytes = [p.read_bytes() for p in closed]
+    FullDisk.full = True
+    write_all(log, msgs[120:])
+    assert log.write_errors == 1 and log.path is None and log.dropped_messages > 0
+    assert len(caplog.records) == 1 and "No space left on device" in caplog.records[0].message
+    assert [p.read_bytes() for p in closed] == closed_bytes  # closed files are untouched
+
+    FullDisk.full = False
+    clock.advance(5.0)  # retry_s: the next write opens a new file
+    write_all(log, msgs[:12])
+    assert log.path is not None and log.path not in closed
+    log.close()
+    with open(log.paths[-1], "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == 12
+    for p in closed:
+        with open(p, "rb") as f:
+            assert make_reader(f).get_summary().statistics.message_count > 0
+    shutil.rmtree(tmp_path)
