@@ -30,7 +30,7 @@ from service.topics import key
 
 log = logging.getLogger("radar_avoid.service")
 
-NODES = ("radar", "detector", "sectors", "bridge")
+NODES = ("radar", "detector", "sectors", "bridge", "logger")
 
 
 def _mount(cfg: Config) -> Mount:
@@ -196,6 +196,23 @@ class _Stop:
         self.requested = True
 
 
+def make_logger(cfg: Config):
+    """The MCAP logger of the effective config, or None when logging is off."""
+    if not cfg.log.enabled:
+        return None
+    import os
+
+    import avoid
+    from replay.logger import McapLogger
+    from service.config import config_to_toml, resolve_log_dir
+
+    toml = config_to_toml(cfg).encode()
+    return McapLogger(resolve_log_dir(cfg.log, os.environ),
+                      metadata={"software_version": avoid.__version__,
+                                "radar_source": cfg.radar.source, "radar_id": cfg.radar.radar_id},
+                      attachments=[("config.toml", "application/toml", toml)])
+
+
 def _bus_from(cfg: Config):
     if not cfg.zenoh.enabled:
         return None
@@ -212,11 +229,12 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
     source = make_source(cfg).open()
-    bridge = bus = None
+    bridge = bus = logger = None
     try:
+        logger = make_logger(cfg)
         bridge = make_bridge(cfg)
         bus = _bus_from(cfg)
-        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus)
+        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger)
         period = source.frame_period_s or 0.1
         t_end = None if duration_s is None else time.monotonic() + duration_s
         ready = False
@@ -246,6 +264,8 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             bridge.close()
         if bus is not None:
             bus.close()
+        if logger is not None:
+            logger.close()
 
 
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
@@ -311,6 +331,48 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                 except RadarAvoidError as exc:
                     log.warning("sectors: detections %d of %s dropped: %s", d.seq, d.radar_id, exc)
                     node.mapper.reset()
+        elif name == "logger":
+            # the payload bytes as received, untouched; sequence gaps counted per key
+            logger = make_logger(cfg)
+            if logger is None:
+                from service.config import ConfigError
+
+                raise ConfigError("avoid node logger: log.enabled is false")
+            sub = bus.subscribe_all()
+            last_seq: dict[str, int] = {}
+            gaps: dict[str, int] = {}
+            unknown = 0
+            try:
+                drain_until = None  # on stop: write what arrived, for at most 1 s
+                while drain_until is None or time.monotonic() < drain_until:
+                    if drain_until is None and not alive():
+                        drain_until = time.monotonic() + 1.0
+                    item = sub.poll_raw()
+                    if item is None:
+                        if drain_until is not None and time.monotonic() > drain_until - 0.8:
+                            break  # stopped 0.2 s ago and the queue is empty: all written
+                        time.sleep(0.001)
+                        continue
+                    k, message_type, payload = item
+                    if message_type not in wire.PROTO:
+                        unknown += 1  # not one of ours: no schema to log it with
+                        continue
+                    seq, t_pub = 0, clock()
+                    try:
+                        pb = wire.PROTO[message_type].FromString(payload)
+                        seq, t_pub = int(pb.seq), int(pb.t_publish_ns) or t_pub
+                    except Exception:  # protobuf's DecodeError: still logged, as received
+                        pass
+                    if k in last_seq and seq > last_seq[k] + 1:
+                        gaps[k] = gaps.get(k, 0) + seq - last_seq[k] - 1
+                    last_seq[k] = seq
+                    logger.write(k, message_type, payload, log_time_ns=clock(),
+                                 publish_time_ns=t_pub, sequence=seq & 0xFFFFFFFF)
+            finally:
+                logger.close()
+                if gaps or unknown:
+                    log.warning("sequence gaps per key: %s; %d samples of unknown types", gaps,
+                                unknown)
         elif name == "bridge":
             bridge = make_bridge(cfg)
             sub = bus.subscribe("obstacles", size=256)

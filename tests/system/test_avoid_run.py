@@ -33,7 +33,8 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
     notify.settimeout(0.05)
     proc = subprocess.Popen(
         [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=2,n_tx=2",
-         "--mavlink", f"udpout:127.0.0.1:{peer.getsockname()[1]}", "--set", "zenoh.listen="],
+         "--mavlink", f"udpout:127.0.0.1:{peer.getsockname()[1]}", "--set", "zenoh.listen=",
+         "--set", f"log.dir={tmp_path / 'logs'}"],
         env=_env(tmp_path, notify_path), stderr=subprocess.PIPE, text=True)
     parser = mav.MAVLink(None)
     got, states = {}, []
@@ -74,6 +75,19 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
     text = "\n".join(states)
     assert text.count("READY=1") == 1 and "WATCHDOG=1" in text and "STOPPING=1" in text, text
     assert proc.returncode == 0, err
+    # and the flight is in an MCAP log that reads back, with the config attached
+    from mcap.reader import make_reader
+
+    logs = sorted((tmp_path / "logs").glob("*.mcap"))
+    assert len(logs) == 1
+    with open(logs[0], "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        assert {"avoid/radar/front/frame", "avoid/radar/front/detections",
+                "avoid/obstacles"} <= topics
+        assert summary.statistics.message_count >= 30
+        assert [a.name for a in reader.iter_attachments()] == ["config.toml"]
 
 
 @pytest.mark.parametrize("argv, match", [

@@ -30,7 +30,8 @@ def centimetres(distances_m):
 
 
 def in_process_maps():
-    cfg = load_config(None, {}, [f"radar.source={SOURCE},realtime=0", "zenoh.enabled=false"])
+    cfg = load_config(None, {}, [f"radar.source={SOURCE},realtime=0", "zenoh.enabled=false",
+                                 "log.enabled=false"])
     src = make_source(cfg).open()
     pipe = Pipeline(cfg, source=src)
     maps = []
@@ -50,14 +51,15 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     common = ["--set", "zenoh.mode=client", "--set", "zenoh.listen=",
-              "--set", f"zenoh.connect={endpoint}", "--duration", "60"]
+              "--set", f"zenoh.connect={endpoint}", "--set", f"log.dir={tmp_path}",
+              "--duration", "60"]
     env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
     procs = []
     # Given a router on loopback (this process) and the detector and sectors nodes
     with Bus(listen=[endpoint], mode="router") as bus:
         sub = bus.subscribe("obstacles", size=256)
         try:
-            for name in ("sectors", "detector"):
+            for name in ("sectors", "detector", "logger"):
                 procs.append(subprocess.Popen([sys.executable, "-m", "avoid.cli", "node", name,
                                                *common], env=env, stderr=subprocess.PIPE))
             time.sleep(2.0)  # both nodes subscribed before the radar starts
@@ -87,3 +89,16 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     for i, (a, b) in enumerate(zip(reference, got)):
         np.testing.assert_array_equal(a, b, err_msg=f"map {i}")
     assert all(p.returncode in (0, -15) for p in procs), errors
+    # and the logger node wrote every map it saw, as received: the same centimetres again
+    from mcap.reader import make_reader
+
+    from service import wire
+
+    logs = sorted(tmp_path.glob("*.mcap"))
+    assert len(logs) == 1, logs
+    with open(logs[0], "rb") as fh:
+        logged = [centimetres(wire.decode("ObstacleMap", m.data).distances_m)
+                  for _, _, m in make_reader(fh).iter_messages(topics=["avoid/obstacles"])]
+    assert len(logged) == N_FRAMES
+    for a, b in zip(reference, logged):
+        np.testing.assert_array_equal(a, b)
