@@ -127,8 +127,8 @@ def frame_obstacles(
         raise InputError(
             f"mask {mask.shape} and scores {scores.shape} must match the profile {profile.shape}"
         )
-    peak = profile.max()
-    power = profile / peak if peak > 0 else profile
+    peak = float(profile.max())
+    scale = 1.0 / peak if peak > 0 else 1.0  # power is the profile normalised to its max
     bin_m = frame.config.range_resolution_m
     peaks = cluster_peaks(profile, mask)
     out: list[Detection] = []
@@ -146,10 +146,10 @@ def frame_obstacles(
                                  rel_threshold_db=params.rel_threshold_db)
         for k, r, row in zip(peaks.tolist(), ranges_m.tolist(), azimuths):
             for az in row[np.isfinite(row)].tolist():
-                out.append(Detection(k, r, az, float(scores[k]), float(power[k])))
+                out.append(Detection(k, r, az, float(scores[k]), float(profile[k]) * scale))
     else:
         for k, r in zip(peaks.tolist(), ranges_m.tolist()):
-            out.append(Detection(k, r, float("nan"), float(scores[k]), float(power[k])))
+            out.append(Detection(k, r, float("nan"), float(scores[k]), float(profile[k]) * scale))
     return Detections(
         radar_id=frame.radar_id,
         seq=frame.seq,

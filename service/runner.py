@@ -124,6 +124,7 @@ class Pipeline:
         self.stats = RunStats(started_ns=self.clock())
         self.last_map: ObstacleMap | None = None
         self._bad_frames = 0
+        self._config_in = self._config = None
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
         """Read one frame (or time out), process it, service the link; the map made, if any.
@@ -136,8 +137,11 @@ class Pipeline:
         arrival = self.clock()
         obstacle_map = detections = None
         if frame is not None:
-            config = with_mount(frame.config, self.cfg)
-            self.sectors.on_config(config)
+            if frame.config is not self._config_in:  # sources reuse one config object
+                self._config_in = frame.config
+                self._config = with_mount(frame.config, self.cfg)
+                self.sectors.on_config(self._config)
+            config = self._config
             frame = replace(frame, radar_id=config.radar_id, config=config)
             try:
                 detections = self.detector.update(frame, self.clock())
