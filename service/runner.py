@@ -125,6 +125,7 @@ class Pipeline:
         self.last_map: ObstacleMap | None = None
         self._bad_frames = 0
         self._config_in = self._config = None
+        self._status_seq = 0
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
         """Read one frame (or time out), process it, service the link; the map made, if any.
@@ -173,6 +174,22 @@ class Pipeline:
         if state is not None:
             self._emit("vehicle", state)
         return obstacle_map
+
+    def emit_status(self, node: str, level: str, text: str) -> None:
+        """A Status message (the status line: rates, nearest obstacle, latency) on Zenoh and
+        in the log."""
+        if self.bus is None and self.logger is None:
+            return
+        now = self.clock()
+        self._status_seq += 1
+        payload = wire.encode_raw("Status", seq=self._status_seq, t_sample_ns=now,
+                                  t_publish_ns=now, node=node, level=level, text=text)
+        k = key("status")
+        if self.bus is not None:
+            self.bus.put(k, "Status", payload)
+        if self.logger is not None:
+            self.logger.write(k, "Status", payload, log_time_ns=now, publish_time_ns=now,
+                              sequence=self._status_seq)
 
     def _emit(self, name: str, message, radar_id: str = "radar0") -> None:
         """Encode once; put on Zenoh and write to the log, the very same bytes."""
@@ -256,6 +273,7 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
                 next_status += status_every_s
                 line = pipe.stats.line(time.time_ns())
                 notifier.status(line)
+                pipe.emit_status("runner", "info", line)
                 print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,
                       flush=True)
         notifier.stopping()

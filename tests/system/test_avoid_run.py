@@ -85,7 +85,7 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
         summary = reader.get_summary()
         topics = {c.topic for c in summary.channels.values()}
         assert {"avoid/radar/front/frame", "avoid/radar/front/detections",
-                "avoid/obstacles"} <= topics
+                "avoid/obstacles", "avoid/status"} <= topics
         assert summary.statistics.message_count >= 30
         assert [a.name for a in reader.iter_attachments()] == ["config.toml"]
 
