@@ -277,6 +277,7 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
                 print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,
                       flush=True)
         notifier.stopping()
+        pipe.emit_status("runner", "info", "stopped: " + pipe.stats.line(time.time_ns()))
         if tty:
             print(file=out)
         return pipe.stats

@@ -88,6 +88,11 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
                 "avoid/obstacles", "avoid/status"} <= topics
         assert summary.statistics.message_count >= 30
         assert [a.name for a in reader.iter_attachments()] == ["config.toml"]
+        from service import wire
+
+        texts = [wire.decode("Status", m.data).text
+                 for _, _, m in reader.iter_messages(topics=["avoid/status"])]
+        assert texts and texts[-1].startswith("stopped: frames ")  # the summary, logged last
 
 
 @pytest.mark.parametrize("argv, match", [
