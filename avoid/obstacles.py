@@ -144,12 +144,17 @@ def frame_obstacles(
             spectra = np.stack([doa_capon(bins[:, k], steering) for k in peaks])
         azimuths = spectra_peaks(spectra, angles, max_peaks=params.max_targets_per_bin,
                                  rel_threshold_db=params.rel_threshold_db)
-        for k, r, row in zip(peaks.tolist(), ranges_m.tolist(), azimuths):
-            for az in row[np.isfinite(row)].tolist():
-                out.append(Detection(k, r, az, float(scores[k]), float(profile[k]) * scale))
+        score_at = scores[peaks].tolist()
+        power_at = (profile[peaks] * scale).tolist()
+        for k, r, row, sc, pw in zip(peaks.tolist(), ranges_m.tolist(), azimuths.tolist(),
+                                     score_at, power_at):
+            for az in row:
+                if az == az:  # not NaN: a found azimuth
+                    out.append(Detection(k, r, az, sc, pw))
     else:
-        for k, r in zip(peaks.tolist(), ranges_m.tolist()):
-            out.append(Detection(k, r, float("nan"), float(scores[k]), float(profile[k]) * scale))
+        for k, r, sc, pw in zip(peaks.tolist(), ranges_m.tolist(), scores[peaks].tolist(),
+                                (profile[peaks] * scale).tolist()):
+            out.append(Detection(k, r, float("nan"), sc, pw))
     return Detections(
         radar_id=frame.radar_id,
         seq=frame.seq,
