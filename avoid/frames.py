@@ -145,7 +145,8 @@ class ObstacleMap:
 
 @dataclass(frozen=True)
 class VehicleState:
-    """Attitude [rad] and, when known, altitude above ground [m] of the vehicle."""
+    """Attitude [rad] and, when known, altitude above ground [m] and local position [m] (NED
+    from the autopilot's origin, MAVLink LOCAL_POSITION_NED) of the vehicle."""
 
     MESSAGE_VERSION: ClassVar[int] = 1
 
@@ -157,3 +158,4 @@ class VehicleState:
     yaw_rad: float
     altitude_agl_m: float | None = None
     armed: bool = False
+    position_ned_m: tuple[float, float, float] | None = None  # [m] local NED from the origin

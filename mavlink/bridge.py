@@ -64,6 +64,7 @@ class BridgeLogic:
         self._att: tuple[int, float, float, float] | None = None  # (ns, roll, pitch, yaw)
         self._armed = False
         self._rel_alt_m: float | None = None
+        self._position_ned_m: tuple[float, float, float] | None = None  # LOCAL_POSITION_NED
         self._range_m: tuple[int, float] | None = None  # (ns, downward range)
         self._state_seq = 0
 
@@ -99,7 +100,7 @@ class BridgeLogic:
     def on_vehicle_message(self, msg_type: str, fields: dict, now_ns: int, *,
                            src_system: int | None = None,
                            src_component: int | None = None) -> VehicleState | None:
-        """Read the autopilot's HEARTBEAT, ATTITUDE and altitude messages.
+        """Read the autopilot's HEARTBEAT, ATTITUDE, altitude and LOCAL_POSITION_NED messages.
 
         The autopilot is the first sender of a HEARTBEAT whose ``autopilot`` is not
         MAV_AUTOPILOT_INVALID and whose type is neither GCS nor onboard controller (and whose
@@ -128,8 +129,10 @@ class BridgeLogic:
                 seq=self._state_seq, t_sample_ns=now_ns, t_publish_ns=now_ns,
                 roll_rad=float(fields["roll"]), pitch_rad=float(fields["pitch"]),
                 yaw_rad=float(fields["yaw"]), altitude_agl_m=self._altitude_m(now_ns),
-                armed=self._armed)
-        if msg_type == "GLOBAL_POSITION_INT":
+                armed=self._armed, position_ned_m=self._position_ned_m)
+        if msg_type == "LOCAL_POSITION_NED":
+            self._position_ned_m = (float(fields["x"]), float(fields["y"]), float(fields["z"]))
+        elif msg_type == "GLOBAL_POSITION_INT":
             self._rel_alt_m = fields["relative_alt"] / 1000.0
         elif msg_type == "DISTANCE_SENSOR":
             if fields.get("orientation") == MAV_SENSOR_ROTATION_PITCH_270:

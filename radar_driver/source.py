@@ -176,7 +176,7 @@ class SimSource(RadarSource):
 
     kind = "sim"
     OPTIONS = {"seed": int, "n_tx": int, "snr_db": float, "frames": int, "realtime": bool,
-               "frame_period_s": float}
+               "frame_period_s": float, "follow": bool}
 
     def _open(self) -> None:
         from radar_driver.sim.scenes import SCENES
@@ -196,6 +196,11 @@ class SimSource(RadarSource):
         self._limit = opts["frames"]
         self._realtime = opts["realtime"]
         self._seq = 0
+        self.last_truth = None
+        self._vehicle = None
+        if opts.get("follow"):
+            self._scene_pose = self._sim.scene.radar_pose
+            self._sim.scene.radar_pose = self._followed_pose
         self.config = self._sim.config
         self.frame_period_s = opts["frame_period_s"]
         self._status.state = SourceState.NO_DATA
@@ -213,10 +218,29 @@ class SimSource(RadarSource):
                 return None
             if wait_s > 0:
                 time.sleep(wait_s)
-        frame, _ = self._sim.frame(self._seq)
+        frame, self.last_truth = self._sim.frame(self._seq)
         self._seq += 1
         return replace(frame, t_publish_ns=max(self.clock(), frame.t_sample_ns) if self._realtime
                        else frame.t_sample_ns)
+
+    def on_vehicle(self, state) -> None:
+        """The vehicle's latest state (used with ``follow=1``)."""
+        self._vehicle = state
+
+    def _followed_pose(self, t_s: float):
+        return _follow_pose(self._scene_pose(0.0), self._vehicle)
+
+
+def _follow_pose(start, vehicle):
+    """The radar pose of a follow-mode simulator: scene start + vehicle NED, vehicle yaw."""
+    from radar_driver.sim.scenes import RadarPose
+
+    if vehicle is None or vehicle.position_ned_m is None:
+        return RadarPose(start.position_m, (0.0, 0.0, 0.0), start.yaw_rad, start.pitch_rad)
+    n, e, d = vehicle.position_ned_m
+    x0, y0, z0 = start.position_m
+    return RadarPose((x0 + n, y0 + e, z0 + d), (0.0, 0.0, 0.0), vehicle.yaw_rad,
+                     start.pitch_rad + vehicle.pitch_rad)
 
 
 SOURCE_KINDS: dict[str, str] = {

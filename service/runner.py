@@ -159,6 +159,9 @@ class Pipeline:
         state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
         if state is not None:
             self.sectors.on_vehicle(state)
+            on_vehicle = getattr(self.source, "on_vehicle", None)  # a simulator that follows
+            if on_vehicle is not None:
+                on_vehicle(state)
         if frame is not None:
             self.stats.latency_ns.append(self.clock() - arrival)
             self.stats.frames += 1

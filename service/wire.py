@@ -61,7 +61,7 @@ _SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
                      ("t_publish_ns", "int64", False), ("roll_rad", "double", False),
                      ("pitch_rad", "double", False), ("yaw_rad", "double", False),
                      ("has_altitude", "bool", False), ("altitude_agl_m", "double", False),
-                     ("armed", "bool", False)],
+                     ("armed", "bool", False), ("position_ned_m", "double", True)],
     "MavlinkTx": [("seq", "uint64", False), ("t_sample_ns", "int64", False),
                   ("t_publish_ns", "int64", False), ("msg_name", "string", False),
                   ("packet", "bytes", False)],
@@ -157,6 +157,8 @@ def encode(message) -> tuple[str, bytes]:
         pb.has_altitude = message.altitude_agl_m is not None
         pb.altitude_agl_m = message.altitude_agl_m if pb.has_altitude else 0.0
         pb.armed = bool(message.armed)
+        if message.position_ned_m is not None:
+            pb.position_ned_m[:] = [float(v) for v in message.position_ned_m]
         return "VehicleState", pb.SerializeToString()
     raise InputError(f"no wire format for {type(message).__name__}")
 
@@ -206,6 +208,8 @@ def decode(message_type: str, payload: bytes):
         return ObstacleMap(pb.seq, pb.t_sample_ns, pb.t_publish_ns, np.array(pb.distances_m),
                            pb.min_range_m, pb.max_range_m, pb.increment_rad, pb.angle_offset_rad)
     if message_type == "VehicleState":
+        position = tuple(pb.position_ned_m) if len(pb.position_ned_m) == 3 else None
         return VehicleState(pb.seq, pb.t_sample_ns, pb.t_publish_ns, pb.roll_rad, pb.pitch_rad,
-                            pb.yaw_rad, pb.altitude_agl_m if pb.has_altitude else None, pb.armed)
+                            pb.yaw_rad, pb.altitude_agl_m if pb.has_altitude else None, pb.armed,
+                            position)
     return pb  # MavlinkTx, Status: the protobuf object itself

@@ -99,3 +99,32 @@ class TestProbe:
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("avoid probe: error:")
+
+
+class TestFollow:
+    def test_radar_rides_on_the_vehicle(self):
+        # Given a follow-mode simulator of the aisle (shelves 9.5-12.5 m ahead of the start)
+        from avoid.frames import VehicleState
+
+        src = make_source("sim:aisle,seed=1,realtime=0,follow=1").open()
+        try:
+            src.read_frame(1.0)
+            start = src.last_truth.radar_pose
+            # When the vehicle has not moved, the radar stays at the start
+            src.read_frame(1.0)
+            assert src.last_truth.radar_pose.position_m == start.position_m
+            far = min(src.last_truth.path_bin[src.last_truth.path_target])
+            # When the vehicle reports 4 m north, 0.5 m east, 0.3 m lower, yawed 0.2 rad
+            src.on_vehicle(VehicleState(1, 0, 0, 0.0, 0.05, 0.2, None, True, (4.0, 0.5, 0.3)))
+            src.read_frame(1.0)
+            pose = src.last_truth.radar_pose
+        finally:
+            src.close()
+        # Then the radar is there, with the vehicle's yaw and pitch added to the scene's pitch
+        x0, y0, z0 = start.position_m
+        assert pose.position_m == pytest.approx((x0 + 4.0, y0 + 0.5, z0 + 0.3))
+        assert pose.yaw_rad == pytest.approx(0.2)
+        assert pose.pitch_rad == pytest.approx(start.pitch_rad + 0.05)
+        # and the nearest target echo is nearer by about the distance flown toward it
+        near = min(src.last_truth.path_bin[src.last_truth.path_target])
+        assert near < far

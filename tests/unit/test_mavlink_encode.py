@@ -222,6 +222,12 @@ def test_vehicle_state_and_autopilot():
     logic.on_vehicle_message("RANGEFINDER", {"distance": 1.25}, 2 * S)
     st = logic.on_vehicle_message("ATTITUDE", att, 2 * S, src_system=7, src_component=1)
     assert st.altitude_agl_m == 1.25
+    # the local position rides along once the autopilot sends LOCAL_POSITION_NED
+    assert st.position_ned_m is None
+    logic.on_vehicle_message("LOCAL_POSITION_NED", {"x": 3.5, "y": -1.0, "z": -2.0}, 2 * S,
+                             src_system=7, src_component=1)
+    st = logic.on_vehicle_message("ATTITUDE", att, 2 * S, src_system=7, src_component=1)
+    assert st.position_ned_m == (3.5, -1.0, -2.0)
     # another sender's ATTITUDE is ignored; a second autopilot does not take over while alive
     assert logic.on_vehicle_message("ATTITUDE", att, 0, src_system=9, src_component=1) is None
     logic.on_vehicle_message("HEARTBEAT", hb, S, src_system=9, src_component=1)

@@ -25,7 +25,7 @@ def test_round_trips():
     back = wire.decode(*wire.encode(m))
     np.testing.assert_array_equal(back.distances_m, m.distances_m)
     for v in (VehicleState(1, 2, 3, 0.1, -0.2, 3.0, None, True),
-              VehicleState(1, 2, 3, 0.1, -0.2, 3.0, 1.5, False)):
+              VehicleState(1, 2, 3, 0.1, -0.2, 3.0, 1.5, False, (4.0, -1.25, -2.5))):
         assert wire.decode(*wire.encode(v)) == v
 
 
