@@ -33,7 +33,9 @@ PRX1_TYPE 2
 AVOID_ENABLE 7
 SERIAL1_PROTOCOL 2
 SR0_EXTRA3 10
-"""
+SR1_EXTRA1 10
+SR1_POSITION 10
+"""  # SR1_*: ATTITUDE and LOCAL_POSITION_NED to the service's port, for its vehicle state
 
 
 def _wait_port(port: int, timeout_s: float) -> None:
