@@ -16,7 +16,6 @@ from _common import best_time  # noqa: E402
 import argparse  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 
 
 import numpy as np  # noqa: E402

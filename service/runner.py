@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from avoid.errors import RadarAvoidError
-from avoid.frames import Mount, ObstacleMap, RadarConfig, VehicleState
+from avoid.frames import Mount, ObstacleMap, RadarConfig
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.sectors import SectorMapper, SectorParams
