@@ -124,7 +124,7 @@ def doa_capon(x, steering: np.ndarray, *, loading: float = 1e-2, subarray: int |
 def spectrum_peaks(spectrum, angles_rad, *, max_peaks: int = 3, rel_threshold_db: float = 6.0):
     """Azimuths [rad] of the local maxima of a spectrum within ``rel_threshold_db`` of its max.
 
-    Strongest first, at most ``max_peaks``; each refined by a parabola through the peak sample
+    Strongest first (equal peaks in grid order), at most ``max_peaks``; each refined by a parabola through the peak sample
     and its neighbours. Endpoints count as maxima when they exceed their one neighbour, so a
     target outside the grid is reported at the edge of the field of view.
     """
@@ -136,7 +136,7 @@ def spectrum_peaks(spectrum, angles_rad, *, max_peaks: int = 3, rel_threshold_db
     is_max = (p > padded[:-2]) & (p >= padded[2:])
     floor = p.max() * 10 ** (-rel_threshold_db / 10)
     idx = np.flatnonzero(is_max & (p >= floor))
-    idx = idx[np.argsort(p[idx])[::-1]][:max_peaks]
+    idx = idx[np.argsort(-p[idx], kind="stable")][:max_peaks]  # equal peaks: lower angle first
     out = []
     step = theta[1] - theta[0]
     for i in idx:
@@ -153,7 +153,7 @@ def spectra_peaks(spectra, angles_rad, *, max_peaks: int = 3, rel_threshold_db: 
     The same rule per row (local maxima within ``rel_threshold_db`` of the row's maximum,
     strongest first, parabolic refinement), vectorised over rows for the per-frame path.
     """
-    p = np.asarray(spectra, dtype=np.float64)
+    p = np.ascontiguousarray(spectra, dtype=np.float64)  # row-wise work below
     theta = np.asarray(angles_rad, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != theta.size or theta.size < 2:
         raise InputError(f"spectra [K, {theta.size}] expected, got {p.shape}")
@@ -161,23 +161,29 @@ def spectra_peaks(spectra, angles_rad, *, max_peaks: int = 3, rel_threshold_db: 
     out = np.full((k, max_peaks), np.nan)
     if k == 0:
         return out
-    pad = np.full((k, 1), -np.inf)
-    padded = np.concatenate([pad, p, pad], axis=1)
-    is_max = (p > padded[:, :-2]) & (p >= padded[:, 2:])
     floor = p.max(axis=1, keepdims=True) * 10 ** (-rel_threshold_db / 10)
-    candidate = np.where(is_max & (p >= floor), p, -np.inf)
-    order = np.argsort(-candidate, axis=1, kind="stable")[:, :max_peaks]
-    rows = np.arange(k)[:, None]
-    valid = np.isfinite(candidate[rows, order])
-    left = padded[rows, order]  # padded index i = sample i - 1
-    centre = p[rows, order]
-    right = padded[rows, order + 2]
+    inner = (p[:, 1:-1] > p[:, :-2]) & (p[:, 1:-1] >= p[:, 2:])
+    is_max = np.empty(p.shape, dtype=bool)
+    is_max[:, 1:-1] = inner
+    is_max[:, 0] = p[:, 0] >= p[:, 1]  # an endpoint against its one neighbour, as in
+    is_max[:, -1] = p[:, -1] > p[:, -2]  # `spectrum_peaks` (-inf beyond the grid)
+    rows, cols = np.divmod(np.flatnonzero(is_max & (p >= floor)), a)  # few candidates
+    values = p[rows, cols]
+    order = np.lexsort((-values, rows))  # by row, strongest first, stable among equals
+    rows, cols = rows[order], cols[order]
+    first = np.searchsorted(rows, rows)  # index of each row's first candidate
+    rank = np.arange(rows.size) - first
+    keep = rank < max_peaks
+    rows, cols, rank = rows[keep], cols[keep], rank[keep]
+    interior = (cols > 0) & (cols < a - 1)
+    left = p[rows, np.maximum(cols - 1, 0)]
+    centre = p[rows, cols]
+    right = p[rows, np.minimum(cols + 1, a - 1)]
     denom = left - 2.0 * centre + right
-    interior = (order > 0) & (order < a - 1) & (denom < 0)
+    interior &= denom < 0
     with np.errstate(invalid="ignore", divide="ignore"):
         offset = np.where(interior, np.clip(0.5 * (left - right) / denom, -0.5, 0.5), 0.0)
-    step = theta[1] - theta[0]
-    out[valid] = (theta[order] + step * offset)[valid]
+    out[rows, rank] = theta[cols] + (theta[1] - theta[0]) * offset
     return out
 
 

@@ -9,7 +9,7 @@ sampled) and ``t_publish_ns`` (when the message was made), both integer nanoseco
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -99,9 +99,12 @@ class RadarFrame:
     complete: bool = True  # False: samples were lost (e.g. UDP packets) and zero-filled
 
 
-@dataclass(frozen=True)
-class Detection:
-    """One detected obstacle of one radar: range [m], azimuth [rad, radar frame, + clockwise]."""
+class Detection(NamedTuple):
+    """One detected obstacle of one radar: range [m], azimuth [rad, radar frame, + clockwise].
+
+    A named tuple, not a dataclass: a frame makes tens of these on the per-frame path, and a
+    tuple is built several times faster than a frozen dataclass.
+    """
 
     bin: int
     range_m: float

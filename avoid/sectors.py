@@ -27,9 +27,9 @@ See docs/SECTORS.md for the ground rule and the persistence trade-off.
 from __future__ import annotations
 
 import functools
+import math
 
 from dataclasses import dataclass
-from math import comb
 
 import numpy as np
 
@@ -75,7 +75,7 @@ def rotation_rpy(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarra
     [0.0, 1.0, 0.0]
     """
     for name, value in (("roll", roll_rad), ("pitch", pitch_rad), ("yaw", yaw_rad)):
-        if not np.isfinite(value):
+        if not math.isfinite(value):
             raise InputError(f"{name} must be finite, got {value}")
     cr, sr = np.cos(roll_rad), np.sin(roll_rad)
     cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
@@ -151,13 +151,23 @@ def project_detections(
         raise InputError(f"range_m {r.shape} and azimuth_rad {az.shape} must have one shape")
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(az))):
         raise InputError("range_m and azimuth_rad must be finite to be projected")
-    rot = radar_to_level(mount, roll_rad, pitch_rad)
-    att = rotation_rpy(roll_rad, pitch_rad, 0.0)
+    rot_t, offset = _projection(mount, float(roll_rad), float(pitch_rad))
     u = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], axis=-1)  # [..., 3]
-    p = (u * r[..., None]) @ rot.T + att @ np.asarray(mount.position_m, dtype=np.float64)
+    p = (u * r[..., None]) @ rot_t + offset
     horizontal = np.hypot(p[..., 0], p[..., 1])
     bearing = wrap_pi(np.arctan2(p[..., 1], p[..., 0]))
     return horizontal, bearing, -p[..., 2]
+
+
+@functools.lru_cache(maxsize=64)
+def _projection(mount: Mount, roll_rad: float, pitch_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """``radar_to_level(...).T`` and the mount position in the level frame, memoised: they
+    change only with the attitude (read-only arrays)."""
+    rot_t = radar_to_level(mount, roll_rad, pitch_rad).T
+    offset = rotation_rpy(roll_rad, pitch_rad, 0.0) @ np.asarray(mount.position_m, np.float64)
+    rot_t.setflags(write=False)
+    offset.setflags(write=False)
+    return rot_t, offset
 
 
 def wrap_pi(angle_rad):
@@ -520,7 +530,7 @@ def m_of_n_probability(p_hit: float, confirm_m: int, confirm_n: int) -> float:
         raise InputError(f"need 1 <= confirm_m <= confirm_n, got {confirm_m}, {confirm_n}")
     n = int(confirm_n)
     return float(
-        sum(comb(n, k) * p_hit**k * (1.0 - p_hit) ** (n - k) for k in range(int(confirm_m), n + 1))
+        sum(math.comb(n, k) * p_hit**k * (1.0 - p_hit) ** (n - k) for k in range(int(confirm_m), n + 1))
     )
 
 
@@ -551,18 +561,18 @@ def _check_inputs(
                 f"(configured: {', '.join(sorted(radar_configs)) or 'none'})"
             )
         for d in dets.detections:
-            if not (np.isfinite(d.range_m) and d.range_m >= 0):
+            if not (math.isfinite(d.range_m) and d.range_m >= 0):
                 raise InputError(
                     f"radar {key!r} seq {dets.seq}: range_m must be finite and >= 0, "
                     f"got {d.range_m}"
                 )
-            if np.isinf(d.azimuth_rad):
+            if math.isinf(d.azimuth_rad):
                 raise InputError(
                     f"radar {key!r} seq {dets.seq}: azimuth_rad must be finite or NaN, "
                     f"got {d.azimuth_rad}"
                 )
     if vehicle is not None:
-        if not (np.isfinite(vehicle.roll_rad) and np.isfinite(vehicle.pitch_rad)):
+        if not (math.isfinite(vehicle.roll_rad) and math.isfinite(vehicle.pitch_rad)):
             raise InputError(
                 f"vehicle attitude must be finite, got roll {vehicle.roll_rad}, "
                 f"pitch {vehicle.pitch_rad}"
@@ -626,8 +636,8 @@ class SectorMapper:
         p = self.params
         if not dets.detections:
             return np.empty(0), np.empty(0)
-        r = np.array([d.range_m for d in dets.detections], dtype=np.float64)
-        az = np.array([d.azimuth_rad for d in dets.detections], dtype=np.float64)
+        table = np.array(dets.detections, dtype=np.float64)  # [N, 5]: Detection's fields
+        r, az = table[:, 1], table[:, 2]
         keep = r >= p.min_range_m
         r, az = r[keep], az[keep]
         known = ~np.isnan(az)

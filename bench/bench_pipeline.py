@@ -149,6 +149,40 @@ def soak(frames, n: int):
             np.percentile(lat[-tenth:], 99))
 
 
+def idle_gap_cost(frames, gaps_s=(0.0, 0.005, 1 / 30), n: int = 150):
+    """Detector + sectors time of one frame, run right after the previous one and after an
+    idle gap spent spinning (so neither sleep nor frequency scaling enters): on a VM the
+    caches are shared with other guests, and a gap of a frame period makes the same work
+    slower. A small-footprint loop (a sort) is timed alongside as the control."""
+    cfg = load_config(None, {}, ["zenoh.enabled=false"])
+    pipe = Pipeline(cfg, source=Frames(frames, False, 10**9))
+    pipe.step(0.1)  # mounts the config
+    frame = replace(pipe.source.read_frame(0.1), radar_id=pipe._config.radar_id,
+                    config=pipe._config)
+    small = np.random.default_rng(0).random(256)
+
+    def pipeline_work():
+        pipe.sectors.update(pipe.detector.update(frame, 0), time.time_ns())
+
+    def control_work():
+        for _ in range(50):
+            np.sort(small)
+
+    out = {}
+    for name, work in (("detector+sectors", pipeline_work), ("control", control_work)):
+        for gap in gaps_s:
+            times = []
+            for _ in range(n):
+                due = time.perf_counter() + gap
+                while time.perf_counter() < due:
+                    pass
+                t0 = time.perf_counter_ns()
+                work()
+                times.append(time.perf_counter_ns() - t0)
+            out[name, gap] = float(np.median(times)) / 1e3
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
@@ -174,6 +208,11 @@ def main() -> int:
     print(f"  p99 ratio os / safa: {np.percentile(results['os (baseline)'][0], 99) / p99:.2f}")
     ok = p99 <= 2.0 and cpu <= 5.0
     print(f"  targets p99 <= 2 ms, CPU <= 5 %: {'met' if ok else 'NOT met'}")
+    gap = idle_gap_cost(frames)
+    for name in ("detector+sectors", "control"):
+        cells = ", ".join(f"{us:.0f} us after {g * 1e3:.0f} ms" for (n, g), us in gap.items()
+                          if n == name)
+        print(f"  idle-gap sensitivity, {name} (median): {cells}")
     if not args.no_split:
         lat, n = split_run(frames, args.seconds)
         print(f"split over Zenoh (detector and sectors processes): {lat.size}/{n} maps, latency "

@@ -80,6 +80,34 @@ def with_mount(config: RadarConfig, cfg: Config) -> RadarConfig:
     return replace(config, radar_id=cfg.radar.radar_id, mount=_mount(cfg))
 
 
+class LatencyWindow:
+    """The latest ``size`` per-frame latencies [ns] in a preallocated ring: a service that
+    runs for days keeps a constant memory (a list would grow by ~36 bytes per frame)."""
+
+    def __init__(self, size: int = 100_000):
+        self._ring = np.zeros(int(size), dtype=np.int64)
+        self._n = 0  # latencies ever appended
+
+    def append(self, latency_ns: int) -> None:
+        self._ring[self._n % self._ring.size] = latency_ns
+        self._n += 1
+
+    def clear(self) -> None:
+        self._n = 0
+
+    def __len__(self) -> int:
+        return min(self._n, self._ring.size)
+
+    def __array__(self, dtype=None, copy=None):
+        """Oldest first."""
+        if self._n <= self._ring.size:
+            out = self._ring[: self._n].copy()
+        else:
+            i = self._n % self._ring.size
+            out = np.concatenate([self._ring[i:], self._ring[:i]])
+        return out if dtype is None else out.astype(dtype)
+
+
 @dataclass
 class RunStats:
     """What the service has done; the status line and the end summary print it."""
@@ -87,14 +115,15 @@ class RunStats:
     frames: int = 0
     detections: int = 0
     maps: int = 0
-    latency_ns: list = field(default_factory=list)
+    latency_ns: LatencyWindow = field(default_factory=LatencyWindow)
     nearest_m: float = math.inf
     started_ns: int = 0
 
     def latency_ms(self, q: float) -> float:
-        if not self.latency_ns:
+        """Percentile ``q`` of the latest 10,000 frames' latencies [ms] (nan before any)."""
+        if not len(self.latency_ns):
             return float("nan")
-        return float(np.percentile(np.asarray(self.latency_ns[-10_000:]) / 1e6, q))
+        return float(np.percentile(np.asarray(self.latency_ns)[-10_000:] / 1e6, q))
 
     def line(self, now_ns: int) -> str:
         dt = max((now_ns - self.started_ns) / 1e9, 1e-9)

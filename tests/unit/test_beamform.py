@@ -119,3 +119,30 @@ def test_batched_peaks_equal_per_spectrum(rng):
         one, _ = spectrum_peaks(spectrum, GRID, max_peaks=3, rel_threshold_db=6.0)
         np.testing.assert_allclose(row[: one.size], one, atol=1e-12)
         assert np.all(np.isnan(row[one.size:]))
+
+
+def test_batched_peaks_equal_per_spectrum_with_ties_and_edges(rng):
+    # Small integer spectra: plateaus, equal peaks and maxima at both ends of the grid
+    theta = np.linspace(-1.0, 1.0, 7)
+    from avoid.beamform import spectra_peaks
+
+    spectra = rng.integers(0, 4, size=(500, 7)).astype(float) + 1.0
+    batch = spectra_peaks(spectra, theta, max_peaks=2, rel_threshold_db=3.0)
+    for row, spectrum in zip(batch, spectra):
+        one, _ = spectrum_peaks(spectrum, theta, max_peaks=2, rel_threshold_db=3.0)
+        np.testing.assert_allclose(row[: one.size], one, atol=1e-12)
+        assert np.all(np.isnan(row[one.size:]))
+
+
+def test_one_degree_grid_with_refinement_is_accurate_to_hundredths_of_a_degree():
+    # The default obstacle grid (1 deg): the parabolic vertex of a lone plane wave's Bartlett
+    # peak lies within 0.02 deg of the truth over the field of view (8 elements)
+    from avoid.beamform import angle_grid, spectra_peaks
+    from avoid.obstacles import ObstacleParams
+
+    params = ObstacleParams()
+    grid = angle_grid(params.fov_rad, params.angle_step_rad)
+    truth = np.deg2rad(np.linspace(-55.0, 55.0, 331))
+    x = steering_matrix(8, truth)  # one column per source angle
+    found = spectra_peaks(doa_bartlett(x, steering_matrix(8, grid)).T, grid, max_peaks=1)[:, 0]
+    assert np.rad2deg(np.max(np.abs(found - truth))) < 0.02
