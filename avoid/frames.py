@@ -162,3 +162,19 @@ class VehicleState:
     altitude_agl_m: float | None = None
     armed: bool = False
     position_ned_m: tuple[float, float, float] | None = None  # [m] local NED from the origin
+
+
+@dataclass(frozen=True)
+class Labels:
+    """The true obstacle bins of one radar frame (``seq`` and ``t_sample_ns`` are the frame's):
+    the simulator's ground truth, or a reviewer's marks added to a log later."""
+
+    MESSAGE_VERSION: ClassVar[int] = 1
+
+    radar_id: str
+    seq: int
+    t_sample_ns: int
+    t_publish_ns: int
+    bins: tuple[int, ...] = ()
+    source: str = ""  # "sim" | "reviewer" | free text
+

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections import deque
 from dataclasses import dataclass, field
 
 from avoid.frames import ObstacleMap, VehicleState
@@ -84,18 +85,26 @@ class BridgeLogic:
         return (self._autopilot_hb_ns is not None
                 and now_ns - self._autopilot_hb_ns <= AUTOPILOT_LOST_S * NS_PER_S)
 
-    def on_map(self, obstacle_map: ObstacleMap, now_ns: int) -> None:
-        """Take a new sector map; freshness counts from ``now_ns`` (its receipt)."""
+    def encode_map(self, obstacle_map: ObstacleMap) -> tuple[dict, tuple[int, int]]:
+        """The OBSTACLE_DISTANCE fields of a map and the (min, max) distance [cm] used.
+
+        Pure: a function of the map and the params only (``time_usec`` is the map's sample
+        time), so a replay of a log re-derives the very fields that were sent.
+        """
         if self.params.min_cm is None:
             min_cm, max_cm = map_limits_cm(obstacle_map)
         else:
             min_cm, max_cm = self.params.min_cm, self.params.max_cm
+        fields = encode_obstacle_distance(obstacle_map, min_cm=min_cm, max_cm=max_cm,
+                                          time_usec=max(0, obstacle_map.t_sample_ns) // 1000)
+        return fields, (min_cm, max_cm)
+
+    def on_map(self, obstacle_map: ObstacleMap, now_ns: int) -> None:
+        """Take a new sector map; freshness counts from ``now_ns`` (its receipt)."""
         # Encode now so that a bad map raises here, at the caller's message, not in tick();
         # tick() sends these fields (a map is encoded once however often it is sent).
-        self._encoded = encode_obstacle_distance(
-            obstacle_map, min_cm=min_cm, max_cm=max_cm,
-            time_usec=max(0, obstacle_map.t_sample_ns) // 1000)
-        self._map, self._map_rx_ns, self._limits_cm = obstacle_map, now_ns, (min_cm, max_cm)
+        self._encoded, limits = self.encode_map(obstacle_map)
+        self._map, self._map_rx_ns, self._limits_cm = obstacle_map, now_ns, limits
 
     def on_vehicle_message(self, msg_type: str, fields: dict, now_ns: int, *,
                            src_system: int | None = None,
@@ -283,6 +292,9 @@ class MavlinkLink:
         self.require_signing = require_signing
         self.retry_ns = round(retry_s * NS_PER_S)
         self.status = LinkStatus(url=url)
+        # (message name, the packet's bytes as written) of the latest sends, for the log's
+        # avoid/mavlink/tx channel; bounded so that a caller that never drains it is safe
+        self.sent_packets: deque[tuple[str, bytes]] = deque(maxlen=256)
         self._conn = None
         self._next_open_ns: int | None = None
         self._logged_error: str | None = None
@@ -403,7 +415,9 @@ class MavlinkLink:
         try:
             for name, fields in messages:
                 cls = getattr(self._mav, f"MAVLink_{name.lower()}_message")
-                self._conn.mav.send(cls(**fields))
+                msg = cls(**fields)
+                self._conn.mav.send(msg)
+                self.sent_packets.append((name, bytes(msg.get_msgbuf())))
                 n += 1
                 self.status.sent_by_type[name] = self.status.sent_by_type.get(name, 0) + 1
             if getattr(self._conn, "portdead", False):
@@ -467,6 +481,12 @@ class Bridge:
         return state
 
     run_bridge_once = step
+
+    def take_sent(self) -> list[tuple[str, bytes]]:
+        """The (message name, packet bytes) sent since the last call, oldest first."""
+        out = list(self.link.sent_packets)
+        self.link.sent_packets.clear()
+        return out
 
     def _update_autopilot(self, now_ns: int) -> None:
         s, lg = self.link.status, self.logic

@@ -194,3 +194,31 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
         "angle_offset": float(offset_deg),
         "frame": MAV_FRAME_BODY_FRD,
     }
+
+
+def packet_payload(packet: bytes) -> bytes:
+    """The payload of one MAVLink 1 or 2 packet, trailing zero bytes removed.
+
+    MAVLink 2 truncates a payload's trailing zeros on the wire and MAVLink 1 does not, so
+    stripping them makes the fields' bytes comparable whichever was sent (the payload, not the
+    header: sequence number, ids and signature differ between two sends of the same fields).
+
+    Raises
+    ------
+    InputError
+        Not a MAVLink packet (unknown start byte, or shorter than its header says).
+    """
+    data = bytes(packet)
+    if len(data) < 2 or data[0] not in (0xFD, 0xFE):
+        raise InputError("not a MAVLink packet (start byte)")
+    header = 10 if data[0] == 0xFD else 6
+    n = data[1]
+    if len(data) < header + n:
+        raise InputError(f"MAVLink packet of {len(data)} bytes, its header says {header + n}+")
+    return data[header:header + n].rstrip(b"\0")
+
+
+def obstacle_distance_time_usec(packet: bytes) -> int:
+    """``time_usec`` of an OBSTACLE_DISTANCE packet (the first field of its payload)."""
+    return int.from_bytes(packet_payload(packet)[:8].ljust(8, b"\0"), "little")
+

@@ -25,7 +25,7 @@ from enum import Enum
 from typing import Callable, Iterator
 
 from avoid.errors import RadarAvoidError
-from avoid.frames import RadarConfig, RadarFrame
+from avoid.frames import Labels, RadarConfig, RadarFrame
 
 
 class SourceError(RadarAvoidError):
@@ -219,9 +219,17 @@ class SimSource(RadarSource):
             if wait_s > 0:
                 time.sleep(wait_s)
         frame, self.last_truth = self._sim.frame(self._seq)
+        self._truth_seq = frame.seq
         self._seq += 1
         return replace(frame, t_publish_ns=max(self.clock(), frame.t_sample_ns) if self._realtime
                        else frame.t_sample_ns)
+
+    def labels(self, frame: RadarFrame) -> Labels | None:
+        """The ground truth of ``frame`` (the last one read) as `Labels`, for the log."""
+        if self.last_truth is None or frame.seq != self._truth_seq:
+            return None
+        return Labels(frame.radar_id, frame.seq, frame.t_sample_ns, frame.t_publish_ns,
+                      tuple(int(b) for b in self.last_truth.labels), "sim")
 
     def on_vehicle(self, state) -> None:
         """The vehicle's latest state (used with ``follow=1``)."""

@@ -24,6 +24,7 @@ from avoid.frames import Mount, ObstacleMap, RadarConfig
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.sectors import SectorMapper, SectorParams
+from mavlink.encode import obstacle_distance_time_usec
 from service import wire
 from service.config import Config
 from service.topics import key
@@ -155,6 +156,7 @@ class Pipeline:
         self._bad_frames = 0
         self._config_in = self._config = None
         self._status_seq = 0
+        self._tx_seq = 0
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
         """Read one frame (or time out), process it, service the link; the map made, if any.
@@ -166,6 +168,12 @@ class Pipeline:
         frame = self.source.read_frame(timeout_s)
         arrival = self.clock()
         obstacle_map = detections = None
+        replayed_states = []
+        take_states = getattr(self.source, "take_vehicle_states", None)  # a log being replayed
+        if take_states is not None:
+            replayed_states = take_states()
+            for state in replayed_states:
+                self.sectors.on_vehicle(state)
         if frame is not None:
             if frame.config is not self._config_in:  # sources reuse one config object
                 self._config_in = frame.config
@@ -191,21 +199,52 @@ class Pipeline:
             on_vehicle = getattr(self.source, "on_vehicle", None)  # a simulator that follows
             if on_vehicle is not None:
                 on_vehicle(state)
+        sent = self.bridge.take_sent() if self.bridge is not None else []
         if frame is not None:
-            self.stats.latency_ns.append(self.clock() - arrival)
+            latency_ns = self.clock() - arrival
+            self.stats.latency_ns.append(latency_ns)
             self.stats.frames += 1
             self.stats.detections += len(detections.detections)
             self.stats.maps += 1
             finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
             self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
             self.last_map = obstacle_map
+        for replayed in replayed_states:
+            self._emit("vehicle", replayed)
         if frame is not None:
             self._emit("frame", frame, frame.radar_id)
             self._emit("detections", detections, frame.radar_id)
+            labels_of = getattr(self.source, "labels", None)  # simulator truth, logged labels
+            labels = labels_of(frame) if labels_of is not None else None
+            if labels is not None:
+                self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
+            self._emit_raw(key("timing", frame.radar_id), "FrameTiming", frame.seq,
+                           radar_id=frame.radar_id, t_sample_ns=frame.t_sample_ns,
+                           t_publish_ns=self.clock(), arrival_ns=arrival, latency_ns=latency_ns)
             self._emit("obstacles", obstacle_map)
+        for name, packet in sent:
+            self._tx_seq += 1
+            # an OBSTACLE_DISTANCE is stamped with its map's sample time (its time_usec)
+            t_sample = (obstacle_distance_time_usec(packet) * 1000
+                        if name == "OBSTACLE_DISTANCE" else self.clock())
+            self._emit_raw(key("mavlink_tx"), "MavlinkTx", self._tx_seq, msg_name=name,
+                           packet=packet, t_sample_ns=t_sample, t_publish_ns=self.clock())
         if state is not None:
             self._emit("vehicle", state)
         return obstacle_map
+
+    def _emit_raw(self, k: str, message_type: str, seq: int, **fields) -> None:
+        """A message without a dataclass (FrameTiming, MavlinkTx) on key ``k``: on Zenoh and
+        in the log."""
+        if self.bus is None and self.logger is None:
+            return
+        payload = wire.encode_raw(message_type, seq=seq, **fields)
+        if self.bus is not None:
+            self.bus.put(k, message_type, payload)
+        if self.logger is not None:
+            self.logger.write(k, message_type, payload, log_time_ns=self.clock(),
+                              publish_time_ns=int(fields["t_publish_ns"]),
+                              sequence=seq & 0xFFFFFFFF)
 
     def emit_status(self, node: str, level: str, text: str) -> None:
         """A Status message (the status line: rates, nearest obstacle, latency) on Zenoh and

@@ -18,6 +18,9 @@ class Topic:
 TOPICS: dict[str, Topic] = {
     "frame": Topic("avoid/radar/{radar_id}/frame", "RadarFrame", 30.0, True, "ring"),
     "detections": Topic("avoid/radar/{radar_id}/detections", "Detections", 30.0, True, "ring"),
+    "labels": Topic("avoid/radar/{radar_id}/labels", "Labels", 30.0, True, "ring"),
+    # per frame: arrival and the latency from arrival to the end of the bridge step
+    "timing": Topic("avoid/radar/{radar_id}/timing", "FrameTiming", 30.0, True, "ring"),
     "obstacles": Topic("avoid/obstacles", "ObstacleMap", 30.0, True, "ring"),
     "vehicle": Topic("avoid/vehicle/state", "VehicleState", 50.0, True, "ring"),
     "mavlink_tx": Topic("avoid/mavlink/tx", "MavlinkTx", 16.0, True, "fifo"),

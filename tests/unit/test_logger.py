@@ -18,7 +18,7 @@ from mcap_protobuf.decoder import DecoderFactory
 import replay.logger as logger_mod
 from avoid import __version__
 from avoid.errors import InputError
-from avoid.frames import Detection, Detections, ObstacleMap, VehicleState
+from avoid.frames import Detection, Detections, Labels, ObstacleMap, VehicleState
 from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
 from service import topics, wire
@@ -45,7 +45,7 @@ def _frame_payload():
 
 
 def messages(n_each):
-    """[(key, message_type, payload, seq)] with n_each messages of each of our 6 types."""
+    """[(key, message_type, payload, seq)] with n_each messages of each of our 8 types."""
     frame = Simulator("aisle", seed=1).frame(0)[0]
     out = []
     for seq in range(n_each):
@@ -63,6 +63,11 @@ def messages(n_each):
                 (topics.key("mavlink_tx"), "MavlinkTx",
                  wire.encode_raw("MavlinkTx", seq=seq, msg_name="OBSTACLE_DISTANCE",
                                  packet=bytes([seq % 256]) * 20), seq),
+                (topics.key("labels"), *wire.encode(Labels("radar0", seq, seq, seq, (4, 9), "sim")),
+                 seq),
+                (topics.key("timing"), "FrameTiming",
+                 wire.encode_raw("FrameTiming", seq=seq, radar_id="radar0", t_sample_ns=seq,
+                                 arrival_ns=seq + 5, latency_ns=1_500_000), seq),
                 (topics.key("status"), "Status",
                  wire.encode_raw("Status", seq=seq, node="detector", level="info",
                                  text=f"ok {seq}"), seq)]
@@ -99,7 +104,7 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
     assert log.closed and log.path is None and log.paths == [path] and log.files_written == 1
     assert path.name.startswith("avoid-20231114T221320Z-0") and path.suffix == ".mcap"
     assert sum(log.messages_by_key.values()) == len(msgs)
-    assert log.bytes_by_key[topics.key("frame")] == sum(len(m[2]) for m in msgs[::6])
+    assert log.bytes_by_key[topics.key("frame")] == sum(len(m[2]) for m in msgs[::8])
 
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -133,7 +138,9 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
         for (schema, channel, message, pb), (key, mtype, payload, seq) in zip(decoded, msgs):
             assert channel.topic == key and schema.name == wire.schema_name(mtype)
             assert message.data == payload and message.sequence == seq
-            assert pb.SerializeToString() == payload and pb.seq == seq
+            # the file's own schema decodes to the message our wire format parses
+            ours = wire.PROTO[mtype].FromString(payload)
+            assert pb.SerializeToString() == ours.SerializeToString() and pb.seq == seq
 
         raw = list(reader.iter_messages(log_time_order=True))
         for i, ((_, channel, message), (key, _, payload, _)) in enumerate(zip(raw, msgs)):
@@ -175,7 +182,7 @@ def test_rotation_by_size_gives_complete_files(tmp_path):
 def test_rotation_by_time(tmp_path):
     clock = FakeClock()
     with McapLogger(tmp_path, rotate_s=10.0, clock=clock, fsync=False) as log:
-        write_all(log, messages(100), clock, dt_s=0.05)  # 600 messages over 30 s
+        write_all(log, messages(75), clock, dt_s=0.05)  # 600 messages over 30 s
     assert len(log.paths) == 3
     names = [p.name for p in log.paths]
     assert names[0].endswith("Z-0.mcap") and names[2].endswith("Z-2.mcap")
@@ -303,12 +310,12 @@ def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, cap
     caplog.set_level(logging.ERROR, logger="radar_avoid.logger")
     log = McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=50 * 1024, clock=clock,
                      fsync=False, retry_s=5.0)
-    write_all(log, msgs[:120])  # a few finished files
+    write_all(log, msgs[:160])  # a few finished files
     closed = list(log.paths[:-1])
     assert len(closed) >= 2
     closed_bytes = [p.read_bytes() for p in closed]
     FullDisk.full = True
-    write_all(log, msgs[120:])
+    write_all(log, msgs[160:])
     assert log.write_errors == 1 and log.path is None and log.dropped_messages > 0
     assert len(caplog.records) == 1 and "No space left on device" in caplog.records[0].message
     assert [p.read_bytes() for p in closed] == closed_bytes  # closed files are untouched

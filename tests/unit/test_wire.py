@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from avoid.errors import InputError
-from avoid.frames import Detection, Detections, ObstacleMap, VehicleState
+from avoid.frames import Detection, Detections, Labels, ObstacleMap, VehicleState
 from radar_driver.sim.simulator import Simulator
 from service import wire
 from service.bus import Bus, zenoh_config
@@ -27,6 +27,24 @@ def test_round_trips():
     for v in (VehicleState(1, 2, 3, 0.1, -0.2, 3.0, None, True),
               VehicleState(1, 2, 3, 0.1, -0.2, 3.0, 1.5, False, (4.0, -1.25, -2.5))):
         assert wire.decode(*wire.encode(v)) == v
+    for labels in (Labels("front", 7, 100, 101, (3, 17, 200), "sim"), Labels("r", 1, 2, 3)):
+        assert wire.decode(*wire.encode(labels)) == labels
+
+
+def test_fast_frame_encoding_is_the_message_protobuf_would_write():
+    # The packed arrays appended from numpy bytes parse to the very message that filling the
+    # repeated fields would give; a canonical re-serialisation has the same length
+    frame, _ = Simulator("aisle", seed=3, n_tx=2).frame(2)
+    message_type, payload = wire.encode(frame)
+    parsed = wire.PROTO[message_type].FromString(payload)
+    slow = wire.PROTO[message_type].FromString(payload)
+    slow.ClearField("profile")
+    slow.profile[:] = np.asarray(frame.profile, np.float32).tolist()
+    slow.ClearField("bins_re")
+    slow.bins_re[:] = np.asarray(frame.bins).real.ravel().tolist()
+    assert parsed == slow
+    assert len(parsed.SerializeToString()) == len(payload)
+    assert parsed.range_m[1] == pytest.approx(frame.config.range_resolution_m, rel=1e-6)
 
 
 def test_garbage_is_an_input_error():

@@ -1,0 +1,347 @@
+"""Flight logs: open, check and read the MCAP files of `replay.logger`, and recover broken ones.
+
+A log is one or more MCAP files (a logger rotates; ``avoid roc logs/*.mcap`` reads many). Each
+file is checked when opened, so a bad one fails with one clear line instead of halfway through
+a long job:
+
+- missing, empty, not MCAP (bad magic), or truncated (a writer killed before its summary and
+  footer: `recover` rebuilds it, ``avoid review --recover BAD --out GOOD``);
+- a channel whose ``radar_avoid.*`` schema conflicts with ours (a field number with another
+  name or type: a log of an incompatible version). Fields added by other versions are fine,
+  as protobuf intends;
+- a corrupt chunk (CRC mismatch, garbage) while reading: `LogError` naming the file.
+
+Messages are read in file order, the order the logger wrote them: the replay relies on it
+(a vehicle state logged after frame k was applied to frame k + 1), and log times may tie.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from google.protobuf import descriptor_pb2
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
+
+from avoid.errors import InputError
+from service import wire
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+OUR_PREFIX = wire.PACKAGE + "."
+
+__all__ = ["FlightLog", "LogError", "LogMessage", "RecoverReport", "expand_paths", "open_log",
+           "recover"]
+
+
+class LogError(InputError):
+    """A flight log that cannot be read as asked: what is wrong, in one line."""
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    """One logged message: its channel's topic and type, times [ns], sequence, payload bytes.
+
+    ``message_type`` is ours without the package (``"RadarFrame"``) or a foreign schema's
+    full name (``"foxglove.LaserScan"``).
+    """
+
+    topic: str
+    message_type: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    payload: bytes
+
+    def decode(self):
+        """The `avoid.frames` message (or protobuf object) of the payload (`wire.decode`)."""
+        return wire.decode(self.message_type, self.payload)
+
+
+def message_type_of(schema: Schema | None) -> str:
+    if schema is None:
+        return ""
+    return schema.name[len(OUR_PREFIX):] if schema.name.startswith(OUR_PREFIX) else schema.name
+
+
+def schema_conflicts(schema: Schema) -> list[str]:
+    """The field conflicts between a logged ``radar_avoid.*`` schema and ours (empty: fine)."""
+    message_type = message_type_of(schema)
+    if not schema.name.startswith(OUR_PREFIX) or message_type not in wire.PROTO:
+        return []
+    if schema.encoding != "protobuf":
+        return [f"encoding {schema.encoding!r}, not protobuf"]
+    fds = descriptor_pb2.FileDescriptorSet()
+    try:
+        fds.ParseFromString(schema.data)
+    except Exception:  # protobuf's DecodeError
+        return ["schema data do not parse"]
+    theirs = None
+    for fd in fds.file:
+        prefix = f"{fd.package}." if fd.package else ""
+        for msg in fd.message_type:
+            if prefix + msg.name == schema.name:
+                theirs = msg
+    if theirs is None:
+        return [f"no message {schema.name} in its schema"]
+    ours = {f.number: f for f in wire.PROTO[message_type].DESCRIPTOR.fields}
+    out = []
+    for f in theirs.field:
+        mine = ours.get(f.number)
+        if mine is not None and (mine.name != f.name or mine.type != f.type):
+            out.append(f"field {f.number} is {f.name!r} (type {f.type}) there, "
+                       f"{mine.name!r} (type {mine.type}) here")
+    return out
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise LogError(f"{path}: no such file")
+    if path.is_dir():
+        raise LogError(f"{path}: is a directory (give its .mcap files)")
+    size = path.stat().st_size
+    if size == 0:
+        raise LogError(f"{path}: empty file, not an MCAP log")
+    with open(path, "rb") as fh:
+        head = fh.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            raise LogError(f"{path}: not an MCAP file (bad magic)")
+        fh.seek(max(0, size - len(MCAP_MAGIC)))
+        tail = fh.read()
+    if tail != MCAP_MAGIC or size < 2 * len(MCAP_MAGIC) + 9:
+        raise LogError(f"{path}: truncated MCAP file (no footer: the writer did not finish); "
+                       f"recover it with: avoid review --recover {path} --out FIXED.mcap")
+
+
+class FlightLog:
+    """One checked MCAP log file, open for reading. A context manager.
+
+    Attributes
+    ----------
+    path : Path
+    topics : dict of str to str
+        Topic -> message type of every channel.
+    counts : dict of str to int
+        Messages per topic (from the summary).
+    start_ns, end_ns : int
+        First and last log time [ns] (0, 0 for a file without messages).
+    metadata : dict of str to dict
+        MCAP metadata records by name (``"radar_avoid"``: version, radar identity, ...).
+    attachments : dict of str to bytes
+        Attachments by name (``"config.toml"``: the effective config).
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        _check_file(self.path)
+        self._fh = open(self.path, "rb")
+        try:
+            self._reader = make_reader(self._fh, validate_crcs=True)
+            summary = self._reader.get_summary()
+            if summary is None:
+                raise LogError(f"{self.path}: MCAP file without a summary; recover it with: "
+                               f"avoid review --recover {self.path} --out FIXED.mcap")
+            self.topics: dict[str, str] = {}
+            for ch in summary.channels.values():
+                schema = summary.schemas.get(ch.schema_id)
+                if schema is not None:
+                    bad = schema_conflicts(schema)
+                    if bad:
+                        raise LogError(f"{self.path}: channel {ch.topic}: schema {schema.name} "
+                                       f"is from an incompatible version ({bad[0]})")
+                self.topics[ch.topic] = message_type_of(schema)
+            stats = summary.statistics
+            by_channel = stats.channel_message_counts if stats else {}
+            self.counts = {summary.channels[cid].topic: n for cid, n in by_channel.items()
+                           if cid in summary.channels}
+            self.start_ns = stats.message_start_time if stats else 0
+            self.end_ns = stats.message_end_time if stats else 0
+            self.metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
+            self.attachments = {a.name: bytes(a.data) for a in self._reader.iter_attachments()}
+        except LogError:
+            self._fh.close()
+            raise
+        except (McapError, ValueError, KeyError, EOFError, OSError) as exc:
+            self._fh.close()
+            raise LogError(f"{self.path}: corrupt MCAP file ({type(exc).__name__}: {exc})") \
+                from None
+
+    @property
+    def config_toml(self) -> str | None:
+        """The effective config the service ran with (the ``config.toml`` attachment)."""
+        data = self.attachments.get("config.toml")
+        return None if data is None else data.decode("utf-8", errors="replace")
+
+    def topics_of(self, message_type: str) -> list[str]:
+        """The topics carrying ``message_type``, sorted."""
+        return sorted(t for t, m in self.topics.items() if m == message_type)
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
+        """The messages (of ``topics``, default all) in file order.
+
+        Raises
+        ------
+        LogError
+            A corrupt chunk (CRC mismatch, undecodable records).
+        """
+        wanted = None if topics is None else list(topics)
+        try:
+            for schema, channel, message in self._reader.iter_messages(
+                    topics=wanted, log_time_order=False):
+                yield LogMessage(channel.topic, message_type_of(schema), message.log_time,
+                                 message.publish_time, message.sequence, message.data)
+        except (McapError, ValueError, KeyError, EOFError) as exc:
+            raise LogError(f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})") \
+                from None
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> FlightLog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_log(path) -> FlightLog:
+    """`FlightLog` of ``path``; `LogError` when it is not a readable, finished MCAP log."""
+    return FlightLog(path)
+
+
+def expand_paths(paths: Iterable) -> list[Path]:
+    """Files as given, directories as their ``*.mcap`` files (sorted); `LogError` if none."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise LogError(f"{p}: no .mcap files in this directory")
+            out.extend(found)
+        else:
+            out.append(p)
+    if not out:
+        raise LogError("no log files given")
+    return out
+
+
+def require_topics(log: FlightLog, message_type: str, what: str) -> list[str]:
+    """The topics of ``message_type`` in ``log``; `LogError` naming ``what`` needs them."""
+    found = log.topics_of(message_type)
+    if not found:
+        have = ", ".join(f"{t} ({m})" for t, m in sorted(log.topics.items())) or "none"
+        raise LogError(f"{log.path}: no {message_type} channel, which {what} needs "
+                       f"(channels: {have})")
+    return found
+
+
+# --------------------------------------------------------------------------- recovery
+
+
+@dataclass
+class RecoverReport:
+    """What `recover` rebuilt: messages and chunks kept, bytes of the damaged tail dropped."""
+
+    messages: int = 0
+    chunks: int = 0
+    attachments: int = 0
+    metadata: int = 0
+    dropped_tail_bytes: int = 0
+    error: str = ""  # why reading stopped ("" = the file was complete)
+    messages_by_topic: dict[str, int] = field(default_factory=dict)
+
+
+def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None = None
+            ) -> RecoverReport:
+    """Rebuild a readable, indexed MCAP file from a truncated or damaged one.
+
+    Every record before the first one that cannot be read is kept: schemas, channels,
+    attachments, metadata and the messages of every complete chunk (a killed logger leaves
+    at most its open chunk unfinished). The output has a summary and an index.
+
+    Parameters
+    ----------
+    bad_path, good_path : str or Path
+        Input and output (must differ; an existing output is not overwritten).
+    progress : callable(done_bytes, total_bytes), optional
+
+    Returns
+    -------
+    RecoverReport
+
+    Raises
+    ------
+    LogError
+        Missing, empty or non-MCAP input; an output that exists or equals the input.
+    """
+    bad, good = Path(bad_path), Path(good_path)
+    if not bad.exists():
+        raise LogError(f"{bad}: no such file")
+    if good.exists():
+        raise LogError(f"{good}: exists; give a new file for the recovered log")
+    data = bad.read_bytes()
+    if not data:
+        raise LogError(f"{bad}: empty file, nothing to recover")
+    if not data.startswith(MCAP_MAGIC):
+        raise LogError(f"{bad}: not an MCAP file (bad magic), nothing to recover")
+    report = RecoverReport()
+    stream = io.BytesIO(data)
+    schemas: dict[int, int] = {}  # input schema id -> output id
+    channels: dict[int, int] = {}
+    pending_channels: dict[int, Channel] = {}
+    schema_records: dict[int, Schema] = {}
+    with open(good, "xb") as out:
+        writer = Writer(out, chunk_size=128 * 1024)
+        writer.start(profile="", library="radar_avoid recover")
+        last_ok = len(MCAP_MAGIC)
+        try:
+            for record in StreamReader(stream, validate_crcs=True).records:
+                if isinstance(record, Schema):
+                    schema_records[record.id] = record
+                    if record.id not in schemas:
+                        schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                                    record.data)
+                elif isinstance(record, Channel):
+                    pending_channels[record.id] = record
+                    if record.id not in channels:
+                        channels[record.id] = writer.register_channel(
+                            record.topic, record.message_encoding,
+                            schemas.get(record.schema_id, 0), dict(record.metadata))
+                elif isinstance(record, Message):
+                    cid = channels.get(record.channel_id)
+                    if cid is None:
+                        continue  # a message of a channel never declared: not recoverable
+                    writer.add_message(cid, log_time=record.log_time, data=record.data,
+                                       publish_time=record.publish_time,
+                                       sequence=record.sequence)
+                    report.messages += 1
+                    topic = pending_channels[record.channel_id].topic
+                    report.messages_by_topic[topic] = report.messages_by_topic.get(topic, 0) + 1
+                elif isinstance(record, Attachment):
+                    writer.add_attachment(create_time=record.create_time,
+                                          log_time=record.log_time, name=record.name,
+                                          media_type=record.media_type, data=record.data)
+                    report.attachments += 1
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+                    report.metadata += 1
+                last_ok = stream.tell()
+                if progress is not None:
+                    progress(last_ok, len(data))
+        except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
+            report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        writer.finish()
+    report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0
+    report.chunks = report.messages and _count_chunks(good)
+    return report
+
+
+def _count_chunks(path: Path) -> int:
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    return len(summary.chunk_indexes) if summary is not None else 0
