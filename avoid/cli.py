@@ -32,7 +32,9 @@ def _add_sim(sub) -> None:
 
 
 def _add_roc(sub) -> None:
-    roc = sub.add_parser("roc", help="ROC curves of detectors on a labelled dataset")
+    roc = sub.add_parser("roc", help="ROC curves of detectors on labelled logs or datasets")
+    roc.add_argument("logs", nargs="*", metavar="LOG.mcap",
+                     help="labelled flight logs (or directories of them), scored together")
     roc.add_argument("--profiles", help="profiles.npy [frames, bins]")
     roc.add_argument("--labels", help="labels.npy (object array of bin-index arrays)")
     roc.add_argument("--dataset", help="a dataset directory (profiles.npy + labels.npy)")
@@ -82,6 +84,34 @@ def _add_service(sub) -> None:
     node.set_defaults(run="service.cli:node_cli")
 
 
+def _add_logs(sub) -> None:
+    rp = sub.add_parser("replay", help="re-run detection, sectors and the MAVLink encoder on a "
+                                       "log; compare with what was sent")
+    rp.add_argument("logs", nargs="+", metavar="LOG.mcap", help="log file(s) of one flight")
+    rp.add_argument("--detector", metavar="SPEC",
+                    help="detector spec (default: the one the log was recorded with)")
+    rp.add_argument("--config", help="TOML config (default: the config stored in the log)")
+    rp.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a config key (repeatable)")
+    rp.add_argument("--out", metavar="LOG2.mcap", help="write the replayed pipeline's log here")
+    rp.add_argument("--json", metavar="OUT", help="write the per-frame comparison as JSON")
+    rp.set_defaults(run="replay.replay:run_cli")
+    rv = sub.add_parser("review", help="summary and plots of a flight log; --recover, --label")
+    rv.add_argument("logs", nargs="*", metavar="LOG.mcap", help="log file(s) of one flight")
+    rv.add_argument("--out", help="output directory of the summary and plots (default: next to "
+                                  "the log); with --recover or --label: the output .mcap")
+    rv.add_argument("--at", metavar="T[,T...]",
+                    help="times [s from the start] of the polar sector-map plots (default: 4 "
+                         "evenly spaced)")
+    rv.add_argument("--json", metavar="OUT", help="also write the summary as JSON")
+    rv.add_argument("--recover", metavar="BAD.mcap",
+                    help="rebuild a readable, indexed log from a truncated one (into --out)")
+    rv.add_argument("--label", metavar="LABELS",
+                    help="copy the log into --out with a labels channel: a labels.npy (one "
+                         "array of bin indexes per frame, in log order) or JSON {seq: [bins]}")
+    rv.set_defaults(run="replay.review:run_cli")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid)."
@@ -91,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_roc(sub)
     _add_probe(sub)
     _add_service(sub)
+    _add_logs(sub)
     return parser
 
 

@@ -222,3 +222,31 @@ def obstacle_distance_time_usec(packet: bytes) -> int:
     """``time_usec`` of an OBSTACLE_DISTANCE packet (the first field of its payload)."""
     return int.from_bytes(packet_payload(packet)[:8].ljust(8, b"\0"), "little")
 
+
+
+def obstacle_distance_payload(fields: dict) -> bytes:
+    """The MAVLink 2 payload of OBSTACLE_DISTANCE ``fields`` as `packet_payload` returns it:
+    the bytes a replay compares with those logged, whatever the header said."""
+    from pymavlink.dialects.v20 import common
+
+    msg = common.MAVLink_obstacle_distance_message(**fields)
+    return packet_payload(msg.pack(common.MAVLink(None, srcSystem=1, srcComponent=1)))
+
+
+def decode_obstacle_distance_payload(payload: bytes) -> dict:
+    """Fields of an OBSTACLE_DISTANCE payload (as `packet_payload` gives it), ``distances`` a
+    list of 72 centimetre values."""
+    from pymavlink.dialects.v20 import common
+
+    cls = common.MAVLink_obstacle_distance_message
+    size = cls.unpacker.size
+    if len(payload) > size:
+        raise InputError(f"OBSTACLE_DISTANCE payload of {len(payload)} bytes (at most {size})")
+    values = list(cls.unpacker.unpack(bytes(payload).ljust(size, b"\0")))
+    out, i = {}, 0
+    for name, n in zip(cls.ordered_fieldnames, cls.array_lengths):
+        if n:
+            out[name], i = values[i:i + n], i + n
+        else:
+            out[name], i = values[i], i + 1
+    return out

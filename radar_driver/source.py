@@ -7,6 +7,7 @@ A source is chosen by a spec string ``KIND[:ARGS]`` (DESIGN.md, CLI):
 ``ti-uart:CLI_PORT,DATA_PORT[,...]`` a TI mmWave out-of-box demo over its two UARTs
 ``ti-capture:FILE[,...]``           a raw byte capture of a TI data port, through the parser
 ``dca1000[:key=value,...]``         a TI DCA1000EVM streaming raw ADC over UDP
+``mcap:LOG[,speed=X,radar=ID]``     a flight log replayed (`replay.source`)
 ==================================  =========================================================
 
 Life cycle: ``open()``, then ``read_frame(timeout_s)`` as often as wanted (it returns a frame,
@@ -256,6 +257,7 @@ SOURCE_KINDS: dict[str, str] = {
     "ti-uart": "radar_driver.ti_uart:TiUartSource",
     "ti-capture": "radar_driver.ti_uart:TiCaptureSource",
     "dca1000": "radar_driver.dca1000:Dca1000Source",
+    "mcap": "replay.source:McapSource",
 }
 
 

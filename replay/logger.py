@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 
 import avoid
 from avoid.errors import InputError
+from replay import foxglove
 from service import wire
 
 try:  # the compression the installed extras allow, best first
@@ -45,7 +46,7 @@ log = logging.getLogger("radar_avoid.logger")
 METADATA_NAME = "radar_avoid"
 _STAMP = "%Y%m%dT%H%M%SZ"
 
-__all__ = ["McapLogger", "COMPRESSION", "METADATA_NAME"]
+__all__ = ["COMPRESSION", "FoxgloveViews", "McapLogHandler", "McapLogger", "METADATA_NAME"]
 
 
 class McapLogger:
@@ -82,6 +83,9 @@ class McapLogger:
     retry_s : float
         After a write error, a new file is tried at the next rotation time of the failed file
         or after this long, whichever comes first [s].
+    file_name : str, optional
+        The exact name of the first file (``avoid replay --out LOG2.mcap``) instead of
+        ``<prefix>-<stamp>-<n>.mcap``; it must not exist. Later files are named as usual.
 
     Attributes
     ----------
@@ -122,7 +126,7 @@ class McapLogger:
                  rotate_s: float = 3600.0, metadata: dict[str, str] | None = None,
                  attachments: list[tuple[str, str, bytes]] | None = None,
                  clock: Callable[[], int] = time.time_ns, max_total_bytes: int | None = None,
-                 fsync: bool = True, retry_s: float = 10.0):
+                 fsync: bool = True, retry_s: float = 10.0, file_name: str | None = None):
         if not re.fullmatch(r"[A-Za-z0-9_.]+", prefix):
             raise InputError(f"MCAP file prefix must be letters, digits, '_' or '.': {prefix!r}")
         for name, value in (("chunk_size", chunk_size), ("rotate_bytes", rotate_bytes),
@@ -146,6 +150,7 @@ class McapLogger:
         self.attachments = [(str(n), str(m), bytes(d)) for n, m, d in (attachments or [])]
         self.clock = clock
         self._name_re = re.compile(re.escape(prefix) + r"-\d{8}T\d{6}Z-(\d+)\.mcap")
+        self._first_name = file_name
 
         self.path: Path | None = None
         self.paths: list[Path] = []
@@ -168,6 +173,8 @@ class McapLogger:
         self._close_requested = False
         self._closed = False
 
+        if file_name is not None and (self.directory / file_name).exists():
+            raise InputError(f"{self.directory / file_name}: exists; give a new file name")
         if self.directory.exists() and not self.directory.is_dir():
             raise InputError(f"cannot write MCAP files in {self.directory}: not a directory")
         try:
@@ -189,8 +196,9 @@ class McapLogger:
         key : str
             Zenoh key: the MCAP topic; its channel is created on first use.
         message_type : str
-            A message type of `service.wire` (e.g. ``"RadarFrame"``), the same for every
-            message of one key.
+            A message type of `service.wire` (e.g. ``"RadarFrame"``) or a Foxglove schema of
+            `replay.foxglove` (``"foxglove.LaserScan"``), the same for every message of one
+            key.
         payload : bytes
             The protobuf payload as received.
         log_time_ns, publish_time_ns : int
@@ -208,7 +216,7 @@ class McapLogger:
         if self._types.get(key, message_type) != message_type:
             raise InputError(f"key {key!r} is logged as {self._types[key]}, "
                              f"not {message_type}")
-        if message_type not in wire.PROTO:
+        if message_type not in wire.PROTO and message_type not in foxglove.SCHEMAS:
             raise InputError(f"unknown message type {message_type!r}")
         if self._closed:
             self.dropped_messages += 1
@@ -306,7 +314,11 @@ class McapLogger:
         stamp = time.strftime(_STAMP, time.gmtime(now_ns // 1_000_000_000))
         self._enforce_quota()
         while True:
-            path = self.directory / f"{self.prefix}-{stamp}-{self._n}.mcap"
+            if self._first_name is not None:
+                path = self.directory / self._first_name
+                self._first_name = None
+            else:
+                path = self.directory / f"{self.prefix}-{stamp}-{self._n}.mcap"
             self._n += 1
             try:
                 self._file = open(path, "xb")
@@ -343,8 +355,11 @@ class McapLogger:
     def _register(self, key: str, message_type: str) -> int:
         schema_id = self._schemas.get(message_type)
         if schema_id is None:
-            schema_id = self._writer.register_schema(wire.schema_name(message_type), "protobuf",
-                                                     wire.FILE_DESCRIPTOR_SET)
+            if message_type in foxglove.SCHEMAS:  # a Foxglove view: its own official schema
+                name, data = message_type, foxglove.SCHEMAS[message_type]
+            else:
+                name, data = wire.schema_name(message_type), wire.FILE_DESCRIPTOR_SET
+            schema_id = self._writer.register_schema(name, "protobuf", data)
             self._schemas[message_type] = schema_id
         channel_id = self._writer.register_channel(key, "protobuf", schema_id)
         self._channels[key] = channel_id
@@ -432,3 +447,77 @@ class McapLogger:
                 log.warning("quota: cannot delete %s (%s)", path, exc.strerror)
                 continue
             total -= size
+
+
+class FoxgloveViews:
+    """Writes the Foxglove view channels of `replay.foxglove`, derived from the pipeline's
+    messages, into a logger: the sector map as a LaserScan, each radar's detections as a
+    SceneUpdate, the frame transforms (at the first frame of a radar and every ``tf_period_s``
+    of log time after, so a viewer that seeks finds one) and nothing else.
+
+    The native channels stay the source of truth (replay and scoring read them); these are
+    for the eye.
+    """
+
+    def __init__(self, logger: McapLogger, tf_period_s: float = 1.0):
+        self.logger = logger
+        self.tf_period_ns = int(tf_period_s * 1e9)
+        self.configs: dict = {}
+        self._next_tf_ns: int | None = None
+        self._seq = 0
+
+    def _write(self, topic: str, message_type: str, payload: bytes, t_ns: int) -> None:
+        self._seq += 1
+        self.logger.write(topic, message_type, payload, log_time_ns=t_ns, publish_time_ns=t_ns,
+                          sequence=self._seq)
+
+    def on_message(self, message, log_time_ns: int) -> None:
+        """Take one pipeline message (RadarFrame, Detections, ObstacleMap; others ignored)."""
+        from avoid.frames import Detections, ObstacleMap, RadarFrame
+
+        if isinstance(message, RadarFrame):
+            new = self.configs.get(message.radar_id) != message.config
+            self.configs[message.radar_id] = message.config
+            if new or self._next_tf_ns is None or log_time_ns >= self._next_tf_ns:
+                for payload in foxglove.frame_transforms(self.configs, message.t_sample_ns):
+                    self._write(foxglove.TOPIC_TF, "foxglove.FrameTransform", payload,
+                                log_time_ns)
+                self._next_tf_ns = log_time_ns + self.tf_period_ns
+        elif isinstance(message, Detections):
+            config = self.configs.get(message.radar_id)
+            if config is not None:
+                self._write(foxglove.scene_topic(message.radar_id), "foxglove.SceneUpdate",
+                            foxglove.scene_update(message, config), log_time_ns)
+        elif isinstance(message, ObstacleMap):
+            self._write(foxglove.TOPIC_SCAN, "foxglove.LaserScan", foxglove.laser_scan(message),
+                        log_time_ns)
+
+
+class McapLogHandler(logging.Handler):
+    """Python log records -> ``foxglove/log`` (`foxglove.Log`) in an MCAP logger.
+
+    Records the logger itself emits while writing (a disk error) are not written back into
+    it: that would recurse into the failing write.
+    """
+
+    def __init__(self, logger: McapLogger, level: int = logging.INFO):
+        super().__init__(level)
+        self.logger = logger
+        self._inside = False
+        self._seq = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self._inside or self.logger.closed:
+            return
+        self._inside = True
+        try:
+            t_ns = int(record.created * 1e9)
+            self._seq += 1
+            payload = foxglove.log_record(t_ns, record.levelno, record.getMessage(), record.name,
+                                          record.pathname, record.lineno)
+            self.logger.write(foxglove.TOPIC_LOG, "foxglove.Log", payload, log_time_ns=t_ns,
+                              publish_time_ns=t_ns, sequence=self._seq)
+        except Exception:  # a log line must never break the service
+            self.handleError(record)
+        finally:
+            self._inside = False

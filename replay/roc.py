@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -433,13 +434,98 @@ def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
         raise DatasetError(f"{what} file {path} is not a readable .npy array: {exc}") from None
 
 
+def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray], dict]:
+    """Profiles and labels of every labelled frame of flight logs, for `evaluate`.
+
+    A frame is scored when its log has a Labels message for it (same radar, same ``seq``):
+    the simulator's truth or a reviewer's; frames without one are left out (unlabelled is not
+    "no obstacle"). Only the profile of each RadarFrame is decoded.
+
+    Parameters
+    ----------
+    paths : list of path
+        MCAP logs (directories: their ``*.mcap`` files), any number of flights.
+    progress : callable(done_files, total_files), optional
+
+    Returns
+    -------
+    profiles : numpy.ndarray
+        float32 [frames, bins].
+    labels : list of numpy.ndarray
+        Checked bin indexes per frame (`check_labels`).
+    info : dict
+        ``logs``, ``frames_read``, ``frames_labelled``.
+
+    Raises
+    ------
+    replay.reader.LogError
+        An unreadable log, a log without frames or without any labels, or logs whose frames
+        have different numbers of bins.
+    """
+    from replay.reader import LogError, expand_paths, open_log, require_topics
+    from service import wire
+
+    files = expand_paths(paths)
+    frame_type = wire.PROTO["RadarFrame"]
+    rows: list[np.ndarray] = []
+    labs: list[np.ndarray] = []
+    frames_read = 0
+    for i, path in enumerate(files):
+        with open_log(path) as log:
+            frame_topics = require_topics(log, "RadarFrame", "avoid roc")
+            labels_topics = {t.rsplit("/", 1)[0] + "/labels" for t in frame_topics}
+            if not labels_topics & set(log.topics):
+                raise LogError(f"{path}: no labels channel (avoid/radar/<id>/labels); add "
+                               "labels with: avoid review LOG --label LABELS --out LABELED.mcap")
+            profiles_by_key: dict[tuple[str, int], np.ndarray] = {}
+            found: list[tuple[tuple[str, int], np.ndarray]] = []
+            for m in log.messages(frame_topics + sorted(labels_topics & set(log.topics))):
+                radar = m.topic.rsplit("/", 2)[-2]
+                if m.message_type == "RadarFrame":
+                    try:
+                        pb = frame_type.FromString(m.payload)
+                    except Exception:  # protobuf's DecodeError
+                        raise LogError(f"{path}: {m.topic}: a frame does not parse") from None
+                    profiles_by_key[(radar, pb.seq)] = np.array(pb.profile, np.float32)
+                    frames_read += 1
+                else:
+                    lab = wire.decode("Labels", m.payload)
+                    found.append(((radar, lab.seq), np.asarray(lab.bins, np.int64)))
+            for k, lab in found:
+                profile = profiles_by_key.get(k)
+                if profile is not None:
+                    rows.append(profile)
+                    labs.append(lab)
+        if progress is not None:
+            progress(i + 1, len(files))
+    if not rows:
+        raise LogError(f"no labelled frames in {len(files)} log(s) ({frames_read} frames read)")
+    sizes = {r.size for r in rows}
+    if len(sizes) > 1:
+        raise LogError(f"frames of different sizes ({sorted(sizes)} bins) cannot be scored "
+                       "together; give logs of one radar configuration")
+    profiles = np.stack(rows)
+    return profiles, check_labels(labs, *profiles.shape), {
+        "logs": len(files), "frames_read": frames_read, "frames_labelled": len(rows)}
+
+
 def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Profiles and checked labels from ``--profiles/--labels`` or ``--dataset`` (DatasetError).
+    """Profiles and checked labels from logs, ``--profiles/--labels`` or ``--dataset``.
 
     ``--dataset DIR`` goes through `radar_driver.sim.dataset.load_dataset` (its checks and
-    messages); the pair is loaded here with the same checks.
+    messages); the pair is loaded here with the same checks; logs by `load_log_inputs`.
     """
     pair = (args.profiles is not None, args.labels is not None)
+    logs = getattr(args, "logs", None) or []
+    if logs:
+        if any(pair) or args.dataset is not None:
+            raise InputError("give log files, or --dataset DIR, or --profiles P --labels L")
+        from radar_driver.sim.dataset import tty_progress
+
+        profiles, labels, info = load_log_inputs(logs, tty_progress("roc: log", every=1))
+        print(f"{info['frames_labelled']} labelled frames of {info['frames_read']} in "
+              f"{info['logs']} log(s)", file=sys.stderr)
+        return profiles, labels
     if args.dataset is not None:
         if any(pair):
             raise InputError("give either --dataset DIR or --profiles P --labels L, not both")
@@ -448,7 +534,7 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
         dataset = load_dataset(args.dataset)
         return dataset.profiles, check_labels(dataset.labels, *dataset.profiles.shape)
     if not all(pair):
-        raise InputError("give --profiles P and --labels L together, or --dataset DIR")
+        raise InputError("give log files, --profiles P and --labels L together, or --dataset DIR")
     profiles_path, labels_path = Path(args.profiles), Path(args.labels)
     profiles = _load_npy(profiles_path, "profiles", allow_pickle=False)
     labels = _load_npy(labels_path, "labels", allow_pickle=True)

@@ -151,6 +151,20 @@ class LogSection:
     enabled: bool = _key(True, "Write MCAP logs")
     dir: str = _key("logs", "MCAP directory; a relative path is taken under $LOGS_DIRECTORY "
                     "(systemd LogsDirectory=) when set, else under the working directory")
+    chunk_kib: int = _key(128, "MCAP chunk size: a kill -9 loses at most the open chunk",
+                          unit="KiB", min=4, max=65536)
+    flush_interval_s: float = _key(1.0, "End the open chunk, flush and fsync at least this often; "
+                                   "a power cut loses at most this much", unit="s", min=0.05,
+                                   max=600.0)
+    rotate_mb: int = _key(256, "Start a new file at this size", unit="MB", min=1, max=1_000_000)
+    rotate_min: float = _key(60.0, "Start a new file at this age", unit="min", min=0.1,
+                             max=10_080.0)
+    quota_mb: int = _key(0, "Disk quota of the log directory: the oldest logs are deleted to stay "
+                         "under it; 0 = no quota", unit="MB", min=0, max=100_000_000)
+    bins: bool = _key(True, "Log the per-antenna bins of every frame (needed to replay the "
+                      "beamformer; ~16 kB a frame of 8 antennas)")
+    foxglove: bool = _key(True, "Also write the Foxglove views (LaserScan of the sectors, "
+                          "SceneUpdate of the detections, transforms, log lines)")
 
 
 @dataclass(frozen=True)
@@ -381,7 +395,8 @@ def _watchdog_from_env(env: Mapping[str, str]) -> float | None:
 
 
 def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
-                overrides: list[str]) -> Config:
+                overrides: list[str], *, toml_text: str | None = None,
+                origin: str = "") -> Config:
     """Load the effective configuration.
 
     Parameters
@@ -394,6 +409,9 @@ def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
         names another process.
     overrides : list of str
         ``section.key=value`` strings from ``--set``, applied last, in order.
+    toml_text, origin : str, optional
+        The file's text itself instead of ``path`` (the config stored in a log), and the name
+        errors give it.
 
     Returns
     -------
@@ -413,11 +431,14 @@ def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
     file every value must have its TOML type.
     """
     layers = _Layers()
-    if path is not None:
-        origin = str(path)
+    if path is not None or toml_text is not None:
+        origin = origin or str(path)
         try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
+            if toml_text is not None:
+                data = tomllib.loads(toml_text)
+            else:
+                with open(path, "rb") as fh:
+                    data = tomllib.load(fh)
         except OSError as exc:
             raise ConfigError(f"{origin}: cannot read: {exc.strerror or exc}") from None
         except tomllib.TOMLDecodeError as exc:

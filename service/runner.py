@@ -54,20 +54,27 @@ def make_sectors(cfg: Config) -> SectorNode:
     return SectorNode(SectorMapper(params))
 
 
+def bridge_params(cfg: Config):
+    """The `BridgeParams` of the effective config."""
+    from mavlink.bridge import BridgeParams
+
+    m = cfg.mavlink
+    return BridgeParams(rate_hz=m.rate_hz, stale_after_s=m.stale_after_s,
+                        min_cm=int(round(cfg.sectors.min_range_m * 100)),
+                        max_cm=int(round(cfg.sectors.max_range_m * 100)),
+                        system_id=m.system_id or None, component_id=m.component_id,
+                        signing_key_hex=m.signing_key or None,
+                        require_signing=m.require_signing)
+
+
 def make_bridge(cfg: Config):
-    from mavlink.bridge import Bridge, BridgeParams
+    from mavlink.bridge import Bridge
 
     m = cfg.mavlink
     url = m.url
     if url.startswith("/dev/") and "," not in url:
         url = f"{url},{m.baud}"
-    params = BridgeParams(rate_hz=m.rate_hz, stale_after_s=m.stale_after_s,
-                          min_cm=int(round(cfg.sectors.min_range_m * 100)),
-                          max_cm=int(round(cfg.sectors.max_range_m * 100)),
-                          system_id=m.system_id or None, component_id=m.component_id,
-                          signing_key_hex=m.signing_key or None,
-                          require_signing=m.require_signing)
-    return Bridge(url, params)
+    return Bridge(url, bridge_params(cfg))
 
 
 def make_source(cfg: Config, clock=None):
@@ -157,6 +164,11 @@ class Pipeline:
         self._config_in = self._config = None
         self._status_seq = 0
         self._tx_seq = 0
+        self.views = None
+        if logger is not None and cfg.log.foxglove:
+            from replay.logger import FoxgloveViews
+
+            self.views = FoxgloveViews(logger)
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
         """Read one frame (or time out), process it, service the link; the map made, if any.
@@ -271,9 +283,17 @@ class Pipeline:
         if self.bus is not None:
             self.bus.put(k, message_type, payload)
         if self.logger is not None:
-            self.logger.write(k, message_type, payload, log_time_ns=self.clock(),
+            if name == "frame" and message.bins is not None and not self.cfg.log.bins:
+                payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
+            t_ns = self.clock()
+            self.logger.write(k, message_type, payload, log_time_ns=t_ns,
                               publish_time_ns=int(message.t_publish_ns),
                               sequence=int(message.seq) & 0xFFFFFFFF)
+            if self.views is not None:
+                self.views.on_message(message, t_ns)
+
+
+VIEW_SOURCES = ("RadarFrame", "Detections", "ObstacleMap")  # what FoxgloveViews draws
 
 
 class _Stop:
@@ -288,8 +308,9 @@ class _Stop:
         self.requested = True
 
 
-def make_logger(cfg: Config):
-    """The MCAP logger of the effective config, or None when logging is off."""
+def make_logger(cfg: Config, file_name: str | None = None):
+    """The MCAP logger of the effective config, or None when logging is off; ``file_name``
+    names its first file (see `McapLogger`)."""
     if not cfg.log.enabled:
         return None
     import os
@@ -299,10 +320,15 @@ def make_logger(cfg: Config):
     from service.config import config_to_toml, resolve_log_dir
 
     toml = config_to_toml(cfg).encode()
-    return McapLogger(resolve_log_dir(cfg.log, os.environ),
+    lg = cfg.log
+    return McapLogger(resolve_log_dir(lg, os.environ),
                       metadata={"software_version": avoid.__version__,
-                                "radar_source": cfg.radar.source, "radar_id": cfg.radar.radar_id},
-                      attachments=[("config.toml", "application/toml", toml)])
+                                "radar_source": cfg.radar.source, "radar_id": cfg.radar.radar_id,
+                                "detector": cfg.detector.spec},
+                      attachments=[("config.toml", "application/toml", toml)],
+                      chunk_size=lg.chunk_kib * 1024, flush_interval_s=lg.flush_interval_s,
+                      rotate_bytes=lg.rotate_mb * 1_000_000, rotate_s=lg.rotate_min * 60.0,
+                      max_total_bytes=lg.quota_mb * 1_000_000 or None, file_name=file_name)
 
 
 def _bus_from(cfg: Config):
@@ -322,8 +348,14 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
     stop = _Stop()
     source = make_source(cfg).open()
     bridge = bus = logger = None
+    handler = None
     try:
         logger = make_logger(cfg)
+        if logger is not None and cfg.log.foxglove:
+            from replay.logger import McapLogHandler
+
+            handler = McapLogHandler(logger)
+            logging.getLogger("radar_avoid").addHandler(handler)
         bridge = make_bridge(cfg)
         bus = _bus_from(cfg)
         pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger)
@@ -358,6 +390,8 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             bridge.close()
         if bus is not None:
             bus.close()
+        if handler is not None:
+            logging.getLogger("radar_avoid").removeHandler(handler)
         if logger is not None:
             logger.close()
 
@@ -432,6 +466,11 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                 from service.config import ConfigError
 
                 raise ConfigError("avoid node logger: log.enabled is false")
+            views = None
+            if cfg.log.foxglove:
+                from replay.logger import FoxgloveViews
+
+                views = FoxgloveViews(logger)
             sub = bus.subscribe_all()
             last_seq: dict[str, int] = {}
             gaps: dict[str, int] = {}
@@ -460,8 +499,14 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                     if k in last_seq and seq > last_seq[k] + 1:
                         gaps[k] = gaps.get(k, 0) + seq - last_seq[k] - 1
                     last_seq[k] = seq
-                    logger.write(k, message_type, payload, log_time_ns=clock(),
+                    t_log = clock()
+                    logger.write(k, message_type, payload, log_time_ns=t_log,
                                  publish_time_ns=t_pub, sequence=seq & 0xFFFFFFFF)
+                    if views is not None and message_type in VIEW_SOURCES:
+                        try:
+                            views.on_message(wire.decode(message_type, payload), t_log)
+                        except RadarAvoidError:
+                            pass  # logged as received; no view of a payload that is broken
             finally:
                 logger.close()
                 if gaps or unknown:

@@ -190,14 +190,16 @@ def load_dataset(directory) -> Dataset:
     return Dataset(profiles, labels, bins, meta)
 
 
-def _tty_progress():
+def tty_progress(what: str = "sim: frame", every: int = 10):
+    """A ``show(done, total)`` that redraws ``what done/total`` on stderr every ``every``
+    items, or None when stderr is not a terminal (no progress in logs and pipes)."""
     if not sys.stderr.isatty():
         return None
 
     def show(done: int, total: int) -> None:
-        if done == total or done % 10 == 0:
+        if done == total or done % every == 0:
             end = "\n" if done == total else ""
-            print(f"\rsim: frame {done}/{total}", end=end, file=sys.stderr, flush=True)
+            print(f"\r{what} {done}/{total}", end=end, file=sys.stderr, flush=True)
 
     return show
 
@@ -209,7 +211,7 @@ def run_cli(args) -> int:
     out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
                         label_snr_db=args.label_snr_db,
                         label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
-                        progress=_tty_progress(), label_mode=args.label_mode,
+                        progress=tty_progress(), label_mode=args.label_mode,
                         label_prominence_db=args.label_prominence_db)
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0
