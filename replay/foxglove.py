@@ -267,8 +267,10 @@ def laser_scan(obstacle_map: ObstacleMap) -> bytes:
     return msg.SerializeToString()
 
 
-def scene_update(detections: Detections, config: RadarConfig) -> bytes:
-    """One radar's detections as a ``foxglove.SceneUpdate``: a sphere and a label each.
+def scene_update(detections: Detections, config: RadarConfig, max_labels: int = 5) -> bytes:
+    """One radar's detections as a ``foxglove.SceneUpdate``: a sphere each, and a label on the
+    ``max_labels`` nearest (labels on all of a cluttered frame hide each other and cost as
+    much as the spheres).
 
     The entity ``detections/<radar_id>`` is drawn in frame ``radar_<radar_id>``: x on the
     boresight, y to the radar's right, z down. Azimuth is positive clockwise seen from above
@@ -284,6 +286,8 @@ def scene_update(detections: Detections, config: RadarConfig) -> bytes:
         Ranges finite >= 0 [m]; azimuths finite or NaN [rad]; scores and powers finite.
     config : RadarConfig
         The config of the radar that made them (same ``radar_id``).
+    max_labels : int
+        Labels drawn, nearest detections first (0: none).
 
     Returns
     -------
@@ -303,6 +307,9 @@ def scene_update(detections: Detections, config: RadarConfig) -> bytes:
         lifetime=Duration(seconds=_LIFETIME[0], nanos=_LIFETIME[1]), frame_locked=True,
         metadata=[KeyValuePair(key="detector", value=str(detections.detector)),
                   KeyValuePair(key="seq", value=str(detections.seq))])
+    by_range = sorted(range(len(detections.detections)),
+                      key=lambda j: detections.detections[j].range_m)
+    labelled = set(by_range[:max(int(max_labels), 0)])
     for i, det in enumerate(detections.detections):
         r, az = _finite(det.range_m, f"detection {i} range_m"), float(det.azimuth_rad)
         score, power = _finite(det.score, f"detection {i} score"), _finite(
@@ -319,9 +326,10 @@ def scene_update(detections: Detections, config: RadarConfig) -> bytes:
                                                                            b=0.0, a=0.9)
         entity.spheres.add(pose=_pose(xyz), color=colour,
                            size=Vector3(x=SPHERE_SIZE_M, y=SPHERE_SIZE_M, z=SPHERE_SIZE_M))
-        entity.texts.add(pose=_pose((xyz[0], xyz[1], -_TEXT_LIFT_M)), billboard=True,
-                         font_size=_TEXT_FONT_PX, scale_invariant=True, color=_COLOUR_TEXT,
-                         text=f"{r:.2f} m, score {score:.3g}")
+        if i in labelled:
+            entity.texts.add(pose=_pose((xyz[0], xyz[1], -_TEXT_LIFT_M)), billboard=True,
+                             font_size=_TEXT_FONT_PX, scale_invariant=True, color=_COLOUR_TEXT,
+                             text=f"{r:.2f} m, score {score:.3g}")
     return SceneUpdate(entities=[entity]).SerializeToString()
 
 

@@ -451,17 +451,20 @@ class McapLogger:
 
 class FoxgloveViews:
     """Writes the Foxglove view channels of `replay.foxglove`, derived from the pipeline's
-    messages, into a logger: the sector map as a LaserScan, each radar's detections as a
-    SceneUpdate, the frame transforms (at the first frame of a radar and every ``tf_period_s``
+    messages, into a logger: the sector map as a LaserScan (every map), each radar's
+    detections as a SceneUpdate (at most ``scene_hz``, by sample time; each lives 0.2 s), the
+    frame transforms (at the first frame of a radar and every ``tf_period_s``
     of log time after, so a viewer that seeks finds one) and nothing else.
 
     The native channels stay the source of truth (replay and scoring read them); these are
     for the eye.
     """
 
-    def __init__(self, logger: McapLogger, tf_period_s: float = 1.0):
+    def __init__(self, logger: McapLogger, tf_period_s: float = 1.0, scene_hz: float = 10.0):
         self.logger = logger
         self.tf_period_ns = int(tf_period_s * 1e9)
+        self.scene_period_ns = int(1e9 / scene_hz)  # a SceneUpdate costs ~1 ms: 10 Hz is smooth
+        self._next_scene_ns: dict[str, int] = {}
         self.configs: dict = {}
         self._next_tf_ns: int | None = None
         self._seq = 0
@@ -485,7 +488,9 @@ class FoxgloveViews:
                 self._next_tf_ns = log_time_ns + self.tf_period_ns
         elif isinstance(message, Detections):
             config = self.configs.get(message.radar_id)
-            if config is not None:
+            due = self._next_scene_ns.get(message.radar_id, 0)
+            if config is not None and message.t_sample_ns >= due:
+                self._next_scene_ns[message.radar_id] = message.t_sample_ns + self.scene_period_ns
                 self._write(foxglove.scene_topic(message.radar_id), "foxglove.SceneUpdate",
                             foxglove.scene_update(message, config), log_time_ns)
         elif isinstance(message, ObstacleMap):

@@ -534,3 +534,18 @@ def test_layout_names_only_logged_topics(layout):
     assert [path_topic_fields(p["value"])[1] for p in plot["paths"]] == [["profile"]]
     assert path_topic_fields(plot["xAxisPath"]["value"])[1] == ["range_m"]
     assert not any(t.startswith("/") for t in FOXGLOVE_TOPICS | set(NATIVE_TOPICS))
+
+
+def test_scene_labels_only_the_nearest_detections():
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from avoid.frames import Detection, Detections, RadarConfig
+    from replay.foxglove import scene_update
+
+    ranges = [5.0, 1.0, 3.0, 0.5, 4.0, 2.0]
+    dets = Detections("front", 1, 10, 11, "safa", tuple(
+        Detection(i, r, 0.1, 1.0, 0.5) for i, r in enumerate(ranges)))
+    (entity,) = SceneUpdate.FromString(
+        scene_update(dets, RadarConfig(radar_id="front"), max_labels=3)).entities
+    assert len(entity.spheres) == len(ranges)
+    assert [t.text.split(" m")[0] for t in entity.texts] == ["1.00", "0.50", "2.00"]
