@@ -198,12 +198,14 @@ def config_of_log(path, config_file=None, overrides=(), detector=None):
 def run_cli(args) -> int:
     """`avoid replay`: print the comparison; exit status 1 when the recording's own detector
     and config give different OBSTACLE_DISTANCE payloads (a regression), else 0."""
-    from radar_driver.sim.dataset import tty_progress
+    from avoid.cli import tty_progress
 
     paths = expand_paths(args.logs)
     cfg = config_of_log(paths[0], args.config, args.set, args.detector)
-    report = replay(paths, cfg, out_path=args.out,
-                    progress=tty_progress("replay: frame", every=100))
+    progress = tty_progress("replay: frames")
+    report = replay(paths, cfg, out_path=args.out, progress=progress)
+    if progress is not None:
+        progress.finish()
     if report.frames == 0:
         raise InputError(f"{paths[0]}: no frames to replay")
     same = report.same_detector and not args.set and args.config is None

@@ -136,27 +136,10 @@ def _mavlink_parser():
     return ardupilotmega.MAVLink(None)
 
 
-def _tty_progress(what: str) -> Callable[[int, int], None] | None:
-    """A ``\\r`` progress line on stderr, only when stderr is a terminal."""
-    if not sys.stderr.isatty():
-        return None
-    state = {"last": -1, "open": False}
+def _review_progress(what: str):
+    from avoid.cli import tty_progress
 
-    def show(done: int, total: int) -> None:
-        pct = int(100 * done / total) if total else 100
-        if pct != state["last"]:
-            state["last"] = pct
-            state["open"] = done < total
-            end = "" if state["open"] else "\n"
-            print(f"\rreview: {what} {pct:3d}%", end=end, file=sys.stderr, flush=True)
-
-    def finish() -> None:  # end the line when the work stopped short of 100 %
-        if state["open"]:
-            state["open"] = False
-            print(file=sys.stderr, flush=True)
-
-    show.finish = finish
-    return show
+    return tty_progress(f"review: {what}")
 
 
 def _finish(progress) -> None:
@@ -1304,7 +1287,7 @@ def run_cli(args) -> int:
         raise LogError("no log files given (avoid review LOG.mcap [LOG2.mcap ...])")
     at = parse_at(args.at)
     paths = expand_paths(logs)
-    progress = _tty_progress("reading")
+    progress = _review_progress("reading")
     try:
         flight = read_flight(paths, progress=progress)
     finally:
@@ -1331,7 +1314,7 @@ def _recover_cli(bad, good) -> int:
         big = Path(bad).stat().st_size >= PROGRESS_MIN_BYTES
     except OSError:
         big = False  # recover says what is wrong with the file
-    progress = _tty_progress("recovering") if big else None
+    progress = _review_progress("recovering") if big else None
     try:
         rep = recover(bad, good, progress=progress)
     finally:

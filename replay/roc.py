@@ -520,9 +520,12 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
     if logs:
         if any(pair) or args.dataset is not None:
             raise InputError("give log files, or --dataset DIR, or --profiles P --labels L")
-        from radar_driver.sim.dataset import tty_progress
+        from avoid.cli import tty_progress
 
-        profiles, labels, info = load_log_inputs(logs, tty_progress("roc: log", every=1))
+        progress = tty_progress("roc: reading logs")
+        profiles, labels, info = load_log_inputs(logs, progress)
+        if progress is not None:
+            progress.finish()
         print(f"{info['frames_labelled']} labelled frames of {info['frames_read']} in "
               f"{info['logs']} log(s)", file=sys.stderr)
         return profiles, labels

@@ -190,18 +190,10 @@ def load_dataset(directory) -> Dataset:
     return Dataset(profiles, labels, bins, meta)
 
 
-def tty_progress(what: str = "sim: frame", every: int = 10):
-    """A ``show(done, total)`` that redraws ``what done/total`` on stderr every ``every``
-    items, or None when stderr is not a terminal (no progress in logs and pipes)."""
-    if not sys.stderr.isatty():
-        return None
+def _progress():
+    from avoid.cli import tty_progress
 
-    def show(done: int, total: int) -> None:
-        if done == total or done % every == 0:
-            end = "\n" if done == total else ""
-            print(f"\r{what} {done}/{total}", end=end, file=sys.stderr, flush=True)
-
-    return show
+    return tty_progress("sim: frames")
 
 
 def run_cli(args) -> int:
@@ -211,7 +203,7 @@ def run_cli(args) -> int:
     out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
                         label_snr_db=args.label_snr_db,
                         label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
-                        progress=tty_progress(), label_mode=args.label_mode,
+                        progress=_progress(), label_mode=args.label_mode,
                         label_prominence_db=args.label_prominence_db)
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0
