@@ -99,7 +99,11 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=108_000, help="frames of the long log")
     ap.add_argument("--cost-frames", type=int, default=3000)
     ap.add_argument("--dir", help="where to write the logs (default: a temporary directory)")
+    ap.add_argument("--roc-only", action="store_true",
+                    help="only part 3, on the long log a previous run left in --dir")
     args = ap.parse_args()
+    if args.roc_only and not args.dir:
+        ap.error("--roc-only needs the --dir of a previous run")
     work = Path(args.dir or tempfile.mkdtemp(prefix="bench-logging-"))
     work.mkdir(parents=True, exist_ok=True)
     sim = Simulator("aisle", seed=1, n_tx=2, label_mode="peak")
@@ -107,6 +111,8 @@ def main() -> int:
     frames, truths = [m[0] for m in made], [m[1] for m in made]
     ok = True
     try:
+        if args.roc_only:
+            return roc_part(sorted((work / "long").glob("*.mcap")), work)
         # 1. cost
         without = min(cpu_per_frame(frames, truths, args.cost_frames, None) for _ in range(2))
         with_log = min(cpu_per_frame(frames, truths, args.cost_frames, work / f"cost{i}")
@@ -146,32 +152,35 @@ def main() -> int:
               f"{time.monotonic() - t1:.2f} s")
         ok &= n_indexed == args.frames and rss[-1] - rss[0] < 50
 
-        # 3. roc on it, against the same frames from .npy files
-        t0 = time.monotonic()
-        profiles, labels, info = load_log_inputs(files)
-        t_read = time.monotonic() - t0
-        result = evaluate(profiles, labels, [DETECTOR])
-        t_log = time.monotonic() - t0
-        np.save(work / "profiles.npy", profiles)
-        lab = np.empty(len(labels), dtype=object)
-        lab[:] = labels
-        np.save(work / "labels.npy", lab, allow_pickle=True)
-        t0 = time.monotonic()
-        p2 = np.load(work / "profiles.npy")
-        l2 = list(np.load(work / "labels.npy", allow_pickle=True))
-        evaluate(p2, l2, [DETECTOR])
-        t_npy = time.monotonic() - t0
-        pd = result["detectors"][0]["pd_at_pfa"]["0.005"]
-        print(f"avoid roc on the log: {info['frames_labelled']} frames in {t_log:.1f} s "
-              f"(reading {t_read:.1f} s), target <= 60 s; from .npy files {t_npy:.1f} s; "
-              f"log / npy {t_log / t_npy:.2f}; P_D at P_FA 0.5 % = {pd}")
-        ok &= t_log <= 60
+        ok &= roc_part(files, work) == 0
     finally:
         if args.dir is None:
             shutil.rmtree(work, ignore_errors=True)
     print(f"targets: {'met' if ok else 'NOT met'}")
     return 0 if ok else 1
 
+
+def roc_part(files, work: Path) -> int:
+    """3. roc on the long log, against the same frames from .npy files."""
+    t0 = time.monotonic()
+    profiles, labels, info = load_log_inputs(files)
+    t_read = time.monotonic() - t0
+    result = evaluate(profiles, labels, [DETECTOR])
+    t_log = time.monotonic() - t0
+    np.save(work / "profiles.npy", profiles)
+    lab = np.empty(len(labels), dtype=object)
+    lab[:] = labels
+    np.save(work / "labels.npy", lab, allow_pickle=True)
+    t0 = time.monotonic()
+    p2 = np.load(work / "profiles.npy")
+    l2 = list(np.load(work / "labels.npy", allow_pickle=True))
+    evaluate(p2, l2, [DETECTOR])
+    t_npy = time.monotonic() - t0
+    pd = result["detectors"][0]["pd_at_pfa"]["0.005"]
+    print(f"avoid roc on the log: {info['frames_labelled']} frames in {t_log:.1f} s "
+          f"(reading {t_read:.1f} s), target <= 60 s; from .npy files {t_npy:.1f} s; "
+          f"log / npy {t_log / t_npy:.2f}; P_D at P_FA 0.5 % = {pd}")
+    return 0 if t_log <= 60 else 1
 
 if __name__ == "__main__":
     sys.exit(main())

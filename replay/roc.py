@@ -89,28 +89,26 @@ def match_frame(detected_bins, label_bins, tolerance: int = 5) -> tuple[int, int
     return int(np.count_nonzero(allowed[rows, cols])), n_fa
 
 
-def _cluster_matched(label_bins: np.ndarray, det_bins: np.ndarray, tolerance: int) -> int:
-    """Maximum matching size of sorted labels and sorted detections, Hungarian only if needed.
+def _cluster_matched(label_bins, det_bins, tolerance: int) -> int:
+    """Maximum one-to-one matching of sorted labels and sorted detections (the size of the
+    Hungarian `match_frame` result), by a greedy pass.
 
-    A greedy matching (each label takes the leftmost free detection within tolerance) is a lower
-    bound; min(labels with a detection, detections with a label) is an upper bound. When they
-    agree the result is exact; otherwise the Hungarian `match_frame` decides.
+    Every label's window ``[l - tol, l + tol]`` has the same width, so ordering the windows by
+    their left ends orders them by their right ends too, and giving each window in turn the
+    leftmost free detection inside it is optimal (the exchange argument for matching points to
+    intervals sorted by right end). A detection skipped for being left of a window is left of
+    every later window as well, so one pointer suffices: O(labels + detections).
     """
-    if det_bins.size == 0:
-        return 0
-    adj = np.abs(label_bins[:, None] - det_bins[None, :]) <= tolerance
-    upper = min(int(adj.any(axis=1).sum()), int(adj.any(axis=0).sum()))
-    greedy, j = 0, 0
-    n_det = det_bins.size
-    for lab in label_bins.tolist():
-        while j < n_det and det_bins[j] < lab - tolerance:
+    matched, j = 0, 0
+    dets = det_bins.tolist() if isinstance(det_bins, np.ndarray) else list(det_bins)
+    n_det = len(dets)
+    for lab in (label_bins.tolist() if isinstance(label_bins, np.ndarray) else label_bins):
+        while j < n_det and dets[j] < lab - tolerance:
             j += 1
-        if j < n_det and det_bins[j] <= lab + tolerance:
-            greedy += 1
+        if j < n_det and dets[j] <= lab + tolerance:
+            matched += 1
             j += 1
-    if greedy == upper:
-        return greedy
-    return match_frame(det_bins, label_bins, tolerance)[0]
+    return matched
 
 
 # --------------------------------------------------------------------------- sweep
@@ -219,8 +217,8 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
     are a survival count of the scores of the bins far from every label; an isolated label (no
     other label within 2 * tolerance) is hit iff the highest score in its window exceeds the
     threshold; only groups of labels with overlapping windows are matched explicitly, once per
-    distinct detection set, with the Hungarian assignment only when a greedy lower bound and a
-    degree upper bound disagree.
+    distinct detection set, by a greedy pass that is exact for equal-width windows
+    (`_cluster_matched`; the tests check it against the Hungarian assignment).
 
     Parameters
     ----------
@@ -275,44 +273,61 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
         near = _near_mask(labels, n_bins, tol)
     padded = np.pad(s, ((0, 0), (tol, tol)), constant_values=-np.inf)
     window_max = sliding_window_view(padded, 2 * tol + 1, axis=1).max(axis=-1)
-    hits = np.zeros((n_frames, t.size), dtype=np.int64)
-    false_alarms = np.zeros((n_frames, t.size), dtype=np.int64)
+    # false alarms: every far bin counts at the thresholds below its score, all frames at once
+    frames_far, bins_far = np.nonzero(~near)
+    false_alarms = _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
+    # isolated labels: hit while the best score of their window is above the threshold
+    lone_frames, lone_bins, groups = [], [], []
     for f, lab in enumerate(labels):
-        far = np.sort(s[f][~near[f]])
-        false_alarms[f] = far.size - np.searchsorted(far, t, side="right")
-        lone = []
         for group in _clusters(lab, tol):
             if group.size == 1:
-                lone.append(window_max[f, group[0]])
+                lone_frames.append(f)
+                lone_bins.append(int(group[0]))
             else:
-                hits[f] += _group_hits(s[f], group, t, tol)
-        if lone:
-            lone_sorted = np.sort(np.array(lone))
-            hits[f] += lone_sorted.size - np.searchsorted(lone_sorted, t, side="right")
+                groups.append((f, group))
+    lone_frames = np.asarray(lone_frames, dtype=np.int64)
+    hits = _survival_counts(lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)],
+                            t, n_frames)
+    for f, group in groups:  # overlapping labels: matched explicitly
+        hits[f] += _group_hits(s[f], group, t, tol)
     return hits, false_alarms
 
 
+def _survival_counts(frames: np.ndarray, values: np.ndarray, thresholds: np.ndarray,
+                     n_frames: int) -> np.ndarray:
+    """int [n_frames, T]: per frame, how many ``values`` exceed each ascending threshold."""
+    below = np.searchsorted(thresholds, values, side="left")  # thresholds < value
+    width = thresholds.size + 1
+    counts = np.bincount(frames * width + below, minlength=n_frames * width).reshape(
+        n_frames, width)
+    # a value counts at thresholds 0 .. below-1: reverse cumulative sum over the threshold axis
+    return np.cumsum(counts[:, ::-1], axis=1)[:, ::-1][:, 1:]
+
+
 def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
-    """Matched labels of one group of overlapping labels at every threshold (ascending)."""
+    """Matched labels of one group of overlapping labels at every threshold (ascending).
+
+    At a threshold t the detections in the group's windows are the bins scoring above t,
+    i.e. the k(t) best of them; the matching is computed once per distinct k, on small Python
+    lists (a group spans a few tens of bins), and stops growing once every label is matched.
+    """
     n_bins = frame_scores.size
-    lo, hi = max(int(group[0]) - tol, 0), min(int(group[-1]) + tol, n_bins - 1)
-    bins = np.arange(lo, hi + 1)
-    bins = bins[(np.abs(bins[:, None] - group[None, :]) <= tol).any(axis=1)]
-    vals = frame_scores[bins]
-    order = np.argsort(-vals, kind="stable")
-    desc = vals[order]
-    # k(t) = number of window bins with score > t; the detection set is the top k bins.
-    k = desc.size - np.searchsorted(desc[::-1], thresholds, side="right")
+    labels = group.tolist()
+    lo, hi = max(labels[0] - tol, 0), min(labels[-1] + tol, n_bins - 1)
+    # consecutive labels of a group are at most 2 tol apart (`_clusters`): their windows
+    # touch or overlap, so together they cover lo..hi without a hole
+    bins = list(range(lo, hi + 1))
+    vals = frame_scores[lo:hi + 1].tolist()
+    order = sorted(range(len(bins)), key=vals.__getitem__, reverse=True)  # stable on ties
+    ascending = np.sort(np.asarray(vals))
+    k = len(bins) - np.searchsorted(ascending, thresholds, side="right")
     hits = np.zeros(thresholds.size, dtype=np.int64)
-    full = None
-    for kk in np.unique(k):
-        if full is not None:
-            hits[k == kk] = full
-            continue
-        m = _cluster_matched(group, np.sort(bins[order[:kk]]), tol) if kk else 0
+    for kk in np.unique(k).tolist():
+        m = _cluster_matched(labels, sorted(bins[i] for i in order[:kk]), tol) if kk else 0
+        if m == len(labels):  # every label matched: so at every larger k
+            hits[k >= kk] = m
+            break
         hits[k == kk] = m
-        if m == group.size:
-            full = m
     return hits
 
 
