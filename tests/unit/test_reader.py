@@ -2,7 +2,6 @@
 schema of an incompatible version is refused, one that only adds fields is read; a log is a
 source that hands out frames, vehicle states and labels in the order they were logged."""
 
-
 import pytest
 from google.protobuf import descriptor_pb2
 from mcap.writer import Writer
