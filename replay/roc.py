@@ -452,7 +452,8 @@ def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
 def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray], dict]:
     """Profiles and labels of every labelled frame of flight logs, for `evaluate`.
 
-    A frame is scored when its log has a Labels message for it (same radar, same ``seq``):
+    A frame is scored when its log has a Labels message for it (same radar, ``seq`` and
+    ``t_sample_ns``, so that flights whose sequence numbers overlap stay apart):
     the simulator's truth or a reviewer's; frames without one are left out (unlabelled is not
     "no obstacle"). Only the profile of each RadarFrame is decoded.
 
@@ -485,6 +486,8 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
     rows: list[np.ndarray] = []
     labs: list[np.ndarray] = []
     frames_read = 0
+    profiles_by_key: dict[tuple[str, int, int], np.ndarray] = {}  # (radar, seq, stamp)
+    found: list[tuple[tuple[str, int, int], np.ndarray]] = []
     for i, path in enumerate(files):
         with open_log(path) as log:
             frame_topics = require_topics(log, "RadarFrame", "avoid roc")
@@ -492,8 +495,6 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
             if not labels_topics & set(log.topics):
                 raise LogError(f"{path}: no labels channel (avoid/radar/<id>/labels); add "
                                "labels with: avoid review LOG --label LABELS --out LABELED.mcap")
-            profiles_by_key: dict[tuple[str, int], np.ndarray] = {}
-            found: list[tuple[tuple[str, int], np.ndarray]] = []
             for m in log.messages(frame_topics + sorted(labels_topics & set(log.topics))):
                 radar = m.topic.rsplit("/", 2)[-2]
                 if m.message_type == "RadarFrame":
@@ -501,18 +502,20 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
                         pb = frame_type.FromString(m.payload)
                     except Exception:  # protobuf's DecodeError
                         raise LogError(f"{path}: {m.topic}: a frame does not parse") from None
-                    profiles_by_key[(radar, pb.seq)] = np.array(pb.profile, np.float32)
+                    key = (radar, pb.seq, pb.t_sample_ns)
+                    profiles_by_key[key] = np.array(pb.profile, np.float32)
                     frames_read += 1
                 else:
                     lab = wire.decode("Labels", m.payload)
-                    found.append(((radar, lab.seq), np.asarray(lab.bins, np.int64)))
-            for k, lab in found:
-                profile = profiles_by_key.get(k)
-                if profile is not None:
-                    rows.append(profile)
-                    labs.append(lab)
+                    key = (radar, lab.seq, lab.t_sample_ns)
+                    found.append((key, np.asarray(lab.bins, np.int64)))
         if progress is not None:
             progress(i + 1, len(files))
+    for k, lab in found:  # over all files: a rotation may fall between a frame and its labels
+        profile = profiles_by_key.get(k)
+        if profile is not None:
+            rows.append(profile)
+            labs.append(lab)
     if not rows:
         raise LogError(f"no labelled frames in {len(files)} log(s) ({frames_read} frames read)")
     sizes = {r.size for r in rows}

@@ -17,8 +17,9 @@ from service import wire
 FRAME_TOPIC = "avoid/radar/front/frame"
 
 
-def _write_log(directory, n=10):
-    frames = [Simulator("aisle", seed=1).frame(i)[0] for i in range(n)]
+def _write_log(directory, n=10, t0_ns=None, label_offset=0):
+    sim = Simulator("aisle", seed=1) if t0_ns is None else Simulator("aisle", seed=1, t0_ns=t0_ns)
+    frames = [sim.frame(i)[0] for i in range(n)]
     with McapLogger(directory, fsync=False) as log:
         for i, f in enumerate(frames):
             t = f.t_sample_ns
@@ -28,7 +29,8 @@ def _write_log(directory, n=10):
             log.write(FRAME_TOPIC, *wire.encode(f), log_time_ns=t + 1, publish_time_ns=t,
                       sequence=f.seq)
             log.write("avoid/radar/front/labels",
-                      *wire.encode(Labels("front", f.seq, t, t, (i, i + 1), "sim")),
+                      *wire.encode(Labels("front", f.seq, t, t,
+                                          (i + label_offset, i + 1 + label_offset), "sim")),
                       log_time_ns=t + 2, publish_time_ns=t, sequence=f.seq)
     return log.paths[0], frames
 
@@ -135,3 +137,16 @@ def test_log_source_bad_specs(tmp_path):
                         (SourceSpec("mcap", [str(tmp_path / "none.mcap")], {}), "no such file")):
         with pytest.raises(SourceError, match=match):
             McapSource(spec).open()
+
+
+def test_roc_inputs_of_two_flights_with_the_same_sequence_numbers_stay_apart(tmp_path):
+    from replay.roc import load_log_inputs
+
+    a, frames_a = _write_log(tmp_path / "a")
+    b, frames_b = _write_log(tmp_path / "b", t0_ns=frames_a[-1].t_sample_ns + 10**9,
+                             label_offset=100)
+    assert [f.seq for f in frames_a] == [f.seq for f in frames_b]
+    profiles, labels, info = load_log_inputs([a, b])
+    assert info == {"logs": 2, "frames_read": 20, "frames_labelled": 20}
+    assert [lab.tolist() for lab in labels] == (
+        [[i, i + 1] for i in range(10)] + [[i + 100, i + 101] for i in range(10)])
