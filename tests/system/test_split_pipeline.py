@@ -101,3 +101,9 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     assert len(logged) == N_FRAMES
     for a, b in zip(reference, logged):
         np.testing.assert_array_equal(a, b)
+    # with the Foxglove views derived from what it received: one LaserScan per map
+    from replay.reader import open_log
+
+    with open_log(logs[0]) as log:
+        assert log.counts["foxglove/obstacles/scan"] == N_FRAMES
+        assert log.topics["foxglove/obstacles/scan"] == "foxglove.LaserScan"
