@@ -5,7 +5,9 @@ A dataset directory holds
 - ``profiles.npy``: float32 [frames, bins], the range profiles;
 - ``labels.npy``: object array [frames] of sorted unique int64 bin indexes;
 - ``bins.npy``: complex64 [frames, V, bins], the first chirp loop per virtual antenna;
-- ``meta.json``: radar config, scene name and parameters, seed, SNR, label threshold,
+- ``meta.json``: radar config, scene name and parameters, seed, SNR, label threshold, for
+  scenes with moving targets ``"targets"``: per frame a list of ``{"x_m", "y_m"}`` (floor-plan
+  coordinates, the truth of ``avoid locate``),
   software version.
 """
 
@@ -95,10 +97,12 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     profiles = np.empty((n_frames, cfg.n_samples), dtype=np.float32)
     bins = np.empty((n_frames, cfg.n_virtual, cfg.n_samples), dtype=np.complex64)
     labels = np.empty(n_frames, dtype=object)
+    targets = []  # moving targets per frame, floor-plan coordinates
     for i, (frame, truth) in enumerate(sim.frames(n_frames)):
         profiles[i] = frame.profile
         bins[i] = frame.bins
         labels[i] = truth.labels.astype(np.int64)
+        targets.append([{"x_m": x, "y_m": y} for x, y in sim.target_positions(frame.seq)])
         if progress is not None:
             progress(i + 1, n_frames)
     out = Path(out_dir)
@@ -109,6 +113,8 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     meta = dict(format_version=FORMAT_VERSION, software="radar-avoid",
                 software_version=avoid.__version__, frames=int(n_frames), seed=int(seed),
                 radar_config=config_to_dict(cfg), **sim.meta())
+    if any(targets):
+        meta["targets"] = targets
     (out / "meta.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
     return out
 

@@ -244,6 +244,19 @@ class Simulator:
                 & (per_chirp_snr > 1e-3))
         return _select(paths, info, keep)
 
+    def target_positions(self, seq: int) -> list[tuple[float, float]]:
+        """Floor-plan (x, y) [m] of each moving target object at frame ``seq``: the first
+        scatterer of every object with ``target`` set and a nonzero velocity (a person's
+        torso), by object id. The truth of `avoid locate` (meta.json ``targets``)."""
+        t_s = int(round(seq * self.frame_period_s * 1e9)) * 1e-9
+        scat = self.scene.scatterers(t_s)
+        moving = scat.target & (np.linalg.norm(scat.velocity_m_s, axis=1) > 0)
+        out = []
+        for obj in sorted(set(scat.object_id[moving].tolist())):
+            i = int(np.flatnonzero(moving & (scat.object_id == obj))[0])
+            out.append((float(scat.position_m[i, 0]), float(scat.position_m[i, 1])))
+        return out
+
     def frame(self, seq: int) -> tuple[RadarFrame, Truth]:
         """Simulate frame ``seq`` (noise drawn from the simulator's stream)."""
         t_ns = self.t0_ns + int(round(seq * self.frame_period_s * 1e9))
