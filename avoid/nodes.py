@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoid.detectors import DETECTORS, parse_spec
+from avoid.detectors import parse_spec, score
 from avoid.frames import Detections, ObstacleMap, RadarConfig, RadarFrame, VehicleState
 from avoid.obstacles import ObstacleParams, frame_obstacles
 
@@ -20,10 +20,9 @@ class DetectorNode:
         self.spec = parse_spec(spec)
         self.threshold = float(threshold)
         self.params = params
-        self._score = DETECTORS[self.spec.name].fn
 
     def update(self, frame: RadarFrame, now_ns: int) -> Detections:
-        scores = self._score(np.asarray(frame.profile)[None, :], **self.spec.params)[0]
+        scores = score(np.asarray(frame.profile)[None, :], self.spec)[0]
         return frame_obstacles(frame, scores > self.threshold, scores, str(self.spec),
                                params=self.params, t_publish_ns=now_ns)
 

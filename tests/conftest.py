@@ -5,7 +5,8 @@ import pytest
 
 from avoid.detectors import DETECTORS
 
-FAMILY_SPECS = [f"{name}:train=8,guard=2" for name in DETECTORS]
+FAMILY_SPECS = [f"{name}:train=8,guard=2" if "train" in family.params else name
+                for name, family in DETECTORS.items()]
 
 
 @pytest.fixture

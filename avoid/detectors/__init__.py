@@ -17,7 +17,12 @@ family     score                                                       paper
 ``tsln``   (ln CUT - mu_ln) / sigma_ln, truncated log-normal CFAR      eq. (7)
 ``cha``    CUT / censored harmonic mean of the training cells          eq. (8)
 ``safa``   L-inf distance of the one-hot code to the weighted centroid eqs. (16)-(21)
+``peaks``  prominence of each local maximum, 0 elsewhere               (scipy's)
 =========  ==========================================================  ===============
+
+Every family but ``peaks`` takes ``peak=1``: its score kept at the local maxima of the
+profile only (`avoid.detectors.peaks.keep_peaks` says why that is the score-form of "the
+strongest bin of each run of detected bins").
 
 Spec strings: ``NAME[:KEY=VALUE,...]``, e.g. ``safa:D=9,train=10,guard=5``,
 ``os:k=0.7,train=10,guard=5``, ``cha:m=0.4,train=16,guard=4``, ``safa:weights=uniform``.
@@ -40,7 +45,7 @@ from typing import Any, Callable
 import numpy as np
 
 from avoid.errors import SpecError
-from avoid.detectors import cfar_ca, cfar_os, cfar_trunc, cfar_cha, safa
+from avoid.detectors import cfar_ca, cfar_cha, cfar_os, cfar_trunc, peaks, safa
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,23 @@ DETECTORS: dict[str, Family] = {
         },
         "one-hot KRX-derived detector of Safa et al. 2021",
     ),
+    "peaks": Family(
+        "peaks",
+        peaks.score_peaks,
+        {
+            "wlen": Param(int, 0, low=0, high=4096, doc="base search window [bins], 0 = all"),
+            "mode": Param(str, "abs", choices=peaks.MODES, doc="abs | rel (of height) | log (dB)"),
+        },
+        "local maxima scored by their topographic prominence",
+    ),
 }
+
+#: The modifier every family takes: ``peak=1`` keeps the family's score at the local maxima of
+#: the profile only (`peaks.keep_peaks`).
+PEAK_MODIFIER = Param(int, 0, low=0, high=1, doc="1: score only the profile's local maxima")
+for _family in DETECTORS.values():
+    if _family.name != "peaks":
+        _family.params["peak"] = PEAK_MODIFIER
 
 
 @dataclass(frozen=True)
@@ -170,7 +191,10 @@ def parse_spec(spec: str | DetectorSpec) -> DetectorSpec:
 def score(profiles, spec: str | DetectorSpec) -> np.ndarray:
     """Scores [frames, bins] of the detector named by ``spec``; detected where score > threshold."""
     parsed = parse_spec(spec)
-    return DETECTORS[parsed.name].fn(profiles, **parsed.params)
+    params = dict(parsed.params)
+    keep = params.pop("peak", 0)
+    out = DETECTORS[parsed.name].fn(profiles, **params)
+    return peaks.keep_peaks(out, profiles) if keep else out
 
 
 def detect(profiles, spec: str | DetectorSpec, threshold: float) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -141,3 +143,23 @@ def by_chunks(fn, x: np.ndarray, rows: int = 256) -> np.ndarray:
 
 
 TINY = 1e-12  # floor for magnitudes that enter a logarithm or a reciprocal
+
+
+@functools.lru_cache(maxsize=1)
+def kernel_library():
+    """The detectors' compiled C kernels (``_safa_kernel.c``, loaded with ctypes), or None
+    when the optional extension was not built (the numpy paths give the same scores)."""
+    import ctypes
+    import importlib.machinery
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = here / f"_safa_kernel{suffix}"
+        if path.exists():
+            try:
+                return ctypes.CDLL(str(path))
+            except OSError:
+                return None
+    return None
+

@@ -76,3 +76,31 @@ int safa_score(const double *x, int64_t frames, int64_t bins, int64_t train, int
     }
     return 0;
 }
+
+/* Bases of every peak of every profile (avoid/detectors/peaks.py, the same definitions):
+ * a peak is an interior bin above its left and not below its right neighbour; its left
+ * (right) base is the lowest bin between it and the nearest strictly higher bin on that
+ * side, or the border, or the edge of a window of wlen bins centred on it (wlen 0: none).
+ * x: [frames, bins]; left, right: [frames, bins], written at peaks only (0 elsewhere). */
+int peak_bases(const double *x, int64_t frames, int64_t bins, int64_t wlen, double *left,
+               double *right) {
+    const int64_t half = wlen > 0 ? (wlen - 1) / 2 : bins;
+    for (int64_t f = 0; f < frames; f++) {
+        const double *p = x + f * bins;
+        double *lb = left + f * bins, *rb = right + f * bins;
+        for (int64_t i = 0; i < bins; i++) lb[i] = rb[i] = 0.0;
+        for (int64_t i = 1; i + 1 < bins; i++) {
+            const double h = p[i];
+            if (!(h > p[i - 1] && h >= p[i + 1])) continue;
+            double m = h;
+            const int64_t lo = i - half > 0 ? i - half : 0;
+            for (int64_t j = i - 1; j >= lo && p[j] <= h; j--) if (p[j] < m) m = p[j];
+            lb[i] = m;
+            m = h;
+            const int64_t hi = i + half < bins - 1 ? i + half : bins - 1;
+            for (int64_t j = i + 1; j <= hi && p[j] <= h; j++) if (p[j] < m) m = p[j];
+            rb[i] = m;
+        }
+    }
+    return 0;
+}

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import ctypes
-import importlib.machinery
-from pathlib import Path
 
 import numpy as np
 
-from avoid.detectors._common import as_profiles, block_sums, check_window, mirror_pad
+from avoid.detectors._common import (
+    as_profiles,
+    block_sums,
+    check_window,
+    kernel_library,
+    mirror_pad,
+)
 
 _CHUNK_FRAMES = 64  # bounds the [frames, D, bins] working set (about 2 MB at D = 15)
 _EPS_WEIGHT = 1e-9  # keeps Gamma > 0 when every training cell is at the frame's maximum
@@ -99,21 +103,15 @@ def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, no
 
 def _load_kernel():
     """The compiled sliding-histogram kernel (``_safa_kernel.c``), or None when not built."""
-    here = Path(__file__).resolve().parent
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        path = here / f"_safa_kernel{suffix}"
-        if path.exists():
-            try:
-                lib = ctypes.CDLL(str(path))
-            except OSError:
-                return None
-            fn = lib.safa_score
-            dbl = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-            i64 = ctypes.c_int64
-            fn.argtypes = [dbl, i64, i64, i64, i64, i64, i64, i64, ctypes.c_double, dbl]
-            fn.restype = ctypes.c_int
-            return fn
-    return None
+    lib = kernel_library()
+    if lib is None:
+        return None
+    fn = lib.safa_score
+    dbl = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    i64 = ctypes.c_int64
+    fn.argtypes = [dbl, i64, i64, i64, i64, i64, i64, i64, ctypes.c_double, dbl]
+    fn.restype = ctypes.c_int
+    return fn
 
 
 KERNEL = _load_kernel()

@@ -197,15 +197,17 @@ class TestProperties:
 
 class TestRegistry:
     def test_families(self):
-        assert list(DETECTORS) == ["ca", "go", "so", "os", "or", "tsln", "cha", "safa"]
+        assert list(DETECTORS) == ["ca", "go", "so", "os", "or", "tsln", "cha", "safa", "peaks"]
 
     def test_parse_defaults_and_overrides(self):
         spec = parse_spec("safa:D=9,train=10,guard=5")
         assert spec.name == "safa"
-        assert spec.params == {"train": 10, "guard": 5, "D": 9, "weights": "centroid", "norm": "linf"}
+        assert spec.params == {"train": 10, "guard": 5, "D": 9, "weights": "centroid", "norm": "linf",
+                               "peak": 0}
         assert str(spec) == "safa:D=9,train=10,guard=5"
         assert parse_spec("os").params["k"] == 0.7
-        assert parse_spec(" cha:m=0.4 , train=16,guard=4 ").params == {"train": 16, "guard": 4, "m": 0.4}
+        assert parse_spec(" cha:m=0.4 , train=16,guard=4 ").params == {"train": 16, "guard": 4, "m": 0.4,
+                                                                      "peak": 0}
 
     @pytest.mark.parametrize(
         "bad, match",
@@ -250,7 +252,7 @@ class TestBadInput:
         with pytest.raises(InputError, match=match):
             score(profiles, spec)
 
-    @pytest.mark.parametrize("spec", FAMILY_SPECS)
+    @pytest.mark.parametrize("spec", [s for s in FAMILY_SPECS if "train" in s])
     def test_window_longer_than_profile(self, spec):
         with pytest.raises(InputError, match="longer than the profile"):
             score(np.ones((1, 10)), spec)
