@@ -18,7 +18,7 @@ def _profiles(rng, frames=120, bins=256):
     return p
 
 
-@pytest.mark.filterwarnings("ignore::scipy.signal.PeakPropertyWarning")  # plateaus: 0 is right
+@pytest.mark.filterwarnings("ignore:some peaks have a prominence of 0")  # plateaus: 0 is right
 @pytest.mark.parametrize("wlen", [0, 3, 21, 101])
 def test_prominence_is_scipys_at_every_local_maximum(rng, wlen):
     p = _profiles(rng)
