@@ -41,6 +41,9 @@ def _add_roc(sub) -> None:
     roc.add_argument("--detector", action="append", required=True, metavar="SPEC",
                      help="detector spec, e.g. safa:D=9,train=10,guard=5 (repeatable)")
     roc.add_argument("--tolerance", type=int, default=5, help="match tolerance in bins (default 5)")
+    roc.add_argument("--level", choices=("bin", "obstacle"), default="bin",
+                     help="bin: the paper's protocol (default); obstacle: detected runs become "
+                          "obstacles, scored one to one against the labels")
     roc.add_argument("--json", metavar="OUT", help="write the ROC JSON here")
     roc.add_argument("--plot", metavar="OUT.png", help="draw the ROC curves to a PNG")
     roc.set_defaults(run="replay.roc:run_cli")

@@ -49,6 +49,20 @@ def _grid(n_elements: int, fov_rad: float, step_rad: float) -> tuple[np.ndarray,
     return angles, steering
 
 
+def cluster_peak_mask(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """`cluster_peaks` as a boolean mask, for arrays of any shape [..., bins] (frames at once)."""
+    p = np.asarray(profile, dtype=np.float64)
+    m = np.asarray(mask, dtype=bool)
+    if p.shape != m.shape or p.ndim < 1:
+        raise InputError(f"profile {p.shape} and mask {m.shape} must be equal arrays")
+    left = np.full(p.shape, -np.inf)
+    right = np.full(p.shape, -np.inf)
+    inside_left = m[..., 1:] & m[..., :-1]  # bin i and its left neighbour i-1 both detected
+    left[..., 1:] = np.where(inside_left, p[..., :-1], -np.inf)
+    right[..., :-1] = np.where(inside_left, p[..., 1:], -np.inf)
+    return m & (p > left) & (p >= right)
+
+
 def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Peak bins of the detected clusters: the local maxima of ``profile`` inside each run.
 
@@ -64,16 +78,10 @@ def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
     >>> cluster_peaks(p, m).tolist()
     [2, 4, 7]
     """
-    p = np.asarray(profile, dtype=np.float64)
-    m = np.asarray(mask, dtype=bool)
-    if p.shape != m.shape or p.ndim != 1:
-        raise InputError(f"profile {p.shape} and mask {m.shape} must be equal 1-D arrays")
-    left = np.full(p.shape, -np.inf)
-    right = np.full(p.shape, -np.inf)
-    inside_left = m[1:] & m[:-1]  # bin i and its left neighbour i-1 both detected
-    left[1:] = np.where(inside_left, p[:-1], -np.inf)
-    right[:-1] = np.where(inside_left, p[1:], -np.inf)
-    return np.flatnonzero(m & (p > left) & (p >= right))
+    if np.ndim(profile) != 1 or np.shape(profile) != np.shape(mask):
+        raise InputError(f"profile {np.shape(profile)} and mask {np.shape(mask)} must be equal "
+                         "1-D arrays")
+    return np.flatnonzero(cluster_peak_mask(profile, mask))
 
 
 def refine_range_bins(profile: np.ndarray, peaks: np.ndarray) -> np.ndarray:

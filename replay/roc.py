@@ -331,6 +331,67 @@ def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
     return hits
 
 
+FALSE_PER_FRAME_LEVELS = (0.1, 0.5, 1.0)
+
+
+def obstacle_roc_curve(scores, profiles, labels, tolerance: int = 5, n_points: int = 100,
+                       thresholds=None):
+    """ROC points at the level of obstacles, what the avoidance sees.
+
+    At each threshold the detected bins of a frame (score > threshold) become obstacles as
+    `avoid.obstacles` makes them: one per local maximum of the profile inside each run of
+    detected bins (`avoid.obstacles.cluster_peak_mask`; the beamformer's split of one range
+    into several azimuths is left out, as labels are range bins). Obstacles are matched one to
+    one to the labels within ``tolerance`` bins (`_cluster_matched`, exact); P_D is the mean
+    over labelled frames of matched labels / labels, and every unmatched obstacle is a false
+    obstacle, near a label or not.
+
+    Returns
+    -------
+    list of tuple (threshold, pd, false_per_frame)
+        Ascending threshold; ``false_per_frame`` is the mean number of false obstacles per frame.
+    """
+    from avoid.obstacles import cluster_peak_mask
+
+    s, labs = _check_scores_labels(scores, labels, tolerance)
+    p = np.asarray(profiles, dtype=np.float64)
+    if p.shape != s.shape:
+        raise InputError(f"profiles {p.shape} and scores {s.shape} must have one shape")
+    tol = int(tolerance)
+    if thresholds is None:
+        near = _near_mask(labs, s.shape[1], tol)
+        t = choose_thresholds(s, ~near, n_points)
+    else:
+        t = np.unique(np.asarray(thresholds, dtype=np.float64))
+    n_labels = np.array([lab.size for lab in labs])
+    labelled = n_labels > 0
+    label_lists = [lab.tolist() for lab in labs]
+    out = []
+    for threshold in t.tolist():
+        peaks = cluster_peak_mask(p, s > threshold)
+        rows, cols = np.nonzero(peaks)
+        per_frame = np.split(cols, np.searchsorted(rows, np.arange(1, s.shape[0])))
+        hits = np.zeros(s.shape[0])
+        false = 0
+        for f, (lab, obs) in enumerate(zip(label_lists, per_frame)):
+            m = _cluster_matched(lab, obs, tol) if lab and obs.size else 0
+            hits[f] = m
+            false += obs.size - m
+        pd = float(np.mean(hits[labelled] / n_labels[labelled]))
+        out.append((float(threshold), pd, false / s.shape[0]))
+    return out
+
+
+def pd_at_false_per_frame(points, levels=FALSE_PER_FRAME_LEVELS) -> dict[str, float | None]:
+    """Highest P_D among the obstacle-level points with at most each level of false obstacles
+    per frame (None where no point qualifies)."""
+    out = {}
+    for level in levels:
+        ok = [pd for _, pd, fpf in points if fpf <= level]
+        out[str(level)] = max(ok) if ok else None
+    return out
+
+
 def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
     """Highest P_D among the ROC points with P_FA <= each level (section V-B, Safa et al. 2021).
 
@@ -354,10 +415,14 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
     return out
 
 
-def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100) -> dict:
+def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100,
+             level: str = "bin") -> dict:
     """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
 
-    Implements section V-B of Safa et al. 2021 via `roc_curve` and `pd_at_pfa`.
+    Implements section V-B of Safa et al. 2021 via `roc_curve` and `pd_at_pfa`
+    (``level="bin"``), or scores obstacles with `obstacle_roc_curve` (``level="obstacle"``:
+    points carry ``false_per_frame`` and ``pfa`` = false obstacles / bins, and the detector
+    gets ``pd_at_false_per_frame`` besides ``pd_at_pfa``).
 
     Parameters
     ----------
@@ -378,6 +443,8 @@ def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100) -
     """
     from avoid import detectors
 
+    if level not in ("bin", "obstacle"):
+        raise InputError(f"level must be 'bin' or 'obstacle', got {level!r}")
     p = np.asarray(profiles)
     if p.ndim != 2:
         raise InputError(f"profiles must be a 2-D array [frames, bins], got shape {p.shape}")
@@ -385,17 +452,24 @@ def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100) -
     parsed = [detectors.parse_spec(spec) for spec in specs]
     out = []
     for spec in parsed:
-        points = roc_curve(detectors.score(p, spec), labels, tolerance, n_points)
-        out.append(
-            {
-                "spec": spec.text,
-                "name": spec.name,
-                "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
-                "pd_at_pfa": pd_at_pfa(points),
-            }
-        )
-    return {"frames": int(p.shape[0]), "bins": int(p.shape[1]), "tolerance": int(tolerance),
-            "detectors": out}
+        scores = detectors.score(p, spec)
+        if level == "bin":
+            points = roc_curve(scores, labels, tolerance, n_points)
+            entry = {"points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
+                     "pd_at_pfa": pd_at_pfa(points)}
+        else:
+            obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
+            points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]
+            entry = {"points": [{"threshold": t, "pd": d, "pfa": fpf / p.shape[1],
+                                 "false_per_frame": fpf} for t, d, fpf in obstacle_points],
+                     "pd_at_pfa": pd_at_pfa(points),
+                     "pd_at_false_per_frame": pd_at_false_per_frame(obstacle_points)}
+        out.append({"spec": spec.text, "name": spec.name, **entry})
+    result = {"frames": int(p.shape[0]), "bins": int(p.shape[1]), "tolerance": int(tolerance),
+              "detectors": out}
+    if level == "obstacle":  # the bin-level document stays exactly DESIGN.md's
+        result["level"] = level
+    return result
 
 
 # --------------------------------------------------------------------------- plot and CLI
@@ -581,11 +655,23 @@ def format_table(result: dict) -> str:
     width = max([len("detector")] + [len(d["spec"]) for d in result["detectors"]])
     head = f"{'detector':<{width}}  " + "  ".join(f"PD@PFA<={lv:<7}" for lv in levels)
     rows = [head, "-" * len(head)]
+    obstacle = result.get("level") == "obstacle"
+    if obstacle:
+        fpf = list(result["detectors"][0]["pd_at_false_per_frame"]) if result["detectors"] else []
+        rows[0] += "  " + "  ".join(f"PD@false/frame<={lv:<4}" for lv in fpf)
+        rows[1] = "-" * len(rows[0])
     for det in result["detectors"]:
         cells = [("-" if v is None else f"{v:.3f}") for v in det["pd_at_pfa"].values()]
-        rows.append(f"{det['spec']:<{width}}  " + "  ".join(f"{c:<15}" for c in cells))
+        if obstacle:
+            cells += [("-" if v is None else f"{v:.3f}")
+                      for v in det["pd_at_false_per_frame"].values()]
+        widths = [15] * len(det["pd_at_pfa"]) + [20] * (len(cells) - len(det["pd_at_pfa"]))
+        rows.append(f"{det['spec']:<{width}}  " + "  ".join(f"{c:<{w}}"
+                                                            for c, w in zip(cells, widths)))
+    what = "obstacles (runs of detected bins -> one per local maximum)" if obstacle else "bins"
     rows.append(f"{result['frames']} frames x {result['bins']} bins, tolerance "
-                f"{result['tolerance']} bins; '-' = no threshold reaches that P_FA")
+                f"{result['tolerance']} bins, scored on {what}; '-' = no threshold reaches "
+                "that level")
     return "\n".join(r.rstrip() for r in rows)
 
 
@@ -598,7 +684,8 @@ def run_cli(args) -> int:
     for spec in args.detector:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read
     profiles, labels = load_roc_inputs(args)
-    result = evaluate(profiles, labels, args.detector, args.tolerance)
+    result = evaluate(profiles, labels, args.detector, args.tolerance,
+                      level=getattr(args, "level", "bin"))
     print(format_table(result))
     if args.json:
         try:

@@ -312,3 +312,25 @@ def test_plot_log_scale(tmp_path):
     path = tmp_path / "log.png"
     roc.plot_roc(evaluate(profiles, labels, ["ca"]), path, log_x=True)
     assert path.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_obstacle_level_counts_runs_as_obstacles_matched_one_to_one():
+    from replay.roc import evaluate, obstacle_roc_curve
+
+    # one frame: a run 10..14 with peaks at 11 and 13 (two obstacles), a lone bin at 40, a
+    # label at 12 and one at 60 that nothing detects
+    profile = np.full(64, 0.01)
+    profile[10:15] = [0.5, 0.9, 0.6, 0.8, 0.4]
+    profile[40] = 0.7
+    scores = np.where(profile > 0.1, 2.0, 0.0)[None, :]
+    (point,) = obstacle_roc_curve(scores, profile[None, :], [np.array([12, 60])], 5,
+                                  thresholds=[1.0])
+    assert point == (1.0, 0.5, 2.0)  # one of two labels hit; 13 (near) and 40 (far) are false
+    result = evaluate(profile[None, :], [np.array([12, 60])], ["ca:train=4,guard=1"],
+                      level="obstacle")
+    det = result["detectors"][0]
+    assert result["level"] == "obstacle" and set(det["pd_at_false_per_frame"]) == {"0.1", "0.5",
+                                                                                     "1.0"}
+    assert all("false_per_frame" in p for p in det["points"])
+    with pytest.raises(InputError, match="level"):
+        evaluate(profile[None, :], [np.array([12])], ["ca"], level="frame")
