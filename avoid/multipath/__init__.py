@@ -1,0 +1,72 @@
+"""Around-the-corner radar: floor plans, specular ray tracing, MPF/SLC detection and
+localisation (Thai et al. 2019, *Detection-localization Algorithms in the Around-the-corner
+Radar Problem*).
+
+Modules
+-------
+images      image-method specular paths to point scatterers (used by the simulator)
+plan        the floor plan (walls, radar pose, area and grid), ``plan.toml`` loader
+raytrace    per-cell round-trip paths of a plan up to ``max_bounces`` per leg (PathTable)
+received    the signal model: complex range profiles, delay -> column, zero-Doppler rejection
+detect      MPF (eqs. 4-7), SLC (eq. 12), thresholds (eqs. 8, 13), P_D (eqs. 9, 14),
+            path-count selection (eqs. 18-20)
+localize    arg-max cell (eqs. 11, 15), ambiguity map, local maxima
+
+Typical use::
+
+    plan = load_plan("plan.toml")
+    table = trace_grid(plan)
+    paths = resolve_paths(table, RangeModel.from_radar_config(config), max_columns=3)
+    bases = build_bases(paths, memory_budget_mb=plan.memory_budget_mb)
+    z = zero_doppler_reject(profiles)                      # complex [frames, N]
+    t = mpf_statistic(bases, z).sum(axis=0)                # one block of K frames
+    lam = chi2_threshold(bases.n_paths, 1e-3, noise_var, n_frames=len(z) - 1)
+    loc = localize(t, lam, bases)
+"""
+
+from avoid.multipath.detect import (
+    CellBases,
+    ResolvedPaths,
+    bases_nbytes,
+    build_bases,
+    chi2_threshold,
+    detection_probability,
+    estimate_amplitudes,
+    marcum_q,
+    mpf_adaptive,
+    mpf_statistic,
+    paths_from_bins,
+    resolve_paths,
+    select_path_count,
+    slc_statistic,
+)
+from avoid.multipath.localize import Localization, Peak, localize
+from avoid.multipath.plan import (
+    Plan,
+    PlanError,
+    estimate_bytes,
+    load_plan,
+    plan_from_dict,
+    plan_to_dict,
+    plan_to_toml,
+    t_junction_plan,
+)
+from avoid.multipath.raytrace import PathTable, leg_sequences, trace_grid, trace_points
+from avoid.multipath.received import (
+    RangeModel,
+    complex_noise,
+    estimate_noise_var,
+    range_profile,
+    zero_doppler_noise_factor,
+    zero_doppler_reject,
+)
+
+__all__ = [
+    "CellBases", "Localization", "PathTable", "Peak", "Plan", "PlanError", "RangeModel",
+    "ResolvedPaths", "bases_nbytes", "build_bases", "chi2_threshold", "complex_noise",
+    "detection_probability", "estimate_amplitudes", "estimate_bytes", "estimate_noise_var",
+    "leg_sequences", "load_plan", "localize", "marcum_q", "mpf_adaptive", "mpf_statistic",
+    "paths_from_bins", "plan_from_dict", "plan_to_dict", "plan_to_toml", "range_profile",
+    "resolve_paths", "select_path_count", "slc_statistic", "t_junction_plan", "trace_grid",
+    "trace_points", "zero_doppler_noise_factor", "zero_doppler_reject",
+]

@@ -1,0 +1,327 @@
+"""Specular ray tracing of a floor plan: the round-trip paths of every cell (Thai et al. 2019,
+section II).
+
+Each *leg* (radar -> target) goes through an ordered sequence of at most
+``plan.max_bounces`` walls, consecutive walls distinct; its geometry is the image method of
+:func:`avoid.multipath.images.leg_geometry` (mirror the radar across the walls in turn; every
+reflection point must lie on its finite wall, on the side the ray comes from), with the
+visibility of every sub-segment checked against every wall. A round-trip *path* pairs an
+outbound leg with a return leg; a specular leg is reversible, so the return leg through walls
+(B, A) is the outbound leg through (A, B) travelled backwards, and with two bounces per leg the
+paths include single, double and mixed ones such as radar-W1-target-W5-radar.
+
+Propagation losses (section II): amplitude ``1 / (R_out R_back)`` (power falls as the square
+of the distance on each leg, the radar equation) times ``10 ** (-L_dB n / 20)`` for ``n`` wall
+reflections of ``L_dB`` each (default 3 dB).
+
+Reciprocal pairs
+    The paths (out = a, back = b) and (out = b, back = a) with a != b have the same length,
+    the same losses and, by reciprocity of the target's bistatic scattering, the same phase:
+    they arrive together and add coherently. The table stores them once, as an unordered pair
+    with ``multiplicity`` 2 and gain ``2 / (R_a R_b) 10 ** (-L_dB n / 20)``; a path with
+    a == b has multiplicity 1. The stored ``out_walls`` is the stronger leg of the pair.
+
+Kept paths
+    Only the ``plan.max_paths`` strongest paths (by gain) of each cell are kept, in decreasing
+    gain. This is exact: the strongest P unordered pairs only use the P + 1 strongest legs of a
+    cell, so the tracer keeps those legs before pairing.
+
+Field of view
+    A leg is dropped when its direction at the radar is more than ``plan.fov_rad / 2`` from the
+    boresight ``plan.radar_yaw_rad`` (no limit with the default 360 deg).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avoid.errors import InputError
+from avoid.frames import SPEED_OF_LIGHT_M_S
+from avoid.multipath.images import leg_geometry
+from avoid.multipath.plan import Plan
+
+__all__ = ["PathTable", "leg_sequences", "trace_points", "trace_grid", "table_nbytes",
+           "trace_workspace_nbytes", "BLOCK_CELLS"]
+
+BLOCK_CELLS = 2048  # cells traced at once: bounds the ray-tracing workspace
+_MIN_LEG_M = 1e-6
+
+# bytes per stored path: length_m f8, gain f8, n_reflections i2, multiplicity i1,
+# departure_az_rad f8, arrival_az_rad f8, and out_walls, back_walls i2[max(B, 1)] each
+_PATH_FIXED_BYTES = 8 + 8 + 2 + 1 + 8 + 8
+# bytes per cell: count i4 and the cell centre f8[2]
+_CELL_BYTES = 4 + 16
+
+
+def leg_sequences(n_walls: int, max_bounces: int) -> list[tuple[int, ...]]:
+    """Every wall sequence of one leg with at most ``max_bounces`` reflections.
+
+    Consecutive walls differ (a flat wall cannot reflect a ray twice in a row); a wall may be
+    met again later (A, B, A). Order: the direct leg ``()``, then by number of reflections.
+
+    Examples
+    --------
+    >>> leg_sequences(2, 3)
+    [(), (0,), (1,), (0, 1), (1, 0), (0, 1, 0), (1, 0, 1)]
+    """
+    if max_bounces < 0:
+        raise InputError(f"max_bounces must be >= 0, got {max_bounces}")
+    seqs: list[tuple[int, ...]] = [()]
+    level: list[tuple[int, ...]] = [()]
+    for _ in range(max_bounces):
+        level = [s + (w,) for s in level for w in range(n_walls) if not s or s[-1] != w]
+        seqs += level
+    return seqs
+
+
+def _n_sequences(n_walls: int, max_bounces: int) -> int:
+    total, level = 1, 1
+    for k in range(max_bounces):
+        level = level * (n_walls if k == 0 else n_walls - 1)
+        total += level
+    return total
+
+
+def table_nbytes(n_cells: int, max_paths: int, max_bounces: int) -> int:
+    """Bytes of a :class:`PathTable` of ``n_cells`` cells padded to ``max_paths`` paths."""
+    width = max(int(max_bounces), 1)
+    per_path = _PATH_FIXED_BYTES + 2 * 2 * width
+    return int(n_cells) * (int(max_paths) * per_path + _CELL_BYTES)
+
+
+def trace_workspace_nbytes(plan: Plan) -> int:
+    """Peak bytes of the temporary arrays of :func:`trace_grid` for one block of cells.
+
+    Per leg sequence and cell: length, gain, azimuth (f8 each) and validity (bool), plus the
+    reflection points of one leg; per kept pair and cell: gain, length, indexes (about 48 B).
+    """
+    b = min(plan.n_cells, BLOCK_CELLS)
+    s = _n_sequences(len(plan.walls), plan.max_bounces)
+    k = min(s, plan.max_paths + 1)
+    n_pairs = k * (k + 1) // 2
+    leg = s * b * (8 + 8 + 8 + 1) + b * (plan.max_bounces + 2) * 2 * 8 * 4
+    return int(leg + b * n_pairs * 48 + b * s * 8)
+
+
+@dataclass(frozen=True)
+class PathTable:
+    """The strongest round-trip paths of every cell (or point), padded to a common width.
+
+    Paths of a cell are sorted by decreasing ``gain``; entries at ``p >= count[c]`` are
+    padding (``length_m`` nan, ``gain`` 0, walls -1, ``n_reflections`` -1).
+
+    Attributes
+    ----------
+    cells_m : ndarray, float[C, 2]
+        Cell centres (or traced points) [m].
+    shape : tuple of int
+        Map shape, ``(ny, nx)`` for a grid (``C = ny * nx``, cell ``iy * nx + ix``), ``(C,)``
+        for points.
+    count : ndarray, int32[C]
+        Number of paths of each cell.
+    length_m : ndarray, float64[C, P]
+        Round-trip length [m] (outbound + return leg).
+    gain : ndarray, float64[C, P]
+        Geometric amplitude (multiplicity / (R_out R_back)) times the reflection losses [1/m^2].
+    n_reflections : ndarray, int16[C, P]
+        Wall reflections on the whole path.
+    multiplicity : ndarray, int8[C, P]
+        1 for a path whose two legs are the same, 2 for a reciprocal pair (module docstring).
+    out_walls, back_walls : ndarray, int16[C, P, max(B, 1)]
+        Wall indexes in propagation order (outbound: radar -> target; return: target ->
+        radar), padded with -1.
+    departure_az_rad, arrival_az_rad : ndarray, float64[C, P]
+        Azimuth [rad] of the outbound leg leaving the radar and of the direction the return
+        leg arrives from, seen at the radar (plan frame, from +x toward +y).
+    max_bounces : int
+    reflection_loss_db : float
+    """
+
+    cells_m: np.ndarray
+    shape: tuple[int, ...]
+    count: np.ndarray
+    length_m: np.ndarray
+    gain: np.ndarray
+    n_reflections: np.ndarray
+    multiplicity: np.ndarray
+    out_walls: np.ndarray
+    back_walls: np.ndarray
+    departure_az_rad: np.ndarray
+    arrival_az_rad: np.ndarray
+    max_bounces: int
+    reflection_loss_db: float
+
+    @property
+    def delay_s(self) -> np.ndarray:
+        """Round-trip delay [s], float[C, P] (``length_m / c``)."""
+        return self.length_m / SPEED_OF_LIGHT_M_S
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.count.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Padded number of paths per cell, P."""
+        return int(self.length_m.shape[1])
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(getattr(self, k).nbytes for k in (
+            "cells_m", "count", "length_m", "gain", "n_reflections", "multiplicity",
+            "out_walls", "back_walls", "departure_az_rad", "arrival_az_rad")))
+
+    def paths(self, cell: int) -> list[dict]:
+        """The paths of one cell as a list of plain dicts (for reports and debugging)."""
+        out = []
+        for p in range(int(self.count[cell])):
+            out.append({
+                "length_m": float(self.length_m[cell, p]),
+                "delay_s": float(self.length_m[cell, p] / SPEED_OF_LIGHT_M_S),
+                "gain": float(self.gain[cell, p]),
+                "n_reflections": int(self.n_reflections[cell, p]),
+                "multiplicity": int(self.multiplicity[cell, p]),
+                "out_walls": tuple(int(w) for w in self.out_walls[cell, p] if w >= 0),
+                "back_walls": tuple(int(w) for w in self.back_walls[cell, p] if w >= 0),
+                "departure_az_rad": float(self.departure_az_rad[cell, p]),
+                "arrival_az_rad": float(self.arrival_az_rad[cell, p]),
+            })
+        return out
+
+
+def _trace_block(plan: Plan, targets: np.ndarray, seqs, orders, walls, k_keep, max_paths):
+    """Paths of one block of targets: (count, length, gain, nref, mult, i_out, i_back, az)."""
+    n = targets.shape[0]
+    s_count = len(seqs)
+    radar = np.asarray(plan.radar_xy_m, dtype=float)
+    length = np.empty((s_count, n))
+    gain = np.zeros((s_count, n))
+    az = np.empty((s_count, n))
+    half_fov = plan.fov_rad / 2.0
+    amp_loss = 10.0 ** (-plan.reflection_loss_db / 20.0)
+    for j, seq in enumerate(seqs):
+        leg = leg_geometry(radar, targets, walls, seq, check_occlusion=True)
+        ok = leg.valid & (leg.length_m > _MIN_LEG_M)
+        a = np.arctan2(leg.radar_dir[:, 1], leg.radar_dir[:, 0])
+        if half_fov < np.pi:
+            ok &= np.abs(np.angle(np.exp(1j * (a - plan.radar_yaw_rad)))) <= half_fov
+        length[j] = leg.length_m
+        az[j] = a
+        gain[j] = np.where(ok, amp_loss ** len(seq) / np.maximum(leg.length_m, _MIN_LEG_M), 0.0)
+    # the k_keep strongest legs of each cell (exact for the strongest max_paths pairs)
+    top = np.argsort(-gain, axis=0, kind="stable")[:k_keep]  # [K, n]
+    cols = np.arange(n)[None, :]
+    g_top, l_top = gain[top, cols], length[top, cols]
+    iu, ju = np.triu_indices(top.shape[0])
+    mult = np.where(iu == ju, 1, 2)
+    pg = g_top[iu] * g_top[ju] * mult[:, None]  # [pairs, n]
+    pl = l_top[iu] + l_top[ju]
+    order = np.argsort(-pg, axis=0, kind="stable")[:max_paths]  # [P, n]
+    pg = np.take_along_axis(pg, order, axis=0)
+    pl = np.take_along_axis(pl, order, axis=0)
+    i_out = top[iu[order], cols]  # leg sequence index of the outbound (stronger) leg
+    i_back = top[ju[order], cols]
+    good = pg > 0
+    count = good.sum(axis=0).astype(np.int32)
+    nref = orders[i_out] + orders[i_back]
+    return (count, np.where(good, pl, np.nan).T, np.where(good, pg, 0.0).T,
+            np.where(good, nref, -1).T, np.where(good, mult[order], 0).T,
+            np.where(good, i_out, -1).T, np.where(good, i_back, -1).T,
+            np.where(good, az[i_out, cols], np.nan).T, np.where(good, az[i_back, cols], np.nan).T)
+
+
+def trace_points(plan: Plan, points_m, max_paths: int | None = None,
+                 shape: tuple[int, ...] | None = None) -> PathTable:
+    """Round-trip specular paths between the plan's radar and arbitrary points.
+
+    Parameters
+    ----------
+    plan : Plan
+        Walls, radar pose, losses, ``max_bounces`` and (by default) ``max_paths``.
+    points_m : array-like, float[C, 2]
+        Target positions [m] (need not be cell centres).
+    max_paths : int, optional
+        Paths kept per point (default ``plan.max_paths``).
+    shape : tuple of int, optional
+        Map shape recorded in the table (default ``(C,)``).
+
+    Returns
+    -------
+    PathTable
+        Padded to the largest path count found (at most ``max_paths``).
+
+    Examples
+    --------
+    One wall along y = 2, radar at the origin, target at (4, 0). By decreasing gain: the
+    reciprocal pair out via the wall / back direct (4 + sqrt(32) m, multiplicity 2, gain
+    2 / (4 sqrt(32)) 10 ** (-3 / 20)), the direct path (8 m, gain 1 / 16) and the wall both
+    ways (2 sqrt(32) m).
+
+    >>> from avoid.multipath.images import Wall
+    >>> p = Plan((Wall((-10, 2), (10, 2)),), (0.0, 0.0), (3.0, -1.0), (5.0, 1.0), 2.0)
+    >>> t = trace_points(p, [[4.0, 0.0]])
+    >>> np.round(t.length_m[0], 3).tolist(), t.multiplicity[0].tolist()
+    ([9.657, 8.0, 11.314], [2, 1, 1])
+    >>> np.round(t.gain[0], 4).tolist()
+    [0.0626, 0.0625, 0.0157]
+    """
+    pts = np.asarray(points_m, dtype=float)
+    if pts.ndim == 1:
+        pts = pts[None, :]
+    if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
+        raise InputError(f"points_m must be finite float[C, 2], got shape {pts.shape}")
+    max_paths = plan.max_paths if max_paths is None else int(max_paths)
+    if max_paths < 1:
+        raise InputError(f"max_paths must be >= 1, got {max_paths}")
+    n = pts.shape[0]
+    walls = plan.wall_array()
+    seqs = leg_sequences(len(plan.walls), plan.max_bounces)
+    width = max(plan.max_bounces, 1)
+    seq_walls = -np.ones((len(seqs), width), dtype=np.int16)
+    back_walls = -np.ones((len(seqs), width), dtype=np.int16)
+    for j, s in enumerate(seqs):
+        seq_walls[j, : len(s)] = s
+        back_walls[j, : len(s)] = s[::-1]
+    orders = np.array([len(s) for s in seqs], dtype=np.int16)
+    k_keep = min(len(seqs), max_paths + 1)
+    p_max = min(max_paths, k_keep * (k_keep + 1) // 2)
+    count = np.zeros(n, dtype=np.int32)
+    length = np.full((n, p_max), np.nan)
+    gain = np.zeros((n, p_max))
+    nref = -np.ones((n, p_max), dtype=np.int16)
+    mult = np.zeros((n, p_max), dtype=np.int8)
+    i_out = -np.ones((n, p_max), dtype=np.int64)
+    i_back = -np.ones((n, p_max), dtype=np.int64)
+    dep = np.full((n, p_max), np.nan)
+    arr = np.full((n, p_max), np.nan)
+    for b0 in range(0, n, BLOCK_CELLS):
+        sl = slice(b0, min(n, b0 + BLOCK_CELLS))
+        res = _trace_block(plan, pts[sl], seqs, orders, walls, k_keep, p_max)
+        count[sl] = res[0]
+        w = res[1].shape[1]
+        length[sl, :w], gain[sl, :w], nref[sl, :w], mult[sl, :w] = res[1:5]
+        i_out[sl, :w], i_back[sl, :w], dep[sl, :w], arr[sl, :w] = res[5:9]
+    p = int(count.max()) if n else 0
+    pad = i_out[:, :p] < 0
+    out_w = np.where(pad[..., None], -1, seq_walls[np.maximum(i_out[:, :p], 0)])
+    back_w = np.where(pad[..., None], -1, back_walls[np.maximum(i_back[:, :p], 0)])
+    return PathTable(
+        cells_m=pts.copy(), shape=tuple(shape) if shape is not None else (n,), count=count,
+        length_m=length[:, :p].copy(), gain=gain[:, :p].copy(), n_reflections=nref[:, :p].copy(),
+        multiplicity=mult[:, :p].copy(), out_walls=out_w.astype(np.int16),
+        back_walls=back_w.astype(np.int16), departure_az_rad=dep[:, :p].copy(),
+        arrival_az_rad=arr[:, :p].copy(), max_bounces=int(plan.max_bounces),
+        reflection_loss_db=float(plan.reflection_loss_db))
+
+
+def trace_grid(plan: Plan) -> PathTable:
+    """The :class:`PathTable` of every cell centre of the plan's grid (``shape = plan.shape``).
+
+    Traced in blocks of :data:`BLOCK_CELLS` cells, vectorised over the cells of a block; the
+    Python loop runs over the leg sequences (``1 + W + W (W - 1) + ...``) only. The memory
+    it takes was checked against the plan's budget when the plan was made
+    (:func:`avoid.multipath.plan.estimate_bytes`).
+    """
+    return trace_points(plan, plan.cell_centres_m(), shape=plan.shape)
