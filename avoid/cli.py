@@ -140,6 +140,23 @@ def _add_logs(sub) -> None:
     rv.set_defaults(run="replay.review:run_cli")
 
 
+def _add_locate(sub) -> None:
+    lo = sub.add_parser("locate", help="locate moving targets out of line of sight from their "
+                                       "multipath echoes (floor plan + complex profiles)")
+    lo.add_argument("logs", nargs="*", metavar="LOG.mcap", help="a log with per-antenna bins")
+    lo.add_argument("--plan", required=True, help="floor plan TOML (avoid/multipath/plan.py)")
+    lo.add_argument("--dataset", help="a dataset directory with bins.npy (and meta.json)")
+    lo.add_argument("--method", choices=("mpf", "slc"), default="mpf",
+                    help="multipath matched filter (default) or square-law combiner")
+    lo.add_argument("--pfa", type=float, default=1e-3, help="false-alarm rate per cell")
+    lo.add_argument("--block", type=int, default=8,
+                    help="frames per block of fixed-echo rejection (1: none; default 8)")
+    lo.add_argument("--peaks", type=int, default=3, help="local maxima reported per frame")
+    lo.add_argument("--json", metavar="OUT", help="write the detections of every frame")
+    lo.add_argument("--plot", metavar="OUT.png", help="draw the T-level map of the middle frame")
+    lo.set_defaults(run="replay.locate:run_cli")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid)."
@@ -150,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_probe(sub)
     _add_service(sub)
     _add_logs(sub)
+    _add_locate(sub)
     return parser
 
 

@@ -65,8 +65,17 @@ class RangeModel:
 
     n_bins: int = 300
     bin_width_m: float = 0.1875
+    #: The range FFT's window: ``"none"`` (the model above, white noise, exact chi-square
+    #: laws) or ``"hann"`` for profiles made with a periodic Hann window, as our simulator and
+    #: TI's demos make them. A Hann-windowed tone is ``0.5 r_b - 0.25 r_{b-1} - 0.25 r_{b+1}``
+    #: (w = 0.5 - 0.25 e^{+j theta} - 0.25 e^{-j theta}), normalised to unit norm. Its noise
+    #: is coloured (bin correlations 1, -2/3, 1/6 at lags 0, 1, 2), so thresholds from eqs. 8
+    #: and 13 are then nominal only; localisation (the arg max) is unaffected.
+    window: str = "none"
 
     def __post_init__(self) -> None:
+        if self.window not in ("none", "hann"):
+            raise InputError(f"window must be 'none' or 'hann', got {self.window!r}")
         if isinstance(self.n_bins, bool) or not isinstance(self.n_bins, (int, np.integer)) \
                 or self.n_bins < 2:
             raise InputError(f"n_bins must be an integer >= 2, got {self.n_bins!r}")
@@ -74,9 +83,9 @@ class RangeModel:
             raise InputError(f"bin_width_m must be > 0, got {self.bin_width_m!r}")
 
     @classmethod
-    def from_radar_config(cls, config: RadarConfig) -> "RangeModel":
+    def from_radar_config(cls, config: RadarConfig, window: str = "none") -> "RangeModel":
         """The range grid of a radar: ``n_samples`` bins of ``range_resolution_m``."""
-        return cls(int(config.n_samples), float(config.range_resolution_m))
+        return cls(int(config.n_samples), float(config.range_resolution_m), window)
 
     @property
     def max_range_m(self) -> float:
@@ -113,13 +122,20 @@ class RangeModel:
         1.0
         """
         b = np.asarray(bins, dtype=float)[..., None]
+        val = self._dirichlet(b)
+        if self.window == "hann":
+            val = 0.5 * val - 0.25 * self._dirichlet(b - 1.0) - 0.25 * self._dirichlet(b + 1.0)
+            norm = np.linalg.norm(val, axis=-1, keepdims=True)
+            val = val / np.where(norm > 0, norm, 1.0)
+        return np.where(np.isfinite(b), val, 0.0).astype(dtype, copy=False)
+
+    def _dirichlet(self, b: np.ndarray) -> np.ndarray:
         n = self.n_bins
         d = b - np.arange(n)
         small = np.abs(d) < 1e-9
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = np.sin(np.pi * d) / (n * np.sin(np.pi * d / n))
-        val = np.where(small, 1.0, ratio) * np.exp(1j * np.pi * d * (n - 1) / n)
-        return np.where(np.isfinite(b), val, 0.0).astype(dtype, copy=False)
+        return np.where(small, 1.0, ratio) * np.exp(1j * np.pi * d * (n - 1) / n)
 
     def fast_time(self, bins, dtype=np.complex128) -> np.ndarray:
         """The unit-norm beat tones ``exp(j 2 pi b n / N) / sqrt(N)``, complex[..., N];

@@ -7,8 +7,9 @@ A dataset directory holds
 - ``bins.npy``: complex64 [frames, V, bins], the first chirp loop per virtual antenna;
 - ``meta.json``: radar config, scene name and parameters, seed, SNR, label threshold, for
   scenes with moving targets ``"targets"``: per frame a list of ``{"x_m", "y_m"}`` (floor-plan
-  coordinates, the truth of ``avoid locate``),
-  software version.
+  coordinates, the truth of ``avoid locate``), software version;
+- ``plan.toml`` for scenes with a floor plan (``corridor-corner``): its walls, the radar and
+  the area the target walks in (`avoid.multipath.plan`), for ``avoid locate``.
 """
 
 from __future__ import annotations
@@ -50,6 +51,42 @@ def config_to_dict(config: RadarConfig) -> dict:
     d["range_resolution_m"] = config.range_resolution_m
     d["max_range_m"] = config.max_range_m
     return d
+
+
+def config_from_dict(d: dict) -> RadarConfig:
+    """The RadarConfig of `config_to_dict` (derived keys ignored); `DatasetError` if bad."""
+    from avoid.frames import Mount
+
+    names = {f.name for f in dataclasses.fields(RadarConfig)}
+    try:
+        kwargs = {k: v for k, v in d.items() if k in names}
+        if "mount" in kwargs:
+            m = dict(kwargs["mount"])
+            m["position_m"] = tuple(m.get("position_m", (0.0, 0.0, 0.0)))
+            kwargs["mount"] = Mount(**m)
+        return RadarConfig(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise DatasetError(f"meta.json radar_config: {exc}") from None
+
+
+def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
+    """The floor plan (`avoid.multipath.plan.Plan`) of a scene with walls and moving targets,
+    for `avoid locate`: its walls, the radar's start position and heading, and the area the
+    targets move in (None for scenes without one)."""
+    from avoid.multipath.plan import Plan
+
+    # the side corridor, around the corner (the main corridor is symmetric about the radar's
+    # line, so a cell there and its mirror image have the same delays: an ambiguity no
+    # single-antenna delay method resolves)
+    areas = {"corridor-corner": ((6.0, 1.0), (8.0, 10.0))}
+    if scene_name not in areas:
+        return None
+    scene = make_scene(scene_name, seed)
+    pose = scene.radar_pose(0.0)
+    lo, hi = areas[scene_name]
+    return Plan(walls=tuple(scene.walls), radar_xy_m=(pose.position_m[0], pose.position_m[1]),
+                area_min_m=lo, area_max_m=hi, radar_yaw_rad=float(pose.yaw_rad),
+                n_bins=int(config.n_samples), name=scene_name)
 
 
 def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float | None = None,
@@ -116,6 +153,11 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     if any(targets):
         meta["targets"] = targets
     (out / "meta.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
+    plan = plan_of_scene(scene, seed, cfg)
+    if plan is not None:  # the floor plan of avoid locate, in the targets' coordinates
+        from avoid.multipath.plan import plan_to_toml
+
+        (out / "plan.toml").write_text(plan_to_toml(plan))
     return out
 
 
