@@ -6,7 +6,9 @@ frames      the typed messages exchanged by every node
 detectors   range-profile detectors (CFAR family and Safa et al. 2021), one signature
 beamform    Bartlett and Capon beamformers over per-antenna range bins
 obstacles   detected bins -> clustered, interpolated obstacles
-multipath   image-method geometry (and, later, around-the-corner localisation)
+multipath   floor plans, ray tracing, MPF/SLC detection and around-the-corner localisation
+sectors     obstacles of every radar + attitude -> the 72-sector map
+nodes       the pure node logic the service wires
 """
 
 __version__ = "0.1.0"
