@@ -1,7 +1,8 @@
 """Benchmark of detector scoring: 10,000 profiles x 256 bins on one core.
 
 Targets (issue 2): the paper's detector (safa) >= 20,000 profiles/s and >= 3x faster than our
-OS-CFAR, timed in the same process on the same profiles. Every family is timed as the best of
+OS-CFAR, timed in the same process on the same profiles. Issue 7: ``peaks`` and ``fused``
+as ratios of the paper's detector's cost (the best detector at most 3x). Every family is timed as the best of
 several repeats (the VM's timer noise is large); the ratio against OS-CFAR is printed.
 
     python bench/bench_detectors.py [--frames 10000] [--bins 256] [--repeats 5]
@@ -33,7 +34,13 @@ SPECS = [
     "or:gamma=1.3,train=10,guard=5",
     "tsln:gamma=1.8,train=10,guard=5",
     "cha:m=0.4,train=10,guard=5",
+    "peaks",
+    "peaks:mode=log",
+    "fused",
+    "os:k=0.7,train=10,guard=5,peak=1",
+    "safa:D=15,train=10,guard=5,peak=1",
 ]
+BEYOND = ("peaks", "peaks:mode=log", "fused")  # issue 7: cost per profile vs the paper's
 BASELINE = "os:k=0.7,train=10,guard=5"
 TARGET_RATE = 20_000.0
 TARGET_RATIO = 3.0
@@ -66,6 +73,8 @@ def main() -> int:
     t_safa = times[SPECS[0]]
     rate, ratio = args.frames / t_safa, base / t_safa
     ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO
+    for spec in BEYOND:
+        print(f"{spec}: {times[spec] / t_safa:.2f}x the cost of safa D=15 per profile")
     print(f"safa D=15: {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
           f"{ratio:.2f}x OS-CFAR (target >= {TARGET_RATIO:.0f}x): {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1

@@ -18,6 +18,7 @@ Messages are read in file order, the order the logger wrote them: the replay rel
 from __future__ import annotations
 
 import io
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
@@ -166,7 +167,8 @@ class FlightLog:
         except LogError:
             self._fh.close()
             raise
-        except (McapError, ValueError, KeyError, EOFError, OSError) as exc:
+        except (McapError, ValueError, KeyError, EOFError, OSError, struct.error,
+                IndexError) as exc:
             self._fh.close()
             raise LogError(f"{self.path}: corrupt MCAP file ({type(exc).__name__}: {exc})") \
                 from None
@@ -195,7 +197,7 @@ class FlightLog:
                     topics=wanted, log_time_order=False):
                 yield LogMessage(channel.topic, message_type_of(schema), message.log_time,
                                  message.publish_time, message.sequence, message.data)
-        except (McapError, ValueError, KeyError, EOFError) as exc:
+        except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
             raise LogError(f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})") \
                 from None
 
@@ -333,7 +335,8 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
                 last_ok = stream.tell()
                 if progress is not None:
                     progress(last_ok, len(data))
-        except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
+        except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error,
+                IndexError) as exc:
             report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         writer.finish()
     report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0

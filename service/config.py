@@ -168,6 +168,30 @@ class LogSection:
 
 
 @dataclass(frozen=True)
+class NlosSection:
+    """Around the corner (off by default): moving targets out of line of sight, located with a
+    floor plan, published on avoid/nlos; near an opening they become obstacles."""
+
+    plan: str = _key("", "Floor plan TOML (avoid/multipath/plan.py); empty = off. The radar is "
+                     "taken as static at the plan's pose")
+    method: str = _key("mpf", "Multipath matched filter or square-law combiner",
+                       choices=("mpf", "slc"))
+    pfa: float = _key(1e-3, "False-alarm rate per cell of the chi-square threshold", min=1e-9,
+                      max=0.5)
+    block_frames: int = _key(8, "Frames whose mean is removed as fixed echoes", min=2, max=256)
+    confirm_m: int = _key(3, "A target is confirmed when found in M ...", min=1, max=64)
+    confirm_n: int = _key(5, "... of the last N frames", min=1, max=64)
+    gate_m: float = _key(1.0, "Detections of two frames this close are one target", unit="m",
+                         min=0.05, max=10.0)
+    openings: tuple[str, ...] = _key((), "Openings of the plan as \"x,y\" [m] (doorways, "
+                                     "junctions), a TOML list such as [\"7,1\"]: a confirmed "
+                                     "target near one is an obstacle there",
+                                     pattern=r"-?[0-9.]+,-?[0-9.]+")
+    opening_radius_m: float = _key(1.5, "How near an opening a confirmed target must be",
+                                   unit="m", min=0.1, max=20.0)
+
+
+@dataclass(frozen=True)
 class ServiceSection:
     """Running under systemd."""
 
@@ -189,6 +213,7 @@ class Config:
     mavlink: MavlinkSection = field(default_factory=MavlinkSection)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     log: LogSection = field(default_factory=LogSection)
+    nlos: NlosSection = field(default_factory=NlosSection)
     service: ServiceSection = field(default_factory=ServiceSection)
 
 

@@ -164,6 +164,7 @@ class Pipeline:
         self._config_in = self._config = None
         self._status_seq = 0
         self._tx_seq = 0
+        self.nlos, self.openings = make_nlos(cfg)
         self.views = None
         if logger is not None and cfg.log.foxglove:
             from replay.logger import FoxgloveViews
@@ -195,6 +196,11 @@ class Pipeline:
             frame = replace(frame, radar_id=config.radar_id, config=config)
             try:
                 detections = self.detector.update(frame, self.clock())
+                if self.nlos is not None:
+                    nlos = self.nlos.update(frame, self.clock())
+                    if nlos is not None:
+                        detections = self._with_openings(detections, nlos)
+                        self._emit("nlos", nlos)
                 obstacle_map = self.sectors.update(detections, self.clock())
             except RadarAvoidError as exc:
                 # a bad frame or a clock jump (a source restarted): drop it, start the map
@@ -258,6 +264,15 @@ class Pipeline:
                               publish_time_ns=int(fields["t_publish_ns"]),
                               sequence=seq & 0xFFFFFFFF)
 
+    def _with_openings(self, detections, nlos):
+        """The detections plus the obstacles of the opening rule (`opening_detections`)."""
+        from avoid.multipath.tracker import opening_detections
+
+        extra = opening_detections(nlos, self.openings, self.cfg.nlos.opening_radius_m,
+                                   self.nlos.plan)
+        return replace(detections, detections=detections.detections + tuple(extra)) \
+            if extra else detections
+
     def emit_status(self, node: str, level: str, text: str) -> None:
         """A Status message (the status line: rates, nearest obstacle, latency) on Zenoh and
         in the log."""
@@ -306,6 +321,27 @@ class _Stop:
 
     def _handle(self, signum, frame):
         self.requested = True
+
+
+def make_nlos(cfg: Config):
+    """(NlosNode, openings) of the ``[nlos]`` section, or (None, ()) when it is off."""
+    n = cfg.nlos
+    if not n.plan:
+        return None, ()
+    from avoid.multipath.plan import load_plan
+    from avoid.multipath.tracker import NlosNode
+    from service.config import ConfigError
+
+    openings = []
+    for text in n.openings:
+        try:
+            x, y = (float(v) for v in text.split(","))
+        except ValueError:
+            raise ConfigError(f"nlos.openings: {text!r} is not \"x,y\" in metres") from None
+        openings.append((x, y))
+    node = NlosNode(load_plan(n.plan), method=n.method, pfa=n.pfa, block=n.block_frames,
+                    confirm_m=n.confirm_m, confirm_n=n.confirm_n, gate_m=n.gate_m)
+    return node, tuple(openings)
 
 
 def make_logger(cfg: Config, file_name: str | None = None):

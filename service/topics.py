@@ -23,6 +23,7 @@ TOPICS: dict[str, Topic] = {
     "timing": Topic("avoid/radar/{radar_id}/timing", "FrameTiming", 30.0, True, "ring"),
     "obstacles": Topic("avoid/obstacles", "ObstacleMap", 30.0, True, "ring"),
     "vehicle": Topic("avoid/vehicle/state", "VehicleState", 50.0, True, "ring"),
+    "nlos": Topic("avoid/nlos", "NlosTargets", 30.0, True, "ring"),
     "mavlink_tx": Topic("avoid/mavlink/tx", "MavlinkTx", 16.0, True, "fifo"),
     "status": Topic("avoid/status", "Status", 1.0, True, "fifo"),
 }

@@ -15,6 +15,7 @@ import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from avoid.errors import InputError
+from avoid.multipath.tracker import NlosTarget, NlosTargets
 from avoid.frames import (
     Detection,
     Detections,
@@ -72,6 +73,12 @@ _SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
     "FrameTiming": [("radar_id", "string", False), ("seq", "uint64", False),
                     ("t_sample_ns", "int64", False), ("t_publish_ns", "int64", False),
                     ("arrival_ns", "int64", False), ("latency_ns", "int64", False)],
+    "NlosTarget": [("x_m", "double", False), ("y_m", "double", False),
+                   ("t_level", "double", False), ("threshold", "double", False),
+                   ("confirmed", "bool", False)],
+    "NlosTargets": [("seq", "uint64", False), ("t_sample_ns", "int64", False),
+                    ("t_publish_ns", "int64", False), ("method", "string", False),
+                    ("targets", "NlosTarget", True)],
     "Status": [("seq", "uint64", False), ("t_sample_ns", "int64", False),
                ("t_publish_ns", "int64", False), ("node", "string", False),
                ("level", "string", False), ("text", "string", False)],
@@ -200,6 +207,13 @@ def encode(message) -> tuple[str, bytes]:
         if message.position_ned_m is not None:
             pb.position_ned_m[:] = [float(v) for v in message.position_ned_m]
         return "VehicleState", pb.SerializeToString()
+    if isinstance(message, NlosTargets):
+        pb = PROTO["NlosTargets"](method=message.method)
+        _stamps(pb, message)
+        for t in message.targets:
+            pb.targets.add(x_m=t.x_m, y_m=t.y_m, t_level=t.t_level, threshold=t.threshold,
+                           confirmed=t.confirmed)
+        return "NlosTargets", pb.SerializeToString()
     if isinstance(message, Labels):
         pb = PROTO["Labels"](radar_id=message.radar_id, bins=[int(b) for b in message.bins],
                              source=message.source)
@@ -257,6 +271,9 @@ def decode(message_type: str, payload: bytes):
         return VehicleState(pb.seq, pb.t_sample_ns, pb.t_publish_ns, pb.roll_rad, pb.pitch_rad,
                             pb.yaw_rad, pb.altitude_agl_m if pb.has_altitude else None, pb.armed,
                             position)
+    if message_type == "NlosTargets":
+        return NlosTargets(pb.seq, pb.t_sample_ns, pb.t_publish_ns, pb.method, tuple(
+            NlosTarget(t.x_m, t.y_m, t.t_level, t.threshold, t.confirmed) for t in pb.targets))
     if message_type == "Labels":
         return Labels(pb.radar_id, pb.seq, pb.t_sample_ns, pb.t_publish_ns, tuple(pb.bins),
                       pb.source)

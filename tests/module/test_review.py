@@ -344,7 +344,7 @@ def test_recover_truncated_log_via_cli(single, tmp_path, capsys):
     path, _ = single
     data = path.read_bytes()
     bad = tmp_path / "bad.mcap"
-    bad.write_bytes(data[: int(len(data) * 0.6)])
+    bad.write_bytes(data[: int(len(data) * 0.3)])  # inside the data section, before the summary
     good = tmp_path / "good.mcap"
     assert main(["review", "--recover", str(bad), "--out", str(good)]) == 0
     out = capsys.readouterr().out.strip()

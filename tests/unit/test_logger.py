@@ -19,6 +19,7 @@ import replay.logger as logger_mod
 from avoid import __version__
 from avoid.errors import InputError
 from avoid.frames import Detection, Detections, Labels, ObstacleMap, VehicleState
+from avoid.multipath.tracker import NlosTarget, NlosTargets
 from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
 from service import topics, wire
@@ -45,7 +46,7 @@ def _frame_payload():
 
 
 def messages(n_each):
-    """[(key, message_type, payload, seq)] with n_each messages of each of our 8 types."""
+    """[(key, message_type, payload, seq)] with n_each messages of each of our 9 types."""
     frame = Simulator("aisle", seed=1).frame(0)[0]
     out = []
     for seq in range(n_each):
@@ -68,6 +69,8 @@ def messages(n_each):
                 (topics.key("timing"), "FrameTiming",
                  wire.encode_raw("FrameTiming", seq=seq, radar_id="radar0", t_sample_ns=seq,
                                  arrival_ns=seq + 5, latency_ns=1_500_000), seq),
+                (topics.key("nlos"), *wire.encode(NlosTargets(seq, seq, seq, "mpf", (
+                    NlosTarget(7.0, 2.5, 30.0, 12.0, seq % 2 == 0),))), seq),
                 (topics.key("status"), "Status",
                  wire.encode_raw("Status", seq=seq, node="detector", level="info",
                                  text=f"ok {seq}"), seq)]
@@ -104,13 +107,14 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
     assert log.closed and log.path is None and log.paths == [path] and log.files_written == 1
     assert path.name.startswith("avoid-20231114T221320Z-0") and path.suffix == ".mcap"
     assert sum(log.messages_by_key.values()) == len(msgs)
-    assert log.bytes_by_key[topics.key("frame")] == sum(len(m[2]) for m in msgs[::8])
+    assert log.bytes_by_key[topics.key("frame")] == sum(len(m[2]) for m in msgs[::9])
 
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert {s.name for s in summary.schemas.values()} == {
-            wire.schema_name(t) for t in wire.PROTO if t not in ("RadarConfig", "Detection")}
+            wire.schema_name(t) for t in wire.PROTO
+            if t not in ("RadarConfig", "Detection", "NlosTarget")}
         for schema in summary.schemas.values():
             assert schema.encoding == "protobuf" and schema.data == wire.FILE_DESCRIPTOR_SET
         by_topic = {c.topic: c for c in summary.channels.values()}
@@ -182,7 +186,7 @@ def test_rotation_by_size_gives_complete_files(tmp_path):
 def test_rotation_by_time(tmp_path):
     clock = FakeClock()
     with McapLogger(tmp_path, rotate_s=10.0, clock=clock, fsync=False) as log:
-        write_all(log, messages(75), clock, dt_s=0.05)  # 600 messages over 30 s
+        write_all(log, messages(66), clock, dt_s=0.05)  # 594 messages over 29.7 s
     assert len(log.paths) == 3
     names = [p.name for p in log.paths]
     assert names[0].endswith("Z-0.mcap") and names[2].endswith("Z-2.mcap")

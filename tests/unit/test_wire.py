@@ -29,6 +29,11 @@ def test_round_trips():
         assert wire.decode(*wire.encode(v)) == v
     for labels in (Labels("front", 7, 100, 101, (3, 17, 200), "sim"), Labels("r", 1, 2, 3)):
         assert wire.decode(*wire.encode(labels)) == labels
+    from avoid.multipath.tracker import NlosTarget, NlosTargets
+
+    nlos = NlosTargets(4, 5, 6, "slc", (NlosTarget(7.125, 2.375, 31.5, 12.25, True),
+                                        NlosTarget(6.5, 9.0, 13.0, 12.25, False)))
+    assert wire.decode(*wire.encode(nlos)) == nlos
 
 
 def test_fast_frame_encoding_is_the_message_protobuf_would_write():

@@ -1,0 +1,51 @@
+"""Around the corner in the service: with a floor plan in the config, the pipeline publishes
+(and logs) the located NLOS targets on avoid/nlos, and a confirmed target near an opening
+becomes an obstacle in the opening's sector, at the opening's range."""
+
+import math
+
+import numpy as np
+
+from avoid.multipath.plan import plan_to_toml
+from radar_driver.sim.dataset import plan_of_scene
+from radar_driver.source import make_source
+from replay.reader import open_log
+from service.config import load_config
+from service.runner import Pipeline, make_logger
+
+OPENING = (7.0, 1.0)  # the side corridor's mouth in the corridor-corner scene
+
+
+def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path):
+    source = make_source("sim:corridor-corner,seed=11,realtime=0,frames=150").open()
+    plan = plan_of_scene("corridor-corner", 11, source.config)
+    (tmp_path / "plan.toml").write_text(plan_to_toml(plan))
+    cfg = load_config(None, {}, [f"nlos.plan={tmp_path / 'plan.toml'}", "zenoh.enabled=false",
+                                 f'nlos.openings=["{OPENING[0]},{OPENING[1]}"]',
+                                 "nlos.opening_radius_m=2.0", f"log.dir={tmp_path / 'logs'}"])
+    logger = make_logger(cfg)
+    pipe = Pipeline(cfg, source=source, logger=logger)
+    maps = []
+    while not source.exhausted:
+        m = pipe.step(0.1)
+        if m is not None:
+            maps.append(m)
+    logger.close()
+    source.close()
+    (path,) = logger.paths
+    with open_log(path) as log:
+        nlos = [m.decode() for m in log.messages(["avoid/nlos"])]
+    # one message per frame once the fixed-echo block is full
+    assert len(nlos) == 150 - cfg.nlos.block_frames + 1
+    confirmed = [t for n in nlos for t in n.targets if t.confirmed]
+    assert confirmed, "no target was ever confirmed"
+    assert all(6.0 <= t.x_m <= 8.0 and 1.0 <= t.y_m <= 10.0 for n in nlos for t in n.targets)
+    # the opening's sector carries the opening's range when a confirmed target is near it
+    near = {n.seq for n in nlos if any(t.confirmed and math.hypot(t.x_m - OPENING[0],
+                                                                   t.y_m - OPENING[1]) <= 2.0
+                                      for t in n.targets)}
+    assert near
+    sector = round(math.degrees(math.atan2(OPENING[1], OPENING[0])) / 5.0)
+    opening_range = math.hypot(*OPENING)
+    at = [m.distances_m[sector] for m in maps]
+    assert np.any(np.isclose(at, opening_range, atol=0.05))
