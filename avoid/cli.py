@@ -153,7 +153,8 @@ def _add_locate(sub) -> None:
                     help="frames per block of fixed-echo rejection (1: none; default 8)")
     lo.add_argument("--peaks", type=int, default=3, help="local maxima reported per frame")
     lo.add_argument("--json", metavar="OUT", help="write the detections of every frame")
-    lo.add_argument("--plot", metavar="OUT.png", help="draw the T-level map of the middle frame")
+    lo.add_argument("--plot", metavar="OUT.png",
+                    help="draw the T-level map of the frame with the clearest detection")
     lo.set_defaults(run="replay.locate:run_cli")
 
 

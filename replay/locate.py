@@ -86,10 +86,19 @@ def locate(bins: np.ndarray, plan, config, *, method: str = "mpf", pfa: float = 
     return out
 
 
-def errors_m(locs, truth) -> np.ndarray:
-    """Distance [m] of each frame's estimate to its nearest true target (nan without one)."""
+def errors_m(locs, truth, plan=None) -> np.ndarray:
+    """Distance [m] of each frame's estimate to its nearest true target; nan without one, and
+    (with ``plan``) where no target is in the plan's area with a traced path to the radar:
+    such a target cannot be located, and its frame would only measure noise."""
+    from avoid.multipath.raytrace import trace_points
+
     out = np.full(len(locs), np.nan)
     for i, (loc, targets) in enumerate(zip(locs, truth or [])):
+        if plan is not None and targets:
+            xy = np.array([[t["x_m"], t["y_m"]] for t in targets])
+            inside = np.all((xy >= plan.area_min_m) & (xy <= plan.area_max_m), axis=1)
+            seen = trace_points(plan, xy).count > 0
+            targets = [t for t, ok in zip(targets, inside & seen) if ok]
         if loc.best is not None and targets:
             d = [np.hypot(loc.best.x_m - t["x_m"], loc.best.y_m - t["y_m"]) for t in targets]
             out[i] = min(d)
@@ -103,24 +112,30 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    i = len(locs) // 2 if frame is None else frame
+    if frame is None:  # the frame of the clearest detection
+        ratios = [lc.best.t_level / lc.best.threshold if lc.best is not None else -1.0
+                  for lc in locs]
+        frame = int(np.argmax(ratios))
+    i = frame
     loc = locs[i]
     fig, ax = plt.subplots(figsize=(6, 6))
+    ax.set_facecolor("0.85")
     x0, y0 = plan.area_min_m
     x1, y1 = plan.area_max_m
     im = ax.imshow(np.maximum(loc.ambiguity_db, -20), origin="lower", extent=(x0, x1, y0, y1),
                    cmap="viridis", vmin=-20, vmax=0)
     fig.colorbar(im, ax=ax, label="T level [dB re its max]")
     for w in plan.walls:
-        ax.plot([w.start_m[0], w.end_m[0]], [w.start_m[1], w.end_m[1]], "w-", lw=2)
+        ax.plot([w.start_m[0], w.end_m[0]], [w.start_m[1], w.end_m[1]], "k-", lw=2)
     ax.plot(*plan.radar_xy_m, "r^", ms=10, label="radar")
     if loc.best is not None:
-        ax.plot(loc.best.x_m, loc.best.y_m, "wx", ms=12, mew=2, label="estimate")
+        ax.plot(loc.best.x_m, loc.best.y_m, "mx", ms=12, mew=2, label="estimate")
     if truth and truth[i]:
         ax.plot([t["x_m"] for t in truth[i]], [t["y_m"] for t in truth[i]], "o", mfc="none",
                 mec="r", ms=12, mew=2, label="truth")
-    ax.set_xlim(min(x0, plan.radar_xy_m[0]) - 0.5, x1 + 0.5)
-    ax.set_ylim(min(y0, plan.radar_xy_m[1]) - 0.5, y1 + 0.5)
+    ends = np.array([p for w in plan.walls for p in (w.start_m, w.end_m)] + [plan.radar_xy_m])
+    ax.set_xlim(min(x0, ends[:, 0].min()) - 0.5, max(x1, ends[:, 0].max()) + 0.5)
+    ax.set_ylim(min(y0, ends[:, 1].min()) - 0.5, max(y1, ends[:, 1].max()) + 0.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -160,11 +175,12 @@ def run_cli(args) -> int:
         print(f"frame {entry['frame']}: {text}")
     if len(locs) > shown:
         print(f"... {len(locs) - shown} more frames (--json OUT has them all)")
-    err = errors_m(locs, truth)
+    err = errors_m(locs, truth, plan)
     if np.isfinite(err).any():
         ok = err[np.isfinite(err)]
         print(f"error to the truth: median {np.median(ok):.2f} m, {np.mean(ok <= 0.75):.0%} "
-              f"of {ok.size} frames within 0.75 m")
+              f"of {ok.size} frames within 0.75 m (frames whose target is in the area with a "
+              f"traced path; {len(locs) - ok.size} others)")
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if args.plot:

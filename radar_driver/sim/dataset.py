@@ -84,9 +84,12 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
     scene = make_scene(scene_name, seed)
     pose = scene.radar_pose(0.0)
     lo, hi = areas[scene_name]
+    # The simulator traces at most 2 reflections per round trip (1 + 1 or 2 + 0); a plan of 1
+    # bounce per leg models the 1 + 1 and single-bounce paths and, unlike 2 per leg, no path
+    # the data lack (docs/LOCATE.md measures both)
     return Plan(walls=tuple(scene.walls), radar_xy_m=(pose.position_m[0], pose.position_m[1]),
                 area_min_m=lo, area_max_m=hi, radar_yaw_rad=float(pose.yaw_rad),
-                n_bins=int(config.n_samples), name=scene_name)
+                max_bounces=1, n_bins=int(config.n_samples), name=scene_name)
 
 
 def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float | None = None,
