@@ -18,6 +18,7 @@ family     score                                                       paper
 ``cha``    CUT / censored harmonic mean of the training cells          eq. (8)
 ``safa``   L-inf distance of the one-hot code to the weighted centroid eqs. (16)-(21)
 ``peaks``  prominence of each local maximum, 0 elsewhere               (scipy's)
+``fused``  log-odds of a logistic model over safa, prominence, level   fitted on sim
 =========  ==========================================================  ===============
 
 Every family but ``peaks`` takes ``peak=1``: its score kept at the local maxima of the
@@ -45,7 +46,7 @@ from typing import Any, Callable
 import numpy as np
 
 from avoid.errors import SpecError
-from avoid.detectors import cfar_ca, cfar_cha, cfar_os, cfar_trunc, peaks, safa
+from avoid.detectors import cfar_ca, cfar_cha, cfar_os, cfar_trunc, fused, peaks, safa
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,9 @@ DETECTORS: dict[str, Family] = {
         },
         "local maxima scored by their topographic prominence",
     ),
+    "fused": Family("fused", fused.score_fused, {},
+                    "logistic model over the paper's score, the prominence and the level, "
+                    "fitted on simulated data (docs/fit_fused.py)"),
 }
 
 #: The modifier every family takes: ``peak=1`` keeps the family's score at the local maxima of

@@ -197,7 +197,7 @@ class TestProperties:
 
 class TestRegistry:
     def test_families(self):
-        assert list(DETECTORS) == ["ca", "go", "so", "os", "or", "tsln", "cha", "safa", "peaks"]
+        assert list(DETECTORS) == ["ca", "go", "so", "os", "or", "tsln", "cha", "safa", "peaks", "fused"]
 
     def test_parse_defaults_and_overrides(self):
         spec = parse_spec("safa:D=9,train=10,guard=5")

@@ -65,7 +65,7 @@ def test_bad_parameters():
         score(np.full((1, 8), np.nan), "peaks")
 
 
-@pytest.mark.parametrize("name", [n for n in DETECTORS if n != "peaks"])
+@pytest.mark.parametrize("name", [n for n, f in DETECTORS.items() if "train" in f.params])
 def test_peak_modifier_keeps_the_family_score_at_local_maxima_only(rng, name):
     p = _profiles(rng, frames=20)
     spec = f"{name}:train=8,guard=2"
@@ -78,3 +78,17 @@ def test_peak_modifier_keeps_the_family_score_at_local_maxima_only(rng, name):
     t = np.quantile(plain, 0.9)
     detected = kept > t
     assert np.all(is_peak[detected])
+
+
+def test_fused_refuses_missing_or_stale_parameters(monkeypatch):
+    from avoid.detectors import fused, fused_params
+
+    p = np.full((1, 64), 0.01)
+    p[0, 30] = 1.0
+    assert int(np.argmax(score(p, "fused")[0])) == 30
+    monkeypatch.setitem(fused_params.PARAMS, "features_version", "fused-features-0")
+    with pytest.raises(SpecError, match="stale.*refit with: python docs/fit_fused.py"):
+        score(p, "fused")
+    monkeypatch.setattr(fused_params, "PARAMS", None)
+    with pytest.raises(SpecError, match="stale"):
+        fused.load_params()
