@@ -28,6 +28,9 @@ def _add_sim(sub) -> None:
     ds.add_argument("--label-prominence-db", type=float, default=3.0,
                     help="prominence a peak needs with --label-mode peak (default 3 dB)")
     ds.add_argument("--n-tx", type=int, default=None, help="TX antennas of the TDM-MIMO array")
+    ds.add_argument("--difficulty", type=float, default=None,
+                    help="clutter and obstacle density of the aisle scene (default 1, the scene "
+                         "calibrated to the paper's clutter statistics; 2 = twice as dense)")
     ds.set_defaults(run="radar_driver.sim.dataset:run_cli")
 
 

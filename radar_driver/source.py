@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from typing import Callable, Iterator
 
-from avoid.errors import RadarAvoidError
+from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import Labels, RadarConfig, RadarFrame
 
 
@@ -168,7 +168,8 @@ class RadarSource(ABC):
 
 
 class SimSource(RadarSource):
-    """The simulator as a source: ``sim:SCENE[,seed=S,n_tx=N,snr_db=X,frames=N,realtime=1]``.
+    """The simulator as a source: ``sim:SCENE[,seed=S,n_tx=N,snr_db=X,frames=N,realtime=1,
+    difficulty=D]`` (``difficulty``: clutter and obstacle density of ``aisle``, default 1).
 
     Frames are stamped from the simulator's own time line starting at the clock's value at
     ``open``. ``realtime=1`` paces them at the frame period (the default, as a radar would);
@@ -177,7 +178,7 @@ class SimSource(RadarSource):
 
     kind = "sim"
     OPTIONS = {"seed": int, "n_tx": int, "snr_db": float, "frames": int, "realtime": bool,
-               "frame_period_s": float, "follow": bool}
+               "frame_period_s": float, "follow": bool, "difficulty": float}
 
     def _open(self) -> None:
         from radar_driver.sim.scenes import SCENES
@@ -191,9 +192,13 @@ class SimSource(RadarSource):
         if scene not in SCENES:
             raise SourceError(f"sim: unknown scene {scene!r}; known: {', '.join(SCENES)}")
         self._t0_ns = self.clock()
-        self._sim = Simulator(scene, seed=opts["seed"], n_tx=opts.get("n_tx"),
-                              snr_db=opts.get("snr_db"), frame_period_s=opts["frame_period_s"],
-                              t0_ns=self._t0_ns)
+        try:
+            self._sim = Simulator(scene, seed=opts["seed"], n_tx=opts.get("n_tx"),
+                                  snr_db=opts.get("snr_db"),
+                                  frame_period_s=opts["frame_period_s"], t0_ns=self._t0_ns,
+                                  difficulty=opts.get("difficulty"))
+        except InputError as exc:
+            raise SourceError(f"sim: {exc}") from None
         self._limit = opts["frames"]
         self._realtime = opts["realtime"]
         self._seq = 0

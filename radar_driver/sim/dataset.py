@@ -95,7 +95,7 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
 def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float | None = None,
                   label_snr_db: float | None = None, label_multipath: bool = False,
                   n_tx: int | None = None, config: RadarConfig | None = None,
-                  progress=None, **sim_kwargs) -> Path:
+                  progress=None, difficulty: float | None = None, **sim_kwargs) -> Path:
     """Simulate ``n_frames`` of ``scene`` and write the dataset to ``out_dir``.
 
     Parameters
@@ -115,6 +115,9 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
         Radar; default ``RadarConfig()`` (Table I).
     progress : callable (done, total) -> None, optional
         Called after each frame.
+    difficulty : float, optional
+        Clutter and obstacle density of scenes that have the knob (``aisle``; default 1, the
+        calibrated scene); recorded in meta.json's ``scene_params``.
     **sim_kwargs
         Passed to :class:`Simulator` (profile_mode, zero_doppler_removal, ...).
 
@@ -126,11 +129,13 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     Raises
     ------
     InputError
-        ``n_frames < 1``, unknown scene or a bad parameter.
+        ``n_frames < 1``, unknown scene, a bad parameter, or a difficulty the scene has no
+        knob for.
     """
     if int(n_frames) < 1:
         raise InputError(f"frames must be >= 1, got {n_frames}")
-    sim = Simulator(make_scene(scene, seed), seed=seed, config=config, n_tx=n_tx,
+    extra = {} if difficulty is None else {"difficulty": difficulty}
+    sim = Simulator(make_scene(scene, seed, **extra), seed=seed, config=config, n_tx=n_tx,
                     snr_db=snr_db, label_snr_db=label_snr_db,
                     label_multipath=label_multipath, **sim_kwargs)
     cfg = sim.config
@@ -255,6 +260,7 @@ def run_cli(args) -> int:
                         label_snr_db=args.label_snr_db,
                         label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
                         progress=_progress(), label_mode=args.label_mode,
-                        label_prominence_db=args.label_prominence_db)
+                        label_prominence_db=args.label_prominence_db,
+                        difficulty=getattr(args, "difficulty", None))
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0

@@ -8,7 +8,9 @@ floor at z = 0 (a point 1 m above the floor has z = -1). A scene is a pure funct
 Scenes (``SCENES``):
 
 - ``aisle``: a drone flying slowly (0.3 m/s) toward three shelves past benches and chairs,
-  radar pitched down (floor return), side walls for multipath (Safa et al. 2021, V-A).
+  radar pitched down (floor return), side walls for multipath, diffuse clutter calibrated to
+  the paper's clutter statistics (Safa et al. 2021, V-A and Figs. 15-16; docs/CALIBRATION.md);
+  a ``difficulty`` knob scales its clutter and obstacle density.
 - ``people``: an empty room, static radar, two walking people, static clutter that
   zero-Doppler removal takes away (Safa et al. 2021, V-C).
 - ``corridor-corner``: a corridor with a side opening; one person walks in the side corridor,
@@ -17,7 +19,7 @@ Scenes (``SCENES``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -25,7 +27,8 @@ import numpy as np
 from avoid.errors import InputError
 from avoid.multipath.images import Wall
 
-__all__ = ["RadarPose", "Scatterers", "Scene", "SCENES", "make_scene", "floor_patches"]
+__all__ = ["RadarPose", "Scatterers", "Scene", "SCENES", "DIFFICULTY_SCENES", "make_scene",
+           "floor_patches"]
 
 
 @dataclass(frozen=True)
@@ -135,20 +138,80 @@ def _box_walls(x0, y0, x1, y1) -> tuple[Wall, ...]:
             Wall((x1, y1), (x0, y1), "north"), Wall((x0, y1), (x0, y0), "west"))
 
 
+def _nested_uniform(seed_seq, n: int, k: int) -> np.ndarray:
+    """``n`` rows of ``k`` uniforms from their own stream; the first rows of a longer draw are
+    the rows of a shorter one, so a denser scene holds every scatterer of a sparser one."""
+    return np.random.default_rng(seed_seq).random((max(int(n), 0), k))
+
+
+def _log_uniform_rcs(u: np.ndarray, rcs_dbsm) -> np.ndarray:
+    lo, hi = (float(v) for v in rcs_dbsm)
+    return 10.0 ** ((lo + u * (hi - lo)) / 10.0)
+
+
+def _scaled_count(n: int, difficulty: float) -> int:
+    return int(round(max(int(n), 0) * difficulty))
+
+
+SHELF_X_M = (9.5, 11.0, 12.5)
+
+
 def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
-          pitch_rad: float = -0.12, n_obstacles: int = 22, floor_sigma0: float = 0.003,
-          n_floor: int = 150, start_x_m: float = 0.0) -> Scene:
+          pitch_rad: float = -0.12, n_obstacles: int = 22, floor_sigma0: float = 0.01,
+          n_floor: int = 150, start_x_m: float = 0.0, hall_length_m: float = 25.0,
+          floor_spread_db: float = 5.0, n_far: int = 150,
+          far_rcs_dbsm: tuple[float, float] = (-11.0, 4.5), n_clutter: int = 10,
+          clutter_rcs_dbsm: tuple[float, float] = (-25.0, -5.0), n_clutter_mp: int = 2,
+          clutter_mp_rcs_dbsm: tuple[float, float] = (-15.0, 0.0), snr_db: float = 70.0,
+          label_snr_db: float | None = None, difficulty: float = 1.0) -> Scene:
     """Drone flying along +x toward three shelves past benches and chairs (section V-A).
 
-    Three shelves (x = 9.5, 11, 12.5 m; four scatterers each at different heights),
-    ``n_obstacles - 12`` benches/chairs at random positions ahead (RCS log-uniform in
-    0.02..2 m^2), side walls at y = +-3.5 m and a back wall at x = 15 m for multipath, a
-    floor return from the pitched-down radar.
+    Obstacles (``target``, labelled): three shelves (x = 9.5, 11, 12.5 m; four scatterers
+    each at different heights) and ``n_obstacles - 12`` benches/chairs at random positions
+    ahead (RCS log-uniform in 0.02..2 m^2), all with wall images; ``n_far`` pieces of static
+    furniture in the far part of the hall, beyond the shelves (x from 13 m to the back wall;
+    racks, machines, stacked boxes; RCS log-uniform in ``far_rcs_dbsm`` [dBsm]), without wall
+    images (those fall mostly beyond the range axis). The hall: side walls at y = +-3.5 m, a
+    back wall at x = ``hall_length_m``, for multipath.
+
+    Clutter (not labelled): the floor, ``n_floor`` patches over the hall with backscatter
+    coefficient ``floor_sigma0`` and a log-normal patch-to-patch spread of ``floor_spread_db``
+    (non-uniform reflectivity), seen by the pitched-down radar; ``n_clutter`` small
+    scatterers (RCS log-uniform in ``clutter_rcs_dbsm``, a third each: items on the shelves,
+    fixtures on the side walls, objects on the floor) without wall images, and
+    ``n_clutter_mp`` such scatterers with wall images (RCS in ``clutter_mp_rcs_dbsm``): things
+    that echo but that nobody would label an obstacle.
+    ``snr_db`` is the reference SNR (the receiver noise level, :mod:`radar_driver.sim.signal`);
+    ``label_snr_db`` the default label threshold, by default 6 dB at the pre-calibration noise
+    level (``snr_db - 54``), so that the default labels of the obstacles stay those of the
+    60 dB scene.
+
+    The hall length, the floor, the far furniture, the point clutter and the noise level are
+    calibrated so that the pooled profile data fit the log-normal and exponential models as
+    badly as the paper's indoor data (Figs. 15-16): ``docs/CALIBRATION.md``,
+    ``docs/calibrate_aisle.py``, :mod:`radar_driver.sim.calibration`.
+
+    ``difficulty`` (> 0, default 1 = the calibrated scene) scales the density of the
+    unlabelled point clutter and of its multipath: ``round(n_clutter * difficulty)`` and
+    ``round(n_clutter_mp * difficulty)`` scatterers, so 2 doubles them (and their wall images)
+    and 0.5 keeps half. The draws are nested (a denser scene holds every scatterer of a
+    sparser one); the obstacles, and so the labels, the floor, the walls and the flight do not
+    change with it. Why only the clutter: the obstacles are labelled, so more of them (or more
+    labelled furniture) crowd the profile with labels and leave the ROC protocol fewer bins to
+    count false alarms on, which made every CFAR *better* as the density rose
+    (docs/CALIBRATION.md).
     """
+    difficulty = float(difficulty)
+    label_snr = float(snr_db) - 54.0 if label_snr_db is None else float(label_snr_db)
+    if not (np.isfinite(difficulty) and difficulty > 0):
+        raise InputError(f"aisle: difficulty must be > 0, got {difficulty}")
+    hall = float(hall_length_m)
+    if not hall > SHELF_X_M[-1] + 1.0:
+        raise InputError(f"aisle: hall_length_m must be > {SHELF_X_M[-1] + 1.0} m, got {hall}")
     rng = np.random.default_rng(seed)
     parts = []
     oid = 0
-    for xs in (9.5, 11.0, 12.5):
+    for xs in SHELF_X_M:
         ys = rng.uniform(-2.0, 2.0, 4)
         zs = -rng.uniform(0.3, 1.8, 4)
         pos = np.stack([xs + rng.uniform(-0.2, 0.2, 4), ys, zs], axis=1)
@@ -161,10 +224,41 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
     parts.append(Scatterers(pos, np.zeros((n_other, 3)), 10 ** rng.uniform(-1.7, 0.3, n_other),
                             np.ones(n_other, bool), np.ones(n_other, bool),
                             np.arange(oid, oid + n_other)))
-    parts.append(floor_patches(rng, (0.3, 18.0), (-3.5, 3.5), n_floor, floor_sigma0))
+    floor = floor_patches(rng, (0.3, hall), (-3.5, 3.5), n_floor, floor_sigma0)
+    if floor_spread_db > 0 and len(floor):
+        s = float(floor_spread_db) / 10.0 * np.log(10.0)  # ln-std of the patch power
+        g = np.random.default_rng([seed, 12]).normal(0.0, s, len(floor))
+        floor = replace(floor, rcs_m2=floor.rcs_m2 * np.exp(g - s * s / 2))  # mean kept
+    parts.append(floor)
+
+    def clutter(u: np.ndarray, rcs_dbsm, multipath: bool, object_id: int) -> Scatterers:
+        kind = np.minimum((u[:, 0] * 3).astype(int), 2)  # 0 shelf item, 1 wall fixture, 2 floor
+        shelf = np.asarray(SHELF_X_M)[np.minimum((u[:, 1] * 3).astype(int), 2)]
+        x = np.where(kind == 0, shelf + ((u[:, 1] * 3) % 1.0 - 0.5) * 0.6,
+                     0.5 + u[:, 1] * (hall - 0.7))
+        y = np.where(kind == 0, -2.2 + 4.4 * u[:, 2],
+                     np.where(kind == 1, np.where(u[:, 2] < 0.5, -3.3, 3.3),
+                              -3.3 + 6.6 * u[:, 2]))
+        z = -np.where(kind == 2, 0.05 + 0.6 * u[:, 3], 0.1 + 2.0 * u[:, 3])
+        return Scatterers.make(np.stack([x, y, z], axis=1), _log_uniform_rcs(u[:, 4], rcs_dbsm),
+                               False, multipath=multipath, object_id=object_id)
+
+    u = _nested_uniform([seed, 15], n_far, 4)
+    x_far = SHELF_X_M[-1] + 0.5
+    far = np.stack([x_far + u[:, 0] * (hall - 0.3 - x_far), -3.3 + 6.6 * u[:, 1],
+                    -(0.1 + 2.2 * u[:, 2])], axis=1)
+    oid += n_other
+    parts.append(Scatterers(far, np.zeros((len(u), 3)), _log_uniform_rcs(u[:, 3], far_rcs_dbsm),
+                            np.ones(len(u), bool), np.zeros(len(u), bool),
+                            np.arange(oid, oid + len(u))))
+    u = _nested_uniform([seed, 14], _scaled_count(n_clutter, difficulty), 5)
+    parts.append(clutter(u, clutter_rcs_dbsm, False, -3))
+    u = _nested_uniform([seed, 16], _scaled_count(n_clutter_mp, difficulty), 5)
+    parts.append(clutter(u, clutter_mp_rcs_dbsm, True, -5))
     static = Scatterers.concat(parts)
-    walls = (Wall((-2.0, -3.5), (16.0, -3.5), "right"), Wall((-2.0, 3.5), (16.0, 3.5), "left"),
-             Wall((15.0, -3.5), (15.0, 3.5), "back"))
+    walls = (Wall((-2.0, -3.5), (hall + 1.0, -3.5), "right"),
+             Wall((-2.0, 3.5), (hall + 1.0, 3.5), "left"),
+             Wall((hall, -3.5), (hall, 3.5), "back"))
 
     def pose(t_s: float) -> RadarPose:
         return RadarPose((start_x_m + speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0),
@@ -172,9 +266,13 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
 
     params = dict(seed=seed, speed_m_s=speed_m_s, altitude_m=altitude_m, pitch_rad=pitch_rad,
                   n_obstacles=n_obstacles, floor_sigma0=floor_sigma0, n_floor=n_floor,
-                  start_x_m=start_x_m)
-    return Scene("aisle", params, walls, pose, lambda t_s: static, snr_db=60.0,
-                 label_snr_db=6.0, profile_mode="noncoherent", zero_doppler_removal=False)
+                  start_x_m=start_x_m, hall_length_m=hall, floor_spread_db=floor_spread_db,
+                  n_far=n_far, far_rcs_dbsm=list(far_rcs_dbsm), n_clutter=n_clutter,
+                  clutter_rcs_dbsm=list(clutter_rcs_dbsm), n_clutter_mp=n_clutter_mp,
+                  clutter_mp_rcs_dbsm=list(clutter_mp_rcs_dbsm), snr_db=snr_db,
+                  label_snr_db=label_snr, difficulty=difficulty)
+    return Scene("aisle", params, walls, pose, lambda t_s: static, snr_db=float(snr_db),
+                 label_snr_db=label_snr, profile_mode="noncoherent", zero_doppler_removal=False)
 
 
 def _walker(rng, a, b, speed):
@@ -290,17 +388,33 @@ SCENES: dict[str, Callable[..., Scene]] = {
     "corridor-corner": corridor_corner,
 }
 
+#: Scenes with a ``difficulty`` parameter (clutter and obstacle density, 1 = calibrated).
+DIFFICULTY_SCENES = ("aisle",)
 
-def make_scene(name: str, seed: int, **params) -> Scene:
+
+def make_scene(name: str, seed: int, difficulty: float = 1.0, **params) -> Scene:
     """Build the scene ``name`` from ``seed`` (and scene parameters).
+
+    ``difficulty`` scales the clutter and obstacle density of the scenes that have the knob
+    (``aisle``; 1 = the calibrated scene); the others accept only 1.
 
     Raises
     ------
     InputError
-        Unknown scene name (the message lists the known ones) or unknown parameter.
+        Unknown scene name (the message lists the known ones), unknown parameter, or a
+        difficulty the scene does not support.
     """
     if name not in SCENES:
         raise InputError(f"unknown scene {name!r}; known scenes: {', '.join(SCENES)}")
+    try:
+        difficulty = float(difficulty)
+    except (TypeError, ValueError):
+        raise InputError(f"difficulty must be a number, got {difficulty!r}") from None
+    if name in DIFFICULTY_SCENES:
+        params["difficulty"] = difficulty
+    elif difficulty != 1.0:
+        raise InputError(f"scene {name!r} has no difficulty knob (only "
+                         f"{', '.join(DIFFICULTY_SCENES)}); got difficulty={difficulty:g}")
     try:
         return SCENES[name](int(seed), **params)
     except TypeError as exc:

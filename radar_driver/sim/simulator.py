@@ -162,7 +162,7 @@ class Simulator:
     Parameters
     ----------
     scene : Scene or str
-        A built scene, or a scene name (built with ``seed``).
+        A built scene, or a scene name (built with ``seed`` and ``difficulty``).
     seed : int
         Seeds the scene (when given by name) and the receiver noise.
     config : RadarConfig, optional
@@ -192,6 +192,10 @@ class Simulator:
         Frame period (default 1/30 s); frame ``seq`` is sampled at ``t0_ns + seq * period``.
     max_order, reflection_loss_db : int, float
         Multipath order (0..2, default 2) and loss per wall reflection (default 3 dB).
+    difficulty : float, optional
+        Clutter and obstacle density of a scene given by name (see
+        :func:`radar_driver.sim.scenes.make_scene`; default 1, the calibrated scene). Not
+        allowed with a built scene.
     """
 
     def __init__(self, scene: Scene | str, seed: int = 0, config: RadarConfig | None = None,
@@ -200,8 +204,16 @@ class Simulator:
                  label_mode: str = "echo", label_prominence_db: float = 3.0,
                  profile_mode: str | None = None, zero_doppler_removal: bool | None = None,
                  frame_period_s: float = 1.0 / 30.0, max_order: int = 2,
-                 reflection_loss_db: float = 3.0, t0_ns: int = 0):
-        self.scene = make_scene(scene, seed) if isinstance(scene, str) else scene
+                 reflection_loss_db: float = 3.0, t0_ns: int = 0,
+                 difficulty: float | None = None):
+        if isinstance(scene, str):
+            self.scene = make_scene(scene, seed, **({} if difficulty is None
+                                                    else {"difficulty": difficulty}))
+        elif difficulty is not None:
+            raise InputError("difficulty applies to a scene given by name; build the scene "
+                             "with make_scene(name, seed, difficulty=...) instead")
+        else:
+            self.scene = scene
         if config is None:
             if n_tx is not None and int(n_tx) < 1:
                 raise InputError(f"n_tx must be >= 1, got {n_tx}")

@@ -134,8 +134,16 @@ def test_label_threshold_and_multipath_flag():
 
 
 def test_aisle_label_count_is_dense():
-    counts = [len(t.labels) for _, t in Simulator("aisle", seed=0).frames(6)]
+    sim = Simulator("aisle", seed=0)
+    truths = [t for _, t in sim.frames(6)]
+    # the shelves and benches (the first 22 scatterers): as before the clutter calibration,
+    # whose label threshold follows the noise level (docs/CALIBRATION.md)
+    good = [t.path_target & (t.path_snr_db >= sim.label_snr_db) & (t.path_n_reflections == 0)
+            & (t.path_scatterer < 22) for t in truths]
+    counts = [len(np.unique(t.path_bin[g])) for t, g in zip(truths, good)]
     assert 8 <= np.mean(counts) <= 20
+    # all obstacles, with the furniture in the far part of the hall
+    assert 25 <= np.mean([len(t.labels) for t in truths]) <= 60
 
 
 def test_people_scene_static_clutter_removed():

@@ -22,7 +22,7 @@ def test_cli_writes_a_dataset_that_round_trips(tmp_path):
     assert len(ds.labels) == 4 and all(lab.dtype == np.int64 for lab in ds.labels)
     meta = json.loads((out / "meta.json").read_text())
     assert meta["scene"] == "aisle" and meta["seed"] == 3
-    assert meta["label_snr_db"] == 8.0 and meta["snr_db"] == 60.0
+    assert meta["label_snr_db"] == 8.0 and meta["snr_db"] == 70.0  # the aisle's calibrated SNR
     assert meta["radar_config"]["n_tx"] == 2 and meta["software_version"] == avoid.__version__
     # same arguments, same dataset
     again = write_dataset(tmp_path / "ds2", "aisle", 4, 3, label_snr_db=8.0, n_tx=2)
