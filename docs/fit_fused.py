@@ -8,10 +8,14 @@ and its ``people`` scene (direct echoes), on the seeds in ``FIT_SEEDS`` only. No
 or benchmark uses these seeds (docs/make_results.py uses 2021-2024 and 4000+, the tests
 single-digit seeds), so every number reported for ``fused`` is on held-out data.
 
-Per bin: the features of `avoid.detectors.fused.features`; target 1 on a labelled bin, 0 on
-a bin farther than the ROC tolerance (5 bins) from every label; bins near a label but not on
-it are left out, as the ROC protocol neither rewards nor punishes them. Both classes carry
-the same total weight; features are standardised; the weighted logistic loss with a small
+The ``aisle`` data cover difficulties 0.5, 1 and 2 (docs/CALIBRATION.md), so the model does
+not learn one clutter density.
+
+Per local maximum of a profile: the features of `avoid.detectors.fused.peak_features`;
+target 1 for a peak within the ROC tolerance (5 bins) of a label (the protocol counts it as
+a hit or ignores it, never as a false alarm), 0 for a peak farther from every label (a false
+alarm). Both classes carry the same total weight; features are standardised for the fit and
+the weights written back in the features' own units; the weighted logistic loss with a small
 L2 penalty is minimised by L-BFGS (scipy). The result is written as a Python module, so the
 detector needs no file I/O.
 """
@@ -35,7 +39,7 @@ FIT_SEEDS = (7001, 7002, 7003)
 TOLERANCE = 5
 WINDOW = {"train": 10, "guard": 5, "D": 15}
 DATASETS = (
-    ("aisle", dict(label_mode="peak", label_multipath=True, label_snr_db=10.0), (1.0,)),
+    ("aisle", dict(label_mode="peak", label_multipath=True, label_snr_db=10.0), (0.5, 1.0, 2.0)),
     ("people", dict(), (1.0,)),
 )
 
@@ -49,16 +53,12 @@ def simulate(scene: str, seed: int, frames: int, difficulty: float, kwargs: dict
 
 
 def training_rows(profiles, labels):
-    f = fused.features(profiles, **WINDOW)
-    n_frames, n_bins = profiles.shape
-    target = np.zeros((n_frames, n_bins), dtype=bool)
-    near = np.zeros((n_frames, n_bins), dtype=bool)
+    is_peak, f = fused.peak_features(profiles, **WINDOW)
+    near = np.zeros(is_peak.shape, dtype=bool)
     for i, lab in enumerate(labels):
-        target[i, lab] = True
         for b in lab:
             near[i, max(b - TOLERANCE, 0): b + TOLERANCE + 1] = True
-    use = target | ~near
-    return f[use], target[use]
+    return f, near[is_peak]
 
 
 def fit(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
@@ -79,7 +79,8 @@ def fit(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
     res = minimize(loss, np.zeros(z.shape[1] + 1), jac=True, method="L-BFGS-B")
     if not res.success:
         raise SystemExit(f"fit did not converge: {res.message}")
-    return res.x[:-1], float(res.x[-1]), mean, scale, float(res.fun)
+    weights = res.x[:-1] / scale  # back to the features' own units
+    return weights, float(res.x[-1] - mean @ weights), float(res.fun)
 
 
 def main() -> int:
@@ -96,15 +97,15 @@ def main() -> int:
                 xs.append(x)
                 ys.append(y)
                 used.append(f"{scene}@{difficulty:g}/seed {seed}")
-                print(f"  {used[-1]}: {y.sum()} positive, {(~y).sum()} negative bins",
+                print(f"  {used[-1]}: {y.sum()} positive, {(~y).sum()} negative peaks",
                       file=sys.stderr)
     x, y = np.concatenate(xs), np.concatenate(ys)
-    weights, bias, mean, scale, loss = fit(x, y)
+    weights, bias, loss = fit(x, y)
     text = f'''"""Fitted parameters of the ``fused`` detector (`avoid.detectors.fused`).
 
 Written by ``{fused.REFIT} --frames {args.frames}``; do not edit by hand. Fitted on
 {len(used)} simulated datasets ({", ".join(sorted({u.split("/")[0] for u in used}))}; seeds
-{", ".join(map(str, FIT_SEEDS))}), {int(y.sum())} positive and {int((~y).sum())} negative bins;
+{", ".join(map(str, FIT_SEEDS))}), {int(y.sum())} positive and {int((~y).sum())} negative peaks;
 weighted logistic loss {loss:.4f}.
 """
 
@@ -112,10 +113,8 @@ PARAMS = {{
     "features_version": {fused.FEATURES_VERSION!r},
     "features": {list(fused.FEATURES)!r},
     "window": {WINDOW!r},
-    "weights": {[round(float(v), 6) for v in weights]!r},
-    "bias": {round(bias, 6)!r},
-    "mean": {[round(float(v), 6) for v in mean]!r},
-    "scale": {[round(float(v), 6) for v in scale]!r},
+    "weights": {[round(float(v), 8) for v in weights]!r},
+    "bias": {round(bias, 8)!r},
     "fit_seeds": {list(FIT_SEEDS)!r},
 }}
 '''

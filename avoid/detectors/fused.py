@@ -1,25 +1,24 @@
-"""The ``fused`` detector: a logistic model over the scores of several families.
+"""The ``fused`` detector: a logistic model over the scores of several families, at the peaks.
 
-Features of a bin (all cheap: the paper's score and the prominence come from the C kernels):
+Features of a local maximum of the profile (all from one pass over the normalised profile;
+the paper's score and the prominence bases come from the C kernels):
 
 =========  =============================================================================
 ``safa``   the paper's one-hot score, eq. (20), with the model's ``train``, ``guard``, ``D``
-``prom``   prominence in dB of the bin if it is a local maximum of the profile, else 0
-``level``  the bin's magnitude in dB relative to the frame's maximum (floored at -60 dB)
-``peak``   1 at the profile's local maxima, else 0
+``prom``   its prominence in dB, ``20 log10(peak / base)``, capped at ``PROM_CAP_DB``
+``level``  its magnitude in dB relative to the frame's maximum, floored at ``LEVEL_FLOOR_DB``
 =========  =============================================================================
 
-The score is the model's log-odds ``bias + sum_k weight_k * feature_k``; it ranks bins as the
-probability would, so the ROC sweep and the threshold work on it directly. The weights are
-fitted on simulated datasets only, with seeds kept apart from every test and result
-(``docs/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`); nothing is
-tuned by hand. A parameter module fitted for other feature definitions is refused, not used.
+The score of a local maximum is the model's log-odds ``bias + sum_k weight_k * feature_k``,
+which ranks bins as the probability would, so the ROC sweep and the threshold work on it
+directly. Every other bin gets one less than the frame's lowest peak score: the detector is
+a peak detector, like ``peaks`` and the ``peak=1`` modifier, because an obstacle is one peak
+of the profile and the bins on its flanks only add false alarms or duplicate obstacles.
 
-Status (issue 7, open): fitted on the current ``aisle`` and ``people`` scenes, it gives on
-held-out ``aisle`` (seed 2021, 300 frames, peak labels) P_D 0.897 at P_FA 0.5 % against 0.928
-for the paper's detector and 0.922 for ``peaks``, and on ``people`` (seed 2022) 0.505
-against CHA-CFAR's 0.841: it does not beat them yet. The fit puts its weight on the level
-and the peak flag (``python docs/fit_fused.py`` prints the weights).
+The weights are fitted on simulated datasets only, with seeds kept apart from every test and
+result (``docs/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
+nothing is tuned by hand. A parameter module fitted for other feature definitions is refused,
+not used. How it compares with the families it fuses: docs/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -32,23 +31,33 @@ from avoid.errors import SpecError
 
 #: Bumped whenever a feature's definition changes: fitted parameters of another version are
 #: stale.
-FEATURES_VERSION = "fused-features-1"
-FEATURES = ("safa", "prom", "level", "peak")
+FEATURES_VERSION = "fused-features-2"
+FEATURES = ("safa", "prom", "level")
 LEVEL_FLOOR_DB = -60.0
+PROM_CAP_DB = 60.0
 REFIT = "python docs/fit_fused.py"
 
 
-def features(profiles, *, train: int = 10, guard: int = 5, D: int = 15) -> np.ndarray:
-    """float64 [frames, bins, len(FEATURES)]: the model's inputs (module docstring)."""
+def peak_features(profiles, *, train: int = 10, guard: int = 5, D: int = 15):
+    """The model's inputs at the local maxima (module docstring).
+
+    Returns
+    -------
+    is_peak : bool [frames, bins]
+        The local maxima (`avoid.detectors.peaks.local_maxima`).
+    features : float64 [n_peaks, len(FEATURES)]
+        One row per ``True`` of ``is_peak``, in row-major order.
+    """
     x = as_profiles(profiles)
-    out = np.empty(x.shape + (len(FEATURES),))
-    out[..., 0] = safa.score_safa(x, train=train, guard=guard, D=D)
     is_peak = peaks.local_maxima(x)
-    out[..., 1] = peaks.score_peaks(x, mode="log")
-    with np.errstate(divide="ignore"):
-        out[..., 2] = np.maximum(20.0 * np.log10(x), LEVEL_FLOOR_DB)
-    out[..., 3] = is_peak
-    return out
+    at = np.flatnonzero(is_peak)
+    out = np.empty((at.size, len(FEATURES)))
+    out[:, 0] = safa.score_normalised(x, train=train, guard=guard, D=D).ravel()[at]
+    level = 20.0 * np.log10(np.maximum(x.ravel()[at], 1e-300))
+    base = np.maximum(peaks.bases(x).ravel()[at], 1e-12)
+    out[:, 1] = np.minimum(level - 20.0 * np.log10(base), PROM_CAP_DB)
+    out[:, 2] = np.maximum(level, LEVEL_FLOOR_DB)
+    return is_peak, out
 
 
 def load_params() -> dict:
@@ -68,18 +77,26 @@ def load_params() -> dict:
 
 
 def score_fused(profiles) -> np.ndarray:
-    """Log-odds of the fitted logistic model at every bin (module docstring).
+    """Log-odds of the fitted logistic model at every local maximum (module docstring).
 
     Examples
     --------
     >>> import numpy as np
-    >>> p = np.full((1, 64), 0.01); p[0, 30] = 1.0
-    >>> int(np.argmax(score_fused(p)[0]))
-    30
+    >>> p = np.full((1, 64), 0.01); p[0, 30] = 1.0; p[0, 10] = 0.02
+    >>> s = score_fused(p)[0]
+    >>> int(np.argmax(s)), bool(s[10] > s[11])
+    (30, True)
     """
     params = load_params()
-    w = np.asarray(params["weights"], dtype=np.float64)
-    mean = np.asarray(params["mean"], dtype=np.float64)
-    scale = np.asarray(params["scale"], dtype=np.float64)
-    f = features(profiles, **params["window"])
-    return (f - mean) / scale @ w + float(params["bias"])
+    is_peak, f = peak_features(profiles, **params["window"])
+    value = f @ np.asarray(params["weights"], dtype=np.float64) + float(params["bias"])
+    # the other bins: below every peak of their frame; a frame without a peak (flat) is all 0
+    n_peaks = is_peak.sum(axis=1)
+    lowest = np.zeros(is_peak.shape[0])
+    has = n_peaks > 0
+    if value.size:
+        starts = np.concatenate([[0], np.cumsum(n_peaks)[:-1]])[has]
+        lowest[has] = np.minimum.reduceat(value, starts) - 1.0
+    out = np.repeat(lowest, is_peak.shape[1]).reshape(is_peak.shape)
+    out.ravel()[np.flatnonzero(is_peak)] = value
+    return out

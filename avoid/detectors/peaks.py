@@ -153,13 +153,19 @@ def _bases_kernel(x: np.ndarray, wlen: int) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = None
-                 ) -> np.ndarray:
-    peaks = local_maxima(x)
+def bases(x: np.ndarray, wlen: int = 0, use_kernel: bool | None = None) -> np.ndarray:
+    """The higher of the two bases of every bin's prominence (`scipy.signal.peak_prominences`;
+    meaningful at the local maxima): float64 [frames, bins], by the C scan when built."""
     if use_kernel is None:
         use_kernel = KERNEL is not None
     left, right = _bases_kernel(x, wlen) if use_kernel else _bases(x, wlen)
-    base = np.maximum(left, right)
+    return np.maximum(left, right)
+
+
+def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = None
+                 ) -> np.ndarray:
+    peaks = local_maxima(x)
+    base = bases(x, wlen, use_kernel)
     if mode == "abs":
         value = x - base
     elif mode == "rel":

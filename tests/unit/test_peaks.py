@@ -92,3 +92,28 @@ def test_fused_refuses_missing_or_stale_parameters(monkeypatch):
     monkeypatch.setattr(fused_params, "PARAMS", None)
     with pytest.raises(SpecError, match="stale"):
         fused.load_params()
+
+
+def test_fused_scores_peaks_from_their_features_and_ranks_other_bins_below():
+    from scipy.signal import find_peaks
+
+    from avoid.detectors import fused, fused_params
+
+    rng = np.random.default_rng(5)
+    p = np.abs(rng.normal(size=(6, 128))) + 0.01
+    p[2] = 0.5  # a flat frame: no peak
+    s = score(p, "fused")
+    is_peak, f = fused.peak_features(p, **fused_params.PARAMS["window"])
+    for i in (0, 1, 3):
+        x = p[i] / p[i].max()
+        at, props = find_peaks(x, prominence=0)  # scipy's definition of the features
+        np.testing.assert_array_equal(np.flatnonzero(is_peak[i]), at)
+        rows = f[is_peak[:i].sum(): is_peak[:i + 1].sum()]
+        np.testing.assert_allclose(rows[:, 2], np.maximum(20 * np.log10(x[at]), -60))
+        base = x[at] - props["prominences"]
+        np.testing.assert_allclose(rows[:, 1], np.minimum(20 * np.log10(x[at] / base), 60))
+        w, b = np.array(fused_params.PARAMS["weights"]), fused_params.PARAMS["bias"]
+        np.testing.assert_allclose(s[i, at], rows @ w + b)
+        others = np.delete(s[i], at)
+        assert np.all(others == s[i, at].min() - 1.0)
+    assert np.all(s[2] == 0.0)
