@@ -1,29 +1,42 @@
-"""Fit the ``fused`` detector's logistic model on simulated data and write its parameters.
+"""Fit the ``fused`` detector's linear score on simulated data and write its parameters.
 
-    python docs/fit_fused.py [--frames 300] [--out avoid/detectors/fused_params.py]
+    python docs/fit_fused.py [--frames 300] [--iterations 60] [--out avoid/detectors/fused_params.py]
 
-Training data: the simulator's ``aisle`` scene (labelled like
-docs/make_results.py: every significant peak of the noise-free profile, multipath included)
-and its ``people`` scene (direct echoes), on the seeds in ``FIT_SEEDS`` only. No result, test
-or benchmark uses these seeds (docs/make_results.py uses 2021-2024 and 4000+, the tests
-single-digit seeds), so every number reported for ``fused`` is on held-out data.
+About 5 minutes on the 2-core machine of docs/BENCHMARKS.md (2 to simulate, 3 to search).
 
-The ``aisle`` data cover difficulties 0.5, 1 and 2 (docs/CALIBRATION.md), so the model does
-not learn one clutter density.
+Training data: the simulator's ``aisle`` scene (labelled like docs/make_results.py: every
+significant peak of the noise-free profile, multipath included) at difficulties 0.5, 1 and 2
+(docs/CALIBRATION.md), so that the model does not learn one clutter density, and its
+``people`` scene (direct echoes), on the seeds in ``FIT_SEEDS`` only. No result, test or
+benchmark uses these seeds (docs/make_results.py and docs/make_results_beyond.py use
+2021-2041, 3021-3022 and 4000+, docs/calibrate_aisle.py 100-119 and 300-319, the tests single
+digits), so every number reported for ``fused`` is on held-out data.
 
-Per local maximum of a profile: the features of `avoid.detectors.fused.peak_features`;
-target 1 for a peak within the ROC tolerance (5 bins) of a label (the protocol counts it as
-a hit or ignores it, never as a false alarm), 0 for a peak farther from every label (a false
-alarm). Both classes carry the same total weight; features are standardised for the fit and
-the weights written back in the features' own units; the weighted logistic loss with a small
-L2 penalty is minimised by L-BFGS (scipy). The result is written as a Python module, so the
-detector needs no file I/O.
+Two stages, on the features of `avoid.detectors.fused.peak_features` (one row per local
+maximum of a profile):
+
+1. **Logistic start.** Target 1 for a peak within the ROC tolerance (5 bins) of a label (the
+   protocol counts it as a hit or ignores it), 0 for a peak farther from every label (a false
+   alarm). Both classes carry the same total weight, features are standardised, and the
+   weighted logistic loss with a small L2 penalty is minimised by L-BFGS (scipy).
+2. **Direct search on the measures we report.** The logistic loss weighs every peak, but the
+   ROC at a low false-alarm rate only looks at the strongest false alarms. Starting from the
+   logistic weights, a seeded random-direction hill climb maximises, averaged over the
+   training datasets, the mean of two measures of `replay.roc`: P_D at P_FA <= 0.5 % (bin
+   level, as the paper scores) and P_D at <= 1 false obstacle per frame (obstacle level,
+   what the avoidance acts on). The bin level alone gives a score that ranks the flank
+   peaks of a strong echo high, which costs half the obstacle-level P_D. The steps are scaled
+   by each feature's spread and shrink on every rejected step; ``--iterations`` steps. Only the direction of the weights matters to a ROC, so the bias is
+   0 and the weights are scaled to a largest magnitude of 1.
+
+The result is written as a Python module, so the detector needs no file I/O.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +47,8 @@ sys.path.insert(0, str(ROOT))
 
 from avoid.detectors import fused  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
+from replay.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
+                        roc_curve)
 
 FIT_SEEDS = (7001, 7002, 7003)
 TOLERANCE = 5
@@ -42,6 +57,9 @@ DATASETS = (
     ("aisle", dict(label_mode="peak", label_multipath=True, label_snr_db=10.0), (0.5, 1.0, 2.0)),
     ("people", dict(), (1.0,)),
 )
+PFA = "0.005"
+FALSE_PER_FRAME = "1.0"
+SEARCH_SEED = 0
 
 
 def simulate(scene: str, seed: int, frames: int, difficulty: float, kwargs: dict):
@@ -52,16 +70,16 @@ def simulate(scene: str, seed: int, frames: int, difficulty: float, kwargs: dict
             [t.labels.astype(np.int64) for _, t in made])
 
 
-def training_rows(profiles, labels):
-    is_peak, f = fused.peak_features(profiles, **WINDOW)
+def near_labels(is_peak: np.ndarray, labels) -> np.ndarray:
+    """bool per peak (row-major): within ``TOLERANCE`` bins of a label of its frame."""
     near = np.zeros(is_peak.shape, dtype=bool)
     for i, lab in enumerate(labels):
         for b in lab:
             near[i, max(b - TOLERANCE, 0): b + TOLERANCE + 1] = True
-    return f, near[is_peak]
+    return near[is_peak]
 
 
-def fit(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
+def logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3) -> np.ndarray:
     mean, scale = x.mean(axis=0), x.std(axis=0)
     scale[scale == 0] = 1.0
     z = (x - mean) / scale
@@ -78,35 +96,71 @@ def fit(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
 
     res = minimize(loss, np.zeros(z.shape[1] + 1), jac=True, method="L-BFGS-B")
     if not res.success:
-        raise SystemExit(f"fit did not converge: {res.message}")
-    weights = res.x[:-1] / scale  # back to the features' own units
-    return weights, float(res.x[-1] - mean @ weights), float(res.fun)
+        raise SystemExit(f"logistic fit did not converge: {res.message}")
+    return res.x[:-1] / scale  # in the features' own units
+
+
+def mean_pd(sets, weights: np.ndarray) -> float:
+    """Mean over the datasets of (P_D at P_FA <= 0.5 % + P_D at <= 1 false obstacle per
+    frame) / 2 of the score with these weights."""
+    vals = []
+    for profiles, is_peak, f, labels in sets:
+        s = fused.spread_peak_scores(is_peak, f @ weights)
+        by_bin = pd_at_pfa(roc_curve(s, labels, tolerance=TOLERANCE, n_points=100))[PFA]
+        by_obstacle = pd_at_false_per_frame(obstacle_roc_curve(
+            s, profiles, labels, tolerance=TOLERANCE, n_points=60))[FALSE_PER_FRAME]
+        vals.append(0.5 * ((by_bin or 0.0) + (by_obstacle or 0.0)))
+    return float(np.mean(vals))
+
+
+def search(sets, w0: np.ndarray, iterations: int) -> tuple[np.ndarray, float, float]:
+    rng = np.random.default_rng(SEARCH_SEED)
+    spread = np.concatenate([f for _, _, f, _ in sets]).std(axis=0)
+    spread[spread == 0] = 1.0
+    w, best = w0.copy(), mean_pd(sets, w0)
+    start, step = best, 0.5
+    for k in range(iterations):
+        d = rng.normal(size=w.size) / spread * np.linalg.norm(w * spread)
+        cand = w + step * d
+        value = mean_pd(sets, cand)
+        if value > best:
+            w, best = cand, value
+        else:
+            step *= 0.97
+        print(f"\r  search {k + 1}/{iterations}: objective {best:.3f}", end="",
+              file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return w / np.abs(w).max(), start, best
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300, help="frames per dataset and seed")
+    ap.add_argument("--iterations", type=int, default=60, help="direct-search steps")
     ap.add_argument("--out", default=str(ROOT / "avoid" / "detectors" / "fused_params.py"))
     args = ap.parse_args()
-    xs, ys, used = [], [], []
+    sets, used = [], []
+    t0 = time.perf_counter()
     for scene, kwargs, difficulties in DATASETS:
         for difficulty in difficulties:
             for seed in FIT_SEEDS:
                 p, lab = simulate(scene, seed, args.frames, difficulty, kwargs)
-                x, y = training_rows(p, lab)
-                xs.append(x)
-                ys.append(y)
+                is_peak, f = fused.peak_features(p, **WINDOW)
+                sets.append((p, is_peak, f, lab))
                 used.append(f"{scene}@{difficulty:g}/seed {seed}")
-                print(f"  {used[-1]}: {y.sum()} positive, {(~y).sum()} negative peaks",
+                print(f"  {used[-1]}: {is_peak.sum()} peaks ({time.perf_counter() - t0:.0f} s)",
                       file=sys.stderr)
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    weights, bias, loss = fit(x, y)
+    x = np.concatenate([f for _, _, f, _ in sets])
+    y = np.concatenate([near_labels(is_peak, lab) for _, is_peak, _, lab in sets])
+    w0 = logistic(x, y)
+    weights, start, best = search(sets, w0, args.iterations)
     text = f'''"""Fitted parameters of the ``fused`` detector (`avoid.detectors.fused`).
 
-Written by ``{fused.REFIT} --frames {args.frames}``; do not edit by hand. Fitted on
-{len(used)} simulated datasets ({", ".join(sorted({u.split("/")[0] for u in used}))}; seeds
-{", ".join(map(str, FIT_SEEDS))}), {int(y.sum())} positive and {int((~y).sum())} negative peaks;
-weighted logistic loss {loss:.4f}.
+Written by ``{fused.REFIT} --frames {args.frames} --iterations {args.iterations}``; do not edit
+by hand. Fitted on {len(used)} simulated datasets ({", ".join(sorted({u.split("/")[0] for u in used}))};
+seeds {", ".join(map(str, FIT_SEEDS))}), {len(y)} peaks. Mean training objective (P_D at P_FA
+<= 0.5 % and at <= 1 false obstacle per frame, averaged): {start:.3f} with the logistic
+start, {best:.3f} after the direct search.
 """
 
 PARAMS = {{
@@ -114,13 +168,13 @@ PARAMS = {{
     "features": {list(fused.FEATURES)!r},
     "window": {WINDOW!r},
     "weights": {[round(float(v), 8) for v in weights]!r},
-    "bias": {round(bias, 8)!r},
+    "bias": 0.0,
     "fit_seeds": {list(FIT_SEEDS)!r},
 }}
 '''
     Path(args.out).write_text(text)
-    print(f"weights {dict(zip(fused.FEATURES, np.round(weights, 3)))}, bias {bias:.3f}; "
-          f"wrote {args.out}")
+    print(f"weights {dict(zip(fused.FEATURES, np.round(weights, 3)))}; training objective "
+          f"{start:.3f} -> {best:.3f}; wrote {args.out}")
     return 0
 
 

@@ -1,16 +1,22 @@
-"""The ``fused`` detector: a logistic model over the scores of several families, at the peaks.
+"""The ``fused`` detector: a fitted linear score over the scores of several families, at the
+peaks.
 
 Features of a local maximum of the profile (all from one pass over the normalised profile;
-the paper's score and the prominence bases come from the C kernels):
+the paper's score and the prominence bases come from the C kernels, the window means from
+prefix sums):
 
 =========  =============================================================================
 ``safa``   the paper's one-hot score, eq. (20), with the model's ``train``, ``guard``, ``D``
 ``prom``   its prominence in dB, ``20 log10(peak / base)``, capped at ``PROM_CAP_DB``
 ``level``  its magnitude in dB relative to the frame's maximum, floored at ``LEVEL_FLOOR_DB``
+``ca``     the CA-CFAR ratio in dB, ``20 log10(peak / mean(Z_l, Z_r))`` (sec. III-B)
+``go``     the GO-CFAR ratio in dB, ``20 log10(peak / max(Z_l, Z_r))``
+``so``     the SO-CFAR ratio in dB, ``20 log10(peak / min(Z_l, Z_r))``
 =========  =============================================================================
 
-The score of a local maximum is the model's log-odds ``bias + sum_k weight_k * feature_k``,
-which ranks bins as the probability would, so the ROC sweep and the threshold work on it
+The three CFAR ratios use the model's ``train`` and ``guard`` cells and are clipped to
++-``RATIO_CAP_DB``. The score of a local maximum is the linear form
+``bias + sum_k weight_k * feature_k``, so the ROC sweep and the threshold work on it
 directly. Every other bin gets one less than the frame's lowest peak score: the detector is
 a peak detector, like ``peaks`` and the ``peak=1`` modifier, because an obstacle is one peak
 of the profile and the bins on its flanks only add false alarms or duplicate obstacles.
@@ -26,15 +32,16 @@ from __future__ import annotations
 import numpy as np
 
 from avoid.detectors import peaks, safa
-from avoid.detectors._common import as_profiles
+from avoid.detectors._common import TINY, as_profiles, check_window, window_sums
 from avoid.errors import SpecError
 
 #: Bumped whenever a feature's definition changes: fitted parameters of another version are
 #: stale.
-FEATURES_VERSION = "fused-features-2"
-FEATURES = ("safa", "prom", "level")
+FEATURES_VERSION = "fused-features-3"
+FEATURES = ("safa", "prom", "level", "ca", "go", "so")
 LEVEL_FLOOR_DB = -60.0
 PROM_CAP_DB = 60.0
+RATIO_CAP_DB = 60.0
 REFIT = "python docs/fit_fused.py"
 
 
@@ -49,14 +56,19 @@ def peak_features(profiles, *, train: int = 10, guard: int = 5, D: int = 15):
         One row per ``True`` of ``is_peak``, in row-major order.
     """
     x = as_profiles(profiles)
+    check_window(x.shape[1], train, guard)
     is_peak = peaks.local_maxima(x)
     at = np.flatnonzero(is_peak)
     out = np.empty((at.size, len(FEATURES)))
     out[:, 0] = safa.score_normalised(x, train=train, guard=guard, D=D).ravel()[at]
     level = 20.0 * np.log10(np.maximum(x.ravel()[at], 1e-300))
-    base = np.maximum(peaks.bases(x).ravel()[at], 1e-12)
+    base = np.maximum(peaks.bases(x).ravel()[at], TINY)
     out[:, 1] = np.minimum(level - 20.0 * np.log10(base), PROM_CAP_DB)
     out[:, 2] = np.maximum(level, LEVEL_FLOOR_DB)
+    left, right = (np.maximum(s.ravel()[at] / train, TINY) for s in window_sums(x, train, guard))
+    for k, noise in ((3, 0.5 * (left + right)), (4, np.maximum(left, right)),
+                     (5, np.minimum(left, right))):
+        out[:, k] = np.clip(level - 20.0 * np.log10(noise), -RATIO_CAP_DB, RATIO_CAP_DB)
     return is_peak, out
 
 
@@ -77,7 +89,7 @@ def load_params() -> dict:
 
 
 def score_fused(profiles) -> np.ndarray:
-    """Log-odds of the fitted logistic model at every local maximum (module docstring).
+    """The fitted linear score at every local maximum (module docstring).
 
     Examples
     --------
@@ -90,7 +102,12 @@ def score_fused(profiles) -> np.ndarray:
     params = load_params()
     is_peak, f = peak_features(profiles, **params["window"])
     value = f @ np.asarray(params["weights"], dtype=np.float64) + float(params["bias"])
-    # the other bins: below every peak of their frame; a frame without a peak (flat) is all 0
+    return spread_peak_scores(is_peak, value)
+
+
+def spread_peak_scores(is_peak: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """float64 [frames, bins]: ``value`` (one per peak, row-major) at the peaks, and one less
+    than the lowest peak of its frame at every other bin (0 in a frame without a peak)."""
     n_peaks = is_peak.sum(axis=1)
     lowest = np.zeros(is_peak.shape[0])
     has = n_peaks > 0
