@@ -50,11 +50,22 @@ def dataset(name: str, frames: int, tuning: bool = False) -> Path:
     if tuning:
         kw["seed"] += 1000
     d = ROOT / "build" / "results" / f"{name}{'-tune' if tuning else ''}-{frames}"
-    if not (d / "meta.json").exists():
+    if not _current(d, kw["scene"], kw["seed"]):
         t0 = time.perf_counter()
         write_dataset(d, kw.pop("scene"), frames, kw.pop("seed"), **kw)
         print(f"  simulated {d.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return d
+
+
+def _current(d: Path, scene: str, seed: int, **params) -> bool:
+    """A cached dataset is reused only if its scene is the scene the simulator builds now."""
+    from radar_driver.sim.scenes import make_scene
+
+    meta = d / "meta.json"
+    if not meta.exists():
+        return False
+    now = json.loads(json.dumps(make_scene(scene, seed, **params).params))
+    return json.loads(meta.read_text()).get("scene_params") == now
 
 
 def roc(d: Path, specs: list[str]) -> dict:
