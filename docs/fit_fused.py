@@ -52,7 +52,7 @@ from replay.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  #
 
 FIT_SEEDS = (7001, 7002, 7003)
 TOLERANCE = 5
-WINDOW = {"train": 10, "guard": 5, "D": 15}
+WINDOW = {"train": 10, "guard": 5}
 DATASETS = (
     ("aisle", dict(label_mode="peak", label_multipath=True, label_snr_db=10.0), (0.5, 1.0, 2.0)),
     ("people", dict(), (1.0,)),

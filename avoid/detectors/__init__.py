@@ -18,7 +18,7 @@ family     score                                                       paper
 ``cha``    CUT / censored harmonic mean of the training cells          eq. (8)
 ``safa``   L-inf distance of the one-hot code to the weighted centroid eqs. (16)-(21)
 ``peaks``  prominence of each local maximum, 0 elsewhere               (scipy's)
-``fused``  fitted linear score of safa, prominence, level, CA/GO/SO    fitted on sim
+``fused``  fitted linear score of prominence, level, CA/GO/SO ratios   fitted on sim
 =========  ==========================================================  ===============
 
 Every family but ``peaks`` takes ``peak=1``: its score kept at the local maxima of the
@@ -144,8 +144,8 @@ DETECTORS: dict[str, Family] = {
         "local maxima scored by their topographic prominence",
     ),
     "fused": Family("fused", fused.score_fused, {},
-                    "linear score of the paper's score, the prominence, the level and the "
-                    "CA/GO/SO ratios of each peak, fitted on simulated data (docs/fit_fused.py)"),
+                    "linear score of the prominence, the level and the CA/GO/SO ratios of "
+                    "each peak, fitted on simulated data (docs/fit_fused.py)"),
 }
 
 #: The modifier every family takes: ``peak=1`` keeps the family's score at the local maxima of

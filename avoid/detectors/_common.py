@@ -123,8 +123,11 @@ def window_sums(a: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.n
     """
     half = train + guard
     n = a.shape[-1]
-    pad = [(0, 0)] * (a.ndim - 1) + [(half, half)]
-    sums = block_sums(np.pad(a, pad, mode="reflect"), train)
+    if a.ndim == 2:
+        padded = mirror_pad(a, half)
+    else:
+        padded = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(half, half)], mode="reflect")
+    sums = block_sums(padded, train)
     # In padded coordinates the CUT n sits at n + half: its left block starts at n, its right
     # block at n + train + 2 guard + 1.
     start_r = train + 2 * guard + 1

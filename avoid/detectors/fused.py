@@ -2,11 +2,9 @@
 peaks.
 
 Features of a local maximum of the profile (all from one pass over the normalised profile;
-the paper's score and the prominence bases come from the C kernels, the window means from
-prefix sums):
+the prominence bases come from the C kernel, the window means from block sums):
 
 =========  =============================================================================
-``safa``   the paper's one-hot score, eq. (20), with the model's ``train``, ``guard``, ``D``
 ``prom``   its prominence in dB, ``20 log10(peak / base)``, capped at ``PROM_CAP_DB``
 ``level``  its magnitude in dB relative to the frame's maximum, floored at ``LEVEL_FLOOR_DB``
 ``ca``     the CA-CFAR ratio in dB, ``20 log10(peak / mean(Z_l, Z_r))`` (sec. III-B)
@@ -21,6 +19,10 @@ directly. Every other bin gets one less than the frame's lowest peak score: the 
 a peak detector, like ``peaks`` and the ``peak=1`` modifier, because an obstacle is one peak
 of the profile and the bins on its flanks only add false alarms or duplicate obstacles.
 
+The paper's score is not a feature: with it (version 3) the model scored 0.01-0.03 higher on
+the validation ``aisle`` and 0.04-0.05 on ``people``, and cost 3.5-3.9x the paper's detector
+per profile, over the 3x that issue 7 allows; without it, 2x.
+
 The weights are fitted on simulated datasets only, with seeds kept apart from every test and
 result (``docs/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
 nothing is tuned by hand. A parameter module fitted for other feature definitions is refused,
@@ -31,21 +33,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoid.detectors import peaks, safa
+from avoid.detectors import peaks
 from avoid.detectors._common import TINY, as_profiles, check_window, window_sums
 from avoid.errors import SpecError
 
 #: Bumped whenever a feature's definition changes: fitted parameters of another version are
 #: stale.
-FEATURES_VERSION = "fused-features-3"
-FEATURES = ("safa", "prom", "level", "ca", "go", "so")
+FEATURES_VERSION = "fused-features-4"
+FEATURES = ("prom", "level", "ca", "go", "so")
 LEVEL_FLOOR_DB = -60.0
 PROM_CAP_DB = 60.0
 RATIO_CAP_DB = 60.0
 REFIT = "python docs/fit_fused.py"
 
 
-def peak_features(profiles, *, train: int = 10, guard: int = 5, D: int = 15):
+def peak_features(profiles, *, train: int = 10, guard: int = 5):
     """The model's inputs at the local maxima (module docstring).
 
     Returns
@@ -59,16 +61,26 @@ def peak_features(profiles, *, train: int = 10, guard: int = 5, D: int = 15):
     check_window(x.shape[1], train, guard)
     is_peak = peaks.local_maxima(x)
     at = np.flatnonzero(is_peak)
-    out = np.empty((at.size, len(FEATURES)))
-    out[:, 0] = safa.score_normalised(x, train=train, guard=guard, D=D).ravel()[at]
-    level = 20.0 * np.log10(np.maximum(x.ravel()[at], 1e-300))
-    base = np.maximum(peaks.bases(x).ravel()[at], TINY)
-    out[:, 1] = np.minimum(level - 20.0 * np.log10(base), PROM_CAP_DB)
-    out[:, 2] = np.maximum(level, LEVEL_FLOOR_DB)
-    left, right = (np.maximum(s.ravel()[at] / train, TINY) for s in window_sums(x, train, guard))
-    for k, noise in ((3, 0.5 * (left + right)), (4, np.maximum(left, right)),
-                     (5, np.minimum(left, right))):
-        out[:, k] = np.clip(level - 20.0 * np.log10(noise), -RATIO_CAP_DB, RATIO_CAP_DB)
+    rows, cols = np.divmod(at, x.shape[1])
+    sum_l, sum_r = window_sums(x, train, guard)  # views: gathered in 2-D, not copied whole
+    left, right = sum_l[rows, cols] / train, sum_r[rows, cols] / train
+    # one logarithm for the peak and its references: [level, base, CA, GO, SO] in dB
+    db = np.empty((5, at.size))
+    db[0] = x.ravel()[at]
+    db[1] = peaks.bases(x).ravel()[at]
+    np.add(left, right, out=db[2])
+    db[2] *= 0.5
+    np.maximum(left, right, out=db[3])
+    np.minimum(left, right, out=db[4])
+    np.maximum(db, TINY, out=db)
+    np.log10(db, out=db)
+    db *= 20.0
+    out = np.empty((len(FEATURES), at.size))  # feature-major while filled; returned as [n, k]
+    np.minimum(db[0] - db[1], PROM_CAP_DB, out=out[0])
+    np.maximum(db[0], LEVEL_FLOOR_DB, out=out[1])
+    np.subtract(db[0], db[2:], out=out[2:])
+    np.clip(out[2:], -RATIO_CAP_DB, RATIO_CAP_DB, out=out[2:])
+    out = out.T
     return is_peak, out
 
 
@@ -114,6 +126,7 @@ def spread_peak_scores(is_peak: np.ndarray, value: np.ndarray) -> np.ndarray:
     if value.size:
         starts = np.concatenate([[0], np.cumsum(n_peaks)[:-1]])[has]
         lowest[has] = np.minimum.reduceat(value, starts) - 1.0
-    out = np.repeat(lowest, is_peak.shape[1]).reshape(is_peak.shape)
-    out.ravel()[np.flatnonzero(is_peak)] = value
+    out = np.empty(is_peak.shape)
+    out[...] = lowest[:, None]
+    out.ravel()[np.flatnonzero(is_peak)] = value  # a flat index: far faster than the mask
     return out

@@ -149,7 +149,8 @@ KERNEL = _load_kernel()
 def _bases_kernel(x: np.ndarray, wlen: int) -> tuple[np.ndarray, np.ndarray]:
     x = np.ascontiguousarray(x, dtype=np.float64)
     left, right = np.empty(x.shape), np.empty(x.shape)
-    KERNEL(x, x.shape[0], x.shape[1], int(wlen), left, right)
+    if KERNEL(x, x.shape[0], x.shape[1], int(wlen), left, right) != 0:
+        raise MemoryError("peaks: the C kernel could not allocate its stack")
     return left, right
 
 

@@ -194,14 +194,7 @@ def score_safa(
     >>> [round(float(v), 3) for v in s[0, [16, 8, 0]]]
     [1.0, 1.0, 0.0]
     """
-    return score_normalised(as_profiles(profiles), train=train, guard=guard, D=D,
-                            weights=weights, norm=norm)
-
-
-def score_normalised(x: np.ndarray, *, train: int = 10, guard: int = 5, D: int = 15,
-                     weights: str = "centroid", norm: str = "linf") -> np.ndarray:
-    """`score_safa` of profiles already checked and normalised by `as_profiles` (for the
-    detectors that reuse the paper's score as a feature, without a second pass)."""
+    x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
     if KERNEL is not None and x.shape[1] + 2 * (train + guard) <= _KERNEL_MAX_PADDED:
         return _score_kernel(x, train, guard, D, weights, norm)

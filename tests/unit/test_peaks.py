@@ -109,11 +109,11 @@ def test_fused_scores_peaks_from_their_features_and_ranks_other_bins_below():
         at, props = find_peaks(x, prominence=0)  # scipy's definition of the features
         np.testing.assert_array_equal(np.flatnonzero(is_peak[i]), at)
         rows = f[is_peak[:i].sum(): is_peak[:i + 1].sum()]
-        np.testing.assert_allclose(rows[:, 2], np.maximum(20 * np.log10(x[at]), -60))
+        np.testing.assert_allclose(rows[:, 1], np.maximum(20 * np.log10(x[at]), -60))
         base = x[at] - props["prominences"]
-        np.testing.assert_allclose(rows[:, 1], np.minimum(20 * np.log10(x[at] / base), 60))
+        np.testing.assert_allclose(rows[:, 0], np.minimum(20 * np.log10(x[at] / base), 60))
         # the CFAR ratios are those families' scores at the peak, in dB
-        for k, fam in ((3, "ca"), (4, "go"), (5, "so")):
+        for k, fam in ((2, "ca"), (3, "go"), (4, "so")):
             ref = score(p[i:i + 1], f"{fam}:train=10,guard=5")[0, at]
             np.testing.assert_allclose(rows[:, k], np.clip(20 * np.log10(ref), -60, 60),
                                        atol=1e-9)
