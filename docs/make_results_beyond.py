@@ -1,0 +1,161 @@
+"""Regenerate the numbers and figure of docs/RESULTS.md, "Beyond the paper" (issue 7).
+
+    python docs/make_results_beyond.py [--frames 300] [--out docs]
+
+Held-out datasets (written to build/results/, reused while the scene is unchanged; none of
+their seeds is used to fit ``fused``, docs/fit_fused.py, or to calibrate ``aisle``,
+docs/calibrate_aisle.py):
+
+- ``aisle`` at difficulties 0.5, 1 (the calibrated scene), 2 and 4, three layouts each
+  (seeds 2021, 2031, 2041), labelled like docs/make_results.py (every significant peak with a
+  target echo, multipath included); the three seeds are pooled into one ROC per difficulty;
+- ``people`` (seed 2022), labelled with the people's direct echoes.
+
+Every family at the paper's window (train=10, guard=5 per side) with and without ``peak=1``,
+``peaks`` in its three modes, ``fused``; OS k and CHA m as docs/make_results.py tunes them on
+``aisle`` (k = 0.5, m = 0.2). Bin level (the paper's protocol, P_D at P_FA <= 0.5 %) and
+obstacle level (`avoid roc --level obstacle`: P_D at <= 1 false obstacle per frame). Writes ``results/beyond.json``, ``results/beyond-tables.md`` and
+``figures/difficulty.png``.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "docs"))
+
+from make_results import _current  # noqa: E402
+from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
+from replay.roc import evaluate  # noqa: E402
+
+W = "train=10,guard=5"
+FAMILIES = [f"safa:D=15,{W}", f"os:k=0.5,{W}", f"cha:m=0.2,{W}", f"ca:{W}", f"go:{W}",
+            f"so:{W}", f"or:gamma=2.0,{W}", f"tsln:gamma=1.8,{W}"]
+SPECS = FAMILIES + [f"{s},peak=1" for s in FAMILIES] + [
+    "peaks", "peaks:mode=rel", "peaks:mode=log", "fused"]
+PLOTTED = [f"safa:D=15,{W}", f"safa:D=15,{W},peak=1", f"os:k=0.5,{W}", f"os:k=0.5,{W},peak=1",
+           f"cha:m=0.2,{W}", f"ca:{W}", f"ca:{W},peak=1", f"go:{W}", f"go:{W},peak=1",
+           f"or:gamma=2.0,{W}", "peaks", "fused"]
+OBSTACLE_LEVEL = "1.0"  # false obstacles per frame
+DIFFICULTIES = (0.5, 1.0, 2.0, 4.0)
+AISLE_SEEDS = (2021, 2031, 2041)
+AISLE_LABELS = dict(label_mode="peak", label_multipath=True, label_snr_db=10.0)
+
+
+def dataset(scene: str, seed: int, frames: int, difficulty: float | None = None) -> Path:
+    tag = f"{scene}-{seed}" + ("" if difficulty is None else f"-d{difficulty:g}")
+    d = ROOT / "build" / "results" / f"{tag}-{frames}"
+    extra = {} if difficulty is None else {"difficulty": difficulty}
+    kw = AISLE_LABELS if scene == "aisle" else {}
+    if not _current(d, scene, seed, **extra):
+        t0 = time.perf_counter()
+        write_dataset(d, scene, frames, seed, **kw, **extra)
+        print(f"  simulated {d.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return d
+
+
+def pooled(dirs: list[Path]):
+    sets = [load_dataset(d) for d in dirs]
+    return (np.concatenate([s.profiles for s in sets]),
+            [lab for s in sets for lab in s.labels])
+
+
+def both_levels(profiles, labels) -> dict:
+    out = {}
+    for level in ("bin", "obstacle"):
+        t0 = time.perf_counter()
+        res = evaluate(profiles, labels, SPECS, tolerance=5, n_points=120, level=level)
+        print(f"    {level} level in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        out[level] = {d["spec"]: d for d in res["detectors"]}
+    return out
+
+
+def cell(value) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def table(results: dict, columns: list[str]) -> str:
+    head = ("| detector | " + " | ".join(f"{c} bin" for c in columns) + " | "
+            + " | ".join(f"{c} obstacle" for c in columns) + " |")
+    out = [head, "|---" * (1 + 2 * len(columns)) + "|"]
+    for spec in SPECS:
+        bins = [cell(results[c]["bin"][spec]["pd_at_pfa"]["0.005"]) for c in columns]
+        obs = [cell(results[c]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL])
+               for c in columns]
+        out.append(f"| `{spec.replace(',' + W, '')}` | " + " | ".join(bins + obs) + " |")
+    return "\n".join(out)
+
+
+def figure(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), dpi=100, sharex=True)
+    for spec in PLOTTED:
+        style = "--" if spec.endswith("peak=1") else "-"
+        name = spec.replace("," + W, "")
+        bins = [results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0
+                for d in DIFFICULTIES]
+        obs = [results[f"aisle@{d:g}"]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL] or 0.0
+               for d in DIFFICULTIES]
+        line, = axes[0].plot(DIFFICULTIES, bins, style, marker="o", label=name)
+        axes[1].plot(DIFFICULTIES, obs, style, marker="o", color=line.get_color(), label=name)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax in axes:  # more lines than the default cycle has colours: the rest in black
+        for line in ax.get_lines()[len(colors):]:
+            line.set_color("k")
+    axes[0].set_ylabel("P_D at P_FA <= 0.5 % (bin level)")
+    axes[1].set_ylabel(f"P_D at <= {OBSTACLE_LEVEL} false obstacle / frame")
+    for ax in axes:
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(DIFFICULTIES, [f"{d:g}" for d in DIFFICULTIES])
+        ax.set_xlabel("aisle difficulty (unlabelled clutter density; 1 = calibrated)")
+        ax.set_ylim(0, 1)
+        ax.axvline(1.0, color="0.8", lw=0.8)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.suptitle(f"held-out aisle, seeds {', '.join(map(str, AISLE_SEEDS))} pooled "
+                 "(dashed: peak=1)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--out", default=str(ROOT / "docs"))
+    args = ap.parse_args()
+    out = Path(args.out)
+    results = {}
+    for d in DIFFICULTIES:
+        print(f"aisle at difficulty {d:g}:", file=sys.stderr)
+        results[f"aisle@{d:g}"] = both_levels(*pooled(
+            [dataset("aisle", s, args.frames, d) for s in AISLE_SEEDS]))
+    print("people:", file=sys.stderr)
+    results["people"] = both_levels(*pooled([dataset("people", 2022, args.frames)]))
+    (out / "results").mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    slim = {name: {level: {spec: {k: det[k] for k in ("pd_at_pfa", "pd_at_false_per_frame")
+                                  if k in det} for spec, det in by.items()}
+                   for level, by in r.items()} for name, r in results.items()}
+    (out / "results" / "beyond.json").write_text(json.dumps(
+        {"frames_per_seed": args.frames, "aisle_seeds": list(AISLE_SEEDS), "people_seed": 2022,
+         "results": slim}, indent=1))
+    md = table(results, [f"aisle@{d:g}" for d in DIFFICULTIES] + ["people"])
+    (out / "results" / "beyond-tables.md").write_text(md + "\n")
+    figure(results, out / "figures" / "difficulty.png")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
