@@ -29,7 +29,7 @@ from dataclasses import replace  # noqa: E402
 import numpy as np  # noqa: E402
 
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from service.config import load_config  # noqa: E402
+from service.config import Config, load_config  # noqa: E402
 from service.runner import Pipeline, make_bridge  # noqa: E402
 
 
@@ -61,9 +61,9 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e6  # KiB -> MB
 
 
-def paced_run(frames, detector: str, seconds: float, port: int):
-    cfg = load_config(None, {}, [f"detector.spec={detector}", "zenoh.enabled=false",
-                                 f"mavlink.url=udpout:127.0.0.1:{port}"])
+def paced_run(frames, detector: str, threshold: float, seconds: float, port: int):
+    cfg = load_config(None, {}, [f"detector.spec={detector}", f"detector.threshold={threshold}",
+                                 "zenoh.enabled=false", f"mavlink.url=udpout:127.0.0.1:{port}"])
     bridge = make_bridge(cfg)
     n = int(seconds * 30)
     pipe = Pipeline(cfg, source=Frames(frames, True, n), bridge=bridge)
@@ -197,17 +197,22 @@ def main() -> int:
     print(f"in-process, 256 bins x 8 antennas, 30 FPS for {args.seconds:g} s, MAVLink to "
           f"udpout 127.0.0.1:{port}")
     results = {}
-    for name, spec in (("safa", "safa:D=15,train=10,guard=5"), ("os (baseline)", "os:k=0.7")):
-        lat, cpu, sent = paced_run(frames, spec, args.seconds, port)
+    default = Config().detector
+    for name, spec, threshold in (
+            (f"default ({default.spec})", default.spec, default.threshold),
+            ("safa", "safa:D=15,train=10,guard=5", 0.95), ("os (baseline)", "os:k=0.7", 0.95)):
+        lat, cpu, sent = paced_run(frames, spec, threshold, args.seconds, port)
         results[name] = (lat, cpu)
-        print(f"  {name:14s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "
+        print(f"  {name:16s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "
               f"{np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms; CPU {cpu:.1f} % of a "
               f"core; {sent} MAVLink messages sent")
-    lat, cpu = results["safa"]
+    ratio = np.percentile(results["os (baseline)"][0], 99) / np.percentile(results["safa"][0], 99)
+    print(f"  p99 ratio os / safa: {ratio:.2f}")
+    lat, cpu = results[f"default ({default.spec})"]
     p99 = np.percentile(lat, 99)
-    print(f"  p99 ratio os / safa: {np.percentile(results['os (baseline)'][0], 99) / p99:.2f}")
     ok = p99 <= 2.0 and cpu <= 5.0
-    print(f"  targets p99 <= 2 ms, CPU <= 5 %: {'met' if ok else 'NOT met'}")
+    print(f"  targets (the default detector) p99 <= 2 ms, CPU <= 5 %: "
+          f"{'met' if ok else 'NOT met'}")
     gap = idle_gap_cost(frames)
     for name in ("detector+sectors", "control"):
         cells = ", ".join(f"{us:.0f} us after {g * 1e3:.0f} ms" for (n, g), us in gap.items()

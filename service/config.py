@@ -75,9 +75,11 @@ class RadarSection:
 class DetectorSection:
     """The range-bin detector."""
 
-    spec: str = _key("safa:D=15,train=10,guard=5", "Detector spec NAME[:KEY=VALUE,...] "
-                     "(families and parameters: avoid.detectors)")
-    threshold: float = _key(0.95, "Decision threshold on the detector statistic", min=0.0)
+    spec: str = _key("fused", "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
+                     "avoid.detectors; why fused: README, Detectors)")
+    threshold: float = _key(3.4, "Decision threshold on the detector statistic (fused: 1 "
+                            "false obstacle per frame on simulated aisle validation data, "
+                            "README)")
 
 
 @dataclass(frozen=True)

@@ -197,7 +197,7 @@ class TestErrors:
                    r"got '0'$", overrides=["mavlink.rate_hz=0"])
 
     def test_not_finite(self):
-        self.check(r"detector\.threshold: expected a number >= 0",
+        self.check(r"detector\.threshold: expected a number, got 'nan'",
                    overrides=["detector.threshold=nan"])
 
     def test_choice(self):
