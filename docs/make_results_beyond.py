@@ -99,19 +99,18 @@ def figure(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), dpi=100, sharex=True)
+    colors = dict(zip(PLOTTED, list(plt.get_cmap("tab10").colors) + ["black", "magenta"]))
     for spec in PLOTTED:
         style = "--" if spec.endswith("peak=1") else "-"
+        width = 2.5 if spec in ("fused", "peaks") else 1.5
         name = spec.replace("," + W, "")
         bins = [results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0
                 for d in DIFFICULTIES]
         obs = [results[f"aisle@{d:g}"]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL] or 0.0
                for d in DIFFICULTIES]
-        line, = axes[0].plot(DIFFICULTIES, bins, style, marker="o", label=name)
-        axes[1].plot(DIFFICULTIES, obs, style, marker="o", color=line.get_color(), label=name)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax in axes:  # more lines than the default cycle has colours: the rest in black
-        for line in ax.get_lines()[len(colors):]:
-            line.set_color("k")
+        for ax, values in zip(axes, (bins, obs)):
+            ax.plot(DIFFICULTIES, values, style, marker="o", lw=width, color=colors[spec],
+                    label=name)
     axes[0].set_ylabel("P_D at P_FA <= 0.5 % (bin level)")
     axes[1].set_ylabel(f"P_D at <= {OBSTACLE_LEVEL} false obstacle / frame")
     for ax in axes:
@@ -133,8 +132,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--plot-only", action="store_true",
+                    help="redraw figures/difficulty.png from results/beyond.json")
     args = ap.parse_args()
     out = Path(args.out)
+    if args.plot_only:
+        saved = json.loads((out / "results" / "beyond.json").read_text())
+        figure(saved["results"], out / "figures" / "difficulty.png")
+        return 0
     results = {}
     for d in DIFFICULTIES:
         print(f"aisle at difficulty {d:g}:", file=sys.stderr)
