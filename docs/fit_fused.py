@@ -30,6 +30,11 @@ maximum of a profile):
    0 and the weights are scaled to a largest magnitude of 1.
 
 The result is written as a Python module, so the detector needs no file I/O.
+
+Last, the script prints the threshold the service uses (``detector.threshold``): the highest
+P_D at <= 1 false obstacle per frame on a validation flight, ``aisle`` seed
+``VALIDATION_SEED`` at the calibrated difficulty, which neither the fit nor any result uses.
+``--threshold-only`` prints it for the shipped parameters without refitting.
 """
 
 from __future__ import annotations
@@ -60,6 +65,7 @@ DATASETS = (
 PFA = "0.005"
 FALSE_PER_FRAME = "1.0"
 SEARCH_SEED = 0
+VALIDATION_SEED = 5001
 
 
 def simulate(scene: str, seed: int, frames: int, difficulty: float, kwargs: dict):
@@ -133,12 +139,30 @@ def search(sets, w0: np.ndarray, iterations: int) -> tuple[np.ndarray, float, fl
     return w / np.abs(w).max(), start, best
 
 
+def service_threshold(frames: int) -> None:
+    """Print the threshold of the shipped model at <= 1 false obstacle per frame on the
+    validation flight (module docstring)."""
+    from avoid.detectors import score
+
+    p, lab = simulate("aisle", VALIDATION_SEED, frames, 1.0, DATASETS[0][1])
+    points = obstacle_roc_curve(score(p, "fused"), p, lab, tolerance=TOLERANCE, n_points=300)
+    ok = [pt for pt in points if pt[2] <= float(FALSE_PER_FRAME)]
+    t, pd, fpf = max(ok, key=lambda pt: pt[1])
+    print(f"service threshold: {t:.2f} (validation aisle seed {VALIDATION_SEED}: P_D {pd:.3f} "
+          f"at {fpf:.2f} false obstacles per frame)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300, help="frames per dataset and seed")
     ap.add_argument("--iterations", type=int, default=60, help="direct-search steps")
     ap.add_argument("--out", default=str(ROOT / "avoid" / "detectors" / "fused_params.py"))
+    ap.add_argument("--threshold-only", action="store_true",
+                    help="only print the service threshold of the shipped parameters")
     args = ap.parse_args()
+    if args.threshold_only:
+        service_threshold(args.frames)
+        return 0
     sets, used = [], []
     t0 = time.perf_counter()
     for scene, kwargs, difficulties in DATASETS:
@@ -175,6 +199,13 @@ PARAMS = {{
     Path(args.out).write_text(text)
     print(f"weights {dict(zip(fused.FEATURES, np.round(weights, 3)))}; training objective "
           f"{start:.3f} -> {best:.3f}; wrote {args.out}")
+    if Path(args.out).resolve() == Path(fused.__file__).with_name("fused_params.py").resolve():
+        import importlib
+
+        from avoid.detectors import fused_params
+
+        importlib.reload(fused_params)
+        service_threshold(args.frames)
     return 0
 
 
