@@ -12,8 +12,10 @@ docs/calibrate_aisle.py):
 - ``people`` (seed 2022), labelled with the people's direct echoes.
 
 Every family at the paper's window (train=10, guard=5 per side) with and without ``peak=1``,
-``peaks`` in its three modes, ``fused``; OS k and CHA m as docs/make_results.py tunes them on
-``aisle`` (k = 0.5, m = 0.2). Bin level (the paper's protocol, P_D at P_FA <= 0.5 %) and
+``peaks`` in its three modes, ``fused``. The rivals' own parameter (OS k, CHA m, OR and TS-LN
+gamma) is tuned per scene exactly as docs/make_results.py tunes it: on its separate tuning
+flight (seed 3021 for ``aisle`` at the calibrated difficulty, 3022 for ``people``), the pick
+used at every difficulty. Bin level (the paper's protocol, P_D at P_FA <= 0.5 %) and
 obstacle level (`avoid roc --level obstacle`: P_D at <= 1 false obstacle per frame). Writes ``results/beyond.json``, ``results/beyond-tables.md`` and
 ``figures/difficulty.png``.
 """
@@ -30,18 +32,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "docs"))
 
-from make_results import _current  # noqa: E402
+from make_results import _current, tune  # noqa: E402
 from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
 from replay.roc import evaluate  # noqa: E402
 
 W = "train=10,guard=5"
-FAMILIES = [f"safa:D=15,{W}", f"os:k=0.5,{W}", f"cha:m=0.2,{W}", f"ca:{W}", f"go:{W}",
-            f"so:{W}", f"or:gamma=2.0,{W}", f"tsln:gamma=1.8,{W}"]
-SPECS = FAMILIES + [f"{s},peak=1" for s in FAMILIES] + [
+FAMILIES = ("safa", "os", "cha", "ca", "go", "so", "or", "tsln")
+#: Row labels: a family at the paper's window, with ``,peak=1``, and the peak detectors.
+ROWS = list(FAMILIES) + [f"{f},peak=1" for f in FAMILIES] + [
     "peaks", "peaks:mode=rel", "peaks:mode=log", "fused"]
-PLOTTED = [f"safa:D=15,{W}", f"safa:D=15,{W},peak=1", f"os:k=0.5,{W}", f"os:k=0.5,{W},peak=1",
-           f"cha:m=0.2,{W}", f"ca:{W}", f"ca:{W},peak=1", f"go:{W}", f"go:{W},peak=1",
-           f"or:gamma=2.0,{W}", "peaks", "fused"]
+PLOTTED = ["safa", "safa,peak=1", "os", "os,peak=1", "cha", "ca", "ca,peak=1", "go",
+           "go,peak=1", "or", "peaks", "fused"]
 OBSTACLE_LEVEL = "1.0"  # false obstacles per frame
 DIFFICULTIES = (0.5, 1.0, 2.0, 4.0)
 AISLE_SEEDS = (2021, 2031, 2041)
@@ -66,13 +67,25 @@ def pooled(dirs: list[Path]):
             [lab for s in sets for lab in s.labels])
 
 
-def both_levels(profiles, labels) -> dict:
+def specs_of(tuned: dict[str, str]) -> dict[str, str]:
+    """{row label: spec}: the rivals' own parameter as `make_results.tune` picks it."""
+    family = {"safa": f"safa:D=15,{W}", "ca": f"ca:{W}", "go": f"go:{W}", "so": f"so:{W}"}
+    family.update({f: f"{f}:{tuned[f]},{W}" for f in ("os", "cha", "or", "tsln")})
+    out = dict(family)
+    out.update({f"{f},peak=1": f"{spec},peak=1" for f, spec in family.items()})
+    out.update({r: r for r in ("peaks", "peaks:mode=rel", "peaks:mode=log", "fused")})
+    return out
+
+
+def both_levels(profiles, labels, specs: dict[str, str]) -> dict:
     out = {}
+    label_of = {spec: label for label, spec in specs.items()}
     for level in ("bin", "obstacle"):
         t0 = time.perf_counter()
-        res = evaluate(profiles, labels, SPECS, tolerance=5, n_points=120, level=level)
+        res = evaluate(profiles, labels, list(specs.values()), tolerance=5, n_points=120,
+                       level=level)
         print(f"    {level} level in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-        out[level] = {d["spec"]: d for d in res["detectors"]}
+        out[level] = {label_of[d["spec"]]: d for d in res["detectors"]}
     return out
 
 
@@ -84,11 +97,11 @@ def table(results: dict, columns: list[str]) -> str:
     head = ("| detector | " + " | ".join(f"{c} bin" for c in columns) + " | "
             + " | ".join(f"{c} obstacle" for c in columns) + " |")
     out = [head, "|---" * (1 + 2 * len(columns)) + "|"]
-    for spec in SPECS:
-        bins = [cell(results[c]["bin"][spec]["pd_at_pfa"]["0.005"]) for c in columns]
-        obs = [cell(results[c]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL])
+    for row in ROWS:
+        bins = [cell(results[c]["bin"][row]["pd_at_pfa"]["0.005"]) for c in columns]
+        obs = [cell(results[c]["obstacle"][row]["pd_at_false_per_frame"][OBSTACLE_LEVEL])
                for c in columns]
-        out.append(f"| `{spec.replace(',' + W, '')}` | " + " | ".join(bins + obs) + " |")
+        out.append(f"| `{row}` | " + " | ".join(bins + obs) + " |")
     return "\n".join(out)
 
 
@@ -103,7 +116,7 @@ def figure(results: dict, path: Path) -> None:
     for spec in PLOTTED:
         style = "--" if spec.endswith("peak=1") else "-"
         width = 2.5 if spec in ("fused", "peaks") else 1.5
-        name = spec.replace("," + W, "")
+        name = spec
         bins = [results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0
                 for d in DIFFICULTIES]
         obs = [results[f"aisle@{d:g}"]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL] or 0.0
@@ -141,12 +154,14 @@ def main() -> int:
         figure(saved["results"], out / "figures" / "difficulty.png")
         return 0
     results = {}
+    specs = {scene: specs_of(tune(scene)) for scene in ("aisle", "people")}
     for d in DIFFICULTIES:
         print(f"aisle at difficulty {d:g}:", file=sys.stderr)
         results[f"aisle@{d:g}"] = both_levels(*pooled(
-            [dataset("aisle", s, args.frames, d) for s in AISLE_SEEDS]))
+            [dataset("aisle", s, args.frames, d) for s in AISLE_SEEDS]), specs["aisle"])
     print("people:", file=sys.stderr)
-    results["people"] = both_levels(*pooled([dataset("people", 2022, args.frames)]))
+    results["people"] = both_levels(*pooled([dataset("people", 2022, args.frames)]),
+                                    specs["people"])
     (out / "results").mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     slim = {name: {level: {spec: {k: det[k] for k in ("pd_at_pfa", "pd_at_false_per_frame")
@@ -154,8 +169,11 @@ def main() -> int:
                    for level, by in r.items()} for name, r in results.items()}
     (out / "results" / "beyond.json").write_text(json.dumps(
         {"frames_per_seed": args.frames, "aisle_seeds": list(AISLE_SEEDS), "people_seed": 2022,
-         "results": slim}, indent=1))
+         "specs": specs, "results": slim}, indent=1))
     md = table(results, [f"aisle@{d:g}" for d in DIFFICULTIES] + ["people"])
+    md += "\n\nSpecs: " + "; ".join(
+        f"{scene}: " + ", ".join(f"`{specs[scene][f]}`" for f in ("os", "cha", "or", "tsln"))
+        for scene in specs)
     (out / "results" / "beyond-tables.md").write_text(md + "\n")
     figure(results, out / "figures" / "difficulty.png")
     print(md)
