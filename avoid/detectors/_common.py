@@ -56,14 +56,14 @@ def check_window(n_bins: int, train: int, guard: int) -> None:
 
 
 def mirror_pad(x: np.ndarray, half: int) -> np.ndarray:
-    """Pad the bin axis by ``half`` bins on each side, mirrored about the edge bins.
+    """Pad the bin axis (the last) by ``half`` bins on each side, mirrored about the edge bins.
 
     The mirror excludes the edge bin itself (numpy's ``reflect``): bin -1 is bin 1.
     """
     if half == 0:
         return x.copy()
-    # the same as np.pad(x, ((0, 0), (half, half)), mode="reflect"), without its overhead
-    return np.concatenate([x[:, half:0:-1], x, x[:, -2 : -half - 2 : -1]], axis=1)
+    # the same as np.pad(x, [(0, 0), ..., (half, half)], mode="reflect"), without its overhead
+    return np.concatenate([x[..., half:0:-1], x, x[..., -2 : -half - 2 : -1]], axis=-1)
 
 
 def training_cells(x: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.ndarray]:
@@ -123,11 +123,7 @@ def window_sums(a: np.ndarray, train: int, guard: int) -> tuple[np.ndarray, np.n
     """
     half = train + guard
     n = a.shape[-1]
-    if a.ndim == 2:
-        padded = mirror_pad(a, half)
-    else:
-        padded = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(half, half)], mode="reflect")
-    sums = block_sums(padded, train)
+    sums = block_sums(mirror_pad(a, half), train)
     # In padded coordinates the CUT n sits at n + half: its left block starts at n, its right
     # block at n + train + 2 guard + 1.
     start_r = train + 2 * guard + 1

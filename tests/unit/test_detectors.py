@@ -31,6 +31,9 @@ class TestWindows:
         x = rng.random((3, 40))
         expect = np.pad(x, ((0, 0), (half, half)), mode="reflect")
         np.testing.assert_array_equal(mirror_pad(x, half), expect)
+        cube = rng.random((2, 3, 40))  # any leading axes: the bin axis is the last
+        expect = np.pad(cube, ((0, 0), (0, 0), (half, half)), mode="reflect")
+        np.testing.assert_array_equal(mirror_pad(cube, half), expect)
 
     def test_window_sums_match_training_cells(self, rng):
         x = rng.random((3, 40))
