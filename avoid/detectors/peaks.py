@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoid.detectors._common import as_profiles, by_chunks, kernel_library
+from avoid.detectors._common import TINY, as_profiles, by_chunks, kernel_library
 from avoid.errors import SpecError
 
 MODES = ("abs", "rel", "log")
@@ -149,8 +149,7 @@ KERNEL = _load_kernel()
 def _bases_kernel(x: np.ndarray, wlen: int) -> tuple[np.ndarray, np.ndarray]:
     x = np.ascontiguousarray(x, dtype=np.float64)
     left, right = np.empty(x.shape), np.empty(x.shape)
-    if KERNEL(x, x.shape[0], x.shape[1], int(wlen), left, right) != 0:
-        raise MemoryError("peaks: the C kernel could not allocate its stack")
+    KERNEL(x, x.shape[0], x.shape[1], int(wlen), left, right)
     return left, right
 
 
@@ -173,7 +172,7 @@ def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = 
         value = 1.0 - base / np.where(x > 0, x, 1.0)
     else:
         with np.errstate(divide="ignore"):  # non-peak zeros; masked below
-            value = 20.0 * np.log10(x / np.maximum(base, 1e-12))
+            value = 20.0 * np.log10(x / np.maximum(base, TINY))
     return np.where(peaks, value, 0.0)
 
 
