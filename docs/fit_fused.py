@@ -52,8 +52,8 @@ sys.path.insert(0, str(ROOT))
 
 from avoid.detectors import fused  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from replay.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
-                        roc_curve)
+from replay.roc import (_near_mask, obstacle_roc_curve, pd_at_false_per_frame,  # noqa: E402
+                        pd_at_pfa, roc_curve)
 
 FIT_SEEDS = (7001, 7002, 7003)
 TOLERANCE = 5
@@ -74,15 +74,6 @@ def simulate(scene: str, seed: int, frames: int, difficulty: float, kwargs: dict
     made = [sim.frame(i) for i in range(frames)]
     return (np.stack([f.profile for f, _ in made]).astype(np.float64),
             [t.labels.astype(np.int64) for _, t in made])
-
-
-def near_labels(is_peak: np.ndarray, labels) -> np.ndarray:
-    """bool per peak (row-major): within ``TOLERANCE`` bins of a label of its frame."""
-    near = np.zeros(is_peak.shape, dtype=bool)
-    for i, lab in enumerate(labels):
-        for b in lab:
-            near[i, max(b - TOLERANCE, 0): b + TOLERANCE + 1] = True
-    return near[is_peak]
 
 
 def logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3) -> np.ndarray:
@@ -175,7 +166,9 @@ def main() -> int:
                 print(f"  {used[-1]}: {is_peak.sum()} peaks ({time.perf_counter() - t0:.0f} s)",
                       file=sys.stderr)
     x = np.concatenate([f for _, _, f, _ in sets])
-    y = np.concatenate([near_labels(is_peak, lab) for _, is_peak, _, lab in sets])
+    # a peak within the ROC tolerance of a label: the protocol's own near-label mask
+    y = np.concatenate([_near_mask(lab, is_peak.shape[1], TOLERANCE)[is_peak]
+                        for _, is_peak, _, lab in sets])
     w0 = logistic(x, y)
     weights, start, best = search(sets, w0, args.iterations)
     text = f'''"""Fitted parameters of the ``fused`` detector (`avoid.detectors.fused`).
