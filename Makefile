@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo demo-roc bench results clean fuzz
+.PHONY: test demo demo-roc bench results clean fuzz thresholds
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
@@ -43,3 +43,9 @@ results: $(STAMP)
 
 clean:
 	rm -rf $(VENV) demo build
+
+# The calibrated thresholds of the detectors (avoid/detectors/thresholds.json), ~30 s; after a
+# change to a detector's code or defaults (a test says when the table is stale).
+# SPECS="a b" adds specs to the table.
+thresholds: $(STAMP)
+	$(BIN)/python -m radar_driver.sim.threshold_table $(if $(SPECS),--add $(SPECS))
