@@ -118,8 +118,10 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
     from mavlink.bridge import BridgeLogic
     from radar_driver.source import SourceSpec
     from replay.source import McapSource
+    from service.config import with_threshold
     from service.runner import Pipeline, bridge_params, make_logger
 
+    cfg = with_threshold(cfg)  # the replayed log records the threshold used, as a run does
     paths = expand_paths(paths)
     logged = logged_obstacle_distance(paths)
     source = McapSource(SourceSpec("mcap", [str(p) for p in paths], {"speed": "0"}))

@@ -34,8 +34,8 @@ def _logging() -> None:
 def run_cli(args) -> int:
     from service.runner import run
 
+    _logging()  # first: a dropped detector.threshold is a WARNING of the config loader
     cfg = _config(args)
-    _logging()
     stats = run(cfg, duration_s=args.duration)
     print(f"done: {stats.line(__import__('time').time_ns())}", file=sys.stderr)
     return 0
@@ -44,6 +44,6 @@ def run_cli(args) -> int:
 def node_cli(args) -> int:
     from service.runner import run_node
 
-    cfg = _config(args)
     _logging()
+    cfg = _config(args)
     return run_node(args.name, cfg, duration_s=args.duration)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import logging
 import math
 import os
 import re
@@ -40,10 +41,11 @@ class ConfigError(RadarAvoidError, ValueError):
 
 def _key(default: Any, description: str, *, unit: str = "", min: float | None = None,
          max: float | None = None, choices: tuple[str, ...] = (), pattern: str = "",
-         secret: bool = False) -> Any:
-    """A dataclass field with the metadata the loader checks and the docs show."""
+         secret: bool = False, unset: bool = False) -> Any:
+    """A dataclass field with the metadata the loader checks and the docs show; ``unset``: a
+    float whose NaN (the default) means "not set"."""
     meta = {"description": description, "unit": unit, "min": min, "max": max,
-            "choices": choices, "pattern": pattern, "secret": secret}
+            "choices": choices, "pattern": pattern, "secret": secret, "unset": unset}
     return field(default=default, metadata=meta)
 
 
@@ -77,9 +79,21 @@ class DetectorSection:
 
     spec: str = _key("fused", "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
                      "avoid.detectors; why fused: README, Detectors)")
-    threshold: float = _key(3.4, "Decision threshold on the detector statistic (fused: 1 "
-                            "false obstacle per frame on simulated aisle validation data, "
-                            "README)")
+    pfa: float = _key(1e-3, "Per-bin false-alarm rate: the threshold is the spec's calibrated "
+                      "threshold for this rate on noise-only profiles of detector.noise "
+                      "(avoid/detectors/thresholds.json, `make thresholds`), interpolated in "
+                      "log pfa", min=1e-5, max=1e-1)
+    noise: str = _key("exponential", "Noise statistics the threshold is calibrated on: "
+                      "exponential (linear magnitude of complex Gaussian noise: the simulator, "
+                      "DCA1000 raw ADC), ti-q9 (TI demo's log2 Q9 logMagRange, averaged over "
+                      "4 antennas), lognormal (5.6 dB)",
+                      choices=("exponential", "lognormal", "ti-q9"))
+    threshold: float = _key(math.nan, "Explicit threshold on the detector statistic instead of "
+                            "the calibrated one; nan = unset. It belongs to its spec: it applies "
+                            "only when set in the same or a later layer (defaults < file < "
+                            "environment < --set) than detector.spec, detector.pfa and "
+                            "detector.noise, else it is dropped with a WARNING naming both. A "
+                            "spec with neither is refused at start", unset=True)
 
 
 @dataclass(frozen=True)
@@ -303,6 +317,8 @@ def _check(value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
         if isinstance(value, bool) or not isinstance(value, int if tp is int else (int, float)):
             raise bad
         value = tp(value)
+        if meta.get("unset") and math.isnan(value):
+            return math.nan  # the default's own object, so that an unset config compares equal
         if not math.isfinite(value):
             raise bad
         if (meta["min"] is not None and value < meta["min"]) or (
@@ -362,7 +378,7 @@ class _Layers:
         parts = {name: cls(**self.values.get(name, {})) for name, cls in self.sections.items()}
         config = Config(**parts)
         _cross_check(config, self)
-        return config
+        return _check_threshold(config, self)
 
 
 def _cross_check(config: Config, layers: _Layers) -> None:
@@ -401,6 +417,60 @@ def _check_spec(config: Config, origin: Mapping[str, str]) -> None:
             parse(value)
         except RadarAvoidError as exc:
             raise ConfigError(f"{origin.get(key, 'defaults')}: {key}: {exc}") from None
+
+
+def _layer(origin: str | None) -> int:
+    """Rank of a value's origin: 0 defaults, 1 the file, 2 the environment, 3 --set."""
+    if not origin or origin == "defaults":
+        return 0
+    if origin.startswith("--set "):
+        return 3
+    return 2 if origin.startswith("environment ") else 1
+
+
+_THRESHOLD_OWNERS = ("detector.spec", "detector.pfa", "detector.noise")
+
+
+def _check_threshold(config: Config, layers: _Layers) -> Config:
+    """An explicit detector.threshold belongs to its spec: dropped (WARNING) when the spec, the
+    pfa or the noise kind was set in a later layer; then the threshold must resolve."""
+    d = config.detector
+    origin = layers.origin
+    if not math.isnan(d.threshold):
+        mine = origin.get("detector.threshold", "defaults")
+        later = [k for k in _THRESHOLD_OWNERS if _layer(origin.get(k)) > _layer(mine)]
+        if later:
+            logging.getLogger("radar_avoid.config").warning(
+                "%s: detector.threshold = %s dropped: %s set %s in a later layer; the "
+                "threshold of %s is its calibrated one at pfa %g", mine,
+                _fmt_num(d.threshold), " and ".join(later),
+                " and ".join(f"by {origin[k]}" for k in later), d.spec, d.pfa)
+            config = dataclasses.replace(config, detector=dataclasses.replace(
+                d, threshold=math.nan))
+    try:
+        resolve_threshold(config.detector)
+    except RadarAvoidError as exc:
+        key = max(_THRESHOLD_OWNERS, key=lambda k: layers.order.get(k, 0))
+        raise ConfigError(f"{origin.get(key, 'defaults')}: {key}: {exc}") from None
+    return config
+
+
+def resolve_threshold(detector: DetectorSection) -> float:
+    """The detector's threshold: the explicit one, else the calibrated one of its spec at its
+    pfa and noise kind (`avoid.detectors.thresholds.calibrated_threshold`; raises
+    `ThresholdError`). The one function `avoid run`, `avoid node` and `avoid replay` use."""
+    if not math.isnan(detector.threshold):
+        return float(detector.threshold)
+    from avoid.detectors.thresholds import calibrated_threshold
+
+    return calibrated_threshold(detector.spec, detector.pfa, detector.noise)
+
+
+def with_threshold(config: Config) -> Config:
+    """``config`` with detector.threshold resolved (`resolve_threshold`): what a run logs, so
+    that a replay of the log uses the very threshold the run did."""
+    return dataclasses.replace(config, detector=dataclasses.replace(
+        config.detector, threshold=resolve_threshold(config.detector)))
 
 
 def _watchdog_from_env(env: Mapping[str, str]) -> float | None:

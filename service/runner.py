@@ -26,7 +26,7 @@ from avoid.obstacles import ObstacleParams
 from avoid.sectors import SectorMapper, SectorParams
 from mavlink.encode import obstacle_distance_time_usec
 from service import wire
-from service.config import Config
+from service.config import Config, resolve_threshold, with_threshold
 from service.topics import key
 
 log = logging.getLogger("radar_avoid.service")
@@ -41,9 +41,20 @@ def _mount(cfg: Config) -> Mount:
 
 
 def make_detector(cfg: Config) -> DetectorNode:
-    return DetectorNode(cfg.detector.spec, cfg.detector.threshold,
+    """The detector node, its threshold resolved once here (`resolve_threshold`)."""
+    return DetectorNode(cfg.detector.spec, resolve_threshold(cfg.detector),
                         ObstacleParams(beamformer=cfg.obstacles.beamformer,
                                        fov_rad=math.radians(cfg.obstacles.fov_deg)))
+
+
+def _resolved(cfg: Config) -> Config:
+    """The config with its detector threshold resolved, logged once at start (and so written to
+    the MCAP file's config.toml, which `avoid replay` reads back)."""
+    out = with_threshold(cfg)
+    d = cfg.detector
+    how = "explicit" if not math.isnan(d.threshold) else f"calibrated: pfa {d.pfa:g}, {d.noise} noise"
+    log.info("detector %s: threshold %.6g (%s)", d.spec, out.detector.threshold, how)
+    return out
 
 
 def make_sectors(cfg: Config) -> SectorNode:
@@ -380,6 +391,7 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
     """`avoid run`: the whole pipeline until SIGTERM/SIGINT or ``duration_s``."""
     from service.notify import Notifier
 
+    cfg = _resolved(cfg)
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
     source = make_source(cfg).open()
@@ -440,6 +452,7 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
         from service.config import ConfigError
 
         raise ConfigError(f"unknown node {name!r}; known: {', '.join(NODES)}")
+    cfg = _resolved(cfg)
     stop = _Stop()
     t_end = None if duration_s is None else time.monotonic() + duration_s
     bus = Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
