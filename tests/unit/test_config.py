@@ -89,7 +89,7 @@ class TestPrecedence:
         env = {"AVOID_ZENOH_ENABLED": "no", "AVOID_RADAR_RADAR_ID": "42",
                "AVOID_MAVLINK_SYSTEM_ID": "0"}
         config = load_config(None, env, ["log.enabled=false", "radar.source=sim:aisle,seed=3",
-                                         'detector.spec="os:k=0.5"'])
+                                         'detector.spec="os:k=0.5"', "detector.threshold=3"])
         assert config.zenoh.enabled is False
         assert config.radar.radar_id == "42"  # a string key stays a string
         assert config.mavlink.system_id == 0
@@ -98,7 +98,8 @@ class TestPrecedence:
         assert config.detector.spec == "os:k=0.5"
 
     def test_value_with_equals_sign(self):
-        config = load_config(None, {}, ["detector.spec=cha:m=0.2,train=10,guard=5"])
+        config = load_config(None, {}, ["detector.spec=cha:m=0.2,train=10,guard=5",
+                                        "detector.threshold=2.5"])
         assert config.detector.spec == "cha:m=0.2,train=10,guard=5"
 
 
@@ -197,8 +198,10 @@ class TestErrors:
                    r"got '0'$", overrides=["mavlink.rate_hz=0"])
 
     def test_not_finite(self):
-        self.check(r"detector\.threshold: expected a number, got 'nan'",
-                   overrides=["detector.threshold=nan"])
+        self.check(r"detector\.threshold: expected a number, got 'inf'",
+                   overrides=["detector.threshold=inf"])
+        self.check(r"sectors\.hold_s: expected a number in \[0, 10\], got 'nan'",
+                   overrides=["sectors.hold_s=nan"])
 
     def test_choice(self):
         self.check(r"obstacles\.beamformer: expected one of 'bartlett', 'capon', got 'music'",
