@@ -295,7 +295,7 @@ def calibrate_table(specs=CALIBRATED_SPECS, clutter: np.ndarray | None = None,
 # -- the stored table and its lookup ------------------------------------------------------
 
 @functools.lru_cache(maxsize=4)
-def _load(path: str) -> dict:
+def _load(path: str, stamp: tuple) -> dict:
     try:
         with open(path) as fh:
             return json.load(fh)
@@ -305,7 +305,13 @@ def _load(path: str) -> dict:
 
 def load_table(path: str | Path | None = None) -> dict:
     """The stored table (``thresholds.json`` next to this module unless ``path``)."""
-    return _load(str(path or TABLE_PATH))
+    path = str(path or TABLE_PATH)
+    try:
+        st = Path(path).stat()
+        stamp = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        stamp = ()
+    return _load(path, stamp)  # read again when the file changed
 
 
 def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exponential",
@@ -329,7 +335,7 @@ def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exp
     if entry is None:
         raise ThresholdError(f"{spec}: no calibrated threshold (the table holds "
                              f"{len(table['entries'])} specs; add it with `make thresholds "
-                             f"SPECS={canon}`) and no explicit detector.threshold")
+                             f"SPECS='{canon}'`) and no explicit detector.threshold")
     kind = entry["kinds"][noise]
     x = np.log(grid)
     i = int(np.clip(np.searchsorted(x, math.log(pfa)), 1, len(grid) - 1))
