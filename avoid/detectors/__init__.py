@@ -16,7 +16,7 @@ family     score                                                       paper
 ``or``     (CUT - mu) / sigma after truncation (outlier-robust CFAR)   eqs. (3)-(6)
 ``tsln``   (ln CUT - mu_ln) / sigma_ln, truncated log-normal CFAR      eq. (7)
 ``cha``    CUT / censored harmonic mean of the training cells          eq. (8)
-``safa``   L-inf distance of the one-hot code to the weighted centroid eqs. (16)-(21)
+``safa``   one-hot code minus the weighted centroid (reference code)  eqs. (16)-(21)
 ``peaks``  prominence of each local maximum, 0 elsewhere               (scipy's)
 ``fused``  fitted linear score of prominence, level, CA/GO/SO ratios   fitted on sim
 =========  ==========================================================  ===============
@@ -88,6 +88,7 @@ class Family:
     fn: Callable[..., np.ndarray]
     params: dict[str, Param]
     summary: str
+    check: Callable[[dict[str, Any]], str | None] | None = None  # a reason when params clash
 
 
 _WINDOW = {
@@ -128,11 +129,16 @@ DETECTORS: dict[str, Family] = {
         safa.score_safa,
         {
             **_WINDOW,
-            "D": Param(int, 15, low=2, high=256, doc="one-hot levels, eq. (21)"),
+            "D": Param(int, 9, low=2, high=256, doc="one-hot levels, eq. (21)"),
             "weights": Param(str, "centroid", choices=("centroid", "uniform"), doc="eq. (16) or (14)"),
-            "norm": Param(str, "linf", choices=("linf", "l2"), doc="norm of eq. (20)"),
+            "norm": Param(str, "linf", choices=("linf", "l2"), doc="norm of eq. (20) (l2: slots only)"),
+            "quant": Param(str, "paper", choices=("paper", "slots"),
+                           doc="paper: the reference code's quantiser and weights; slots: "
+                               "uniform slots, mirrored borders"),
         },
         "one-hot KRX-derived detector of Safa et al. 2021",
+        lambda p: ("norm=l2 needs quant=slots (the reference code's score is a signed maximum)"
+                   if p["quant"] == "paper" and p["norm"] != "linf" else None),
     ),
     "peaks": Family(
         "peaks",
@@ -189,6 +195,9 @@ def parse_spec(spec: str | DetectorSpec) -> DetectorSpec:
         if key not in family.params:
             raise SpecError(f"{name}: unknown parameter {key!r}; known: {', '.join(family.params)}")
         params[key] = family.params[key].parse(name, key, value.strip())
+    reason = family.check(params) if family.check is not None else None
+    if reason:
+        raise SpecError(f"{name}: {reason}")
     return DetectorSpec(name, params, text)
 
 

@@ -77,6 +77,66 @@ int safa_score(const double *x, int64_t frames, int64_t bins, int64_t train, int
     return 0;
 }
 
+/* The detector as the paper's reference code computes it (safa.py, quant="paper"): the slot of
+ * a normalised magnitude is round((1 - xi) D) + 1, one-hot when below D, else the zero code;
+ * the weights of CUT i are 1 - x_j / max(window) over the window clipped at the borders (no
+ * mirror), with the G + 1 cells [z0, z0 + G] zeroed, z0 = i - G inside and min(i, train) near
+ * the left border; normalised to sum 1. Score: 1 - N[slot(i)] for a one-hot CUT, 0 for a zero
+ * one or when no weight is left. x: [frames, bins] normalised; out: [frames, bins]. */
+static inline int64_t paper_slot(double xi, int64_t D) {
+    /* numpy's round is half-to-even, as C99's nearbyint in the default rounding mode */
+    return (int64_t)nearbyint((1.0 - xi) * (double)D) + 1;
+}
+
+int safa_paper_score(const double *x, int64_t frames, int64_t bins, int64_t train,
+                     int64_t guard, int64_t D, int64_t centroid, double *out) {
+    if (D < 2 || D > MAX_LEVELS || train < 1 || guard < 0 || bins > 4096) return -1;
+    const int64_t half = train + guard;
+    int64_t slot[4096];
+    for (int64_t f = 0; f < frames; ++f) {
+        const double *row = x + f * bins;
+        double *res = out + f * bins;
+        for (int64_t j = 0; j < bins; ++j) slot[j] = paper_slot(row[j], D);
+        for (int64_t i = 0; i < bins; ++i) {
+            const int64_t c = slot[i];
+            res[i] = 0.0;
+            if (c >= D) continue; /* the zero code: max_n (0 - N_n) = 0, N_0 being 0 */
+            const int64_t lo = i - half > 0 ? i - half : 0;
+            const int64_t hi = i + half < bins - 1 ? i + half : bins - 1;
+            const int64_t z0 = i >= half ? i - guard : (i < train ? i : train);
+            /* one pass: sum_j (1 - x_j / peak) = n - S / peak over the kept cells, and the
+             * same over the kept cells of the CUT's slot */
+            double peak = 0.0, sum_kept = 0.0, sum_same = 0.0;
+            int64_t n_kept = 0, n_same = 0;
+            const int64_t z1 = z0 + guard; /* zeroed: [z0, z1], inside [lo, hi] */
+            for (int64_t j = z0; j <= z1; ++j) peak = row[j] > peak ? row[j] : peak;
+            for (int k = 0; k < 2; ++k) {
+                const int64_t a = k ? z1 + 1 : lo, b = k ? hi : z0 - 1;
+                for (int64_t j = a; j <= b; ++j) {
+                    const double v = row[j];
+                    const int same_slot = slot[j] == c;
+                    peak = v > peak ? v : peak;
+                    sum_kept += v;
+                    n_same += same_slot;
+                    sum_same += same_slot ? v : 0.0;
+                }
+                n_kept += b >= a ? b - a + 1 : 0;
+            }
+            if (!(peak > 0.0)) continue;
+            double gamma, same;
+            if (centroid) {
+                gamma = (double)n_kept - sum_kept / peak;
+                same = (double)n_same - sum_same / peak;
+            } else {
+                gamma = (double)n_kept;
+                same = (double)n_same;
+            }
+            if (gamma > 1e-12 * (double)(n_kept + 1)) res[i] = 1.0 - same / gamma;
+        }
+    }
+    return 0;
+}
+
 /* Bases of every peak of every profile (avoid/detectors/peaks.py, the same definitions):
  * a peak is an interior bin above its left and not below its right neighbour; its left
  * (right) base is the lowest bin between it and the nearest strictly higher bin on that

@@ -1,4 +1,15 @@
-"""The one-hot, KRX-derived detector of Safa et al. 2021 (sec. IV, eqs. (14)-(21))."""
+"""The one-hot, KRX-derived detector of Safa et al. 2021 (sec. IV, eqs. (14)-(21)).
+
+Two quantisers, chosen by ``quant``:
+
+- ``paper`` (the default): the detector as the paper's reference script computes it
+  (``DetectorAssessment.py`` of the authors' public RadarDetector repository), which is what
+  its published ROC comes from; see `score_safa_paper`.
+- ``slots``: eq. (21) read as D uniform slots from the top, with mirrored borders and the
+  centroid of eqs. (16)-(19) over the training cells only; see `onehot_level`. It was this
+  project's reading of the printed equations before the reference code was checked; on real
+  data it loses (at D = 15 its floor P_FA is above 0.5 %), and it stays for comparison.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +24,7 @@ from avoid.detectors._common import (
     kernel_library,
     mirror_pad,
 )
+from avoid.errors import SpecError
 
 _CHUNK_FRAMES = 64  # bounds the [frames, D, bins] working set (about 2 MB at D = 15)
 _EPS_WEIGHT = 1e-9  # keeps Gamma > 0 when every training cell is at the frame's maximum
@@ -40,6 +52,65 @@ def onehot_level(xi: np.ndarray, D: int) -> np.ndarray:
     level = scaled.astype(np.uint8)
     np.minimum(level, D - 1, out=level)
     return level
+
+
+def onehot_period(xi: np.ndarray, D: int) -> np.ndarray:
+    """Quantiser of the reference code: the one-hot index of each normalised magnitude.
+
+    ``period = round((1 - xi) D) + 1`` (numpy's half-to-even rounding); Phi(xi) is the
+    one-hot vector of length D at index ``period`` when ``period < D``, else the zero vector.
+    Index 0 is never used, so a one-hot code has D - 1 possible positions, and magnitudes with
+    ``(1 - xi) D >= D - 1.5`` (roughly xi < 1.5 / D) code to zero. Returns int64.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> onehot_period(np.array([1.0, 0.8, 0.3, 0.1, 0.0]), 9).tolist()
+    [1, 3, 7, 9, 10]
+    """
+    return np.round((1.0 - np.asarray(xi, dtype=np.float64)) * D).astype(np.int64) + 1
+
+
+def _zeroed_start(n_bins: int, train: int, guard: int) -> np.ndarray:
+    """First of the ``guard + 1`` cells the reference code zeroes around each CUT.
+
+    Inside the profile it is ``i - guard``: the CUT and the ``guard`` cells before it; the
+    ``guard`` cells after the CUT keep their weights. Near the left border (``i < train +
+    guard``) the zeroed block is ``[min(i, train), min(i, train) + guard]``, which still holds
+    the CUT. This is the reference script's indexing, kept as it is because its ROC depends
+    on it.
+    """
+    i = np.arange(n_bins)
+    half = train + guard
+    return np.where(i >= half, i - guard, np.minimum(i, train))
+
+
+def _score_paper_numpy(x: np.ndarray, train: int, guard: int, D: int, weights: str
+                       ) -> np.ndarray:
+    n_frames, n_bins = x.shape
+    half = train + guard
+    offsets = np.arange(-half, half + 1)
+    j = np.arange(n_bins)[:, None] + offsets[None, :]  # [bins, window] global indexes
+    inside = (j >= 0) & (j < n_bins)
+    z0 = _zeroed_start(n_bins, train, guard)[:, None]
+    used = inside & ~((j >= z0) & (j <= z0 + guard))
+    jc = np.clip(j, 0, n_bins - 1)
+    period = onehot_period(x, D)
+    out = np.empty_like(x)
+    for start in range(0, n_frames, _CHUNK_FRAMES):
+        xs = x[start : start + _CHUNK_FRAMES]
+        ps = period[start : start + _CHUNK_FRAMES]
+        win = xs[:, jc]  # [frames, bins, window]
+        peak = np.where(inside, win, 0.0).max(axis=2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = 1.0 - win / peak[:, :, None] if weights == "centroid" else np.ones_like(win)
+        w = np.where(used & np.isfinite(w), w, 0.0)
+        gamma = w.sum(axis=2)
+        same = np.where(ps[:, jc] == ps[:, :, None], w, 0.0).sum(axis=2)
+        coded = (ps < D) & (gamma > 0.0) & (peak > 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[start : start + _CHUNK_FRAMES] = np.where(coded, 1.0 - same / gamma, 0.0)
+    return out
 
 
 class _Workspace:
@@ -118,6 +189,31 @@ KERNEL = _load_kernel()
 _KERNEL_MAX_PADDED = 4096  # the kernel's stack buffers
 
 
+def _load_paper_kernel():
+    lib = kernel_library()
+    if lib is None or not hasattr(lib, "safa_paper_score"):
+        return None
+    fn = lib.safa_paper_score
+    dbl = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    i64 = ctypes.c_int64
+    fn.argtypes = [dbl, i64, i64, i64, i64, i64, i64, dbl]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+PAPER_KERNEL = _load_paper_kernel()
+
+
+def _score_paper_kernel(x, train, guard, D, weights) -> np.ndarray:
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty(x.shape, np.float64)
+    status = PAPER_KERNEL(x, x.shape[0], x.shape[1], train, guard, D,
+                          int(weights == "centroid"), out)
+    if status != 0:  # parameters are checked before; a failure here is a bug
+        raise RuntimeError(f"safa paper kernel failed with status {status}")
+    return out
+
+
 def _score_kernel(x, train, guard, D, weights, norm) -> np.ndarray:
     padded = np.ascontiguousarray(mirror_pad(x, train + guard))
     out = np.empty(x.shape, np.float64)
@@ -143,11 +239,103 @@ def score_safa(
     *,
     train: int = 10,
     guard: int = 5,
+    D: int = 9,
+    weights: str = "centroid",
+    norm: str = "linf",
+    quant: str = "paper",
+) -> np.ndarray:
+    """Score of the proposed detector, eq. (20), with either quantiser.
+
+    ``quant="paper"`` (the default) is `score_safa_paper`, the reference code's detector;
+    ``weights`` may then be ``centroid`` or ``uniform`` and ``norm`` must be ``linf``.
+    ``quant="slots"`` is `score_safa_slots`, which also takes ``norm="l2"``.
+    """
+    if quant == "paper":
+        if norm != "linf":
+            raise SpecError("safa: norm=l2 exists only with quant=slots (the reference code "
+                            "scores max_n (Phi_n - N_n))")
+        return score_safa_paper(profiles, train=train, guard=guard, D=D, weights=weights)
+    if quant != "slots":
+        raise SpecError(f"safa: quant={quant!r} is not one of paper, slots")
+    return score_safa_slots(profiles, train=train, guard=guard, D=D, weights=weights, norm=norm)
+
+
+def score_safa_paper(profiles, *, train: int = 10, guard: int = 5, D: int = 9,
+                     weights: str = "centroid") -> np.ndarray:
+    """The paper's detector as its reference code computes it: max_n (Phi(x)_n - N_n).
+
+    Parameters
+    ----------
+    profiles : array_like, shape (frames, bins)
+        Linear magnitudes; each frame is normalised to max 1.
+    train, guard : int
+        Training and guard cells on each side of the cell under test.
+    D : int
+        Length of the one-hot code, eq. (21) as the reference code implements it
+        (`onehot_period`). The reference script uses D = 7; D = 9 is this family's default.
+    weights : {"centroid", "uniform"}
+        ``centroid``: the adaptive weights of the reference code (below); ``uniform``: every
+        kept cell weighs the same (the ablation of eq. (14)).
+
+    Returns
+    -------
+    ndarray, shape (frames, bins)
+        In [0, 1]; a bin is detected where it exceeds T_2 (the paper sweeps 0.7-0.956).
+
+    Notes
+    -----
+    Where the printed equations are ambiguous, the reference code decides:
+
+    - *Quantiser* (eq. (21)): ``period = round((1 - xi) D) + 1``; Phi is one-hot at index
+      ``period`` when ``period < D``, else the zero vector (`onehot_period`).
+    - *Weights* (eqs. (16)-(19)): for the CUT i, the window ``[i - train - guard, i + train +
+      guard]`` is clipped at the profile's borders (no mirroring); every cell j of it gets
+      ``1 - x_j / max(window)``, the maximum taken over the whole window, CUT and guard cells
+      included; then the CUT and the ``guard`` cells *before* it are zeroed (inside the
+      profile; near the left border the block starts at ``min(i, train)``, see
+      `_zeroed_start`), and the weights are normalised to sum 1. The ``guard`` cells after
+      the CUT keep their weights: the code does so, and its ROC depends on it.
+    - *Score* (eq. (20)): the code detects bin i where ``Phi(x_i)_n - N_n > T_2`` for some n,
+      N = sum_j w_j Phi(x_j): a signed maximum, not the L-infinity norm. For a one-hot CUT at
+      index c it is ``1 - N_c``; for a zero CUT it is 0 (N_0 = 0), so a bin that codes to
+      zero is never detected.
+    - *Degenerate windows*: when no weight is left (every kept cell at the window maximum) the
+      code divides by zero and never detects; the score is then 0.
+
+    A C kernel (``_safa_kernel.c``: ``safa_paper_score``) computes it in O(L (train +
+    guard)); the numpy path gives the same scores where the kernel is not built.
+
+    References
+    ----------
+    A. Safa et al., "A Low-Complexity Radar Detector Outperforming OS-CFAR for Indoor Drone
+    Obstacle Avoidance", IEEE JSTARS 14, 2021, sec. IV and its public reference script.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.full((1, 32), 0.05); p[0, 16] = 1.0; p[0, 8] = 0.3
+    >>> s = score_safa_paper(p, train=4, guard=1, D=9)
+    >>> [round(float(v), 3) for v in s[0, [16, 8, 0]]]
+    [1.0, 1.0, 0.0]
+    """
+    x = as_profiles(profiles)
+    check_window(x.shape[1], train, guard)
+    if PAPER_KERNEL is not None and x.shape[1] <= _KERNEL_MAX_PADDED:
+        return _score_paper_kernel(x, train, guard, D, weights)
+    return _score_paper_numpy(x, train, guard, D, weights)
+
+
+def score_safa_slots(
+    profiles,
+    *,
+    train: int = 10,
+    guard: int = 5,
     D: int = 15,
     weights: str = "centroid",
     norm: str = "linf",
 ) -> np.ndarray:
-    """Score of the proposed detector: ||Phi(xi) - N_Phi^m||_p of eq. (20).
+    """Score of the proposed detector with the uniform-slot quantiser (``quant=slots``):
+    ||Phi(xi) - N_Phi^m||_p of eq. (20).
 
     Parameters
     ----------
@@ -190,7 +378,7 @@ def score_safa(
     --------
     >>> import numpy as np
     >>> p = np.full((1, 32), 0.05); p[0, 16] = 1.0; p[0, 8] = 0.3
-    >>> s = score_safa(p, train=4, guard=1, D=9)
+    >>> s = score_safa_slots(p, train=4, guard=1, D=9)
     >>> [round(float(v), 3) for v in s[0, [16, 8, 0]]]
     [1.0, 1.0, 0.0]
     """

@@ -36,7 +36,7 @@ def test_real_process_bad_spec_no_traceback(tmp_path):
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "avoid roc: error: safa: unknown parameter 'Q'; known: train, guard, D, weights, norm, peak"
+    assert proc.stderr.strip() == "avoid roc: error: safa: unknown parameter 'Q'; known: train, guard, D, weights, norm, quant, peak"
     assert "Traceback" not in proc.stderr
 
 

@@ -37,7 +37,7 @@ def detect_frame(scene, spec, threshold, seed=3):
     return frame_obstacles(frame, s > threshold, s, spec), truth
 
 
-@pytest.mark.parametrize("spec, threshold", [("safa:D=15,train=10,guard=5", 0.95),
+@pytest.mark.parametrize("spec, threshold", [("safa:D=15,train=10,guard=5,quant=slots", 0.95),
                                              ("os:k=0.7,train=10,guard=5", 8.0)])
 def test_targets_within_half_bin_and_two_degrees(spec, threshold):
     # Given three targets at different ranges and azimuths, at high SNR

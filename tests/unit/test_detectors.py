@@ -127,7 +127,7 @@ class TestHandComputed:
     def test_safa_hand_case(self):
         # D = 4: levels of 1.0 -> 0; 0.6 -> 1; 0.1 -> 3 (zero code). CUT 3 with train 2, guard 0.
         p = np.array([[0.1, 0.6, 0.1, 1.0, 0.6, 0.6, 0.1]])
-        s = score(p, "safa:D=4,train=2,guard=0")
+        s = score(p, "safa:D=4,train=2,guard=0,quant=slots")
         # CUT 3 (level 0): cells 0.6, 0.1 | 0.6, 0.6; weights 1 - xi = .4, .9, .4, .4; Gamma 2.1;
         # N_0 = 0 -> score 1 - 0 = 1.
         assert s[0, 3] == pytest.approx(1.0)
@@ -138,10 +138,10 @@ class TestHandComputed:
         # N_1 = .8 / 1.7, N_0 = 0 -> max = .8 / 1.7
         assert s[0, 2] == pytest.approx(0.8 / 1.7, abs=1e-6)
         # uniform weights (eq. 14 ablation): CUT 4 -> 1 - 1/4
-        su = score(p, "safa:D=4,train=2,guard=0,weights=uniform")
+        su = score(p, "safa:D=4,train=2,guard=0,weights=uniform,quant=slots")
         assert su[0, 4] == pytest.approx(0.75, abs=1e-6)
         # L2 norm: CUT 4: N = (0, .4/2.2, 0) -> ||(0,1,0) - N||_2 = 1 - .4/2.2
-        sl2 = score(p, "safa:D=4,train=2,guard=0,norm=l2")
+        sl2 = score(p, "safa:D=4,train=2,guard=0,norm=l2,quant=slots")
         assert sl2[0, 4] == pytest.approx(1 - 0.4 / 2.2, abs=1e-6)
         # CUT 2 (zero code): N = (0, .8/1.7, 0) -> L2 = .8/1.7, same as L-inf here
         assert sl2[0, 2] == pytest.approx(0.8 / 1.7, abs=1e-6)
@@ -206,7 +206,7 @@ class TestRegistry:
         spec = parse_spec("safa:D=9,train=10,guard=5")
         assert spec.name == "safa"
         assert spec.params == {"train": 10, "guard": 5, "D": 9, "weights": "centroid", "norm": "linf",
-                               "peak": 0}
+                               "quant": "paper", "peak": 0}
         assert str(spec) == "safa:D=9,train=10,guard=5"
         assert parse_spec("os").params["k"] == 0.7
         assert parse_spec(" cha:m=0.4 , train=16,guard=4 ").params == {"train": 16, "guard": 4, "m": 0.4,

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from avoid.detectors import score
 from avoid.cli import main
 from avoid.errors import InputError
 from replay import roc
@@ -183,14 +184,17 @@ def _tiny_dataset(n_frames=12, n_bins=96, seed=5):
     return profiles, labels
 
 
-def _check_shape(doc, n_frames, n_bins, specs):
+def _check_shape(doc, n_frames, n_bins, specs, profiles=None):
     assert set(doc) == {"frames", "bins", "tolerance", "detectors"}
     assert (doc["frames"], doc["bins"], doc["tolerance"]) == (n_frames, n_bins, 5)
     assert [d["spec"] for d in doc["detectors"]] == specs
     for det in doc["detectors"]:
         assert set(det) == {"spec", "name", "points", "pd_at_pfa"}
         assert det["name"] == det["spec"].partition(":")[0]
-        assert len(det["points"]) >= 50
+        # 50 points, or every distinct score (+ one below all) when the scores have fewer
+        n_distinct = np.unique(score(profiles, det["spec"])).size + 1 if profiles is not None \
+            else 50
+        assert len(det["points"]) >= min(50, n_distinct)
         for p in det["points"]:
             assert set(p) == {"threshold", "pd", "pfa"}
             assert all(isinstance(v, float) for v in p.values())
@@ -220,7 +224,7 @@ def test_cli_dataset_json_and_plot(tmp_path, capsys):
     assert main(argv) == 0
     stdout = capsys.readouterr().out
     assert all(spec in stdout for spec in specs)
-    _check_shape(json.loads(out_json.read_text()), 12, 96, specs)
+    _check_shape(json.loads(out_json.read_text()), 12, 96, specs, _tiny_dataset()[0])
     assert out_png.read_bytes()[:8] == PNG_MAGIC
 
 
