@@ -9,22 +9,41 @@ from __future__ import annotations
 import numpy as np
 
 from avoid.detectors import parse_spec, score
+from avoid.errors import InputError
 from avoid.frames import Detections, ObstacleMap, RadarConfig, RadarFrame, VehicleState
 from avoid.obstacles import ObstacleParams, frame_obstacles
 
 
 class DetectorNode:
-    """RadarFrame -> Detections: the detector's scores, a threshold, then `frame_obstacles`."""
+    """RadarFrame -> Detections: the detector's scores, a threshold, then `frame_obstacles`.
 
-    def __init__(self, spec: str, threshold: float, params: ObstacleParams = ObstacleParams()):
+    ``near_bins`` and ``far_bins`` are the range gates: the detector scores only the bins
+    between them (its normalisation and its windows never see the gated bins, so a coupling
+    peak cannot mask the scene), and nothing is detected in them.
+    """
+
+    def __init__(self, spec: str, threshold: float, params: ObstacleParams = ObstacleParams(),
+                 near_bins: int = 0, far_bins: int = 0):
         self.spec = parse_spec(spec)
         self.threshold = float(threshold)
         self.params = params
+        if near_bins < 0 or far_bins < 0:
+            raise InputError(f"range gates must be >= 0 bins, got near {near_bins}, far {far_bins}")
+        self.near_bins, self.far_bins = int(near_bins), int(far_bins)
 
     def update(self, frame: RadarFrame, now_ns: int) -> Detections:
-        scores = score(np.asarray(frame.profile)[None, :], self.spec)[0]
-        return frame_obstacles(frame, scores > self.threshold, scores, str(self.spec),
-                               params=self.params, t_publish_ns=now_ns)
+        profile = np.asarray(frame.profile)
+        stop = profile.size - self.far_bins
+        if stop - self.near_bins < 2:
+            raise InputError(f"range gates (near {self.near_bins}, far {self.far_bins} bins) "
+                             f"leave nothing of a profile of {profile.size} bins")
+        inside = score(profile[None, self.near_bins:stop], self.spec)[0]
+        scores = np.full(profile.shape, inside.min())
+        scores[self.near_bins:stop] = inside
+        mask = np.zeros(profile.shape, dtype=bool)
+        mask[self.near_bins:stop] = inside > self.threshold
+        return frame_obstacles(frame, mask, scores, str(self.spec), params=self.params,
+                               t_publish_ns=now_ns)
 
 
 class SectorNode:

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from radar_driver.source import SourceError, make_source
+from radar_driver.source import SourceError, make_source, range_gates
 
 
 def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
@@ -53,8 +53,18 @@ def summary(spec: str, frames, status) -> str:
     lines.append(f"antennas    {cfg.n_rx} RX x {cfg.n_tx} TX"
                  + (f", per-antenna bins {bins.shape[0]} x {bins.shape[1]}" if bins is not None
                     else ", no per-antenna bins"))
-    peak = [int(np.argmax(f.profile)) for f in frames]
-    lines.append(f"strongest   bin {peak[-1]} ({peak[-1] * cfg.range_resolution_m:.2f} m) in the last frame")
+    gates = range_gates(spec)
+    lines.append(f"range gates {gates.describe(cfg.range_resolution_m, frames[0].profile.size)}"
+                 f": {gates.why} (radar.gate_near_bins, radar.gate_far_bins)")
+    last = np.asarray(frames[-1].profile)
+    peak = int(np.argmax(last))
+    lines.append(f"strongest   bin {peak} ({peak * cfg.range_resolution_m:.2f} m) in the last frame")
+    inside = last[gates.near_bins:last.size - gates.far_bins]
+    if (gates.near_bins or gates.far_bins) and inside.size:
+        top = gates.near_bins + int(np.argmax(inside))
+        if top != peak:
+            lines.append(f"            bin {top} ({top * cfg.range_resolution_m:.2f} m) "
+                         "between the range gates")
     c = status.as_dict()
     lines.append("counters    " + ", ".join(f"{k} {v}" for k, v in c.items()
                                           if k not in ("state", "last_error")))
@@ -63,8 +73,11 @@ def summary(spec: str, frames, status) -> str:
     return "\n".join(lines)
 
 
-def to_json(frames, status) -> dict:
+def to_json(frames, status, spec: str | None = None) -> dict:
     out = {"status": status.as_dict(), "frames": []}
+    if spec is not None:
+        gates = range_gates(spec)
+        out["range_gates"] = {"near_bins": gates.near_bins, "far_bins": gates.far_bins}
     for f in frames:
         item = {"seq": int(f.seq), "t_sample_ns": int(f.t_sample_ns),
                 "profile": [float(v) for v in f.profile]}
@@ -80,6 +93,6 @@ def run_cli(args) -> int:
     print(summary(args.source, frames, status))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(to_json(frames, status), fh)
+            json.dump(to_json(frames, status, args.source), fh)
         print(f"wrote {len(frames)} frames to {args.json}", file=sys.stderr)
     return 0

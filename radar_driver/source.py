@@ -257,6 +257,49 @@ def _follow_pose(start, vehicle):
                      start.pitch_rad + vehicle.pitch_rad)
 
 
+@dataclass(frozen=True)
+class RangeGates:
+    """Bins at both ends of the range profile that a source's radar fills with artefacts, not
+    echoes: the detector never looks at them (`avoid.nodes.DetectorNode`)."""
+
+    near_bins: int  # bins 0 .. near_bins - 1: DC and TX-to-RX antenna coupling
+    far_bins: int  # the last far_bins bins: the rise TI's processing leaves at the end of range
+    why: str
+
+    def describe(self, range_resolution_m: float, n_bins: int) -> str:
+        near = (f"near {self.near_bins} bins (< {self.near_bins * range_resolution_m:.2f} m)"
+                if self.near_bins else "near none")
+        far = (f"far {self.far_bins} bins (> "
+               f"{(n_bins - self.far_bins) * range_resolution_m:.2f} m)" if self.far_bins
+               else "far none")
+        return f"{near}, {far}"
+
+
+#: The default range gates of each source kind (``radar.gate_near_bins``,
+#: ``radar.gate_far_bins`` override them). TI's out-of-box demo range profile (xWR14xx,
+#: xWR16xx, xWR18xx, xWR68xx alike) has the DC and antenna-coupling peak in its first bins and
+#: a rise of the noise floor over its last ~16 bins (seen on public captures of SDK 2.x-3.x
+#: demos); raw ADC through our own range FFT (DCA1000) keeps the coupling peak but not the
+#: demo's end-of-range rise; the simulator has neither, and a log replays with the gates of
+#: its recorded config.
+DEFAULT_RANGE_GATES: dict[str, RangeGates] = {
+    "sim": RangeGates(0, 0, "the simulator has no coupling peak and no end-of-range rise"),
+    "ti-uart": RangeGates(4, 16, "TI out-of-box demo: DC/coupling peak, end-of-range rise"),
+    "ti-capture": RangeGates(4, 16, "TI out-of-box demo: DC/coupling peak, end-of-range rise"),
+    "dca1000": RangeGates(4, 0, "raw ADC: DC/coupling peak (no demo processing at the end)"),
+    "mcap": RangeGates(0, 0, "a log's frames: set the gates of the radar that recorded it"),
+}
+
+
+def range_gates(source_spec: str, near_bins: int = -1, far_bins: int = -1) -> RangeGates:
+    """The range gates of a source spec: its kind's defaults, each replaced where >= 0."""
+    default = DEFAULT_RANGE_GATES[parse_source_spec(source_spec).kind]
+    if near_bins < 0 and far_bins < 0:
+        return default
+    return RangeGates(default.near_bins if near_bins < 0 else int(near_bins),
+                      default.far_bins if far_bins < 0 else int(far_bins), "configured")
+
+
 SOURCE_KINDS: dict[str, str] = {
     "sim": "radar_driver.source:SimSource",
     "ti-uart": "radar_driver.ti_uart:TiUartSource",

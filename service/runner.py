@@ -41,9 +41,13 @@ def _mount(cfg: Config) -> Mount:
 
 
 def make_detector(cfg: Config) -> DetectorNode:
+    from radar_driver.source import range_gates
+
+    gates = range_gates(cfg.radar.source, cfg.radar.gate_near_bins, cfg.radar.gate_far_bins)
     return DetectorNode(cfg.detector.spec, cfg.detector.threshold,
                         ObstacleParams(beamformer=cfg.obstacles.beamformer,
-                                       fov_rad=math.radians(cfg.obstacles.fov_deg)))
+                                       fov_rad=math.radians(cfg.obstacles.fov_deg)),
+                        near_bins=gates.near_bins, far_bins=gates.far_bins)
 
 
 def make_sectors(cfg: Config) -> SectorNode:

@@ -61,3 +61,15 @@ def test_a_flood_keeps_the_newest_frames_and_counts_the_rest(tmp_path):
         st = src.status
     # Then only the newest 4 of the 5 complete ones are delivered, one counted as dropped
     assert [f.seq for f in frames] == [1, 2, 3, 4] and st.dropped_frames == 1
+
+
+def test_probe_shows_the_range_gates(tmp_path, capsys):
+    cap, cfg, _ = write_capture(tmp_path)
+    out = tmp_path / "probe.json"
+    assert main(["probe", f"ti-capture:{cap},device=xwr18xx,cfg={cfg}", "--frames", "2",
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    # TI's demo defaults: the coupling peak's 4 bins and the end-of-range rise's 16 bins
+    line = next(line for line in text.splitlines() if line.startswith("range gates"))
+    assert "near 4 bins" in line and "far 16 bins" in line and "radar.gate_far_bins" in line
+    assert json.loads(out.read_text())["range_gates"] == {"near_bins": 4, "far_bins": 16}
