@@ -24,7 +24,7 @@ demo: $(STAMP)
 demo-roc: $(STAMP)
 	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle \
 	    --label-mode peak --label-multipath --label-snr-db 10
-	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=15,train=10,guard=5 \
+	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=9,train=10,guard=5 \
 	    --detector os:k=0.5,train=10,guard=5 --detector cha:m=0.2,train=10,guard=5 \
 	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
 	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"

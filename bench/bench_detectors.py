@@ -1,7 +1,7 @@
 """Benchmark of detector scoring: 10,000 profiles x 256 bins on one core.
 
-Targets (issue 2): the paper's detector (safa) >= 20,000 profiles/s and >= 3x faster than our
-OS-CFAR, timed in the same process on the same profiles. Issue 7: ``peaks`` and ``fused``
+Targets: the paper's detector (safa, the reference code's quant=paper at D=9) >= 20,000
+profiles/s and >= 3x faster than our OS-CFAR, timed in the same process on the same profiles. ``peaks`` and ``fused``
 as ratios of the paper's detector's cost (the best detector at most 3x). Every family is timed as the best of
 several repeats (the VM's timer noise is large); the ratio against OS-CFAR is printed.
 
@@ -22,11 +22,12 @@ from avoid.detectors import safa  # noqa: E402
 from avoid.detectors._common import as_profiles  # noqa: E402
 
 SPECS = [
-    "safa:D=15,train=10,guard=5",
     "safa:D=9,train=10,guard=5",
-    "safa:D=4,train=10,guard=5",
-    "safa:D=15,train=10,guard=5,weights=uniform",
-    "safa:D=15,train=10,guard=5,norm=l2",
+    "safa:D=15,train=10,guard=5",
+    "safa:D=9,train=10,guard=5,weights=uniform",
+    "safa:D=15,train=10,guard=5,quant=slots",
+    "safa:D=4,train=10,guard=5,quant=slots",
+    "safa:D=15,train=10,guard=5,norm=l2,quant=slots",
     "os:k=0.7,train=10,guard=5",
     "ca:train=10,guard=5",
     "go:train=10,guard=5",
@@ -38,7 +39,7 @@ SPECS = [
     "peaks:mode=log",
     "fused",
     "os:k=0.7,train=10,guard=5,peak=1",
-    "safa:D=15,train=10,guard=5,peak=1",
+    "safa:D=9,train=10,guard=5,peak=1",
     "ca:train=10,guard=5,peak=1",
 ]
 # issue 7: cost per profile vs the paper's, of the detectors docs/RESULTS.md ranks first
@@ -61,11 +62,11 @@ def main() -> int:
     np.put_along_axis(profiles, idx, rng.uniform(0.05, 1.0, idx.shape), axis=1)
     times = {spec: best_time(lambda s=spec: score(profiles, s), args.repeats) for spec in SPECS}
     # the numpy implementation of safa, used where the C kernel could not be built
-    fallback = "safa:D=15,train=10,guard=5 (numpy fallback)"
+    fallback = "safa:D=9,train=10,guard=5 (numpy fallback)"
     times[fallback] = best_time(
-        lambda: safa._score_numpy(as_profiles(profiles), 10, 5, 15, "centroid", "linf"), args.repeats
+        lambda: safa._score_paper_numpy(as_profiles(profiles), 10, 5, 9, "centroid"), args.repeats
     )
-    if safa.KERNEL is None:
+    if safa.PAPER_KERNEL is None:
         print("note: the C kernel is not built; 'safa' rows are the numpy fallback")
     base = times[BASELINE]
     print(f"{args.frames} profiles x {args.bins} bins, best of {args.repeats}, one thread")
@@ -76,8 +77,8 @@ def main() -> int:
     rate, ratio = args.frames / t_safa, base / t_safa
     ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO
     for spec in BEYOND:
-        print(f"{spec}: {times[spec] / t_safa:.2f}x the cost of safa D=15 per profile")
-    print(f"safa D=15: {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
+        print(f"{spec}: {times[spec] / t_safa:.2f}x the cost of safa D=9 per profile")
+    print(f"safa D=9 (quant=paper): {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
           f"{ratio:.2f}x OS-CFAR (target >= {TARGET_RATIO:.0f}x): {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 

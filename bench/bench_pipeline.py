@@ -200,7 +200,7 @@ def main() -> int:
     default = Config().detector
     for name, spec, threshold in (
             (f"default ({default.spec})", default.spec, default.threshold),
-            ("safa", "safa:D=15,train=10,guard=5", 0.95), ("os (baseline)", "os:k=0.7", 0.95)):
+            ("safa", "safa:D=9,train=10,guard=5", 0.95), ("os (baseline)", "os:k=0.7", 0.95)):
         lat, cpu, sent = paced_run(frames, spec, threshold, args.seconds, port)
         results[name] = (lat, cpu)
         print(f"  {name:16s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "

@@ -147,7 +147,7 @@ def main() -> int:
             specs += [f"safa:D={D},{w}" for D in D_VALUES]
             specs += [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")]
             specs += [f"{f}:{w}" for f in ("ca", "go", "so")]
-        specs += ["safa:D=15,train=10,guard=5,weights=uniform", "safa:D=15,train=10,guard=5,norm=l2"]
+        specs += ["safa:D=15,train=10,guard=5,weights=uniform", "safa:D=15,train=10,guard=5,norm=l2,quant=slots"]
         res = roc(d, specs)
         res["dataset"] = {k: meta.get(k) for k in ("scene", "seed", "frames", "label_mode",
                                                     "label_multipath", "label_snr_db", "snr_db")}
@@ -168,7 +168,7 @@ def main() -> int:
                      out / "figures" / f"roc-{name}-{train}-{guard}.png",
                      title=f"{name}: all families, train={train}, guard={guard}")
         abl = ["safa:D=15,train=10,guard=5", "safa:D=15,train=10,guard=5,weights=uniform",
-               "safa:D=15,train=10,guard=5,norm=l2", f"{rival['os']},train=10,guard=5"]
+               "safa:D=15,train=10,guard=5,norm=l2,quant=slots", f"{rival['os']},train=10,guard=5"]
         md.append("Ablations (sec. V-F), (10, 5)\n\n" + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl]) + "\n")
         plot_roc({**res, "detectors": [by_spec[s] for s in abl]},
                  out / "figures" / f"ablation-{name}.png", title=f"{name}: ablations of sec. V-F")

@@ -69,7 +69,7 @@ def pooled(dirs: list[Path]):
 
 def specs_of(tuned: dict[str, str]) -> dict[str, str]:
     """{row label: spec}: the rivals' own parameter as `make_results.tune` picks it."""
-    family = {"safa": f"safa:D=15,{W}", "ca": f"ca:{W}", "go": f"go:{W}", "so": f"so:{W}"}
+    family = {"safa": f"safa:D=9,{W}", "ca": f"ca:{W}", "go": f"go:{W}", "so": f"so:{W}"}
     family.update({f: f"{f}:{tuned[f]},{W}" for f in ("os", "cha", "or", "tsln")})
     out = dict(family)
     out.update({f"{f},peak=1": f"{spec},peak=1" for f, spec in family.items()})
