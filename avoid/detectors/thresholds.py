@@ -282,7 +282,8 @@ def calibrate_table(specs=CALIBRATED_SPECS, clutter: np.ndarray | None = None,
     """The whole table: `generator` constants and one `calibrate` entry per canonical spec."""
     noise = {k: noise_profiles(k, CAL_PROFILES, CAL_SEED) for k in NOISE_KINDS}
     entries = {}
-    for i, spec in enumerate(specs):
+    specs = list({canonical_spec(s): s for s in reversed(list(specs))}.values())[::-1]
+    for i, spec in enumerate(specs):  # specs that name one entry are calibrated once
         if progress is not None:
             progress(i, len(specs), spec)
         entries[canonical_spec(spec)] = calibrate(spec, noise, clutter)

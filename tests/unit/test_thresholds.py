@@ -18,8 +18,9 @@ from avoid.detectors import thresholds as th
 HELD_OUT = 640
 HELD_OUT_SEED = 99
 LEVELS = (1e-3, 1e-2)
-# The paper's detector saturates: 17 % (D = 15) and 7 % (D = 9) of noise bins score exactly
-# 1.0, its maximum, so no threshold gives a P_FA between 0 and that fraction.
+# The paper's detector saturates: 6 % of noise bins score exactly 1.0, its maximum (quant=paper,
+# D = 9, the default since main's "safa:" change; both names below are that one spec), so no
+# threshold gives a P_FA between 0 and 6 %.
 UNREACHABLE = {"safa", "safa:D=9,train=10,guard=5"}
 
 
