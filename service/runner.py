@@ -395,13 +395,13 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
     """`avoid run`: the whole pipeline until SIGTERM/SIGINT or ``duration_s``."""
     from service.notify import Notifier
 
-    cfg = _resolved(cfg)
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
     source = make_source(cfg).open()
     bridge = bus = logger = None
     handler = None
     try:
+        cfg = _resolved(cfg)  # after the source: a bad source is still the one line on stderr
         logger = make_logger(cfg)
         if logger is not None and cfg.log.foxglove:
             from replay.logger import McapLogHandler
