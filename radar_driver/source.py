@@ -291,6 +291,14 @@ DEFAULT_RANGE_GATES: dict[str, RangeGates] = {
 }
 
 
+#: The noise statistics of each source kind's range profile, which its calibrated thresholds
+#: assume (``detector.noise = "auto"``; `avoid.detectors.thresholds.NOISE_KINDS`): TI's demo
+#: sends log2 magnitudes in Q9 averaged over its antennas; raw ADC and the simulator give
+#: linear magnitudes of complex Gaussian noise; a log replays its recorded config.
+NOISE_KINDS: dict[str, str] = {"sim": "exponential", "ti-uart": "ti-q9", "ti-capture": "ti-q9",
+                               "dca1000": "exponential", "mcap": "exponential"}
+
+
 def range_gates(source_spec: str, near_bins: int = -1, far_bins: int = -1) -> RangeGates:
     """The range gates of a source spec: its kind's defaults, each replaced where >= 0."""
     default = DEFAULT_RANGE_GATES[parse_source_spec(source_spec).kind]

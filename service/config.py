@@ -90,11 +90,12 @@ class DetectorSection:
                       "threshold for this rate on noise-only profiles of detector.noise "
                       "(avoid/detectors/thresholds.json, `make thresholds`), interpolated in "
                       "log pfa", min=1e-5, max=1e-1)
-    noise: str = _key("exponential", "Noise statistics the threshold is calibrated on: "
-                      "exponential (linear magnitude of complex Gaussian noise: the simulator, "
-                      "DCA1000 raw ADC), ti-q9 (TI demo's log2 Q9 logMagRange, averaged over "
-                      "4 antennas), lognormal (5.6 dB)",
-                      choices=("exponential", "lognormal", "ti-q9"))
+    noise: str = _key("auto", "Noise statistics the threshold is calibrated on: exponential "
+                      "(linear magnitude of complex Gaussian noise: the simulator, DCA1000 raw "
+                      "ADC), ti-q9 (TI demo's log2 Q9 logMagRange, averaged over 4 antennas), "
+                      "lognormal (5.6 dB); auto = the source's kind (ti-uart, ti-capture: "
+                      "ti-q9; others: exponential)",
+                      choices=("auto", "exponential", "lognormal", "ti-q9"))
     threshold: float = _key(math.nan, "Explicit threshold on the detector statistic instead of "
                             "the calibrated one; nan = unset. It belongs to its spec: it applies "
                             "only when set in the same or a later layer (defaults < file < "
@@ -455,29 +456,39 @@ def _check_threshold(config: Config, layers: _Layers) -> Config:
             config = dataclasses.replace(config, detector=dataclasses.replace(
                 d, threshold=math.nan))
     try:
-        resolve_threshold(config.detector)
+        resolve_threshold(config.detector, config.radar.source)
     except RadarAvoidError as exc:
         key = max(_THRESHOLD_OWNERS, key=lambda k: layers.order.get(k, 0))
         raise ConfigError(f"{origin.get(key, 'defaults')}: {key}: {exc}") from None
     return config
 
 
-def resolve_threshold(detector: DetectorSection) -> float:
+def noise_kind(detector: DetectorSection, source: str) -> str:
+    """detector.noise, with ``auto`` replaced by the source kind's
+    (`radar_driver.source.NOISE_KINDS`)."""
+    if detector.noise != "auto":
+        return detector.noise
+    from radar_driver.source import NOISE_KINDS, parse_source_spec
+
+    return NOISE_KINDS[parse_source_spec(source).kind]
+
+
+def resolve_threshold(detector: DetectorSection, source: str) -> float:
     """The detector's threshold: the explicit one, else the calibrated one of its spec at its
-    pfa and noise kind (`avoid.detectors.thresholds.calibrated_threshold`; raises
+    pfa and noise kind (`noise_kind`; `avoid.detectors.thresholds.calibrated_threshold`; raises
     `ThresholdError`). The one function `avoid run`, `avoid node` and `avoid replay` use."""
     if not math.isnan(detector.threshold):
         return float(detector.threshold)
     from avoid.detectors.thresholds import calibrated_threshold
 
-    return calibrated_threshold(detector.spec, detector.pfa, detector.noise)
+    return calibrated_threshold(detector.spec, detector.pfa, noise_kind(detector, source))
 
 
 def with_threshold(config: Config) -> Config:
     """``config`` with detector.threshold resolved (`resolve_threshold`): what a run logs, so
     that a replay of the log uses the very threshold the run did."""
     return dataclasses.replace(config, detector=dataclasses.replace(
-        config.detector, threshold=resolve_threshold(config.detector)))
+        config.detector, threshold=resolve_threshold(config.detector, config.radar.source)))
 
 
 def _watchdog_from_env(env: Mapping[str, str]) -> float | None:

@@ -26,7 +26,7 @@ from avoid.obstacles import ObstacleParams
 from avoid.sectors import SectorMapper, SectorParams
 from mavlink.encode import obstacle_distance_time_usec
 from service import wire
-from service.config import Config, resolve_threshold, with_threshold
+from service.config import Config, noise_kind, resolve_threshold, with_threshold
 from service.topics import key
 
 log = logging.getLogger("radar_avoid.service")
@@ -45,7 +45,7 @@ def make_detector(cfg: Config) -> DetectorNode:
     from radar_driver.source import range_gates
 
     gates = range_gates(cfg.radar.source, cfg.radar.gate_near_bins, cfg.radar.gate_far_bins)
-    return DetectorNode(cfg.detector.spec, resolve_threshold(cfg.detector),
+    return DetectorNode(cfg.detector.spec, resolve_threshold(cfg.detector, cfg.radar.source),
                         ObstacleParams(beamformer=cfg.obstacles.beamformer,
                                        fov_rad=math.radians(cfg.obstacles.fov_deg)),
                         near_bins=gates.near_bins, far_bins=gates.far_bins)
@@ -56,7 +56,8 @@ def _resolved(cfg: Config) -> Config:
     the MCAP file's config.toml, which `avoid replay` reads back)."""
     out = with_threshold(cfg)
     d = cfg.detector
-    how = "explicit" if not math.isnan(d.threshold) else f"calibrated: pfa {d.pfa:g}, {d.noise} noise"
+    how = "explicit" if not math.isnan(d.threshold) else (f"calibrated: pfa {d.pfa:g}, "
+                                                  f"{noise_kind(d, cfg.radar.source)} noise")
     log.info("detector %s: threshold %.6g (%s)", d.spec, out.detector.threshold, how)
     return out
 
