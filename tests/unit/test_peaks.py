@@ -48,6 +48,15 @@ def test_modes_relative_and_db():
     assert score(p, "peaks:mode=log")[0, 3] == pytest.approx(20 * np.log10(1.0 / 0.1))
 
 
+def test_mode_floor_is_the_prominence_over_the_median():
+    p = np.array([[0.1, 0.5, 0.2, 1.0, 0.3, 0.4, 0.0]])  # median 0.3
+    assert score(p, "peaks:mode=floor")[0, [1, 3, 5]] == pytest.approx([1.0, 3.0, 1 / 3])
+    # a stronger echo elsewhere leaves a noise peak's floor score as it was
+    q = np.concatenate([p, p * [[1, 1, 1, 10, 1, 1, 1]]])
+    s = score(q, "peaks:mode=floor")
+    assert s[1, 5] == pytest.approx(s[0, 5])
+
+
 def test_plateau_counts_once_at_its_first_bin():
     p = np.array([[0.0, 0.2, 1.0, 1.0, 1.0, 0.3, 0.0]])
     s = score(p, "peaks")[0]
