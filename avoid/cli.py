@@ -13,7 +13,8 @@ def _add_sim(sub) -> None:
     sim = sub.add_parser("sim", help="FMCW simulator: labelled datasets")
     simsub = sim.add_subparsers(dest="sim_command", metavar="{dataset}", required=True)
     ds = simsub.add_parser("dataset", help="write a labelled dataset (profiles, labels, bins, meta)")
-    ds.add_argument("--scene", required=True, help="aisle | people | corridor-corner")
+    ds.add_argument("--scene", required=True,
+                    help="aisle | people | corridor-corner | dense-aisle")
     ds.add_argument("--frames", type=int, required=True, help="number of frames")
     ds.add_argument("--seed", type=int, required=True, help="random seed of the scene and noise")
     ds.add_argument("--out", required=True, help="output directory")
@@ -22,11 +23,23 @@ def _add_sim(sub) -> None:
                     help="label every echo above this SNR (scene default)")
     ds.add_argument("--label-multipath", action="store_true",
                     help="also label multipath images above the label SNR")
-    ds.add_argument("--label-mode", choices=("echo", "peak"), default="echo",
+    ds.add_argument("--label-mode", choices=("echo", "peak", "observed"), default=None,
                     help="echo: every echo above the label SNR; peak: significant peaks of the "
-                         "noise-free profile, the counterpart of the paper's visual labels")
-    ds.add_argument("--label-prominence-db", type=float, default=3.0,
-                    help="prominence a peak needs with --label-mode peak (default 3 dB)")
+                         "noise-free profile with a target echo; observed: every significant "
+                         "peak of the measured profile, whatever made it, as the paper's "
+                         "labeller saw it (default: the scene's; observed for dense-aisle, "
+                         "echo for the others)")
+    ds.add_argument("--label-prominence-db", type=float, default=None,
+                    help="prominence a peak needs with --label-mode peak or observed (scene "
+                         "default, 3 dB but for dense-aisle)")
+    ds.add_argument("--label-level-db", type=float, default=None,
+                    help="level re the profile's maximum a peak needs with --label-mode "
+                         "observed (scene default)")
+    ds.add_argument("--label-jitter-db", type=float, default=None,
+                    help="std of the labeller's judgement error with --label-mode observed "
+                         "(scene default)")
+    ds.add_argument("--frame-period-s", type=float, default=None,
+                    help="time between frames (default 1/30 s)")
     ds.add_argument("--n-tx", type=int, default=None, help="TX antennas of the TDM-MIMO array")
     ds.add_argument("--difficulty", type=float, default=None,
                     help="clutter and obstacle density of the aisle scene (default 1, the scene "

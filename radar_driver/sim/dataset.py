@@ -256,11 +256,16 @@ def run_cli(args) -> int:
     """``avoid sim dataset``: write a dataset; options left None take the scene defaults."""
     if args.frames < 1:
         raise InputError(f"--frames must be >= 1, got {args.frames}")
+    extra = {}
+    if getattr(args, "frame_period_s", None) is not None:
+        extra["frame_period_s"] = args.frame_period_s
     out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
                         label_snr_db=args.label_snr_db,
                         label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
                         progress=_progress(), label_mode=args.label_mode,
                         label_prominence_db=args.label_prominence_db,
-                        difficulty=getattr(args, "difficulty", None))
+                        label_level_db=getattr(args, "label_level_db", None),
+                        label_jitter_db=getattr(args, "label_jitter_db", None),
+                        difficulty=getattr(args, "difficulty", None), **extra)
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0

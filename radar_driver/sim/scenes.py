@@ -15,6 +15,10 @@ Scenes (``SCENES``):
   zero-Doppler removal takes away (Safa et al. 2021, V-C).
 - ``corridor-corner``: a corridor with a side opening; one person walks in the side corridor,
   mostly hidden (direct path occluded), seen through wall reflections.
+- ``dense-aisle``: the dense part of the paper's flight (the 100 profiles of sec. V-A), with
+  the paper's labelling (every significant peak of the measured profile, whatever made it:
+  the ``observed`` label mode); fitted to the detector ranking on the paper's real data
+  (docs/VALIDATION.md, docs/validate_sim.py).
 """
 
 from __future__ import annotations
@@ -104,6 +108,14 @@ class Scene:
     zero_doppler_removal : bool
     check_occlusion : bool
         Drop paths blocked by walls (needed where walls hide targets).
+    label_mode : str
+        Default label mode of the simulator (:class:`radar_driver.sim.simulator.Simulator`).
+    label_prominence_db : float
+        Default prominence a peak needs in the ``peak`` and ``observed`` label modes [dB].
+    label_level_db : float
+        Default level re the profile's maximum a peak needs in the ``observed`` mode [dB].
+    label_jitter_db : float
+        Default std of the labeller's judgement error in the ``observed`` mode [dB].
     """
 
     name: str
@@ -116,6 +128,10 @@ class Scene:
     profile_mode: str = "noncoherent"
     zero_doppler_removal: bool = False
     check_occlusion: bool = False
+    label_mode: str = "echo"
+    label_prominence_db: float = 3.0
+    label_level_db: float = -20.0
+    label_jitter_db: float = 0.0
 
 
 def floor_patches(rng: np.random.Generator, x_range_m, y_range_m, n: int,
@@ -200,6 +216,10 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
     labelled furniture) crowd the profile with labels and leave the ROC protocol fewer bins to
     count false alarms on, which made every CFAR *better* as the density rose
     (docs/CALIBRATION.md).
+
+    Models the paper's flight geometry and its pooled clutter statistics (KS distances); does
+    not model its labels or its detector ranking (under the paper's labelling, ``dense-aisle``
+    does: docs/VALIDATION.md).
     """
     difficulty = float(difficulty)
     label_snr = float(snr_db) - 54.0 if label_snr_db is None else float(label_snr_db)
@@ -275,6 +295,100 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
                  label_snr_db=label_snr, profile_mode="noncoherent", zero_doppler_removal=False)
 
 
+def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = (-15.0, 5.0),
+                range_m: tuple[float, float] = (2.0, 9.0), az_span_rad: float = 0.8,
+                n_floor: int = 300, floor_sigma0: float = 0.01, floor_spread_db: float = 5.0,
+                snr_db: float = 48.0, speed_m_s: float = 0.3, altitude_m: float = 1.2,
+                pitch_rad: float = -0.12, half_width_m: float = 3.5,
+                label_prominence_db: float = 6.0, label_level_db: float = -20.0,
+                label_jitter_db: float = 3.0) -> Scene:
+    """The dense part of the paper's indoor flight: the drone closing on shelves, benches and
+    chairs (Safa et al. 2021, sec. V-A), for the paper's labelling.
+
+    What it models. The 100 profiles of sec. V-A were chosen where "the drone was flying
+    toward a dense part of the environment", and every significant peak of them was labelled
+    by eye, 1,095 labels in all: 11 a profile in 254 bins. The scene is that: the drone
+    (altitude ``altitude_m``, radar pitched ``pitch_rad``, 0.3 m/s along +x) and, ahead of
+    its start, ``n_objects`` point reflectors (shelf uprights and boxes, bench and chair
+    legs and seats: range uniform in ``range_m``, azimuth within +-``az_span_rad``, height
+    0.1-2 m, RCS log-uniform in ``rcs_dbsm``, all with wall images), a rough floor
+    (``n_floor`` patches, backscatter ``floor_sigma0``, log-normal spread
+    ``floor_spread_db``) and two side walls at +-``half_width_m`` for multipath. Its default
+    label mode is ``observed``: every significant peak of the *measured* profile, whatever
+    made it, judged by level (``label_level_db`` re the maximum) and prominence
+    (``label_prominence_db``), each with a judgement error of std ``label_jitter_db``
+    (:func:`radar_driver.sim.simulator.observed_peaks`), because the paper's labeller could not
+    tell a clutter peak from an obstacle. The range FFT's Hann window correlates neighbouring
+    bins as on the real radar (Table I parameters, :mod:`radar_driver.sim.signal`).
+
+    Which fact fixed each parameter (docs/validate_sim.py, docs/VALIDATION.md):
+
+    - ``n_objects``, ``rcs_dbsm``, ``range_m``: the density of the real profiles (10.95
+      labels a profile) and the ranking of the detectors on them, through the coordinate
+      search on calibration seeds 600-607 (the dense part of a hall lies a few metres ahead,
+      2-9 m; 30 reflectors of -15..5 dBsm);
+    - ``snr_db`` (the receiver noise level): the CFARs' P_D on the real data (OS-CFAR
+      0.61, CHA-CFAR 0.60 at P_FA <= 0.5 %), which falls as the noise floor drops under
+      weak unlabelled clutter (their ratio is scale-free, the labeller's eye is not),
+      refined on seeds 600-615;
+    - ``label_level_db``, ``label_prominence_db``: the label count and the P_D of the paper's
+      detector, which finds the peaks above a sixth of the maximum (its quantiser codes the
+      rest as zero);
+    - ``label_jitter_db``: the P_D of ``peaks`` (0.915): with a hard rule the labels would be
+      the most prominent peaks and ``peaks`` would find all of them;
+    - ``floor_sigma0``, ``floor_spread_db``, ``altitude_m``, ``pitch_rad``, ``az_span_rad``,
+      ``half_width_m``, ``speed_m_s``: kept from ``aisle`` or the search's first value (the
+      search did not move ``floor_sigma0``; the others are geometry).
+
+    What it does not model: per-bin real data (none was used: only the aggregate numbers of
+    docs/VALIDATION.md); the real data's 254 bins (here 256) and min-max normalisation (the
+    detectors normalise to the maximum); the real label count's narrow spread (10-17 a
+    profile; here some profiles with a close dominant reflector get very few labels);
+    extended objects (a shelf is points, not a surface); TX-RX leakage; movers. The drone's
+    flight is 3 m over the 10 s a validation layout spans; over longer flights the
+    reflectors near its start pass by.
+    """
+    lo_r, hi_r = (float(v) for v in range_m)
+    if not 0.0 < lo_r < hi_r:
+        raise InputError(f"dense-aisle: range_m must be 0 < near < far, got {range_m}")
+    if int(n_objects) < 0 or int(n_floor) < 0:
+        raise InputError("dense-aisle: n_objects and n_floor must be >= 0")
+    # the reflectors: nested draws, so a denser layout holds every reflector of a sparser one
+    u = _nested_uniform([seed, 21], n_objects, 4)
+    r = lo_r + u[:, 0] * (hi_r - lo_r)
+    az = (2.0 * u[:, 1] - 1.0) * float(az_span_rad)
+    y = np.clip(r * np.sin(az), -half_width_m + 0.2, half_width_m - 0.2)
+    pos = np.stack([r * np.cos(az), y, -(0.1 + 1.9 * u[:, 2])], axis=1)
+    n = len(u)
+    objects = Scatterers(pos, np.zeros((n, 3)), _log_uniform_rcs(u[:, 3], rcs_dbsm),
+                         np.ones(n, bool), np.ones(n, bool), np.arange(n))
+    floor = floor_patches(np.random.default_rng([seed, 22]), (0.3, hi_r + 2.0),
+                          (-half_width_m, half_width_m), int(n_floor), floor_sigma0)
+    if floor_spread_db > 0 and len(floor):
+        sd = float(floor_spread_db) / 10.0 * np.log(10.0)  # ln-std of the patch power
+        g = np.random.default_rng([seed, 23]).normal(0.0, sd, len(floor))
+        floor = replace(floor, rcs_m2=floor.rcs_m2 * np.exp(g - sd * sd / 2))  # mean kept
+    static = Scatterers.concat([objects, floor])
+    far = hi_r + 4.0
+    walls = (Wall((-2.0, -half_width_m), (far, -half_width_m), "right"),
+             Wall((-2.0, half_width_m), (far, half_width_m), "left"))
+
+    def pose(t_s: float) -> RadarPose:
+        return RadarPose((speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0), 0.0,
+                         pitch_rad)
+
+    params = dict(seed=seed, n_objects=int(n_objects), rcs_dbsm=list(rcs_dbsm),
+                  range_m=[lo_r, hi_r], az_span_rad=az_span_rad, n_floor=int(n_floor),
+                  floor_sigma0=floor_sigma0, floor_spread_db=floor_spread_db, snr_db=snr_db,
+                  speed_m_s=speed_m_s, altitude_m=altitude_m, pitch_rad=pitch_rad,
+                  half_width_m=half_width_m, label_prominence_db=label_prominence_db,
+                  label_level_db=label_level_db, label_jitter_db=label_jitter_db)
+    return Scene("dense-aisle", params, walls, pose, lambda t_s: static, snr_db=float(snr_db),
+                 label_snr_db=10.0, profile_mode="noncoherent", zero_doppler_removal=False,
+                 label_mode="observed", label_prominence_db=float(label_prominence_db),
+                 label_level_db=float(label_level_db), label_jitter_db=float(label_jitter_db))
+
+
 def _walker(rng, a, b, speed):
     """Back-and-forth walk between points a and b (float[2]) at ``speed`` m/s."""
     a = np.asarray(a, float)
@@ -302,6 +416,9 @@ def people(seed: int, room_x_m: float = 9.0, room_y_m: float = 7.0, height_m: fl
     scatterer, with a small per-frame RCS fluctuation. ``n_clutter`` static scatterers
     (furniture, sockets, corners; not labelled) stand along the walls; zero-Doppler removal
     (the scene default) removes them.
+
+    Models the ground-truth experiment of sec. V-C (movers labelled from their true position);
+    does not model limb micro-Doppler, body shadowing or that experiment's measured numbers.
     """
     rng = np.random.default_rng(seed)
     y0, y1 = -room_y_m / 2, room_y_m / 2
@@ -352,6 +469,9 @@ def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.
     side corridor and out into the junction (y from 8 to -0.3), mostly out of sight, so the
     direct path is often occluded while wall reflections reach the radar. Occlusion by walls
     is checked.
+
+    Models the around-the-corner geometry of Thai et al. 2019 (specular wall paths, up to two
+    bounces); does not model diffraction at the corner, diffuse wall scattering or furniture.
     """
     rng = np.random.default_rng(seed)
     walls = (
@@ -386,6 +506,7 @@ SCENES: dict[str, Callable[..., Scene]] = {
     "aisle": aisle,
     "people": people,
     "corridor-corner": corridor_corner,
+    "dense-aisle": dense_aisle,
 }
 
 #: Scenes with a ``difficulty`` parameter (clutter and obstacle density, 1 = calibrated).

@@ -34,9 +34,10 @@ from radar_driver.sim.signal import (
 )
 from scipy.signal import find_peaks
 
-LABEL_MODES = ("echo", "peak")
+LABEL_MODES = ("echo", "peak", "observed")
 
-__all__ = ["Truth", "Simulator", "scene_paths", "radar_frame_dirs"]
+__all__ = ["Truth", "Simulator", "scene_paths", "radar_frame_dirs", "observed_peaks",
+           "labeller_rng"]
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,59 @@ def scene_paths(scene: Scene, t_s: float, config: RadarConfig, max_order: int = 
     return paths, info
 
 
+def labeller_rng(seed: int, seq: int) -> np.random.Generator:
+    """The stream of the ``observed`` labeller's judgement noise for frame ``seq``: apart
+    from the receiver noise, so the labels of one profile do not depend on the frames before
+    it or on the labeller's settings."""
+    return np.random.default_rng([int(seed), 0x1AB, int(seq)])
+
+
+def observed_peaks(profile: np.ndarray, prominence_db: float, level_db: float,
+                   jitter_db: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+    """The peaks a reader of the plotted profile marks (the ``observed`` label mode).
+
+    The paper's labeller looked at each profile normalised to [0, 1] and marked "each
+    significant peak" (sec. V-A), whatever made it. Modelled as two judgements, both in dB of
+    the profile normalised to its maximum:
+
+    - tall enough to matter on the plot: level >= ``level_db`` (e.g. -20 dB = 0.1 of full
+      scale);
+    - a peak of its own, not a ripple on a stronger echo's flank: topographic prominence
+      (`scipy.signal.find_peaks`) >= ``prominence_db``;
+
+    each judged with an error: a person does not apply a threshold to a tenth of a dB. Both
+    thresholds get an independent Gaussian offset of std ``jitter_db`` per peak (0 = a hard
+    rule), so a peak just under a threshold is sometimes marked and one just over it
+    sometimes skipped.
+
+    Parameters
+    ----------
+    profile : float[L]
+        A measured (noisy) linear-magnitude range profile; its scale does not matter.
+    prominence_db, level_db, jitter_db : float
+    rng : numpy.random.Generator, optional
+        Source of the judgement noise; required when ``jitter_db > 0``
+        (:func:`labeller_rng`).
+
+    Returns
+    -------
+    int64[K]
+        Sorted bin indexes.
+    """
+    x = np.asarray(profile, dtype=float)
+    db = 20.0 * np.log10(np.maximum(x / max(float(x.max()), 1e-30), 1e-30))
+    peaks, props = find_peaks(db, prominence=0.0)
+    prom = props["prominences"]
+    if jitter_db > 0:
+        if rng is None:
+            raise InputError("observed_peaks: jitter_db > 0 needs an rng")
+        e = rng.normal(0.0, float(jitter_db), (2, peaks.size))
+    else:
+        e = np.zeros((2, peaks.size))
+    keep = (db[peaks] >= float(level_db) + e[0]) & (prom >= float(prominence_db) + e[1])
+    return peaks[keep].astype(np.int64)
+
+
 def _select(paths: Paths, info: dict, keep: np.ndarray):
     p = Paths(*(np.asarray(getattr(paths, f))[keep] for f in Paths.__dataclass_fields__))
     return p, {k: v[keep] for k, v in info.items()}
@@ -184,8 +238,23 @@ class Simulator:
         the noise-free profile) is labelled when a target echo (direct, or a wall image when
         ``label_multipath``) above ``label_snr_db`` lies within one bin of it. An echo hidden
         in a stronger echo's main lobe, or a ripple on its shoulder, is then not a label.
-    label_prominence_db : float
-        Prominence a peak needs in ``peak`` mode (default 3 dB).
+        ``observed``: the paper's labeller as it worked, on the *measured* profile and blind
+        to what made a peak (sec. V-A: the labeller cannot tell a clutter peak from an
+        obstacle): every local maximum of the noisy profile whose prominence is at least
+        ``label_prominence_db`` and whose level is at least ``label_level_db`` re the
+        profile's maximum, each judged with a Gaussian error of std ``label_jitter_db``
+        (:func:`observed_peaks`). Target flags,
+        ``label_snr_db`` and ``label_multipath`` play no part. Default: the scene's
+        (``echo`` for every scene but ``dense-aisle``).
+    label_prominence_db : float, optional
+        Prominence a peak needs in the ``peak`` and ``observed`` modes; default the scene's
+        (3 dB).
+    label_level_db : float, optional
+        Level re the profile's maximum a peak needs in ``observed`` mode [dB]; default the
+        scene's.
+    label_jitter_db : float, optional
+        Std of the labeller's judgement error on both thresholds in ``observed`` mode [dB];
+        default the scene's.
     profile_mode, zero_doppler_removal : optional
         Profile processing (:func:`radar_driver.sim.signal.frame_outputs`); scene defaults.
     frame_period_s : float
@@ -201,7 +270,8 @@ class Simulator:
     def __init__(self, scene: Scene | str, seed: int = 0, config: RadarConfig | None = None,
                  n_tx: int | None = None, snr_db: float | None = None,
                  label_snr_db: float | None = None, label_multipath: bool = False,
-                 label_mode: str = "echo", label_prominence_db: float = 3.0,
+                 label_mode: str | None = None, label_prominence_db: float | None = None,
+                 label_level_db: float | None = None, label_jitter_db: float | None = None,
                  profile_mode: str | None = None, zero_doppler_removal: bool | None = None,
                  frame_period_s: float = 1.0 / 30.0, max_order: int = 2,
                  reflection_loss_db: float = 3.0, t0_ns: int = 0,
@@ -225,10 +295,19 @@ class Simulator:
         self.label_snr_db = float(self.scene.label_snr_db if label_snr_db is None
                                   else label_snr_db)
         self.label_multipath = bool(label_multipath)
+        label_mode = self.scene.label_mode if label_mode is None else label_mode
         if label_mode not in LABEL_MODES:
             raise InputError(f"unknown label_mode {label_mode!r}; known: {', '.join(LABEL_MODES)}")
         self.label_mode = label_mode
-        self.label_prominence_db = float(label_prominence_db)
+        self.label_prominence_db = float(self.scene.label_prominence_db
+                                         if label_prominence_db is None else label_prominence_db)
+        self.label_level_db = float(self.scene.label_level_db if label_level_db is None
+                                    else label_level_db)
+        self.label_jitter_db = float(self.scene.label_jitter_db if label_jitter_db is None
+                                     else label_jitter_db)
+        if not (np.isfinite(self.label_jitter_db) and self.label_jitter_db >= 0):
+            raise InputError(f"label_jitter_db must be >= 0, got {label_jitter_db}")
+        self._seed = int(seed)
         self.profile_mode = profile_mode or self.scene.profile_mode
         if self.profile_mode not in PROFILE_MODES:
             raise InputError(f"unknown profile_mode {self.profile_mode!r}; "
@@ -289,6 +368,9 @@ class Simulator:
         if self.label_mode == "peak":
             clean_profile, _ = frame_outputs(clean, self.profile_mode, self.zero_doppler_removal)
             labels = self._significant_peaks(clean_profile, labels)
+        elif self.label_mode == "observed":
+            labels = observed_peaks(profile, self.label_prominence_db, self.label_level_db,
+                                    self.label_jitter_db, labeller_rng(self._seed, seq))
         frame = RadarFrame(self.config.radar_id, int(seq), t_ns, t_ns, profile, self.config,
                            bins)
         truth = Truth(int(seq), t_ns, labels.astype(np.int64), direct.astype(np.int64),
@@ -326,7 +408,9 @@ class Simulator:
         return dict(scene=self.scene.name, scene_params=self.scene.params,
                     snr_db=self.snr_db, label_snr_db=self.label_snr_db,
                     label_multipath=self.label_multipath, label_mode=self.label_mode,
-                    label_prominence_db=self.label_prominence_db, profile_mode=self.profile_mode,
+                    label_prominence_db=self.label_prominence_db,
+                    label_level_db=self.label_level_db, label_jitter_db=self.label_jitter_db,
+                    profile_mode=self.profile_mode,
                     zero_doppler_removal=self.zero_doppler_removal,
                     frame_period_s=self.frame_period_s, max_order=self.max_order,
                     reflection_loss_db=self.reflection_loss_db,
