@@ -298,9 +298,9 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
 def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = (-15.0, 5.0),
                 range_m: tuple[float, float] = (2.0, 9.0), az_span_rad: float = 0.8,
                 n_floor: int = 300, floor_sigma0: float = 0.01, floor_spread_db: float = 5.0,
-                snr_db: float = 48.0, speed_m_s: float = 0.3, altitude_m: float = 1.2,
+                snr_db: float = 46.0, speed_m_s: float = 0.3, altitude_m: float = 1.2,
                 pitch_rad: float = -0.12, half_width_m: float = 3.5,
-                label_prominence_db: float = 6.0, label_level_db: float = -20.0,
+                label_prominence_db: float = 6.0, label_level_db: float = -21.0,
                 label_jitter_db: float = 3.0) -> Scene:
     """The dense part of the paper's indoor flight: the drone closing on shelves, benches and
     chairs (Safa et al. 2021, sec. V-A), for the paper's labelling.
@@ -330,7 +330,7 @@ def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = 
     - ``snr_db`` (the receiver noise level): the CFARs' P_D on the real data (OS-CFAR
       0.61, CHA-CFAR 0.60 at P_FA <= 0.5 %), which falls as the noise floor drops under
       weak unlabelled clutter (their ratio is scale-free, the labeller's eye is not),
-      refined on seeds 600-615;
+      refined on 120 layouts (seeds 600-719) to 46 dB;
     - ``label_level_db``, ``label_prominence_db``: the label count and the P_D of the paper's
       detector, which finds the peaks above a sixth of the maximum (its quantiser codes the
       rest as zero);
