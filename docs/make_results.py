@@ -26,6 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "docs"))
 
 from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
 from replay.roc import evaluate, plot_roc  # noqa: E402
@@ -178,6 +179,11 @@ def main() -> int:
     example_figure(dataset("aisle", args.frames), out / "figures" / "example-aisle.png")
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))
+    # the simulator against the paper's real data (docs/VALIDATION.md)
+    import validate_sim
+
+    print("\n### dense-aisle against the real data (docs/VALIDATION.md)\n")
+    validate_sim.main(["--out", str(out / "results" / "validation.json")])
     return 0
 
 
