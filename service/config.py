@@ -84,8 +84,8 @@ class RadarSection:
 class DetectorSection:
     """The range-bin detector."""
 
-    spec: str = _key("fused", "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
-                     "avoid.detectors; why fused: README, Detectors)")
+    spec: str = _key("peaks:mode=mean", "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
+                     "avoid.detectors; why this default: README, Detectors)")
     pfa: float = _key(1e-3, "Per-bin false-alarm rate: the threshold is the spec's calibrated "
                       "threshold for this rate on noise-only profiles of detector.noise "
                       "(avoid/detectors/thresholds.json, `make thresholds`), interpolated in "

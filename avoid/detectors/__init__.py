@@ -145,7 +145,7 @@ DETECTORS: dict[str, Family] = {
         peaks.score_peaks,
         {
             "wlen": Param(int, 0, low=0, high=4096, doc="base search window [bins], 0 = all"),
-            "mode": Param(str, "abs", choices=peaks.MODES, doc="abs | rel (of height) | log (dB) | floor (over the frame's median)"),
+            "mode": Param(str, "abs", choices=peaks.MODES, doc="abs | rel (of height) | log (dB) | floor, mean (over the frame's median, mean)"),
         },
         "local maxima scored by their topographic prominence",
     ),

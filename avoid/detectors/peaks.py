@@ -27,7 +27,7 @@ import numpy as np
 from avoid.detectors._common import TINY, as_profiles, by_chunks, kernel_library
 from avoid.errors import SpecError
 
-MODES = ("abs", "rel", "log", "floor")
+MODES = ("abs", "rel", "log", "floor", "mean")
 
 
 def local_maxima(x: np.ndarray) -> np.ndarray:
@@ -104,7 +104,7 @@ def score_peaks(profiles, wlen: int = 0, mode: str = "abs") -> np.ndarray:
     wlen : int
         Window [bins] centred on each peak within which its bases are searched (0: the whole
         profile), as `scipy.signal.peak_prominences`' ``wlen``.
-    mode : {"abs", "rel", "log", "floor"}
+    mode : {"abs", "rel", "log", "floor", "mean"}
         ``abs``: prominence of the normalised magnitude; ``rel``: prominence over the peak's
         height, ``1 - base / peak`` in [0, 1]; ``log``: prominence in dB,
         ``20 log10(peak / base)`` (a zero base counts as 1e-12 of the frame's max);
@@ -113,7 +113,11 @@ def score_peaks(profiles, wlen: int = 0, mode: str = "abs") -> np.ndarray:
         (most bins hold no echo even in a dense indoor scene). Within a frame it ranks peaks
         as ``abs`` does; across frames its scale is the floor, not the strongest echo, so a
         threshold means the same false-alarm rate in a frame with a strong echo as in one
-        without (the ``abs`` score of a noise peak shrinks as the strongest echo grows).
+        without (the ``abs`` score of a noise peak shrinks as the strongest echo grows);
+        ``mean``: prominence over the frame's mean level, ``(peak - base) / mean``: between
+        the two, scale-free like ``floor`` (its threshold, calibrated on noise-only
+        profiles, is an upper bound of the false-alarm rate in a frame with echoes, whose
+        mean is higher), and like ``abs`` it weighs a peak against the frame's echoes.
 
     Returns
     -------
@@ -174,8 +178,9 @@ def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = 
     base = bases(x, wlen, use_kernel)
     if mode == "abs":
         value = x - base
-    elif mode == "floor":
-        floor = np.median(x, axis=1, keepdims=True)
+    elif mode in ("floor", "mean"):
+        floor = np.median(x, axis=1, keepdims=True) if mode == "floor" else \
+            x.mean(axis=1, keepdims=True)
         value = (x - base) / np.maximum(floor, TINY)
     elif mode == "rel":
         value = 1.0 - base / np.where(x > 0, x, 1.0)

@@ -85,6 +85,7 @@ CALIBRATED_SPECS: tuple[str, ...] = (
     "ca:peak=1", "go:peak=1", "so:peak=1", "os:peak=1", "or:peak=1", "tsln:peak=1",
     "cha:peak=1",
     "safa:D=9,train=10,guard=5", "peaks:mode=log", "peaks:mode=rel", "peaks:mode=floor",
+    "peaks:mode=mean",
 )
 
 NOISE_KINDS: tuple[str, ...] = ("exponential", "lognormal", "ti-q9")

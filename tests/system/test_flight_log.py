@@ -87,7 +87,7 @@ def test_the_log_holds_every_channel_and_the_exact_packets_sent(flight):
         assert log.topics["foxglove/obstacles/scan"] == "foxglove.LaserScan"
         assert log.topics["foxglove/radar/front/scene"] == "foxglove.SceneUpdate"
         assert log.counts["foxglove/tf"] >= 1
-        assert "[detector]\nspec = \"fused\"" in log.config_toml
+        assert "[detector]\nspec = \"peaks:mode=mean\"" in log.config_toml
         assert log.metadata["radar_avoid"]["radar_id"] == "front"
         latencies = [wire.decode("FrameTiming", m.payload).latency_ns
                      for m in log.messages(["avoid/radar/front/timing"])]

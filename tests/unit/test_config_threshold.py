@@ -22,7 +22,7 @@ class TestRule:
     def test_default_is_the_calibrated_threshold(self):
         cfg = load_config(None, {}, [])
         assert math.isnan(cfg.detector.threshold)
-        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold("fused", 1e-3)
+        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold("peaks:mode=mean", 1e-3)
 
     def test_threshold_with_its_spec_applies(self, tmp_path):
         cfg = load_config(write(tmp_path, FUSED_TOML), {}, [])

@@ -57,6 +57,13 @@ def test_mode_floor_is_the_prominence_over_the_median():
     assert s[1, 5] == pytest.approx(s[0, 5])
 
 
+def test_mode_mean_is_the_prominence_over_the_mean():
+    p = np.array([[0.1, 0.5, 0.2, 1.0, 0.3, 0.4, 0.0]])  # mean 2.5 / 7
+    m = 2.5 / 7
+    assert score(p, "peaks:mode=mean")[0, [1, 3, 5]] == pytest.approx([0.3 / m, 0.9 / m, 0.1 / m])
+    assert np.all(score(p * 7.0, "peaks:mode=mean") == score(p, "peaks:mode=mean"))
+
+
 def test_plateau_counts_once_at_its_first_bin():
     p = np.array([[0.0, 0.2, 1.0, 1.0, 1.0, 0.3, 0.0]])
     s = score(p, "peaks")[0]
