@@ -271,7 +271,9 @@ def table(res: dict) -> str:
         tgt = res["main"].get(s)
         mark = "" if tgt is None else (f"{tgt[0]:.2f} +- {tgt[1]:.2f} "
                                        + ("ok" if abs(m[0] - tgt[0]) <= tgt[1] else "**out**"))
-        out.append(f"| `{s}` | {row['real'][0]:.3f} | {m[0]:.3f} +- {sd[0]:.3f} | "
+        name = f"`{s}`" + (" (real: the model then fitted on `aisle`; sim: the shipped one)"
+                           if s == "fused" else "")
+        out.append(f"| {name} | {row['real'][0]:.3f} | {m[0]:.3f} +- {sd[0]:.3f} | "
                    f"{row['real'][1]:.3f} | {m[1]:.3f} +- {sd[1]:.3f} | {mark} |")
     lp = res["labels_per_profile"]
     out.append(f"| labels per profile | {lp['real']:.2f} (10-17) | {lp['sim_mean']:.2f} "
