@@ -20,7 +20,7 @@ SEEDS = range(820, 900)  # 80 layouts (docs/validate_sim.py TEST_SEEDS)
 FRAMES_PER_SEED = 5  # 2 s apart, the same 10 s of flight as the report's 25 frames 0.4 s apart
 FRAME_PERIOD_S = 2.0
 
-# (real P_D at P_FA <= 0.5 %, tolerance): the brief's +-0.07 (+-0.05 for peaks) around the
+# (real P_D at P_FA <= 0.5 %, tolerance): the required +-0.07 (+-0.05 for peaks) around the
 # real numbers (safa: 0.78, the paper's reference code on its data). Why these are honest for
 # this test set: docs/validate_sim.py measures the spread of this design (many layouts, 5
 # frames each: the frames of one layout are correlated, so layouts set the spread) on five
