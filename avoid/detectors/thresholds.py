@@ -348,9 +348,12 @@ def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exp
         i = exact[0] + 1
     if lo is None or hi is None:
         j = i - 1 if lo is None else i
+        factor = kind["factor"][j]
+        best = (f"a factor {factor:.3g} off" if math.isfinite(factor) else
+                "its scores saturate: too many noise bins reach its maximum score")
         raise ThresholdError(f"{spec}: no threshold reaches pfa {pfa:g} on {noise} noise "
-                             f"within a factor {MAX_FACTOR:g} (best at {grid[j]:g}: a factor "
-                             f"{kind['factor'][j]:.3g}); set detector.threshold explicitly")
+                             f"within a factor {MAX_FACTOR:g} ({best}); set detector.threshold "
+                             "explicitly")
     if lo == hi:
         return float(lo)
     w = (math.log(pfa) - x[i - 1]) / (x[i] - x[i - 1])
