@@ -1,4 +1,4 @@
-"""Regenerate the numbers and figures of docs/RESULTS.md (issue 2, section 6).
+"""Regenerate the numbers and figures of docs/RESULTS.md (the paper's study on simulated data).
 
     python docs/make_results.py [--frames 500] [--out docs]
 
@@ -11,6 +11,11 @@ Datasets (fixed seeds, written to build/results/, reused when present):
   ``label_snr_db=6``, the simulator's default), to show what the labelling does;
 - ``people``: two people walking in an empty room, static radar, labelled with the people's
   direct echoes (the counterpart of the paper's indoor-GPS truth of sec. V-C), seed 2022.
+
+The paper's detector is ``safa`` in its default mode, the reference code's quantiser
+(``quant=paper``), at every D studied; ``quant=slots`` (this project's earlier reading of
+eq. (21)) is kept at D = 15 as a named ablation row, since the earlier versions of these tables
+had it as the headline.
 
 The competitors' own parameter (OS k, CHA m, OR and TS-LN gamma) is chosen per scene on a
 separate tuning dataset (seed + 1000, 200 frames) by P_D at P_FA <= 0.5 %, then every number is
@@ -33,6 +38,10 @@ from replay.roc import evaluate, plot_roc  # noqa: E402
 
 WINDOWS = [(10, 5), (20, 10), (16, 4)]
 D_VALUES = [4, 9, 15]
+#: The earlier reading of eq. (21), kept as an ablation row at every window.
+SLOTS = "safa:D=15,quant=slots"
+#: The paper's detector in the figures and the example: the reference code's mode, D = 9.
+SAFA = "safa:D=9"
 TUNING = {
     "os": ("k", [0.5, 0.7, 0.9]),
     "cha": ("m", [0.2, 0.4, 0.65]),
@@ -86,6 +95,30 @@ def tune(name: str) -> dict[str, str]:
     return best
 
 
+#: Ablations of sec. V-F at D = 15, (10, 5), beside ``safa:D=15,train=10,guard=5``: the
+#: uniform weights of eq. (14) in either mode, and the earlier quantiser with either norm.
+#: (The earlier quantiser with its default weights and norm is the window loop's SLOTS row.)
+ABLATIONS = ["safa:D=15,train=10,guard=5,weights=uniform",
+             "safa:D=15,train=10,guard=5,quant=slots,weights=uniform",
+             "safa:D=15,train=10,guard=5,quant=slots,norm=l2"]
+#: Specs whose floor (P_D and P_FA of the bins that reach the maximum score 1) is tabulated.
+FLOOR_SPECS = [f"safa:D={D}" for D in D_VALUES] + [SLOTS]
+
+
+def floor_cells(d: Path, specs: list[str]) -> list[str]:
+    """P_D and P_FA of the bins scoring 1, the maximum (eq. 22): what T_2 -> 1 leaves."""
+    from avoid.detectors import score
+    from replay.roc import roc_curve
+
+    ds = load_dataset(d)
+    out = []
+    for spec in specs:
+        s = score(ds.profiles, f"{spec},train=10,guard=5")
+        (_, pd, pfa), = roc_curve(s, ds.labels, tolerance=5, thresholds=[1.0 - 1e-9])
+        out.append(f"{pd:.3f}, {pfa:.4f}")
+    return out
+
+
 def example_figure(d: Path, path: Path, frame: int = 250) -> None:
     """Paper's Figs. 3-4 analogue: one aisle profile with its labels, and the one-hot score."""
     import matplotlib
@@ -99,14 +132,14 @@ def example_figure(d: Path, path: Path, frame: int = 250) -> None:
     ds = load_dataset(d)
     p = ds.profiles[frame] / ds.profiles[frame].max()
     lab = ds.labels[frame]
-    s = score(ds.profiles[frame : frame + 1], "safa:D=15,train=10,guard=5")[0]
+    s = score(ds.profiles[frame : frame + 1], f"{SAFA},train=10,guard=5")[0]
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, dpi=100)
     a.plot(20 * np.log10(p), lw=1)
     a.plot(lab, 20 * np.log10(p[lab]), "r*", label=f"labels ({lab.size})")
     a.set_ylabel("profile [dB re max]")
     a.legend(loc="upper right")
     a.set_title(f"aisle frame {frame}: range profile and labels (cf. Fig. 3)")
-    b.plot(s, color="purple", lw=1, label="||Phi(x) - N||_inf, D = 15")
+    b.plot(s, color="purple", lw=1, label="max_n (Phi_n - N_n), D = 9 (reference code)")
     det = np.flatnonzero(s > 0.95)
     b.plot(det, s[det], "r.", label="detected, T_2 = 0.95")
     b.axhline(0.95, color="grey", lw=0.8, ls="--")
@@ -136,6 +169,8 @@ def main() -> int:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(parents=True, exist_ok=True)
     md = []
+    floors = ["| scene | " + " | ".join(f"`{s}`" for s in FLOOR_SPECS) + " |",
+              "|---" * (1 + len(FLOOR_SPECS)) + "|"]
     for name in SCENES:
         print(f"{name}:", file=sys.stderr)
         d = dataset(name, args.frames)
@@ -145,10 +180,10 @@ def main() -> int:
         specs = []
         for train, guard in WINDOWS:
             w = f"train={train},guard={guard}"
-            specs += [f"safa:D={D},{w}" for D in D_VALUES]
+            specs += [f"safa:D={D},{w}" for D in D_VALUES] + [f"{SLOTS},{w}"]
             specs += [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")]
             specs += [f"{f}:{w}" for f in ("ca", "go", "so")]
-        specs += ["safa:D=15,train=10,guard=5,weights=uniform", "safa:D=15,train=10,guard=5,norm=l2,quant=slots"]
+        specs += ABLATIONS
         res = roc(d, specs)
         res["dataset"] = {k: meta.get(k) for k in ("scene", "seed", "frames", "label_mode",
                                                     "label_multipath", "label_snr_db", "snr_db")}
@@ -164,18 +199,22 @@ def main() -> int:
             group = [s for s in specs if s.endswith(w)]
             md.append(f"(train, guard) = ({train}, {guard}) per side\n\n"
                       + table([(s, by_spec[s]["pd_at_pfa"]) for s in group]) + "\n")
-            fams = [f"safa:D=15,{w}"] + [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")] + [f"ca:{w}"]
+            fams = ([f"{SAFA},{w}", f"{SLOTS},{w}"]
+                    + [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")] + [f"ca:{w}"])
             plot_roc({**res, "detectors": [by_spec[s] for s in fams]},
                      out / "figures" / f"roc-{name}-{train}-{guard}.png",
                      title=f"{name}: all families, train={train}, guard={guard}")
-        abl = ["safa:D=15,train=10,guard=5", "safa:D=15,train=10,guard=5,weights=uniform",
-               "safa:D=15,train=10,guard=5,norm=l2,quant=slots", f"{rival['os']},train=10,guard=5"]
+        abl = (["safa:D=15,train=10,guard=5", ABLATIONS[0], f"{SLOTS},train=10,guard=5"]
+               + ABLATIONS[1:] + [f"{rival['os']},train=10,guard=5"])
         md.append("Ablations (sec. V-F), (10, 5)\n\n" + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl]) + "\n")
         plot_roc({**res, "detectors": [by_spec[s] for s in abl]},
                  out / "figures" / f"ablation-{name}.png", title=f"{name}: ablations of sec. V-F")
+        floors.append(f"| {name} | " + " | ".join(floor_cells(d, FLOOR_SPECS)) + " |")
         dvar = [f"safa:D={D},train=20,guard=10" for D in D_VALUES]
         plot_roc({**res, "detectors": [by_spec[s] for s in dvar]}, out / "figures" / f"D-{name}.png",
                  log_x=True, title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17")
+    md.append("### The floor: P_D, P_FA of the bins at the maximum score 1 (T_2 -> 1), (10, 5)\n\n"
+              + "\n".join(floors) + "\n")
     example_figure(dataset("aisle", args.frames), out / "figures" / "example-aisle.png")
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))
