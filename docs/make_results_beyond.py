@@ -1,4 +1,4 @@
-"""Regenerate the numbers and figure of docs/RESULTS.md, "Beyond the paper" (issue 7).
+"""Regenerate the numbers and figure of docs/RESULTS.md, "Beyond the paper".
 
     python docs/make_results_beyond.py [--frames 300] [--out docs]
 
@@ -11,12 +11,15 @@ docs/calibrate_aisle.py):
   target echo, multipath included); the three seeds are pooled into one ROC per difficulty;
 - ``people`` (seed 2022), labelled with the people's direct echoes.
 
-Every family at the paper's window (train=10, guard=5 per side) with and without ``peak=1``,
-``peaks`` in its three modes, ``fused``. The rivals' own parameter (OS k, CHA m, OR and TS-LN
-gamma) is tuned per scene exactly as docs/make_results.py tunes it: on its separate tuning
-flight (seed 3021 for ``aisle`` at the calibrated difficulty, 3022 for ``people``), the pick
-used at every difficulty. Bin level (the paper's protocol, P_D at P_FA <= 0.5 %) and
-obstacle level (`avoid roc --level obstacle`: P_D at <= 1 false obstacle per frame). Writes ``results/beyond.json``, ``results/beyond-tables.md`` and
+Every family at the paper's window (train=10, guard=5 per side) with and without ``peak=1``
+(the paper's detector ``safa`` in its default mode, the reference code's quantiser, D = 9; the
+earlier quantiser ``quant=slots`` at D = 15 as one ablation row), ``peaks`` in its five modes
+(``mode=mean`` is the service's default), ``fused``. The rivals' own parameter (OS k, CHA m,
+OR and TS-LN gamma) is tuned per scene exactly as docs/make_results.py tunes it: on its
+separate tuning flight (seed 3021 for ``aisle`` at the calibrated difficulty, 3022 for
+``people``), the pick used at every difficulty. Bin level (the paper's protocol, P_D at P_FA
+<= 0.5 %) and obstacle level (`avoid roc --level obstacle`: P_D at <= 1 false obstacle per
+frame). Writes ``results/beyond.json``, ``results/beyond-tables.md`` and
 ``figures/difficulty.png``.
 """
 
@@ -39,10 +42,12 @@ from replay.roc import evaluate  # noqa: E402
 W = "train=10,guard=5"
 FAMILIES = ("safa", "os", "cha", "ca", "go", "so", "or", "tsln")
 #: Row labels: a family at the paper's window, with ``,peak=1``, and the peak detectors.
-ROWS = list(FAMILIES) + [f"{f},peak=1" for f in FAMILIES] + [
-    "peaks", "peaks:mode=rel", "peaks:mode=log", "fused"]
+#: ``safa:quant=slots`` is the earlier reading of eq. (21), at D = 15: an ablation row.
+SLOTS_ROW = "safa:quant=slots"
+PEAKS = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=rel", "peaks:mode=log")
+ROWS = list(FAMILIES) + [SLOTS_ROW] + [f"{f},peak=1" for f in FAMILIES] + list(PEAKS) + ["fused"]
 PLOTTED = ["safa", "safa,peak=1", "os", "os,peak=1", "cha", "ca", "ca,peak=1", "go",
-           "go,peak=1", "or", "peaks", "fused"]
+           "go,peak=1", "or", "peaks", "peaks:mode=mean", "fused"]
 OBSTACLE_LEVEL = "1.0"  # false obstacles per frame
 DIFFICULTIES = (0.5, 1.0, 2.0, 4.0)
 AISLE_SEEDS = (2021, 2031, 2041)
@@ -73,7 +78,8 @@ def specs_of(tuned: dict[str, str]) -> dict[str, str]:
     family.update({f: f"{f}:{tuned[f]},{W}" for f in ("os", "cha", "or", "tsln")})
     out = dict(family)
     out.update({f"{f},peak=1": f"{spec},peak=1" for f, spec in family.items()})
-    out.update({r: r for r in ("peaks", "peaks:mode=rel", "peaks:mode=log", "fused")})
+    out[SLOTS_ROW] = f"safa:D=15,quant=slots,{W}"
+    out.update({r: r for r in PEAKS + ("fused",)})
     return out
 
 
@@ -112,10 +118,11 @@ def figure(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), dpi=100, sharex=True)
-    colors = dict(zip(PLOTTED, list(plt.get_cmap("tab10").colors) + ["black", "magenta"]))
+    colors = dict(zip(PLOTTED, list(plt.get_cmap("tab10").colors)
+                      + ["black", "darkcyan", "magenta"]))
     for spec in PLOTTED:
         style = "--" if spec.endswith("peak=1") else "-"
-        width = 2.5 if spec in ("fused", "peaks") else 1.5
+        width = 2.5 if spec in ("fused", "peaks", "peaks:mode=mean") else 1.5
         name = spec
         bins = [results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0
                 for d in DIFFICULTIES]
