@@ -101,22 +101,30 @@ def tune(name: str) -> dict[str, str]:
 ABLATIONS = ["safa:D=15,train=10,guard=5,weights=uniform",
              "safa:D=15,train=10,guard=5,quant=slots,weights=uniform",
              "safa:D=15,train=10,guard=5,quant=slots,norm=l2"]
-#: Specs whose floor (P_D and P_FA of the bins that reach the maximum score 1) is tabulated.
+#: Specs whose floor (P_D and P_FA of the bins that reach the maximum score 1) and ceiling
+#: (of every bin scoring above 0) are tabulated.
 FLOOR_SPECS = [f"safa:D={D}" for D in D_VALUES] + [SLOTS]
 
 
-def floor_cells(d: Path, specs: list[str]) -> list[str]:
-    """P_D and P_FA of the bins scoring 1, the maximum (eq. 22): what T_2 -> 1 leaves."""
+def floor_cells(d: Path, specs: list[str]) -> tuple[list[str], list[str]]:
+    """P_D and P_FA at both ends of the ROC, (10, 5): the floor and the ceiling.
+
+    The floor: the bins scoring 1, the maximum (eq. 22), which T_2 -> 1 still detects. The
+    ceiling: the bins scoring above 0, which T_2 -> 0 detects; with ``quant=paper`` a bin coded
+    to the zero vector scores 0 and is never detected, so no threshold reaches a higher P_D.
+    """
     from avoid.detectors import score
     from replay.roc import roc_curve
 
     ds = load_dataset(d)
-    out = []
+    floor, ceiling = [], []
     for spec in specs:
         s = score(ds.profiles, f"{spec},train=10,guard=5")
-        (_, pd, pfa), = roc_curve(s, ds.labels, tolerance=5, thresholds=[1.0 - 1e-9])
-        out.append(f"{pd:.3f}, {pfa:.4f}")
-    return out
+        (_, pd0, pfa0), (_, pd1, pfa1) = roc_curve(s, ds.labels, tolerance=5,
+                                                   thresholds=[0.0, 1.0 - 1e-9])
+        floor.append(f"{pd1:.3f}, {pfa1:.4f}")
+        ceiling.append(f"{pd0:.3f}, {pfa0:.4f}")
+    return floor, ceiling
 
 
 def example_figure(d: Path, path: Path, frame: int = 250) -> None:
@@ -169,8 +177,9 @@ def main() -> int:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(parents=True, exist_ok=True)
     md = []
-    floors = ["| scene | " + " | ".join(f"`{s}`" for s in FLOOR_SPECS) + " |",
-              "|---" * (1 + len(FLOOR_SPECS)) + "|"]
+    head = ["| scene | " + " | ".join(f"`{s}`" for s in FLOOR_SPECS) + " |",
+            "|---" * (1 + len(FLOOR_SPECS)) + "|"]
+    floors, ceilings = list(head), list(head)
     for name in SCENES:
         print(f"{name}:", file=sys.stderr)
         d = dataset(name, args.frames)
@@ -209,12 +218,16 @@ def main() -> int:
         md.append("Ablations (sec. V-F), (10, 5)\n\n" + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl]) + "\n")
         plot_roc({**res, "detectors": [by_spec[s] for s in abl]},
                  out / "figures" / f"ablation-{name}.png", title=f"{name}: ablations of sec. V-F")
-        floors.append(f"| {name} | " + " | ".join(floor_cells(d, FLOOR_SPECS)) + " |")
+        floor, ceiling = floor_cells(d, FLOOR_SPECS)
+        floors.append(f"| {name} | " + " | ".join(floor) + " |")
+        ceilings.append(f"| {name} | " + " | ".join(ceiling) + " |")
         dvar = [f"safa:D={D},train=20,guard=10" for D in D_VALUES]
         plot_roc({**res, "detectors": [by_spec[s] for s in dvar]}, out / "figures" / f"D-{name}.png",
                  log_x=True, title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17")
     md.append("### The floor: P_D, P_FA of the bins at the maximum score 1 (T_2 -> 1), (10, 5)\n\n"
               + "\n".join(floors) + "\n")
+    md.append("### The ceiling: P_D, P_FA of the bins scoring above 0 (T_2 -> 0), (10, 5)\n\n"
+              + "\n".join(ceilings) + "\n")
     example_figure(dataset("aisle", args.frames), out / "figures" / "example-aisle.png")
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))
