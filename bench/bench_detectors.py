@@ -37,13 +37,14 @@ SPECS = [
     "cha:m=0.4,train=10,guard=5",
     "peaks",
     "peaks:mode=log",
+    "peaks:mode=mean",
     "fused",
     "os:k=0.7,train=10,guard=5,peak=1",
     "safa:D=9,train=10,guard=5,peak=1",
     "ca:train=10,guard=5,peak=1",
 ]
 # issue 7: cost per profile vs the paper's, of the detectors docs/RESULTS.md ranks first
-BEYOND = ("peaks", "peaks:mode=log", "fused", "go:train=10,guard=5", "ca:train=10,guard=5,peak=1")
+BEYOND = ("peaks", "peaks:mode=log", "peaks:mode=mean", "fused", "go:train=10,guard=5", "ca:train=10,guard=5,peak=1")
 BASELINE = "os:k=0.7,train=10,guard=5"
 TARGET_RATE = 20_000.0
 TARGET_RATIO = 3.0

@@ -19,9 +19,9 @@ def test_fused_beats_the_paper_on_held_out_aisle():
               for d in evaluate(profiles, labels, SPECS, n_points=120)["detectors"]}
     by_obstacle = {d["spec"]: d["pd_at_false_per_frame"]["1.0"] or 0.0 for d in evaluate(
         profiles, labels, SPECS, n_points=120, level="obstacle")["detectors"]}
-    # Then fused keeps issue 7's margin of 0.10 over the paper's detector at P_FA 0.5 %
-    # (measured: 0.95 against 0.69 here, 0.91 against 0.41 pooled over docs/RESULTS.md's three
-    # layouts; layouts move both by up to ~0.2, so 0.10 is the claim, not the measurement)
+    # Then fused keeps a margin of 0.10 over the paper's detector at P_FA 0.5 % (measured
+    # with the model refit on dense-aisle: 0.82 against 0.53 here; layouts move both by up
+    # to ~0.2, so 0.10 is the claim, not the measurement)
     assert by_bin["fused"] >= by_bin[SPECS[0]] + 0.10
-    # and finds more obstacles at 1 false obstacle per frame (measured 0.76 against 0.40)
+    # and finds more obstacles at 1 false obstacle per frame (measured 0.56 against 0.43)
     assert by_obstacle["fused"] >= by_obstacle[SPECS[0]] + 0.10
