@@ -353,7 +353,7 @@ class MavlinkLink:
             return False
         try:
             self._open()
-        except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+        except Exception as exc:  # noqa: BLE001 (serial.SerialException is an OSError)
             self._fail(exc, now_ns)
             return False
         if self._logged_error is not None:
@@ -401,7 +401,7 @@ class MavlinkLink:
                 out.append((mtype, msg.to_dict(), msg.get_srcSystem(), msg.get_srcComponent()))
             if getattr(self._conn, "portdead", False):
                 raise OSError("serial device is gone")
-        except (OSError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 (a send or read error is never fatal)
             self._fail(exc, now_ns)
         return out
 
@@ -422,7 +422,7 @@ class MavlinkLink:
                 self.status.sent_by_type[name] = self.status.sent_by_type.get(name, 0) + 1
             if getattr(self._conn, "portdead", False):
                 raise OSError("serial device is gone")
-        except (OSError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 (a send or read error is never fatal)
             self._fail(exc, now_ns)
         self.status.sent += n
         return n

@@ -164,6 +164,9 @@ class ZenohSection:
                                    pattern=r"[a-z0-9]+/\S+")
     connect: tuple[str, ...] = _key((), "Endpoints to connect to (required in client mode)",
                                     pattern=r"[a-z0-9]+/\S+")
+    allow_remote: bool = _key(False, "Allow listen/connect endpoints that are not loopback "
+                              "(127.0.0.0/8, localhost, ::1); off, a non-loopback endpoint is "
+                              "refused at start")
     multicast_scouting: bool = _key(False, "UDP multicast scouting (224.0.0.224:7446); off "
                                     "so nothing is sent on the other interfaces")
 
@@ -407,11 +410,38 @@ def _cross_check(config: Config, layers: _Layers) -> None:
     if config.mavlink.require_signing and not config.mavlink.signing_key:
         fail("mavlink.require_signing", "true needs mavlink.signing_key (64 hex digits)",
              "mavlink.signing_key")
+    from mavlink.url import UrlError, check_url
+
+    try:
+        check_url(config.mavlink.url)
+    except UrlError as exc:
+        fail("mavlink.url", str(exc))
     z = config.zenoh
     if z.enabled and z.mode == "client" and not z.connect:
         fail("zenoh.connect", "client mode needs at least one endpoint to connect to",
              "zenoh.mode")
+    for name in ("listen", "connect"):
+        remote = [e for e in getattr(z, name) if not _loopback_endpoint(e)]
+        if remote and not z.allow_remote:
+            fail(f"zenoh.{name}", f"{', '.join(remote)} is not a loopback endpoint: every "
+                 "message would be offered beyond this computer; set zenoh.allow_remote = "
+                 "true to allow it", "zenoh.allow_remote")
+        if remote and z.enabled:
+            logging.getLogger("radar_avoid.config").warning(
+                "zenoh.%s: %s is not loopback (zenoh.allow_remote = true): the bus is open "
+                "beyond this computer", name, ", ".join(remote))
     _check_spec(config, layers.origin)
+
+
+def _loopback_endpoint(endpoint: str) -> bool:
+    """Whether a Zenoh endpoint ``PROTO/HOST:PORT`` names a loopback host (127.0.0.0/8,
+    localhost, ::1); unix sockets and the like are local too."""
+    proto, _, addr = endpoint.partition("/")
+    if proto not in ("tcp", "udp", "quic", "tls", "ws"):
+        return proto in ("unixsock-stream", "unixpipe", "vsock")
+    host = addr.rsplit(":", 1)[0].strip("[]").split("#")[0]
+    return host == "localhost" or host == "::1" or re.fullmatch(r"127(\.[0-9]{1,3}){3}",
+                                                                 host) is not None
 
 
 def _check_spec(config: Config, origin: Mapping[str, str]) -> None:

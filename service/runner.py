@@ -328,11 +328,14 @@ VIEW_SOURCES = ("RadarFrame", "Detections", "ObstacleMap")  # what FoxgloveViews
 
 
 class _Stop:
-    """SIGTERM/SIGINT set a flag; the loop notices within one step."""
+    """SIGTERM, SIGINT and SIGHUP set a flag; the loop notices within one step and stops
+    cleanly (the log closed and complete). SIGHUP does not reload the config: a shell's
+    hang-up or a `kill -HUP` is a clean stop, and systemd restarts the unit to apply a new
+    config."""
 
     def __init__(self):
         self.requested = False
-        for sig in (signal.SIGTERM, signal.SIGINT):
+        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
             signal.signal(sig, self._handle)
 
     def _handle(self, signum, frame):

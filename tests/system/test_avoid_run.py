@@ -1,5 +1,5 @@
 """`avoid run` as a real process: the simulated radar, MAVLink to a loopback peer, sd_notify to
-a fake NOTIFY_SOCKET, SIGTERM; and its bad-input behaviour."""
+a fake NOTIFY_SOCKET, SIGTERM and SIGHUP; and its bad-input behaviour."""
 
 import os
 import signal
@@ -19,7 +19,9 @@ def _env(tmp_path, notify):
     return env
 
 
-def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
+@pytest.mark.parametrize("stop_signal", [signal.SIGTERM, signal.SIGHUP])
+def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal):
+    # SIGTERM is systemd's stop; SIGHUP (a shell's hang-up, kill -HUP) is a clean stop too
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -54,8 +56,8 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path):
                     states.append(notify.recv(4096).decode())
             except (socket.timeout, BlockingIOError):
                 pass
-        # When systemd stops it
-        proc.send_signal(signal.SIGTERM)
+        # When systemd stops it (or a hang-up)
+        proc.send_signal(stop_signal)
         _, err = proc.communicate(timeout=15)
         try:
             while True:
