@@ -394,6 +394,18 @@ def _bus_from(cfg: Config):
     return Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
 
 
+def _side_job(name: str, start, disabled: list[str]):
+    """``start()``, or None with an ERROR line when it fails: logging and Zenoh are side jobs,
+    and the safety path (radar -> OBSTACLE_DISTANCE) never waits on them."""
+    try:
+        return start()
+    except Exception as exc:  # noqa: BLE001 (whatever stops a side job, avoidance goes on)
+        text = f"{name} disabled: {exc}"
+        log.error("%s; obstacle avoidance goes on without it", text)
+        disabled.append(text)
+        return None
+
+
 def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.0,
         out=sys.stderr) -> RunStats:
     """`avoid run`: the whole pipeline until SIGTERM/SIGINT or ``duration_s``."""
@@ -406,15 +418,18 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
     handler = None
     try:
         cfg = _resolved(cfg)  # after the source: a bad source is still the one line on stderr
-        logger = make_logger(cfg)
+        disabled = []  # side jobs that could not start: avoidance goes on without them
+        logger = _side_job("log", lambda: make_logger(cfg), disabled)
         if logger is not None and cfg.log.foxglove:
             from replay.logger import McapLogHandler
 
             handler = McapLogHandler(logger)
             logging.getLogger("radar_avoid").addHandler(handler)
         bridge = make_bridge(cfg)
-        bus = _bus_from(cfg)
+        bus = _side_job("zenoh", lambda: _bus_from(cfg), disabled)
         pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger)
+        for text in disabled:
+            pipe.emit_status("runner", "warning", text)
         period = source.frame_period_s or 0.1
         t_end = None if duration_s is None else time.monotonic() + duration_s
         ready = False
