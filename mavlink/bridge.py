@@ -23,6 +23,11 @@ NS_PER_S = 1_000_000_000
 DEFAULT_SYSTEM_ID = 1
 MAV_TYPE_GCS = 6
 MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_COMP_ID_AUTOPILOT1 = 1
+#: MAV_TYPEs of common.xml that are not vehicles: generic, antenna tracker, GCS, onboard
+#: controller, gimbal, ADS-B, camera, charging station, FLARM, servo, Open Drone ID, battery,
+#: log, OSD, IMU, GPS, winch (a peripheral's HEARTBEAT never makes it "the autopilot").
+NON_VEHICLE_TYPES = frozenset({0, 5, 6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 38, 39, 40, 41, 42})
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -62,6 +67,7 @@ class BridgeLogic:
         self.autopilot_type: int | None = None
         self.autopilot_kind: int | None = None  # MAV_AUTOPILOT_*
         self._autopilot_hb_ns: int | None = None
+        self.ignored = 0  # vehicle messages from anyone but the autopilot
         self._att: tuple[int, float, float, float] | None = None  # (ns, roll, pitch, yaw)
         self._armed = False
         self._rel_alt_m: float | None = None
@@ -111,10 +117,12 @@ class BridgeLogic:
                            src_component: int | None = None) -> VehicleState | None:
         """Read the autopilot's HEARTBEAT, ATTITUDE, altitude and LOCAL_POSITION_NED messages.
 
-        The autopilot is the first sender of a HEARTBEAT whose ``autopilot`` is not
-        MAV_AUTOPILOT_INVALID and whose type is neither GCS nor onboard controller (and whose
-        system id is ``params.system_id`` when that is set). Messages of other senders are
-        ignored when ``src_system``/``src_component`` are given.
+        The autopilot is the first sender of a HEARTBEAT from component 1
+        (MAV_COMP_ID_AUTOPILOT1) whose ``autopilot`` is not MAV_AUTOPILOT_INVALID and whose
+        type is a vehicle (not one of `NON_VEHICLE_TYPES`), and whose system id is
+        ``params.system_id`` when that is set; it is then locked. When ``src_system`` and
+        ``src_component`` are given, messages of any other sender, and every vehicle message
+        before the autopilot's first HEARTBEAT, are ignored and counted (``ignored``).
 
         Altitude above ground: a downward (PITCH_270) DISTANCE_SENSOR or ArduPilot's
         RANGEFINDER younger than 1 s; else GLOBAL_POSITION_INT.relative_alt (above home,
@@ -128,8 +136,9 @@ class BridgeLogic:
         if msg_type == "HEARTBEAT":
             self._on_heartbeat(fields, now_ns, src_system, src_component)
             return None
-        if src_system is not None and self.autopilot is not None and \
-                (src_system, src_component) != self.autopilot:
+        if src_system is not None and (self.autopilot is None or
+                                       (src_system, src_component) != self.autopilot):
+            self.ignored += 1
             return None
         if msg_type == "ATTITUDE":
             self._att = (now_ns, fields["roll"], fields["pitch"], fields["yaw"])
@@ -154,14 +163,14 @@ class BridgeLogic:
 
     def _on_heartbeat(self, fields, now_ns, src_system, src_component):
         if fields.get("autopilot") == MAV_AUTOPILOT_INVALID or \
-                fields.get("type") in (MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER):
+                fields.get("type") in NON_VEHICLE_TYPES:
             return
         if src_system is not None:
-            if self.params.system_id is not None and src_system != self.params.system_id:
-                return
             ident = (src_system, src_component)
-            if self.autopilot is not None and ident != self.autopilot and \
-                    self.autopilot_alive(now_ns):
+            if (self.params.system_id is not None and src_system != self.params.system_id) \
+                    or src_component != MAV_COMP_ID_AUTOPILOT1 \
+                    or (self.autopilot is not None and ident != self.autopilot):
+                self.ignored += 1  # another vehicle, a peripheral, or a spoofer: locked out
                 return
             self.autopilot = ident
         self.autopilot_type, self.autopilot_kind = fields.get("type"), fields.get("autopilot")
@@ -239,6 +248,7 @@ class LinkStatus:
     rejected_unsigned: int = 0
     bad_data: int = 0
     reconnects: int = 0
+    ignored_senders: int = 0  # vehicle messages from anyone but the autopilot, ignored
     last_error: str | None = None
     sent_by_type: dict = field(default_factory=dict)
 
@@ -495,6 +505,10 @@ class Bridge:
             s.autopilot_sysid, s.autopilot_compid = lg.autopilot
         s.autopilot_type, s.autopilot_kind, s.autopilot_alive = (
             lg.autopilot_type, lg.autopilot_kind, alive)
+        if lg.ignored and not s.ignored_senders:
+            log.warning("vehicle messages from a sender other than the autopilot are ignored "
+                        "(counted in ignored_senders)")
+        s.ignored_senders = lg.ignored
         if alive != self._autopilot_alive:
             if alive:
                 log.info("autopilot %d/%d heartbeat seen", *lg.autopilot)

@@ -228,16 +228,45 @@ def test_vehicle_state_and_autopilot():
                              src_system=7, src_component=1)
     st = logic.on_vehicle_message("ATTITUDE", att, 2 * S, src_system=7, src_component=1)
     assert st.position_ned_m == (3.5, -1.0, -2.0)
-    # another sender's ATTITUDE is ignored; a second autopilot does not take over while alive
+    # another sender's ATTITUDE is ignored; the first autopilot is locked: a second one does
+    # not take over, not even after the first went silent (a spoofer waits for that)
+    ignored = logic.ignored
     assert logic.on_vehicle_message("ATTITUDE", att, 0, src_system=9, src_component=1) is None
     logic.on_vehicle_message("HEARTBEAT", hb, S, src_system=9, src_component=1)
     assert logic.autopilot == (7, 1)
     assert not logic.autopilot_alive(5 * S)
     logic.on_vehicle_message("HEARTBEAT", {**hb, "base_mode": 0}, 5 * S, src_system=9,
                              src_component=1)
-    assert logic.autopilot == (9, 1) and logic.system_id == 9
-    assert not logic.on_vehicle_message("ATTITUDE", att, 5 * S, src_system=9,
+    assert logic.autopilot == (7, 1) and logic.system_id == 7 and logic.ignored == ignored + 3
+    # the autopilot itself comes back (a reboot) and is taken again
+    logic.on_vehicle_message("HEARTBEAT", {**hb, "base_mode": 0}, 6 * S, src_system=7,
+                             src_component=1)
+    assert logic.autopilot_alive(6 * S)
+    assert not logic.on_vehicle_message("ATTITUDE", att, 6 * S, src_system=7,
                                         src_component=1).armed
+
+
+def test_only_the_autopilot_is_trusted():
+    att = {"roll": 0.1, "pitch": -0.2, "yaw": 3.0}
+    hb = {"type": 2, "autopilot": 3, "base_mode": 0}
+    for params in (BridgeParams(), BridgeParams(system_id=1)):
+        logic = BridgeLogic(params)
+        # vehicle state before any HEARTBEAT of the autopilot: ignored and counted
+        assert logic.on_vehicle_message("ATTITUDE", att, 0, src_system=1, src_component=1) \
+            is None
+        logic.on_vehicle_message("LOCAL_POSITION_NED", {"x": 9.0, "y": 9.0, "z": -9.0}, 0,
+                                 src_system=66, src_component=1)
+        assert logic.ignored == 2
+        # a HEARTBEAT of a vehicle type from a component other than the autopilot's, and one
+        # of a peripheral (a camera), make no autopilot
+        logic.on_vehicle_message("HEARTBEAT", hb, 0, src_system=1, src_component=190)
+        logic.on_vehicle_message("HEARTBEAT", {**hb, "type": 30}, 0, src_system=1,
+                                 src_component=1)
+        assert logic.autopilot is None
+        logic.on_vehicle_message("HEARTBEAT", hb, 0, src_system=1, src_component=1)
+        assert logic.autopilot == (1, 1)
+        st = logic.on_vehicle_message("ATTITUDE", att, 1, src_system=1, src_component=1)
+        assert st is not None and st.position_ned_m is None  # system 66's position not taken
 
 
 def test_fixed_system_id():
