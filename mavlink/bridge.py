@@ -328,6 +328,11 @@ class MavlinkLink:
                     fcntl.flock(conn.port.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except OSError:
                     raise OSError(f"serial port {url} is in use by another process") from None
+            if isinstance(conn, self._mavutil.mavudp) and not conn.udp_server and \
+                    _is_loopback(conn.destination_addr[0]):
+                # udpout to this computer: bind to loopback, not (at the first send, by the
+                # OS) to every interface, so no other host can reach the socket
+                conn.port.bind(("127.0.0.1", 0))
             if isinstance(conn, self._mavutil.mavtcp):
                 conn.handle_eof = _raise_lost("TCP peer closed the connection")
                 conn.handle_disconnect = _raise_lost("TCP connection reset by peer")
@@ -436,6 +441,17 @@ class MavlinkLink:
             self._fail(exc, now_ns)
         self.status.sent += n
         return n
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def _raise_lost(text: str):

@@ -92,3 +92,24 @@ def test_a_send_error_is_logged_and_retried_never_fatal(caplog):
     finally:
         link.close()
         peer.close()
+
+
+def test_udpout_to_loopback_binds_to_loopback():
+    import socket
+
+    from mavlink.bridge import MavlinkLink
+
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    peer.settimeout(2.0)
+    link = MavlinkLink(f"udpout:127.0.0.1:{peer.getsockname()[1]}", component_id=196)
+    try:
+        assert link.send([("HEARTBEAT", dict(type=18, autopilot=8, base_mode=0, custom_mode=0,
+                                             system_status=4, mavlink_version=3))], 0,
+                         system_id=1) == 1
+        _, sender = peer.recvfrom(4096)
+        # the service's socket listens on loopback only, not on every interface
+        assert link._conn.port.getsockname()[0] == "127.0.0.1" and sender[0] == "127.0.0.1"
+    finally:
+        link.close()
+        peer.close()
