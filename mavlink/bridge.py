@@ -533,6 +533,12 @@ class Bridge:
                             AUTOPILOT_LOST_S)
             self._autopilot_alive = alive
 
+    def statustext(self, text: str, now_ns: int, warning: bool = True) -> None:
+        """Tell the autopilot (and its ground station) one line, at most 50 characters."""
+        severity = MAV_SEVERITY_WARNING if warning else MAV_SEVERITY_INFO
+        self.link.send([("STATUSTEXT", _statustext(severity, "avoid: " + text))], now_ns,
+                       system_id=self.logic.system_id)
+
     def close(self) -> None:
         """Close the link."""
         self.link.close()

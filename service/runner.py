@@ -23,6 +23,7 @@ from avoid.errors import RadarAvoidError
 from avoid.frames import Mount, ObstacleMap, RadarConfig
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
+from avoid.ratewatch import RateWatch
 from avoid.sectors import SectorMapper, SectorParams
 from mavlink.encode import obstacle_distance_time_usec
 from service import wire
@@ -431,6 +432,8 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
         for text in disabled:
             pipe.emit_status("runner", "warning", text)
         period = source.frame_period_s or 0.1
+        frames_watch = RateWatch("radar frames", 1.0 / period)
+        send_watch = RateWatch("OBSTACLE_DISTANCE", cfg.mavlink.rate_hz)
         t_end = None if duration_s is None else time.monotonic() + duration_s
         ready = False
         next_status = time.monotonic() + status_every_s
@@ -440,12 +443,24 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
                 break
             pipe.step(period)
             notifier.watchdog()
+            now_ns = pipe.clock()
+            if not (bridge.logic.fresh(now_ns) and bridge.status.connected):
+                send_watch.reset()  # not meant to send now (stale radar, link down)
+            for watch, count in ((frames_watch, pipe.stats.frames),
+                                 (send_watch, bridge.status.sent_by_type.get(
+                                     "OBSTACLE_DISTANCE", 0))):
+                said = watch.update(count, now_ns)
+                if said is not None:
+                    (log.warning if watch.low else log.info)("%s", said)
+                    pipe.emit_status("runner", "warning" if watch.low else "info", said)
+                    bridge.statustext(said, now_ns, warning=watch.low)
             if not ready and source.status.state.value == "ok" and bridge.status.connected:
                 notifier.ready()
                 ready = True
             if time.monotonic() >= next_status:
                 next_status += status_every_s
-                line = pipe.stats.line(time.time_ns())
+                line = pipe.stats.line(time.time_ns()) + "".join(
+                    f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low)
                 notifier.status(line)
                 pipe.emit_status("runner", "info", line)
                 print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,

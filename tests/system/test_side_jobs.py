@@ -44,3 +44,37 @@ def test_unwritable_log_dir_keeps_obstacle_distance_flowing(tmp_path):
     # and one line said why there is no log; no traceback, a clean exit
     assert err.count("log disabled: cannot write MCAP files") == 1, err
     assert "Traceback" not in err and proc.returncode == 0, err
+
+
+def test_a_send_rate_below_nominal_is_said_to_the_log_and_the_autopilot(tmp_path):
+    # Given a send rate the loop cannot keep (50 Hz asked, the radar's frames come at 30/s)
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    peer.settimeout(0.2)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("AVOID_", "NOTIFY_"))}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "avoid.cli", "run", "--mavlink",
+         f"udpout:127.0.0.1:{peer.getsockname()[1]}", "--set", "zenoh.listen=",
+         "--set", "log.enabled=false", "--set", "mavlink.rate_hz=50", "--duration", "60"],
+        env=env, stderr=subprocess.PIPE, text=True)
+    parser = mav.MAVLink(None)
+    texts = []
+    try:
+        deadline = time.monotonic() + 40.0  # a hang guard: the warning comes after 2 s
+        while time.monotonic() < deadline and not texts:
+            try:
+                for msg in parser.parse_buffer(peer.recv(4096)) or []:
+                    if msg.get_type() == "STATUSTEXT" and "below" in msg.text:
+                        texts.append(msg.text)
+            except socket.timeout:
+                pass
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=15)
+        peer.close()
+    # Then the autopilot is told, and so is the log, once
+    assert texts and texts[0].startswith("avoid: OBSTACLE_DISTANCE at"), (texts, err)
+    assert err.count("below the nominal 50.0/s for 2 s") == 1, err
