@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 from google.protobuf import descriptor_pb2
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -255,6 +255,9 @@ class RecoverReport:
     metadata: int = 0
     dropped_tail_bytes: int = 0
     error: str = ""  # why reading stopped ("" = the file was complete)
+    skipped_records: int = 0  # damaged records (a chunk whose CRC fails) skipped, and read on
+    skipped_bytes: int = 0
+    first_skip: str = ""  # why the first one was skipped
     messages_by_topic: dict[str, int] = field(default_factory=dict)
 
 
@@ -292,7 +295,6 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
     if not data.startswith(MCAP_MAGIC):
         raise LogError(f"{bad}: not an MCAP file (bad magic), nothing to recover")
     report = RecoverReport()
-    stream = io.BytesIO(data)
     schemas: dict[int, int] = {}  # input schema id -> output id
     channels: dict[int, int] = {}
     pending_channels: dict[int, Channel] = {}
@@ -302,7 +304,7 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
         writer.start(profile="", library="radar_avoid recover")
         last_ok = len(MCAP_MAGIC)
         try:
-            for record in StreamReader(stream, validate_crcs=True).records:
+            for record, last_ok in _records_skipping_damage(data, report):
                 if isinstance(record, Schema):
                     schema_records[record.id] = record
                     if record.id not in schemas:
@@ -332,16 +334,59 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
                     report.metadata += 1
-                last_ok = stream.tell()
                 if progress is not None:
                     progress(last_ok, len(data))
-        except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error,
-                IndexError) as exc:
+        except _READ_ERRORS as exc:
             report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         writer.finish()
     report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0
     report.chunks = report.messages and _count_chunks(good)
     return report
+
+
+_READ_ERRORS = (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error,
+                IndexError)
+_OP_FOOTER = 0x02
+
+
+def _records_skipping_damage(data: bytes, report: RecoverReport):
+    """(record, end offset) of every readable record, one top-level record at a time.
+
+    Every MCAP record starts with its opcode and its length, so a record that cannot be read
+    (a chunk with flipped bytes fails its CRC) is skipped by its own length and reading goes
+    on with the next one; it is counted in ``report``. Reading stops where a record runs past
+    the end of the file (a truncated tail), or at the footer.
+    """
+    off, n = len(MCAP_MAGIC), len(data)
+    while off + 9 <= n:
+        opcode = data[off]
+        (length,) = struct.unpack_from("<Q", data, off + 1)
+        end = off + 9 + length
+        if end > n:
+            raise EOFError(f"the record at byte {off} runs past the end of the file")
+        if opcode == _OP_FOOTER:
+            return
+        records = []
+        try:
+            try:
+                for record in StreamReader(io.BytesIO(data[off:end]), skip_magic=True,
+                                           validate_crcs=True).records:
+                    records.append(record)
+            except EndOfFile:
+                if not records:  # the record itself was short
+                    raise
+        except Exception as exc:  # noqa: BLE001 (CRC, decompression (zstd, lz4), parsing)
+            report.skipped_records += 1
+            report.skipped_bytes += end - off
+            if not report.first_skip:
+                report.first_skip = (f"byte {off}: {type(exc).__name__}: {exc}" if str(exc)
+                                     else f"byte {off}: {type(exc).__name__}")
+            off = end
+            continue
+        for record in records:
+            yield record, end
+        off = end
+    raise EOFError(f"the file ends at byte {n} without its footer (the writer did not finish)")
 
 
 def _count_chunks(path: Path) -> int:

@@ -1320,7 +1320,9 @@ def _recover_cli(bad, good) -> int:
     finally:
         _finish(progress)
     why = f"reading stopped at: {rep.error}" if rep.error else "the file was complete"
+    skipped = (f"; skipped {rep.skipped_records} damaged record(s), {rep.skipped_bytes} "
+               f"bytes (first at {rep.first_skip})" if rep.skipped_records else "")
     print(f"recovered {good}: {rep.messages} messages kept ({rep.chunks} chunks, "
           f"{rep.attachments} attachment(s), {rep.metadata} metadata record(s)); dropped "
-          f"{rep.dropped_tail_bytes} bytes of damaged tail; {why}")
+          f"{rep.dropped_tail_bytes} bytes of damaged tail; {why}{skipped}")
     return 0

@@ -150,3 +150,37 @@ def test_roc_inputs_of_two_flights_with_the_same_sequence_numbers_stay_apart(tmp
     assert info == {"logs": 2, "frames_read": 20, "frames_labelled": 20}
     assert [lab.tolist() for lab in labels] == (
         [[i, i + 1] for i in range(10)] + [[i + 100, i + 101] for i in range(10)])
+
+
+def test_recover_skips_a_damaged_chunk_and_keeps_the_later_ones(tmp_path):
+    from mcap.reader import make_reader
+
+    path = tmp_path / "log.mcap"
+    with open(path, "wb") as fh:
+        from mcap.writer import Writer
+
+        w = Writer(fh, chunk_size=2000)
+        w.start()
+        sid = w.register_schema("s", "raw", b"")
+        cid = w.register_channel("t", "raw", sid)
+        for k in range(200):
+            w.add_message(cid, log_time=k, publish_time=k, sequence=k, data=bytes([k % 256]) * 100)
+        w.finish()
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert len(chunks) >= 8
+    victim = chunks[len(chunks) // 3]
+    # flip bytes inside one chunk's compressed records (its lengths stay intact)
+    mid = victim.chunk_start_offset + victim.chunk_length // 2
+    data[mid : mid + 16] = bytes(b ^ 0xFF for b in data[mid : mid + 16])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    report = recover(bad, tmp_path / "good.mcap")
+    # Then only that chunk's messages are lost, the later ones are all back, and it is said
+    assert report.skipped_records == 1 and "byte" in report.first_skip
+    with open(tmp_path / "good.mcap", "rb") as fh:
+        seqs = [m.sequence for _, _, m in make_reader(fh).iter_messages()]
+    lost = 200 - len(seqs)
+    assert 0 < lost <= 2000 // 100 + 1 and seqs[-1] == 199
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
