@@ -18,7 +18,7 @@ import logging
 import os
 import re
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 from pathlib import Path
 from typing import Callable
 
@@ -501,20 +501,38 @@ class FoxgloveViews:
 class McapLogHandler(logging.Handler):
     """Python log records -> ``foxglove/log`` (`foxglove.Log`) in an MCAP logger.
 
-    Records the logger itself emits while writing (a disk error) are not written back into
-    it: that would recurse into the failing write.
+    Records emitted while the logger is inside a write (its own lines: a rotation's
+    "closed ...", a disk error) are queued (at most `MAX_PENDING`) and written after it, never
+    into a file that is closing and never by recursion into the write under way.
     """
+
+    MAX_PENDING = 64
 
     def __init__(self, logger: McapLogger, level: int = logging.INFO):
         super().__init__(level)
         self.logger = logger
         self._inside = False
         self._seq = 0
+        # records emitted while the logger is inside a write (a rotation logs "closed ..."
+        # while its file closes): written with the next record, never into the closing file
+        self._pending: deque[logging.LogRecord] = deque(maxlen=self.MAX_PENDING)
+        self.errors = 0  # records that could not be written (counted, no traceback)
 
     def emit(self, record: logging.LogRecord) -> None:
-        if self._inside or self.logger.closed:
+        if self.logger.closed:
+            return
+        if self._inside or self.logger._busy:
+            self._pending.append(record)  # written once the write under way has returned
             return
         self._inside = True
+        try:
+            while self._pending:
+                self._write(self._pending.popleft())
+            self._write(record)
+        finally:
+            self._inside = False
+
+    def _write(self, record: logging.LogRecord) -> None:
         try:
             t_ns = int(record.created * 1e9)
             self._seq += 1
@@ -522,7 +540,5 @@ class McapLogHandler(logging.Handler):
                                           record.pathname, record.lineno)
             self.logger.write(foxglove.TOPIC_LOG, "foxglove.Log", payload, log_time_ns=t_ns,
                               publish_time_ns=t_ns, sequence=self._seq)
-        except Exception:  # a log line must never break the service
-            self.handleError(record)
-        finally:
-            self._inside = False
+        except Exception:  # noqa: BLE001 (a log line must never break the service)
+            self.errors += 1

@@ -335,3 +335,46 @@ def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, cap
         with open(p, "rb") as f:
             assert make_reader(f).get_summary().statistics.message_count > 0
     shutil.rmtree(tmp_path)
+
+
+def test_log_lines_across_rotations_never_touch_a_closing_file(tmp_path, capsys):
+    import logging
+
+    from mcap.reader import make_reader
+
+    from replay.logger import McapLogger, McapLogHandler
+    from service import wire as _wire
+
+    # Given a logger rotating every few kB, with the service's log lines written into it
+    lg = McapLogger(tmp_path, chunk_size=4096, rotate_bytes=20_000, fsync=False)
+    handler = McapLogHandler(lg)
+    root = logging.getLogger("radar_avoid")
+    root.addHandler(handler)
+    old_level = root.level
+    root.setLevel(logging.INFO)
+    try:
+        rng = np.random.default_rng(0)
+        for k in range(200):
+            text = rng.bytes(500).hex()  # incompressible, so the files grow and rotate
+            payload = _wire.encode_raw("Status", seq=1, t_sample_ns=1, t_publish_ns=1,
+                                       node="n", level="info", text=text)
+            lg.write("avoid/status", "Status", payload, log_time_ns=k, publish_time_ns=k)
+            logging.getLogger("radar_avoid.test").info("line %d", k)
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+        lg.close()
+    # Then no write error and no traceback, several complete files, each readable to its end
+    assert handler.errors == 0 and "Traceback" not in capsys.readouterr().err
+    files = sorted(tmp_path.glob("*.mcap"))
+    assert len(files) >= 5
+    closed_lines = 0
+    for f in files:
+        with open(f, "rb") as fh:
+            reader = make_reader(fh)
+            assert reader.get_summary() is not None  # finished: summary and footer
+            for _, channel, msg in reader.iter_messages():
+                if channel.topic == "foxglove/log":
+                    closed_lines += b"closed " in msg.data
+    # and the rotation's own "closed ..." lines were kept, in a later file
+    assert closed_lines >= len(files) - 1
