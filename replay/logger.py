@@ -345,7 +345,15 @@ class McapLogger:
             self._open()
             return True
         except OSError as exc:
+            started = self.path  # a file created by this attempt holds no message yet
             self._failed(exc)
+            if started is not None:
+                try:
+                    started.unlink()  # never leave an empty or unfinished file behind
+                except OSError:
+                    pass
+                if self.paths and self.paths[-1] == started:
+                    self.paths.pop()
             return False
 
     def _rotate(self) -> None:

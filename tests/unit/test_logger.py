@@ -378,3 +378,39 @@ def test_log_lines_across_rotations_never_touch_a_closing_file(tmp_path, capsys)
                     closed_lines += b"closed " in msg.data
     # and the rotation's own "closed ..." lines were kept, in a later file
     assert closed_lines >= len(files) - 1
+
+
+def test_a_full_disk_at_rotation_leaves_no_empty_file(tmp_path, monkeypatch):
+    import errno
+
+    from mcap.reader import make_reader
+
+    import replay.logger as rl
+    from service import wire as _wire
+
+    t = [0]
+    lg = rl.McapLogger(tmp_path, chunk_size=4096, rotate_s=1.0, fsync=False, retry_s=1.0,
+                       clock=lambda: t[0])
+    payload = _wire.encode_raw("Status", seq=1, t_sample_ns=1, t_publish_ns=1, node="n",
+                               level="info", text="ok")
+    lg.write("avoid/status", "Status", payload, log_time_ns=0, publish_time_ns=0)
+    real_start = rl.Writer.start
+
+    def full(self, *a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    # When the disk is full at every new file, for 10 retries
+    monkeypatch.setattr(rl.Writer, "start", full)
+    for k in range(1, 12):
+        t[0] = k * 1_100_000_000
+        lg.write("avoid/status", "Status", payload, log_time_ns=t[0], publish_time_ns=t[0])
+    monkeypatch.setattr(rl.Writer, "start", real_start)
+    t[0] += 1_100_000_000
+    lg.write("avoid/status", "Status", payload, log_time_ns=t[0], publish_time_ns=t[0])
+    lg.close()
+    # Then only complete files remain: the first one and the one opened once space came back
+    files = sorted(tmp_path.glob("*.mcap"))
+    assert len(files) == 2 and lg.write_errors >= 10
+    for f in files:
+        with open(f, "rb") as fh:
+            assert make_reader(fh).get_summary() is not None
