@@ -168,6 +168,7 @@ class McapLogger:
         self._n = 0
         self._opened_ns = 0
         self._last_flush_ns = 0
+        self._quota_checked_at = 0
         self._next_open_ns = 0
         self._busy = False
         self._close_requested = False
@@ -230,7 +231,9 @@ class McapLogger:
                     self.dropped_messages += 1
                     return
             elif (now_ns - self._opened_ns >= self.rotate_ns
-                  or self._file.tell() >= self.rotate_bytes):
+                  or self._file.tell() >= self.rotate_bytes
+                  or (self.max_total_bytes is not None
+                      and self._file.tell() >= self.max_total_bytes - self.chunk_size)):
                 self._rotate()
                 if self._writer is None:
                     self.dropped_messages += 1
@@ -244,6 +247,11 @@ class McapLogger:
                                          sequence=int(sequence) & 0xFFFFFFFF)
                 if now_ns - self._last_flush_ns >= self.flush_interval_ns:
                     self._flush(now_ns)
+                if self.max_total_bytes is not None and \
+                        self._file.tell() - self._quota_checked_at >= self.chunk_size:
+                    # the quota holds within one chunk: counted with the growing file
+                    self._quota_checked_at = self._file.tell()
+                    self._enforce_quota(self._quota_checked_at)
             except OSError as exc:
                 self._failed(exc)
                 self.dropped_messages += 1
@@ -331,6 +339,7 @@ class McapLogger:
         self._channels.clear()
         self._schemas.clear()
         self._opened_ns = self._last_flush_ns = now_ns
+        self._quota_checked_at = 0
         self._writer.start(profile="", library=f"radar_avoid/{avoid.__version__}")
         self._writer.add_metadata(METADATA_NAME, dict(self.metadata))
         for name, media_type, data in self.attachments:
@@ -436,11 +445,13 @@ class McapLogger:
                 found.append((st.st_mtime_ns, entry.name, st.st_size, Path(entry.path)))
         return sorted(found)
 
-    def _enforce_quota(self) -> None:
+    def _enforce_quota(self, current_bytes: int = 0) -> None:
+        """Delete our oldest finished files until they and ``current_bytes`` (the open
+        file's size) are under the quota."""
         if self.max_total_bytes is None:
             return
         files = [f for f in self._our_files() if f[3] != self.path]
-        total = sum(f[2] for f in files)
+        total = sum(f[2] for f in files) + current_bytes
         for _, _, size, path in files:
             if total < self.max_total_bytes:
                 break

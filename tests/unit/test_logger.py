@@ -414,3 +414,19 @@ def test_a_full_disk_at_rotation_leaves_no_empty_file(tmp_path, monkeypatch):
     for f in files:
         with open(f, "rb") as fh:
             assert make_reader(fh).get_summary() is not None
+
+
+def test_the_quota_holds_within_one_chunk_at_every_write(tmp_path):
+    # Given a quota of 600 kB and default-size rotation (far larger than the quota)
+    quota, chunk = 600 * 1024, 16 * 1024
+    worst = 0
+    with McapLogger(tmp_path, chunk_size=chunk, fsync=False, max_total_bytes=quota,
+                    clock=FakeClock()) as log:
+        for i, (key, mtype, payload, seq) in enumerate(messages(300)):
+            log.write(key, mtype, payload, log_time_ns=T0_NS + 1000 * i,
+                      publish_time_ns=T0_NS + 1000 * i, sequence=seq)
+            on_disk = sum(p.stat().st_size for p in tmp_path.glob("*.mcap"))
+            worst = max(worst, on_disk)
+    # Then the directory never held more than the quota and one chunk (and a file's summary)
+    assert worst <= quota + 2 * chunk, worst
+    assert len(log.paths) >= 2  # it rotated to stay under the quota
