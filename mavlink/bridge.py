@@ -24,6 +24,9 @@ DEFAULT_SYSTEM_ID = 1
 MAV_TYPE_GCS = 6
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_COMP_ID_AUTOPILOT1 = 1
+#: The messages the vehicle state is made of (`BridgeLogic.on_vehicle_message`).
+VEHICLE_STATE_TYPES = frozenset({"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED",
+                                 "GLOBAL_POSITION_INT", "DISTANCE_SENSOR", "RANGEFINDER"})
 #: MAV_TYPEs of common.xml that are not vehicles: generic, antenna tracker, GCS, onboard
 #: controller, gimbal, ADS-B, camera, charging station, FLARM, servo, Open Drone ID, battery,
 #: log, OSD, IMU, GPS, winch (a peripheral's HEARTBEAT never makes it "the autopilot").
@@ -249,6 +252,7 @@ class LinkStatus:
     bad_data: int = 0
     reconnects: int = 0
     ignored_senders: int = 0  # vehicle messages from anyone but the autopilot, ignored
+    ignored_unsigned_state: int = 0  # unsigned vehicle state while signing is on, ignored
     last_error: str | None = None
     sent_by_type: dict = field(default_factory=dict)
 
@@ -411,6 +415,12 @@ class MavlinkLink:
                         self.status.rejected_unsigned += 1
                     else:
                         self.status.bad_data += 1
+                    continue
+                if self.signing_key is not None and not msg.get_signed() and \
+                        mtype in VEHICLE_STATE_TYPES:
+                    # signing on but unsigned allowed (require_signing off): a peer may still
+                    # talk to us, but only signed messages say where the vehicle is
+                    self.status.ignored_unsigned_state += 1
                     continue
                 self.status.received += 1
                 out.append((mtype, msg.to_dict(), msg.get_srcSystem(), msg.get_srcComponent()))

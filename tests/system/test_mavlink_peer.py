@@ -439,3 +439,30 @@ def test_require_signing_ignores_unsigned_peer():
     finally:
         bridge.close()
         peer.close()
+
+
+def test_signing_on_ignores_unsigned_vehicle_state():
+    # Given signing on but unsigned messages allowed (require_signing off), an unsigned
+    # "autopilot" on the link
+    port = free_port()
+    peer = UdpPeer(port)
+    bridge = Bridge(f"udpout:127.0.0.1:{port}", BridgeParams(signing_key_hex=KEY_HEX))
+    try:
+        states = pump(bridge, peer, 0.6)
+        st = bridge.status
+        # Then none of its vehicle state is used, and it is counted
+        assert not states and st.autopilot_sysid is None
+        assert st.ignored_unsigned_state >= 6
+        # while our own (signed) OBSTACLE_DISTANCE still flows to it
+        assert peer.all_of("OBSTACLE_DISTANCE")
+    finally:
+        bridge.close()
+        peer.close()
+    # and a signed autopilot is heard
+    peer = UdpPeer(port, key=bytes.fromhex(KEY_HEX))
+    bridge = Bridge(f"udpout:127.0.0.1:{port}", BridgeParams(signing_key_hex=KEY_HEX))
+    try:
+        assert pump(bridge, peer, 0.6) and bridge.status.autopilot_sysid == AP_SYSID
+    finally:
+        bridge.close()
+        peer.close()
