@@ -441,7 +441,9 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
         while not stop.requested and not source.exhausted:
             if t_end is not None and time.monotonic() >= t_end:
                 break
-            pipe.step(period)
+            # the link is serviced at least twice per send period, so the latest map goes out
+            # at mavlink.rate_hz whatever the radar's frame rate (a 10 Hz radar, 15 Hz maps)
+            pipe.step(min(period, 0.5 / cfg.mavlink.rate_hz))
             notifier.watchdog()
             now_ns = pipe.clock()
             if not (bridge.logic.fresh(now_ns) and bridge.status.connected):
