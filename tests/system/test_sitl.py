@@ -1,7 +1,7 @@
 """The service against a real ArduCopter SITL: ArduPilot must report our obstacle.
 
-Runs only when ``ARDUPILOT_SITL`` names an ArduCopter SITL binary (``arducopter`` built with
-``./waf copter`` for the SITL board); skipped with that reason otherwise. It starts SITL with
+Runs with the ArduCopter SITL shipped beside the repository (``shared/sitl/arducopter``), or
+the binary ``ARDUPILOT_SITL`` names; skipped with that reason when there is none. It starts SITL with
 PRX1_TYPE=2 (MAVLink proximity) and AVOID_ENABLE=7 in a defaults file, runs ``avoid run`` from
 the simulator into SITL's second serial port (TCP 5762, reference/mavlink-obstacle-distance.md,
 "Observed on a real ArduCopter SITL"), asks SITL for DISTANCE_SENSOR on the ground-station port
@@ -17,14 +17,18 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-SITL = os.environ.get("ARDUPILOT_SITL", "")
+#: The ArduCopter SITL shipped beside the repository (``shared/sitl/`` next to the clone, as
+#: on the developers' machines and in CI), unless ``ARDUPILOT_SITL`` names another binary.
+SHIPPED = Path(__file__).resolve().parents[3] / "shared" / "sitl"
+SITL = os.environ.get("ARDUPILOT_SITL", "") or str(SHIPPED / "arducopter")
 pytestmark = pytest.mark.skipif(
-    not (SITL and shutil.which(SITL) or os.path.isfile(SITL)),
-    reason="ARDUPILOT_SITL does not name an ArduCopter SITL binary",
+    not (shutil.which(SITL) or os.path.isfile(SITL)),
+    reason=f"no ArduCopter SITL binary: {SITL} is missing and ARDUPILOT_SITL is not set",
 )
 
 PARAMS = """\
@@ -54,6 +58,20 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _connect(bus_cls, endpoint: str, service: subprocess.Popen, timeout_s: float):
+    """A client session on the service's endpoint, retried until it listens (a hang guard)."""
+    from service.bus import BusError
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return bus_cls(connect=[endpoint], mode="client")
+        except BusError:
+            if service.poll() is not None or time.monotonic() >= deadline:
+                raise
+            time.sleep(0.2)
+
+
 def test_arducopter_reports_our_obstacle(tmp_path):
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
@@ -81,7 +99,8 @@ def test_arducopter_reports_our_obstacle(tmp_path):
             [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=3,n_tx=2",
              "--mavlink", "tcp:127.0.0.1:5762", "--set", "mavlink.system_id=0",
              "--set", f"zenoh.listen={endpoint}"], env=env, stderr=subprocess.PIPE)
-        with Bus(connect=[endpoint], mode="client") as bus:
+        bus = _connect(Bus, endpoint, service, 30.0)  # once the service listens
+        with bus:
             maps = bus.subscribe("obstacles", size=8)
             deadline = time.monotonic() + 60.0
             ours = theirs = None
