@@ -1,7 +1,9 @@
 """ObstacleMap -> OBSTACLE_DISTANCE fields, and the bridge's parameters (pure, no I/O).
 
-Rules and sources: ``/work/shared/reference/mavlink-obstacle-distance.md`` (cited below as
-"ref. §n") and docs/MAVLINK.md.
+Rules and sources: docs/MAVLINK.md, which names the public sources (MAVLink's common.xml,
+ArduPilot's ``AP_Proximity_MAV.cpp``, PX4's ``mavlink_receiver.cpp`` and
+``CollisionPrevention.cpp``) that the "ref. §n" marks below stand for: §2 common.xml, §3-§4
+ArduPilot, §5 PX4, §6 the autopilots' parameter references.
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
 """TI DCA1000EVM raw-ADC capture over UDP: commands, data packets, frame assembly, DSP.
 
 The DCA1000EVM takes the LVDS ADC stream of an mmWave sensor and sends it over Ethernet
-(reference ``/work/shared/reference/ti-mmwave-formats.md`` section 4, citing the TI DCA1000EVM
-user guide spruij4a section 5 through RadarML/xwr ``src/xwr/capture/types.py`` and
+(the TI DCA1000EVM user guide, spruij4a, section 5, as read through RadarML/xwr ``src/xwr/capture/types.py`` and
 PreSenseRadar/OpenRadar ``mmwave/dataloader/adc.py``):
 
 - config: UDP port 4096, host -> FPGA ``u16 0xA55A, u16 cmd, u16 len, payload, u16 0xEEAA``,

@@ -1,7 +1,7 @@
 """Bytes of the TI mmWave out-of-box (OOB) demo: CLI configuration and UART TLV packets (no I/O).
 
-Every format fact cites ``/work/shared/reference/ti-mmwave-formats.md`` ("ref §n") and, through
-it, the TI source file it comes from (SDK 1.2 = mmwave_sdk_01_02_00_05, SDK 3.5 =
+Every format fact cites ("ref §n" marks, our research notes' sections) the TI source file it
+comes from (SDK 1.2 = mmwave_sdk_01_02_00_05, SDK 3.5 =
 mmwave_sdk_03_05_00_04, paths under ``packages/ti/``).
 
 Pieces:

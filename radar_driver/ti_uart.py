@@ -2,7 +2,7 @@
 
 - CLI port (115200 8N1): the configuration goes one line at a time; the demo echoes the line,
   answers ``Done`` (or ``Error <n>``, or ``'<cmd>' is not recognized as a CLI command``) and
-  prints its prompt ``mmwDemo:/>`` (reference/ti-mmwave-formats.md, sec. 2; SDK 3.5
+  prints its prompt ``mmwDemo:/>`` (SDK 3.5
   ``utils/cli/src/cli.c``). `send_config` waits for each answer and fails with the device's
   own text.
 - Data port (921600 8N1 by default): the TLV packet stream, framed and decoded by

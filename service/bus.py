@@ -1,7 +1,7 @@
 """Zenoh transport of the pipeline's messages: loopback-only configs, protobuf payloads.
 
 `zenoh_config` never returns a bare default (which opens multicast scouting and listens on all
-interfaces, reference/mcap-zenoh-systemd.md sec. 2.2): multicast scouting is off and the
+interfaces: eclipse-zenoh's DEFAULT_CONFIG.json5, ``scouting.multicast``): multicast scouting is off and the
 endpoints are the explicit ones given, by default none (same-process only). `Bus` owns one
 session and closes it on exit, on SIGTERM and on errors (a callback-free design: subscribers
 use ring or FIFO channels, read from the application's thread, sec. 2.4).

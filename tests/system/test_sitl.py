@@ -3,8 +3,7 @@
 Runs with the ArduCopter SITL shipped beside the repository (``shared/sitl/arducopter``), or
 the binary ``ARDUPILOT_SITL`` names; skipped with that reason when there is none. It starts SITL with
 PRX1_TYPE=2 (MAVLink proximity) and AVOID_ENABLE=7 in a defaults file, runs ``avoid run`` from
-the simulator into SITL's second serial port (TCP 5762, reference/mavlink-obstacle-distance.md,
-"Observed on a real ArduCopter SITL"), asks SITL for DISTANCE_SENSOR on the ground-station port
+the simulator into SITL's second serial port (TCP 5762, as docs/MAVLINK.md describes), asks SITL for DISTANCE_SENSOR on the ground-station port
 (5760), and checks that the forward 45-degree proximity sector (orientation 0) reports the
 nearest obstacle of our own forward sectors, as logged on Zenoh, within 0.3 m.
 """
