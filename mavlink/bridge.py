@@ -16,6 +16,7 @@ from avoid.frames import ObstacleMap, VehicleState
 from mavlink.encode import (
     BridgeParams, encode_obstacle_distance, map_limits_cm, signing_key_bytes,
 )
+from mavlink.url import is_loopback_host
 
 log = logging.getLogger("radar_avoid.mavlink")
 
@@ -333,7 +334,7 @@ class MavlinkLink:
                 except OSError:
                     raise OSError(f"serial port {url} is in use by another process") from None
             if isinstance(conn, self._mavutil.mavudp) and not conn.udp_server and \
-                    _is_loopback(conn.destination_addr[0]):
+                    is_loopback_host(conn.destination_addr[0]):
                 # udpout to this computer: bind to loopback, not (at the first send, by the
                 # OS) to every interface, so no other host can reach the socket
                 conn.port.bind(("127.0.0.1", 0))
@@ -451,17 +452,6 @@ class MavlinkLink:
             self._fail(exc, now_ns)
         self.status.sent += n
         return n
-
-
-def _is_loopback(host: str) -> bool:
-    import ipaddress
-
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def _raise_lost(text: str):

@@ -16,6 +16,22 @@ _NETWORK = ("udpout", "udpin", "udp", "udpbcast", "tcp", "tcpin")
 _FORMS = "udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT or a serial device path[,BAUD]"
 
 
+def is_loopback_host(host: str) -> bool:
+    """Whether a host names this computer only: ``localhost``, 127.0.0.0/8 or ::1.
+
+    >>> [is_loopback_host(h) for h in ("127.0.0.1", "127.3.2.1", "::1", "0.0.0.0", "box")]
+    [True, True, True, False, False]
+    """
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 class UrlError(RadarAvoidError, ValueError):
     """A MAVLink connection string that can never be opened."""
 

@@ -439,9 +439,9 @@ def _loopback_endpoint(endpoint: str) -> bool:
     proto, _, addr = endpoint.partition("/")
     if proto not in ("tcp", "udp", "quic", "tls", "ws"):
         return proto in ("unixsock-stream", "unixpipe", "vsock")
-    host = addr.rsplit(":", 1)[0].strip("[]").split("#")[0]
-    return host == "localhost" or host == "::1" or re.fullmatch(r"127(\.[0-9]{1,3}){3}",
-                                                                 host) is not None
+    from mavlink.url import is_loopback_host
+
+    return is_loopback_host(addr.rsplit(":", 1)[0].strip("[]").split("#")[0])
 
 
 def _check_spec(config: Config, origin: Mapping[str, str]) -> None:
