@@ -685,8 +685,8 @@ class Dca1000Source(RadarSource):
                 "payload_bytes": 1470, "radar_id": "radar0"}
     QUEUE_FRAMES = 4
 
-    def __init__(self, spec: SourceSpec, clock=None):
-        super().__init__(spec, clock)
+    def __init__(self, spec: SourceSpec, clock=None, sleep=None):
+        super().__init__(spec, clock, sleep)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._cfg_sock = self._data_sock = None

@@ -58,6 +58,7 @@ class SourceStatus:
 
 
 Clock = Callable[[], int]  # nanoseconds
+Sleep = Callable[[float], None]  # seconds; with an injected clock, a sleep that advances it
 
 
 @dataclass
@@ -112,9 +113,10 @@ class RadarSource(ABC):
 
     kind: str = ""
 
-    def __init__(self, spec: SourceSpec, clock: Clock | None = None):
+    def __init__(self, spec: SourceSpec, clock: Clock | None = None, sleep: Sleep | None = None):
         self.spec = spec
         self.clock: Clock = clock or time.time_ns
+        self.sleep: Sleep = sleep or time.sleep  # pacing waits (simulator, replay)
         self._status = SourceStatus()
         self.config: RadarConfig | None = None
         self.frame_period_s: float | None = None
@@ -219,11 +221,11 @@ class SimSource(RadarSource):
         if self._realtime:
             wait_s = (due_ns - self.clock()) / 1e9
             if timeout_s is not None and wait_s > timeout_s:
-                time.sleep(max(timeout_s, 0.0))
+                self.sleep(max(timeout_s, 0.0))
                 self._status.state = SourceState.NO_DATA
                 return None
             if wait_s > 0:
-                time.sleep(wait_s)
+                self.sleep(wait_s)
         frame, self.last_truth = self._sim.frame(self._seq)
         self._truth_seq = frame.seq
         self._seq += 1
@@ -317,8 +319,9 @@ SOURCE_KINDS: dict[str, str] = {
 }
 
 
-def make_source(spec: str, clock: Clock | None = None) -> RadarSource:
-    """The (unopened) source a spec names; `SourceError` for a bad spec."""
+def make_source(spec: str, clock: Clock | None = None, sleep: Sleep | None = None) -> RadarSource:
+    """The (unopened) source a spec names; `SourceError` for a bad spec. ``clock`` and
+    ``sleep`` replace `time.time_ns` and `time.sleep` (a simulated flight in simulated time)."""
     import importlib
 
     parsed = parse_source_spec(spec)
@@ -327,4 +330,4 @@ def make_source(spec: str, clock: Clock | None = None) -> RadarSource:
         cls = getattr(importlib.import_module(module_name), cls_name)
     except (ImportError, AttributeError) as exc:
         raise SourceError(f"{parsed.kind}: driver not available ({exc})") from None
-    return cls(parsed, clock=clock)
+    return cls(parsed, clock=clock, sleep=sleep)

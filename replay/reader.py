@@ -36,12 +36,17 @@ from service import wire
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."
 
-__all__ = ["FlightLog", "LogError", "LogMessage", "RecoverReport", "expand_paths", "open_log",
-           "recover"]
+__all__ = ["FlightLog", "LogError", "LogMessage", "RecoverReport", "UnfinishedLogError",
+           "expand_paths", "open_log", "recover"]
 
 
 class LogError(InputError):
     """A flight log that cannot be read as asked: what is wrong, in one line."""
+
+
+class UnfinishedLogError(LogError):
+    """A log its writer did not finish (no footer or no summary: a power cut, a full disk,
+    kill -9): readable up to its last complete chunk with ``avoid review --recover``."""
 
 
 @dataclass(frozen=True)
@@ -115,7 +120,8 @@ def _check_file(path: Path) -> None:
         fh.seek(max(0, size - len(MCAP_MAGIC)))
         tail = fh.read()
     if tail != MCAP_MAGIC or size < 2 * len(MCAP_MAGIC) + 9:
-        raise LogError(f"{path}: truncated MCAP file (no footer: the writer did not finish); "
+        raise UnfinishedLogError(
+            f"{path}: truncated MCAP file (no footer: the writer did not finish); "
                        f"recover it with: avoid review --recover {path} --out FIXED.mcap")
 
 
@@ -145,8 +151,9 @@ class FlightLog:
             self._reader = make_reader(self._fh, validate_crcs=True)
             summary = self._reader.get_summary()
             if summary is None:
-                raise LogError(f"{self.path}: MCAP file without a summary; recover it with: "
-                               f"avoid review --recover {self.path} --out FIXED.mcap")
+                raise UnfinishedLogError(f"{self.path}: MCAP file without a summary; recover "
+                                         f"it with: avoid review --recover {self.path} --out "
+                                         "FIXED.mcap")
             self.topics: dict[str, str] = {}
             for ch in summary.channels.values():
                 schema = summary.schemas.get(ch.schema_id)
@@ -218,18 +225,52 @@ def open_log(path) -> FlightLog:
 
 def expand_paths(paths: Iterable) -> list[Path]:
     """Files as given, directories as their ``*.mcap`` files (sorted); `LogError` if none."""
-    out: list[Path] = []
+    return [p for p, _ in _expand(paths)]
+
+
+def _expand(paths: Iterable) -> list[tuple[Path, bool]]:
+    """(file, whether it came from a directory) of `expand_paths`."""
+    out: list[tuple[Path, bool]] = []
     for p in map(Path, paths):
         if p.is_dir():
             found = sorted(p.glob("*.mcap"))
             if not found:
                 raise LogError(f"{p}: no .mcap files in this directory")
-            out.extend(found)
+            out.extend((f, True) for f in found)
         else:
-            out.append(p)
+            out.append((p, False))
     if not out:
         raise LogError("no log files given")
     return out
+
+
+def open_logs(paths: Iterable, *, on_skip: Callable[[str], None] | None = None
+              ) -> list[FlightLog]:
+    """Every log of ``paths`` (files, directories of ``*.mcap``), opened and checked.
+
+    A file named on its own must be a finished log. In a directory, an unfinished file (the
+    one a power cut, a full disk or kill -9 left) is skipped with one line to ``on_skip``
+    (which names the ``--recover`` command), so one bad file does not hide a whole log
+    directory; `LogError` if nothing readable is left.
+    """
+    logs: list[FlightLog] = []
+    try:
+        for p, in_directory in _expand(paths):
+            try:
+                logs.append(open_log(p))
+            except UnfinishedLogError as exc:
+                if not in_directory:
+                    raise
+                if on_skip is not None:
+                    on_skip(f"skipped {exc}")
+        if not logs:
+            raise LogError("no finished log among " + ", ".join(map(str, paths))
+                           + " (recover the unfinished ones with avoid review --recover)")
+    except BaseException:
+        for lg in logs:
+            lg.close()
+        raise
+    return logs
 
 
 def require_topics(log: FlightLog, message_type: str, what: str) -> list[str]:

@@ -31,7 +31,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from avoid.errors import DatasetError, InputError
-from replay.reader import LogError, expand_paths, open_log
+from replay.reader import LogError, expand_paths, open_log, open_logs
 
 __all__ = [
     "BASELINE_SPEC", "OD_GAP_S", "Flight", "RadarTrack", "add_labels", "format_summary",
@@ -147,30 +147,22 @@ def _finish(progress) -> None:
         progress.finish()
 
 
-def _open_all(paths):
-    files = expand_paths(paths)
-    logs = []
-    try:
-        for p in files:
-            logs.append(open_log(p))
-    except BaseException:
-        for lg in logs:
-            lg.close()
-        raise
-    return logs
+def _say(line: str) -> None:
+    print(f"avoid review: {line}", file=sys.stderr)
 
 
 def read_flight(paths, *, progress: Callable[[int, int], None] | None = None) -> Flight:
     """Read the logs of one flight (files in the order given; a directory: its ``*.mcap``).
 
-    Every file is opened and checked before any is read (`replay.reader.open_log`).
+    Every file is opened and checked before any is read (`replay.reader.open_logs`: an
+    unfinished file of a directory is skipped with a line on stderr).
 
     Raises
     ------
     LogError
         A missing, empty, non-MCAP or truncated file; a log without any RadarFrame message.
     """
-    logs = _open_all(paths)
+    logs = open_logs(paths, on_skip=_say)
     try:
         return _read(logs, progress)
     finally:
@@ -1289,7 +1281,7 @@ def run_cli(args) -> int:
     paths = expand_paths(logs)
     progress = _review_progress("reading")
     try:
-        flight = read_flight(paths, progress=progress)
+        flight = read_flight(logs, progress=progress)  # a directory: unfinished files skipped
     finally:
         _finish(progress)
     roc, roc_error = _roc_or_error(flight)

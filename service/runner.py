@@ -94,11 +94,10 @@ def make_bridge(cfg: Config):
     return Bridge(url, bridge_params(cfg))
 
 
-def make_source(cfg: Config, clock=None):
+def make_source(cfg: Config, clock=None, sleep=None):
     from radar_driver.source import make_source as _make
 
-    src = _make(cfg.radar.source, clock=clock)
-    return src
+    return _make(cfg.radar.source, clock=clock, sleep=sleep)
 
 
 def with_mount(config: RadarConfig, cfg: Config) -> RadarConfig:
@@ -334,13 +333,19 @@ class _Stop:
     hang-up or a `kill -HUP` is a clean stop, and systemd restarts the unit to apply a new
     config."""
 
+    SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+
     def __init__(self):
         self.requested = False
-        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
-            signal.signal(sig, self._handle)
+        self._previous = {sig: signal.signal(sig, self._handle) for sig in self.SIGNALS}
 
     def _handle(self, signum, frame):
         self.requested = True
+
+    def restore(self) -> None:
+        """Put back the handlers that were there before (a run inside a larger program)."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
 
 def make_nlos(cfg: Config):
@@ -364,9 +369,9 @@ def make_nlos(cfg: Config):
     return node, tuple(openings)
 
 
-def make_logger(cfg: Config, file_name: str | None = None):
+def make_logger(cfg: Config, file_name: str | None = None, clock=None):
     """The MCAP logger of the effective config, or None when logging is off; ``file_name``
-    names its first file (see `McapLogger`)."""
+    names its first file, ``clock`` replaces the wall clock (see `McapLogger`)."""
     if not cfg.log.enabled:
         return None
     import os
@@ -384,7 +389,8 @@ def make_logger(cfg: Config, file_name: str | None = None):
                       attachments=[("config.toml", "application/toml", toml)],
                       chunk_size=lg.chunk_kib * 1024, flush_interval_s=lg.flush_interval_s,
                       rotate_bytes=lg.rotate_mb * 1_000_000, rotate_s=lg.rotate_min * 60.0,
-                      max_total_bytes=lg.quota_mb * 1_000_000 or None, file_name=file_name)
+                      max_total_bytes=lg.quota_mb * 1_000_000 or None, file_name=file_name,
+                      **({} if clock is None else {"clock": clock}))
 
 
 def _bus_from(cfg: Config):
@@ -408,19 +414,25 @@ def _side_job(name: str, start, disabled: list[str]):
 
 
 def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.0,
-        out=sys.stderr) -> RunStats:
-    """`avoid run`: the whole pipeline until SIGTERM/SIGINT or ``duration_s``."""
+        out=sys.stderr, clock=None, sleep=None) -> RunStats:
+    """`avoid run`: the whole pipeline until SIGTERM/SIGINT/SIGHUP or ``duration_s``.
+
+    ``clock`` (ns) and ``sleep`` (s) replace the system's for every stamp, deadline and
+    pacing wait, so a simulated flight runs in simulated time (`sleep` advances ``clock``).
+    """
     from service.notify import Notifier
 
+    stamp = clock or time.time_ns
+    monotonic_ns = clock or time.monotonic_ns
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
-    source = make_source(cfg).open()
-    bridge = bus = logger = None
+    bridge = bus = logger = source = None
     handler = None
     try:
+        source = make_source(cfg, clock, sleep).open()
         cfg = _resolved(cfg)  # after the source: a bad source is still the one line on stderr
         disabled = []  # side jobs that could not start: avoidance goes on without them
-        logger = _side_job("log", lambda: make_logger(cfg), disabled)
+        logger = _side_job("log", lambda: make_logger(cfg, clock=clock), disabled)
         if logger is not None and cfg.log.foxglove:
             from replay.logger import McapLogHandler
 
@@ -428,22 +440,24 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             logging.getLogger("radar_avoid").addHandler(handler)
         bridge = make_bridge(cfg)
         bus = _side_job("zenoh", lambda: _bus_from(cfg), disabled)
-        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger)
+        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger, clock=stamp)
         for text in disabled:
             pipe.emit_status("runner", "warning", text)
         period = source.frame_period_s or 0.1
         frames_watch = RateWatch("radar frames", 1.0 / period)
         send_watch = RateWatch("OBSTACLE_DISTANCE", cfg.mavlink.rate_hz)
-        t_end = None if duration_s is None else time.monotonic() + duration_s
+        t_end = None if duration_s is None else monotonic_ns() + int(duration_s * 1e9)
         ready = False
-        next_status = time.monotonic() + status_every_s
+        status_every_ns = int(status_every_s * 1e9)
+        next_status = monotonic_ns() + status_every_ns
         tty = out.isatty()
         while not stop.requested and not source.exhausted:
-            if t_end is not None and time.monotonic() >= t_end:
+            if t_end is not None and monotonic_ns() >= t_end:
                 break
-            # the link is serviced at least twice per send period, so the latest map goes out
-            # at mavlink.rate_hz whatever the radar's frame rate (a 10 Hz radar, 15 Hz maps)
-            pipe.step(min(period, 0.5 / cfg.mavlink.rate_hz))
+            # the link is serviced four times per send period, so the latest map goes out at
+            # mavlink.rate_hz whatever the radar's frame rate (a 10 Hz radar, 15 Hz maps) and
+            # no gap between two OBSTACLE_DISTANCE exceeds 1.25 periods
+            pipe.step(min(period, 0.25 / cfg.mavlink.rate_hz))
             notifier.watchdog()
             now_ns = pipe.clock()
             if not (bridge.logic.fresh(now_ns) and bridge.status.connected):
@@ -459,21 +473,22 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             if not ready and source.status.state.value == "ok" and bridge.status.connected:
                 notifier.ready()
                 ready = True
-            if time.monotonic() >= next_status:
-                next_status += status_every_s
-                line = pipe.stats.line(time.time_ns()) + "".join(
+            if monotonic_ns() >= next_status:
+                next_status += status_every_ns
+                line = pipe.stats.line(stamp()) + "".join(
                     f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low)
                 notifier.status(line)
                 pipe.emit_status("runner", "info", line)
                 print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,
                       flush=True)
         notifier.stopping()
-        pipe.emit_status("runner", "info", "stopped: " + pipe.stats.line(time.time_ns()))
+        pipe.emit_status("runner", "info", "stopped: " + pipe.stats.line(stamp()))
         if tty:
             print(file=out)
         return pipe.stats
     finally:
-        source.close()
+        if source is not None:
+            source.close()
         if bridge is not None:
             bridge.close()
         if bus is not None:
@@ -482,6 +497,7 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             logging.getLogger("radar_avoid").removeHandler(handler)
         if logger is not None:
             logger.close()
+        stop.restore()
 
 
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
