@@ -19,7 +19,7 @@ def _config(args):
     for flag, key in (("source", "radar.source"), ("mavlink", "mavlink.url"),
                       ("detector", "detector.spec")):
         value = getattr(args, flag, None)
-        if value:
+        if value is not None:  # given, even empty: `--mavlink ''` is refused, not ignored
             overrides.append(f"{key}={value}")
     return load_config(args.config, os.environ, overrides)
 

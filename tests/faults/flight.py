@@ -100,8 +100,16 @@ class Peer:
         self.sock.sendto(msg.pack(sender), self.service_address)
 
     def close(self) -> None:
+        """Go away: the port is closed (a sender to it gets ICMP port unreachable)."""
         self.closed = True
         self.sock.close()
+
+    def reopen(self) -> None:
+        """Come back on the same port."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", self.port))
+        self.sock.setblocking(False)
+        self.closed = False
 
 
 def largest_gap_s(times_s: list[float], start_s: float = 0.0, end_s: float = float("inf")):

@@ -1,5 +1,6 @@
 """`avoid run` as a real process: the simulated radar, MAVLink to a loopback peer, sd_notify to
-a fake NOTIFY_SOCKET, SIGTERM and SIGHUP; and its bad-input behaviour."""
+a fake NOTIFY_SOCKET, SIGTERM; and its bad-input behaviour (other signals and faults:
+tests/faults/)."""
 
 import os
 import signal
@@ -19,9 +20,7 @@ def _env(tmp_path, notify):
     return env
 
 
-@pytest.mark.parametrize("stop_signal", [signal.SIGTERM, signal.SIGHUP])
-def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal):
-    # SIGTERM is systemd's stop; SIGHUP (a shell's hang-up, kill -HUP) is a clean stop too
+def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal=signal.SIGTERM):
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
