@@ -181,6 +181,7 @@ class Pipeline:
         self._status_seq = 0
         self._tx_seq = 0
         self.nlos, self.openings = make_nlos(cfg)
+        self.side_errors: dict[str, int] = {}  # exceptions of each side job, never raised
         self.views = None
         if logger is not None and cfg.log.foxglove:
             from replay.logger import FoxgloveViews
@@ -213,10 +214,7 @@ class Pipeline:
             try:
                 detections = self.detector.update(frame, self.clock())
                 if self.nlos is not None:
-                    nlos = self.nlos.update(frame, self.clock())
-                    if nlos is not None:
-                        detections = self._with_openings(detections, nlos)
-                        self._emit("nlos", nlos)
+                    detections = self._side("nlos", self._nlos, frame, detections) or detections
                 obstacle_map = self.sectors.update(detections, self.clock())
             except RadarAvoidError as exc:
                 # a bad frame or a clock jump (a source restarted): drop it, start the map
@@ -249,7 +247,7 @@ class Pipeline:
             self._emit("frame", frame, frame.radar_id)
             self._emit("detections", detections, frame.radar_id)
             labels_of = getattr(self.source, "labels", None)  # simulator truth, logged labels
-            labels = labels_of(frame) if labels_of is not None else None
+            labels = self._side("labels", labels_of, frame) if labels_of is not None else None
             if labels is not None:
                 self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
             self._emit_raw(key("timing", frame.radar_id), "FrameTiming", frame.seq,
@@ -267,18 +265,50 @@ class Pipeline:
             self._emit("vehicle", state)
         return obstacle_map
 
+    def _side(self, job: str, fn, *args):
+        """``fn(*args)`` of a side job (log, zenoh, foxglove views, nlos, labels), or None when
+        it raised: the exception is counted in ``side_errors`` and said (an ERROR line, a
+        Status, a STATUSTEXT) the first time and every 1000th, never raised, so the safety
+        path (radar -> OBSTACLE_DISTANCE) goes on."""
+        try:
+            return fn(*args)
+        except Exception as exc:  # noqa: BLE001 (whatever breaks a side job, avoidance goes on)
+            n = self.side_errors[job] = self.side_errors.get(job, 0) + 1
+            if n == 1 or n % 1000 == 0:
+                text = f"{job} failed ({n} so far): {type(exc).__name__}: {exc}"
+                log.error("%s; obstacle avoidance goes on", text)
+                if self.bridge is not None:
+                    self.bridge.statustext(f"{job} failed", self.clock())
+                self.emit_status("runner", "error", text)
+            return None
+
+    def _nlos(self, frame, detections):
+        """The NLOS node's step: its message out, its openings added to ``detections``."""
+        nlos = self.nlos.update(frame, self.clock())
+        if nlos is None:
+            return detections
+        self._emit("nlos", nlos)
+        return self._with_openings(detections, nlos)
+
+    def _publish(self, k: str, message_type: str, payload: bytes, *, log_time_ns: int,
+                 publish_time_ns: int, sequence: int, log_payload: bytes | None = None) -> None:
+        """One message on Zenoh and in the log (``log_payload`` when the log keeps less)."""
+        if self.bus is not None:
+            self._side("zenoh", self.bus.put, k, message_type, payload)
+        if self.logger is not None:
+            self._side("log", lambda: self.logger.write(
+                k, message_type, payload if log_payload is None else log_payload,
+                log_time_ns=log_time_ns, publish_time_ns=publish_time_ns,
+                sequence=sequence & 0xFFFFFFFF))
+
     def _emit_raw(self, k: str, message_type: str, seq: int, **fields) -> None:
         """A message without a dataclass (FrameTiming, MavlinkTx) on key ``k``: on Zenoh and
         in the log."""
         if self.bus is None and self.logger is None:
             return
         payload = wire.encode_raw(message_type, seq=seq, **fields)
-        if self.bus is not None:
-            self.bus.put(k, message_type, payload)
-        if self.logger is not None:
-            self.logger.write(k, message_type, payload, log_time_ns=self.clock(),
-                              publish_time_ns=int(fields["t_publish_ns"]),
-                              sequence=seq & 0xFFFFFFFF)
+        self._publish(k, message_type, payload, log_time_ns=self.clock(),
+                      publish_time_ns=int(fields["t_publish_ns"]), sequence=seq)
 
     def _with_openings(self, detections, nlos):
         """The detections plus the obstacles of the opening rule (`opening_detections`)."""
@@ -298,30 +328,24 @@ class Pipeline:
         self._status_seq += 1
         payload = wire.encode_raw("Status", seq=self._status_seq, t_sample_ns=now,
                                   t_publish_ns=now, node=node, level=level, text=text)
-        k = key("status")
-        if self.bus is not None:
-            self.bus.put(k, "Status", payload)
-        if self.logger is not None:
-            self.logger.write(k, "Status", payload, log_time_ns=now, publish_time_ns=now,
-                              sequence=self._status_seq)
+        self._publish(key("status"), "Status", payload, log_time_ns=now, publish_time_ns=now,
+                      sequence=self._status_seq)
 
     def _emit(self, name: str, message, radar_id: str = "radar0") -> None:
         """Encode once; put on Zenoh and write to the log, the very same bytes."""
         if self.bus is None and self.logger is None:
             return
         message_type, payload = wire.encode(message)
-        k = key(name, radar_id)
-        if self.bus is not None:
-            self.bus.put(k, message_type, payload)
-        if self.logger is not None:
-            if name == "frame" and message.bins is not None and not self.cfg.log.bins:
-                payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
-            t_ns = self.clock()
-            self.logger.write(k, message_type, payload, log_time_ns=t_ns,
-                              publish_time_ns=int(message.t_publish_ns),
-                              sequence=int(message.seq) & 0xFFFFFFFF)
-            if self.views is not None:
-                self.views.on_message(message, t_ns)
+        log_payload = None
+        if self.logger is not None and name == "frame" and message.bins is not None \
+                and not self.cfg.log.bins:
+            log_payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
+        t_ns = self.clock()
+        self._publish(key(name, radar_id), message_type, payload, log_time_ns=t_ns,
+                      publish_time_ns=int(message.t_publish_ns), sequence=int(message.seq),
+                      log_payload=log_payload)
+        if self.views is not None:
+            self._side("foxglove views", self.views.on_message, message, t_ns)
 
 
 VIEW_SOURCES = ("RadarFrame", "Detections", "ObstacleMap")  # what FoxgloveViews draws
@@ -476,7 +500,8 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             if monotonic_ns() >= next_status:
                 next_status += status_every_ns
                 line = pipe.stats.line(stamp()) + "".join(
-                    f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low)
+                    f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low) + "".join(
+                    f"; {job} errors {n}" for job, n in pipe.side_errors.items())
                 notifier.status(line)
                 pipe.emit_status("runner", "info", line)
                 print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,

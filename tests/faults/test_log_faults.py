@@ -10,6 +10,8 @@ criterion is 1.5 / rate.
 
 import errno
 
+import pytest
+
 from tests.faults.flight import (FailingFiles, SimulatedTime, fly, largest_gap_s, mcap_files,
                                  read_back)
 
@@ -140,3 +142,35 @@ def test_a_quota_holds_at_every_moment_and_leaves_readable_files(tmp_path, capsy
     logs = mcap_files(tmp_path)
     assert len(deleted) >= 2 and logs and all(read_back(p) > 0 for p in logs), deleted
     assert "skipped" not in review_directory(tmp_path, capsys)
+
+
+@pytest.mark.parametrize("job, target", [("log", "McapLogger.write"),
+                                         ("foxglove views", "FoxgloveViews.on_message")])
+def test_a_bug_in_a_side_job_is_said_and_counted_never_a_stop(tmp_path, monkeypatch, job,
+                                                              target):
+    import replay.logger as logger_module
+
+    # Given a side job that raises an unexpected exception from 1 s on (a bug, not an I/O
+    # error the logger handles itself)
+    clock = SimulatedTime()
+    cls_name, method = target.split(".")
+    cls = getattr(logger_module, cls_name)
+    real = getattr(cls, method)
+
+    def broken(self, *args, **kwargs):
+        if clock.elapsed_s >= 1.0:
+            raise ZeroDivisionError("a bug")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cls, method, broken)
+    flight = fly([f"log.dir={tmp_path}"], 4.0, clock=clock, source=SOURCE)
+    # Then OBSTACLE_DISTANCE went on, and it was said once: the log, the autopilot, the
+    # status line with the count
+    obstacle_distance_kept_flowing(flight)
+    # (the views write through the logger: a broken logger breaks them too, said apart)
+    errors = [e for e in flight.lines("ERROR") if e.startswith(f"{job} failed")]
+    assert len(errors) == 1 and errors[0].startswith(f"{job} failed (1 so far): "
+                                                     "ZeroDivisionError: a bug"), errors
+    texts = [m.text for _, m in flight.peer.received if m.get_type() == "STATUSTEXT"]
+    assert f"avoid: {job} failed" in texts, texts
+    assert f"; {job} errors " in flight.out.splitlines()[-1]
