@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -16,7 +17,6 @@ from avoid.frames import ObstacleMap, VehicleState
 from mavlink.encode import (
     BridgeParams, encode_obstacle_distance, map_limits_cm, signing_key_bytes,
 )
-from mavlink.url import is_loopback_host
 
 log = logging.getLogger("radar_avoid.mavlink")
 
@@ -333,11 +333,11 @@ class MavlinkLink:
                     fcntl.flock(conn.port.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except OSError:
                     raise OSError(f"serial port {url} is in use by another process") from None
-            if isinstance(conn, self._mavutil.mavudp) and not conn.udp_server and \
-                    is_loopback_host(conn.destination_addr[0]):
-                # udpout to this computer: bind to loopback, not (at the first send, by the
-                # OS) to every interface, so no other host can reach the socket
-                conn.port.bind(("127.0.0.1", 0))
+            if isinstance(conn, self._mavutil.mavudp) and not conn.udp_server:
+                # udpout: bind to the one interface the OS routes to the destination through
+                # (loopback for this computer), not (at the first send) to every interface,
+                # so a host on another network cannot reach the socket
+                conn.port.bind((_route_source(conn.destination_addr), 0))
             if isinstance(conn, self._mavutil.mavtcp):
                 conn.handle_eof = _raise_lost("TCP peer closed the connection")
                 conn.handle_disconnect = _raise_lost("TCP connection reset by peer")
@@ -452,6 +452,17 @@ class MavlinkLink:
             self._fail(exc, now_ns)
         self.status.sent += n
         return n
+
+
+def _route_source(destination: tuple[str, int]) -> str:
+    """The local address this computer sends to ``destination`` from (a UDP ``connect``
+    sends nothing; it only asks the routing table)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(destination)
+        return probe.getsockname()[0]
+    finally:
+        probe.close()
 
 
 def _raise_lost(text: str):

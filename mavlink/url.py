@@ -70,3 +70,18 @@ def check_url(url: str) -> None:
             raise UrlError(f"baud {baud!r} of {url!r} is not a positive integer")
         return
     raise UrlError(f"{url!r} is not a MAVLink URL; expected {_FORMS}")
+
+
+def remote_host(url: str) -> str | None:
+    """The host of a network URL (a checked one, `check_url`) when it is not loopback; None
+    for a loopback host or a serial device.
+
+    >>> [remote_host(u) for u in ("udpout:127.0.0.1:14550", "udpin:0.0.0.0:14550",
+    ...                           "tcp:192.168.1.5:5760", "/dev/ttyAMA0,921600")]
+    [None, '0.0.0.0', '192.168.1.5', None]
+    """
+    kind, sep, rest = url.partition(":")
+    if not (sep and kind in _NETWORK):
+        return None
+    host = rest.rpartition(":")[0]
+    return None if is_loopback_host(host) else host

@@ -151,6 +151,9 @@ class MavlinkSection:
                             pattern=r"(|[0-9A-Fa-f]{64})", secret=True)
     require_signing: bool = _key(False, "Drop incoming messages that are not signed with "
                                  "signing_key (needs signing_key)")
+    allow_remote: bool = _key(False, "Allow a network URL whose host is not loopback (a flight "
+                              "controller or ground station on another computer, udpin on "
+                              "every interface); off, such a URL is refused at start")
 
 
 @dataclass(frozen=True)
@@ -410,12 +413,21 @@ def _cross_check(config: Config, layers: _Layers) -> None:
     if config.mavlink.require_signing and not config.mavlink.signing_key:
         fail("mavlink.require_signing", "true needs mavlink.signing_key (64 hex digits)",
              "mavlink.signing_key")
-    from mavlink.url import UrlError, check_url
+    from mavlink.url import UrlError, check_url, remote_host
 
     try:
         check_url(config.mavlink.url)
     except UrlError as exc:
         fail("mavlink.url", str(exc))
+    remote = remote_host(config.mavlink.url)
+    if remote is not None and not config.mavlink.allow_remote:
+        fail("mavlink.url", f"{remote} is not loopback: vehicle state would be taken from, or "
+             "obstacles sent, beyond this computer; set mavlink.allow_remote = true to allow "
+             "it", "mavlink.allow_remote")
+    if remote is not None:
+        logging.getLogger("radar_avoid.config").warning(
+            "mavlink.url: %s is not loopback (mavlink.allow_remote = true): the link is open "
+            "beyond this computer", remote)
     z = config.zenoh
     if z.enabled and z.mode == "client" and not z.connect:
         fail("zenoh.connect", "client mode needs at least one endpoint to connect to",

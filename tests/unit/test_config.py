@@ -65,6 +65,7 @@ class TestDefaults:
 class TestPrecedence:
     def test_file_env_cli(self, tmp_path):
         path = write(tmp_path, "[mavlink]\nrate_hz = 10\nurl = 'udpout:10.0.0.2:14550'\n"
+                               "allow_remote = true\n"
                                "[sectors]\nhold_s = 0.5\n")
         env = {"AVOID_MAVLINK_RATE_HZ": "12", "AVOID_SECTORS_HOLD_S": "0.7"}
         config = load_config(path, env, ["sectors.hold_s=0.9"])

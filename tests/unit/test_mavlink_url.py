@@ -30,7 +30,7 @@ def test_bad_urls_are_refused(url, match):
 
 
 @pytest.mark.parametrize("url", ["udpout:127.0.0.1:14550", "tcp:localhost:5762",
-                                 "udpin:0.0.0.0:14550", "/dev/ttyAMA0", "/dev/ttyACM0,921600",
+                                 "udpin:127.0.0.1:14550", "/dev/ttyAMA0", "/dev/ttyACM0,921600",
                                  "tcpin:127.0.0.1:5760"])
 def test_good_urls(url):
     check_url(url)
@@ -113,3 +113,25 @@ def test_udpout_to_loopback_binds_to_loopback():
     finally:
         link.close()
         peer.close()
+
+
+@pytest.mark.parametrize("url", ["udpout:10.0.0.2:14550", "udpin:0.0.0.0:14550",
+                                 "tcp:192.168.1.5:5760", "tcp:flight-controller:5760"])
+def test_a_url_off_loopback_needs_allow_remote_and_is_then_warned(url, caplog):
+    from service.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="mavlink.allow_remote = true"):
+        load_config(None, {}, [f"mavlink.url={url}"])
+    cfg = load_config(None, {}, [f"mavlink.url={url}", "mavlink.allow_remote=true"])
+    assert cfg.mavlink.url == url
+    assert any("is not loopback (mavlink.allow_remote = true)" in r.getMessage()
+               for r in caplog.records)
+
+
+def test_udpout_to_another_host_binds_to_the_interface_that_routes_there():
+    from mavlink.bridge import _route_source
+
+    # (loopback here: the routing table of a test machine is not known; the address chosen
+    # for 127.0.0.1 is loopback, and a second loopback address is reached from itself)
+    assert _route_source(("127.0.0.1", 14550)) == "127.0.0.1"
+    assert _route_source(("127.0.0.2", 14550)).startswith("127.")
