@@ -12,39 +12,61 @@ from radar_driver.source import SourceError, make_source, range_gates
 
 
 def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
-    """Open ``spec``, read up to ``n_frames`` frames; return (source, frames).
+    """Open ``spec``, read up to ``n_frames`` frames; return (source, frames, status,
+    arrival times [s, monotonic] of the frames as read here).
 
     Raises `SourceError` when the spec is bad, the source cannot be opened, or no frame at all
-    arrives within ``timeout_s`` (the message carries the source's status).
+    arrives within ``timeout_s`` (the message carries the source's status; the exception's
+    ``status`` is its `as_dict`, or None when it never opened).
     """
     if n_frames < 1:
         raise SourceError(f"--frames must be >= 1, got {n_frames}")
     src = make_source(spec)
-    frames = []
-    with src:
-        deadline = time.monotonic() + timeout_s
-        while len(frames) < n_frames and not src.exhausted:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            frame = src.read_frame(min(left, 1.0))
-            if frame is not None:
-                frames.append(frame)
-                deadline = time.monotonic() + timeout_s  # each frame restarts the wait
-        status = src.status
+    frames, arrivals = [], []
+    try:
+        with src:
+            deadline = time.monotonic() + timeout_s
+            while len(frames) < n_frames and not src.exhausted:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                frame = src.read_frame(min(left, 1.0))
+                if frame is not None:
+                    frames.append(frame)
+                    arrivals.append(time.monotonic())
+                    deadline = time.monotonic() + timeout_s  # each frame restarts the wait
+            status = src.status
+    except SourceError as exc:
+        exc.status = None
+        raise
     if not frames:
         detail = f" ({status.last_error})" if status.last_error else ""
-        raise SourceError(f"{spec}: no frame within {timeout_s:g} s, status {status.state.value}{detail}")
-    return src, frames, status
+        exc = SourceError(f"{spec}: no frame within {timeout_s:g} s, status "
+                          f"{status.state.value}{detail}")
+        exc.status = status.as_dict()
+        raise exc
+    return src, frames, status, arrivals
 
 
-def summary(spec: str, frames, status) -> str:
+def _rate(times_s, what: str) -> str:
+    dt = np.diff(times_s)
+    period = float(np.median(dt))
+    if period <= 0:
+        return f"- ({what}: the frames share one time stamp)"
+    return (f"{1.0 / period:.2f} Hz {what} over {len(times_s)} frames (period "
+            f"{period * 1e3:.1f} ms, jitter {np.std(dt) * 1e3:.1f} ms)")
+
+
+def summary(spec: str, frames, status, arrivals_s=None) -> str:
+    """What `avoid probe` prints: the frame rate on the radar's own stamps and, with
+    ``arrivals_s``, the rate the frames were actually delivered at here."""
     cfg = frames[0].config
     lines = [f"source      {spec}", f"status      {status.state.value}"]
     if len(frames) > 1:
-        dt = np.diff([f.t_sample_ns for f in frames]) / 1e9
-        lines.append(f"frame rate  {1.0 / np.median(dt):.2f} Hz over {len(frames)} frames "
-                     f"(period {np.median(dt) * 1e3:.1f} ms, jitter {np.std(dt) * 1e3:.1f} ms)")
+        lines.append("frame rate  " + _rate(np.array([f.t_sample_ns for f in frames]) / 1e9,
+                                            "on the radar's clock"))
+        if arrivals_s is not None:
+            lines.append("delivered   " + _rate(np.asarray(arrivals_s), "as read here"))
     else:
         lines.append("frame rate  - (one frame)")
     bins = frames[0].bins
@@ -88,11 +110,24 @@ def to_json(frames, status, spec: str | None = None) -> dict:
     return out
 
 
+def _write_json(path: str, doc: dict) -> None:
+    try:
+        with open(path, "w") as fh:
+            json.dump(doc, fh)
+    except OSError as exc:
+        raise SourceError(f"cannot write --json {path}: {exc.strerror or exc}") from None
+
+
 def run_cli(args) -> int:
-    _, frames, status = probe(args.source, args.frames, args.timeout)
-    print(summary(args.source, frames, status))
+    try:
+        _, frames, status, arrivals = probe(args.source, args.frames, args.timeout)
+    except SourceError as exc:
+        if args.json:  # the failure too, for a script that asked for JSON
+            _write_json(args.json, {"error": str(exc), "status": getattr(exc, "status", None),
+                                    "frames": []})
+        raise
+    print(summary(args.source, frames, status, arrivals))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(to_json(frames, status, args.source), fh)
+        _write_json(args.json, to_json(frames, status, args.source))
         print(f"wrote {len(frames)} frames to {args.json}", file=sys.stderr)
     return 0

@@ -45,7 +45,10 @@ class SourceStatus:
 
     state: SourceState = SourceState.NOT_CONNECTED
     frames: int = 0  # frames delivered
-    dropped_frames: int = 0  # frames known lost (sequence gaps, incomplete frames)
+    dropped_frames: int = 0  # frames the radar made that never arrived (frame-number gaps)
+    shed_frames: int = 0  # frames that arrived but were shed (a reader too slow for the radar)
+    bad_frames: int = 0  # frames that arrived but could not be used (do not match the config)
+    partial_packets: int = 0  # a recording's cut first/last packet (not a loss of the radar)
     resyncs: int = 0  # times the parser lost and found the stream again
     bytes_discarded: int = 0  # bytes thrown away while resynchronising
     reconnects: int = 0  # successful reconnections after a loss

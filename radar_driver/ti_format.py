@@ -54,6 +54,7 @@ __all__ = [
     "decode_stats", "decode_side_info", "decode_temperature", "decode_profile",
     "decode_range_doppler", "profile_scale", "profile_to_linear", "profile_from_linear",
     "heatmap_to_bins", "packet_to_frame", "encode_packet", "uart_seconds_per_frame",
+    "sdk_of_version", "CPU_CYCLES_HZ",
 ]
 
 #: Wire bytes of the magic word ``uint16[4] {0x0102, 0x0304, 0x0506, 0x0708}`` (ref §1.2).
@@ -154,6 +155,36 @@ def _sdk(dev: TiDevice, sdk) -> float:
         raise TiConfigError(f"{dev.name}: SDK {sdk} not supported; use one of "
                             f"{', '.join(map(str, dev.sdk_versions))}")
     return float(sdk)
+
+
+#: The clock of the header's timeCpuCycles: the R4F (MSS) cycle counter at 200 MHz. Public
+#: xWR16xx SDK 2.1 captures step by a median 2.0e7 cycles per frame at a frameCfg period of
+#: 100 ms, which is 200 MHz; the 32-bit counter wraps every 21.5 s.
+CPU_CYCLES_HZ = 200e6
+
+KNOWN_SDK_MAJORS = (1, 2, 3)
+
+
+def sdk_of_version(version: int) -> float:
+    """The mmWave SDK of a packet header's version field (``major << 24 | minor << 16 |
+    bugfix << 8 | build``) as ``major + minor / 10``: 0x02010004 is 2.1, 0x03050004 is 3.5.
+
+    Raises
+    ------
+    TiFormatError
+        A major version that is not a known SDK (1.x to 3.x).
+
+    Examples
+    --------
+    >>> sdk_of_version(0x02010004), sdk_of_version(0x03050004)
+    (2.1, 3.5)
+    """
+    major, minor = (int(version) >> 24) & 0xFF, (int(version) >> 16) & 0xFF
+    if major not in KNOWN_SDK_MAJORS:
+        raise TiFormatError(f"header version 0x{int(version):08X} is not a known mmWave SDK "
+                            f"(SDK {major}.{minor}; known 1.x to 3.x): give sdk= if the "
+                            "scaling of a known SDK applies")
+    return major + min(minor, 9) / 10.0
 
 
 def _next_pow2(n: int) -> int:
@@ -875,18 +906,29 @@ def profile_scale(info: CfgInfo, device: str, sdk) -> tuple[float, float]:
     xwr68xx   as 18xx                                               32 / L x (16 / D from 3.2)
     ========  ===================================================  =========================
 
-    ``sdk`` is the major version, or a float such as 3.1 where the minor matters; a bare 3
-    means 3.2 or later (the reference SDK is 3.5).
+    SDK 1.x and 2.x xWR16xx/18xx send the *sum* of the antennas' log2 magnitudes in Q8 (SDK 1.2
+    ``mmw_output.h`` doxygen), which TI's Visualizer of those SDKs converts with
+    ``log2lin_scale = 1 / (256 Nv)`` (the older Visualizer copy above); the FFT compensation
+    is that of the same DSP/HWA chain in SDK 3.x (an assumption: the 2.x Visualizer's value
+    is not public here). On public SDK 2.1 xWR16xx captures this puts the profile at
+    47-127 dB, the range of SDK 3.x captures (43-120 dB).
+
+    ``sdk`` is an int major version (a bare 3 means the reference SDK 3.5), or a float
+    ``major + minor / 10`` such as the header's (`sdk_of_version`) where the minor matters.
     """
     dev = _device(device)
     sdk_v = float(sdk) if sdk is not None else float(dev.default_sdk)
-    if sdk_v == 3.0:
+    if isinstance(sdk, int) and sdk == 3 or sdk is None and sdk_v == 3.0:
         sdk_v = 3.5  # a bare major 3: the reference SDK 3.5
     n_range, n_dopp = info.n_range_bins, info.n_doppler_bins
     if dev.name == "xwr14xx":
         scale = 1.0 / 512 * (4.0 / 3.0 if info.n_tx_elevation == 1 else 1.0)
         return scale, 32.0 / n_range
     nv = info.n_tx_total * info.config.n_rx
+    if sdk_v < 3.0:  # SDK 1.x/2.x: the Q8 sum over the antennas
+        comp = (_comp1(64, n_range) * (16.0 / n_dopp) if dev.name == "xwr16xx"
+                else 32.0 / n_range)
+        return 1.0 / (256.0 * nv), comp
     q = 512.0 if dev.name in ("xwr18xx", "xwr68xx") and sdk_v < 3.2 else 256.0
     scale = 2.0 ** math.ceil(math.log2(nv)) / nv / q
     if dev.name == "xwr16xx":

@@ -21,7 +21,7 @@ def write_capture(tmp_path, garbage=b""):
 
 def test_capture_with_cfg(tmp_path):
     cap, cfg, made = write_capture(tmp_path, garbage=b"\x07" * 37)
-    with make_source(f"ti-capture:{cap},device=xwr18xx,cfg={cfg}") as src:
+    with make_source(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},speed=0") as src:
         frames = list(src)
         st = src.status
     # Then the five complete packets come back, the cut one is not delivered
@@ -33,7 +33,7 @@ def test_capture_with_cfg(tmp_path):
 
 def test_capture_without_cfg_infers_sizes(tmp_path):
     cap, _, _ = write_capture(tmp_path)
-    with make_source(f"ti-capture:{cap},device=xwr18xx") as src:
+    with make_source(f"ti-capture:{cap},device=xwr18xx,speed=0") as src:
         frames = list(src)
     assert len(frames) == 5 and frames[0].profile.shape == (256,) and frames[0].bins.shape == (4, 256)
 
@@ -53,14 +53,33 @@ def test_missing_capture_file(tmp_path, capsys):
     assert "none.bin" in capsys.readouterr().err
 
 
-def test_a_flood_keeps_the_newest_frames_and_counts_the_rest(tmp_path):
-    # Given 6 packets arriving in one read (a reader that fell behind)
+def test_a_file_gives_every_packet_a_read_holds(tmp_path):
+    # Given every packet of the file in one read
     cap, cfg, _ = write_capture(tmp_path)
-    with make_source(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},chunk=1000000") as src:
+    with make_source(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},chunk=1000000,speed=0") as src:
         frames = list(src)
         st = src.status
-    # Then only the newest 4 of the 5 complete ones are delivered, one counted as dropped
-    assert [f.seq for f in frames] == [1, 2, 3, 4] and st.dropped_frames == 1
+    # Then all five complete ones come, nothing counted lost, the cut last one said as such
+    assert [f.seq for f in frames] == [0, 1, 2, 3, 4]
+    assert (st.dropped_frames, st.shed_frames, st.partial_packets) == (0, 0, 1)
+
+
+def test_a_live_reader_behind_the_radar_sheds_the_oldest_and_counts_them(tmp_path):
+    from radar_driver.source import parse_source_spec
+    from radar_driver.ti_uart import TiCaptureSource, TiUartSource
+
+    class Behind(TiCaptureSource):  # the live sources' bounded queue, fed by a file
+        queue_frames = TiUartSource.queue_frames
+
+    cap, cfg, _ = write_capture(tmp_path)
+    with Behind(parse_source_spec(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},"
+                                  "chunk=1000000,speed=0")) as src:
+        frames = list(src)
+        st = src.status
+    # Then the newest four are kept; the one shed is counted apart from the radar's losses
+    assert TiUartSource.queue_frames == 4
+    assert [f.seq for f in frames] == [1, 2, 3, 4]
+    assert (st.shed_frames, st.dropped_frames) == (1, 0)
 
 
 def test_probe_shows_the_range_gates(tmp_path, capsys):
