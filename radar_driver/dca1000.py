@@ -49,8 +49,8 @@ __all__ = [
     "Dca1000ProtocolError", "FrameAssembler", "ClutterFilter",
     "Dca1000Source", "encode_command", "decode_command", "decode_response", "encode_response",
     "encode_data_packet", "parse_data_packet", "encode_frame_packets", "deinterleave",
-    "interleave", "frame_bytes", "frame_from_adc", "config_fpga_payload",
-    "config_record_payload",
+    "interleave", "frame_bytes", "frame_from_adc", "frame_from_words", "check_layout",
+    "clutter_filter", "config_fpga_payload", "config_record_payload",
 ]
 
 # -- commands (reference section 4, xwr types.py / defines.py, TI spruij4a section 5) ------------
@@ -625,6 +625,64 @@ def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_
                       config, bins, complete=bool(complete))
 
 
+def frame_from_words(words, config: RadarConfig, device: str = "xwr16xx", complex: bool = True,
+                     iq_swap: bool = False, *, seq: int = 0, t_sample_ns: int = 0,
+                     t_publish_ns: int | None = None, clutter: ClutterFilter | None = None,
+                     complete: bool = True) -> RadarFrame:
+    """One frame of ADC words in wire order -> `RadarFrame`: `deinterleave`, then
+    `frame_from_adc`. What every DCA1000 source (UDP, recorded file) does with a frame.
+
+    Parameters
+    ----------
+    words : array_like, int16[frame_bytes / 2]
+        One frame as the DCA1000 sent it.
+    config : RadarConfig
+        ``n_samples`` (ADC samples per chirp), ``n_chirps`` (loops), ``n_rx``, ``n_tx`` give
+        the frame's geometry; ``radar_id`` and the range axis go into the frame.
+    device, complex, iq_swap : see `deinterleave`
+    seq, t_sample_ns, t_publish_ns, clutter, complete : see `frame_from_adc`
+
+    Examples
+    --------
+    A beat tone of one bin in 8 samples (negative beat frequency, as `if_signal` makes it)
+    peaks at range bin 1:
+
+    >>> cfg = RadarConfig(n_samples=8, n_chirps=1, n_rx=1)
+    >>> tone = 100 * np.exp(-2j * np.pi * np.arange(8) / 8)[None, None]
+    >>> f = frame_from_words(interleave(tone), cfg, seq=3)
+    >>> f.seq, int(np.argmax(f.profile))
+    (3, 1)
+    """
+    adc = deinterleave(words, device, complex, iq_swap, config.n_samples, config.n_chirps,
+                       config.n_rx, config.n_tx)
+    return frame_from_adc(adc, config, seq=seq, t_sample_ns=t_sample_ns,
+                          t_publish_ns=t_publish_ns, clutter=clutter, complete=complete)
+
+
+def check_layout(kind: str, device: str, complex: bool, n_samples: int, n_chirps: int,
+                 n_rx: int, n_tx: int) -> None:
+    """`SourceError` (one line, starting with ``kind``) for a frame geometry the DCA1000's lanes
+    cannot carry: an unknown device, a count outside 1..65536, more than 4 RX on a 4-lane part,
+    or an odd ``samples * rx`` in 2-lane IQ (its samples go in pairs)."""
+    if device not in DEVICES:
+        raise SourceError(f"{kind}: unknown device {device!r}; known: {', '.join(DEVICES)}")
+    for key, value in (("samples", n_samples), ("chirps", n_chirps), ("rx", n_rx), ("tx", n_tx)):
+        if not 1 <= value <= 65536:
+            raise SourceError(f"{kind}: {key}={value} must be in 1..65536")
+    if DEVICES[device] == 4 and n_rx > 4:
+        raise SourceError(f"{kind}: {device} has 4 LVDS lanes, rx={n_rx} > 4")
+    if DEVICES[device] == 2 and complex and (n_samples * n_rx) % 2:
+        raise SourceError(f"{kind}: 2-lane IQ capture needs samples * rx even")
+
+
+def clutter_filter(kind: str, tau_s: float, frame_period_s: float) -> ClutterFilter | None:
+    """The ``clutter_tau_s`` option of a DCA1000 source: a `ClutterFilter`, None for 0 (off),
+    `SourceError` for a negative or non-finite value."""
+    if not (tau_s >= 0 and math.isfinite(tau_s)):
+        raise SourceError(f"{kind}: clutter_tau_s={tau_s} must be >= 0 (0 = off)")
+    return ClutterFilter(tau_s, frame_period_s) if tau_s > 0 else None
+
+
 # -- the source -------------------------------------------------------------------------------
 def _check_port(name: str, port: int, allow_zero: bool) -> None:
     if not ((0 if allow_zero else 1) <= port <= 65535):
@@ -699,25 +757,15 @@ class Dca1000Source(RadarSource):
                               f"; known: {', '.join(self.OPTIONS)}")
         o = take_options(self.spec, self.OPTIONS, self.DEFAULTS)
         o.setdefault("cfg_bind_port", o["cfg_port"])
-        if o["device"] not in DEVICES:
-            raise SourceError(f"dca1000: unknown device {o['device']!r}; known: "
-                              f"{', '.join(DEVICES)}")
+        check_layout("dca1000", o["device"], o["complex"], o["samples"], o["chirps"], o["rx"],
+                     o["tx"])
         _check_port("cfg_port", o["cfg_port"], False)
         _check_port("cfg_bind_port", o["cfg_bind_port"], True)
         _check_port("data_port", o["data_port"], True)
-        for key in ("samples", "chirps", "rx", "tx"):
-            if not 1 <= o[key] <= 65536:
-                raise SourceError(f"dca1000: {key}={o[key]} must be in 1..65536")
-        if DEVICES[o["device"]] == 4 and o["rx"] > 4:
-            raise SourceError(f"dca1000: {o['device']} has 4 LVDS lanes, rx={o['rx']} > 4")
-        if DEVICES[o["device"]] == 2 and o["complex"] and (o["samples"] * o["rx"]) % 2:
-            raise SourceError("dca1000: 2-lane IQ capture needs samples * rx even")
         for key in ("fpga_timeout_s", "frame_period_s"):
             if not (o[key] > 0 and math.isfinite(o[key])):
                 raise SourceError(f"dca1000: {key}={o[key]} must be a positive number")
-        if not (o["clutter_tau_s"] >= 0 and math.isfinite(o["clutter_tau_s"])):
-            raise SourceError(f"dca1000: clutter_tau_s={o['clutter_tau_s']} must be >= 0 "
-                              "(0 = off)")
+        clutter_filter("dca1000", o["clutter_tau_s"], o["frame_period_s"])  # checks the value
         o.setdefault("silence_s", max(1.0, 5.0 * o["frame_period_s"]))
         if not o["silence_s"] > 0:
             raise SourceError(f"dca1000: silence_s={o['silence_s']} must be > 0")
@@ -762,8 +810,7 @@ class Dca1000Source(RadarSource):
         self._data_sock.settimeout(min(0.05, o["frame_period_s"]))
         self._cfg_sock.settimeout(o["fpga_timeout_s"])
         self.assembler = FrameAssembler(self.frame_bytes)
-        self._clutter = (ClutterFilter(o["clutter_tau_s"], o["frame_period_s"])
-                         if o["clutter_tau_s"] > 0 else None)
+        self._clutter = clutter_filter("dca1000", o["clutter_tau_s"], o["frame_period_s"])
         self._queue: collections.deque = collections.deque()
         self._cond = threading.Condition()
         self._queue_dropped = 0
@@ -951,8 +998,6 @@ class Dca1000Source(RadarSource):
         o = self.opts
         if not complete:
             self._status.dropped_frames += 1
-        adc = deinterleave(words, o["device"], o["complex"], o["iq_swap"], o["samples"],
-                           o["chirps"], o["rx"], o["tx"])
-        return frame_from_adc(adc, self.config, seq=index, t_sample_ns=t_ns,
-                              t_publish_ns=self.clock(), clutter=self._clutter,
-                              complete=complete)
+        return frame_from_words(words, self.config, o["device"], o["complex"], o["iq_swap"],
+                                seq=index, t_sample_ns=t_ns, t_publish_ns=self.clock(),
+                                clutter=self._clutter, complete=complete)
