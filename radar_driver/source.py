@@ -7,6 +7,7 @@ A source is chosen by a spec string ``KIND[:ARGS]`` (DESIGN.md, CLI):
 ``ti-uart:CLI_PORT,DATA_PORT[,...]`` a TI mmWave out-of-box demo over its two UARTs
 ``ti-capture:FILE[,...]``           a raw byte capture of a TI data port, through the parser
 ``dca1000[:key=value,...]``         a TI DCA1000EVM streaming raw ADC over UDP
+``dca1000-file:PATH[,cfg=...]``     raw ADC a DCA1000EVM recorded (mmWave Studio's files)
 ``mcap:LOG[,speed=X,radar=ID]``     a flight log replayed (`replay.source`)
 ==================================  =========================================================
 
@@ -289,6 +290,7 @@ DEFAULT_RANGE_GATES: dict[str, RangeGates] = {
     "ti-uart": RangeGates(4, 16, "TI out-of-box demo: DC/coupling peak, end-of-range rise"),
     "ti-capture": RangeGates(4, 16, "TI out-of-box demo: DC/coupling peak, end-of-range rise"),
     "dca1000": RangeGates(4, 0, "raw ADC: DC/coupling peak (no demo processing at the end)"),
+    "dca1000-file": RangeGates(4, 0, "raw ADC: DC/coupling peak (no demo processing at the end)"),
     "mcap": RangeGates(0, 0, "a log's frames: set the gates of the radar that recorded it"),
 }
 
@@ -298,7 +300,8 @@ DEFAULT_RANGE_GATES: dict[str, RangeGates] = {
 #: sends log2 magnitudes in Q9 averaged over its antennas; raw ADC and the simulator give
 #: linear magnitudes of complex Gaussian noise; a log replays its recorded config.
 NOISE_KINDS: dict[str, str] = {"sim": "exponential", "ti-uart": "ti-q9", "ti-capture": "ti-q9",
-                               "dca1000": "exponential", "mcap": "exponential"}
+                               "dca1000": "exponential", "dca1000-file": "exponential",
+                               "mcap": "exponential"}
 
 
 def range_gates(source_spec: str, near_bins: int = -1, far_bins: int = -1) -> RangeGates:
@@ -315,6 +318,7 @@ SOURCE_KINDS: dict[str, str] = {
     "ti-uart": "radar_driver.ti_uart:TiUartSource",
     "ti-capture": "radar_driver.ti_uart:TiCaptureSource",
     "dca1000": "radar_driver.dca1000:Dca1000Source",
+    "dca1000-file": "radar_driver.dca1000_file:Dca1000FileSource",
     "mcap": "replay.source:McapSource",
 }
 
