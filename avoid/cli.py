@@ -100,7 +100,7 @@ class _Parser(argparse.ArgumentParser):
 def _add_probe(sub) -> None:
     pr = sub.add_parser("probe", help="read a few frames from a radar source and report")
     pr.add_argument("source", help="sim:SCENE | ti-uart:CLI_PORT,DATA_PORT | ti-capture:FILE | "
-                                   "dca1000[:key=value,...]")
+                                   "dca1000[:key=value,...] | dca1000-file:PATH,cfg=FILE")
     pr.add_argument("--frames", type=int, default=10, help="frames to read (default 10)")
     pr.add_argument("--timeout", type=float, default=5.0,
                     help="give up after this many seconds without a frame (default 5)")

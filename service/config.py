@@ -54,8 +54,8 @@ class RadarSection:
     """The radar source and where it is mounted on the vehicle."""
 
     source: str = _key("sim:aisle", "Radar source spec KIND[:ARGS]: sim:SCENE, "
-                       "ti-uart:CLI_PORT,DATA_PORT, ti-capture:FILE, dca1000[:k=v] "
-                       "(radar_driver.source.SOURCE_KINDS); "
+                       "ti-uart:CLI_PORT,DATA_PORT, ti-capture:FILE, dca1000[:k=v], "
+                       "dca1000-file:PATH,cfg=FILE (radar_driver.source.SOURCE_KINDS); "
                        "name serial ports by /dev/serial/by-id paths")
     radar_id: str = _key("front", "Name of this radar in the Zenoh keys avoid/radar/<id>/...",
                          pattern=r"[A-Za-z0-9_-]+")
@@ -73,7 +73,7 @@ class RadarSection:
                             min=-10.0, max=10.0)
     gate_near_bins: int = _key(-1, "Range bins at the start of the profile the detector "
                                "ignores (DC, antenna coupling); -1 = the source's default "
-                               "(ti-uart, ti-capture, dca1000: 4; sim, mcap: 0; avoid probe "
+                               "(ti-uart, ti-capture, dca1000, dca1000-file: 4; sim, mcap: 0; avoid probe "
                                "shows them)", min=-1, max=4096)
     gate_far_bins: int = _key(-1, "Range bins at the end of the profile the detector ignores "
                               "(TI's end-of-range rise); -1 = the source's default (ti-uart, "
