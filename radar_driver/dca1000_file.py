@@ -45,7 +45,9 @@ Each frame goes through `radar_driver.dca1000.frame_from_words`, the code of the
 ``dca1000`` source (range FFT, zero-Doppler bins, profile, the optional ``clutter_tau_s``
 `ClutterFilter`). Frames are numbered from 0 and stamped ``t_sample_ns = t0_ns + seq *
 frame_period`` with ``t0_ns`` the clock at ``open``. ``speed=1`` (the default) delivers them at
-the recorded frame rate, ``speed=X`` X times faster, ``speed=0`` as fast as they are read.
+the recorded frame rate, ``speed=X`` X times faster, ``speed=0`` as fast as they are read; the
+pacing starts at the first ``read_frame`` (as a log replay does), so a caller that opens the
+source and starts reading later gets no burst of overdue frames.
 
 The parts are read in chunks of one frame into one reused buffer, so a recording of many GB
 never sits in memory. Refused at ``open`` with one line: a missing or empty file, a ``_Raw_N``
@@ -662,6 +664,7 @@ class Dca1000FileSource(RadarSource):
         self._words = self._buf.view("<i2")
         self._seq = 0
         self._t0_ns = self.clock()
+        self._pace0_ns: int | None = None  # the clock at the first read: frame 0 is due then
         self._status.state = SourceState.NO_DATA
 
     def _read(self, timeout_s: float | None) -> RadarFrame | None:
@@ -669,7 +672,9 @@ class Dca1000FileSource(RadarSource):
         period_ns = self.layout.frame_period_ns
         t_sample_ns = self._t0_ns + seq * period_ns
         if self.speed > 0:
-            due_ns = self._t0_ns + int(round(seq * period_ns / self.speed))
+            if self._pace0_ns is None:
+                self._pace0_ns = self.clock()
+            due_ns = self._pace0_ns + int(round(seq * period_ns / self.speed))
             wait_s = (due_ns - self.clock()) / 1e9
             if timeout_s is not None and wait_s > timeout_s:
                 self.sleep(max(float(timeout_s), 0.0))

@@ -392,6 +392,20 @@ def test_speed_1_sleeps_exactly_the_frame_period(tmp_path):
     assert [f.t_publish_ns for f in frames] == at
 
 
+def test_pacing_starts_at_the_first_read_and_stamps_at_open(tmp_path):
+    # Given a source opened 1 s before its first read
+    src, clock, sleeps = paced(tmp_path, "")
+    with src:
+        clock.sleep(1.0)
+        sleeps.clear()
+        frames = list(src)
+    # Then the frames still come one period apart (no burst of overdue ones)
+    assert sleeps == [0.0625] * 4
+    # stamped from the clock at open
+    assert [f.t_sample_ns for f in frames] == [clock.start_ns + k * 62_500_000 for k in range(5)]
+    assert [f.t_publish_ns - f.t_sample_ns for f in frames] == [1_000_000_000] * 5
+
+
 def test_speed_2_sleeps_half_the_period_and_keeps_the_recorded_stamps(tmp_path):
     src, clock, sleeps = paced(tmp_path, ",speed=2")
     with src:
