@@ -73,8 +73,8 @@ class RadarSection:
                             min=-10.0, max=10.0)
     gate_near_bins: int = _key(-1, "Range bins at the start of the profile the detector "
                                "ignores (DC, antenna coupling); -1 = the source's default "
-                               "(ti-uart, ti-capture, dca1000, dca1000-file: 4; sim, mcap: 0; avoid probe "
-                               "shows them)", min=-1, max=4096)
+                               "(ti-uart, ti-capture, dca1000, dca1000-file: 4; sim, mcap: 0; "
+                               "avoid probe shows them)", min=-1, max=4096)
     gate_far_bins: int = _key(-1, "Range bins at the end of the profile the detector ignores "
                               "(TI's end-of-range rise); -1 = the source's default (ti-uart, "
                               "ti-capture: 16; others: 0)", min=-1, max=4096)
