@@ -457,7 +457,7 @@ def test_probe_prints_the_frames(tmp_path, capsys):
     assert main(["probe", f"dca1000-file:{tmp_path}/adc_data_Raw_0.bin,cfg={cfg},speed=0",
                  "--frames", "3"]) == 0
     out = capsys.readouterr().out
-    assert "frame rate  16.00 Hz over 3 frames" in out
+    assert "frame rate  16.00 Hz on the radar's clock over 3 frames" in out
     assert f"strongest   bin {BIN} " in out and "antennas    4 RX x 2 TX" in out
     assert "range gates near 4 bins" in out
 
