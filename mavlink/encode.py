@@ -22,6 +22,7 @@ MAV_DISTANCE_SENSOR_RADAR = 3
 MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_COMP_ID_OBSTACLE_AVOIDANCE = 196
 MIN_INCREMENT_DEG = 5.0  # PX4 reads out of bounds below 5 deg (ref. §3, §5)
+AP_FACE_DEG = 45.0  # ArduPilot's proximity faces: 8 of 45 deg, face 0 centred on the nose
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,14 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
     only if > 0, ArduPilot if != 0) and ``increment`` = the same rounded to uint8, for
     MAVLink 1 readers and PX4 builds that ignore ``increment_f`` (ref. §9, mavlink/mavros#1361);
     ``angle_offset`` = map offset + ``angle_offset_deg``, a multiple of the increment (PX4's
-    mapping is wrong otherwise, ref. §5); ``frame`` = MAV_FRAME_BODY_FRD (12; ArduPilot
+    mapping is wrong otherwise, ref. §5), and then moved by whole bins (the distances rotated
+    with it) so that the array's first bin is the first bin of ArduPilot's front face: the
+    smallest bin angle >= -22.5 deg (-20 deg for 5-degree bins). ArduPilot 4.x
+    (``AP_Proximity_MAV.cpp``, ``handle_obstacle_distance_msg``) walks the bins in array
+    order, keeps a running minimum per 45-degree face (``get_face(yaw) = wrap_360(yaw + 22.5)
+    / 45``) and stores it whenever the face changes; an array starting at 0 deg visits face 0
+    twice (0..20 deg first, 340..355 deg last) and the second visit overwrites the first, so
+    what is ahead-right would be lost. PX4 reads any offset as given; ``frame`` = MAV_FRAME_BODY_FRD (12; ArduPilot
     ignores it, PX4 rotates north-aligned frames by yaw, ref. §3); ``sensor_type`` =
     MAV_DISTANCE_SENSOR_RADAR (3); ``min_distance``/``max_distance`` the honest sensor limits
     (PX4 stand-off and speed cap, ref. §5); ``time_usec`` is passed through (both autopilots
@@ -177,6 +185,10 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
             f"angle_offset {offset_deg:.4g} deg is not a multiple of the increment "
             f"{increment_deg:.4g} deg (PX4 maps such data wrongly)")
     offset_deg = round(steps) * increment_deg
+    # ArduPilot's faces: the array starts on the first bin of its front face (see below)
+    shift = math.ceil(round((-AP_FACE_DEG / 2.0 - offset_deg) / increment_deg, 6)) % N_SECTORS
+    d_m = np.roll(d_m, -shift)
+    offset_deg += shift * increment_deg
     offset_deg = (offset_deg + 180.0) % 360.0 - 180.0
 
     out = np.full(N_SECTORS, UINT16_MAX, dtype=np.int64)

@@ -36,7 +36,9 @@ def rule_map(t_ns):
                        min_range_m=0.2, max_range_m=20.0)
 
 
-EXPECTED_DISTANCES = [20, 20, 20, 500, 1999, 1999, 2001, 777] + [65535] * 64
+# the map's sectors 0..7 (0..35 deg), sent from the array's fifth bin: the array starts at
+# -20 deg, the first bin of ArduPilot's front face (mavlink.encode)
+EXPECTED_DISTANCES = [65535] * 4 + [20, 20, 20, 500, 1999, 1999, 2001, 777] + [65535] * 60
 
 
 class Peer:
@@ -190,7 +192,7 @@ def check_obstacle_distance(m, t_max_us):
     assert m.get_srcSystem() == AP_SYSID and m.get_srcComponent() == 196
     assert list(m.distances) == EXPECTED_DISTANCES
     assert 0 not in m.distances
-    assert (m.increment, m.increment_f, m.angle_offset) == (5, 5.0, 0.0)
+    assert (m.increment, m.increment_f, m.angle_offset) == (5, 5.0, -20.0)
     assert (m.min_distance, m.max_distance) == (20, 2000)
     assert m.frame == mav2.MAV_FRAME_BODY_FRD
     assert m.sensor_type == mav2.MAV_DISTANCE_SENSOR_RADAR

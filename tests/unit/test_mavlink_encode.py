@@ -34,11 +34,12 @@ def test_every_rule():
     d = np.full(72, np.nan)
     d[:9] = [0.20, 0.10, 20.0, 25.0, np.inf, 0.0, 5.0, 19.995, 0.2049]
     f = encode(make_map(d))
-    assert f["distances"][:9] == [20, 20, 1999, 1999, 2001, 20, 500, 1999, 20]
-    assert f["distances"][9:] == [65535] * 63
+    # (the array starts at -20 deg: the map's sector 0 is its fifth bin)
+    assert f["distances"][4:13] == [20, 20, 1999, 1999, 2001, 20, 500, 1999, 20]
+    assert f["distances"][:4] + f["distances"][13:] == [65535] * 63
     assert 0 not in f["distances"]
     assert f == {**f, "time_usec": 7, "sensor_type": 3, "increment": 5, "increment_f": 5.0,
-                 "min_distance": 20, "max_distance": 2000, "angle_offset": 0.0, "frame": 12}
+                 "min_distance": 20, "max_distance": 2000, "angle_offset": -20.0, "frame": 12}
     assert len(f["distances"]) == 72 and all(isinstance(v, int) for v in f["distances"])
 
 
@@ -49,13 +50,72 @@ def test_floor_never_farther_than_measured():
     assert set(encode(make_map(d))["distances"]) == {29}
 
 
+def bin_angles_deg(f) -> np.ndarray:
+    """The direction of each sent bin, as PX4 reads it: angle_offset + j * increment_f."""
+    return (f["angle_offset"] + f["increment_f"] * np.arange(len(f["distances"]))) % 360.0
+
+
+@pytest.mark.parametrize("offset_deg, extra_deg, inc_deg", [
+    (0.0, 0.0, 5.0), (-10.0, 0.0, 5.0), (0.0, 5.0, 5.0), (0.0, 360.0, 5.0),
+    (15.0, 0.0, 5.0), (0.0, -180.0, 5.0)])
+def test_every_bin_keeps_its_direction_and_the_array_starts_a_face(offset_deg, extra_deg,
+                                                                   inc_deg):
+    n = 72
+    d = 1.0 + np.arange(n) / 10.0  # a distinct distance per sector
+    f = encode(make_map(d, inc_rad=math.radians(inc_deg), offset_rad=math.radians(offset_deg)),
+               angle_offset_deg=extra_deg)
+    # Then each distance goes out in its own direction (the map's sector angle)
+    sector_deg = (offset_deg + extra_deg + inc_deg * np.arange(n)) % 360.0
+    sent_cm = np.asarray(f["distances"])
+    for j, angle in enumerate(bin_angles_deg(f)):
+        k = int(np.argmin(np.abs((sector_deg - angle + 180.0) % 360.0 - 180.0)))
+        assert sent_cm[j] == int(np.floor(d[k] * 100 + 1e-6)), (j, angle)
+    # and the first bin is the first of ArduPilot's front face: the smallest angle >= -22.5
+    assert -22.5 <= f["angle_offset"] < -22.5 + inc_deg
+
+
+def ardupilot_faces(f) -> list:
+    """What ArduPilot 4.x keeps of an OBSTACLE_DISTANCE per 45-degree face (its
+    AP_Proximity_MAV handle_obstacle_distance_msg, as read there): the bins walked in array
+    order, a running minimum per face, stored whenever the face changes (a face visited twice
+    keeps the second visit)."""
+    faces = [None] * 8
+    current, best = None, None
+    for j, cm in enumerate(f["distances"]):
+        yaw = (f["angle_offset"] + j * f["increment_f"]) % 360.0
+        face = int(((yaw + 22.5) % 360.0) // 45.0)
+        if face != current and current is not None:
+            faces[current] = best
+            best = None
+        current = face
+        if f["min_distance"] <= cm <= f["max_distance"] and cm not in (0, 65535):
+            best = cm if best is None else min(best, cm)
+    faces[current] = best
+    return faces
+
+
+def test_ardupilot_keeps_the_minimum_of_every_face():
+    # Given an obstacle ahead-right (10 deg) and a farther one ahead-left (-10 deg)
+    d = np.full(72, np.inf)
+    d[2], d[70] = 2.74, 7.62
+    f = encode(make_map(d))
+    # Then ArduPilot's front face keeps the nearer one, each face its own minimum
+    faces = ardupilot_faces(f)
+    assert faces[0] == 274
+    # (an array starting at 0 deg would have lost it: face 0 visited twice, 340-355 last)
+    naive = {**f, "angle_offset": 0.0, "distances": list(np.roll(f["distances"], -4))}
+    assert ardupilot_faces(naive)[0] == 762
+    # and every face's minimum is that of the map's sectors within +-22.5 deg of its centre
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        d = rng.uniform(0.5, 15.0, 72)
+        faces = ardupilot_faces(encode(make_map(d)))
+        for k in range(8):
+            inside = [i for i in range(72) if abs(((i * 5.0 - k * 45.0) + 180) % 360 - 180) < 22.5]
+            assert faces[k] == int(np.floor(d[inside].min() * 100 + 1e-6)), k
+
+
 def test_offset_and_increment():
-    f = encode(make_map(offset_rad=math.radians(-10.0)))
-    assert f["angle_offset"] == pytest.approx(-10.0)
-    f = encode(make_map(), angle_offset_deg=5.0)
-    assert f["angle_offset"] == pytest.approx(5.0)
-    f = encode(make_map(), angle_offset_deg=360.0)
-    assert f["angle_offset"] == pytest.approx(0.0)
     with pytest.raises(InputError, match="multiple"):
         encode(make_map(), angle_offset_deg=2.5)
     with pytest.raises(InputError, match="increment"):
