@@ -12,6 +12,7 @@ from avoid.detectors import parse_spec, score
 from avoid.errors import InputError
 from avoid.frames import Detections, ObstacleMap, RadarConfig, RadarFrame, VehicleState
 from avoid.obstacles import ObstacleParams, frame_obstacles
+from avoid.sectors import check_vehicle
 
 
 class DetectorNode:
@@ -53,8 +54,16 @@ class SectorNode:
         self.mapper = mapper
         self.configs: dict[str, RadarConfig] = dict(radar_configs or {})
         self.vehicle: VehicleState | None = None
+        self.bad_vehicle_states = 0  # states refused (non-finite attitude, negative altitude)
 
     def on_vehicle(self, state: VehicleState) -> None:
+        """Take ``state`` for the next maps; an invalid one is counted and the previous state
+        kept, so one bad message never drops the frames after it."""
+        try:
+            check_vehicle(state)
+        except InputError:
+            self.bad_vehicle_states += 1
+            return
         self.vehicle = state
 
     def on_config(self, config: RadarConfig) -> None:

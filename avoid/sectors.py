@@ -572,14 +572,19 @@ def _check_inputs(
                     f"got {d.azimuth_rad}"
                 )
     if vehicle is not None:
-        if not (math.isfinite(vehicle.roll_rad) and math.isfinite(vehicle.pitch_rad)):
-            raise InputError(
-                f"vehicle attitude must be finite, got roll {vehicle.roll_rad}, "
-                f"pitch {vehicle.pitch_rad}"
-            )
-        alt = vehicle.altitude_agl_m
-        if alt is not None and alt < 0:
-            raise InputError(f"vehicle altitude_agl_m must be >= 0 or None, got {alt}")
+        check_vehicle(vehicle)
+
+
+def check_vehicle(vehicle: VehicleState) -> None:
+    """`InputError` unless the vehicle's attitude is finite and its altitude >= 0 or None."""
+    if not (math.isfinite(vehicle.roll_rad) and math.isfinite(vehicle.pitch_rad)):
+        raise InputError(
+            f"vehicle attitude must be finite, got roll {vehicle.roll_rad}, "
+            f"pitch {vehicle.pitch_rad}"
+        )
+    alt = vehicle.altitude_agl_m
+    if alt is not None and alt < 0:
+        raise InputError(f"vehicle altitude_agl_m must be >= 0 or None, got {alt}")
 
 
 class SectorMapper:

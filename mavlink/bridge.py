@@ -78,6 +78,11 @@ class BridgeLogic:
         self._position_ned_m: tuple[float, float, float] | None = None  # LOCAL_POSITION_NED
         self._range_m: tuple[int, float] | None = None  # (ns, downward range)
         self._state_seq = 0
+        self._state_rx_ns: dict[str, int] = {}  # vehicle message type -> last receipt
+        self._next_request_ns: int | None = None
+        self._first_request_ns: int | None = None
+        self.state_requests = 0  # MAV_CMD_SET_MESSAGE_INTERVAL commands sent
+        self.state_missing_said = False
 
     @property
     def system_id(self) -> int:
@@ -144,6 +149,7 @@ class BridgeLogic:
                                        (src_system, src_component) != self.autopilot):
             self.ignored += 1
             return None
+        self._state_rx_ns[msg_type] = now_ns
         if msg_type == "ATTITUDE":
             self._att = (now_ns, fields["roll"], fields["pitch"], fields["yaw"])
             self._state_seq += 1
@@ -182,10 +188,12 @@ class BridgeLogic:
         self._armed = bool(fields.get("base_mode", 0) & MAV_MODE_FLAG_SAFETY_ARMED)
 
     def _altitude_m(self, now_ns: int) -> float | None:
+        """Altitude above ground [m], never negative: an EKF estimate a few mm or cm below
+        home (normal on the ground, before and after arming) is the ground, 0."""
         if self._range_m is not None and \
                 now_ns - self._range_m[0] <= RANGEFINDER_FRESH_S * NS_PER_S:
             return self._range_m[1]
-        return self._rel_alt_m
+        return None if self._rel_alt_m is None else max(self._rel_alt_m, 0.0)
 
     def tick(self, now_ns: int) -> list[tuple[str, dict]]:
         """The messages to send at ``now_ns``: a list of (MAVLink message name, fields).
@@ -221,6 +229,7 @@ class BridgeLogic:
             self._next_hb_ns += self._hb_period_ns
             if self._next_hb_ns <= now_ns:
                 self._next_hb_ns = now_ns + self._hb_period_ns
+        out += self._state_requests(now_ns)
         if fresh:
             if self._next_od_ns is None:
                 self._next_od_ns = now_ns
@@ -230,6 +239,44 @@ class BridgeLogic:
                 if self._next_od_ns <= now_ns:
                     self._next_od_ns = now_ns + self._period_ns
         return out
+
+
+    def _state_requests(self, now_ns: int) -> list[tuple[str, dict]]:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for each state message the autopilot does not stream
+        (none in the last `STATE_LATE_S`), once its heartbeat is known, then again every
+        `STATE_REQUEST_EVERY_S` while one is missing: the service asks for what it needs (an
+        ArduPilot's stream parameters change names between versions; PX4 streams by its
+        MAVLink mode). Said once in the log when they do not come."""
+        if not self.params.state_hz or self.autopilot is None:
+            return []
+        late = [name for name, msg_id in STATE_MESSAGES.items()
+                if now_ns - self._state_rx_ns.get(name, -(1 << 62)) > STATE_LATE_S * NS_PER_S]
+        if not late or (self._next_request_ns is not None and now_ns < self._next_request_ns):
+            return []
+        if self._first_request_ns is None:
+            self._first_request_ns = now_ns
+        elif not self.state_missing_said and \
+                now_ns - self._first_request_ns >= STATE_WARN_AFTER_S * NS_PER_S:
+            self.state_missing_said = True
+            log.warning("the autopilot does not stream %s although asked (MAV_CMD_SET_MESSAGE_"
+                        "INTERVAL at %g Hz): obstacles stay in the body frame without the "
+                        "vehicle's attitude and altitude", ", ".join(late), self.params.state_hz)
+        self._next_request_ns = now_ns + STATE_REQUEST_EVERY_S * NS_PER_S
+        interval_us = round(1e6 / self.params.state_hz)
+        self.state_requests += len(late)
+        return [("COMMAND_LONG", {
+            "target_system": self.autopilot[0], "target_component": self.autopilot[1],
+            "command": MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
+            "param1": float(STATE_MESSAGES[name]), "param2": float(interval_us), "param3": 0.0,
+            "param4": 0.0, "param5": 0.0, "param6": 0.0, "param7": 0.0}) for name in late]
+
+
+#: The autopilot messages the vehicle state is made of, by MAVLink message id.
+STATE_MESSAGES = {"ATTITUDE": 30, "LOCAL_POSITION_NED": 32, "GLOBAL_POSITION_INT": 33}
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+STATE_LATE_S = 2.0  # a state message not seen for this long is asked for (again)
+STATE_REQUEST_EVERY_S = 5.0
+STATE_WARN_AFTER_S = 15.0  # (an autopilot on the ground streams no position before its EKF)
 
 
 def _statustext(severity: int, text: str) -> dict:

@@ -49,6 +49,10 @@ class BridgeParams:
         Drop incoming unsigned or badly signed messages (needs ``signing_key_hex``).
     heartbeat_hz : float
         HEARTBEAT rate (1 Hz).
+    state_hz : float
+        The rate the bridge asks the autopilot to stream its state at (ATTITUDE,
+        LOCAL_POSITION_NED, GLOBAL_POSITION_INT; MAV_CMD_SET_MESSAGE_INTERVAL); 0 = do not
+        ask (the autopilot's stream parameters are then the only source).
     """
 
     rate_hz: float = 15.0
@@ -60,12 +64,15 @@ class BridgeParams:
     signing_key_hex: str | None = None
     require_signing: bool = False
     heartbeat_hz: float = 1.0
+    state_hz: float = 20.0
 
     def __post_init__(self):
         if not (0.0 < self.rate_hz <= 100.0):
             raise InputError(f"mavlink rate_hz must be in (0, 100], got {self.rate_hz}")
         if not (0.0 < self.stale_after_s <= 10.0):
             raise InputError(f"mavlink stale_after_s must be in (0, 10], got {self.stale_after_s}")
+        if not (0.0 <= self.state_hz <= 100.0):
+            raise InputError(f"mavlink state_hz must be in [0, 100], got {self.state_hz}")
         if not (0.0 < self.heartbeat_hz <= 10.0):
             raise InputError(f"mavlink heartbeat_hz must be in (0, 10], got {self.heartbeat_hz}")
         if (self.min_cm is None) != (self.max_cm is None):

@@ -142,6 +142,10 @@ class MavlinkSection:
                           unit="Hz", min=1.0, max=50.0)
     stale_after_s: float = _key(0.3, "Radar data older than this stops the sending (below the "
                                 "autopilots' 0.5 s timeout)", unit="s", min=0.05, max=0.5)
+    state_hz: float = _key(20.0, "Rate to ask the autopilot to stream ATTITUDE, "
+                           "LOCAL_POSITION_NED and GLOBAL_POSITION_INT at "
+                           "(MAV_CMD_SET_MESSAGE_INTERVAL, asked again while one is missing); "
+                           "0 = do not ask", unit="Hz", min=0.0, max=100.0)
     system_id: int = _key(1, "MAVLink system id; 0 = follow the autopilot's heartbeat",
                           min=0, max=255)
     component_id: int = _key(196, "MAVLink component id (196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE)",

@@ -81,7 +81,7 @@ def bridge_params(cfg: Config):
                         max_cm=int(round(cfg.sectors.max_range_m * 100)),
                         system_id=m.system_id or None, component_id=m.component_id,
                         signing_key_hex=m.signing_key or None,
-                        require_signing=m.require_signing)
+                        require_signing=m.require_signing, state_hz=m.state_hz)
 
 
 def make_bridge(cfg: Config):

@@ -234,7 +234,12 @@ def test_udp_every_field_and_vehicle_state(udp):
     assert (st.connected, st.autopilot_sysid, st.autopilot_compid, st.autopilot_alive) == \
         (True, AP_SYSID, 1, True)
     assert (st.autopilot_type, st.autopilot_kind) == (2, 3)
-    assert st.sent == len(peer.all_of("OBSTACLE_DISTANCE")) + len(hb) and st.received > 0
+    # the state the peer does not stream was asked for (MAV_CMD_SET_MESSAGE_INTERVAL)
+    asks = [m for _, m in peer.all_of("COMMAND_LONG")]
+    assert asks and all((m.command, m.target_system, m.target_component) == (511, AP_SYSID, 1)
+                        for m in asks)
+    assert st.sent == len(peer.all_of("OBSTACLE_DISTANCE")) + len(hb) + len(asks) and \
+        st.received > 0
 
 
 def test_rate_10_s(udp):
