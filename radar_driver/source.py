@@ -252,14 +252,20 @@ class SimSource(RadarSource):
 
 
 def _follow_pose(start, vehicle):
-    """The radar pose of a follow-mode simulator: scene start + vehicle NED, vehicle yaw."""
+    """The radar pose of a follow-mode simulator: on the vehicle the autopilot reports.
+
+    The autopilot's home (the origin of LOCAL_POSITION_NED) is the scene's start pose on the
+    scene's ground: x = start x + north, y = start y + east (the scene's x axis points north,
+    z down), z = the vehicle's down (0 on the ground, -1.2 at 1.2 m), yaw the vehicle's, pitch
+    the start's + the vehicle's. Before the first position, the scene's start pose.
+    """
     from radar_driver.sim.scenes import RadarPose
 
     if vehicle is None or vehicle.position_ned_m is None:
         return RadarPose(start.position_m, (0.0, 0.0, 0.0), start.yaw_rad, start.pitch_rad)
     n, e, d = vehicle.position_ned_m
-    x0, y0, z0 = start.position_m
-    return RadarPose((x0 + n, y0 + e, z0 + d), (0.0, 0.0, 0.0), vehicle.yaw_rad,
+    x0, y0, _ = start.position_m
+    return RadarPose((x0 + n, y0 + e, d), (0.0, 0.0, 0.0), vehicle.yaw_rad,
                      start.pitch_rad + vehicle.pitch_rad)
 
 
