@@ -114,15 +114,16 @@ class TestFollow:
             src.read_frame(1.0)
             assert src.last_truth.radar_pose.position_m == start.position_m
             far = min(src.last_truth.path_bin[src.last_truth.path_target])
-            # When the vehicle reports 4 m north, 0.5 m east, 0.3 m lower, yawed 0.2 rad
-            src.on_vehicle(VehicleState(1, 0, 0, 0.0, 0.05, 0.2, None, True, (4.0, 0.5, 0.3)))
+            # When the vehicle reports 4 m north, 0.5 m east, 1.1 m up, yawed 0.2 rad
+            src.on_vehicle(VehicleState(1, 0, 0, 0.0, 0.05, 0.2, None, True, (4.0, 0.5, -1.1)))
             src.read_frame(1.0)
             pose = src.last_truth.radar_pose
         finally:
             src.close()
-        # Then the radar is there, with the vehicle's yaw and pitch added to the scene's pitch
-        x0, y0, z0 = start.position_m
-        assert pose.position_m == pytest.approx((x0 + 4.0, y0 + 0.5, z0 + 0.3))
+        # Then the radar is there (home on the scene's ground: at the vehicle's height), with
+        # the vehicle's yaw and pitch added to the scene's pitch
+        x0, y0, _ = start.position_m
+        assert pose.position_m == pytest.approx((x0 + 4.0, y0 + 0.5, -1.1))
         assert pose.yaw_rad == pytest.approx(0.2)
         assert pose.pitch_rad == pytest.approx(start.pitch_rad + 0.05)
         # and the nearest target echo is nearer by about the distance flown toward it
