@@ -175,7 +175,10 @@ class RadarSource(ABC):
 
 class SimSource(RadarSource):
     """The simulator as a source: ``sim:SCENE[,seed=S,n_tx=N,snr_db=X,frames=N,realtime=1,
-    difficulty=D]`` (``difficulty``: clutter and obstacle density of ``aisle``, default 1).
+    difficulty=D,fail_after_s=T]`` (``difficulty``: clutter and obstacle density of ``aisle``,
+    default 1; ``fail_after_s``: the radar goes away after T s of its time and sends nothing
+    more, the source staying open with status "no data", as an unplugged radar; for
+    rehearsing what the service and the autopilot do then).
 
     Frames are stamped from the simulator's own time line starting at the clock's value at
     ``open``. ``realtime=1`` paces them at the frame period (the default, as a radar would);
@@ -184,7 +187,8 @@ class SimSource(RadarSource):
 
     kind = "sim"
     OPTIONS = {"seed": int, "n_tx": int, "snr_db": float, "frames": int, "realtime": bool,
-               "frame_period_s": float, "follow": bool, "difficulty": float}
+               "frame_period_s": float, "follow": bool, "difficulty": float,
+               "fail_after_s": float}
 
     def _open(self) -> None:
         from radar_driver.sim.scenes import SCENES
@@ -206,6 +210,11 @@ class SimSource(RadarSource):
         except InputError as exc:
             raise SourceError(f"sim: {exc}") from None
         self._limit = opts["frames"]
+        fail_after_s = opts.get("fail_after_s")
+        if fail_after_s is not None and not fail_after_s >= 0:
+            raise SourceError(f"sim: fail_after_s must be >= 0, got {fail_after_s:g}")
+        self._fail_at_ns = (None if fail_after_s is None
+                            else self._t0_ns + int(round(fail_after_s * 1e9)))
         self._realtime = opts["realtime"]
         self._seq = 0
         self.last_truth = None
@@ -222,6 +231,12 @@ class SimSource(RadarSource):
             self.exhausted = True
             return None
         due_ns = self._t0_ns + int(round(self._seq * self.frame_period_s * 1e9))
+        if self._fail_at_ns is not None and due_ns >= self._fail_at_ns:  # the radar is gone
+            self._status.state = SourceState.NO_DATA
+            self._status.last_error = "simulated radar failure (fail_after_s)"
+            if timeout_s:
+                self.sleep(timeout_s)
+            return None
         if self._realtime:
             wait_s = (due_ns - self.clock()) / 1e9
             if timeout_s is not None and wait_s > timeout_s:

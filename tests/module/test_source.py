@@ -129,3 +129,20 @@ class TestFollow:
         # and the nearest target echo is nearer by about the distance flown toward it
         near = min(src.last_truth.path_bin[src.last_truth.path_target])
         assert near < far
+
+
+def test_a_simulated_radar_that_fails_stays_open_and_sends_nothing():
+    from tests.faults.flight import SimulatedTime
+
+    clock = SimulatedTime()
+    src = make_source("sim:aisle,seed=1,fail_after_s=0.5", clock=clock.now_ns,
+                      sleep=clock.sleep).open()
+    try:
+        frames = [src.read_frame(0.1) for _ in range(40)]
+        st = src.status
+    finally:
+        src.close()
+    got = [f for f in frames if f is not None]
+    # 15 frames at 30/s before 0.5 s, then nothing, the source not exhausted, and said
+    assert len(got) == 15 and frames[-1] is None and not src.exhausted
+    assert st.state.value == "no data" and "fail_after_s" in st.last_error
