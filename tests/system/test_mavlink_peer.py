@@ -54,9 +54,10 @@ class Peer:
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
         self.write = write
         self.msgs = []  # (t_ns, msg)
+        self.clock = time.monotonic_ns  # `pump` with a simulated clock stamps with it
 
     def feed(self, data):
-        now = time.monotonic_ns()
+        now = self.clock()
         for m in self.mav.parse_buffer(data) or []:
             if m.get_type() != "BAD_DATA":
                 self.msgs.append((now, m))
@@ -167,12 +168,21 @@ class PtyPeer(Peer):
         os.close(self.master)
 
 
-def pump(bridge, peer, duration_s, *, maps=True, autopilot=True):
-    """Drive bridge and peer together for duration_s; returns the VehicleStates."""
+def pump(bridge, peer, duration_s, *, maps=True, autopilot=True, simulated=False):
+    """Drive bridge and peer together for duration_s; returns the VehicleStates.
+
+    ``simulated``: on a simulated clock advanced 2 ms a step (no waiting: the bridge is
+    pure, the peer is drained after each step, when loopback has delivered what was sent)."""
     states = []
-    t_end = time.monotonic_ns() + int(duration_s * 1e9)
+    if simulated:
+        sim = [getattr(peer, "_sim_ns", 10**12)]
+        clock = lambda: sim[0]  # noqa: E731
+        peer.clock = clock
+    else:
+        clock = time.monotonic_ns
+    t_end = clock() + int(duration_s * 1e9)
     next_ap = 0
-    while (now := time.monotonic_ns()) < t_end:
+    while (now := clock()) < t_end:
         st = bridge.step(now, rule_map(now) if maps else None)
         if st is not None:
             states.append(st)
@@ -184,7 +194,11 @@ def pump(bridge, peer, duration_s, *, maps=True, autopilot=True):
                 except OSError:
                     pass
                 next_ap = now + 100_000_000
-        time.sleep(0.002)
+        if simulated:
+            sim[0] += 2_000_000
+            peer._sim_ns = sim[0]
+        else:
+            time.sleep(0.002)
     return states
 
 
@@ -243,11 +257,11 @@ def test_udp_every_field_and_vehicle_state(udp):
 
 
 def test_rate_10_s(udp):
-    """15 Hz within 10 % over 10 s; HEARTBEAT at 1 Hz."""
+    """15 Hz within 10 % over 10 s; HEARTBEAT at 1 Hz (in simulated time)."""
     bridge, peer, _ = udp
-    pump(bridge, peer, 0.3)
+    pump(bridge, peer, 0.3, simulated=True)
     peer.msgs.clear()
-    pump(bridge, peer, 10.0)
+    pump(bridge, peer, 10.0, simulated=True)
     od = [t for t, _ in peer.of("OBSTACLE_DISTANCE")]
     rate = (len(od) - 1) / ((od[-1] - od[0]) / 1e9)
     assert abs(rate - 15.0) <= 1.5 and abs(len(od) - 150) <= 15
