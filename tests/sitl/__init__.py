@@ -1,0 +1,1 @@
+"""Tests against a real ArduCopter SITL (tests/sitl/conftest.py starts it)."""
