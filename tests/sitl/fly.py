@@ -1,0 +1,276 @@
+"""Fly an ArduCopter north with pymavlink and report the largest north position reached.
+
+Toward the simulated shelves of a SITL flight; importable by the tests
+(tests/sitl/test_closed_loop.py) and runnable as a script:
+
+    # 1. ArduCopter SITL with MAVLink proximity and simple avoidance (PRX1_TYPE 2,
+    #    AVOID_ENABLE 7, SERIAL1_PROTOCOL 2; tests/sitl/test_closed_loop.py PARAMS):
+    arducopter --model + -I0 --serial0 tcp:0 --defaults copter.parm,avoid.parm
+    # 2. The service, its simulated radar riding on the SITL vehicle, into SERIAL1:
+    avoid run --source sim:aisle,follow=1 --mavlink tcp:127.0.0.1:5762 --set mavlink.system_id=0
+    # 3. This script on SERIAL0 (the ground-station port):
+    python tests/sitl/fly.py --url tcp:127.0.0.1:5760 --speed 2 --mode guided
+
+It sets GUIDED, arms, takes off to 1.2 m (the aisle scene's flight height; MAV_CMD_NAV_TAKEOFF),
+then either flies north with SET_POSITION_TARGET_LOCAL_NED velocity setpoints re-sent at 10 Hz
+(``--mode guided``) or switches to LOITER and pushes the pitch stick forward with
+RC_CHANNELS_OVERRIDE (``--mode loiter``), records LOCAL_POSITION_NED (asked for with
+MAV_CMD_SET_MESSAGE_INTERVAL on its own link), lands (LAND) and waits for the disarm. The first
+shelf of the ``aisle`` scene is 9.5 m north of the start (radar_driver/sim/scenes.py). Exit
+status 0 when the copter stayed short of it.
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink.mavutil picks its wire protocol
+
+from pymavlink import mavutil  # noqa: E402
+
+MAV = mavutil.mavlink
+FIRST_SHELF_M = 9.5  # radar_driver/sim/scenes.py aisle(): shelves at x = 9.5, 11, 12.5 m
+ALTITUDE_M = 1.2  # the aisle scene's flight height
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits: 1|2|4 position, 8|16|32 velocity,
+# 64|128|256 acceleration, 1024 yaw, 2048 yaw rate (a set bit = ignore the field)
+_IGNORE_POS, _IGNORE_VEL, _IGNORE_ACC = 0b111, 0b111000, 0b111000000
+VELOCITY_ONLY = _IGNORE_POS | _IGNORE_ACC | 1024 | 2048
+VELOCITY_AND_YAW = _IGNORE_POS | _IGNORE_ACC | 2048
+POSITION_ONLY = _IGNORE_VEL | _IGNORE_ACC | 1024 | 2048
+LOCAL_POSITION_NED, ATTITUDE = 32, 30  # message ids
+
+
+class FlightError(RuntimeError):
+    """The autopilot did not do what was asked within its deadline."""
+
+
+@dataclass
+class Track:
+    """LOCAL_POSITION_NED samples of one leg: (seconds from its start, north, east, down, vn)."""
+
+    samples: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+
+    @property
+    def north_max(self) -> float:
+        return max((s[1] for s in self.samples), default=-math.inf)
+
+    @property
+    def speed_max(self) -> float:
+        return max((s[4] for s in self.samples), default=0.0)
+
+    def summary(self) -> str:
+        if not self.samples:
+            return "no LOCAL_POSITION_NED received"
+        t_max = max(self.samples, key=lambda s: s[1])[0]
+        return (f"largest north {self.north_max:.2f} m at t={t_max:.1f} s, top speed "
+                f"{self.speed_max:.2f} m/s, {len(self.samples)} samples, last "
+                f"n={self.samples[-1][1]:.2f} m")
+
+
+def _from_autopilot(conn, msg) -> bool:
+    return msg.get_srcSystem() == conn.target_system and msg.get_srcComponent() == 1
+
+
+def wait_for(conn, types, predicate, timeout_s: float, what: str):
+    """The first autopilot message of ``types`` for which ``predicate`` holds; FlightError
+    naming ``what`` after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=types, blocking=True, timeout=0.2)
+        if msg is not None and _from_autopilot(conn, msg) and predicate(msg):
+            return msg
+    raise FlightError(f"{what}: not within {timeout_s:.0f} s")
+
+
+def connect(url: str, timeout_s: float = 30.0):
+    """A ground-station link (source system 255) to the autopilot at ``url``."""
+    conn = mavutil.mavlink_connection(url, source_system=255)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if msg is not None and msg.get_srcComponent() == 1:
+            conn.target_system, conn.target_component = msg.get_srcSystem(), 1
+            return conn
+    raise FlightError(f"no autopilot HEARTBEAT on {url} within {timeout_s:.0f} s")
+
+
+def command(conn, cmd: int, *params: float) -> None:
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, 0, *p)
+
+
+def request_streams(conn, rate_hz: float = 10.0) -> None:
+    """LOCAL_POSITION_NED and ATTITUDE at ``rate_hz`` on this link."""
+    for msg_id in (LOCAL_POSITION_NED, ATTITUDE):
+        command(conn, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, round(1e6 / rate_hz))
+
+
+def set_mode(conn, name: str, timeout_s: float = 30.0) -> None:
+    """Switch to flight mode ``name`` (GUIDED, LOITER, LAND, ...), asking again every second
+    until the HEARTBEAT shows it (a GPS mode is refused until the EKF has a position)."""
+    mode = conn.mode_mapping()[name]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+        try:
+            wait_for(conn, "HEARTBEAT", lambda m: m.custom_mode == mode, 1.0, "")
+            return
+        except FlightError:
+            if time.monotonic() >= deadline:
+                raise FlightError(f"mode {name}: not within {timeout_s:.0f} s") from None
+
+
+def _armed(msg) -> bool:
+    return bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def arm(conn, timeout_s: float = 60.0) -> None:
+    """Arm, asking again every 2 s until the HEARTBEAT says armed (pre-arm checks can still be
+    settling)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        try:
+            wait_for(conn, "HEARTBEAT", _armed, 2.0, "")
+            return
+        except FlightError:
+            if time.monotonic() >= deadline:
+                raise FlightError(f"arm: not within {timeout_s:.0f} s") from None
+
+
+def disarm(conn, force: bool = False) -> None:
+    command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+
+
+def takeoff(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 30.0) -> float:
+    """MAV_CMD_NAV_TAKEOFF (in GUIDED, armed); wait until within 0.1 m of ``altitude_m`` and
+    no longer climbing; returns the height reached."""
+    command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, altitude_m)
+    msg = wait_for(conn, "LOCAL_POSITION_NED",
+                   lambda m: -m.z >= altitude_m - 0.1 and abs(m.vz) < 0.1, timeout_s,
+                   f"take-off to {altitude_m} m")
+    return -msg.z
+
+
+def _sample(track: Track, t0: float, msg) -> None:
+    track.samples.append((time.monotonic() - t0, msg.x, msg.y, msg.z, msg.vx))
+
+
+def _fly(conn, seconds: float, rate_hz: float, send, track: Track | None = None) -> Track:
+    """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED."""
+    track = Track() if track is None else track
+    t0 = time.monotonic()
+    period = 1.0 / rate_hz
+    next_send = t0
+    while (now := time.monotonic()) < t0 + seconds:
+        if now >= next_send:
+            send()
+            next_send += period
+        msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True,
+                              timeout=max(0.0, next_send - time.monotonic()))
+        if msg is not None and _from_autopilot(conn, msg):
+            _sample(track, t0, msg)
+    return track
+
+
+def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
+                 yaw_deg: float | None = None, rate_hz: float = 10.0) -> Track:
+    """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints (type_mask velocity only, or
+    velocity and a fixed yaw) re-sent at ``rate_hz`` for ``seconds``."""
+    mask = VELOCITY_ONLY if yaw_deg is None else VELOCITY_AND_YAW
+    yaw = 0.0 if yaw_deg is None else math.radians(yaw_deg)
+
+    def send():
+        conn.mav.set_position_target_local_ned_send(
+            0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED, mask,
+            0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, yaw, 0)
+
+    return _fly(conn, seconds, rate_hz, send)
+
+
+def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0) -> Track:
+    """GUIDED velocity north at ``speed_m_s`` for ``seconds``; then a zero velocity target."""
+    track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz)
+    fly_velocity(conn, 0.0, 0.0, 0.3, rate_hz=rate_hz)
+    return track
+
+
+def goto(conn, north_m: float, east_m: float, altitude_m: float = ALTITUDE_M,
+         timeout_s: float = 30.0, yaw_deg: float = 0.0) -> None:
+    """GUIDED position target (local NED, fixed yaw); wait until within 0.3 m and slow."""
+    conn.mav.set_position_target_local_ned_send(
+        0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
+        POSITION_ONLY & ~1024, north_m, east_m, -altitude_m, 0, 0, 0, 0, 0, 0,
+        math.radians(yaw_deg), 0)
+    wait_for(conn, "LOCAL_POSITION_NED",
+             lambda m: math.hypot(m.x - north_m, m.y - east_m) < 0.3
+             and math.hypot(m.vx, m.vy) < 0.2, timeout_s, f"go to n={north_m} e={east_m}")
+
+
+def rc_override(conn, pitch: int = 1500, throttle: int = 1500, roll: int = 1500,
+                yaw: int = 1500) -> None:
+    """RC_CHANNELS_OVERRIDE of channels 1-4 (roll, pitch, throttle, yaw; 0 releases them)."""
+    conn.mav.rc_channels_override_send(conn.target_system, conn.target_component,
+                                       roll, pitch, throttle, yaw, 0, 0, 0, 0)
+
+
+def push_north(conn, seconds: float, pitch_pwm: int = 1300, rate_hz: float = 10.0) -> Track:
+    """LOITER: switch to it (sticks centred, so it holds height) and push the pitch stick
+    forward (channel 2 low = forward) for ``seconds``; then centre the sticks."""
+    _fly(conn, 0.5, rate_hz, lambda: rc_override(conn))  # centred sticks before the switch
+    set_mode(conn, "LOITER")
+    track = _fly(conn, seconds, rate_hz, lambda: rc_override(conn, pitch=pitch_pwm))
+    _fly(conn, 1.0, rate_hz, lambda: rc_override(conn))
+    return track
+
+
+def land(conn, timeout_s: float = 60.0) -> bool:
+    """LAND (overrides released) and wait for the auto-disarm; force a disarm after
+    ``timeout_s`` and return False."""
+    rc_override(conn, 0, 0, 0, 0)
+    set_mode(conn, "LAND")
+    try:
+        wait_for(conn, "HEARTBEAT", lambda m: not _armed(m), timeout_s, "disarm after LAND")
+        return True
+    except FlightError:
+        disarm(conn, force=True)
+        return False
+
+
+def take_off(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 90.0) -> float:
+    """Streams, GUIDED, arm and take off; returns the height reached."""
+    request_streams(conn)
+    set_mode(conn, "GUIDED", timeout_s)
+    arm(conn, timeout_s)
+    return takeoff(conn, altitude_m)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--url", default="tcp:127.0.0.1:5760", help="the autopilot's GCS link")
+    ap.add_argument("--mode", choices=("guided", "loiter"), default="guided")
+    ap.add_argument("--speed", type=float, default=2.0, help="GUIDED speed north [m/s]")
+    ap.add_argument("--seconds", type=float, default=8.0, help="how long to fly north [s]")
+    ap.add_argument("--pitch-pwm", type=int, default=1300, help="LOITER pitch stick [us]")
+    ap.add_argument("--altitude-m", type=float, default=ALTITUDE_M, help="flight height [m]")
+    args = ap.parse_args()
+    conn = connect(args.url)
+    conn.message_hooks.append(
+        lambda _c, m: m.get_type() == "STATUSTEXT" and print(f"STATUSTEXT: {m.text}"))
+    take_off(conn, args.altitude_m)
+    if args.mode == "guided":
+        track = fly_north(conn, args.speed, args.seconds)
+    else:
+        track = push_north(conn, args.seconds, args.pitch_pwm)
+    land(conn)
+    approach = FIRST_SHELF_M - track.north_max
+    print(f"{track.summary()}; closest approach to the first shelf {approach:.2f} m"
+          + (" (flew through it)" if approach < 0 else ""))
+    return 0 if approach > 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
