@@ -39,7 +39,7 @@ ALTITUDE_M = 1.2  # the aisle scene's flight height
 _IGNORE_POS, _IGNORE_VEL, _IGNORE_ACC = 0b111, 0b111000, 0b111000000
 VELOCITY_ONLY = _IGNORE_POS | _IGNORE_ACC | 1024 | 2048
 VELOCITY_AND_YAW = _IGNORE_POS | _IGNORE_ACC | 2048
-POSITION_ONLY = _IGNORE_VEL | _IGNORE_ACC | 1024 | 2048
+POSITION_AND_YAW = _IGNORE_VEL | _IGNORE_ACC | 2048
 LOCAL_POSITION_NED, ATTITUDE = 32, 30  # message ids
 
 
@@ -85,6 +85,20 @@ def wait_for(conn, types, predicate, timeout_s: float, what: str):
     raise FlightError(f"{what}: not within {timeout_s:.0f} s")
 
 
+def ask_until(conn, send, types, predicate, timeout_s: float, what: str,
+              every_s: float = 1.0):
+    """Call ``send()`` again every ``every_s`` until an autopilot message of ``types``
+    satisfies ``predicate``; FlightError naming ``what`` after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        send()
+        try:
+            return wait_for(conn, types, predicate, min(every_s, timeout_s), what)
+        except FlightError:
+            if time.monotonic() >= deadline:
+                raise FlightError(f"{what}: not within {timeout_s:.0f} s") from None
+
+
 def connect(url: str, timeout_s: float = 30.0):
     """A ground-station link (source system 255) to the autopilot at ``url``."""
     conn = mavutil.mavlink_connection(url, source_system=255)
@@ -102,6 +116,14 @@ def command(conn, cmd: int, *params: float) -> None:
     conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, 0, *p)
 
 
+def set_param(conn, name: str, value: float, timeout_s: float = 5.0) -> None:
+    """PARAM_SET until the autopilot's PARAM_VALUE echoes the value."""
+    ask_until(conn, lambda: conn.mav.param_set_send(
+        conn.target_system, conn.target_component, name.encode(), value,
+        MAV.MAV_PARAM_TYPE_REAL32), "PARAM_VALUE", lambda m: m.param_id == name
+        and math.isclose(m.param_value, value, abs_tol=1e-4), timeout_s, f"{name} = {value}")
+
+
 def request_streams(conn, rate_hz: float = 10.0) -> None:
     """LOCAL_POSITION_NED and ATTITUDE at ``rate_hz`` on this link."""
     for msg_id in (LOCAL_POSITION_NED, ATTITUDE):
@@ -112,15 +134,9 @@ def set_mode(conn, name: str, timeout_s: float = 30.0) -> None:
     """Switch to flight mode ``name`` (GUIDED, LOITER, LAND, ...), asking again every second
     until the HEARTBEAT shows it (a GPS mode is refused until the EKF has a position)."""
     mode = conn.mode_mapping()[name]
-    deadline = time.monotonic() + timeout_s
-    while True:
-        command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
-        try:
-            wait_for(conn, "HEARTBEAT", lambda m: m.custom_mode == mode, 1.0, "")
-            return
-        except FlightError:
-            if time.monotonic() >= deadline:
-                raise FlightError(f"mode {name}: not within {timeout_s:.0f} s") from None
+    ask_until(conn, lambda: command(conn, MAV.MAV_CMD_DO_SET_MODE,
+                                    MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode),
+              "HEARTBEAT", lambda m: m.custom_mode == mode, timeout_s, f"mode {name}")
 
 
 def _armed(msg) -> bool:
@@ -130,15 +146,8 @@ def _armed(msg) -> bool:
 def arm(conn, timeout_s: float = 60.0) -> None:
     """Arm, asking again every 2 s until the HEARTBEAT says armed (pre-arm checks can still be
     settling)."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        try:
-            wait_for(conn, "HEARTBEAT", _armed, 2.0, "")
-            return
-        except FlightError:
-            if time.monotonic() >= deadline:
-                raise FlightError(f"arm: not within {timeout_s:.0f} s") from None
+    ask_until(conn, lambda: command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), "HEARTBEAT",
+              _armed, timeout_s, "arm", every_s=2.0)
 
 
 def disarm(conn, force: bool = False) -> None:
@@ -155,13 +164,9 @@ def takeoff(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 30.0) -> fl
     return -msg.z
 
 
-def _sample(track: Track, t0: float, msg) -> None:
-    track.samples.append((time.monotonic() - t0, msg.x, msg.y, msg.z, msg.vx))
-
-
-def _fly(conn, seconds: float, rate_hz: float, send, track: Track | None = None) -> Track:
+def _fly(conn, seconds: float, rate_hz: float, send) -> Track:
     """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED."""
-    track = Track() if track is None else track
+    track = Track()
     t0 = time.monotonic()
     period = 1.0 / rate_hz
     next_send = t0
@@ -172,7 +177,7 @@ def _fly(conn, seconds: float, rate_hz: float, send, track: Track | None = None)
         msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True,
                               timeout=max(0.0, next_send - time.monotonic()))
         if msg is not None and _from_autopilot(conn, msg):
-            _sample(track, t0, msg)
+            track.samples.append((time.monotonic() - t0, msg.x, msg.y, msg.z, msg.vx))
     return track
 
 
@@ -203,7 +208,7 @@ def goto(conn, north_m: float, east_m: float, altitude_m: float = ALTITUDE_M,
     """GUIDED position target (local NED, fixed yaw); wait until within 0.3 m and slow."""
     conn.mav.set_position_target_local_ned_send(
         0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
-        POSITION_ONLY & ~1024, north_m, east_m, -altitude_m, 0, 0, 0, 0, 0, 0,
+        POSITION_AND_YAW, north_m, east_m, -altitude_m, 0, 0, 0, 0, 0, 0,
         math.radians(yaw_deg), 0)
     wait_for(conn, "LOCAL_POSITION_NED",
              lambda m: math.hypot(m.x - north_m, m.y - east_m) < 0.3
