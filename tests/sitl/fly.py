@@ -49,9 +49,11 @@ class FlightError(RuntimeError):
 
 @dataclass
 class Track:
-    """LOCAL_POSITION_NED samples of one leg: (seconds from its start, north, east, down, vn)."""
+    """LOCAL_POSITION_NED samples of one leg: (seconds from its start, north, east, down, vn,
+    ve); ``settled`` when the leg ended early because the copter had come to rest."""
 
-    samples: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    samples: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
+    settled: bool = False
 
     @property
     def north_max(self) -> float:
@@ -59,15 +61,25 @@ class Track:
 
     @property
     def speed_max(self) -> float:
-        return max((s[4] for s in self.samples), default=0.0)
+        return max((math.hypot(s[4], s[5]) for s in self.samples), default=0.0)
+
+    def still_for(self, seconds: float, below_m_s: float = 0.1) -> bool:
+        """The horizontal speed has stayed below ``below_m_s`` for the last ``seconds``."""
+        if not self.samples or self.samples[-1][0] - self.samples[0][0] < seconds:
+            return False
+        t_end = self.samples[-1][0]
+        return all(math.hypot(s[4], s[5]) < below_m_s for s in self.samples
+                   if s[0] >= t_end - seconds)
 
     def summary(self) -> str:
         if not self.samples:
             return "no LOCAL_POSITION_NED received"
         t_max = max(self.samples, key=lambda s: s[1])[0]
+        last = self.samples[-1]
         return (f"largest north {self.north_max:.2f} m at t={t_max:.1f} s, top speed "
-                f"{self.speed_max:.2f} m/s, {len(self.samples)} samples, last "
-                f"n={self.samples[-1][1]:.2f} m")
+                f"{self.speed_max:.2f} m/s, {len(self.samples)} samples over {last[0]:.1f} s, "
+                f"last n={last[1]:.2f} e={last[2]:.2f} m"
+                + (" (came to rest)" if self.settled else ""))
 
 
 def _from_autopilot(conn, msg) -> bool:
@@ -164,8 +176,9 @@ def takeoff(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 30.0) -> fl
     return -msg.z
 
 
-def _fly(conn, seconds: float, rate_hz: float, send) -> Track:
-    """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED."""
+def _fly(conn, seconds: float, rate_hz: float, send, settle_s: float | None = None) -> Track:
+    """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED;
+    with ``settle_s``, stop early once the copter has been at rest that long (after 1 s)."""
     track = Track()
     t0 = time.monotonic()
     period = 1.0 / rate_hz
@@ -176,15 +189,22 @@ def _fly(conn, seconds: float, rate_hz: float, send) -> Track:
             next_send += period
         msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True,
                               timeout=max(0.0, next_send - time.monotonic()))
-        if msg is not None and _from_autopilot(conn, msg):
-            track.samples.append((time.monotonic() - t0, msg.x, msg.y, msg.z, msg.vx))
+        if msg is None or not _from_autopilot(conn, msg):
+            continue
+        t = time.monotonic() - t0
+        track.samples.append((t, msg.x, msg.y, msg.z, msg.vx, msg.vy))
+        if settle_s is not None and t > 1.0 + settle_s and track.still_for(settle_s):
+            track.settled = True
+            break
     return track
 
 
 def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
-                 yaw_deg: float | None = None, rate_hz: float = 10.0) -> Track:
+                 yaw_deg: float | None = None, rate_hz: float = 10.0,
+                 settle_s: float | None = None) -> Track:
     """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints (type_mask velocity only, or
-    velocity and a fixed yaw) re-sent at ``rate_hz`` for ``seconds``."""
+    velocity and a fixed yaw) re-sent at ``rate_hz`` for ``seconds`` (or until at rest for
+    ``settle_s``)."""
     mask = VELOCITY_ONLY if yaw_deg is None else VELOCITY_AND_YAW
     yaw = 0.0 if yaw_deg is None else math.radians(yaw_deg)
 
@@ -193,12 +213,14 @@ def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
             0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED, mask,
             0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, yaw, 0)
 
-    return _fly(conn, seconds, rate_hz, send)
+    return _fly(conn, seconds, rate_hz, send, settle_s)
 
 
-def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0) -> Track:
-    """GUIDED velocity north at ``speed_m_s`` for ``seconds``; then a zero velocity target."""
-    track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz)
+def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0,
+              settle_s: float | None = None) -> Track:
+    """GUIDED velocity north at ``speed_m_s`` for ``seconds`` (or until at rest for
+    ``settle_s``, e.g. stopped by avoidance); then a zero velocity target."""
+    track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz, settle_s=settle_s)
     fly_velocity(conn, 0.0, 0.0, 0.3, rate_hz=rate_hz)
     return track
 
