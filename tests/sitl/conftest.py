@@ -48,6 +48,16 @@ EKF_POSITION = (MAV.EKF_ATTITUDE | MAV.EKF_VELOCITY_HORIZ | MAV.EKF_VELOCITY_VER
                 | MAV.EKF_POS_HORIZ_REL | MAV.EKF_POS_HORIZ_ABS | MAV.EKF_POS_VERT_ABS
                 | MAV.EKF_PRED_POS_HORIZ_REL | MAV.EKF_PRED_POS_HORIZ_ABS)
 
+#: The simple-avoidance parameters docs/INSTALL.md (section 7) gives for stopping at least 1 m
+#: short of an obstacle at 2 m/s: a margin that covers the lag of the 0.25 Hz PRX_FILT
+#: low-pass (~1.3 m at 2 m/s) and stop instead of slide.
+AVOID_STANDOFF = {"AVOID_MARGIN": 3.0, "AVOID_BEHAVE": 1}
+
+
+def param_lines(params: dict) -> str:
+    """A parameter file's text from ``{name: value}``."""
+    return "".join(f"{name} {value:g}\n" for name, value in params.items())
+
 
 def sitl_binary() -> str:
     """The ArduCopter SITL to run: ``ARDUPILOT_SITL``, else the one shipped beside the repo."""

@@ -10,7 +10,7 @@ in flight with PARAM_SET, both GUIDED velocity and LOITER stop at least 1 m shor
 """
 
 from . import fly
-from .conftest import arducopter, requires_sitl
+from .conftest import AVOID_STANDOFF, arducopter, requires_sitl
 from .wall import WallSender
 
 pytestmark = requires_sitl
@@ -21,7 +21,6 @@ PRX1_TYPE 2
 AVOID_ENABLE 7
 SERIAL1_PROTOCOL 2
 """
-DOCUMENTED = {"AVOID_MARGIN": 3.0, "AVOID_BEHAVE": 1}  # docs/INSTALL.md, section 7
 
 
 def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_metre(
@@ -37,7 +36,7 @@ def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_
             short["defaults"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0).north_max
             fly.goto(sitl.gcs, 0.0, 0.0)
             # Given the documented parameters, When GUIDED and then LOITER fly toward it
-            for name, value in DOCUMENTED.items():
+            for name, value in AVOID_STANDOFF.items():
                 fly.set_param(sitl.gcs, name, value)
             short["documented, GUIDED"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0).north_max
             fly.goto(sitl.gcs, 0.0, 0.0)
