@@ -11,8 +11,14 @@ $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The SITL tier (tests/sitl: a real ArduCopter, ~4 min of flights that mostly wait on the
+# autopilot) runs alongside the other tiers, its report printed after theirs; it skips with its
+# reason when no SITL binary is beside the repository.
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	@$(BIN)/python -m pytest tests/sitl > .sitl-tier.log 2>&1 & sitl=$$!; \
+	$(BIN)/python -m pytest --ignore=tests/sitl; tiers=$$?; \
+	wait $$sitl; flights=$$?; echo "== tests/sitl (run alongside)"; cat .sitl-tier.log; \
+	test $$tiers -eq 0 && test $$flights -eq 0
 
 # The service as it flies, with no hardware: the simulated flight toward the shelves, the
 # whole pipeline, OBSTACLE_DISTANCE to udpout:127.0.0.1:14550 (where a ground station

@@ -6,13 +6,12 @@ and sends nothing, as an unplugged radar); the service notices within ``stale_af
 (0.3 s), stops OBSTACLE_DISTANCE and says so.
 """
 
-import os
-import subprocess
-import sys
 import time
 
-from tests.sitl.conftest import arducopter, stop_process
-from tests.sitl.test_sectors import PARAMS, PROXIMITY_HEALTH, sent_obstacle_distance
+from .conftest import arducopter, avoid_service, requires_sitl, service_tail
+from .test_sectors import PARAMS, PROXIMITY_HEALTH, sent_obstacle_distance
+
+pytestmark = requires_sitl
 
 SYS_STATUS_ID = 1
 
@@ -20,15 +19,9 @@ SYS_STATUS_ID = 1
 def test_ardupilot_sees_the_radar_go_away_and_the_ground_station_is_told(tmp_path):
     with arducopter(tmp_path, PARAMS, ready=False) as sitl:
         sitl.request(SYS_STATUS_ID, 20.0)
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("AVOID_", "NOTIFY_"))}
-        service = subprocess.Popen(
-            [sys.executable, "-m", "avoid.cli", "run", "--source",
-             "sim:aisle,seed=3,fail_after_s=8", "--mavlink", sitl.serial1_url,
-             "--set", "mavlink.system_id=0", "--set", "sectors.ground_margin_m=0",
-             "--set", "zenoh.listen=", "--set", f"log.dir={tmp_path / 'logs'}",
-             "--set", "log.foxglove=false"], env=env, stderr=subprocess.PIPE, text=True)
         health = []  # (wall ns, healthy)
-        try:
+        with avoid_service(sitl, tmp_path, "sim:aisle,seed=3,fail_after_s=8",
+                           "sectors.ground_margin_m=0", "log.foxglove=false") as service:
             deadline = time.monotonic() + 60.0  # hang guard
             lost_at = None
             while time.monotonic() < deadline:
@@ -41,17 +34,15 @@ def test_ardupilot_sees_the_radar_go_away_and_the_ground_station_is_told(tmp_pat
                     lost_at = time.monotonic()
                 if lost_at is not None and time.monotonic() - lost_at > 2.0:
                     break  # (STATUSTEXTs keep being read by the link's hook meanwhile)
-        finally:
-            stop_process(service)
-            err = service.stderr.read()
+        err = service_tail(service)
         texts = list(sitl.statustexts)
-    sent = sent_obstacle_distance(tmp_path / "logs")
-    assert sent, err[-2000:]
+    sent = sent_obstacle_distance(tmp_path / "avoid-logs")
+    assert sent, err
     last_sent = sent[-1][0]
     # Then ArduPilot's proximity was healthy while we sent, and unhealthy within 0.6 s after
     assert any(ok for t, ok in health if t < last_sent), health[:5]
     unhealthy = [t for t, ok in health if t > last_sent and not ok]
-    assert unhealthy, (health[-10:], err[-1500:])
+    assert unhealthy, (health[-10:], err)
     delay_s = (unhealthy[0] - last_sent) / 1e9
     print(f"proximity unhealthy {delay_s:.2f} s after our last OBSTACLE_DISTANCE")
     assert delay_s <= 0.6, delay_s

@@ -7,16 +7,14 @@ the replay sends exactly the OBSTACLE_DISTANCE the log says were sent, and ArduP
 sectors agree with them (as in test_sectors.py).
 """
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from tests.sitl.conftest import arducopter, stop_process
-from tests.sitl.test_sectors import (DISTANCE_SENSOR_ID, PARAMS, agreement, collect,
-                                     sent_obstacle_distance)
+from .conftest import arducopter, avoid_service, requires_sitl, service_tail
+from .test_sectors import DISTANCE_SENSOR_ID, PARAMS, agreement, collect, sent_obstacle_distance
+
+pytestmark = requires_sitl
 
 FIXTURE = Path(__file__).resolve().parents[1] / "data" / "aisle-flight-8s.mcap"
 
@@ -39,26 +37,17 @@ def test_a_recorded_flight_replayed_into_ardupilot(tmp_path):
 
     with arducopter(tmp_path, PARAMS, ready=False) as sitl:
         sitl.request(DISTANCE_SENSOR_ID, 10.0)
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("AVOID_", "NOTIFY_"))}
         # (mavlink.state_hz = 0: the recorded flight had no autopilot, so the replay takes no
         # vehicle state from this one either, and its maps are the recorded ones)
-        service = subprocess.Popen(
-            [sys.executable, "-m", "avoid.cli", "run", "--source", f"mcap:{FIXTURE}",
-             "--mavlink", sitl.serial1_url, "--set", "mavlink.system_id=0",
-             "--set", "mavlink.state_hz=0", "--set", "zenoh.listen=",
-             "--set", f"log.dir={tmp_path / 'logs'}", "--set", "log.foxglove=false"],
-            env=env, stderr=subprocess.PIPE, text=True)
-        try:
+        with avoid_service(sitl, tmp_path, f"mcap:{FIXTURE}", "mavlink.state_hz=0",
+                           "log.foxglove=false") as service:
             reports, _ = collect(sitl, 7.0, guard_s=40.0)
             service.wait(30)  # the log ends: the replay stops by itself
-        finally:
-            stop_process(service)
-            err = service.stderr.read()
-    assert service.returncode == 0, err[-2000:]
+    assert service.returncode == 0, service_tail(service)
     # Then the replay made the recorded obstacle map of every frame, and sent the very
     # OBSTACLE_DISTANCE the log says was sent for each map both sent (the 15 Hz schedule
     # picks every other 30 Hz map, not always the same ones)
-    logs = sorted((tmp_path / "logs").glob("*.mcap"))
+    logs = sorted((tmp_path / "avoid-logs").glob("*.mcap"))
     recorded, made = obstacle_maps([FIXTURE]), obstacle_maps(logs)
     assert len(made) >= 0.95 * len(recorded)
     assert all(np.array_equal(recorded[t], made[t], equal_nan=True) for t in made)
@@ -67,7 +56,7 @@ def test_a_recorded_flight_replayed_into_ardupilot(tmp_path):
     assert len(both) >= 0.3 * len(logged), (len(both), len(logged))
     assert all(logged[t] == replayed[t] for t in both)
     # and ArduPilot's sectors over time agree with them, every face
-    share, total, with_data = agreement(reports, sent_obstacle_distance(tmp_path / "logs"))
+    share, total, with_data = agreement(reports, sent_obstacle_distance(tmp_path / "avoid-logs"))
     print("replay, per-face agreement:", np.round(share, 3).tolist(), total.tolist())
     assert with_data and all(total[k] >= 40 for k in with_data), total
     assert all(total[k] == 0 or share[k] >= 0.95 for k in range(8)), share

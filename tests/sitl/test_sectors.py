@@ -7,14 +7,13 @@ channel): the minimum of the face's bins (within 15 % or 15 cm). An array whose 
 does not start a face loses the obstacles ahead-right (docs/MAVLINK.md).
 """
 
-import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-from tests.sitl.conftest import arducopter, stop_process
+from .conftest import arducopter, avoid_service, requires_sitl, service_tail
+
+pytestmark = requires_sitl
 
 PARAMS = "PRX1_TYPE 2\nAVOID_ENABLE 7\nSERIAL1_PROTOCOL 2\n"
 PROXIMITY_HEALTH = 0x4000000  # MAV_SYS_STATUS_SENSOR_PROXIMITY
@@ -138,27 +137,19 @@ def test_every_ardupilot_sector_reports_the_minimum_we_sent(tmp_path):
         # 2. The service and its simulator for 20 s: the simulated radar flies the aisle at
         # 1.2 m while the copter stands at home, so the ground rule (which takes the copter's
         # altitude, 0) is off here
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("AVOID_", "NOTIFY_"))}
-        service = subprocess.Popen(
-            [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=3",
-             "--mavlink", sitl.serial1_url, "--set", "mavlink.system_id=0",
-             "--set", "sectors.ground_margin_m=0", "--set", "zenoh.listen=",
-             "--set", f"log.dir={tmp_path / 'logs'}", "--set", "log.foxglove=false"],
-            env=env, stderr=subprocess.PIPE, text=True)
-        try:
+        with avoid_service(sitl, tmp_path, "sim:aisle,seed=3", "sectors.ground_margin_m=0",
+                           "log.foxglove=false") as service:
             reports, health = collect(sitl, WINDOW_S)
-        finally:
-            stop_process(service)
-            err = service.stderr.read()
-        sent = sent_obstacle_distance(tmp_path / "logs")
-    assert reports and sent, f"no reports or nothing sent\n{err[-2000:]}"
+        err = service_tail(service)
+        sent = sent_obstacle_distance(tmp_path / "avoid-logs")
+    assert reports and sent, f"no reports or nothing sent\n{err}"
     share, total, with_data = agreement(reports, sent)
     print("the service, per-face agreement:", np.round(share, 3).tolist(), total.tolist(),
           "faces with data", sorted(with_data))
     # Then every face we sent obstacles in agrees on >= 95 % of ArduPilot's reports (a forward
     # radar fills the front faces; the others get "not seen" and ArduPilot reports nothing)
     assert with_data and all(total[k] >= 0.5 * WINDOW_S * 10 for k in with_data), total
-    assert all(share[k] >= 0.95 for k in with_data), (share, err[-2000:])
+    assert all(share[k] >= 0.95 for k in with_data), (share, err)
     assert all(total[k] == 0 or share[k] >= 0.95 for k in range(8)), share
     # and, from a second after the service's first message, ArduPilot's proximity stayed
     # healthy: no front-face gap above 0.6 s, SYS_STATUS's proximity bit always set
