@@ -48,6 +48,10 @@ EKF_POSITION = (MAV.EKF_ATTITUDE | MAV.EKF_VELOCITY_HORIZ | MAV.EKF_VELOCITY_VER
                 | MAV.EKF_POS_HORIZ_REL | MAV.EKF_POS_HORIZ_ABS | MAV.EKF_POS_VERT_ABS
                 | MAV.EKF_PRED_POS_HORIZ_REL | MAV.EKF_PRED_POS_HORIZ_ABS)
 
+#: MAVLink proximity on SERIAL1 and simple avoidance: what every test of this tier sets (the
+#: service asks for the vehicle state it needs itself, MAV_CMD_SET_MESSAGE_INTERVAL).
+PROXIMITY = "PRX1_TYPE 2\nAVOID_ENABLE 7\nSERIAL1_PROTOCOL 2\n"
+
 #: The simple-avoidance parameters docs/INSTALL.md (section 7) gives for stopping at least 1 m
 #: short of an obstacle at 2 m/s: a margin that covers the lag of the 0.25 Hz PRX_FILT
 #: low-pass (~1.3 m at 2 m/s) and stop instead of slide.

@@ -14,7 +14,8 @@ its start-up (~40 s to an EKF position) is most of the cost of a flight.
 import time
 
 from . import fly
-from .conftest import AVOID_STANDOFF, MAV, arducopter, avoid_service, param_lines, requires_sitl
+from .conftest import (AVOID_STANDOFF, MAV, PROXIMITY, arducopter, avoid_service, param_lines,
+                       requires_sitl)
 
 pytestmark = requires_sitl
 
@@ -23,17 +24,10 @@ SPEED_M_S, SECONDS = 2.0, 8.0  # unhindered, 8 s at 2 m/s reach ~14 m, past the 
 # with the service: up to 20 s (40 m of commanded travel), or until it has been at rest 2 s
 SERVICE_SECONDS, SETTLE_S = 20.0, 2.0
 SEED = 1
-# MAV2_*: ATTITUDE and LOCAL_POSITION_NED streamed to SERIAL1 (MAVLink channel 2) for the
-# service, which does not ask for them itself yet (this 4.7 build ignores SRn_* names); the
-# stand-off parameters docs/INSTALL.md gives (with the defaults, AVOID_BEHAVE 0 = slide, the
-# copter slides sideways between the four scatterers of a simulated shelf)
-PARAMS = """\
-PRX1_TYPE 2
-AVOID_ENABLE 7
-SERIAL1_PROTOCOL 2
-MAV2_EXTRA1 10
-MAV2_POSITION 10
-""" + param_lines(AVOID_STANDOFF)
+# the stand-off parameters docs/INSTALL.md gives (with the defaults, AVOID_BEHAVE 0 = slide, the
+# copter slides sideways between the four scatterers of a simulated shelf); no stream-rate
+# parameters: the service asks for the vehicle state itself
+PARAMS = PROXIMITY + param_lines(AVOID_STANDOFF)
 
 
 def _wait_proximity_unhealthy(sitl, timeout_s: float = 10.0) -> None:

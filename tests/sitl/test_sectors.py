@@ -11,11 +11,11 @@ import time
 
 import numpy as np
 
-from .conftest import arducopter, avoid_service, requires_sitl, service_tail
+from .conftest import PROXIMITY, arducopter, avoid_service, requires_sitl, service_tail
 
 pytestmark = requires_sitl
 
-PARAMS = "PRX1_TYPE 2\nAVOID_ENABLE 7\nSERIAL1_PROTOCOL 2\n"
+PARAMS = PROXIMITY
 PROXIMITY_HEALTH = 0x4000000  # MAV_SYS_STATUS_SENSOR_PROXIMITY
 DISTANCE_SENSOR_ID, SYS_STATUS_ID = 132, 1
 WINDOW_S = 20.0

@@ -13,19 +13,11 @@ import time
 
 import numpy as np
 
-from .conftest import arducopter, avoid_service, requires_sitl, service_tail
+from .conftest import PROXIMITY, arducopter, avoid_service, requires_sitl, service_tail
 
 pytestmark = requires_sitl
 
-# MAV2_*: ATTITUDE and LOCAL_POSITION_NED streamed to SERIAL1 (MAVLink channel 2), for the
-# service's vehicle state (this 4.7 build ignores the older SRn_* names)
-PARAMS = """\
-PRX1_TYPE 2
-AVOID_ENABLE 7
-SERIAL1_PROTOCOL 2
-MAV2_EXTRA1 10
-MAV2_POSITION 10
-"""
+PARAMS = PROXIMITY  # (the service asks for the vehicle state itself)
 
 
 def _free_port() -> int:

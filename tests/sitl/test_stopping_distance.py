@@ -10,17 +10,13 @@ in flight with PARAM_SET, both GUIDED velocity and LOITER stop at least 1 m shor
 """
 
 from . import fly
-from .conftest import AVOID_STANDOFF, arducopter, requires_sitl
+from .conftest import AVOID_STANDOFF, PROXIMITY, arducopter, requires_sitl
 from .wall import WallSender
 
 pytestmark = requires_sitl
 
 WALL_M = 9.5
-PARAMS = """\
-PRX1_TYPE 2
-AVOID_ENABLE 7
-SERIAL1_PROTOCOL 2
-"""
+PARAMS = PROXIMITY
 
 
 def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_metre(
