@@ -33,6 +33,8 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink.mavutil is first imp
 
 from pymavlink import mavutil  # noqa: E402
 
+from . import fly  # noqa: E402
+
 MAV = mavutil.mavlink
 
 #: The folder of the ArduCopter SITL shipped beside the repository (``shared/sitl/`` next to
@@ -174,19 +176,14 @@ class Sitl:
                     self.fail(f"SITL did not listen on {self.gcs_url}")
                 time.sleep(0.2)  # the port is not listening yet: poll it
         self.gcs.message_hooks.append(self._hook)
-        while time.monotonic() < deadline:
-            msg = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
-            if msg is not None and msg.get_srcComponent() == 1:
-                self.gcs.target_system = msg.get_srcSystem()
-                self.gcs.target_component = 1
-                return
-        self.fail(f"no autopilot HEARTBEAT on {self.gcs_url}")
+        try:
+            fly.wait_autopilot(self.gcs, max(0.0, deadline - time.monotonic()))
+        except fly.FlightError as exc:
+            self.fail(f"{self.gcs_url}: {exc}")
 
     def request(self, msg_id: int, rate_hz: float) -> None:
-        """Ask for a message at a rate on the ground-station link (MAV_CMD_SET_MESSAGE_INTERVAL)."""
-        self.gcs.mav.command_long_send(self.gcs.target_system, self.gcs.target_component,
-                                       MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                       msg_id, round(1e6 / rate_hz), 0, 0, 0, 0, 0)
+        """Ask for a message at a rate on the ground-station link."""
+        fly.request_message(self.gcs, msg_id, rate_hz)
 
     def wait_ready(self, timeout_s: float = 120.0, position: bool = True) -> float:
         """Wait until ArduPilot's pre-arm checks pass (SYS_STATUS) and, with ``position``, its

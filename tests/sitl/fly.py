@@ -111,16 +111,22 @@ def ask_until(conn, send, types, predicate, timeout_s: float, what: str,
                 raise FlightError(f"{what}: not within {timeout_s:.0f} s") from None
 
 
-def connect(url: str, timeout_s: float = 30.0):
-    """A ground-station link (source system 255) to the autopilot at ``url``."""
-    conn = mavutil.mavlink_connection(url, source_system=255)
+def wait_autopilot(conn, timeout_s: float = 30.0) -> None:
+    """Wait for the autopilot's HEARTBEAT (component 1) and make it the link's target."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
         if msg is not None and msg.get_srcComponent() == 1:
             conn.target_system, conn.target_component = msg.get_srcSystem(), 1
-            return conn
-    raise FlightError(f"no autopilot HEARTBEAT on {url} within {timeout_s:.0f} s")
+            return
+    raise FlightError(f"no autopilot HEARTBEAT within {timeout_s:.0f} s")
+
+
+def connect(url: str, timeout_s: float = 30.0):
+    """A ground-station link (source system 255) to the autopilot at ``url``."""
+    conn = mavutil.mavlink_connection(url, source_system=255)
+    wait_autopilot(conn, timeout_s)
+    return conn
 
 
 def command(conn, cmd: int, *params: float) -> None:
@@ -136,10 +142,16 @@ def set_param(conn, name: str, value: float, timeout_s: float = 5.0) -> None:
         and math.isclose(m.param_value, value, abs_tol=1e-4), timeout_s, f"{name} = {value}")
 
 
+def request_message(conn, msg_id: int, rate_hz: float) -> None:
+    """Ask the autopilot for message ``msg_id`` at ``rate_hz`` on this link
+    (MAV_CMD_SET_MESSAGE_INTERVAL)."""
+    command(conn, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, round(1e6 / rate_hz))
+
+
 def request_streams(conn, rate_hz: float = 10.0) -> None:
     """LOCAL_POSITION_NED and ATTITUDE at ``rate_hz`` on this link."""
     for msg_id in (LOCAL_POSITION_NED, ATTITUDE):
-        command(conn, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, round(1e6 / rate_hz))
+        request_message(conn, msg_id, rate_hz)
 
 
 def set_mode(conn, name: str, timeout_s: float = 30.0) -> None:

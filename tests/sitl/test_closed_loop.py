@@ -11,8 +11,6 @@ proximity health bit clears), the same command must fly it past. One SITL serves
 its start-up (~40 s to an EKF position) is most of the cost of a flight.
 """
 
-import time
-
 from . import fly
 from .conftest import AVOID_STANDOFF, MAV, arducopter, avoid_service, param_lines, requires_sitl
 
@@ -36,17 +34,6 @@ MAV2_POSITION 10
 """ + param_lines(AVOID_STANDOFF)
 
 
-def _wait_proximity_unhealthy(sitl, timeout_s: float = 10.0) -> None:
-    """Until SYS_STATUS says the proximity sensor is unhealthy (no data for 0.5 s)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        msg = sitl.gcs.recv_match(type="SYS_STATUS", blocking=True, timeout=0.5)
-        if msg is not None and msg.get_srcComponent() == 1 and \
-                not msg.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY:
-            return
-    sitl.fail(f"proximity still healthy {timeout_s:.0f} s after the service stopped")
-
-
 def test_guided_north_stops_short_of_the_shelf_and_flies_past_without_service(tmp_path):
     with arducopter(tmp_path, PARAMS, ready=False) as sitl:
         tracks = {}
@@ -65,8 +52,10 @@ def test_guided_north_stops_short_of_the_shelf_and_flies_past_without_service(tm
                 fly.goto(sitl.gcs, 0.0, 0.0)  # (a position target: not limited by avoidance)
             except fly.FlightError as exc:
                 sitl.fail(what_happened(str(exc)))
-        _wait_proximity_unhealthy(sitl)
         try:
+            fly.wait_for(sitl.gcs, "SYS_STATUS", lambda m: not m.onboard_control_sensors_health
+                         & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY, 10.0,
+                         "ArduPilot's proximity unhealthy after the service stopped")
             # Given no service, When the same command flies it north again from home
             tracks["control"] = fly.fly_north(sitl.gcs, SPEED_M_S, SECONDS)
             fly.land(sitl.gcs)

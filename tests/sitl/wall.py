@@ -21,6 +21,11 @@ os.environ.setdefault("MAVLINK20", "1")  # OBSTACLE_DISTANCE's extension fields 
 
 from pymavlink import mavutil  # noqa: E402
 
+if __package__:
+    from . import fly
+else:  # run as a script: python tests/sitl/wall.py
+    import fly
+
 MAV = mavutil.mavlink
 BINS, INCREMENT_DEG, OFFSET_DEG = 72, 5.0, -20.0
 MIN_CM, MAX_CM = 20, 2000
@@ -78,16 +83,14 @@ class WallSender:
     def _loop(self) -> None:
         conn = mavutil.mavlink_connection(self.url, source_system=self.system_id,
                                           source_component=MAV.MAV_COMP_ID_OBSTACLE_AVOIDANCE)
+        conn.target_system, conn.target_component = self.system_id, 1
         try:
             position = yaw = None
             next_send = next_beat = next_ask = time.monotonic()
             while not self._stop.is_set():
                 now = time.monotonic()
                 if now >= next_ask:  # (again every 5 s, in case a request was lost)
-                    for msg_id in (32, 30):  # LOCAL_POSITION_NED, ATTITUDE
-                        conn.mav.command_long_send(self.system_id, 1,
-                                                   MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                   msg_id, 50_000, 0, 0, 0, 0, 0)
+                    fly.request_streams(conn, 20.0)
                     next_ask = now + 5.0
                 if now >= next_beat:
                     conn.mav.heartbeat_send(MAV.MAV_TYPE_ONBOARD_CONTROLLER,
