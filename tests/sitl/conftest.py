@@ -102,7 +102,8 @@ def _claim_instance() -> int:
     """The first instance from 5 whose four TCP ports are free (and not claimed here)."""
     with _claim_lock:
         for n in range(FIRST_INSTANCE, FIRST_INSTANCE + 40):
-            if n not in _claimed and all(_port_free(p + 10 * n) for p in range(SERIAL0, SERIAL2 + 1)):
+            ports = range(SERIAL0 + 10 * n, SERIAL2 + 10 * n + 1)
+            if n not in _claimed and all(_port_free(p) for p in ports):
                 _claimed.add(n)
                 return n
     raise RuntimeError("no free SITL instance: TCP 5760 + 10 N .. 5763 + 10 N all taken")

@@ -1,7 +1,7 @@
 """Fly an ArduCopter north with pymavlink and report the largest north position reached.
 
-Toward the simulated shelves of a SITL flight; importable by the tests
-(tests/sitl/test_closed_loop.py) and runnable as a script:
+The flights of the SITL tests (tests/sitl/test_closed_loop.py, test_stopping_distance.py), and
+a script to fly one by hand toward the simulated shelves:
 
     # 1. ArduCopter SITL with MAVLink proximity and simple avoidance (PRX1_TYPE 2,
     #    AVOID_ENABLE 7, SERIAL1_PROTOCOL 2; tests/sitl/test_closed_loop.py PARAMS):
@@ -38,7 +38,6 @@ ALTITUDE_M = 1.2  # the aisle scene's flight height
 # 64|128|256 acceleration, 1024 yaw, 2048 yaw rate (a set bit = ignore the field)
 _IGNORE_POS, _IGNORE_VEL, _IGNORE_ACC = 0b111, 0b111000, 0b111000000
 VELOCITY_ONLY = _IGNORE_POS | _IGNORE_ACC | 1024 | 2048
-VELOCITY_AND_YAW = _IGNORE_POS | _IGNORE_ACC | 2048
 POSITION_AND_YAW = _IGNORE_VEL | _IGNORE_ACC | 2048
 LOCAL_POSITION_NED, ATTITUDE = 32, 30  # message ids
 
@@ -212,18 +211,14 @@ def _fly(conn, seconds: float, rate_hz: float, send, settle_s: float | None = No
 
 
 def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
-                 yaw_deg: float | None = None, rate_hz: float = 10.0,
-                 settle_s: float | None = None) -> Track:
-    """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints (type_mask velocity only, or
-    velocity and a fixed yaw) re-sent at ``rate_hz`` for ``seconds`` (or until at rest for
-    ``settle_s``)."""
-    mask = VELOCITY_ONLY if yaw_deg is None else VELOCITY_AND_YAW
-    yaw = 0.0 if yaw_deg is None else math.radians(yaw_deg)
+                 rate_hz: float = 10.0, settle_s: float | None = None) -> Track:
+    """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints (type_mask velocity only)
+    re-sent at ``rate_hz`` for ``seconds`` (or until at rest for ``settle_s``)."""
 
     def send():
         conn.mav.set_position_target_local_ned_send(
-            0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED, mask,
-            0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, yaw, 0)
+            0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
+            VELOCITY_ONLY, 0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, 0, 0)
 
     return _fly(conn, seconds, rate_hz, send, settle_s)
 
@@ -279,7 +274,8 @@ def land(conn, timeout_s: float = 60.0) -> bool:
         return False
 
 
-def take_off(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 90.0) -> float:
+def arm_and_take_off(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 90.0
+                     ) -> float:
     """Streams, GUIDED, arm and take off; returns the height reached."""
     request_streams(conn)
     set_mode(conn, "GUIDED", timeout_s)
@@ -299,7 +295,7 @@ def main() -> int:
     conn = connect(args.url)
     conn.message_hooks.append(
         lambda _c, m: m.get_type() == "STATUSTEXT" and print(f"STATUSTEXT: {m.text}"))
-    take_off(conn, args.altitude_m)
+    arm_and_take_off(conn, args.altitude_m)
     if args.mode == "guided":
         track = fly_north(conn, args.speed, args.seconds)
     else:

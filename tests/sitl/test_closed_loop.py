@@ -45,7 +45,7 @@ def test_guided_north_stops_short_of_the_shelf_and_flies_past_without_service(tm
         with avoid_service(sitl, tmp_path, f"sim:aisle,follow=1,seed={SEED}"):
             sitl.wait_ready()  # its pre-arm checks include the service's proximity data
             try:
-                fly.take_off(sitl.gcs)
+                fly.arm_and_take_off(sitl.gcs)
                 # Given the service, When GUIDED flies north at 2 m/s
                 tracks["with service"] = fly.fly_north(sitl.gcs, SPEED_M_S, SERVICE_SECONDS,
                                                        settle_s=SETTLE_S)

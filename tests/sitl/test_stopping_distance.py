@@ -31,7 +31,7 @@ def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_
         sitl.wait_ready()  # its pre-arm checks include the wall's proximity data
         short = {}
         try:
-            fly.take_off(sitl.gcs)
+            fly.arm_and_take_off(sitl.gcs)
             # Given the defaults, When GUIDED flies north at 2 m/s toward the wall
             short["defaults"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0).north_max
             fly.goto(sitl.gcs, 0.0, 0.0)
