@@ -21,6 +21,7 @@ FIRST_SHELF_M = fly.FIRST_SHELF_M
 SPEED_M_S, SECONDS = 2.0, 8.0  # unhindered, 8 s at 2 m/s reach ~14 m, past the shelf
 # with the service: up to 20 s (40 m of commanded travel), or until it has been at rest 2 s
 SERVICE_SECONDS, SETTLE_S = 20.0, 2.0
+LOITER_SECONDS = 8.0  # the stick held forward: unhindered, LOITER would pass the shelf
 SEED = 1
 # the stand-off parameters docs/INSTALL.md gives (with the defaults, AVOID_BEHAVE 0 = slide, the
 # copter slides sideways between the four scatterers of a simulated shelf); no stream-rate
@@ -44,6 +45,10 @@ def test_guided_north_stops_short_of_the_shelf_and_flies_past_without_service(tm
                 tracks["with service"] = fly.fly_north(sitl.gcs, SPEED_M_S, SERVICE_SECONDS,
                                                        settle_s=SETTLE_S)
                 fly.goto(sitl.gcs, 0.0, 0.0)  # (a position target: not limited by avoidance)
+                # When LOITER pushes the pitch stick toward the shelves from home
+                tracks["LOITER with service"] = fly.push_north(sitl.gcs, LOITER_SECONDS)
+                fly.set_mode(sitl.gcs, "GUIDED")
+                fly.goto(sitl.gcs, 0.0, 0.0)
             except fly.FlightError as exc:
                 sitl.fail(what_happened(str(exc)))
         try:
@@ -61,6 +66,11 @@ def test_guided_north_stops_short_of_the_shelf_and_flies_past_without_service(tm
               f"of the shelf at {FIRST_SHELF_M} m; control: {tracks['control'].summary()}")
         assert margin > 0, sitl.report(what_happened(
             f"with the service the copter reached the shelf ({-margin:.2f} m past it)"))
+        loiter = FIRST_SHELF_M - tracks["LOITER with service"].north_max
+        print(f"LOITER with the service: {tracks['LOITER with service'].summary()}, "
+              f"{loiter:.2f} m short")
+        assert loiter > 0, sitl.report(what_happened(
+            f"in LOITER with the service the copter reached the shelf ({-loiter:.2f} m past)"))
         assert tracks["control"].north_max > FIRST_SHELF_M, sitl.report(what_happened(
             "the control flight without the service did not pass the shelf: the flight "
             "itself is too short"))
