@@ -1,9 +1,10 @@
 """ArduPilot reports what we send, in every one of its 8 proximity sectors.
 
-The service runs the simulator into a real ArduCopter SITL's SERIAL1 for 20 s; the ground
-station asks for DISTANCE_SENSOR (ArduPilot's 8 faces, orientations 0-7) and SYS_STATUS. Each
-report is compared with what the service's log says it sent just before (its MavlinkTx
-channel): the minimum of the face's bins (within 15 % or 15 cm). An array whose first bin
+First our Bridge (the service's encoder and schedule) sends maps with an obstacle in every
+sector for 10 s, then the service runs the simulator into the same SITL's SERIAL1 for 20 s;
+the ground station asks for DISTANCE_SENSOR (ArduPilot's 8 faces, orientations 0-7) and
+SYS_STATUS. Each report is compared with what was sent just before (for the service, what its
+log's MavlinkTx channel says): the minimum of the face's bins (within 15 % or 15 cm). An array whose first bin
 does not start a face loses the obstacles ahead-right (docs/MAVLINK.md).
 """
 
@@ -102,6 +103,7 @@ def agreement(reports, sent):
 def test_every_ardupilot_sector_reports_the_minimum_we_sent(tmp_path):
     from avoid.frames import ObstacleMap
     from mavlink.bridge import Bridge, BridgeParams
+    from mavlink.encode import decode_obstacle_distance_payload, packet_payload
 
     with arducopter(tmp_path, PARAMS, ready=False) as sitl:
         sitl.request(DISTANCE_SENSOR_ID, 10.0)
@@ -121,8 +123,6 @@ def test_every_ardupilot_sector_reports_the_minimum_we_sent(tmp_path):
             bridge.step(now_ns, current["map"])
             for name, packet in bridge.take_sent():
                 if name == "OBSTACLE_DISTANCE":
-                    from mavlink.encode import decode_obstacle_distance_payload, packet_payload
-
                     sent.append((time.time_ns(),
                                  decode_obstacle_distance_payload(packet_payload(packet))))
 
