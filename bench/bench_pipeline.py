@@ -10,7 +10,7 @@
 3. Soak: 100,000 frames at full speed (``--soak N``): resident memory at 10 % and at the end, and
    latency p99 of the first and last tenth, no frame lost.
 
-    python bench/bench_pipeline.py [--seconds 10] [--soak 100000] [--no-split]
+    python bench/bench_pipeline.py [--seconds 10] [--soak 100000 (0: none)] [--no-split]
 """
 
 import os
@@ -222,11 +222,12 @@ def main() -> int:
         lat, n = split_run(frames, args.seconds)
         print(f"split over Zenoh (detector and sectors processes): {lat.size}/{n} maps, latency "
               f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")
-    frames_done, wall, mem, p99_first, p99_last = soak(frames, args.soak)
-    print(f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f} "
-          f"frames/s); RSS {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
-          f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
-          f"max RSS {rss_mb():.0f} MB")
+    if args.soak > 0:  # (--soak 0: no soak)
+        frames_done, wall, mem, p99_first, p99_last = soak(frames, args.soak)
+        print(f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f}"
+              f" frames/s); RSS {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
+              f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
+              f"max RSS {rss_mb():.0f} MB")
     rx.close()
     return 0 if ok else 1
 
