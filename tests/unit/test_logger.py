@@ -294,21 +294,10 @@ def test_unwritable_directory_is_an_input_error(tmp_path):
             log.write("k", "RadarFrame", b"", log_time_ns=0, publish_time_ns=0)
 
 
-class FullDisk(io.FileIO):
-    """A file whose writes fail with ENOSPC while ``full`` is set."""
-
-    full = False
-
-    def write(self, b):
-        if FullDisk.full:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return super().write(b)
-
-
 def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, caplog):
-    monkeypatch.setattr(logger_mod, "open", lambda p, mode: io.BufferedWriter(FullDisk(p, "xb")),
-                        raising=False)
-    monkeypatch.setattr(FullDisk, "full", False)
+    from tests.faults.flight import FailingFiles
+
+    disk = FailingFiles(monkeypatch)
     msgs = messages(40)
     clock = FakeClock()
     caplog.set_level(logging.ERROR, logger="radar_avoid.logger")
@@ -318,13 +307,13 @@ def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, cap
     closed = list(log.paths[:-1])
     assert len(closed) >= 2
     closed_bytes = [p.read_bytes() for p in closed]
-    FullDisk.full = True
+    disk.fail(errno.ENOSPC)()
     write_all(log, msgs[160:])
     assert log.write_errors == 1 and log.path is None and log.dropped_messages > 0
     assert len(caplog.records) == 1 and "No space left on device" in caplog.records[0].message
     assert [p.read_bytes() for p in closed] == closed_bytes  # closed files are untouched
 
-    FullDisk.full = False
+    disk.heal()()
     clock.advance(5.0)  # retry_s: the next write opens a new file
     write_all(log, msgs[:12])
     assert log.path is not None and log.path not in closed
