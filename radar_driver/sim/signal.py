@@ -111,6 +111,30 @@ def _hann32(n_samples: int) -> np.ndarray:
     return w
 
 
+def hann_response(offset_bins: np.ndarray, n_samples: int) -> np.ndarray:
+    """``|sum_n w[n] exp(-2j pi offset n / L)|`` of the periodic Hann window `hann`, in
+    closed form: the windowed DFT of a unit tone ``offset_bins`` off a bin centre.
+
+    With ``w = 1/2 - 1/4 e^{+j 2 pi n/L} - 1/4 e^{-j 2 pi n/L}`` the sum is three Dirichlet
+    kernels ``S(x) = sin(pi x) / sin(pi x / L)`` (``S(0) = L``) sharing one phase:
+    ``|S(d)/2 + e^{-j pi/L} S(d - 1)/4 + e^{+j pi/L} S(d + 1)/4|``, exact for |d| < L - 1
+    (a P x L sum of exponentials before: 5 ms a frame of the simulator's 22).
+
+    >>> float(hann_response(np.array([0.0]), 256)[0])  # sum(w) = L / 2
+    128.0
+    """
+    d = np.asarray(offset_bins, dtype=float)
+    L = int(n_samples)
+
+    def dirichlet(x):
+        small = np.abs(x) < 1e-12
+        safe = np.where(small, 1.0, x)
+        return np.where(small, float(L), np.sin(np.pi * safe) / np.sin(np.pi * safe / L))
+
+    rot = np.exp(1j * np.pi / L)
+    return np.abs(0.5 * dirichlet(d) + 0.25 * (dirichlet(d - 1.0) / rot + dirichlet(d + 1.0) * rot))
+
+
 def noise_std_for_snr(config: RadarConfig, snr_db: float) -> float:
     """Std of the complex ADC noise, sqrt(E|n|^2), for the reference SNR ``snr_db``.
 
@@ -347,9 +371,7 @@ def expected_profile_snr_db(config: RadarConfig, paths: Paths, noise_std: float,
     pos = length / 2.0 / config.range_resolution_m
     k = np.rint(pos).astype(np.int64)
     w = hann(L)
-    n = np.arange(L)
-    delta = pos - k  # tone offset from the bin centre [bins]
-    resp = np.abs(np.exp(-2j * np.pi * delta[:, None] * n[None, :] / L) @ w)  # |F| at bin k
+    resp = hann_response(pos - k, L)  # |F| at bin k, the tone offset pos - k from its centre
     sig = np.abs(np.asarray(paths.amplitude)) ** 2 * resp**2
     noise = noise_std**2 * np.sum(w**2)
     dphi = (-2.0 * np.pi * config.carrier_hz * np.asarray(paths.range_rate_m_s)

@@ -11,6 +11,7 @@ from radar_driver.sim.signal import (
     expected_profile_snr_db,
     frame_outputs,
     hann,
+    hann_response,
     if_signal,
     noise_std_for_snr,
     range_cube,
@@ -33,6 +34,19 @@ def test_lone_scatterer_lands_at_its_bin(range_m):
     prof, _ = frame_outputs(range_cube(CFG, Paths.direct([range_m], 0.2)))
     assert int(np.argmax(prof)) == round(range_m / DR)
     assert abs(_parabolic_peak(prof) - range_m / DR) < 0.5
+
+
+@pytest.mark.parametrize("n_samples", [8, 64, 256, 512])
+def test_hann_response_closed_form_equals_the_windowed_dft_sum(n_samples):
+    # Given tone offsets over a bin (its centre and both edges included)
+    offset = np.concatenate([[0.0, 0.5, -0.5, 1e-13],
+                             np.random.default_rng(3).uniform(-0.5, 0.5, 200)])
+    # When the closed form and the direct sum over the window's samples are compared
+    n = np.arange(n_samples)
+    direct = np.abs(np.exp(-2j * np.pi * offset[:, None] * n[None, :] / n_samples)
+                    @ hann(n_samples))
+    # Then they agree to float64 rounding (a few ulp of an L-term sum)
+    np.testing.assert_allclose(hann_response(offset, n_samples), direct, rtol=1e-12)
 
 
 def test_fast_cube_equals_explicit_eq2():
