@@ -57,7 +57,11 @@ PROXIMITY = "PRX1_TYPE 2\nAVOID_ENABLE 7\nSERIAL1_PROTOCOL 2\n"
 #: The simple-avoidance parameters docs/INSTALL.md (section 7) gives for stopping at least 1 m
 #: short of an obstacle at 2 m/s: a margin that covers the lag of the 0.25 Hz PRX_FILT
 #: low-pass (~1.3 m at 2 m/s) and stop instead of slide.
-AVOID_STANDOFF = {"AVOID_MARGIN": 3.0, "AVOID_BEHAVE": 1}
+AVOID_STANDOFF = {"AVOID_MARGIN": 3.0, "AVOID_BEHAVE": 1, "AVOID_BACKUP_SPD": 0.0}
+
+#: How much faster than real time SITL runs while its EKF converges (`Sitl.wait_ready`): the
+#: ~40 s of simulated GPS lock and alignment before a GUIDED take-off take ~5 s.
+WARMUP_SPEEDUP = 10.0
 
 
 def param_lines(params: dict) -> str:
@@ -190,15 +194,27 @@ class Sitl:
         """Ask for a message at a rate on the ground-station link."""
         fly.request_message(self.gcs, msg_id, rate_hz)
 
-    def wait_ready(self, timeout_s: float = 120.0, position: bool = True) -> float:
+    def wait_ready(self, timeout_s: float = 120.0, position: bool = True,
+                   warmup_speedup: float = WARMUP_SPEEDUP) -> float:
         """Wait until ArduPilot's pre-arm checks pass (SYS_STATUS) and, with ``position``, its
         EKF has an absolute horizontal position (EKF_STATUS_REPORT, not in constant-position
         mode), which GUIDED take-off needs and the pre-arm bit of a non-GPS mode does not
-        include; returns the seconds since SITL started."""
+        include; returns the seconds since SITL started.
+
+        Until the EKF is there (its attitude, or with ``position`` its absolute position:
+        ~40 s of simulated GPS lock and alignment) SITL runs ``warmup_speedup`` times faster
+        than real time (``SIM_SPEEDUP``, as MAVProxy's ``sitl_autospeedup`` module does);
+        then back at real time (``SIM_SPEEDUP 1``, confirmed by its PARAM_VALUE) before the
+        pre-arm bit is read, because the companions whose data the checks include (the
+        service, a proximity sender) run on the wall clock. Every test flies in real time.
+        """
         deadline = time.monotonic() + timeout_s
+        need = EKF_POSITION if position else MAV.EKF_ATTITUDE
         asked = 0.0
-        prearm = False
-        ekf = not position
+        prearm = ekf = False
+        fast = warmup_speedup != 1.0
+        if fast:
+            fly.set_param(self.gcs, "SIM_SPEEDUP", warmup_speedup)
         while time.monotonic() < deadline:
             if time.monotonic() - asked > 5.0:  # (again, in case a request was lost)
                 self.request(1, 2.0)  # SYS_STATUS
@@ -209,16 +225,19 @@ class Sitl:
             if msg is None or msg.get_srcComponent() != 1:
                 pass
             elif msg.get_type() == "SYS_STATUS":
-                prearm = bool(msg.onboard_control_sensors_health & PREARM_CHECK)
+                prearm = bool(msg.onboard_control_sensors_health & PREARM_CHECK) and not fast
             else:
-                ekf = (msg.flags & EKF_POSITION == EKF_POSITION
-                       and not msg.flags & MAV.EKF_CONST_POS_MODE) or not position
+                ekf = msg.flags & need == need and not msg.flags & MAV.EKF_CONST_POS_MODE
+            if ekf and fast:
+                fly.set_param(self.gcs, "SIM_SPEEDUP", 1.0)
+                fast = False  # a pre-arm bit from here on is one read in real time
             if prearm and ekf:
                 return time.monotonic() - self.started
             if self.process.poll() is not None:
                 break
         self.fail(f"ArduPilot not ready within {timeout_s:.0f} s (pre-arm checks "
-                  f"{'pass' if prearm else 'fail'}, EKF position {'yes' if ekf else 'no'})")
+                  f"{'pass' if prearm else 'fail'}, EKF {'position' if position else 'attitude'}"
+                  f" {'yes' if ekf else 'no'})")
 
     def stop(self) -> None:
         if self.gcs is not None:
@@ -286,6 +305,7 @@ def avoid_service(sitl: Sitl, tmp_path: Path, source: str, *sets: str):
     for item in sets:
         args += ["--set", item]
     env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    tmp_path.mkdir(parents=True, exist_ok=True)
     with open(tmp_path / "service.err", "wb") as err:
         proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=err,
                                 stdin=subprocess.DEVNULL)

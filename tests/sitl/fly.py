@@ -12,8 +12,8 @@ a script to fly one by hand toward the simulated shelves:
     python tests/sitl/fly.py --url tcp:127.0.0.1:5760 --speed 2 --mode guided
 
 It sets GUIDED, arms, takes off to 1.2 m (the aisle scene's flight height; MAV_CMD_NAV_TAKEOFF),
-then either flies north with SET_POSITION_TARGET_LOCAL_NED velocity setpoints re-sent at 10 Hz
-(``--mode guided``) or switches to LOITER and pushes the pitch stick forward with
+then either flies north with SET_POSITION_TARGET_LOCAL_NED velocity setpoints re-sent at 10 Hz,
+its heading held north (``--mode guided``) or switches to LOITER and pushes the pitch stick forward with
 RC_CHANNELS_OVERRIDE (``--mode loiter``), records LOCAL_POSITION_NED (asked for with
 MAV_CMD_SET_MESSAGE_INTERVAL on its own link), lands (LAND) and waits for the disarm. The first
 shelf of the ``aisle`` scene is 9.5 m north of the start (radar_driver/sim/scenes.py). Exit
@@ -38,6 +38,7 @@ ALTITUDE_M = 1.2  # the aisle scene's flight height
 # 64|128|256 acceleration, 1024 yaw, 2048 yaw rate (a set bit = ignore the field)
 _IGNORE_POS, _IGNORE_VEL, _IGNORE_ACC = 0b111, 0b111000, 0b111000000
 VELOCITY_ONLY = _IGNORE_POS | _IGNORE_ACC | 1024 | 2048
+VELOCITY_AND_YAW = _IGNORE_POS | _IGNORE_ACC | 2048
 POSITION_AND_YAW = _IGNORE_VEL | _IGNORE_ACC | 2048
 LOCAL_POSITION_NED, ATTITUDE = 32, 30  # message ids
 
@@ -49,10 +50,10 @@ class FlightError(RuntimeError):
 @dataclass
 class Track:
     """LOCAL_POSITION_NED samples of one leg: (seconds from its start, north, east, down, vn,
-    ve); ``settled`` when the leg ended early because the copter had come to rest."""
+    ve); ``ended`` says why the leg ended before its time (``"stalled"``, ``"past"``)."""
 
     samples: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
-    settled: bool = False
+    ended: str = ""
 
     @property
     def north_max(self) -> float:
@@ -62,23 +63,27 @@ class Track:
     def speed_max(self) -> float:
         return max((math.hypot(s[4], s[5]) for s in self.samples), default=0.0)
 
-    def still_for(self, seconds: float, below_m_s: float = 0.1) -> bool:
-        """The horizontal speed has stayed below ``below_m_s`` for the last ``seconds``."""
-        if not self.samples or self.samples[-1][0] - self.samples[0][0] < seconds:
+    def stalled(self, seconds: float, progress_m: float = 0.1) -> bool:
+        """The largest north has grown by less than ``progress_m`` over the last ``seconds``
+        (the copter stopped, or hovers, creeps or slides without getting closer)."""
+        if not self.samples or self.samples[-1][0] - self.samples[0][0] <= seconds:
             return False
         t_end = self.samples[-1][0]
-        return all(math.hypot(s[4], s[5]) < below_m_s for s in self.samples
-                   if s[0] >= t_end - seconds)
+        before = max(s[1] for s in self.samples if s[0] < t_end - seconds)
+        return self.north_max - before < progress_m
 
     def summary(self) -> str:
         if not self.samples:
             return "no LOCAL_POSITION_NED received"
         t_max = max(self.samples, key=lambda s: s[1])[0]
         last = self.samples[-1]
+        fast = next((s[0] for s in self.samples if math.hypot(s[4], s[5]) >= 1.0), None)
         return (f"largest north {self.north_max:.2f} m at t={t_max:.1f} s, top speed "
-                f"{self.speed_max:.2f} m/s, {len(self.samples)} samples over {last[0]:.1f} s, "
+                f"{self.speed_max:.2f} m/s"
+                + (f" (1 m/s from t={fast:.1f} s)" if fast is not None else "")
+                + f", {len(self.samples)} samples over {last[0]:.1f} s, "
                 f"last n={last[1]:.2f} e={last[2]:.2f} m"
-                + (" (came to rest)" if self.settled else ""))
+                + (f" (ended: {self.ended})" if self.ended else ""))
 
 
 def _from_autopilot(conn, msg) -> bool:
@@ -187,9 +192,11 @@ def takeoff(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 30.0) -> fl
     return -msg.z
 
 
-def _fly(conn, seconds: float, rate_hz: float, send, settle_s: float | None = None) -> Track:
-    """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED;
-    with ``settle_s``, stop early once the copter has been at rest that long (after 1 s)."""
+def _fly(conn, seconds: float, rate_hz: float, send, stall_s: float | None = None,
+         past_m: float | None = None) -> Track:
+    """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED; end
+    early once the copter has got no closer north for ``stall_s`` (`Track.stalled`) or is more
+    than ``past_m`` north: the outcome of the leg is known then."""
     track = Track()
     t0 = time.monotonic()
     period = 1.0 / rate_hz
@@ -204,30 +211,43 @@ def _fly(conn, seconds: float, rate_hz: float, send, settle_s: float | None = No
             continue
         t = time.monotonic() - t0
         track.samples.append((t, msg.x, msg.y, msg.z, msg.vx, msg.vy))
-        if settle_s is not None and t > 1.0 + settle_s and track.still_for(settle_s):
-            track.settled = True
+        if stall_s is not None and track.stalled(stall_s):
+            track.ended = "stalled"
+            break
+        if past_m is not None and msg.x > past_m:
+            track.ended = "past"
             break
     return track
 
 
 def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
-                 rate_hz: float = 10.0, settle_s: float | None = None) -> Track:
-    """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints (type_mask velocity only)
-    re-sent at ``rate_hz`` for ``seconds`` (or until at rest for ``settle_s``)."""
+                 rate_hz: float = 10.0, yaw_deg: float | None = 0.0, **until) -> Track:
+    """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints re-sent at ``rate_hz`` for
+    ``seconds`` (``until``: `_fly`'s ``stall_s``, ``past_m``), with the heading held at
+    ``yaw_deg`` (None: yaw left to ArduPilot).
+
+    The heading is held because the radar looks ahead only (+-60 deg): with the yaw left to it,
+    ArduPilot turns the nose toward the velocity it flies (WP_YAW_BEHAVIOR), and once
+    avoidance has made it back away or slide, that velocity, and the radar, point away from
+    the obstacle it is still being commanded toward (seen: 118 deg off north while commanded
+    north, then into the shelf).
+    """
+    mask = VELOCITY_ONLY if yaw_deg is None else VELOCITY_AND_YAW
+    yaw_rad = 0.0 if yaw_deg is None else math.radians(yaw_deg)
 
     def send():
         conn.mav.set_position_target_local_ned_send(
             0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
-            VELOCITY_ONLY, 0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, 0, 0)
+            mask, 0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, yaw_rad, 0)
 
-    return _fly(conn, seconds, rate_hz, send, settle_s)
+    return _fly(conn, seconds, rate_hz, send, **until)
 
 
-def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0,
-              settle_s: float | None = None) -> Track:
-    """GUIDED velocity north at ``speed_m_s`` for ``seconds`` (or until at rest for
-    ``settle_s``, e.g. stopped by avoidance); then a zero velocity target."""
-    track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz, settle_s=settle_s)
+def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0, **until
+              ) -> Track:
+    """GUIDED velocity north at ``speed_m_s``, heading north, for ``seconds`` (``until``: end
+    early, `_fly`); then a zero velocity target."""
+    track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz, **until)
     fly_velocity(conn, 0.0, 0.0, 0.3, rate_hz=rate_hz)
     return track
 
@@ -251,12 +271,14 @@ def rc_override(conn, pitch: int = 1500, throttle: int = 1500, roll: int = 1500,
                                        roll, pitch, throttle, yaw, 0, 0, 0, 0)
 
 
-def push_north(conn, seconds: float, pitch_pwm: int = 1300, rate_hz: float = 10.0) -> Track:
+def push_north(conn, seconds: float, pitch_pwm: int = 1300, rate_hz: float = 10.0, **until
+               ) -> Track:
     """LOITER: switch to it (sticks centred, so it holds height) and push the pitch stick
-    forward (channel 2 low = forward) for ``seconds``; then centre the sticks."""
+    forward (channel 2 low = forward) for ``seconds`` (``until``: end early, `_fly`); then
+    centre the sticks."""
     _fly(conn, 0.5, rate_hz, lambda: rc_override(conn))  # centred sticks before the switch
     set_mode(conn, "LOITER")
-    track = _fly(conn, seconds, rate_hz, lambda: rc_override(conn, pitch=pitch_pwm))
+    track = _fly(conn, seconds, rate_hz, lambda: rc_override(conn, pitch=pitch_pwm), **until)
     _fly(conn, 1.0, rate_hz, lambda: rc_override(conn))
     return track
 

@@ -1,26 +1,26 @@
-"""How far short of an obstacle ArduPilot's simple avoidance stops, without the radar service:
-the control sender (tests/sitl/wall.py) reports a wall 9.5 m north of home at 10 Hz into
-SERIAL1, from the vehicle's own LOCAL_POSITION_NED.
+"""How far short of an obstacle ArduPilot's simple avoidance stops with the parameters
+docs/INSTALL.md gives for a 1 m stand-off (AVOID_MARGIN 3, AVOID_BEHAVE 1, AVOID_BACKUP_SPD 0),
+without the radar service: the control sender (tests/sitl/wall.py) reports a wall 9.5 m north
+of home at 10 Hz into SERIAL1, from the vehicle's own LOCAL_POSITION_NED.
 
-With the defaults (AVOID_MARGIN 2, PRX_FILT 0.25 Hz) a GUIDED approach at 2 m/s stops short
-by less than AVOID_MARGIN: simple avoidance brakes on the low-pass filtered face distance,
-which lags the true one by about speed / (2 pi PRX_FILT) (docs/INSTALL.md, section 7). With
-the parameters docs/INSTALL.md gives for a 1 m stand-off (AVOID_MARGIN 3, AVOID_BEHAVE 1), set
-in flight with PARAM_SET, both GUIDED velocity and LOITER stop at least 1 m short.
+A margin of 3 m covers the lag of the 0.25 Hz PRX_FILT low-pass at 2 m/s (about
+speed / (2 pi PRX_FILT) = 1.3 m; docs/INSTALL.md section 7), so both GUIDED velocity at 2 m/s
+and LOITER stop at least 1 m short. (With the defaults the same wall stops the copter short by
+less than AVOID_MARGIN: the control leg of tests/sitl/test_closed_loop.py.)
 """
 
 from . import fly
-from .conftest import AVOID_STANDOFF, PROXIMITY, arducopter, requires_sitl
+from .conftest import AVOID_STANDOFF, PROXIMITY, arducopter, param_lines, requires_sitl
 from .wall import WallSender
 
 pytestmark = requires_sitl
 
 WALL_M = 9.5
-PARAMS = PROXIMITY
+PARAMS = PROXIMITY + param_lines(AVOID_STANDOFF)
+UNTIL = {"stall_s": 2.0, "past_m": WALL_M + 0.5}  # the outcome of a leg is known then
 
 
-def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_metre(
-        tmp_path):
+def test_documented_params_keep_a_metre_from_the_wall_in_guided_and_loiter(tmp_path):
     with arducopter(tmp_path, PARAMS, ready=False) as sitl, \
             WallSender(sitl.serial1_url, WALL_M) as wall:
         sitl.notes.append(lambda: f"wall sender: {wall.sent} sent, error {wall.error!r}")
@@ -28,22 +28,15 @@ def test_default_margin_is_eaten_by_the_filter_lag_and_documented_params_keep_a_
         short = {}
         try:
             fly.arm_and_take_off(sitl.gcs)
-            # Given the defaults, When GUIDED flies north at 2 m/s toward the wall
-            short["defaults"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0).north_max
-            fly.goto(sitl.gcs, 0.0, 0.0)
             # Given the documented parameters, When GUIDED and then LOITER fly toward it
-            for name, value in AVOID_STANDOFF.items():
-                fly.set_param(sitl.gcs, name, value)
-            short["documented, GUIDED"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0).north_max
+            short["GUIDED 2 m/s"] = WALL_M - fly.fly_north(sitl.gcs, 2.0, 8.0, **UNTIL).north_max
             fly.goto(sitl.gcs, 0.0, 0.0)
-            short["documented, LOITER"] = WALL_M - fly.push_north(sitl.gcs, 8.0).north_max
+            short["LOITER"] = WALL_M - fly.push_north(sitl.gcs, 8.0, **UNTIL).north_max
             fly.land(sitl.gcs)
         except fly.FlightError as exc:
             sitl.fail(f"{exc}; stopped short so far: {short}")
         print("stopped short of the wall [m]:",
               ", ".join(f"{k} {v:.2f}" for k, v in short.items()))
-        # Then with the defaults it stopped, but by less than AVOID_MARGIN (2 m)
-        assert 0.0 < short["defaults"] < 2.0, sitl.report(f"stopped short by {short}")
-        # And with the documented parameters by at least 1 m, in GUIDED and in LOITER
-        assert short["documented, GUIDED"] >= 1.0, sitl.report(f"stopped short by {short}")
-        assert short["documented, LOITER"] >= 1.0, sitl.report(f"stopped short by {short}")
+        # Then by at least 1 m, in GUIDED and in LOITER
+        assert short["GUIDED 2 m/s"] >= 1.0, sitl.report(f"stopped short by {short}")
+        assert short["LOITER"] >= 1.0, sitl.report(f"stopped short by {short}")
