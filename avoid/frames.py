@@ -1,9 +1,17 @@
-"""The typed messages of the pipeline (DESIGN.md, "Messages").
+"""The message contract: every message of the pipeline, its fields, units and wire numbers.
 
 SI units inside the code (m, rad, s, Hz); centimetres only at the MAVLink encoder. The body
 frame is FRD (x forward, y right, z down); azimuth 0 is the nose, positive clockwise seen from
 above (the MAVLink convention). Every message carries ``seq``, ``t_sample_ns`` (when the radar
 sampled) and ``t_publish_ns`` (when the message was made), both integer nanoseconds.
+
+Each message class lists its protobuf fields in ``WIRE`` (`WireField`: number, protobuf name,
+type); the numbers are frozen, because every log already written uses them: a field may be
+added with a new number, never renumbered or given another type
+(tests/unit/test_golden_log.py reads a log of every message type written before). `MESSAGES`
+is the registry `service.wire` derives the schemas and the codec from, and the topic table
+(`service.topics`) the only other place that names a message. Adding a message: a dataclass
+here with its ``WIRE``, an entry in `MESSAGES`, a row in the topic table (docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations
@@ -12,6 +20,41 @@ from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class WireField:
+    """One protobuf field of a message.
+
+    ``kind`` is a scalar type (``double float int64 uint32 uint64 bool string bytes``) or a
+    message class (a nested message). The field takes the attribute ``name`` of the message
+    unless ``path`` names another (``"mount.yaw_rad"``: an attribute of a nested dataclass,
+    flattened); ``role`` says how it maps when not one to one:
+
+    - ``"derived"``: written from a property, ignored when read;
+    - ``"present"``: the presence flag of the optional attribute ``path`` (None when unset), whose
+      value is the field of role ``"optional"``;
+    - ``"rows"``, ``"real"``, ``"imag"``: the row count and the real and imaginary parts of the
+      complex [rows, n] array (or None) ``path``.
+
+    A repeated field reads as a numpy array of its type with ``array``, else as a tuple (empty:
+    the attribute's default, if it has one); with ``length`` it is optional and must have that
+    many values (else None).
+    """
+
+    number: int
+    name: str
+    kind: str | type
+    repeated: bool = False
+    path: str = ""
+    role: str = ""
+    array: bool = False
+    length: int = 0
+
+
+def _stamps(first: int = 1) -> tuple[WireField, ...]:
+    return (WireField(first, "seq", "uint64"), WireField(first + 1, "t_sample_ns", "int64"),
+            WireField(first + 2, "t_publish_ns", "int64"))
 
 SPEED_OF_LIGHT_M_S = 299_792_458.0
 N_SECTORS = 72
@@ -76,6 +119,20 @@ class RadarConfig:
         """Range of every bin [m], shape [n_samples]."""
         return np.arange(self.n_samples) * self.range_resolution_m
 
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "radar_id", "string"), WireField(2, "carrier_hz", "double"),
+        WireField(3, "slope_hz_per_s", "double"), WireField(4, "sample_period_s", "double"),
+        WireField(5, "n_samples", "uint32"), WireField(6, "n_chirps", "uint32"),
+        WireField(7, "chirp_period_s", "double"), WireField(8, "n_rx", "uint32"),
+        WireField(9, "n_tx", "uint32"),
+        WireField(10, "mount_yaw_rad", "double", path="mount.yaw_rad"),
+        WireField(11, "mount_pitch_rad", "double", path="mount.pitch_rad"),
+        WireField(12, "mount_roll_rad", "double", path="mount.roll_rad"),
+        WireField(13, "mount_position_m", "double", repeated=True, path="mount.position_m"),
+        WireField(14, "range_resolution_m", "double", role="derived"),
+        WireField(15, "max_range_m", "double", role="derived"),
+    )
+
 
 @dataclass(frozen=True)
 class RadarFrame:
@@ -98,6 +155,22 @@ class RadarFrame:
     bins: np.ndarray | None = None
     complete: bool = True  # False: samples were lost (e.g. UDP packets) and zero-filled
 
+    @property
+    def range_m(self) -> np.ndarray:
+        """Range of every bin of the profile [m] (on the wire for the log's readers)."""
+        return np.arange(np.asarray(self.profile).size) * self.config.range_resolution_m
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "radar_id", "string"), *_stamps(2),
+        WireField(5, "config", RadarConfig),
+        WireField(6, "profile", "float", repeated=True, array=True),
+        WireField(7, "range_m", "float", repeated=True, role="derived"),
+        WireField(8, "n_virtual", "uint32", path="bins", role="rows"),
+        WireField(9, "bins_re", "float", repeated=True, path="bins", role="real"),
+        WireField(10, "bins_im", "float", repeated=True, path="bins", role="imag"),
+        WireField(11, "complete", "bool"),
+    )
+
 
 class Detection(NamedTuple):
     """One detected obstacle of one radar: range [m], azimuth [rad, radar frame, + clockwise].
@@ -112,6 +185,10 @@ class Detection(NamedTuple):
     score: float
     power: float  # profile magnitude at the bin, normalised to the frame's max [-]
 
+    WIRE = (WireField(1, "bin", "uint32"), WireField(2, "range_m", "double"),
+            WireField(3, "azimuth_rad", "double"), WireField(4, "score", "double"),
+            WireField(5, "power", "double"))
+
 
 @dataclass(frozen=True)
 class Detections:
@@ -125,6 +202,10 @@ class Detections:
     t_publish_ns: int
     detector: str
     detections: tuple[Detection, ...] = ()
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "radar_id", "string"), *_stamps(2), WireField(5, "detector", "string"),
+        WireField(6, "detections", Detection, repeated=True))
 
 
 @dataclass(frozen=True)
@@ -145,6 +226,11 @@ class ObstacleMap:
     increment_rad: float = 2.0 * np.pi / N_SECTORS
     angle_offset_rad: float = 0.0
 
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        *_stamps(1), WireField(4, "distances_m", "double", repeated=True, array=True),
+        WireField(5, "min_range_m", "double"), WireField(6, "max_range_m", "double"),
+        WireField(7, "increment_rad", "double"), WireField(8, "angle_offset_rad", "double"))
+
 
 @dataclass(frozen=True)
 class VehicleState:
@@ -163,6 +249,14 @@ class VehicleState:
     armed: bool = False
     position_ned_m: tuple[float, float, float] | None = None  # [m] local NED from the origin
 
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        *_stamps(1), WireField(4, "roll_rad", "double"), WireField(5, "pitch_rad", "double"),
+        WireField(6, "yaw_rad", "double"),
+        WireField(7, "has_altitude", "bool", path="altitude_agl_m", role="present"),
+        WireField(8, "altitude_agl_m", "double", role="optional"),
+        WireField(9, "armed", "bool"),
+        WireField(10, "position_ned_m", "double", repeated=True, length=3))
+
 
 @dataclass(frozen=True)
 class Labels:
@@ -177,4 +271,100 @@ class Labels:
     t_publish_ns: int
     bins: tuple[int, ...] = ()
     source: str = ""  # "sim" | "reviewer" | free text
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "radar_id", "string"), *_stamps(2),
+        WireField(5, "bins", "uint32", repeated=True), WireField(6, "source", "string"))
+
+
+@dataclass(frozen=True)
+class MavlinkTx:
+    """One MAVLink packet the bridge sent (its bytes as on the wire), for the log."""
+
+    MESSAGE_VERSION: ClassVar[int] = 1
+
+    seq: int
+    t_sample_ns: int  # an OBSTACLE_DISTANCE: its map's sample time; else when it was sent
+    t_publish_ns: int
+    msg_name: str
+    packet: bytes
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        *_stamps(1), WireField(4, "msg_name", "string"), WireField(5, "packet", "bytes"))
+
+
+@dataclass(frozen=True)
+class FrameTiming:
+    """When a radar frame arrived and how long the pipeline took to its OBSTACLE_DISTANCE."""
+
+    MESSAGE_VERSION: ClassVar[int] = 1
+
+    radar_id: str
+    seq: int
+    t_sample_ns: int
+    t_publish_ns: int
+    arrival_ns: int  # when the frame was read from the source [ns, the service's clock]
+    latency_ns: int  # from arrival to the end of the bridge step [ns]
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "radar_id", "string"), *_stamps(2), WireField(5, "arrival_ns", "int64"),
+        WireField(6, "latency_ns", "int64"))
+
+
+@dataclass(frozen=True)
+class NlosTarget:
+    """A target located out of line of sight: plan position [m], its T level and the cell's
+    threshold (`avoid.multipath.tracker`)."""
+
+    x_m: float
+    y_m: float
+    t_level: float
+    threshold: float
+    confirmed: bool
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "x_m", "double"), WireField(2, "y_m", "double"),
+        WireField(3, "t_level", "double"), WireField(4, "threshold", "double"),
+        WireField(5, "confirmed", "bool"))
+
+
+@dataclass(frozen=True)
+class NlosTargets:
+    """The NLOS targets of one frame (``seq`` and stamps are the frame's)."""
+
+    MESSAGE_VERSION: ClassVar[int] = 1
+
+    seq: int
+    t_sample_ns: int
+    t_publish_ns: int
+    method: str
+    targets: tuple[NlosTarget, ...] = ()
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        *_stamps(1), WireField(4, "method", "string"),
+        WireField(5, "targets", NlosTarget, repeated=True))
+
+
+@dataclass(frozen=True)
+class Status:
+    """A node's status line or event, for the log and the live view."""
+
+    MESSAGE_VERSION: ClassVar[int] = 1
+
+    seq: int
+    t_sample_ns: int
+    t_publish_ns: int
+    node: str
+    level: str  # "info" | "warning" | "error"
+    text: str
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        *_stamps(1), WireField(4, "node", "string"), WireField(5, "level", "string"),
+        WireField(6, "text", "string"))
+
+
+#: Every message on the wire, nested ones included, by its protobuf name (`service.wire`).
+MESSAGES: dict[str, type] = {cls.__name__: cls for cls in (
+    RadarConfig, RadarFrame, Detection, Detections, ObstacleMap, VehicleState, MavlinkTx,
+    Labels, FrameTiming, NlosTarget, NlosTargets, Status)}
 

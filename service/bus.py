@@ -51,11 +51,10 @@ class Bus:
 
     def publish(self, name: str, message, radar_id: str = "radar0") -> None:
         """Encode and put ``message`` on topic ``name``."""
-        message_type = TOPICS[name].message_type
-        if message_type in ("MavlinkTx", "Status"):
-            payload = message  # already bytes (wire.encode_raw)
-        else:
-            _, payload = wire.encode(message)
+        message_type, payload = wire.encode(message)
+        if message_type != TOPICS[name].message_type:
+            raise InputError(f"topic {name} carries {TOPICS[name].message_type}, "
+                             f"not {message_type}")
         self.put(key(name, radar_id), message_type, payload)
 
     def put(self, k: str, message_type: str, payload: bytes) -> None:

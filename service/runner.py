@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from avoid.errors import RadarAvoidError
-from avoid.frames import Mount, ObstacleMap, RadarConfig
+from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.ratewatch import RateWatch
@@ -250,17 +250,16 @@ class Pipeline:
             labels = self._side("labels", labels_of, frame) if labels_of is not None else None
             if labels is not None:
                 self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
-            self._emit_raw(key("timing", frame.radar_id), "FrameTiming", frame.seq,
-                           radar_id=frame.radar_id, t_sample_ns=frame.t_sample_ns,
-                           t_publish_ns=self.clock(), arrival_ns=arrival, latency_ns=latency_ns)
+            self._emit("timing", FrameTiming(frame.radar_id, frame.seq, frame.t_sample_ns,
+                                             self.clock(), arrival, latency_ns), frame.radar_id)
             self._emit("obstacles", obstacle_map)
         for name, packet in sent:
             self._tx_seq += 1
             # an OBSTACLE_DISTANCE is stamped with its map's sample time (its time_usec)
             t_sample = (obstacle_distance_time_usec(packet) * 1000
                         if name == "OBSTACLE_DISTANCE" else self.clock())
-            self._emit_raw(key("mavlink_tx"), "MavlinkTx", self._tx_seq, msg_name=name,
-                           packet=packet, t_sample_ns=t_sample, t_publish_ns=self.clock())
+            self._emit("mavlink_tx", MavlinkTx(self._tx_seq, t_sample, self.clock(), name,
+                                               packet))
         if state is not None:
             self._emit("vehicle", state)
         return obstacle_map
@@ -301,15 +300,6 @@ class Pipeline:
                 log_time_ns=log_time_ns, publish_time_ns=publish_time_ns,
                 sequence=sequence & 0xFFFFFFFF))
 
-    def _emit_raw(self, k: str, message_type: str, seq: int, **fields) -> None:
-        """A message without a dataclass (FrameTiming, MavlinkTx) on key ``k``: on Zenoh and
-        in the log."""
-        if self.bus is None and self.logger is None:
-            return
-        payload = wire.encode_raw(message_type, seq=seq, **fields)
-        self._publish(k, message_type, payload, log_time_ns=self.clock(),
-                      publish_time_ns=int(fields["t_publish_ns"]), sequence=seq)
-
     def _with_openings(self, detections, nlos):
         """The detections plus the obstacles of the opening rule (`opening_detections`)."""
         from avoid.multipath.tracker import opening_detections
@@ -326,10 +316,7 @@ class Pipeline:
             return
         now = self.clock()
         self._status_seq += 1
-        payload = wire.encode_raw("Status", seq=self._status_seq, t_sample_ns=now,
-                                  t_publish_ns=now, node=node, level=level, text=text)
-        self._publish(key("status"), "Status", payload, log_time_ns=now, publish_time_ns=now,
-                      sequence=self._status_seq)
+        self._emit("status", Status(self._status_seq, now, now, node, level, text))
 
     def _emit(self, name: str, message, radar_id: str = "radar0") -> None:
         """Encode once; put on Zenoh and write to the log, the very same bytes."""

@@ -21,34 +21,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
 from avoid.errors import InputError
-from avoid.frames import Detection, RadarConfig, RadarFrame
-
-
-@dataclass(frozen=True)
-class NlosTarget:
-    """A located target: plan position [m], its T level and the cell's threshold."""
-
-    x_m: float
-    y_m: float
-    t_level: float
-    threshold: float
-    confirmed: bool
-
-
-@dataclass(frozen=True)
-class NlosTargets:
-    """The NLOS targets of one frame (``seq`` and stamps are the frame's)."""
-
-    seq: int
-    t_sample_ns: int
-    t_publish_ns: int
-    method: str
-    targets: tuple[NlosTarget, ...] = ()
+from avoid.frames import Detection, NlosTarget, NlosTargets, RadarConfig, RadarFrame
 
 
 class NlosNode:

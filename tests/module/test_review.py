@@ -18,7 +18,8 @@ import pytest
 from mcap.reader import make_reader
 
 from avoid.cli import main
-from avoid.frames import Detection, Detections, Labels, ObstacleMap, RadarConfig, RadarFrame
+from avoid.frames import (Detection, Detections, FrameTiming, Labels, MavlinkTx, ObstacleMap,
+                          RadarConfig, RadarFrame, Status)
 from mavlink.bridge import FRESH_TEXT, STALE_TEXT
 from replay import review
 from replay.logger import McapLogger
@@ -113,9 +114,8 @@ def write_flight(directory, *, rotate_s=3600.0, with_labels=True, with_frames=Tr
         if with_labels:
             put(topics.key("labels", RID),
                 *wire.encode(Labels(RID, seq, t, t, (LABEL_BIN,), "sim")), t + 2, seq)
-        put(topics.key("timing", RID), "FrameTiming",
-            wire.encode_raw("FrameTiming", radar_id=RID, seq=seq, t_sample_ns=t,
-                            t_publish_ns=t + 3, arrival_ns=t, latency_ns=latency_ns(i)), t + 3, seq)
+        put(topics.key("timing", RID),
+            *wire.encode(FrameTiming(RID, seq, t, t + 3, t, latency_ns(i))), t + 3, seq)
         d = np.full(72, np.inf)
         d[36:] = np.nan
         d[2] = nearest_m(i)
@@ -137,15 +137,13 @@ def write_flight(directory, *, rotate_s=3600.0, with_labels=True, with_frames=Tr
             expected[{"OBSTACLE_DISTANCE": "od", "HEARTBEAT": "hb", "STATUSTEXT": "st"}[name]] += 1
             if name == "STATUSTEXT":
                 expected["stale_t" if pkt == stale else "fresh_t"] = t + 5
-            put(topics.key("mavlink_tx"), "MavlinkTx",
-                wire.encode_raw("MavlinkTx", seq=tx_seq, t_sample_ns=t, t_publish_ns=t,
-                                msg_name=name, packet=pkt), t + 5, tx_seq)
+            put(topics.key("mavlink_tx"), *wire.encode(MavlinkTx(tx_seq, t, t, name, pkt)),
+                t + 5, tx_seq)
         if i in (10, 25, 50):
             status_t.append(t + 6)
     for seq, t in zip(STATUS_SEQS, status_t or [T0_NS, T0_NS + 1, T0_NS + 2]):
-        put(topics.key("status"), "Status",
-            wire.encode_raw("Status", seq=seq, t_sample_ns=t, t_publish_ns=t, node="runner",
-                            level="info", text=f"status {seq}"), t, seq)
+        put(topics.key("status"),
+            *wire.encode(Status(seq, t, t, "runner", "info", f"status {seq}")), t, seq)
     lg.close()
     return list(lg.paths), expected
 

@@ -18,8 +18,8 @@ from mcap_protobuf.decoder import DecoderFactory
 import replay.logger as logger_mod
 from avoid import __version__
 from avoid.errors import InputError
-from avoid.frames import Detection, Detections, Labels, ObstacleMap, VehicleState
-from avoid.multipath.tracker import NlosTarget, NlosTargets
+from avoid.frames import (Detection, Detections, FrameTiming, Labels, MavlinkTx, NlosTarget,
+                          NlosTargets, ObstacleMap, Status, VehicleState)
 from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
 from service import topics, wire
@@ -62,18 +62,16 @@ def messages(n_each):
                 (topics.key("obstacles"), *wire.encode(omap), seq),
                 (topics.key("vehicle"), *wire.encode(veh), seq),
                 (topics.key("mavlink_tx"), "MavlinkTx",
-                 wire.encode_raw("MavlinkTx", seq=seq, msg_name="OBSTACLE_DISTANCE",
-                                 packet=bytes([seq % 256]) * 20), seq),
+                 wire.encode(MavlinkTx(seq, 0, 0, "OBSTACLE_DISTANCE",
+                                       bytes([seq % 256]) * 20))[1], seq),
                 (topics.key("labels"), *wire.encode(Labels("radar0", seq, seq, seq, (4, 9), "sim")),
                  seq),
                 (topics.key("timing"), "FrameTiming",
-                 wire.encode_raw("FrameTiming", seq=seq, radar_id="radar0", t_sample_ns=seq,
-                                 arrival_ns=seq + 5, latency_ns=1_500_000), seq),
+                 wire.encode(FrameTiming("radar0", seq, seq, 0, seq + 5, 1_500_000))[1], seq),
                 (topics.key("nlos"), *wire.encode(NlosTargets(seq, seq, seq, "mpf", (
                     NlosTarget(7.0, 2.5, 30.0, 12.0, seq % 2 == 0),))), seq),
                 (topics.key("status"), "Status",
-                 wire.encode_raw("Status", seq=seq, node="detector", level="info",
-                                 text=f"ok {seq}"), seq)]
+                 wire.encode(Status(seq, 0, 0, "detector", "info", f"ok {seq}"))[1], seq)]
     return out
 
 
@@ -345,8 +343,7 @@ def test_log_lines_across_rotations_never_touch_a_closing_file(tmp_path, capsys)
         rng = np.random.default_rng(0)
         for k in range(200):
             text = rng.bytes(500).hex()  # incompressible, so the files grow and rotate
-            payload = _wire.encode_raw("Status", seq=1, t_sample_ns=1, t_publish_ns=1,
-                                       node="n", level="info", text=text)
+            payload = _wire.encode(Status(1, 1, 1, "n", "info", text))[1]
             lg.write("avoid/status", "Status", payload, log_time_ns=k, publish_time_ns=k)
             logging.getLogger("radar_avoid.test").info("line %d", k)
     finally:
@@ -380,8 +377,7 @@ def test_a_full_disk_at_rotation_leaves_no_empty_file(tmp_path, monkeypatch):
     t = [0]
     lg = rl.McapLogger(tmp_path, chunk_size=4096, rotate_s=1.0, fsync=False, retry_s=1.0,
                        clock=lambda: t[0])
-    payload = _wire.encode_raw("Status", seq=1, t_sample_ns=1, t_publish_ns=1, node="n",
-                               level="info", text="ok")
+    payload = _wire.encode(Status(1, 1, 1, "n", "info", "ok"))[1]
     lg.write("avoid/status", "Status", payload, log_time_ns=0, publish_time_ns=0)
     real_start = rl.Writer.start
 

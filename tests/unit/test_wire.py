@@ -1,13 +1,19 @@
-"""Protobuf payloads: every message round-trips exactly; garbage is an InputError; the bus
-drops what does not decode and keeps going."""
+"""Protobuf payloads: every message round-trips exactly; the codec is derived from the contract
+(`avoid.frames` ``WIRE`` tables) and a new message needs only its dataclass and a topic row;
+garbage is an InputError; the bus drops what does not decode and keeps going."""
+
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import pytest
 
 from avoid.errors import InputError
-from avoid.frames import Detection, Detections, Labels, ObstacleMap, VehicleState
+from avoid.frames import (MESSAGES, Detection, Detections, FrameTiming, Labels, MavlinkTx,
+                          ObstacleMap, Status, VehicleState, WireField)
 from radar_driver.sim.simulator import Simulator
-from service import wire
+from service import topics, wire
 from service.bus import Bus, zenoh_config
 
 
@@ -29,11 +35,80 @@ def test_round_trips():
         assert wire.decode(*wire.encode(v)) == v
     for labels in (Labels("front", 7, 100, 101, (3, 17, 200), "sim"), Labels("r", 1, 2, 3)):
         assert wire.decode(*wire.encode(labels)) == labels
-    from avoid.multipath.tracker import NlosTarget, NlosTargets
+    from avoid.frames import NlosTarget, NlosTargets
 
     nlos = NlosTargets(4, 5, 6, "slc", (NlosTarget(7.125, 2.375, 31.5, 12.25, True),
                                         NlosTarget(6.5, 9.0, 13.0, 12.25, False)))
     assert wire.decode(*wire.encode(nlos)) == nlos
+
+
+def test_the_messages_that_once_had_no_dataclass_round_trip():
+    for message in (MavlinkTx(3, 10, 11, "OBSTACLE_DISTANCE", b"\xfd\x00\x01"),
+                    FrameTiming("front", 4, 10, 12, 11, 1_500_000),
+                    Status(5, 10, 10, "runner", "info", "frames 30 (30.0/s)")):
+        assert wire.decode(*wire.encode(message)) == message
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGES))
+def test_every_message_has_every_attribute_on_the_wire_once(name):
+    # Given a message of the contract
+    cls = MESSAGES[name]
+    attrs = ([f.name for f in dataclasses.fields(cls)] if dataclasses.is_dataclass(cls)
+             else list(cls._fields))
+    # When its WIRE table is read
+    numbers = [w.number for w in cls.WIRE]
+    carried = {(w.path or w.name).split(".")[0] for w in cls.WIRE if w.role != "derived"}
+    # Then every attribute travels, each field number once, and the schema has the same numbers
+    assert carried == set(attrs)
+    assert len(set(numbers)) == len(numbers) and min(numbers) >= 1
+    schema = {f.number: f.name for f in wire.PROTO[name].DESCRIPTOR.fields}
+    assert schema == {w.number: w.name for w in cls.WIRE}
+
+
+def test_every_topic_names_a_message_of_the_contract():
+    assert {t.message_type for t in topics.TOPICS.values()} <= set(MESSAGES)
+
+
+@dataclass(frozen=True)
+class BatteryState:
+    """The example of docs/ARCHITECTURE.md, "Where to add a message": a dataclass with its
+    WIRE table is all the codec needs."""
+
+    seq: int
+    t_sample_ns: int
+    t_publish_ns: int
+    voltage_v: float
+    remaining: tuple[float, ...] = ()  # per cell [0..1]
+
+    WIRE: ClassVar[tuple[WireField, ...]] = (
+        WireField(1, "seq", "uint64"), WireField(2, "t_sample_ns", "int64"),
+        WireField(3, "t_publish_ns", "int64"), WireField(4, "voltage_v", "double"),
+        WireField(5, "remaining", "float", repeated=True))
+
+
+def test_a_new_message_is_a_dataclass_and_a_topic_row():
+    # Given the contract plus one new dataclass, and its topic row
+    codec = wire.Codec([*MESSAGES.values(), BatteryState])
+    row = topics.Topic("avoid/battery", "BatteryState", 1.0, True, "fifo")
+    # When it is encoded and decoded by the derived codec
+    message = BatteryState(1, 2, 3, 15.25, (0.5, 0.75))
+    message_type, payload = codec.encode(message)
+    # Then it round-trips, under the row's type, beside the others in one schema file
+    assert message_type == row.message_type and codec.decode(message_type, payload) == message
+    assert codec.schema_name(message_type) == "radar_avoid.BatteryState"
+    assert {"BatteryState", "RadarFrame"} <= {m.name for m in codec.file_descriptor.message_type}
+
+
+def test_a_table_that_reuses_a_number_is_refused():
+    @dataclass(frozen=True)
+    class Broken:
+        a: int
+        b: int
+        WIRE: ClassVar[tuple[WireField, ...]] = (WireField(1, "a", "int64"),
+                                                 WireField(1, "b", "int64"))
+
+    with pytest.raises(InputError, match="used twice"):
+        wire.Codec([Broken])
 
 
 def test_fast_frame_encoding_is_the_message_protobuf_would_write():
