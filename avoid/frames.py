@@ -9,8 +9,8 @@ Each message class lists its protobuf fields in ``WIRE`` (`WireField`: number, p
 type); the numbers are frozen, because every log already written uses them: a field may be
 added with a new number, never renumbered or given another type
 (tests/unit/test_golden_log.py reads a log of every message type written before). `MESSAGES`
-is the registry `service.wire` derives the schemas and the codec from, and the topic table
-(`service.topics`) the only other place that names a message. Adding a message: a dataclass
+is the registry `avoid.wire` derives the schemas and the codec from, and the topic table
+(`avoid.topics`) the only other place that names a message. Adding a message: a dataclass
 here with its ``WIRE``, an entry in `MESSAGES`, a row in the topic table (docs/ARCHITECTURE.md).
 """
 
@@ -363,7 +363,7 @@ class Status:
         WireField(6, "text", "string"))
 
 
-#: Every message on the wire, nested ones included, by its protobuf name (`service.wire`).
+#: Every message on the wire, nested ones included, by its protobuf name (`avoid.wire`).
 MESSAGES: dict[str, type] = {cls.__name__: cls for cls in (
     RadarConfig, RadarFrame, Detection, Detections, ObstacleMap, VehicleState, MavlinkTx,
     Labels, FrameTiming, NlosTarget, NlosTargets, Status)}

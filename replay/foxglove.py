@@ -3,7 +3,7 @@
 Pure conversions to serialized protobuf of the official Foxglove schemas
 (``foxglove_schemas_protobuf``); no file I/O, no Zenoh. The logger writes each payload on its
 topic below with the schema of `SCHEMAS` (schema name = message type name, encoding
-``"protobuf"``), beside the native channels of `service.wire`.
+``"protobuf"``), beside the native channels of `avoid.wire`.
 
 ======================  ============================  ==========================
 topic                   schema                        made by

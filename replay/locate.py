@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from avoid.errors import InputError
+from replay.progress import tty_progress
 
 METHODS = ("mpf", "slc")
 
@@ -147,7 +148,6 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
 
 
 def run_cli(args) -> int:
-    from avoid.cli import tty_progress
     from avoid.frames import RadarConfig
     from avoid.multipath.plan import load_plan
 

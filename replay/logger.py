@@ -1,7 +1,7 @@
 """Flight logger: Zenoh payloads -> rotating, crash-tolerant MCAP files.
 
 The payload bytes of every message are written untouched (they already are the protobuf of
-`service.wire`), one MCAP channel per Zenoh key and one schema per message type. Files are
+`avoid.wire`), one MCAP channel per Zenoh key and one schema per message type. Files are
 ``<directory>/<prefix>-<UTC %Y%m%dT%H%M%SZ>-<n>.mcap``; ``n`` counts the files of one logger
 (and is bumped past any existing file, which is never overwritten).
 
@@ -27,7 +27,7 @@ from mcap.writer import CompressionType, Writer
 import avoid
 from avoid.errors import InputError
 from replay import foxglove
-from service import wire
+from avoid import wire
 
 try:  # the compression the installed extras allow, best first
     import zstandard  # noqa: F401
@@ -197,7 +197,7 @@ class McapLogger:
         key : str
             Zenoh key: the MCAP topic; its channel is created on first use.
         message_type : str
-            A message type of `service.wire` (e.g. ``"RadarFrame"``) or a Foxglove schema of
+            A message type of `avoid.wire` (e.g. ``"RadarFrame"``) or a Foxglove schema of
             `replay.foxglove` (``"foxglove.LaserScan"``), the same for every message of one
             key.
         payload : bytes

@@ -31,7 +31,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 from avoid.errors import InputError
-from service import wire
+from avoid import wire
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."

@@ -31,7 +31,8 @@ from mavlink.encode import (
     packet_payload,
 )
 from replay.reader import LogError, expand_paths, open_log
-from service import wire
+from avoid import wire
+from replay.progress import tty_progress
 
 TX_TOPIC = "avoid/mavlink/tx"
 
@@ -200,7 +201,6 @@ def config_of_log(path, config_file=None, overrides=(), detector=None):
 def run_cli(args) -> int:
     """`avoid replay`: print the comparison; exit status 1 when the recording's own detector
     and config give different OBSTACLE_DISTANCE payloads (a regression), else 0."""
-    from avoid.cli import tty_progress
 
     paths = expand_paths(args.logs)
     cfg = config_of_log(paths[0], args.config, args.set, args.detector)

@@ -32,6 +32,7 @@ import numpy as np
 
 from avoid.errors import DatasetError, InputError
 from replay.reader import LogError, expand_paths, open_log, open_logs
+from replay.progress import tty_progress
 
 __all__ = [
     "BASELINE_SPEC", "OD_GAP_S", "Flight", "RadarTrack", "add_labels", "format_summary",
@@ -137,7 +138,6 @@ def _mavlink_parser():
 
 
 def _review_progress(what: str):
-    from avoid.cli import tty_progress
 
     return tty_progress(f"review: {what}")
 
@@ -171,7 +171,7 @@ def read_flight(paths, *, progress: Callable[[int, int], None] | None = None) ->
 
 
 def _read(logs, progress) -> Flight:
-    from service import wire
+    from avoid import wire
 
     topics: dict[str, str] = {}
     for lg in logs:
@@ -1085,7 +1085,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
 
     from avoid.frames import Labels
     from replay.logger import COMPRESSION
-    from service import topics, wire
+    from avoid import topics, wire
 
     src, dst = Path(log_path), Path(out_path)
     if dst.exists():

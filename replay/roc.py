@@ -26,6 +26,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.optimize import linear_sum_assignment
 
 from avoid.errors import DatasetError, InputError
+from replay.progress import tty_progress
 
 PFA_LEVELS = (0.0025, 0.005, 0.01)
 PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
@@ -553,7 +554,7 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
         have different numbers of bins.
     """
     from replay.reader import LogError, expand_paths, open_log, require_topics
-    from service import wire
+    from avoid import wire
 
     files = expand_paths(paths)
     frame_type = wire.PROTO["RadarFrame"]
@@ -612,7 +613,6 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
     if logs:
         if any(pair) or args.dataset is not None:
             raise InputError("give log files, or --dataset DIR, or --profiles P --labels L")
-        from avoid.cli import tty_progress
 
         progress = tty_progress("roc: reading logs")
         profiles, labels, info = load_log_inputs(logs, progress)

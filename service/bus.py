@@ -15,8 +15,8 @@ import time
 from typing import Iterable
 
 from avoid.errors import InputError, RadarAvoidError
-from service import wire
-from service.topics import TOPICS, key
+from avoid import wire
+from avoid.topics import TOPICS, key
 
 log = logging.getLogger("radar_avoid.bus")
 
@@ -35,7 +35,7 @@ class BusError(RadarAvoidError):
 
 
 class Bus:
-    """Publish and subscribe our messages by topic name (`service.topics.TOPICS`)."""
+    """Publish and subscribe our messages by topic name (`avoid.topics.TOPICS`)."""
 
     def __init__(self, listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
         import zenoh

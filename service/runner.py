@@ -26,9 +26,9 @@ from avoid.obstacles import ObstacleParams
 from avoid.ratewatch import RateWatch
 from avoid.sectors import SectorMapper, SectorParams
 from mavlink.encode import obstacle_distance_time_usec
-from service import wire
+from avoid import wire
 from service.config import Config, noise_kind, resolve_threshold, with_threshold
-from service.topics import key
+from avoid.topics import key
 
 log = logging.getLogger("radar_avoid.service")
 

@@ -36,6 +36,7 @@ from avoid.errors import InputError
 from avoid.multipath.plan import PlanError
 from avoid.multipath.raytrace import PathTable
 from avoid.multipath.received import RangeModel
+from avoid.multipath.sizes import bases_nbytes
 
 __all__ = [
     "ResolvedPaths",
@@ -390,13 +391,6 @@ class CellBases:
         """Bytes of the precomputed state (equal to :func:`bases_nbytes`)."""
         return int(sum(getattr(self, k).nbytes for k in (
             "cells_m", "n_paths", "bins", "gain", "slc_bins", "qh", "u")))
-
-
-def bases_nbytes(n_cells: int, n_bins: int, m: int, dtype=np.complex64) -> int:
-    """Bytes of the :class:`CellBases` of ``n_cells`` cells, N = ``n_bins``, M = ``m``."""
-    isz = np.dtype(dtype).itemsize
-    c, n, m = int(n_cells), int(n_bins), max(int(m), 1)
-    return c * (n * m * isz + m * m * isz + m * (8 + 8 + 8) + 4 + 16)
 
 
 def build_bases(paths: ResolvedPaths, n_paths=None, dtype=np.complex64,

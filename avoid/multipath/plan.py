@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from avoid.errors import InputError
+from avoid.multipath import sizes
 from avoid.multipath.images import Wall
 
 __all__ = [
@@ -325,13 +326,11 @@ def estimate_bytes(plan: Plan, n_bins: int | None = None,
         of the allocating code (the table's is an upper bound: it is padded to the largest
         path count found, at most ``max_paths``); ``trace_workspace`` is an estimate.
     """
-    from avoid.multipath import detect, raytrace  # circular at import time
-
     m = plan.n_columns if n_columns is None else int(n_columns)
     n = plan.n_bins if n_bins is None else int(n_bins)
-    table = raytrace.table_nbytes(plan.n_cells, plan.max_paths, plan.max_bounces)
-    work = raytrace.trace_workspace_nbytes(plan)
-    bases = detect.bases_nbytes(plan.n_cells, n, min(m, plan.max_paths), np.complex64)
+    table = sizes.table_nbytes(plan.n_cells, plan.max_paths, plan.max_bounces)
+    work = sizes.trace_workspace_nbytes(plan)
+    bases = sizes.bases_nbytes(plan.n_cells, n, min(m, plan.max_paths), np.complex64)
     return {"path_table": table, "trace_workspace": work, "bases": bases,
             "total": table + work + bases}
 

@@ -41,18 +41,12 @@ from avoid.errors import InputError
 from avoid.frames import SPEED_OF_LIGHT_M_S
 from avoid.multipath.images import leg_geometry
 from avoid.multipath.plan import Plan
+from avoid.multipath.sizes import BLOCK_CELLS, table_nbytes, trace_workspace_nbytes
 
 __all__ = ["PathTable", "leg_sequences", "trace_points", "trace_grid", "table_nbytes",
            "trace_workspace_nbytes", "BLOCK_CELLS"]
 
-BLOCK_CELLS = 2048  # cells traced at once: bounds the ray-tracing workspace
 _MIN_LEG_M = 1e-6
-
-# bytes per stored path: length_m f8, gain f8, n_reflections i2, multiplicity i1,
-# departure_az_rad f8, arrival_az_rad f8, and out_walls, back_walls i2[max(B, 1)] each
-_PATH_FIXED_BYTES = 8 + 8 + 2 + 1 + 8 + 8
-# bytes per cell: count i4 and the cell centre f8[2]
-_CELL_BYTES = 4 + 16
 
 
 def leg_sequences(n_walls: int, max_bounces: int) -> list[tuple[int, ...]]:
@@ -74,35 +68,6 @@ def leg_sequences(n_walls: int, max_bounces: int) -> list[tuple[int, ...]]:
         level = [s + (w,) for s in level for w in range(n_walls) if not s or s[-1] != w]
         seqs += level
     return seqs
-
-
-def _n_sequences(n_walls: int, max_bounces: int) -> int:
-    total, level = 1, 1
-    for k in range(max_bounces):
-        level = level * (n_walls if k == 0 else n_walls - 1)
-        total += level
-    return total
-
-
-def table_nbytes(n_cells: int, max_paths: int, max_bounces: int) -> int:
-    """Bytes of a :class:`PathTable` of ``n_cells`` cells padded to ``max_paths`` paths."""
-    width = max(int(max_bounces), 1)
-    per_path = _PATH_FIXED_BYTES + 2 * 2 * width
-    return int(n_cells) * (int(max_paths) * per_path + _CELL_BYTES)
-
-
-def trace_workspace_nbytes(plan: Plan) -> int:
-    """Peak bytes of the temporary arrays of :func:`trace_grid` for one block of cells.
-
-    Per leg sequence and cell: length, gain, azimuth (f8 each) and validity (bool), plus the
-    reflection points of one leg; per kept pair and cell: gain, length, indexes (about 48 B).
-    """
-    b = min(plan.n_cells, BLOCK_CELLS)
-    s = _n_sequences(len(plan.walls), plan.max_bounces)
-    k = min(s, plan.max_paths + 1)
-    n_pairs = k * (k + 1) // 2
-    leg = s * b * (8 + 8 + 8 + 1) + b * (plan.max_bounces + 2) * 2 * 8 * 4
-    return int(leg + b * n_pairs * 48 + b * s * 8)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from avoid.errors import DatasetError, InputError
 from avoid.frames import RadarConfig
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
+from replay.progress import tty_progress
 
 __all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "run_cli"]
 
@@ -247,7 +248,6 @@ def load_dataset(directory) -> Dataset:
 
 
 def _progress():
-    from avoid.cli import tty_progress
 
     return tty_progress("sim: frames")
 

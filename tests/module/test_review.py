@@ -24,7 +24,7 @@ from mavlink.bridge import FRESH_TEXT, STALE_TEXT
 from replay import review
 from replay.logger import McapLogger
 from replay.reader import open_log
-from service import topics, wire
+from avoid import topics, wire
 
 T0_NS = 1_700_000_000_000_000_000
 PERIOD_NS = 33_333_333  # 30 frames/s

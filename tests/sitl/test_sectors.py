@@ -39,7 +39,7 @@ def sent_obstacle_distance(log_dir):
     """(log time [ns], fields) of every OBSTACLE_DISTANCE the service's log says it sent."""
     from mavlink.encode import decode_obstacle_distance_payload, packet_payload
     from replay.reader import open_logs
-    from service import wire
+    from avoid import wire
 
     out = []
     for log in open_logs([log_dir]):

@@ -89,7 +89,7 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
                 "avoid/obstacles", "avoid/status"} <= topics
         assert summary.statistics.message_count >= 30
         assert [a.name for a in reader.iter_attachments()] == ["config.toml"]
-        from service import wire
+        from avoid import wire
 
         texts = [wire.decode("Status", m.data).text
                  for _, _, m in reader.iter_messages(topics=["avoid/status"])]

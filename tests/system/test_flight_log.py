@@ -17,7 +17,7 @@ import pytest
 from avoid.cli import main
 from radar_driver.sim.simulator import Simulator
 from replay.reader import LogError, open_log, recover
-from service import wire
+from avoid import wire
 
 FRAMES = 150
 
@@ -177,7 +177,7 @@ def test_bad_logs_fail_in_one_line(tmp_path, capsys, flight):
 WRITER = r"""
 import sys, time
 from replay.logger import McapLogger
-from service import wire
+from avoid import wire
 from radar_driver.sim.simulator import Simulator
 frame = Simulator("aisle", seed=1, n_tx=2).frame(0)[0]
 _, payload = wire.encode(frame)

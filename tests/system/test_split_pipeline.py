@@ -91,7 +91,7 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     # and the logger node wrote every map it saw, as received: the same centimetres again
     from mcap.reader import make_reader
 
-    from service import wire
+    from avoid import wire
 
     logs = sorted(tmp_path.glob("*.mcap"))
     assert len(logs) == 1, logs

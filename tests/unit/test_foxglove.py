@@ -24,7 +24,7 @@ from avoid.errors import InputError
 from avoid.frames import Detection, Detections, Mount, ObstacleMap, RadarConfig
 from avoid.sectors import project_detections, rotation_rpy
 from replay import foxglove as fx
-from service import topics, wire
+from avoid import topics, wire
 
 POS_TOL_M = 1e-9
 ANGLE_TOL_RAD = 1e-12

@@ -22,7 +22,7 @@ from avoid.frames import (Detection, Detections, FrameTiming, Labels, MavlinkTx,
                           NlosTargets, ObstacleMap, Status, VehicleState)
 from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
-from service import topics, wire
+from avoid import topics, wire
 
 T0_NS = 1_700_000_000_000_000_000
 CONFIG_TOML = b'[detector]\nspec = "safa"\n'
@@ -330,7 +330,7 @@ def test_log_lines_across_rotations_never_touch_a_closing_file(tmp_path, capsys)
     from mcap.reader import make_reader
 
     from replay.logger import McapLogger, McapLogHandler
-    from service import wire as _wire
+    from avoid import wire as _wire
 
     # Given a logger rotating every few kB, with the service's log lines written into it
     lg = McapLogger(tmp_path, chunk_size=4096, rotate_bytes=20_000, fsync=False)
@@ -372,7 +372,7 @@ def test_a_full_disk_at_rotation_leaves_no_empty_file(tmp_path, monkeypatch):
     from mcap.reader import make_reader
 
     import replay.logger as rl
-    from service import wire as _wire
+    from avoid import wire as _wire
 
     t = [0]
     lg = rl.McapLogger(tmp_path, chunk_size=4096, rotate_s=1.0, fsync=False, retry_s=1.0,

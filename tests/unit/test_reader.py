@@ -12,7 +12,7 @@ from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
 from replay.reader import LogError, open_log, recover
 from replay.source import McapSource
-from service import wire
+from avoid import wire
 
 FRAME_TOPIC = "avoid/radar/front/frame"
 

@@ -13,7 +13,7 @@ from avoid.errors import InputError
 from avoid.frames import (MESSAGES, Detection, Detections, FrameTiming, Labels, MavlinkTx,
                           ObstacleMap, Status, VehicleState, WireField)
 from radar_driver.sim.simulator import Simulator
-from service import topics, wire
+from avoid import topics, wire
 from service.bus import Bus, zenoh_config
 
 

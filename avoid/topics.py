@@ -9,7 +9,7 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Topic:
     key: str  # Zenoh key expression; <id> is the radar id
-    message_type: str  # a message of service.wire
+    message_type: str  # a message of avoid.wire
     rate_hz: float  # nominal
     logged: bool
     queue: str  # "ring" (drop the oldest) | "fifo"
