@@ -162,6 +162,21 @@ class RadarSource(ABC):
             if frame is not None:
                 yield frame
 
+    # -- optional capabilities: what a source may do beyond frames (defaults: nothing) ----
+    def take_vehicle_states(self) -> list:
+        """The VehicleStates recorded with the frames read so far and not yet taken (a log
+        being replayed: `replay.source.McapSource`); [] for a live radar."""
+        return []
+
+    def on_vehicle(self, state) -> None:
+        """The autopilot's latest VehicleState (a simulator riding on the vehicle, ``follow=1``);
+        ignored by a real radar."""
+
+    def labels(self, frame: RadarFrame) -> Labels | None:
+        """The truth of ``frame``, the last frame read (the simulator's, or labels logged with
+        a replayed frame); None when the source has none."""
+        return None
+
     # -- for subclasses ------------------------------------------------------------------
     @abstractmethod
     def _open(self) -> None: ...

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from avoid.errors import RadarAvoidError
+from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
@@ -198,12 +198,9 @@ class Pipeline:
         frame = self.source.read_frame(timeout_s)
         arrival = self.clock()
         obstacle_map = detections = None
-        replayed_states = []
-        take_states = getattr(self.source, "take_vehicle_states", None)  # a log being replayed
-        if take_states is not None:
-            replayed_states = take_states()
-            for state in replayed_states:
-                self.sectors.on_vehicle(state)
+        replayed_states = self.source.take_vehicle_states()  # a log being replayed
+        for state in replayed_states:
+            self.sectors.on_vehicle(state)
         if frame is not None:
             if frame.config is not self._config_in:  # sources reuse one config object
                 self._config_in = frame.config
@@ -228,9 +225,7 @@ class Pipeline:
         state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
         if state is not None:
             self.sectors.on_vehicle(state)
-            on_vehicle = getattr(self.source, "on_vehicle", None)  # a simulator that follows
-            if on_vehicle is not None:
-                on_vehicle(state)
+            self.source.on_vehicle(state)  # a simulator that rides on the vehicle
         sent = self.bridge.take_sent() if self.bridge is not None else []
         if frame is not None:
             latency_ns = self.clock() - arrival
@@ -246,8 +241,7 @@ class Pipeline:
         if frame is not None:
             self._emit("frame", frame, frame.radar_id)
             self._emit("detections", detections, frame.radar_id)
-            labels_of = getattr(self.source, "labels", None)  # simulator truth, logged labels
-            labels = self._side("labels", labels_of, frame) if labels_of is not None else None
+            labels = self._side("labels", self.source.labels, frame)  # truth, logged labels
             if labels is not None:
                 self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
             self._emit("timing", FrameTiming(frame.radar_id, frame.seq, frame.t_sample_ns,
@@ -335,7 +329,6 @@ class Pipeline:
             self._side("foxglove views", self.views.on_message, message, t_ns)
 
 
-VIEW_SOURCES = ("RadarFrame", "Detections", "ObstacleMap")  # what FoxgloveViews draws
 
 
 class _Stop:
@@ -609,21 +602,21 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                         continue
                     seq, t_pub = 0, clock()
                     try:
-                        pb = wire.PROTO[message_type].FromString(payload)
-                        seq, t_pub = int(pb.seq), int(pb.t_publish_ns) or t_pub
-                    except Exception:  # protobuf's DecodeError: still logged, as received
-                        pass
+                        message = wire.decode(message_type, payload)
+                        seq, t_pub = int(message.seq), int(message.t_publish_ns) or t_pub
+                    except InputError:  # a payload that does not parse: logged as received
+                        message = None
                     if k in last_seq and seq > last_seq[k] + 1:
                         gaps[k] = gaps.get(k, 0) + seq - last_seq[k] - 1
                     last_seq[k] = seq
                     t_log = clock()
                     logger.write(k, message_type, payload, log_time_ns=t_log,
                                  publish_time_ns=t_pub, sequence=seq & 0xFFFFFFFF)
-                    if views is not None and message_type in VIEW_SOURCES:
+                    if views is not None and message is not None:
                         try:
-                            views.on_message(wire.decode(message_type, payload), t_log)
+                            views.on_message(message, t_log)
                         except RadarAvoidError:
-                            pass  # logged as received; no view of a payload that is broken
+                            pass  # logged as received; no view of a message it cannot draw
             finally:
                 logger.close()
                 if gaps or unknown:
