@@ -18,11 +18,14 @@ import pytest
 from mcap.reader import make_reader
 
 from avoid.cli import main
+from avoid.errors import InputError
 from avoid.frames import Detection, Detections, Labels, ObstacleMap, RadarConfig, RadarFrame
 from mavlink.bridge import FRESH_TEXT, STALE_TEXT
-from replay import review
+from replay.flight import read_flight
 from replay.logger import McapLogger
 from replay.reader import open_log
+from replay.review_plots import parse_at, plot_review
+from replay.summary import BASELINE_SPEC, format_summary, roc_of, summarize, to_json
 from service import topics, wire
 
 T0_NS = 1_700_000_000_000_000_000
@@ -177,7 +180,7 @@ def _no_nan(text):
 def test_summary_matches_what_was_written(flight):
     paths, exp = flight
     assert len(paths) >= 2  # the flight spans rotated files
-    s = review.summarize(paths)
+    s = summarize(paths)
     t_s = lambda ns: (ns - T0_NS) / 1e9  # noqa: E731
     assert s["frames"] == len(SEQS) == 60
     assert s["radar_ids"] == [RID] and s["metadata_radar_id"] == RID
@@ -216,18 +219,18 @@ def test_summary_matches_what_was_written(flight):
     assert s["labels"] == {"frames_labelled": 60, "frames": 60, "sources": {"sim": 60}}
     assert s["roc"]["frames"] == 60 and s["roc"]["radar_id"] == RID
     specs = [d["spec"] for d in s["roc"]["detectors"]]
-    assert specs[0].startswith("safa") and specs[-1] == review.BASELINE_SPEC
+    assert specs[0].startswith("safa") and specs[-1] == BASELINE_SPEC
     assert s["duration_s"] == pytest.approx(t_s(exp["last_t"]))
-    doc = _no_nan(review.to_json(s))
+    doc = _no_nan(to_json(s))
     assert doc["frames"] == 60
-    text = review.format_summary(s)
+    text = format_summary(s)
     assert "60 frames" in text and "2 dropped" in text and "1.00 m" in text
     assert "STATUSTEXT" in text and DETECTOR in text
 
 
 def test_summary_of_one_file_equals_rotated(flight, single):
-    a = review.summarize(flight[0])
-    b = review.summarize([single[0]])
+    a = summarize(flight[0])
+    b = summarize([single[0]])
     for key in ("frames", "dropped_frames", "latency_ms", "nearest_obstacle", "mavlink_sent",
                 "detections_per_frame", "labels", "sequence_gaps"):
         assert a[key] == b[key], key
@@ -269,7 +272,7 @@ def test_review_default_out_dir_next_to_log(single, capsys):
 
 def test_review_without_labels_has_no_roc(tmp_path, capsys):
     (path,), _ = write_flight(tmp_path / "nolab", with_labels=False)
-    s = review.summarize([path])
+    s = summarize([path])
     assert s["roc"] is None and s["labels"]["frames_labelled"] == 0
     assert main(["review", str(path), "--out", str(tmp_path / "o")]) == 0
     assert not (tmp_path / "o" / "roc.png").exists()
@@ -320,7 +323,7 @@ def test_label_npy_round_trip_copies_everything_else(single, tmp_path, capsys):
     with open_log(path) as a, open_log(out) as b:
         assert a.metadata == b.metadata and a.attachments == b.attachments
         assert b.counts[labels_key] == 60
-    s = review.summarize([out])
+    s = summarize([out])
     assert s["labels"]["sources"] == {"reviewer": 60}
 
 
@@ -413,11 +416,11 @@ def test_bad_input_is_one_line_and_status_2(single, tmp_path, capsys):
 
 
 def test_parse_at():
-    assert review.parse_at(None) is None
-    assert review.parse_at("0, 1.5,3") == [0.0, 1.5, 3.0]
+    assert parse_at(None) is None
+    assert parse_at("0, 1.5,3") == [0.0, 1.5, 3.0]
     for bad in ("", "x", "1,,2", "nan", "-1"):
-        with pytest.raises(review.InputError):
-            review.parse_at(bad)
+        with pytest.raises(InputError):
+            parse_at(bad)
 
 
 # --------------------------------------------------------------------------- a real run
@@ -433,7 +436,7 @@ def test_review_of_a_real_avoid_run(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     paths = sorted(logs.glob("*.mcap"))
     assert paths
-    s = review.summarize(paths)
+    s = summarize(paths)
     assert s["frames"] == 45 and s["dropped_frames"] == 0
     assert s["latency_ms"] is not None and s["latency_ms"]["frames"] == 45
     assert s["mavlink_sent"].get("OBSTACLE_DISTANCE", 0) > 0
@@ -441,7 +444,7 @@ def test_review_of_a_real_avoid_run(tmp_path):
     assert math.isfinite(s["nearest_obstacle"]["min_m"])
     if s["labels"]["frames_labelled"]:  # the simulator's truth is logged
         assert s["roc"] is not None and s["roc"]["frames"] == s["labels"]["frames_labelled"]
-    flight = review.read_flight(paths)
-    written = review.plot_review(flight, s, tmp_path / "plots", roc=review.roc_of(flight))
+    flight = read_flight(paths)
+    written = plot_review(flight, s, tmp_path / "plots", roc=roc_of(flight))
     for p in written:
         _png_ok(p)
