@@ -8,6 +8,7 @@ beamform    Bartlett and Capon beamformers over per-antenna range bins
 obstacles   detected bins -> clustered, interpolated obstacles
 multipath   floor plans, ray tracing, MPF/SLC detection and around-the-corner localisation
 sectors     obstacles of every radar + attitude -> the 72-sector map
+roc         the ROC metric of Safa et al. 2021 on arrays (matching, threshold sweep, P_D, P_FA)
 nodes       the pure node logic the service wires
 """
 

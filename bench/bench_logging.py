@@ -28,7 +28,8 @@ import numpy as np  # noqa: E402
 from avoid.frames import Labels, VehicleState  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
 from replay.reader import open_log  # noqa: E402
-from replay.roc import evaluate, load_log_inputs  # noqa: E402
+from avoid.roc import evaluate  # noqa: E402
+from replay.roc import load_log_inputs  # noqa: E402
 from service.config import load_config  # noqa: E402
 from service.runner import Pipeline, make_logger  # noqa: E402
 

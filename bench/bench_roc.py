@@ -1,4 +1,4 @@
-"""Benchmark of the ROC sweep (replay/roc.py): 8 families x >= 50 thresholds, 100 x 254 bins.
+"""Benchmark of the ROC sweep (avoid/roc.py): 8 families x >= 50 thresholds, 100 x 254 bins.
 
 Times scoring + `roc_curve` for ``ca go so os or tsln cha safa`` (train=10, guard=5) on
 simulated profiles with 10 labels per frame, against a baseline in the same process: the same
@@ -18,7 +18,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from avoid.detectors import score  # noqa: E402
-from replay.roc import (  # noqa: E402
+from avoid.roc import (  # noqa: E402
     _near_mask,
     check_labels,
     choose_thresholds,

@@ -145,7 +145,7 @@ def evaluate(build, seeds, step: int) -> dict:
 
 def detection(params: dict) -> dict:
     """P_D at P_FA <= 0.5 % of ``DETECTION_SPECS`` (make_results labels, first cal seed)."""
-    from replay.roc import evaluate as roc
+    from avoid.roc import evaluate as roc
 
     seed = CAL_SEEDS[0]
     sim = Simulator(make_scene("aisle", seed, **params), seed=seed, label_mode="peak",

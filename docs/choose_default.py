@@ -56,8 +56,8 @@ from avoid.detectors import score  # noqa: E402
 from avoid.detectors import thresholds as th  # noqa: E402
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from replay.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
-                        roc_curve)
+from avoid.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
+                       roc_curve)
 
 CANDIDATES = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=log", "peaks:mode=rel", "fused",
               "safa", "ca:peak=1", "go", "go:peak=1", "cha:m=0.4", "os")

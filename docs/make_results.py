@@ -34,7 +34,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "docs"))
 
 from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
-from replay.roc import evaluate, plot_roc  # noqa: E402
+from avoid.roc import evaluate  # noqa: E402
+from replay.roc import plot_roc  # noqa: E402
 
 WINDOWS = [(10, 5), (20, 10), (16, 4)]
 D_VALUES = [4, 9, 15]
@@ -114,7 +115,7 @@ def floor_cells(d: Path, specs: list[str]) -> tuple[list[str], list[str]]:
     to the zero vector scores 0 and is never detected, so no threshold reaches a higher P_D.
     """
     from avoid.detectors import score
-    from replay.roc import roc_curve
+    from avoid.roc import roc_curve
 
     ds = load_dataset(d)
     floor, ceiling = [], []

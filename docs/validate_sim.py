@@ -5,7 +5,7 @@
 
 Ground truth (``REAL``): P_D at P_FA <= 0.5 % and <= 1 % of eight detector specs on the paper's
 real AWR1443 data (100 indoor profiles, 1,095 visual labels, 10-17 per profile), scored with
-this repo's protocol (`replay.roc.evaluate`, 5-bin tolerance). Only those aggregate numbers,
+this repo's protocol (`avoid.roc.evaluate`, 5-bin tolerance). Only those aggregate numbers,
 the label count and what the paper says of its data are used; no real profile is read.
 
 Protocol:
@@ -53,7 +53,7 @@ sys.path.insert(0, str(ROOT))
 from avoid.detectors import score  # noqa: E402
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator, labeller_rng, observed_peaks  # noqa: E402
-from replay.roc import pd_at_pfa, roc_curve  # noqa: E402
+from avoid.roc import pd_at_pfa, roc_curve  # noqa: E402
 
 SCENE = "dense-aisle"
 FRAMES_PER_SEED = 25

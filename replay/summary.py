@@ -120,7 +120,7 @@ def _roc_track(flight: Flight) -> RadarTrack | None:
 
 def roc_of(flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,),
            tolerance: int = ROC_TOLERANCE) -> dict | None:
-    """`replay.roc.evaluate` of the labelled frames of the radar with the most labels, for the
+    """`avoid.roc.evaluate` of the labelled frames of the radar with the most labels, for the
     log's detector spec(s) and ``extra_specs``; None without labels.
 
     Profiles and labels are matched by frame seq; frames without a Labels message are left
@@ -129,7 +129,7 @@ def roc_of(flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,),
     Adds ``"radar_id"`` and ``"labelled_frames"`` (before thinning) to the result.
     """
     from avoid import detectors
-    from replay.roc import evaluate
+    from avoid.roc import evaluate
 
     tr = _roc_track(flight)
     if tr is None:

@@ -4,7 +4,7 @@ not fitted on (docs/fit_fused.py fits on dense-aisle seeds 7001-7040 only)."""
 import numpy as np
 
 from radar_driver.sim.simulator import Simulator
-from replay.roc import evaluate
+from avoid.roc import evaluate
 
 SPECS = ["safa:D=15,train=10,guard=5", "fused"]
 

@@ -1,4 +1,5 @@
-"""ROC protocol of section V-B of Safa et al. 2021 (replay/roc.py) and ``avoid roc``."""
+"""ROC protocol of section V-B of Safa et al. 2021 (avoid/roc.py) and ``avoid roc``
+(replay/roc.py)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,8 @@ import pytest
 from avoid.detectors import score
 from avoid.cli import main
 from avoid.errors import InputError
-from replay import roc
-from replay.roc import (
+from avoid.roc import (
+    PFA_LEVELS,
     _cluster_matched,
     check_labels,
     evaluate,
@@ -20,6 +21,7 @@ from replay.roc import (
     roc_curve,
     sweep_counts,
 )
+from replay.roc import plot_roc
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -146,7 +148,7 @@ def test_at_least_50_points_spanning_the_band_and_monotonic():
     assert np.all(np.diff(pfa) <= 0)  # a higher threshold never raises P_FA
     assert np.all(np.diff(pd) <= 0)
     assert pd[0] == 1.0 and pd[-1] == 0.0 and pfa[-1] == 0.0
-    for level in roc.PFA_LEVELS:  # each level reached exactly when ties allow
+    for level in PFA_LEVELS:  # each level reached exactly when ties allow
         assert np.isclose(pfa, level).any()
 
 
@@ -314,12 +316,12 @@ def test_cli_missing_labels_file(tmp_path, capsys):
 def test_plot_log_scale(tmp_path):
     profiles, labels = _tiny_dataset()
     path = tmp_path / "log.png"
-    roc.plot_roc(evaluate(profiles, labels, ["ca"]), path, log_x=True)
+    plot_roc(evaluate(profiles, labels, ["ca"]), path, log_x=True)
     assert path.read_bytes()[:8] == PNG_MAGIC
 
 
 def test_obstacle_level_counts_runs_as_obstacles_matched_one_to_one():
-    from replay.roc import evaluate, obstacle_roc_curve
+    from avoid.roc import evaluate, obstacle_roc_curve
 
     # one frame: a run 10..14 with peaks at 11 and 13 (two obstacles), a lone bin at 40, a
     # label at 12 and one at 60 that nothing detects

@@ -1,0 +1,466 @@
+"""ROC scoring of range-profile detectors against labelled bins (section V-B of Safa et al. 2021).
+
+A detection within ``tolerance`` bins (``|d - l| <= tolerance``, default 5) of a label can match
+it; matching is one-to-one and of maximum cardinality (Hungarian,
+`scipy.optimize.linear_sum_assignment`). A detection farther than ``tolerance`` from *every*
+label is a false alarm; an unmatched detection near a label is neither a hit nor a false alarm.
+
+- P_D = mean over the frames that have labels of (matched labels / labels). Frames without
+  labels are skipped in the P_D mean (their ratio is undefined) and counted in P_FA, where every
+  detection they hold is a false alarm.
+- P_FA = mean over all frames of (false alarms / bins).
+
+`roc_curve` sweeps the threshold over the scores of one detector; `evaluate` scores several
+detector specs and returns the JSON document of ``avoid roc``. Arrays in, numbers out: no
+file, no plot; `replay.roc` loads the logs and datasets, prints, plots (``avoid roc``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.optimize import linear_sum_assignment
+
+from avoid.errors import InputError
+
+__all__ = [
+    "FALSE_PER_FRAME_LEVELS", "PFA_LEVELS", "check_labels", "choose_thresholds", "evaluate",
+    "match_frame", "obstacle_roc_curve", "pd_at_false_per_frame", "pd_at_pfa", "roc_curve",
+    "sweep_counts",
+]
+
+PFA_LEVELS = (0.0025, 0.005, 0.01)
+PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
+FALSE_PER_FRAME_LEVELS = (0.1, 0.5, 1.0)
+
+
+def _as_bins(values, name: str) -> np.ndarray:
+    a = np.asarray(values)
+    if a.ndim != 1:
+        raise InputError(f"{name} must be a 1-D array of bin indexes, got shape {a.shape}")
+    if a.size and not np.issubdtype(a.dtype, np.integer):
+        if not np.issubdtype(a.dtype, np.floating) or not np.all(np.isfinite(a)) or np.any(
+            a != np.round(a)
+        ):
+            raise InputError(f"{name} must hold integer bin indexes, got {a[:5]!r}")
+    return a.astype(np.int64)
+
+
+def match_frame(detected_bins, label_bins, tolerance: int = 5) -> tuple[int, int]:
+    """Match the detections of one frame to its labels, as in section V-B of Safa et al. 2021.
+
+    Parameters
+    ----------
+    detected_bins : array_like of int, shape (n_detections,)
+        Bin indexes detected in the frame.
+    label_bins : array_like of int, shape (n_labels,)
+        Labelled bin indexes of the frame.
+    tolerance : int, optional
+        A detection ``d`` can match a label ``l`` when ``|d - l| <= tolerance`` (default 5).
+
+    Returns
+    -------
+    n_matched_labels : int
+        Size of a maximum one-to-one matching (Hungarian, `linear_sum_assignment` on a cost
+        matrix whose forbidden pairs cost more than any full set of allowed pairs).
+    n_false_alarms : int
+        Detections farther than ``tolerance`` from every label. An unmatched detection that
+        lies near a label is neither a hit nor a false alarm.
+
+    Examples
+    --------
+    >>> match_frame([10, 12, 40], [11], tolerance=5)
+    (1, 1)
+    """
+    d = _as_bins(detected_bins, "detected_bins")
+    lab = _as_bins(label_bins, "label_bins")
+    if d.size == 0:
+        return 0, 0
+    if lab.size == 0:
+        return 0, int(d.size)
+    dist = np.abs(lab[:, None] - d[None, :])
+    allowed = dist <= tolerance
+    n_fa = int(np.count_nonzero(~allowed.any(axis=0)))
+    if not allowed.any():
+        return 0, n_fa
+    forbidden_cost = float(tolerance) * min(lab.size, d.size) + 1.0
+    cost = np.where(allowed, dist.astype(np.float64), forbidden_cost)
+    rows, cols = linear_sum_assignment(cost)
+    return int(np.count_nonzero(allowed[rows, cols])), n_fa
+
+
+def _cluster_matched(label_bins, det_bins, tolerance: int) -> int:
+    """Maximum one-to-one matching of sorted labels and sorted detections (the size of the
+    Hungarian `match_frame` result), by a greedy pass.
+
+    Every label's window ``[l - tol, l + tol]`` has the same width, so ordering the windows by
+    their left ends orders them by their right ends too, and giving each window in turn the
+    leftmost free detection inside it is optimal (the exchange argument for matching points to
+    intervals sorted by right end). A detection skipped for being left of a window is left of
+    every later window as well, so one pointer suffices: O(labels + detections).
+    """
+    matched, j = 0, 0
+    dets = det_bins.tolist() if isinstance(det_bins, np.ndarray) else list(det_bins)
+    n_det = len(dets)
+    for lab in (label_bins.tolist() if isinstance(label_bins, np.ndarray) else label_bins):
+        while j < n_det and dets[j] < lab - tolerance:
+            j += 1
+        if j < n_det and dets[j] <= lab + tolerance:
+            matched += 1
+            j += 1
+    return matched
+
+
+def _check_scores_labels(scores, labels, tolerance) -> tuple[np.ndarray, list[np.ndarray]]:
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.size == 0:
+        raise InputError(f"scores must be a non-empty 2-D array [frames, bins], got {s.shape}")
+    if np.isnan(s).any():
+        f, b = np.argwhere(np.isnan(s))[0]
+        raise InputError(f"scores contain NaN (first at frame {f}, bin {b})")
+    n_frames, n_bins = s.shape
+    if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
+        raise InputError(f"tolerance must be a non-negative integer of bins, got {tolerance!r}")
+    labs = check_labels(labels, n_frames, n_bins)
+    if not any(lab.size for lab in labs):
+        raise InputError("no frame has a label: P_D is undefined")
+    return s, labs
+
+
+def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
+    """Check one 1-D array of integer bin indexes per frame, each in ``[0, n_bins)``.
+
+    Returns the labels as sorted int64 arrays; raises `InputError` naming the first bad frame.
+    """
+    try:
+        n_labels = len(labels)
+    except TypeError:
+        raise InputError("labels must be a sequence with one array of bin indexes per frame")
+    if n_labels != n_frames:
+        raise InputError(f"labels hold {n_labels} frames but the profiles hold {n_frames}")
+    out = []
+    for i, lab in enumerate(labels):
+        try:
+            a = _as_bins(lab, f"labels of frame {i}")
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"labels of frame {i}: {exc}") from None
+        if a.size and (a.min() < 0 or a.max() >= n_bins):
+            bad = a[(a < 0) | (a >= n_bins)][0]
+            raise InputError(f"labels of frame {i}: bin {bad} is outside 0..{n_bins - 1}")
+        out.append(np.sort(a))
+    return out
+
+
+def _near_mask(labels: list[np.ndarray], n_bins: int, tolerance: int) -> np.ndarray:
+    """Boolean [frames, bins]: the bin lies within ``tolerance`` of some label of its frame."""
+    near = np.zeros((len(labels), n_bins + 1), dtype=np.int32)
+    for f, lab in enumerate(labels):
+        if lab.size:
+            np.add.at(near[f], np.clip(lab - tolerance, 0, n_bins), 1)
+            np.add.at(near[f], np.clip(lab + tolerance + 1, 0, n_bins), -1)
+    return np.cumsum(near, axis=1)[:, :n_bins] > 0
+
+
+def _clusters(lab: np.ndarray, tolerance: int) -> list[np.ndarray]:
+    """Split sorted labels into groups whose windows overlap (gap <= 2 * tolerance)."""
+    if lab.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(lab) > 2 * tolerance) + 1
+    return np.split(lab, cuts)
+
+
+def choose_thresholds(scores, far_mask, n_points: int = 100) -> np.ndarray:
+    """Thresholds of the sweep, ascending and deduplicated, taken from the score distribution.
+
+    Three sets are pooled: (1) order statistics of the scores of the bins that can be false
+    alarms (``far_mask``), picked so that P_FA = (far scores > t) / scores.size takes values
+    log-spaced over 1e-3..2e-2 plus exactly the levels 0.0025, 0.005, 0.01 (max(50, 60% of
+    ``n_points``) targets, fewer where ties or too few far bins leave P_FA unreachable);
+    (2) quantiles of all pooled scores evenly over 0..1 (the rest of ``n_points``), so the curve
+    reaches P_D = 1 and P_FA = 0; (3) a threshold just below the lowest score (everything
+    detected) and the highest score (nothing detected). When ties leave fewer than ``n_points``
+    distinct thresholds, evenly spaced distinct score values are added until there are
+    ``n_points`` or no more distinct values.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    pooled = np.sort(s[np.isfinite(s)].ravel())
+    if pooled.size == 0:
+        raise InputError("scores hold no finite value: no threshold to sweep")
+    far = np.sort(s[far_mask & np.isfinite(s)])[::-1]
+    n_band = max(int(round(0.6 * n_points)), 50)
+    targets = np.concatenate(
+        [np.geomspace(PFA_BAND[0], PFA_BAND[1], n_band - len(PFA_LEVELS)), PFA_LEVELS]
+    )
+    n_fa = np.floor(targets * s.size + 1e-9).astype(np.int64)
+    band = far[n_fa[n_fa < far.size]]
+    spread = np.quantile(pooled, np.linspace(0.0, 1.0, max(n_points - n_band, 2)))
+    ends = [np.nextafter(pooled[0], -np.inf), pooled[-1]]
+    t = np.unique(np.concatenate([band, spread, ends]))
+    if t.size < n_points:
+        distinct = np.unique(np.concatenate([pooled, ends]))
+        if distinct.size > t.size:
+            pick = np.linspace(0, distinct.size - 1, min(n_points, distinct.size)).round()
+            t = np.unique(np.concatenate([t, distinct[pick.astype(np.int64)]]))
+    return t
+
+
+def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None):
+    """ROC points of one detector: P_D and P_FA of section V-B of Safa et al. 2021 per threshold.
+
+    A bin is detected where ``score > threshold``. P_D is the mean over the frames that have
+    labels of matched labels / labels (frames without labels are skipped in that mean); P_FA is
+    the mean over all frames of false alarms / bins. Results equal a per-frame Hungarian
+    `match_frame` at every threshold, computed without it where it cannot matter: false alarms
+    are a survival count of the scores of the bins far from every label; an isolated label (no
+    other label within 2 * tolerance) is hit iff the highest score in its window exceeds the
+    threshold; only groups of labels with overlapping windows are matched explicitly, once per
+    distinct detection set, by a greedy pass that is exact for equal-width windows
+    (`_cluster_matched`; the tests check it against the Hungarian assignment).
+
+    Parameters
+    ----------
+    scores : array_like of float, shape (frames, bins)
+        Detector scores (no NaN).
+    labels : sequence of array_like of int
+        One 1-D array of labelled bin indexes per frame. At least one frame must have a label.
+    tolerance : int, optional
+        Match tolerance in bins (default 5).
+    n_points : int, optional
+        Target number of thresholds for `choose_thresholds` (default 100).
+    thresholds : array_like of float, optional
+        Explicit thresholds instead of `choose_thresholds`.
+
+    Returns
+    -------
+    list of tuple (threshold, pd, pfa)
+        One point per distinct threshold, ascending threshold (so descending P_FA).
+
+    Raises
+    ------
+    InputError
+        Bad shapes, NaN scores, labels out of range or not integer, or no label at all.
+    """
+    s, labs = _check_scores_labels(scores, labels, tolerance)
+    near = _near_mask(labs, s.shape[1], int(tolerance))
+    if thresholds is None:
+        t = choose_thresholds(s, ~near, n_points)
+    else:
+        t = np.unique(np.asarray(thresholds, dtype=np.float64))
+    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near)
+    n_labels = np.array([lab.size for lab in labs])
+    labelled = n_labels > 0
+    pd = np.mean(hits[labelled] / n_labels[labelled, None], axis=0)
+    pfa = np.mean(false_alarms / s.shape[1], axis=0)
+    return [(float(a), float(b), float(c)) for a, b, c in zip(t, pd, pfa)]
+
+
+def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
+    """Matched labels and false alarms of every frame at every threshold, each int [frames, T].
+
+    Equal to `match_frame` on ``np.flatnonzero(scores[f] > t)`` for every frame ``f`` and
+    threshold ``t``, without the Hungarian step where it cannot matter (see `roc_curve`).
+    ``scores`` float [frames, bins]; ``labels`` sorted int arrays (`check_labels`);
+    ``thresholds`` ascending.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    t = np.asarray(thresholds, dtype=np.float64)
+    tol = int(tolerance)
+    n_frames, n_bins = s.shape
+    if near is None:
+        near = _near_mask(labels, n_bins, tol)
+    padded = np.pad(s, ((0, 0), (tol, tol)), constant_values=-np.inf)
+    window_max = sliding_window_view(padded, 2 * tol + 1, axis=1).max(axis=-1)
+    # false alarms: every far bin counts at the thresholds below its score, all frames at once
+    frames_far, bins_far = np.nonzero(~near)
+    false_alarms = _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
+    # isolated labels: hit while the best score of their window is above the threshold
+    lone_frames, lone_bins, groups = [], [], []
+    for f, lab in enumerate(labels):
+        for group in _clusters(lab, tol):
+            if group.size == 1:
+                lone_frames.append(f)
+                lone_bins.append(int(group[0]))
+            else:
+                groups.append((f, group))
+    lone_frames = np.asarray(lone_frames, dtype=np.int64)
+    hits = _survival_counts(lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)],
+                            t, n_frames)
+    for f, group in groups:  # overlapping labels: matched explicitly
+        hits[f] += _group_hits(s[f], group, t, tol)
+    return hits, false_alarms
+
+
+def _survival_counts(frames: np.ndarray, values: np.ndarray, thresholds: np.ndarray,
+                     n_frames: int) -> np.ndarray:
+    """int [n_frames, T]: per frame, how many ``values`` exceed each ascending threshold."""
+    below = np.searchsorted(thresholds, values, side="left")  # thresholds < value
+    width = thresholds.size + 1
+    counts = np.bincount(frames * width + below, minlength=n_frames * width).reshape(
+        n_frames, width)
+    # a value counts at thresholds 0 .. below-1: reverse cumulative sum over the threshold axis
+    return np.cumsum(counts[:, ::-1], axis=1)[:, ::-1][:, 1:]
+
+
+def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
+    """Matched labels of one group of overlapping labels at every threshold (ascending).
+
+    At a threshold t the detections in the group's windows are the bins scoring above t,
+    i.e. the k(t) best of them; the matching is computed once per distinct k, on small Python
+    lists (a group spans a few tens of bins), and stops growing once every label is matched.
+    """
+    n_bins = frame_scores.size
+    labels = group.tolist()
+    lo, hi = max(labels[0] - tol, 0), min(labels[-1] + tol, n_bins - 1)
+    # consecutive labels of a group are at most 2 tol apart (`_clusters`): their windows
+    # touch or overlap, so together they cover lo..hi without a hole
+    bins = list(range(lo, hi + 1))
+    vals = frame_scores[lo:hi + 1].tolist()
+    order = sorted(range(len(bins)), key=vals.__getitem__, reverse=True)  # stable on ties
+    ascending = np.sort(np.asarray(vals))
+    k = len(bins) - np.searchsorted(ascending, thresholds, side="right")
+    hits = np.zeros(thresholds.size, dtype=np.int64)
+    for kk in np.unique(k).tolist():
+        m = _cluster_matched(labels, sorted(bins[i] for i in order[:kk]), tol) if kk else 0
+        if m == len(labels):  # every label matched: so at every larger k
+            hits[k >= kk] = m
+            break
+        hits[k == kk] = m
+    return hits
+
+
+def obstacle_roc_curve(scores, profiles, labels, tolerance: int = 5, n_points: int = 100,
+                       thresholds=None):
+    """ROC points at the level of obstacles, what the avoidance sees.
+
+    At each threshold the detected bins of a frame (score > threshold) become obstacles as
+    `avoid.obstacles` makes them: one per local maximum of the profile inside each run of
+    detected bins (`avoid.obstacles.cluster_peak_mask`; the beamformer's split of one range
+    into several azimuths is left out, as labels are range bins). Obstacles are matched one to
+    one to the labels within ``tolerance`` bins (`_cluster_matched`, exact); P_D is the mean
+    over labelled frames of matched labels / labels, and every unmatched obstacle is a false
+    obstacle, near a label or not.
+
+    Returns
+    -------
+    list of tuple (threshold, pd, false_per_frame)
+        Ascending threshold; ``false_per_frame`` is the mean number of false obstacles per frame.
+    """
+    from avoid.obstacles import cluster_peak_mask
+
+    s, labs = _check_scores_labels(scores, labels, tolerance)
+    p = np.asarray(profiles, dtype=np.float64)
+    if p.shape != s.shape:
+        raise InputError(f"profiles {p.shape} and scores {s.shape} must have one shape")
+    tol = int(tolerance)
+    if thresholds is None:
+        near = _near_mask(labs, s.shape[1], tol)
+        t = choose_thresholds(s, ~near, n_points)
+    else:
+        t = np.unique(np.asarray(thresholds, dtype=np.float64))
+    n_labels = np.array([lab.size for lab in labs])
+    labelled = n_labels > 0
+    label_lists = [lab.tolist() for lab in labs]
+    out = []
+    for threshold in t.tolist():
+        peaks = cluster_peak_mask(p, s > threshold)
+        rows, cols = np.nonzero(peaks)
+        per_frame = np.split(cols, np.searchsorted(rows, np.arange(1, s.shape[0])))
+        hits = np.zeros(s.shape[0])
+        false = 0
+        for f, (lab, obs) in enumerate(zip(label_lists, per_frame)):
+            m = _cluster_matched(lab, obs, tol) if lab and obs.size else 0
+            hits[f] = m
+            false += obs.size - m
+        pd = float(np.mean(hits[labelled] / n_labels[labelled]))
+        out.append((float(threshold), pd, false / s.shape[0]))
+    return out
+
+
+def pd_at_false_per_frame(points, levels=FALSE_PER_FRAME_LEVELS) -> dict[str, float | None]:
+    """Highest P_D among the obstacle-level points with at most each level of false obstacles
+    per frame (None where no point qualifies)."""
+    out = {}
+    for level in levels:
+        ok = [pd for _, pd, fpf in points if fpf <= level]
+        out[str(level)] = max(ok) if ok else None
+    return out
+
+
+def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
+    """Highest P_D among the ROC points with P_FA <= each level (section V-B, Safa et al. 2021).
+
+    Parameters
+    ----------
+    points : sequence of (threshold, pd, pfa) or of dicts with keys ``pd`` and ``pfa``
+    levels : sequence of float, optional
+        P_FA levels (default 0.0025, 0.005, 0.01).
+
+    Returns
+    -------
+    dict
+        ``{str(level): pd}``, keys like ``"0.0025"``; the value is None (JSON null) when no
+        point has P_FA <= level.
+    """
+    pairs = [(p["pd"], p["pfa"]) if isinstance(p, dict) else (p[1], p[2]) for p in points]
+    out: dict[str, float | None] = {}
+    for level in levels:
+        ok = [pd for pd, pfa in pairs if pfa <= level]
+        out[str(float(level))] = max(ok) if ok else None
+    return out
+
+
+def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100,
+             level: str = "bin") -> dict:
+    """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
+
+    Implements section V-B of Safa et al. 2021 via `roc_curve` and `pd_at_pfa`
+    (``level="bin"``), or scores obstacles with `obstacle_roc_curve` (``level="obstacle"``:
+    points carry ``false_per_frame`` and ``pfa`` = false obstacles / bins, and the detector
+    gets ``pd_at_false_per_frame`` besides ``pd_at_pfa``).
+
+    Parameters
+    ----------
+    profiles : array_like of float, shape (frames, bins)
+        Linear-magnitude range profiles.
+    labels : sequence of array_like of int
+        One 1-D array of labelled bin indexes per frame.
+    specs : sequence of str
+        Detector specs of `avoid.detectors`, e.g. ``"safa:D=9,train=10,guard=5"``.
+    tolerance : int, optional
+        Match tolerance in bins (default 5).
+
+    Returns
+    -------
+    dict
+        ``{"frames", "bins", "tolerance", "detectors": [{"spec", "name", "points":
+        [{"threshold", "pd", "pfa"}, ...], "pd_at_pfa": {"0.0025", "0.005", "0.01"}}]}``.
+    """
+    from avoid import detectors
+
+    if level not in ("bin", "obstacle"):
+        raise InputError(f"level must be 'bin' or 'obstacle', got {level!r}")
+    p = np.asarray(profiles)
+    if p.ndim != 2:
+        raise InputError(f"profiles must be a 2-D array [frames, bins], got shape {p.shape}")
+    check_labels(labels, p.shape[0], p.shape[1])
+    parsed = [detectors.parse_spec(spec) for spec in specs]
+    out = []
+    for spec in parsed:
+        scores = detectors.score(p, spec)
+        if level == "bin":
+            points = roc_curve(scores, labels, tolerance, n_points)
+            entry = {"points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
+                     "pd_at_pfa": pd_at_pfa(points)}
+        else:
+            obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
+            points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]
+            entry = {"points": [{"threshold": t, "pd": d, "pfa": fpf / p.shape[1],
+                                 "false_per_frame": fpf} for t, d, fpf in obstacle_points],
+                     "pd_at_pfa": pd_at_pfa(points),
+                     "pd_at_false_per_frame": pd_at_false_per_frame(obstacle_points)}
+        out.append({"spec": spec.text, "name": spec.name, **entry})
+    result = {"frames": int(p.shape[0]), "bins": int(p.shape[1]), "tolerance": int(tolerance),
+              "detectors": out}
+    if level == "obstacle":  # the bin-level document stays exactly DESIGN.md's
+        result["level"] = level
+    return result
