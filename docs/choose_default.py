@@ -6,7 +6,7 @@ About 3 minutes on the 2-core machine of docs/BENCHMARKS.md. Prints the table of
 "Detectors" section and writes the JSON.
 
 Every candidate is scored on held-out data only (no seed here is used to fit ``fused``,
-docs/fit_fused.py, or to validate the simulator, docs/validate_sim.py):
+tools/fit_fused.py, or to validate the simulator, tools/validate_sim.py):
 
 - ``dense-aisle``: the regime validated against the paper's real data (docs/VALIDATION.md),
   labelled as that regime labels; ``--layouts`` layouts (seeds 1300-), 5 frames each 2 s apart;

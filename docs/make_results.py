@@ -233,6 +233,7 @@ def main() -> int:
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))
     # the simulator against the paper's real data (docs/VALIDATION.md)
+    sys.path.insert(0, str(ROOT / "tools"))
     import validate_sim
 
     print("\n### dense-aisle against the real data (docs/VALIDATION.md)\n")

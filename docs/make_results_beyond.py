@@ -3,8 +3,8 @@
     python docs/make_results_beyond.py [--frames 300] [--out docs]
 
 Held-out datasets (written to build/results/, reused while the scene is unchanged; none of
-their seeds is used to fit ``fused``, docs/fit_fused.py, or to calibrate ``aisle``,
-docs/calibrate_aisle.py):
+their seeds is used to fit ``fused``, tools/fit_fused.py, or to calibrate ``aisle``,
+tools/calibrate_aisle.py):
 
 - ``aisle`` at difficulties 0.5, 1 (the calibrated scene), 2 and 4, three layouts each
   (seeds 2021, 2031, 2041), labelled like docs/make_results.py (every significant peak with a

@@ -151,7 +151,7 @@ DETECTORS: dict[str, Family] = {
     ),
     "fused": Family("fused", fused.score_fused, {},
                     "linear score of the prominence, the level and the CA/GO/SO ratios of "
-                    "each peak, fitted on simulated data (docs/fit_fused.py)"),
+                    "each peak, fitted on simulated data (tools/fit_fused.py)"),
 }
 
 #: The modifier every family takes: ``peak=1`` keeps the family's score at the local maxima of

@@ -24,7 +24,7 @@ the validation ``aisle`` and 0.04-0.05 on ``people``, and cost 3.5-3.9x the pape
 per profile, over the 3x that issue 7 allows; without it, 2x.
 
 The weights are fitted on simulated datasets only, with seeds kept apart from every test and
-result (``docs/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
+result (``tools/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
 nothing is tuned by hand. A parameter module fitted for other feature definitions is refused,
 not used. How it compares with the families it fuses: docs/RESULTS.md.
 """
@@ -44,7 +44,7 @@ FEATURES = ("prom", "level", "ca", "go", "so")
 LEVEL_FLOOR_DB = -60.0
 PROM_CAP_DB = 60.0
 RATIO_CAP_DB = 60.0
-REFIT = "python docs/fit_fused.py"
+REFIT = "python tools/fit_fused.py"
 
 
 def peak_features(profiles, *, train: int = 10, guard: int = 5):

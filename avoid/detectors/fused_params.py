@@ -1,6 +1,6 @@
 """Fitted parameters of the ``fused`` detector (`avoid.detectors.fused`).
 
-Written by ``python docs/fit_fused.py --layouts 40 --iterations 60``; do not
+Written by ``python tools/fit_fused.py --layouts 40 --iterations 60``; do not
 edit by hand. Fitted on the validated simulator only: dense-aisle, 40 layouts of
 5 frames (seeds 7001-7040), 12786 peaks. Mean training objective (P_D at P_FA
 <= 0.5 % and at <= 1 false obstacle per frame, averaged): 0.599 with the logistic

@@ -4,7 +4,7 @@ Section V-D and Figs. 15-16 of the paper: the distribution of the range-profile 
 the indoor drone flight fits the usual clutter models badly; the best two of five models are
 the log-normal, Kolmogorov-Smirnov (KS) distance 0.048, and the exponential, 0.056.
 :data:`PAPER_KS` holds the two numbers; :func:`ks_distances` is the statistic the ``aisle``
-scene is calibrated on (``docs/calibrate_aisle.py``, ``docs/CALIBRATION.md``).
+scene is calibrated on (``tools/calibrate_aisle.py``, ``docs/CALIBRATION.md``).
 
 Definition
 ----------

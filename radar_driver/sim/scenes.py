@@ -18,7 +18,7 @@ Scenes (``SCENES``):
 - ``dense-aisle``: the dense part of the paper's flight (the 100 profiles of sec. V-A), with
   the paper's labelling (every significant peak of the measured profile, whatever made it:
   the ``observed`` label mode); fitted to the detector ranking on the paper's real data
-  (docs/VALIDATION.md, docs/validate_sim.py).
+  (docs/VALIDATION.md, tools/validate_sim.py).
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
     The hall length, the floor, the far furniture, the point clutter and the noise level are
     calibrated so that the pooled profile data fit the log-normal and exponential models as
     badly as the paper's indoor data (Figs. 15-16): ``docs/CALIBRATION.md``,
-    ``docs/calibrate_aisle.py``, :mod:`radar_driver.sim.calibration`.
+    ``tools/calibrate_aisle.py``, :mod:`radar_driver.sim.calibration`.
 
     ``difficulty`` (> 0, default 1 = the calibrated scene) scales the density of the
     unlabelled point clutter and of its multipath: ``round(n_clutter * difficulty)`` and
@@ -321,7 +321,7 @@ def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = 
     tell a clutter peak from an obstacle. The range FFT's Hann window correlates neighbouring
     bins as on the real radar (Table I parameters, :mod:`radar_driver.sim.signal`).
 
-    Which fact fixed each parameter (docs/validate_sim.py, docs/VALIDATION.md):
+    Which fact fixed each parameter (tools/validate_sim.py, docs/VALIDATION.md):
 
     - ``n_objects``, ``rcs_dbsm``, ``range_m``: the density of the real profiles (10.95
       labels a profile) and the ranking of the detectors on them, through the coordinate

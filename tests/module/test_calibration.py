@@ -12,7 +12,7 @@ from radar_driver.sim.scenes import SHELF_X_M, make_scene
 from radar_driver.sim.simulator import Simulator
 from radar_driver.source import SourceError, make_source
 
-HELD_OUT_SEEDS = range(300, 316)  # not calibration seeds (100-119) of docs/calibrate_aisle.py
+HELD_OUT_SEEDS = range(300, 316)  # not calibration seeds (100-119) of tools/calibrate_aisle.py
 
 
 class TestStatistic:

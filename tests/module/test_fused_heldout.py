@@ -1,5 +1,5 @@
 """The shipped fused model against the paper's detector on a calibrated aisle flight it was
-not fitted on (docs/fit_fused.py fits on dense-aisle seeds 7001-7040 only)."""
+not fitted on (tools/fit_fused.py fits on dense-aisle seeds 7001-7040 only)."""
 
 import numpy as np
 

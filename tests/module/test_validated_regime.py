@@ -3,7 +3,7 @@
 docs/VALIDATION.md: under the paper's labelling (every significant peak of the measured
 profile, whatever made it: ``label_mode="observed"``), P_D at P_FA <= 0.5 % of the four main
 specs lands within the tolerances below of the real-data numbers, in the real order
-peaks > safa > OS, CHA. Seeds 820-899 are held out: the search (docs/validate_sim.py) used
+peaks > safa > OS, CHA. Seeds 820-899 are held out: the search (tools/validate_sim.py) used
 600-719, the report 800-819 and 1000-1199.
 """
 
@@ -16,13 +16,13 @@ from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator, labeller_rng, observed_peaks
 from avoid.roc import pd_at_pfa, roc_curve
 
-SEEDS = range(820, 900)  # 80 layouts (docs/validate_sim.py TEST_SEEDS)
+SEEDS = range(820, 900)  # 80 layouts (tools/validate_sim.py TEST_SEEDS)
 FRAMES_PER_SEED = 5  # 2 s apart, the same 10 s of flight as the report's 25 frames 0.4 s apart
 FRAME_PERIOD_S = 2.0
 
 # (real P_D at P_FA <= 0.5 %, tolerance): the required +-0.07 (+-0.05 for peaks) around the
 # real numbers (safa: 0.78, the paper's reference code on its data). Why these are honest for
-# this test set: docs/validate_sim.py measures the spread of this design (many layouts, 5
+# this test set: tools/validate_sim.py measures the spread of this design (many layouts, 5
 # frames each: the frames of one layout are correlated, so layouts set the spread) on five
 # more 40-layout sets (seeds 1000-1199): mean +- sd peaks 0.928 +- 0.011, safa 0.744 +- 0.012,
 # OS 0.611 +- 0.024, CHA 0.636 +- 0.032. With 80 independent layouts the standard error is

@@ -103,7 +103,7 @@ def test_fused_refuses_missing_or_stale_parameters(monkeypatch):
     p[0, 30] = 1.0
     assert int(np.argmax(score(p, "fused")[0])) == 30
     monkeypatch.setitem(fused_params.PARAMS, "features_version", "fused-features-0")
-    with pytest.raises(SpecError, match="stale.*refit with: python docs/fit_fused.py"):
+    with pytest.raises(SpecError, match="stale.*refit with: python tools/fit_fused.py"):
         score(p, "fused")
     monkeypatch.setattr(fused_params, "PARAMS", None)
     with pytest.raises(SpecError, match="stale"):

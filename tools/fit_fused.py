@@ -1,6 +1,6 @@
 """Fit the ``fused`` detector's linear score on the validated simulator and write its parameters.
 
-    python docs/fit_fused.py [--layouts 40] [--iterations 60] [--out avoid/detectors/fused_params.py]
+    python tools/fit_fused.py [--layouts 40] [--iterations 60] [--out avoid/detectors/fused_params.py]
 
 About 3 minutes on the 2-core machine of docs/BENCHMARKS.md.
 
@@ -9,7 +9,7 @@ detector ranking measured on the paper's real data (docs/VALIDATION.md), labelle
 scene labels (``observed``: every peak the paper's labeller would mark on the measured
 profile). ``--layouts`` layouts (seeds ``FIT_SEEDS``), 5 frames each 2 s apart (the design of
 tests/module/test_validated_regime.py: layouts, not frames, carry the variety), split into
-two training sets. No result, test or benchmark uses these seeds (docs/validate_sim.py:
+two training sets. No result, test or benchmark uses these seeds (tools/validate_sim.py:
 600-719, 800-899, 1000-1199; docs/choose_default.py: 1300-1379). Never real data.
 
 Two stages, on the features of `avoid.detectors.fused.peak_features` (one row per local

@@ -1,6 +1,6 @@
 """Calibrate the ``aisle`` scene's clutter on the paper's KS distances (Figs. 15-16).
 
-    python docs/calibrate_aisle.py [--passes 2] [--frames 15] [--figures] [--report-only]
+    python tools/calibrate_aisle.py [--passes 2] [--frames 15] [--figures] [--report-only]
 
 Target: the KS distances of the paper's indoor range-profile data to its best log-normal and
 exponential fits, 0.048 and 0.056 (:data:`radar_driver.sim.calibration.PAPER_KS`), measured
@@ -12,7 +12,7 @@ Protocol:
 - calibration seeds ``CAL_SEEDS`` (100-119), held-out seeds ``HELD_OUT`` (300-319); no other
   test or result uses them (the tests use single-digit seeds, ``tests/module/test_calibration.py``
   the held-out 300-315; ``docs/make_results.py`` 2021-2024, +1000 and 4000+;
-  ``docs/fit_fused.py`` 7001-7003);
+  ``tools/fit_fused.py`` 7001-7003);
 - frames: the first 500 frames of the flight (the span of a ``make results`` dataset), every
   ``500 // --frames``-th (15 frames by default: the distances of a seed move by <= 0.003 from
   25 to 50 frames, while they spread by ~0.01-0.015 between seeds, i.e. between scene

@@ -1,7 +1,7 @@
 """Validate the ``dense-aisle`` scene against the detector ranking on the paper's real data.
 
-    python docs/validate_sim.py            # the report on the held-out seeds (about 1 minute)
-    python docs/validate_sim.py --fit --passes 2   # the search (calibration seeds), then the report
+    python tools/validate_sim.py            # the report on the held-out seeds (about 1 minute)
+    python tools/validate_sim.py --fit --passes 2   # the search (calibration seeds), then the report
 
 Ground truth (``REAL``): P_D at P_FA <= 0.5 % and <= 1 % of eight detector specs on the paper's
 real AWR1443 data (100 indoor profiles, 1,095 visual labels, 10-17 per profile), scored with
@@ -18,8 +18,8 @@ Protocol:
   seeds ``HELD_OUT`` (800-819, five datasets) and ``SPREAD_SEEDS`` (1000-1199) for the report;
   the test (``tests/module/test_validated_regime.py``) uses 820-899. No other result or test
   uses them
-  (docs/calibrate_aisle.py: 100-119, 300-319; docs/make_results.py: 2021-2024, +1000, 4000+;
-  docs/fit_fused.py: 7001-7003; the other tests: single digits and 300-315);
+  (tools/calibrate_aisle.py: 100-119, 300-319; docs/make_results.py: 2021-2024, +1000, 4000+;
+  tools/fit_fused.py: 7001-7003; the other tests: single digits and 300-315);
 - search (``--fit``): a coordinate search over the physical knobs of ``GRID``, each in turn,
   the others held, ``--passes`` sweeps; for every scene candidate, every labeller setting of
   ``LABEL_GRID`` (the profiles do not change with it, only the labels); loss =
