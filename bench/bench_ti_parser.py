@@ -1,6 +1,6 @@
 """Benchmark of the TI data-port parser: packets/s of a typical 4.7 kB packet on one core.
 
-The packet is the reference's budget case (ti-mmwave-formats.md §3): xWR14xx, 36-byte header,
+The packet is the UART budget case of `radar_driver.ti_format.make_cfg`: xWR14xx, 36-byte header,
 range profile (256 bins) + azimuth heatmap (256 bins x 4 virtual antennas) = 4672 B. The
 stream is fed in 4096-byte reads, as from a serial port, and every packet is converted to a
 `RadarFrame` (profile to linear, heatmap to complex bins). Baseline in the same process: a
@@ -56,7 +56,8 @@ def run_framer(stream: bytes, info, chunk: int) -> int:
 
 
 def run_naive(stream: bytes, info, chunk: int) -> int:
-    """A byte-at-a-time state machine in Python (the style of pymmw's reader, ref §6.1)."""
+    """A byte-at-a-time state machine in Python (the style of pymmw's reader, ``aux_buffer`` in
+    ``source/mss/x8_mmw.py`` of github.com/m6c7l/pymmw)."""
     magic = tf.MAGIC
     n = 0
     matched = 0

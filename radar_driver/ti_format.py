@@ -1,8 +1,8 @@
 """Bytes of the TI mmWave out-of-box (OOB) demo: CLI configuration and UART TLV packets (no I/O).
 
-Every format fact cites ("ref §n" marks, our research notes' sections) the TI source file it
-comes from (SDK 1.2 = mmwave_sdk_01_02_00_05, SDK 3.5 =
-mmwave_sdk_03_05_00_04, paths under ``packages/ti/``).
+Every format fact names the public source it comes from: a file of TI's mmWave SDK (SDK 1.2 =
+mmwave_sdk_01_02_00_05, SDK 3.5 = mmwave_sdk_03_05_00_04, paths under ``packages/ti/``), TI's
+mmWave Demo Visualizer, or pymmw (github.com/m6c7l/pymmw); docs/TI.md says more.
 
 Pieces:
 
@@ -17,7 +17,7 @@ Pieces:
 Antenna order and angle sign of the azimuth heatmap (TLV 4)
 ------------------------------------------------------------
 TLV 4 holds, per range bin, one ``cmplx16ImRe_t {int16 imag; int16 real}`` per azimuth virtual
-antenna, antenna fastest (ref §1.4; SDK 3.5 ``common/sys_types.h``). TI's virtual antenna index
+antenna, antenna fastest (SDK 3.5 ``common/sys_types.h``). TI's virtual antenna index
 is TX-major, ``v = tx * n_rx + rx`` over the azimuth TXs in chirp order (TX0, then TX2 on
 xWR14xx/18xx/68xx, TX0 then TX1 on xWR16xx, both 2 lambda apart, so the virtual array is a
 lambda/2 ULA). We keep that index unchanged: ``bins[v, r] = real + 1j * imag`` of antenna v at
@@ -27,9 +27,9 @@ range bin r. TI's demo estimates azimuth from the FFT peak k over these antennas
 +k means a phase ramp ``exp(+j 2 pi k v / N) = exp(+j pi v sin(theta))``, which is exactly the
 convention of `avoid.beamform` (positive azimuth to the right, ``exp(+j pi v sin theta)``). So the
 map is the identity in order and sign; the only trap is the Imag/Real order: reading the first
-int16 as real (as the TI Visualizer and pymmw do, ref §1.4) gives ``j conj(x)``, which mirrors
-every angle. ``tests/unit/test_ti_format.py`` checks a +20 degree plane wave through
-hand-packed bytes and `avoid.beamform`.
+int16 as real (as the TI Visualizer and pymmw's ``source/app/plot_range_azimuth_heat_map.py``
+do) gives ``j conj(x)``, which mirrors every angle. ``tests/unit/test_ti_format.py`` checks a
++20 degree plane wave through hand-packed bytes and `avoid.beamform`.
 """
 
 from __future__ import annotations
@@ -57,10 +57,11 @@ __all__ = [
     "sdk_of_version", "CPU_CYCLES_HZ",
 ]
 
-#: Wire bytes of the magic word ``uint16[4] {0x0102, 0x0304, 0x0506, 0x0708}`` (ref §1.2).
+#: Wire bytes of the magic word ``uint16[4] {0x0102, 0x0304, 0x0506, 0x0708}`` (``magicWord``
+#: of ``MmwDemo_output_message_header`` in ``mmw_output.h``).
 MAGIC = b"\x02\x01\x04\x03\x06\x05\x08\x07"
 
-# TLV types (ref §1.4; SDK 1.2 demo/io_interface/mmw_output.h, SDK 3.5 xwr18xx mmw_output.h).
+# TLV types (SDK 1.2 demo/io_interface/mmw_output.h, SDK 3.5 demo/xwr18xx/mmw/include/mmw_output.h).
 TLV_DETECTED_POINTS = 1
 TLV_RANGE_PROFILE = 2
 TLV_NOISE_PROFILE = 3
@@ -71,9 +72,9 @@ TLV_SIDE_INFO = 7
 TLV_AZIMUTH_ELEVATION_HEATMAP = 8
 TLV_TEMPERATURE = 9
 
-_SEGMENT_BYTES = 32  # MMWDEMO_OUTPUT_MSG_SEGMENT_LEN (ref §1.3)
+_SEGMENT_BYTES = 32  # MMWDEMO_OUTPUT_MSG_SEGMENT_LEN (mmw_output.h)
 _TL = struct.Struct("<II")
-_HEAD = struct.Struct("<7I")  # version .. numTLVs, from byte 8 (ref §1.2)
+_HEAD = struct.Struct("<7I")  # version .. numTLVs, from byte 8 (MmwDemo_output_message_header)
 _MAX_TLVS = 64  # TI sends at most 9 types; more is a corrupted header
 
 
@@ -94,25 +95,29 @@ class TiDevice:
     name : str
         ``"xwr14xx"``, ``"xwr16xx"``, ``"xwr18xx"`` or ``"xwr68xx"``.
     header_bytes : int
-        36 (xWR14xx, SDK 1.x/2.x: no subFrameNumber) or 40 (ref §1.2).
+        36 (xWR14xx, SDK 1.x/2.x: no subFrameNumber) or 40 (``MmwDemo_output_message_header``
+        in ``mmw_output.h``).
     platform : int
-        The header's platform code, e.g. 0xA1443 (ref §1.2).
+        The header's platform code, e.g. 0xA1443 (its ``platform`` field).
     guimonitor_args : int
-        6 (xWR14xx) or 7 (leading subFrameIdx) (ref §2, SDK 1.2 ``xwr14xx/mmw/mmw_cli.c``).
+        6 (xWR14xx) or 7 (leading subFrameIdx) (SDK 1.2 ``xwr14xx/mmw/mmw_cli.c``, SDK 3.5
+        ``xwr18xx/mmw/mss/mmw_cli.c``).
     l3_bytes : int
         L3 memory that holds the radar cube. xWR14xx: ``MMWAVE_L3RAM_SIZE = 0x40000`` =
-        262,144 B (ref §3, SDK 1.2 ``common/mmwave_sdk.mak``). xWR16xx and xWR68xx: 0xC0000 =
+        262,144 B (SDK 1.2 ``common/mmwave_sdk.mak``). xWR16xx and xWR68xx: 0xC0000 =
         786,432 B, xWR18xx: 0x100000 = 1,048,576 B, from the ``--define=MMWAVE_L3RAM_SIZE=``
         flags of public CCS builds of these demos (SOC_XWR16XX / SOC_XWR68XX / SOC_XWR18XX
         DSS projects; secondary sources). These demos also place other buffers in L3, so the
         check is necessary, not sufficient (assumption).
     sdk_versions : tuple of int
-        SDK major versions whose demo we can configure (SDK 3.x dropped xWR14xx, ref §1.2).
+        SDK major versions whose demo we can configure (SDK 3.x dropped xWR14xx: TI's SDK 3.x
+        release notes).
     max_tx : int
         TX antennas of the device (length of compRangeBiasAndRxChanPhase is 2 * max_tx * 4).
     azimuth_tx_bits : tuple of int
-        TX mask bits of the azimuth TXs in virtual-array order (ref §2 example cfgs:
-        ``chirpCfg ... 1`` and ``... 4`` on 14xx/18xx; TX1 is the elevation TX there).
+        TX mask bits of the azimuth TXs in virtual-array order (the SDK's example cfgs, e.g.
+        ``xwr14xx/mmw/profiles/profile_2d.cfg``: ``chirpCfg ... 1`` and ``... 4`` on 14xx/18xx;
+        TX1 is the elevation TX there).
     band_hz : tuple of float
         RF band (start frequency and start + ramp bandwidth must lie inside).
     """
@@ -204,7 +209,7 @@ class CfgInfo:
     """What a CLI configuration means for the data port (from `parse_cfg`).
 
     ``config.n_samples`` is the range-FFT size ``n_range_bins`` (the next power of 2 of the
-    ADC samples, ref §3 / SDK 1.2 ``data_path.c``), so ``config.range_axis_m()`` has one entry
+    ADC samples, SDK 1.2 ``xwr14xx/mmw/data_path.c``), so ``config.range_axis_m()`` has one entry
     per transmitted range bin; the ADC sample count is ``n_adc_samples``. ``config.n_tx`` is the
     number of azimuth TXs and ``config.n_chirps`` the chirp loops per frame. The carrier is
     taken as profileCfg's start frequency.
@@ -234,7 +239,7 @@ def _fmt(x: float) -> str:
 
 
 def uart_seconds_per_frame(n_bytes: int, baud_rate: int = 921600) -> float:
-    """Time to send ``n_bytes`` over 8N1 UART (10 bits per byte) [s] (ref §3 budget)."""
+    """Time to send ``n_bytes`` over 8N1 UART (10 bits per byte) [s]."""
     return 10.0 * n_bytes / baud_rate
 
 
@@ -264,13 +269,13 @@ def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: i
         Also enable TLV 3 / TLV 6 (TLV 6 and, on SDK 3, TLV 9).
     baud_rate : int or None
         Data-port rate used to refuse a frame period shorter than the packet's UART time
-        (ref §3: 4672 B take 50.7 ms at 921600); None skips that check.
+        (e.g. 4672 B take 50.7 ms at 921600); None skips that check.
 
     Returns
     -------
     list of str
         ``sensorStop``, ``flushCfg`` ... ``sensorStart``, no comments. Command sets follow the
-        SDK 1.2 xWR14xx ``profile_2d.cfg`` and the SDK 3 xWR18xx cfg of ref §2; guiMonitor is
+        SDK 1.2 xWR14xx and SDK 3.5 xWR18xx ``mmw/profiles/profile_2d.cfg``; guiMonitor is
         ``0 1 n 1 0 s`` (6 args) or ``-1 0 1 n 1 0 s`` (7 args). The SDK 2.x xWR16xx/18xx
         variant (8-argument cfarCfg, peakGrouping) is derived, not checked on hardware.
 
@@ -278,7 +283,7 @@ def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: i
     ------
     TiConfigError
         The radar cube ``n_range_bins x n_doppler_bins x n_virtual x 4 B`` does not fit
-        ``l3_bytes`` (ref §3), the chirp or frame timing or RF band is impossible, or the
+        ``l3_bytes``, the chirp or frame timing or RF band is impossible, or the
         array is not one the demo can form.
 
     Examples
@@ -406,15 +411,15 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
               radar_id: str = "radar0") -> CfgInfo:
     """Read a ``.cfg`` (lines or text): the `RadarConfig` and the TLVs the demo will send.
 
-    ``%`` starts a comment; blank lines are skipped (ref §2). The facts come from channelCfg
-    (RX/TX masks), profileCfg (start GHz, idle/ramp-end us, slope MHz/us, samples, ksps), the
-    chirpCfgs inside frameCfg's chirp range (TX per chirp), frameCfg (loops, period ms) and
-    guiMonitor (6 args: ``detectedObjects logMagRange noiseProfile rangeAzimuthHeatMap
-    rangeDopplerHeatMap statsInfo``; 7 args: a leading subFrameIdx; ref §2). ``n_range_bins``
-    and ``n_doppler_bins`` are the next powers of 2 of the samples and loops (ref §3, SDK 1.2
-    ``xwr14xx/mmw/data_path.c``). The SDK 3 dialect is recognised by a 9-argument cfarCfg or
-    aoaFovCfg/cfarFovCfg; there detectedObjects=1 also sends TLV 7 and statsInfo also TLV 9
-    (ref §1.4, §2).
+    ``%`` starts a comment, as in the SDK's ``profiles/*.cfg``; blank lines are skipped. The
+    facts come from channelCfg (RX/TX masks), profileCfg (start GHz, idle/ramp-end us, slope
+    MHz/us, samples, ksps), the chirpCfgs inside frameCfg's chirp range (TX per chirp), frameCfg
+    (loops, period ms) and guiMonitor (6 args: ``detectedObjects logMagRange noiseProfile
+    rangeAzimuthHeatMap rangeDopplerHeatMap statsInfo``; 7 args: a leading subFrameIdx;
+    ``mmw_cli.c``). ``n_range_bins`` and ``n_doppler_bins`` are the next powers of 2 of the
+    samples and loops (SDK 1.2 ``xwr14xx/mmw/data_path.c``). The SDK 3 dialect is recognised by
+    a 9-argument cfarCfg or aoaFovCfg/cfarFovCfg; there detectedObjects=1 also sends TLV 7 and
+    statsInfo also TLV 9 (SDK 3.5 ``mmw_output.h`` and ``xwr18xx/mmw/mss/mmw_cli.c``).
 
     Azimuth TXs are TX0 and TX2 (TX1 is the elevation TX) except on xWR16xx, where TX0 and TX1
     both are; with ``device=None`` a cfg using TX masks {1, 2} only is read as xWR16xx.
@@ -516,7 +521,7 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
 
 @dataclass(frozen=True, eq=False)
 class Packet:
-    """One data-port packet: the header fields (ref §1.2) and the raw TLV payloads.
+    """One data-port packet: the header fields (``MmwDemo_output_message_header``) and raw TLVs.
 
     ``tlvs`` maps TLV type -> payload bytes (the first of each type; unknown types are kept
     too). ``sub_frame_number`` is None for 36-byte (xWR14xx) headers. ``total_len`` is the
@@ -594,8 +599,9 @@ def _make_packet(buf, fields, header_bytes: int, consumed: int) -> Packet:
 def parse_packet(data: bytes, device: str, max_packet_bytes: int = 1 << 20) -> Packet:
     """Parse exactly one packet (magic at 0, ``totalPacketLen`` bytes); raise `TiFormatError`.
 
-    Header layout ref §1.2, TLV walk and padding ref §1.3 (``length`` excludes the 8-byte
-    type/length header; fewer than 32 padding bytes follow the last TLV).
+    Header and TLV layout of ``mmw_output.h``, padding as the demo's
+    ``MmwDemo_transmitProcessedOutput`` sends it (``length`` excludes the 8-byte type/length
+    header; fewer than 32 padding bytes follow the last TLV).
     """
     hb = _device(device).header_bytes
     if len(data) < hb or data[:8] != MAGIC:
@@ -615,7 +621,7 @@ def parse_packet(data: bytes, device: str, max_packet_bytes: int = 1 << 20) -> P
 class PacketFramer:
     """Incremental framer of the data-port byte stream; `feed` never raises.
 
-    Algorithm (ref §1.6): find the magic with ``bytes.find``; with a full header, check
+    Algorithm: find the magic with ``bytes.find``; with a full header, check
     totalPacketLen (multiple of 32, >= header, <= ``max_packet_bytes``), a TI platform code and
     numTLVs; walk the TLVs (each ``8 + length`` inside the packet). A packet is complete when
     its TLVs are and either ``totalPacketLen`` bytes have arrived or the next magic word
@@ -772,7 +778,7 @@ class Points:
 
 @dataclass(frozen=True)
 class Stats:
-    """TLV 6 (ref §1.4): 6 x uint32."""
+    """TLV 6 (``MmwDemo_output_message_stats``, ``mmw_output.h``): 6 x uint32."""
 
     inter_frame_processing_time_us: int
     transmit_output_time_us: int
@@ -784,7 +790,8 @@ class Stats:
 
 @dataclass(frozen=True, eq=False)
 class SideInfo:
-    """TLV 7 (SDK 3): per-point SNR and noise [dB] (int16 in 0.1 dB, ref §1.4)."""
+    """TLV 7 (SDK 3): per-point SNR and noise [dB] (int16 in 0.1 dB, ``DPIF_PointCloudSideInfo``
+    in ``datapath/dpif/dpif_pointcloud.h``)."""
 
     snr_db: np.ndarray
     noise_db: np.ndarray
@@ -792,7 +799,9 @@ class SideInfo:
 
 @dataclass(frozen=True)
 class Temperature:
-    """TLV 9 (SDK 3): tempReportValid and ``rlRfTempData_t`` [deg C] (ref §1.4)."""
+    """TLV 9 (SDK 3): tempReportValid and ``rlRfTempData_t`` [deg C] (``MmwDemo_temperatureStats``
+    in SDK 3.5 ``demo/xwr18xx/mmw/mss/mmw_mss.h``; ``rlRfTempData_t`` in
+    ``control/mmwavelink/include/rl_sensor.h``)."""
 
     valid: bool
     time_ms: int
@@ -808,7 +817,7 @@ _POINT_F = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("v", "<f4")])
 
 
 def decode_points(payload: bytes, sdk3: bool) -> Points:
-    """Decode TLV 1 (ref §1.4).
+    """Decode TLV 1.
 
     SDK 1.x/2.x (SDK 1.2 ``io_interface/detected_obj.h``): ``uint16 numDetetedObj, uint16
     xyzQFormat``, then N x ``{uint16 rangeIdx; int16 dopplerIdx; uint16 peakVal; int16 x, y,
@@ -841,14 +850,14 @@ def decode_points(payload: bytes, sdk3: bool) -> Points:
 
 
 def decode_stats(payload: bytes) -> Stats:
-    """Decode TLV 6: six uint32 (ref §1.4); `TiFormatError` unless 24 bytes."""
+    """Decode TLV 6: six uint32 (``MmwDemo_output_message_stats``); `TiFormatError` unless 24 B."""
     if len(payload) != 24:
         raise TiFormatError(f"stats: {len(payload)} B, expected 24")
     return Stats(*struct.unpack("<6I", payload))
 
 
 def decode_side_info(payload: bytes) -> SideInfo:
-    """Decode TLV 7: N x ``{int16 snr; int16 noise}`` in 0.1 dB (ref §1.4, SDK 3)."""
+    """Decode TLV 7: N x ``{int16 snr; int16 noise}`` in 0.1 dB (``DPIF_PointCloudSideInfo``)."""
     if len(payload) % 4:
         raise TiFormatError(f"side info: {len(payload)} B is not a multiple of 4")
     a = np.frombuffer(payload, "<i2").reshape(-1, 2).astype(np.float32) * np.float32(0.1)
@@ -856,7 +865,7 @@ def decode_side_info(payload: bytes) -> SideInfo:
 
 
 def decode_temperature(payload: bytes) -> Temperature:
-    """Decode TLV 9: int32 tempReportValid, uint32 time [ms], 10 x int16 [deg C] (ref §1.4).
+    """Decode TLV 9: int32 tempReportValid, uint32 time [ms], 10 x int16 [deg C] (SDK 3.5).
 
     28 bytes. ``valid`` is ``tempReportValid == 0``: the demo stores the return code of the
     mmWaveLink temperature query there, 0 = success (assumption from SDK 3.5 ``mss_main.c``).
@@ -868,7 +877,7 @@ def decode_temperature(payload: bytes) -> Temperature:
 
 
 def decode_profile(payload: bytes, n_range_bins: int) -> np.ndarray:
-    """TLV 2 or 3: ``n_range_bins`` x uint16 log2 magnitude (ref §1.4) -> uint16 array."""
+    """TLV 2 or 3: ``n_range_bins`` x uint16 log2 magnitude (``mmw_output.h``) -> uint16 array."""
     if len(payload) != 2 * n_range_bins:
         raise TiFormatError(f"profile: {len(payload)} B, expected {2 * n_range_bins} "
                             f"({n_range_bins} bins)")
@@ -876,7 +885,7 @@ def decode_profile(payload: bytes, n_range_bins: int) -> np.ndarray:
 
 
 def decode_range_doppler(payload: bytes, n_range_bins: int, n_doppler_bins: int) -> np.ndarray:
-    """TLV 5: uint16 [L, D], range-major, Doppler bin 0 = zero velocity (ref §1.4)."""
+    """TLV 5: uint16 [L, D], range-major, Doppler bin 0 = zero velocity (``mmw_output.h``)."""
     if len(payload) != 2 * n_range_bins * n_doppler_bins:
         raise TiFormatError(f"range-Doppler: {len(payload)} B, expected "
                             f"{2 * n_range_bins * n_doppler_bins}")
@@ -891,7 +900,8 @@ def _comp1(fft_min: int, fft: int) -> float:
 
 
 def profile_scale(info: CfgInfo, device: str, sdk) -> tuple[float, float]:
-    """``(log2lin_scale, fft_comp_lin)`` of the TI Visualizer for TLVs 2/3 (ref §1.5).
+    """``(log2lin_scale, fft_comp_lin)`` of the TI Visualizer for TLVs 2/3 (its
+    ``app/mmWave.js`` and ``app/input_validations.js``; docs/TI.md).
 
     linear = fft_comp_lin * 2 ** (raw * log2lin_scale); dB = 20 log10(linear). With Nv =
     (azimuth + elevation TXs) x RXs (Visualizer 3.6 ``app/input_validations.js``; older copy
@@ -964,7 +974,7 @@ def heatmap_to_bins(payload: bytes, n_range_bins: int, n_virtual: int) -> np.nda
     """TLV 4 -> complex64 ``bins[V, L]`` in our antenna order and sign (module docstring).
 
     The payload is ``n_range_bins x n_virtual`` ``{int16 imag; int16 real}``, antenna fastest
-    (ref §1.4, SDK 3.5 ``common/sys_types.h``); ``bins[v, r] = real + 1j imag``, v = TI's
+    (SDK 3.5 ``common/sys_types.h``); ``bins[v, r] = real + 1j imag``, v = TI's
     virtual index ``tx * n_rx + rx``.
 
     Examples
@@ -1031,7 +1041,7 @@ def encode_packet(device: str, frame_number: int, *, profile_raw=None, noise_raw
                   extra_tlvs: Sequence[tuple[int, bytes]] = (), version: int | None = None,
                   time_cpu_cycles: int = 0, sub_frame_number: int = 0,
                   q_format: int = 9) -> bytes:
-    """Build a valid packet (ref §1.2-1.4): header, TLVs in TI's order, padding to 32 bytes.
+    """Build a valid packet (``mmw_output.h``): header, TLVs in TI's order, padding to 32 bytes.
 
     Parameters
     ----------
@@ -1052,7 +1062,8 @@ def encode_packet(device: str, frame_number: int, *, profile_raw=None, noise_raw
     extra_tlvs : sequence of (type, payload)
         Appended after the known TLVs (e.g. unknown types, zero-length TLVs).
     pad_byte : int
-        Value of the padding bytes (SDK 1.2 xWR16xx writes 0x0F, ref §1.3).
+        Value of the padding bytes (SDK 1.2 xWR16xx writes 0x0F: ``MmwDemo_transmitProcessedOutput``
+        in ``demo/xwr16xx/mmw/mss/mss_main.c``).
     """
     dev = _device(device)
     tl: list[tuple[int, bytes]] = []

@@ -13,7 +13,8 @@ from radar_driver.source import SourceError
 
 MAGIC = bytes([2, 1, 4, 3, 6, 5, 8, 7])
 
-# A 14xx SDK 1.2 cfg in the style of the SDK's profile_2d.cfg (ref §2): 2 azimuth TX (mask 5).
+# A 14xx SDK 1.2 cfg in the style of the SDK's xwr14xx/mmw/profiles/profile_2d.cfg: 2 azimuth TX
+# (mask 5).
 CFG_14XX_SDK12 = """\
 % xWR14xx, SDK 1.2, 2D (azimuth only)
 sensorStop
@@ -41,7 +42,8 @@ analogMonitor 1 1
 sensorStart
 """
 
-# An xWR18xx SDK 3 cfg (ref §2, SDK 3 command set): TX0, TX2 azimuth + TX1 elevation.
+# An xWR18xx SDK 3 cfg (the command set of SDK 3.5 xwr18xx/mmw/mss/mmw_cli.c): TX0, TX2 azimuth +
+# TX1 elevation.
 CFG_18XX_SDK3 = """\
 % ***************************************************************
 % xWR18xx, SDK 03.05, 3 TX (TX1 = elevation), 4 RX
@@ -480,7 +482,7 @@ def test_profile_scaling_awr1443_formula():
     raw = np.array([0, 512, 5120], np.uint16)
     lin = tf.profile_to_linear(raw, info, "xwr14xx", 2)
     db = 20 * np.log10(lin)
-    assert db == pytest.approx(raw / 512 * 6.0206 - 18.06, abs=0.01)  # ref §1.5
+    assert db == pytest.approx(raw / 512 * 6.0206 - 18.06, abs=0.01)  # Visualizer's (docs/TI.md)
     assert lin.dtype == np.float32
     assert np.all(np.isfinite(tf.profile_to_linear(np.array([65535], np.uint16), info,
                                                    "xwr14xx", 2)))
