@@ -43,7 +43,7 @@ SPECS = [
     "safa:D=9,train=10,guard=5,peak=1",
     "ca:train=10,guard=5,peak=1",
 ]
-# issue 7: cost per profile vs the paper's, of the detectors docs/RESULTS.md ranks first
+# cost per profile vs the paper's detector (at most 3x), of the detectors RESULTS.md ranks first
 BEYOND = ("peaks", "peaks:mode=log", "peaks:mode=mean", "fused", "go:train=10,guard=5", "ca:train=10,guard=5,peak=1")
 BASELINE = "os:k=0.7,train=10,guard=5"
 TARGET_RATE = 20_000.0

@@ -2,8 +2,8 @@
 
 Rules and sources: docs/MAVLINK.md, which names the public sources (MAVLink's common.xml,
 ArduPilot's ``AP_Proximity_MAV.cpp``, PX4's ``mavlink_receiver.cpp`` and
-``CollisionPrevention.cpp``) that the "ref. §n" marks below stand for: §2 common.xml, §3-§4
-ArduPilot, §5 PX4, §6 the autopilots' parameter references.
+``CollisionPrevention.cpp``) and the parameter references of both autopilots: what is said
+below of ArduPilot, PX4 or the spec comes from these, of SITL from ``tests/sitl/``.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ MAV_FRAME_BODY_FRD = 12
 MAV_DISTANCE_SENSOR_RADAR = 3
 MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_COMP_ID_OBSTACLE_AVOIDANCE = 196
-MIN_INCREMENT_DEG = 5.0  # PX4 reads out of bounds below 5 deg (ref. §3, §5)
+MIN_INCREMENT_DEG = 5.0  # PX4 reads out of bounds below 5 deg (mavlink_receiver.cpp)
 AP_FACE_DEG = 45.0  # ArduPilot's proximity faces: 8 of 45 deg, face 0 centred on the nose
 
 
@@ -33,7 +33,7 @@ class BridgeParams:
     ----------
     rate_hz : float
         OBSTACLE_DISTANCE rate while the radar is fresh; both autopilots time out after
-        500 ms, so 10-20 Hz (ref. §0 item 3).
+        500 ms, so 10-20 Hz.
     stale_after_s : float
         A map older than this (by receipt time) is stale: OBSTACLE_DISTANCE stops.
     min_cm, max_cm : int or None
@@ -42,7 +42,7 @@ class BridgeParams:
     system_id : int or None
         Our MAVLink system id; None follows the autopilot's (1 until one is seen).
     component_id : int
-        196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE (ref. §0 item 4, SITL observations); never 1.
+        196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE (ArduPilot, PX4; SITL accepts it); never 1.
     signing_key_hex : str or None
         64 hex digits (32 bytes): sign every outgoing message with this key.
     require_signing : bool
@@ -123,23 +123,23 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
     """The exact OBSTACLE_DISTANCE (id 330) fields for one ObstacleMap.
 
     ==========================  ================================  ============================
-    Map value (metres)          ``distances[i]`` (cm)              Why (ref.)
+    Map value (metres)          ``distances[i]`` (cm)              Why
     ==========================  ================================  ============================
     finite d >= 0 (obstacle)    clamp(floor(100 d), min, max - 1)  ArduPilot drops 0, < min
                                                                    and > max; PX4 takes
-                                                                   ``>= max`` as free (§2, §3)
-    d == 0                      min_distance (never 0)             ArduPilot drops 0 (§4.6)
+                                                                   ``>= max`` as free
+    d == 0                      min_distance (never 0)             ArduPilot drops 0
     inf (seen, free)            max_distance + 1                   spec "no obstacle"; PX4
-                                                                   free; ArduPilot drops (§3)
+                                                                   free; ArduPilot drops
     nan (not seen)              UINT16_MAX                         spec unknown; PX4 blocks
-                                                                   unless CP_GO_NO_DATA (§5)
+                                                                   unless CP_GO_NO_DATA
     ==========================  ================================  ============================
 
     Other fields: ``increment_f`` = map increment in degrees (> 0, clockwise; PX4 reads it
     only if > 0, ArduPilot if != 0) and ``increment`` = the same rounded to uint8, for
-    MAVLink 1 readers and PX4 builds that ignore ``increment_f`` (ref. §9, mavlink/mavros#1361);
+    MAVLink 1 readers and PX4 builds that ignore ``increment_f`` (mavlink/mavros#1361);
     ``angle_offset`` = map offset + ``angle_offset_deg``, a multiple of the increment (PX4's
-    mapping is wrong otherwise, ref. §5), and then moved by whole bins (the distances rotated
+    mapping is wrong otherwise), and then moved by whole bins (the distances rotated
     with it) so that the array's first bin is the first bin of ArduPilot's front face: the
     smallest bin angle >= -22.5 deg (-20 deg for 5-degree bins). ArduPilot 4.x
     (``AP_Proximity_MAV.cpp``, ``handle_obstacle_distance_msg``) walks the bins in array
@@ -147,10 +147,10 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
     / 45``) and stores it whenever the face changes; an array starting at 0 deg visits face 0
     twice (0..20 deg first, 340..355 deg last) and the second visit overwrites the first, so
     what is ahead-right would be lost. PX4 reads any offset as given; ``frame`` = MAV_FRAME_BODY_FRD (12; ArduPilot
-    ignores it, PX4 rotates north-aligned frames by yaw, ref. §3); ``sensor_type`` =
+    ignores it, PX4 rotates north-aligned frames by yaw); ``sensor_type`` =
     MAV_DISTANCE_SENSOR_RADAR (3); ``min_distance``/``max_distance`` the honest sensor limits
-    (PX4 stand-off and speed cap, ref. §5); ``time_usec`` is passed through (both autopilots
-    ignore it and use receipt time, ref. §3).
+    (PX4 stand-off and speed cap); ``time_usec`` is passed through (both autopilots
+    ignore it and use receipt time).
 
     Parameters
     ----------

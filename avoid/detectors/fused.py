@@ -21,7 +21,8 @@ of the profile and the bins on its flanks only add false alarms or duplicate obs
 
 The paper's score is not a feature: with it (version 3) the model scored 0.01-0.03 higher on
 the validation ``aisle`` and 0.04-0.05 on ``people``, and cost 3.5-3.9x the paper's detector
-per profile, over the 3x that issue 7 allows; without it, 2x.
+per profile, over the 3x the best detector may cost (bench/bench_detectors.py); without it,
+2x.
 
 The weights are fitted on simulated datasets only, with seeds kept apart from every test and
 result (``tools/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);

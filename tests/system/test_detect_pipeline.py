@@ -1,4 +1,5 @@
-"""Simulator -> detector -> obstacles: targets come back where they are (issue 2, section 4)."""
+"""Simulator -> detector -> obstacles: targets come back where they are (within half a range bin
+and two degrees)."""
 
 import numpy as np
 import pytest
