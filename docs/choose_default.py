@@ -6,7 +6,7 @@ About 3 minutes on the 2-core machine of docs/BENCHMARKS.md. Prints the table of
 "Detectors" section and writes the JSON.
 
 Every candidate is scored on held-out data only (no seed here is used to fit ``fused``,
-docs/fit_fused.py, or to validate the simulator, docs/validate_sim.py):
+tools/fit_fused.py, or to validate the simulator, tools/validate_sim.py):
 
 - ``dense-aisle``: the regime validated against the paper's real data (docs/VALIDATION.md),
   labelled as that regime labels; ``--layouts`` layouts (seeds 1300-), 5 frames each 2 s apart;
@@ -56,8 +56,8 @@ from avoid.detectors import score  # noqa: E402
 from avoid.detectors import thresholds as th  # noqa: E402
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from replay.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
-                        roc_curve)
+from avoid.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
+                       roc_curve)
 
 CANDIDATES = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=log", "peaks:mode=rel", "fused",
               "safa", "ca:peak=1", "go", "go:peak=1", "cha:m=0.4", "os")

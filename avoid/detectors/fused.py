@@ -21,10 +21,11 @@ of the profile and the bins on its flanks only add false alarms or duplicate obs
 
 The paper's score is not a feature: with it (version 3) the model scored 0.01-0.03 higher on
 the validation ``aisle`` and 0.04-0.05 on ``people``, and cost 3.5-3.9x the paper's detector
-per profile, over the 3x that issue 7 allows; without it, 2x.
+per profile, over the 3x the best detector may cost (bench/bench_detectors.py); without it,
+2x.
 
 The weights are fitted on simulated datasets only, with seeds kept apart from every test and
-result (``docs/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
+result (``tools/fit_fused.py`` refits them and rewrites `avoid.detectors.fused_params`);
 nothing is tuned by hand. A parameter module fitted for other feature definitions is refused,
 not used. How it compares with the families it fuses: docs/RESULTS.md.
 """
@@ -44,7 +45,7 @@ FEATURES = ("prom", "level", "ca", "go", "so")
 LEVEL_FLOOR_DB = -60.0
 PROM_CAP_DB = 60.0
 RATIO_CAP_DB = 60.0
-REFIT = "python docs/fit_fused.py"
+REFIT = "python tools/fit_fused.py"
 
 
 def peak_features(profiles, *, train: int = 10, guard: int = 5):
