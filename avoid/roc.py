@@ -135,7 +135,8 @@ def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
     try:
         n_labels = len(labels)
     except TypeError:
-        raise InputError("labels must be a sequence with one array of bin indexes per frame")
+        raise InputError("labels must be a sequence with one array of bin indexes per "
+                         "frame") from None
     if n_labels != n_frames:
         raise InputError(f"labels hold {n_labels} frames but the profiles hold {n_frames}")
     out = []

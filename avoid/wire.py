@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -199,7 +199,7 @@ class Codec:
         pb = self.proto[message_type]()
         try:
             pb.ParseFromString(bytes(payload))
-        except Exception as exc:  # protobuf raises its own DecodeError (and others on garbage)
+        except Exception as exc:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
             raise InputError(f"{message_type}: payload does not parse ({exc})") from None
         return self._build(pb, message_type)
 
@@ -209,7 +209,6 @@ class Codec:
         nested: dict[str, dict] = {}
         present: dict[str, bool] = {}
         parts: dict[str, dict] = {}
-        defaults = self._default[name]
         for w in cls.WIRE:
             if w.role == "derived":
                 continue

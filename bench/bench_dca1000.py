@@ -143,7 +143,7 @@ def run_naive(n_frames: int, fps: float, dsp: bool) -> dict:
             cpu0, wall0 = time.process_time(), time.monotonic()
         try:
             pkt = sock.recv(65536)
-        except socket.timeout:
+        except TimeoutError:
             if done.is_set():
                 break
             continue

@@ -54,10 +54,9 @@ sys.path.insert(0, str(ROOT))
 
 from avoid.detectors import score  # noqa: E402
 from avoid.detectors import thresholds as th  # noqa: E402
+from avoid.roc import obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa, roc_curve  # noqa: E402
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from avoid.roc import (obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa,  # noqa: E402
-                       roc_curve)
 
 CANDIDATES = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=log", "peaks:mode=rel", "fused",
               "safa", "ca:peak=1", "go", "go:peak=1", "cha:m=0.4", "os")
@@ -131,10 +130,10 @@ def main(argv=None) -> int:
         print(f"  {spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     keys = [(name, level) for name in scenes for level in (0, 1)]
     best = {k: max(rows[s][k[0]][k[1]] for s in CANDIDATES) for k in keys}
-    for spec, row in rows.items():
+    for row in rows.values():
         row["worst_ratio"] = min(row[n][lv] / best[(n, lv)] if best[(n, lv)] else 1.0
                                  for n, lv in keys)
-    for spec, row in rows.items():
+    for row in rows.values():
         row["flies"] = "service" in row and row["service"][0] >= MIN_SERVICE_PD and \
             row["service"][1] <= MAX_FALSE_PER_FRAME and \
             max(row["noise_fa_per_256"].values()) <= MAX_NOISE_FA

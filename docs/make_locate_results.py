@@ -44,8 +44,8 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.legend_handler import HandlerTuple  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.legend_handler import HandlerTuple  # noqa: E402
 from scipy.optimize import brentq  # noqa: E402
 
 from avoid.multipath.detect import (  # noqa: E402
@@ -219,8 +219,8 @@ def study_tradeoff(out: Path) -> dict:
     for n, col in zip((1, 2, 4), ("C0", "C1", "C2")):
         pd_n = float(detection_probability(n * p0, n, PFA))
         pd_n1 = detection_probability(n * p0 + p0 * 10 ** (rel / 10), n + 1, PFA)
-        cross = brentq(lambda x: float(detection_probability(n * p0 + p0 * 10 ** (x / 10),
-                                                             n + 1, PFA)) - pd_n, -40.0, 0.0)
+        cross = brentq(lambda x: float(detection_probability(  # noqa: B023 (used at once)
+            n * p0 + p0 * 10 ** (x / 10), n + 1, PFA)) - pd_n, -40.0, 0.0)  # noqa: B023
         res["cross_db"][n] = cross
         res["pd_n"][n] = pd_n
         res["pd_n1_equal"][n] = float(pd_n1[-1])

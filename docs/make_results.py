@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "docs"))
 
-from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
 from avoid.roc import evaluate  # noqa: E402
+from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
 from replay.roc import plot_roc  # noqa: E402
 
 WINDOWS = [(10, 5), (20, 10), (16, 4)]

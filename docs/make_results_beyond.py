@@ -36,8 +36,9 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "docs"))
 
 from make_results import _current, tune  # noqa: E402
-from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
+
 from avoid.roc import evaluate  # noqa: E402
+from radar_driver.sim.dataset import load_dataset, write_dataset  # noqa: E402
 
 W = "train=10,guard=5"
 FAMILIES = ("safa", "os", "cha", "ca", "go", "so", "or", "tsln")

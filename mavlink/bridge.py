@@ -15,7 +15,10 @@ from dataclasses import dataclass, field
 
 from avoid.frames import ObstacleMap, VehicleState
 from mavlink.encode import (
-    BridgeParams, encode_obstacle_distance, map_limits_cm, signing_key_bytes,
+    BridgeParams,
+    encode_obstacle_distance,
+    map_limits_cm,
+    signing_key_bytes,
 )
 
 log = logging.getLogger("radar_avoid.mavlink")

@@ -878,7 +878,7 @@ class Dca1000Source(RadarSource):
                 sock.settimeout(min(left, 0.1))
                 try:
                     data, _ = sock.recvfrom(512)
-                except socket.timeout:
+                except TimeoutError:
                     continue
                 try:
                     rcmd, status = decode_response(data)
@@ -943,7 +943,7 @@ class Dca1000Source(RadarSource):
             for _ in range(256):  # a burst of packets between housekeeping rounds
                 try:
                     n = sock.recv_into(buf)
-                except socket.timeout:
+                except TimeoutError:
                     break
                 except OSError as exc:
                     if not self._stop.is_set():

@@ -69,7 +69,11 @@ import numpy as np
 
 from avoid.frames import RadarConfig, RadarFrame
 from radar_driver.dca1000 import (
-    DEVICES, check_layout, clutter_filter, frame_bytes, frame_from_words,
+    DEVICES,
+    check_layout,
+    clutter_filter,
+    frame_bytes,
+    frame_from_words,
 )
 from radar_driver.source import RadarSource, SourceError, SourceState, take_options
 

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
-from typing import Callable, Iterator
 
 from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import Labels, RadarConfig, RadarFrame
@@ -34,7 +34,7 @@ class SourceError(RadarAvoidError):
     """A source spec that cannot be parsed or a source that cannot be opened at all."""
 
 
-class SourceState(str, Enum):
+class SourceState(str, Enum):  # noqa: UP042 (str() and f-strings keep their form)
     NOT_CONNECTED = "not connected"
     NO_DATA = "no data"
     OK = "ok"
@@ -127,7 +127,7 @@ class RadarSource(ABC):
         self.exhausted = False  # a finite source has delivered its last frame
 
     # -- interface -----------------------------------------------------------------------
-    def open(self) -> "RadarSource":
+    def open(self) -> RadarSource:
         """Connect; raise `SourceError` only when the source can never work (bad arguments)."""
         self._open()
         return self
@@ -150,7 +150,7 @@ class RadarSource(ABC):
     def status(self) -> SourceStatus:
         return replace(self._status)
 
-    def __enter__(self) -> "RadarSource":
+    def __enter__(self) -> RadarSource:
         return self.open()
 
     def __exit__(self, *exc) -> None:
@@ -168,7 +168,7 @@ class RadarSource(ABC):
         being replayed: `replay.source.McapSource`); [] for a live radar."""
         return []
 
-    def on_vehicle(self, state) -> None:
+    def on_vehicle(self, state) -> None:  # noqa: B027 (a capability: none by default)
         """The autopilot's latest VehicleState (a simulator riding on the vehicle, ``follow=1``);
         ignored by a real radar."""
 
@@ -184,7 +184,7 @@ class RadarSource(ABC):
     @abstractmethod
     def _read(self, timeout_s: float | None) -> RadarFrame | None: ...
 
-    def _close(self) -> None:
+    def _close(self) -> None:  # noqa: B027 (optional: most sources hold nothing)
         pass
 
 

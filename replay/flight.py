@@ -12,9 +12,9 @@ import math
 import os
 import sys
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -184,7 +184,7 @@ def _read(logs, progress) -> Flight:
                 pb = wire.PROTO["RadarFrame"]()
                 try:
                     pb.ParseFromString(m.payload)
-                except Exception:
+                except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
                     raise LogError(f"{lg.path}: {m.topic}: a RadarFrame payload does not "
                                    f"parse") from None
                 rid = pb.radar_id or _topic_radar(m.topic)
@@ -238,7 +238,7 @@ def _read(logs, progress) -> Flight:
                             bytes(pkt.text).decode("ascii", "replace")
                         flight.statustext.append((t_s, int(pkt.severity),
                                                   text.rstrip("\0")))
-                    except Exception:  # pymavlink's MAVError and struct errors on garbage
+                    except Exception:  # noqa: BLE001 (pymavlink's MAVError, struct errors on garbage)
                         flight.mavlink_undecodable += 1
             elif mt == "VehicleState":
                 flight.vehicle_states += 1

@@ -58,8 +58,13 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
 def locate(bins: np.ndarray, plan, config, *, method: str = "mpf", pfa: float = 1e-3,
            block: int = 8, n_peaks: int = 3, progress=None):
     """Localisations of every frame: a list of `avoid.multipath.localize.Localization`."""
-    from avoid.multipath.detect import (build_bases, chi2_threshold, mpf_statistic,
-                                        resolve_paths, slc_statistic)
+    from avoid.multipath.detect import (
+        build_bases,
+        chi2_threshold,
+        mpf_statistic,
+        resolve_paths,
+        slc_statistic,
+    )
     from avoid.multipath.localize import localize
     from avoid.multipath.raytrace import trace_grid
     from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject

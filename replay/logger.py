@@ -19,15 +19,15 @@ import os
 import re
 import time
 from collections import defaultdict, deque
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from mcap.writer import CompressionType, Writer
 
 import avoid
+from avoid import wire
 from avoid.errors import InputError
 from replay import foxglove
-from avoid import wire
 
 try:  # the compression the installed extras allow, best first
     import zstandard  # noqa: F401

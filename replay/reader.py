@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import io
 import struct
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
 
 from google.protobuf import descriptor_pb2
 from mcap.exceptions import EndOfFile, McapError
@@ -30,8 +30,8 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
-from avoid.errors import InputError
 from avoid import wire
+from avoid.errors import InputError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."
@@ -85,7 +85,7 @@ def schema_conflicts(schema: Schema) -> list[str]:
     fds = descriptor_pb2.FileDescriptorSet()
     try:
         fds.ParseFromString(schema.data)
-    except Exception:  # protobuf's DecodeError
+    except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
         return ["schema data do not parse"]
     theirs = None
     for fd in fds.file:

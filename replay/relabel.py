@@ -111,9 +111,9 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     from mcap.stream_reader import StreamReader
     from mcap.writer import Writer
 
+    from avoid import topics, wire
     from avoid.frames import Labels
     from replay.logger import COMPRESSION
-    from avoid import topics, wire
 
     src, dst = Path(log_path), Path(out_path)
     if dst.exists():
@@ -139,7 +139,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                     pb = wire.PROTO["RadarFrame"]()
                     try:
                         pb.ParseFromString(rec.data)
-                    except Exception:
+                    except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
                         raise LogError(f"{src}: {topic}: a RadarFrame payload does not "
                                        f"parse") from None
                     frames.append(_FrameRef(pb.radar_id or _topic_radar(topic), int(pb.seq),

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from avoid import wire
 from avoid.errors import InputError
 from mavlink.encode import (
     decode_obstacle_distance_payload,
@@ -30,9 +31,8 @@ from mavlink.encode import (
     obstacle_distance_time_usec,
     packet_payload,
 )
-from replay.reader import LogError, expand_paths, open_log
-from avoid import wire
 from replay.progress import tty_progress
+from replay.reader import LogError, expand_paths, open_log
 
 TX_TOPIC = "avoid/mavlink/tx"
 

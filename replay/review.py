@@ -21,10 +21,10 @@ from pathlib import Path
 
 from avoid.errors import InputError
 from replay.flight import read_flight
+from replay.progress import tty_progress
 from replay.reader import LogError, expand_paths
 from replay.relabel import add_labels
 from replay.review_plots import parse_at, plot_review
-from replay.progress import tty_progress
 from replay.summary import _roc_or_error, format_summary, summary_of, to_json
 
 __all__ = ["run_cli"]

@@ -233,7 +233,7 @@ def plot_sectors(flight: Flight, at: list[float], path) -> None:
             r_max = max_range if math.isfinite(max_range) and max_range > 0 else 20.0
             if shown.size:  # zoom onto the obstacles shown (a far one keeps the full range)
                 r_max = min(r_max, max(2.0, float(np.ceil(shown.max() * 1.15))))
-            for k, t in enumerate(at):
+            for k in range(len(at)):
                 ax = fig.add_subplot(nrows, ncols, k + 1, projection="polar")
                 ax.set_theta_zero_location("N")
                 ax.set_theta_direction(-1)

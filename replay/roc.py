@@ -94,8 +94,8 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
         An unreadable log, a log without frames or without any labels, or logs whose frames
         have different numbers of bins.
     """
-    from replay.reader import LogError, expand_paths, open_log, require_topics
     from avoid import wire
+    from replay.reader import LogError, expand_paths, open_log, require_topics
 
     files = expand_paths(paths)
     frame_type = wire.PROTO["RadarFrame"]
@@ -116,7 +116,7 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
                 if m.message_type == "RadarFrame":
                     try:
                         pb = frame_type.FromString(m.payload)
-                    except Exception:  # protobuf's DecodeError
+                    except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
                         raise LogError(f"{path}: {m.topic}: a frame does not parse") from None
                     key = (radar, pb.seq, pb.t_sample_ns)
                     profiles_by_key[key] = np.array(pb.profile, np.float32)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import json
 import math
 from collections import Counter
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -156,7 +156,7 @@ def roc_of(flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,),
             text = detectors.parse_spec(spec).text
         except InputError:
             continue
-        except Exception:  # a spec of another version: skip it, score the rest
+        except Exception:  # noqa: BLE001 (a spec of another version: skip it, score the rest)
             continue
         if text not in specs:
             specs.append(text)

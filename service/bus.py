@@ -12,10 +12,10 @@ from __future__ import annotations
 import json
 import logging
 import time
-from typing import Iterable
+from collections.abc import Iterable
 
-from avoid.errors import InputError, RadarAvoidError
 from avoid import wire
+from avoid.errors import InputError, RadarAvoidError
 from avoid.topics import TOPICS, key
 
 log = logging.getLogger("radar_avoid.bus")
@@ -43,7 +43,7 @@ class Bus:
         self._zenoh = zenoh
         try:
             self.session = zenoh.open(zenoh_config(listen, connect, mode))
-        except Exception as exc:  # zenoh raises ZError (and others) on a bad or busy endpoint
+        except Exception as exc:  # noqa: BLE001 (zenoh's ZError, and others, on a bad endpoint)
             raise BusError(f"zenoh: cannot open a {mode} session listening on {list(listen)}, "
                            f"connecting to {list(connect)}: {exc}") from None
         self._publishers: dict[str, object] = {}
@@ -91,13 +91,13 @@ class Bus:
         for sub in self._subscribers:
             try:
                 sub.undeclare()
-            except Exception:  # the session may already be gone; closing must not fail
+            except Exception:  # noqa: BLE001 (the session may be gone; closing must not fail)
                 pass
         self._subscribers.clear()
         self._publishers.clear()
         self.session.close()
 
-    def __enter__(self) -> "Bus":
+    def __enter__(self) -> Bus:
         return self
 
     def __exit__(self, *exc) -> None:

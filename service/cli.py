@@ -11,7 +11,7 @@ import sys
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from service.config import load_config
+from service.config import load_config  # noqa: E402 (after the BLAS settings, before numpy)
 
 
 def _config(args):

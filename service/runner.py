@@ -19,16 +19,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from avoid import wire
 from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
 from avoid.nodes import DetectorNode, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.ratewatch import RateWatch
 from avoid.sectors import SectorMapper, SectorParams
-from mavlink.encode import obstacle_distance_time_usec
-from avoid import wire
-from service.config import Config, noise_kind, resolve_threshold, with_threshold
 from avoid.topics import key
+from mavlink.encode import obstacle_distance_time_usec
+from service.config import Config, noise_kind, resolve_threshold, with_threshold
 
 log = logging.getLogger("radar_avoid.service")
 

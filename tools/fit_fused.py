@@ -43,9 +43,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from avoid.detectors import fused  # noqa: E402
+from avoid.roc import _near_mask, obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa, roc_curve  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
-from avoid.roc import (_near_mask, obstacle_roc_curve, pd_at_false_per_frame,  # noqa: E402
-                       pd_at_pfa, roc_curve)
 
 FIT_SEEDS = tuple(range(7001, 7081))
 TOLERANCE = 5

@@ -51,9 +51,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from avoid.detectors import score  # noqa: E402
+from avoid.roc import pd_at_pfa, roc_curve  # noqa: E402
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator, labeller_rng, observed_peaks  # noqa: E402
-from avoid.roc import pd_at_pfa, roc_curve  # noqa: E402
 
 SCENE = "dense-aisle"
 FRAMES_PER_SEED = 25

@@ -40,13 +40,14 @@ Examples
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from avoid.errors import SpecError
 from avoid.detectors import cfar_ca, cfar_cha, cfar_os, cfar_trunc, fused, peaks, safa
+from avoid.errors import SpecError
 
 
 @dataclass(frozen=True)

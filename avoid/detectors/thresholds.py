@@ -63,13 +63,13 @@ import functools
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from avoid.errors import SpecError
 from avoid.detectors import DETECTORS, DetectorSpec, parse_spec, score
+from avoid.errors import SpecError
 
 
 class ThresholdError(SpecError):

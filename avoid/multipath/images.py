@@ -138,7 +138,7 @@ class PathSet:
     def __len__(self) -> int:
         return int(self.length_m.shape[0])
 
-    def select(self, mask: np.ndarray) -> "PathSet":
+    def select(self, mask: np.ndarray) -> PathSet:
         """Return the paths where ``mask`` (bool[P] or an index array) selects them."""
         return PathSet(**{k: v[mask] for k, v in self.__dict__.items()})
 

@@ -83,7 +83,7 @@ class RangeModel:
             raise InputError(f"bin_width_m must be > 0, got {self.bin_width_m!r}")
 
     @classmethod
-    def from_radar_config(cls, config: RadarConfig, window: str = "none") -> "RangeModel":
+    def from_radar_config(cls, config: RadarConfig, window: str = "none") -> RangeModel:
         """The range grid of a radar: ``n_samples`` bins of ``range_resolution_m``."""
         return cls(int(config.n_samples), float(config.range_resolution_m), window)
 

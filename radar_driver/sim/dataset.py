@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -183,7 +182,7 @@ def _load_npy(path: Path, allow_pickle: bool = False) -> np.ndarray:
         raise DatasetError(f"{path}: missing dataset file")
     try:
         return np.load(path, allow_pickle=allow_pickle)
-    except Exception as exc:  # a truncated or foreign file: one clear line
+    except Exception as exc:  # noqa: BLE001 (a truncated or foreign file: one clear line)
         raise DatasetError(f"{path}: not a readable .npy file ({exc})") from None
 
 

@@ -23,8 +23,8 @@ Scenes (``SCENES``):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
@@ -73,7 +73,7 @@ class Scatterers:
         return int(self.rcs_m2.shape[0])
 
     @staticmethod
-    def concat(parts: list["Scatterers"]) -> "Scatterers":
+    def concat(parts: list[Scatterers]) -> Scatterers:
         return Scatterers(*(np.concatenate([getattr(p, f) for p in parts])
                             for f in Scatterers.__dataclass_fields__))
 

@@ -14,10 +14,11 @@ the noise per chirp, are dropped.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from typing import Iterator
 
 import numpy as np
+from scipy.signal import find_peaks
 
 from avoid.errors import InputError
 from avoid.frames import RadarConfig, RadarFrame
@@ -32,7 +33,6 @@ from radar_driver.sim.signal import (
     noise_std_for_snr,
     range_cube,
 )
-from scipy.signal import find_peaks
 
 LABEL_MODES = ("echo", "peak", "observed")
 

@@ -12,8 +12,14 @@ import errno
 
 import pytest
 
-from tests.faults.flight import (FailingFiles, SimulatedTime, fly, largest_gap_s, mcap_files,
-                                 read_back)
+from tests.faults.flight import (
+    FailingFiles,
+    SimulatedTime,
+    fly,
+    largest_gap_s,
+    mcap_files,
+    read_back,
+)
 
 RATE_HZ = 15.0
 MAX_GAP_S = 1.5 / RATE_HZ

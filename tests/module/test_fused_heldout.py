@@ -3,8 +3,8 @@ not fitted on (tools/fit_fused.py fits on dense-aisle seeds 7001-7040 only)."""
 
 import numpy as np
 
-from radar_driver.sim.simulator import Simulator
 from avoid.roc import evaluate
+from radar_driver.sim.simulator import Simulator
 
 SPECS = ["safa:D=15,train=10,guard=5", "fused"]
 

@@ -17,11 +17,20 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from avoid.cli import main
 from avoid import topics, wire
+from avoid.cli import main
 from avoid.errors import InputError
-from avoid.frames import (Detection, Detections, FrameTiming, Labels, MavlinkTx, ObstacleMap,
-                          RadarConfig, RadarFrame, Status)
+from avoid.frames import (
+    Detection,
+    Detections,
+    FrameTiming,
+    Labels,
+    MavlinkTx,
+    ObstacleMap,
+    RadarConfig,
+    RadarFrame,
+    Status,
+)
 from mavlink.bridge import FRESH_TEXT, STALE_TEXT
 from replay.flight import read_flight
 from replay.logger import McapLogger

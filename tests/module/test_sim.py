@@ -5,7 +5,7 @@ import pytest
 
 from avoid.errors import InputError
 from avoid.frames import RadarConfig, RadarFrame
-from radar_driver.sim.scenes import SCENES, Scatterers, Scene, RadarPose, make_scene
+from radar_driver.sim.scenes import SCENES, RadarPose, Scatterers, Scene, make_scene
 from radar_driver.sim.signal import (
     Paths,
     expected_profile_snr_db,

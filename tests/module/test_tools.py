@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from avoid.detectors import fused
-from avoid.detectors.fused_params import PARAMS, __doc__ as PARAMS_DOC
+from avoid.detectors.fused_params import PARAMS
+from avoid.detectors.fused_params import __doc__ as PARAMS_DOC
 from radar_driver.sim.scenes import make_scene
 
 ROOT = Path(__file__).resolve().parents[2]

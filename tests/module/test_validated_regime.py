@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from avoid.detectors import score
+from avoid.roc import pd_at_pfa, roc_curve
 from radar_driver.sim.dataset import load_dataset, run_cli
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator, labeller_rng, observed_peaks
-from avoid.roc import pd_at_pfa, roc_curve
 
 SEEDS = range(820, 900)  # 80 layouts (tools/validate_sim.py TEST_SEEDS)
 FRAMES_PER_SEED = 5  # 2 s apart, the same 10 s of flight as the report's 25 frames 0.4 s apart

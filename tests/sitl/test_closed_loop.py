@@ -33,8 +33,7 @@ import numpy as np
 from radar_driver.sim.scenes import make_scene
 
 from . import fly
-from .conftest import (AVOID_STANDOFF, MAV, PROXIMITY, arducopter, avoid_service,
-                       requires_sitl)
+from .conftest import AVOID_STANDOFF, MAV, PROXIMITY, arducopter, avoid_service, requires_sitl
 from .test_sectors import sent_obstacle_distance
 from .wall import WallSender
 
@@ -135,7 +134,7 @@ def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_w
                 for name, value in AVOID_STANDOFF.items():
                     fly.set_param(sitl.gcs, name, value)
                 fly_leg(f"GUIDED {speed:g} m/s, documented", seed, lambda: fly.fly_north(
-                    sitl.gcs, speed, SERVICE_SECONDS, **UNTIL))
+                    sitl.gcs, speed, SERVICE_SECONDS, **UNTIL))  # noqa: B023 (flown at once)
                 fly_leg("LOITER, documented", seed,
                         lambda: fly.push_north(sitl.gcs, LOITER_SECONDS, **UNTIL))
             done = [line for line in service.stderr_path.read_text().splitlines()

@@ -37,9 +37,9 @@ def face_minima_cm(fields) -> list:
 
 def sent_obstacle_distance(log_dir):
     """(log time [ns], fields) of every OBSTACLE_DISTANCE the service's log says it sent."""
+    from avoid import wire
     from mavlink.encode import decode_obstacle_distance_payload, packet_payload
     from replay.reader import open_logs
-    from avoid import wire
 
     out = []
     for log in open_logs([log_dir]):

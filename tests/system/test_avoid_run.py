@@ -48,12 +48,12 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
                     got[msg.get_type()] = got.get(msg.get_type(), 0) + 1
                     if msg.get_type() == "OBSTACLE_DISTANCE":
                         last = msg
-            except socket.timeout:
+            except TimeoutError:
                 pass
             try:
                 while True:
                     states.append(notify.recv(4096).decode())
-            except (socket.timeout, BlockingIOError):
+            except (TimeoutError, BlockingIOError):
                 pass
         # When systemd stops it (or a hang-up)
         proc.send_signal(stop_signal)
@@ -61,7 +61,7 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
         try:
             while True:
                 states.append(notify.recv(4096).decode())
-        except (socket.timeout, BlockingIOError):
+        except (TimeoutError, BlockingIOError):
             pass
     finally:
         if proc.poll() is None:

@@ -15,8 +15,15 @@ import pytest
 from avoid.beamform import angle_grid, doa_bartlett, steering_matrix
 from avoid.frames import RadarConfig
 from radar_driver.dca1000 import (
-    CMD_CONFIG_FPGA, CMD_CONFIG_RECORD, CMD_START_RECORD, CMD_STOP_RECORD,
-    CMD_SYSTEM_ALIVENESS, decode_command, encode_frame_packets, encode_response, interleave,
+    CMD_CONFIG_FPGA,
+    CMD_CONFIG_RECORD,
+    CMD_START_RECORD,
+    CMD_STOP_RECORD,
+    CMD_SYSTEM_ALIVENESS,
+    decode_command,
+    encode_frame_packets,
+    encode_response,
+    interleave,
 )
 from radar_driver.sim.signal import Paths, if_signal
 from radar_driver.source import SourceError, SourceState, make_source
@@ -47,7 +54,7 @@ class FakeFpga:
         while not self._stop.is_set():
             try:
                 pkt, addr = self.sock.recvfrom(1024)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             cmd, payload = decode_command(pkt)
             self.commands.append((cmd, payload))

@@ -14,10 +14,10 @@ import time
 
 import pytest
 
+from avoid import wire
 from avoid.cli import main
 from radar_driver.sim.simulator import Simulator
 from replay.reader import LogError, open_log, recover
-from avoid import wire
 
 FRAMES = 150
 
@@ -41,13 +41,13 @@ def _run_and_listen(args, seconds_max=60.0):
         while proc.poll() is None and time.monotonic() < deadline:
             try:
                 datagrams.append(peer.recv(4096))
-            except socket.timeout:
+            except TimeoutError:
                 pass
         _, err = proc.communicate(timeout=20)
         while True:  # what is still queued
             try:
                 datagrams.append(peer.recv(4096))
-            except socket.timeout:
+            except TimeoutError:
                 break
     finally:
         if proc.poll() is None:

@@ -15,7 +15,11 @@ from radar_driver.dca1000 import ClutterFilter, deinterleave, frame_from_adc, in
 from radar_driver.dca1000_file import raw_files, read_layout, setup_to_cfg
 from radar_driver.sim.signal import Paths, if_signal
 from radar_driver.source import (
-    DEFAULT_RANGE_GATES, NOISE_KINDS, SourceError, SourceState, make_source,
+    DEFAULT_RANGE_GATES,
+    NOISE_KINDS,
+    SourceError,
+    SourceState,
+    make_source,
 )
 from tests.faults.flight import SimulatedTime
 

@@ -20,11 +20,11 @@ from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.schema import build_file_descriptor_set
 
+from avoid import topics, wire
 from avoid.errors import InputError
 from avoid.frames import Detection, Detections, Mount, ObstacleMap, RadarConfig
 from avoid.sectors import project_detections, rotation_rpy
 from replay import foxglove as fx
-from avoid import topics, wire
 
 POS_TOL_M = 1e-9
 ANGLE_TOL_RAD = 1e-12

@@ -16,13 +16,22 @@ from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
 import replay.logger as logger_mod
-from avoid import __version__
+from avoid import __version__, topics, wire
 from avoid.errors import InputError
-from avoid.frames import (Detection, Detections, FrameTiming, Labels, MavlinkTx, NlosTarget,
-                          NlosTargets, ObstacleMap, Status, VehicleState)
+from avoid.frames import (
+    Detection,
+    Detections,
+    FrameTiming,
+    Labels,
+    MavlinkTx,
+    NlosTarget,
+    NlosTargets,
+    ObstacleMap,
+    Status,
+    VehicleState,
+)
 from radar_driver.sim.simulator import Simulator
 from replay.logger import McapLogger
-from avoid import topics, wire
 
 T0_NS = 1_700_000_000_000_000_000
 CONFIG_TOML = b'[detector]\nspec = "safa"\n'
@@ -227,7 +236,7 @@ def test_truncated_file_is_readable_up_to_the_last_complete_chunk(tmp_path):
         log.write(key, frame_type, frame, log_time_ns=T0_NS + seq, publish_time_ns=T0_NS,
                   sequence=seq)
     cut = log.path.read_bytes()  # what kill -9 would leave on disk
-    with pytest.raises(Exception):  # no summary, no footer: the seeking reader gives up
+    with pytest.raises(Exception):  # noqa: B017 (no summary, no footer: the seeking reader gives up, with one of several errors)
         list(make_reader(io.BytesIO(cut)).iter_messages())
     got = recover(cut)
     lost = 100 - len(got)
@@ -329,8 +338,8 @@ def test_log_lines_across_rotations_never_touch_a_closing_file(tmp_path, capsys)
 
     from mcap.reader import make_reader
 
-    from replay.logger import McapLogger, McapLogHandler
     from avoid import wire as _wire
+    from replay.logger import McapLogger, McapLogHandler
 
     # Given a logger rotating every few kB, with the service's log lines written into it
     lg = McapLogger(tmp_path, chunk_size=4096, rotate_bytes=20_000, fsync=False)

@@ -9,7 +9,11 @@ import pytest
 from avoid.errors import InputError
 from avoid.frames import ObstacleMap
 from mavlink.bridge import (
-    FRESH_TEXT, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, STALE_TEXT, BridgeLogic,
+    FRESH_TEXT,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_CRITICAL,
+    STALE_TEXT,
+    BridgeLogic,
 )
 from mavlink.encode import BridgeParams, encode_obstacle_distance, map_limits_cm
 

@@ -182,7 +182,7 @@ class TestTheory:
 
     def test_marcum_q_is_eq_10(self):
         for m, a, b in ((1, 1.5, 2.0), (3, 2.0, 4.0), (5, 0.7, 3.1)):
-            def f(x):
+            def f(x, a=a, m=m):
                 return x * (x / a) ** (m - 1) * np.exp(-((x - a) ** 2) / 2) * special.ive(
                     m - 1, a * x)
             ref = integrate.quad(f, b, np.inf)[0]

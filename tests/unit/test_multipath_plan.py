@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from avoid.errors import InputError
+from avoid.multipath import plan as plan_module
 from avoid.multipath.images import Wall
 from avoid.multipath.plan import (
     Plan,
@@ -19,7 +20,6 @@ from avoid.multipath.plan import (
     plan_to_toml,
     t_junction_plan,
 )
-from avoid.multipath import plan as plan_module
 
 
 def _base(**extra):

@@ -6,13 +6,13 @@ import pytest
 from google.protobuf import descriptor_pb2
 from mcap.writer import Writer
 
+from avoid import wire
 from avoid.frames import Labels, VehicleState
-from radar_driver.source import SourceError, SourceSpec
 from radar_driver.sim.simulator import Simulator
+from radar_driver.source import SourceError, SourceSpec
 from replay.logger import McapLogger
 from replay.reader import LogError, open_log, recover
 from replay.source import McapSource
-from avoid import wire
 
 FRAME_TOPIC = "avoid/radar/front/frame"
 

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from avoid.detectors import score
 from avoid.cli import main
+from avoid.detectors import score
 from avoid.errors import InputError
 from avoid.roc import (
     PFA_LEVELS,

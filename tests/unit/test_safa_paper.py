@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from avoid.detectors import parse_spec, score
-from avoid.detectors import safa
+from avoid.detectors import parse_spec, safa, score
 from avoid.detectors._common import as_profiles
 from avoid.detectors.safa import onehot_period
 from avoid.errors import SpecError

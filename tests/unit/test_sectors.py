@@ -358,7 +358,7 @@ class TestPersistence:
         c = {"omni": cfg("omni")}
         centres_deg = np.arange(72) * 5.0
         trials, occupied = 300, 0
-        for trial in range(trials):
+        for _ in range(trials):
             mapper = SectorMapper(params)
             for k in range(n):
                 hit = rng.random(72) < p_hit

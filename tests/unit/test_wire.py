@@ -9,11 +9,21 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from avoid.errors import InputError
-from avoid.frames import (MESSAGES, Detection, Detections, FrameTiming, Labels, MavlinkTx,
-                          ObstacleMap, Status, VehicleState, WireField)
-from radar_driver.sim.simulator import Simulator
 from avoid import topics, wire
+from avoid.errors import InputError
+from avoid.frames import (
+    MESSAGES,
+    Detection,
+    Detections,
+    FrameTiming,
+    Labels,
+    MavlinkTx,
+    ObstacleMap,
+    Status,
+    VehicleState,
+    WireField,
+)
+from radar_driver.sim.simulator import Simulator
 from service.bus import Bus, zenoh_config
 
 

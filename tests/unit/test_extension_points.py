@@ -1,0 +1,63 @@
+"""The examples of docs/ARCHITECTURE.md, "Where to add ...": a detector family and a source,
+each added the way the doc says and used through the same entry points as the shipped ones.
+(A message: `tests/unit/test_wire.py::test_a_new_message_is_a_dataclass_and_a_topic_row`.)"""
+
+import numpy as np
+
+from avoid import detectors
+from avoid.detectors import Family, Param, parse_spec, score
+from avoid.frames import RadarConfig, RadarFrame
+from radar_driver import source as sources
+from radar_driver.source import RadarSource, make_source, take_options
+
+
+def score_over_median(profiles, gain=1.0):
+    """A detector family: each bin over the frame's median, times ``gain``."""
+    p = np.asarray(profiles, float)
+    return gain * p / np.median(p, axis=1, keepdims=True)
+
+
+def test_a_detector_family_is_a_function_and_a_registry_row(monkeypatch):
+    # Given a scoring function and its row in the registry
+    monkeypatch.setitem(detectors.DETECTORS, "median", Family(
+        "median", score_over_median,
+        {"gain": Param(float, 1.0, low=0.0, doc="scale of the score")}, "over the median"))
+    # When it is named by a spec, as the CLI and the config name a detector
+    profiles = np.full((2, 32), 0.1)
+    profiles[:, 7] = 1.0
+    s = score(profiles, "median:gain=2")
+    # Then its parameters are parsed and checked like the shipped ones, and it scores
+    assert parse_spec("median:gain=2").params == {"gain": 2.0}
+    assert np.argmax(s, axis=1).tolist() == [7, 7] and s[0, 7] == 20.0
+
+
+class ConstantSource(RadarSource):
+    """A source: a constant profile with one echo at bin ``echo`` (``const:echo=12``)."""
+
+    kind = "const"
+
+    def _open(self) -> None:
+        self._echo = take_options(self.spec, {"echo": int}, {"echo": 10})["echo"]
+        self.config = RadarConfig(radar_id="const", n_samples=64)
+        self.frame_period_s = 0.1
+        self._seq = 0
+
+    def _read(self, timeout_s):
+        profile = np.full(64, 0.01, np.float32)
+        profile[self._echo] = 1.0
+        t = self.clock()
+        self._seq += 1
+        return RadarFrame("const", self._seq - 1, t, t, profile, self.config)
+
+
+def test_a_source_is_a_subclass_and_a_kind_row(monkeypatch):
+    # Given a RadarSource subclass and its row in the source kinds
+    monkeypatch.setitem(sources.SOURCE_KINDS, "const",
+                        f"{__name__}:ConstantSource")
+    # When it is opened from a spec, as `--source const:echo=12` would
+    with make_source("const:echo=12", clock=lambda: 5) as src:
+        frame = src.read_frame(0.1)
+        # Then it delivers frames, and the optional capabilities default to nothing
+        assert frame.seq == 0 and int(np.argmax(frame.profile)) == 12
+        assert src.take_vehicle_states() == [] and src.labels(frame) is None
+        assert src.status.frames == 1
