@@ -29,8 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammainccinv
-from scipy.stats import ncx2
 
 from avoid.errors import InputError
 from avoid.multipath.plan import PlanError
@@ -225,6 +223,8 @@ def chi2_threshold(m, pfa: float, noise_var: float = 1.0, n_frames: int = 1) -> 
     >>> float(np.round(chi2_threshold(1, 1e-3), 4))  # -ln(1e-3): exponential |z|^2
     6.9078
     """
+    from scipy.special import gammainccinv  # NLOS only: not at `avoid run` start-up (~0.3 s)
+
     p = _check_pfa(pfa)
     dof = np.asarray(m, dtype=float) * int(n_frames)
     with np.errstate(invalid="ignore"):
@@ -234,6 +234,8 @@ def chi2_threshold(m, pfa: float, noise_var: float = 1.0, n_frames: int = 1) -> 
 
 def marcum_q(m, a, b) -> np.ndarray:
     """Generalised Marcum Q-function ``Q_M(a, b)`` of eq. 10, as ``ncx2.sf(b^2, 2 M, a^2)``."""
+    from scipy.stats import ncx2  # NLOS only: scipy.stats is ~1 s of `avoid run` start-up
+
     m = np.asarray(m, dtype=float)
     return ncx2.sf(np.asarray(b, dtype=float) ** 2, 2.0 * m, np.asarray(a, dtype=float) ** 2)
 
@@ -268,6 +270,8 @@ def detection_probability(energy, m, pfa: float, noise_var: float = 1.0,
     >>> float(np.round(detection_probability(10.0, 1, 1e-3), 3))
     0.81
     """
+    from scipy.stats import ncx2  # NLOS only: scipy.stats is ~1 s of `avoid run` start-up
+
     lam = chi2_threshold(m, pfa, noise_var, n_frames)
     dof = 2.0 * np.asarray(m, dtype=float) * int(n_frames)
     e = np.asarray(energy, dtype=float)
@@ -316,6 +320,9 @@ def select_path_count(amplitudes, pfa: float, noise_var: float = 1.0, count=None
     >>> int(m), np.round(pd, 3).tolist()
     (2, [0.81, 0.932, 0.895])
     """
+    from scipy.special import gammainccinv  # NLOS only: not at `avoid run` start-up (~0.3 s)
+    from scipy.stats import ncx2  # NLOS only: scipy.stats is ~1 s of `avoid run` start-up
+
     p = _check_pfa(pfa)
     a = np.abs(np.asarray(amplitudes))
     a = np.where(np.isfinite(a), a, 0.0)

@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter
 
 from avoid.errors import InputError
 
@@ -112,6 +111,8 @@ def localize(t, threshold, grid, n_peaks: int = 5, criterion: str = "t",
     >>> [(p.cell, p.x_m, p.y_m, p.detected) for p in loc.peaks]
     [(5, 1.0, 1.0, True), (11, 3.0, 2.0, True)]
     """
+    from scipy.ndimage import maximum_filter  # NLOS only: not at `avoid run` start-up (~0.4 s)
+
     shape = tuple(grid.shape)
     if len(shape) != 2:
         raise InputError(f"localize needs a 2-D grid, got shape {shape}")
