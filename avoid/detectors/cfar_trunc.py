@@ -6,7 +6,6 @@ Safa et al. 2021, sec. III-C, eqs. (3)-(7), after Abu et al. (OR) and Tao et al.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr
 
 from avoid.detectors._common import TINY, as_profiles, by_chunks, check_window, training_cells
 
@@ -18,6 +17,8 @@ def truncation_constants(gamma: float) -> tuple[float, float, float]:
     chi = 1 / (beta - alpha^2). For a normal N(mu, sigma^2) truncated above mu + gamma sigma,
     the mean is mu - alpha sigma and the variance sigma^2 (beta - alpha^2) = sigma^2 / chi.
     """
+    from scipy.special import ndtr  # only OR/TS-LN need scipy.special: ~0.3 s off start-up
+
     alpha = float(np.exp(-0.5 * gamma**2) / (np.sqrt(2.0 * np.pi) * ndtr(gamma)))
     beta = 1.0 - gamma * alpha
     return alpha, beta, 1.0 / (beta - alpha**2)
