@@ -32,7 +32,6 @@ from radar_driver.sim.signal import (
     noise_std_for_snr,
     range_cube,
 )
-from scipy.signal import find_peaks
 
 LABEL_MODES = ("echo", "peak", "observed")
 
@@ -191,6 +190,8 @@ def observed_peaks(profile: np.ndarray, prominence_db: float, level_db: float,
     int64[K]
         Sorted bin indexes.
     """
+    from scipy.signal import find_peaks  # peak/observed labels only: ~0.5 s import
+
     x = np.asarray(profile, dtype=float)
     db = 20.0 * np.log10(np.maximum(x / max(float(x.max()), 1e-30), 1e-30))
     peaks, props = find_peaks(db, prominence=0.0)
@@ -381,6 +382,8 @@ class Simulator:
 
     def _significant_peaks(self, clean_profile: np.ndarray, echo_bins: np.ndarray) -> np.ndarray:
         """Peaks of the noise-free profile that are significant and have an echo within 1 bin."""
+        from scipy.signal import find_peaks  # peak/observed labels only: ~0.5 s import
+
         noise_power = self.noise_std**2 * np.sum(hann(self.config.n_samples) ** 2)
         if self.zero_doppler_removal:
             noise_power *= 1.0 - 1.0 / self.config.n_chirps
