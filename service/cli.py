@@ -32,18 +32,18 @@ def _logging() -> None:
 
 
 def run_cli(args) -> int:
+    _logging()  # first: a dropped detector.threshold is a WARNING of the config loader
+    cfg = _config(args)  # before the runner's imports (~0.2 s): a bad config is refused at once
     from service.runner import run
 
-    _logging()  # first: a dropped detector.threshold is a WARNING of the config loader
-    cfg = _config(args)
     stats = run(cfg, duration_s=args.duration)
     print(f"done: {stats.line(__import__('time').time_ns())}", file=sys.stderr)
     return 0
 
 
 def node_cli(args) -> int:
-    from service.runner import run_node
-
     _logging()
     cfg = _config(args)
+    from service.runner import run_node
+
     return run_node(args.name, cfg, duration_s=args.duration)
