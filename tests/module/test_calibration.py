@@ -44,6 +44,7 @@ class TestStatistic:
             ks_distances(bad)
 
 
+@pytest.mark.slow
 def test_default_aisle_matches_the_paper():
     # Given the calibrated aisle on 16 held-out seeds, 9 frames spread over a 500-frame flight
     # each: the distances spread by ~0.013 between scene layouts (seeds) and much less with

@@ -2,6 +2,7 @@
 not fitted on (docs/fit_fused.py fits on dense-aisle seeds 7001-7040 only)."""
 
 import numpy as np
+import pytest
 
 from radar_driver.sim.simulator import Simulator
 from replay.roc import evaluate
@@ -9,6 +10,7 @@ from replay.roc import evaluate
 SPECS = ["safa:D=15,train=10,guard=5", "fused"]
 
 
+@pytest.mark.slow
 def test_fused_beats_the_paper_on_held_out_aisle():
     # Given 150 frames of a held-out layout (seed 8), labelled as docs/make_results.py labels
     sim = Simulator("aisle", seed=8, label_mode="peak", label_multipath=True, label_snr_db=10.0)

@@ -5,6 +5,7 @@ becomes an obstacle in the opening's sector, at the opening's range."""
 import math
 
 import numpy as np
+import pytest
 
 from avoid.multipath.plan import plan_to_toml
 from radar_driver.sim.dataset import plan_of_scene
@@ -16,6 +17,7 @@ from service.runner import Pipeline, make_logger
 OPENING = (7.0, 1.0)  # the side corridor's mouth in the corridor-corner scene
 
 
+@pytest.mark.slow
 def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path):
     source = make_source("sim:corridor-corner,seed=11,realtime=0,frames=150").open()
     plan = plan_of_scene("corridor-corner", 11, source.config)

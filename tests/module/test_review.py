@@ -423,6 +423,7 @@ def test_parse_at():
 # --------------------------------------------------------------------------- a real run
 
 
+@pytest.mark.slow
 def test_review_of_a_real_avoid_run(tmp_path):
     logs = tmp_path / "logs"
     cmd = [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,realtime=0,frames=45",

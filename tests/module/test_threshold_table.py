@@ -17,6 +17,7 @@ def regenerated():
     return th.calibrate_table(SUBSET, threshold_table.clutter_profiles())
 
 
+@pytest.mark.slow
 def test_stored_entries_equal_a_regeneration(regenerated):
     stored = th.load_table()
     assert regenerated["generator"] == stored["generator"]
@@ -26,6 +27,7 @@ def test_stored_entries_equal_a_regeneration(regenerated):
         assert json.loads(json.dumps(entry)) == stored["entries"][canon], canon
 
 
+@pytest.mark.slow
 def test_entry_point_adds_a_spec(tmp_path, capsys):
     out = tmp_path / "table.json"
     threshold_table.write_table(th.load_table(), out)

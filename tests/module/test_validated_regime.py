@@ -54,12 +54,14 @@ def held_out():
     return profiles, labels, pd
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", list(TARGETS))
 def test_pd_within_tolerance_of_real(held_out, spec):
     real, tol = TARGETS[spec]
     assert abs(held_out[2][spec] - real) <= tol, held_out[2]
 
 
+@pytest.mark.slow
 def test_order_of_the_real_data(held_out):
     # margins on this set: peaks - safa 0.18, safa - max(OS, CHA) 0.13, against standard errors
     # of 0.01-0.02 for each P_D (see TARGETS); the paired differences vary less still
@@ -68,6 +70,7 @@ def test_order_of_the_real_data(held_out):
     assert pd["peaks"] > safa > max(pd["os:k=0.7,train=10,guard=5"], pd["cha:m=0.4"]), pd
 
 
+@pytest.mark.slow
 def test_label_count_of_the_real_data(held_out):
     # real: 1,095 labels over 100 profiles (10.95 each), every profile 10-17
     counts = np.array([lab.size for lab in held_out[1]])

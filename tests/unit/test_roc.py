@@ -104,6 +104,7 @@ def _random_case(rng):
     return scores, check_labels(labels, n_frames, n_bins), tol
 
 
+@pytest.mark.slow
 def test_fast_sweep_equals_hungarian_on_random_cases():
     rng = np.random.default_rng(20210)
     for _ in range(300):

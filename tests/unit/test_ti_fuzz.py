@@ -13,6 +13,7 @@ and 30,000 hypothesis examples.
 import os
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -141,6 +142,7 @@ def test_mutated_packets_never_raise_and_recover(device, picks, mutations, cuts,
 STORM = int(os.environ.get("RADAR_AVOID_FUZZ_INPUTS", "0") or 0) or 20_000
 
 
+@pytest.mark.slow
 def test_mutation_storm_on_one_long_stream():
     """A million-input run without hypothesis' per-example cost (``make fuzz``).
 
