@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo demo-roc bench results clean fuzz thresholds
+.PHONY: test test-fast demo demo-roc bench results clean fuzz thresholds
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,12 @@ test: $(STAMP)
 	$(BIN)/python -m pytest --ignore=tests/sitl; tiers=$$?; \
 	wait $$sitl; flights=$$?; echo "== tests/sitl (run alongside)"; cat .sitl-tier.log; \
 	test $$tiers -eq 0 && test $$flights -eq 0
+
+# The quick tiers, for the edit-test loop (under a minute here): unit, module and doctests,
+# without the system tier (tests/system, tests/faults, tests/sitl: real processes, sockets,
+# simulated flights, SITL) and without the tests over 2 s (marked slow). `make test` runs all.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow and not system" --ignore=tests/sitl
 
 # The service as it flies, with no hardware: the simulated flight toward the shelves, the
 # whole pipeline, OBSTACLE_DISTANCE to udpout:127.0.0.1:14550 (where a ground station
