@@ -27,7 +27,8 @@ def _env():
 
 
 def _run_and_listen(args, seconds_max=60.0):
-    """Run ``avoid run ARGS`` with a loopback MAVLink peer; the datagrams it got."""
+    """Run ``avoid run ARGS`` with a loopback MAVLink peer; the datagrams it got.
+    ``seconds_max``: a hang guard, 10x or more what the run takes; the run ends by itself."""
     peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     peer.bind(("127.0.0.1", 0))
     peer.settimeout(0.1)
@@ -61,8 +62,11 @@ def _run_and_listen(args, seconds_max=60.0):
 def flight(tmp_path_factory):
     """One simulated flight: its log file and the datagrams the MAVLink peer received."""
     logs = tmp_path_factory.mktemp("flight")
-    datagrams = _run_and_listen(["--source", f"sim:aisle,seed=4,n_tx=2,frames={FRAMES}",
-                                 "--set", f"log.dir={logs}"])
+    # realtime=0: the frames as fast as the simulator makes them (~7 s of CPU here for 150
+    # frames with 2 TX), not paced at 30 frames/s; every OBSTACLE_DISTANCE still goes out at
+    # 15 Hz of the process's clock while it runs
+    datagrams = _run_and_listen(["--source", f"sim:aisle,seed=4,n_tx=2,frames={FRAMES},realtime=0",
+                                 "--set", f"log.dir={logs}"], seconds_max=120.0)
     (path,) = sorted(logs.glob("*.mcap"))
     return path, datagrams
 
