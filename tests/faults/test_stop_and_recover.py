@@ -21,6 +21,8 @@ def test_a_hang_up_or_ctrl_c_closes_the_log_complete(tmp_path, stop_signal):
          "--mavlink", "udpout:127.0.0.1:9", "--set", "zenoh.listen=",
          "--set", f"log.dir={tmp_path}"], env=env, stderr=subprocess.PIPE, text=True)
     try:
+        # Real time on purpose: a real process and a real signal; its status line comes after
+        # 1 s of its own clock, whatever the source's pacing.
         # When the first status line is out (the log holds a second of flight), the signal
         for line in proc.stderr:
             if line.startswith("frames "):

@@ -40,6 +40,10 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
     parser = mav.MAVLink(None)
     got, states = {}, []
     try:
+        # Real time on purpose: a real process, whose OBSTACLE_DISTANCE goes out at 15 Hz and
+        # sd_notify watchdog pings every 0.5 s of its own clock whatever the source's pacing
+        # (realtime=0 would not make them come sooner); the wait ends at the 10th message
+        # (about a second after start-up), the deadline is a hang guard.
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline and got.get("OBSTACLE_DISTANCE", 0) < 10:
             try:

@@ -61,7 +61,10 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
             for name in ("sectors", "detector", "logger"):
                 procs.append(subprocess.Popen([sys.executable, "-m", "avoid.cli", "node", name,
                                                *common], env=env, stderr=subprocess.PIPE))
-            time.sleep(2.0)  # both nodes subscribed before the radar starts
+            # Real time on purpose: real processes on a real Zenoh session. The nodes do not
+            # say when their subscriptions are up, and a frame published before is lost: a
+            # wall-clock wait for both nodes to subscribe before the radar starts.
+            time.sleep(2.0)
             # When the radar node plays the same simulated flight
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "avoid.cli", "node", "radar", *common,
