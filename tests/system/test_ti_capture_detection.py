@@ -43,7 +43,8 @@ def write_capture(tmp_path, rng):
 
 def test_default_detector_on_a_ti_capture(tmp_path, rng):
     cap, cfg_file = write_capture(tmp_path, rng)
-    source = f"ti-capture:{cap},device={DEVICE},cfg={cfg_file},chunk=512"
+    # speed=0: the capture's frames as fast as they parse, not paced at its 100 ms period
+    source = f"ti-capture:{cap},device={DEVICE},cfg={cfg_file},chunk=512,speed=0"
     cfg = load_config(None, {}, [f"radar.source={source}"])
     detector = make_detector(cfg)  # the default spec, its threshold for TI's noise, TI's gates
     with make_source(source) as src:
