@@ -172,7 +172,10 @@ def pump(bridge, peer, duration_s, *, maps=True, autopilot=True, simulated=False
     """Drive bridge and peer together for duration_s; returns the VehicleStates.
 
     ``simulated``: on a simulated clock advanced 2 ms a step (no waiting: the bridge is
-    pure, the peer is drained after each step, when loopback has delivered what was sent)."""
+    pure, the peer is drained after each step, when loopback has delivered what was sent).
+    Without it, real time: for the tests whose sockets go away and come back (TCP reconnects,
+    ICMP port unreachable, PTY re-opens), which the OS does on its own time, and the signing
+    tests (MAVLink signing timestamps come from the wall clock)."""
     states = []
     if simulated:
         sim = [getattr(peer, "_sim_ns", 10**12)]
@@ -233,11 +236,11 @@ def udp():
 
 def test_udp_every_field_and_vehicle_state(udp):
     bridge, peer, _ = udp
-    states = pump(bridge, peer, 1.3)
+    states = pump(bridge, peer, 1.3, simulated=True)
     od = peer.of("OBSTACLE_DISTANCE")
     assert len(od) >= 15
     for _, m in od:
-        check_obstacle_distance(m, time.monotonic_ns() // 1000)
+        check_obstacle_distance(m, peer.clock() // 1000)
         assert m.get_header().mlen == 167  # MAVLink 2 with the extensions
     hb = peer.all_of("HEARTBEAT")
     assert len(hb) == 2
@@ -273,11 +276,11 @@ def test_rate_10_s(udp):
 def test_stale_stops_with_one_statustext_and_resumes(udp, caplog):
     bridge, peer, _ = udp
     caplog.set_level(logging.INFO, logger="radar_avoid.mavlink")
-    pump(bridge, peer, 0.5)
-    t_last_map = time.monotonic_ns()
-    pump(bridge, peer, 1.2, maps=False)
-    t_resume = time.monotonic_ns()
-    pump(bridge, peer, 0.5)
+    pump(bridge, peer, 0.5, simulated=True)
+    t_last_map = peer.clock()
+    pump(bridge, peer, 1.2, maps=False, simulated=True)
+    t_resume = peer.clock()
+    pump(bridge, peer, 0.5, simulated=True)
     texts = peer.of("STATUSTEXT")
     assert [m.text for _, m in texts] == [STALE_TEXT, FRESH_TEXT]
     assert [m.severity for _, m in texts] == [mav2.MAV_SEVERITY_WARNING, mav2.MAV_SEVERITY_INFO]
