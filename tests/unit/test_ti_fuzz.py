@@ -118,6 +118,7 @@ def test_valid_packets_after_garbage_are_found(device, garbage, picks, cuts):
         [tf.parse_packet(p, device).tlvs for p in packets]
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(device=st.sampled_from(DEVICES), picks=st.lists(st.integers(0, 2), min_size=1,
                                                        max_size=3),
