@@ -13,6 +13,7 @@ and 30,000 hypothesis examples.
 import os
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -117,6 +118,7 @@ def test_valid_packets_after_garbage_are_found(device, garbage, picks, cuts):
         [tf.parse_packet(p, device).tlvs for p in packets]
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(device=st.sampled_from(DEVICES), picks=st.lists(st.integers(0, 2), min_size=1,
                                                        max_size=3),
@@ -141,6 +143,7 @@ def test_mutated_packets_never_raise_and_recover(device, picks, mutations, cuts,
 STORM = int(os.environ.get("RADAR_AVOID_FUZZ_INPUTS", "0") or 0) or 20_000
 
 
+@pytest.mark.slow
 def test_mutation_storm_on_one_long_stream():
     """A million-input run without hypothesis' per-example cost (``make fuzz``).
 
