@@ -18,7 +18,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from avoid.errors import InputError
 from avoid.frames import RadarConfig, RadarFrame
