@@ -15,7 +15,26 @@ from avoid.obstacles import ObstacleParams, frame_obstacles
 from avoid.sectors import check_vehicle
 
 
-class DetectorNode:
+class Node:
+    """The shape of every stage: ``update(message, now_ns)`` takes one message of its input
+    topic and returns the message of its output topic (or None); ``now_ns`` is given, never
+    read. ``ready`` says whether a message can be taken yet (its side inputs have come);
+    ``reset`` starts afresh after a message was refused (`RadarAvoidError`). The node table
+    (`service.runner.STAGES`) names each stage's topics; the in-process pipeline and
+    ``avoid node NAME`` both run what it names.
+    """
+
+    def update(self, message, now_ns: int):
+        raise NotImplementedError
+
+    def ready(self, message) -> bool:
+        return True
+
+    def reset(self) -> None:
+        """After a refused message: nothing to forget by default."""
+
+
+class DetectorNode(Node):
     """RadarFrame -> Detections: the detector's scores, a threshold, then `frame_obstacles`.
 
     ``near_bins`` and ``far_bins`` are the range gates: the detector scores only the bins
@@ -47,7 +66,7 @@ class DetectorNode:
                                t_publish_ns=now_ns)
 
 
-class SectorNode:
+class SectorNode(Node):
     """Detections of every radar (+ the latest VehicleState) -> one ObstacleMap per frame."""
 
     def __init__(self, mapper, radar_configs: dict[str, RadarConfig] | None = None):
@@ -68,6 +87,18 @@ class SectorNode:
 
     def on_config(self, config: RadarConfig) -> None:
         self.configs[config.radar_id] = config
+
+    def on_frame(self, frame: RadarFrame) -> None:
+        """A radar's frame, for its config (mount, range axis) only."""
+        self.on_config(frame.config)
+
+    def ready(self, detections: Detections) -> bool:
+        """The config of the detections' radar has come (over Zenoh, the frame that carries it
+        may arrive a moment after its detections)."""
+        return detections.radar_id in self.configs
+
+    def reset(self) -> None:
+        self.mapper.reset()
 
     def update(self, detections: Detections, now_ns: int) -> ObstacleMap:
         return self.mapper.update({detections.radar_id: detections}, self.configs, self.vehicle,

@@ -15,6 +15,7 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from avoid import wire
 from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
-from avoid.nodes import DetectorNode, SectorNode
+from avoid.nodes import DetectorNode, Node, SectorNode
 from avoid.obstacles import ObstacleParams
 from avoid.ratewatch import RateWatch
 from avoid.sectors import SectorMapper, SectorParams
@@ -32,7 +33,6 @@ from service.config import Config, noise_kind, resolve_threshold, with_threshold
 
 log = logging.getLogger("radar_avoid.service")
 
-NODES = ("radar", "detector", "sectors", "bridge", "logger")
 
 
 def _mount(cfg: Config) -> Mount:
@@ -170,8 +170,10 @@ class Pipeline:
         self.logger = logger
         self.clock = clock or time.time_ns
         self.source = source
-        self.detector = make_detector(cfg)
-        self.sectors = make_sectors(cfg)
+        # the stages of the node table (STAGES), chained in its order; NLOS, a side job,
+        # adds its openings to the detections between them
+        self.detector = STAGES["detector"].make(cfg)
+        self.sectors = STAGES["sectors"].make(cfg)
         self.bridge = bridge
         self.bus = bus
         self.stats = RunStats(started_ns=self.clock())
@@ -220,7 +222,7 @@ class Pipeline:
                 if self._bad_frames <= 3 or self._bad_frames % 100 == 0:
                     log.warning("frame %d dropped (%d so far): %s", frame.seq, self._bad_frames,
                                 exc)
-                self.sectors.mapper.reset()
+                self.sectors.reset()
                 frame = None
         state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
         if state is not None:
@@ -505,6 +507,63 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
         stop.restore()
 
 
+@dataclass(frozen=True)
+class Stage:
+    """One row of the node table: a `avoid.nodes.Node` made from the config, the topic its
+    ``update`` takes, the topic its result goes to, and side inputs (topic, method) it is told
+    of before each message (`avoid.topics`)."""
+
+    make: Callable[[Config], Node]
+    takes: str
+    gives: str
+    side: tuple[tuple[str, str], ...] = ()
+
+
+#: The node table: the stages between the radar and the bridge, in pipeline order. `Pipeline`
+#: chains them in one process; ``avoid node NAME`` runs one over Zenoh (`_run_stage`).
+STAGES: dict[str, Stage] = {
+    "detector": Stage(make_detector, "frame", "detections"),
+    "sectors": Stage(make_sectors, "detections", "obstacles",
+                     (("frame", "on_frame"), ("vehicle", "on_vehicle"))),
+}
+NODES = ("radar", *STAGES, "bridge", "logger")
+
+
+def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock) -> None:
+    """A stage of the node table as its own process: each message of its input topic through
+    ``update`` to its output topic, the side inputs first; a message it cannot take yet
+    (``ready``) waits up to 0.5 s for them; one it refuses (`RadarAvoidError`) is dropped with
+    a warning and the node reset."""
+    node = stage.make(cfg)
+    sub = bus.subscribe(stage.takes, size=256)
+    sides = [(bus.subscribe(topic, size=256), getattr(node, method))
+             for topic, method in stage.side]
+
+    def take_sides() -> None:
+        for side_sub, tell in sides:
+            while (m := side_sub.poll()) is not None:
+                tell(m)
+
+    while alive():
+        take_sides()
+        message = sub.get(0.05)
+        if message is None:
+            continue
+        deadline = time.monotonic() + 0.5
+        while not node.ready(message) and time.monotonic() < deadline:
+            take_sides()
+            time.sleep(0.002)
+        try:
+            out = node.update(message, clock())
+        except RadarAvoidError as exc:
+            log.warning("%s: %s %d dropped: %s", stage.make.__name__.removeprefix("make_"),
+                        type(message).__name__, message.seq, exc)
+            node.reset()
+            continue
+        if out is not None:
+            bus.publish(stage.gives, out, getattr(out, "radar_id", "radar0"))
+
+
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
     """`avoid node NAME`: one node of the pipeline as its own process, over Zenoh."""
     from service.bus import Bus
@@ -530,45 +589,8 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                         config = with_mount(frame.config, cfg)
                         bus.publish("frame", replace(frame, radar_id=config.radar_id,
                                                      config=config), config.radar_id)
-        elif name == "detector":
-            det = make_detector(cfg)
-            sub = bus.subscribe("frame", size=256)
-            while alive():
-                frame = sub.get(0.05)
-                if frame is None:
-                    continue
-                try:
-                    bus.publish("detections", det.update(frame, clock()), frame.radar_id)
-                except RadarAvoidError as exc:
-                    log.warning("detector: frame %d of %s dropped: %s", frame.seq, frame.radar_id,
-                                exc)
-        elif name == "sectors":
-            node = make_sectors(cfg)
-            sub_frames = bus.subscribe("frame", size=256)
-            sub_det = bus.subscribe("detections", size=256)
-            sub_veh = bus.subscribe("vehicle")
-            def take_configs() -> None:
-                while (f := sub_frames.poll()) is not None:
-                    node.on_config(f.config)
-
-            while alive():
-                take_configs()
-                while (v := sub_veh.poll()) is not None:
-                    node.on_vehicle(v)
-                d = sub_det.get(0.05)
-                if d is None:
-                    continue
-                # the frame that carries the radar's config may come a moment after its
-                # detections (two publishers): wait a little for it
-                deadline = time.monotonic() + 0.5
-                while d.radar_id not in node.configs and time.monotonic() < deadline:
-                    take_configs()
-                    time.sleep(0.002)
-                try:
-                    bus.publish("obstacles", node.update(d, clock()))
-                except RadarAvoidError as exc:
-                    log.warning("sectors: detections %d of %s dropped: %s", d.seq, d.radar_id, exc)
-                    node.mapper.reset()
+        elif name in STAGES:
+            _run_stage(STAGES[name], cfg, bus, alive, clock)
         elif name == "logger":
             # the payload bytes as received, untouched; sequence gaps counted per key
             logger = make_logger(cfg)

@@ -61,3 +61,36 @@ def test_a_source_is_a_subclass_and_a_kind_row(monkeypatch):
         assert frame.seq == 0 and int(np.argmax(frame.profile)) == 12
         assert src.take_vehicle_states() == [] and src.labels(frame) is None
         assert src.status.frames == 1
+
+
+def test_every_row_of_the_node_table_is_a_node_between_two_topics():
+    from avoid import topics
+    from avoid.nodes import Node
+    from service.config import Config
+    from service.runner import NODES, STAGES
+
+    for name, stage in STAGES.items():
+        # Given a row of the node table, When its node is made from the default config
+        node = stage.make(Config())
+        # Then it has the node shape, its topics are in the topic table, its side inputs
+        # are methods of the node, and `avoid node` knows it
+        assert isinstance(node, Node) and name in NODES
+        assert {stage.takes, stage.gives, *(t for t, _ in stage.side)} <= set(topics.TOPICS)
+        assert all(callable(getattr(node, method)) for _, method in stage.side)
+
+
+def test_the_sector_node_waits_for_its_radars_config_and_resets():
+    from avoid.frames import Detections
+    from service.config import Config
+    from service.runner import STAGES
+
+    node = STAGES["sectors"].make(Config())
+    detections = Detections("front", 0, 10, 11, "peaks", ())
+    # Given detections whose radar's config has not come, Then the node is not ready
+    assert not node.ready(detections)
+    # When the radar's frame comes (a side input), Then it is, and it maps the detections
+    node.on_frame(RadarFrame("front", 0, 10, 10, np.zeros(64, np.float32),
+                             RadarConfig(radar_id="front", n_samples=64)))
+    assert node.ready(detections)
+    assert node.update(detections, 20).distances_m.shape == (72,)
+    node.reset()  # (after a refused message: the map starts afresh)
