@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-fast demo demo-roc bench results clean fuzz thresholds
+.PHONY: test test-fast lint demo demo-roc bench results clean fuzz thresholds
 
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 	$(PYTHON) -m venv $(VENV)
@@ -16,9 +16,14 @@ $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
 # reason when no SITL binary is beside the repository.
 test: $(STAMP)
 	@$(BIN)/python -m pytest tests/sitl > .sitl-tier.log 2>&1 & sitl=$$!; \
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .; lint=$$?; \
 	$(BIN)/python -m pytest --ignore=tests/sitl; tiers=$$?; \
 	wait $$sitl; flights=$$?; echo "== tests/sitl (run alongside)"; cat .sitl-tier.log; \
-	test $$tiers -eq 0 && test $$flights -eq 0
+	test $$lint -eq 0 && test $$tiers -eq 0 && test $$flights -eq 0
+
+# The lint and format check alone (`make test` runs them first).
+lint: $(STAMP)
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
 
 # The quick tiers, for the edit-test loop (under a minute here): unit, module and doctests,
 # without the system tier (tests/system, tests/faults, tests/sitl: real processes, sockets,

@@ -77,7 +77,9 @@ def doa_bartlett(x, steering: np.ndarray) -> np.ndarray:
     return np.abs(steering.conj().T @ x) ** 2 / v**2
 
 
-def doa_capon(x, steering: np.ndarray, *, loading: float = 1e-2, subarray: int | None = None) -> np.ndarray:
+def doa_capon(
+    x, steering: np.ndarray, *, loading: float = 1e-2, subarray: int | None = None
+) -> np.ndarray:
     """Capon (MVDR) spectrum 1 / (a^H R^-1 a) with diagonal loading, for one range bin.
 
     Parameters

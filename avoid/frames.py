@@ -53,8 +53,12 @@ class WireField:
 
 
 def _stamps(first: int = 1) -> tuple[WireField, ...]:
-    return (WireField(first, "seq", "uint64"), WireField(first + 1, "t_sample_ns", "int64"),
-            WireField(first + 2, "t_publish_ns", "int64"))
+    return (
+        WireField(first, "seq", "uint64"),
+        WireField(first + 1, "t_sample_ns", "int64"),
+        WireField(first + 2, "t_publish_ns", "int64"),
+    )
+
 
 SPEED_OF_LIGHT_M_S = 299_792_458.0
 N_SECTORS = 72
@@ -65,7 +69,9 @@ class Mount:
     """Where a radar sits on the vehicle: body-FRD angles [rad] and position [m]."""
 
     yaw_rad: float = 0.0
-    pitch_rad: float = 0.0  # positive = nose up (aerospace convention); a radar looking down has < 0
+    pitch_rad: float = (
+        0.0  # positive = nose up (aerospace convention); a radar looking down has < 0
+    )
     roll_rad: float = 0.0
     position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -120,10 +126,14 @@ class RadarConfig:
         return np.arange(self.n_samples) * self.range_resolution_m
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "radar_id", "string"), WireField(2, "carrier_hz", "double"),
-        WireField(3, "slope_hz_per_s", "double"), WireField(4, "sample_period_s", "double"),
-        WireField(5, "n_samples", "uint32"), WireField(6, "n_chirps", "uint32"),
-        WireField(7, "chirp_period_s", "double"), WireField(8, "n_rx", "uint32"),
+        WireField(1, "radar_id", "string"),
+        WireField(2, "carrier_hz", "double"),
+        WireField(3, "slope_hz_per_s", "double"),
+        WireField(4, "sample_period_s", "double"),
+        WireField(5, "n_samples", "uint32"),
+        WireField(6, "n_chirps", "uint32"),
+        WireField(7, "chirp_period_s", "double"),
+        WireField(8, "n_rx", "uint32"),
         WireField(9, "n_tx", "uint32"),
         WireField(10, "mount_yaw_rad", "double", path="mount.yaw_rad"),
         WireField(11, "mount_pitch_rad", "double", path="mount.pitch_rad"),
@@ -161,7 +171,8 @@ class RadarFrame:
         return np.arange(np.asarray(self.profile).size) * self.config.range_resolution_m
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "radar_id", "string"), *_stamps(2),
+        WireField(1, "radar_id", "string"),
+        *_stamps(2),
         WireField(5, "config", RadarConfig),
         WireField(6, "profile", "float", repeated=True, array=True),
         WireField(7, "range_m", "float", repeated=True, role="derived"),
@@ -185,9 +196,13 @@ class Detection(NamedTuple):
     score: float
     power: float  # profile magnitude at the bin, normalised to the frame's max [-]
 
-    WIRE = (WireField(1, "bin", "uint32"), WireField(2, "range_m", "double"),
-            WireField(3, "azimuth_rad", "double"), WireField(4, "score", "double"),
-            WireField(5, "power", "double"))
+    WIRE = (
+        WireField(1, "bin", "uint32"),
+        WireField(2, "range_m", "double"),
+        WireField(3, "azimuth_rad", "double"),
+        WireField(4, "score", "double"),
+        WireField(5, "power", "double"),
+    )
 
 
 @dataclass(frozen=True)
@@ -204,8 +219,11 @@ class Detections:
     detections: tuple[Detection, ...] = ()
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "radar_id", "string"), *_stamps(2), WireField(5, "detector", "string"),
-        WireField(6, "detections", Detection, repeated=True))
+        WireField(1, "radar_id", "string"),
+        *_stamps(2),
+        WireField(5, "detector", "string"),
+        WireField(6, "detections", Detection, repeated=True),
+    )
 
 
 @dataclass(frozen=True)
@@ -227,9 +245,13 @@ class ObstacleMap:
     angle_offset_rad: float = 0.0
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        *_stamps(1), WireField(4, "distances_m", "double", repeated=True, array=True),
-        WireField(5, "min_range_m", "double"), WireField(6, "max_range_m", "double"),
-        WireField(7, "increment_rad", "double"), WireField(8, "angle_offset_rad", "double"))
+        *_stamps(1),
+        WireField(4, "distances_m", "double", repeated=True, array=True),
+        WireField(5, "min_range_m", "double"),
+        WireField(6, "max_range_m", "double"),
+        WireField(7, "increment_rad", "double"),
+        WireField(8, "angle_offset_rad", "double"),
+    )
 
 
 @dataclass(frozen=True)
@@ -250,12 +272,15 @@ class VehicleState:
     position_ned_m: tuple[float, float, float] | None = None  # [m] local NED from the origin
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        *_stamps(1), WireField(4, "roll_rad", "double"), WireField(5, "pitch_rad", "double"),
+        *_stamps(1),
+        WireField(4, "roll_rad", "double"),
+        WireField(5, "pitch_rad", "double"),
         WireField(6, "yaw_rad", "double"),
         WireField(7, "has_altitude", "bool", path="altitude_agl_m", role="present"),
         WireField(8, "altitude_agl_m", "double", role="optional"),
         WireField(9, "armed", "bool"),
-        WireField(10, "position_ned_m", "double", repeated=True, length=3))
+        WireField(10, "position_ned_m", "double", repeated=True, length=3),
+    )
 
 
 @dataclass(frozen=True)
@@ -273,8 +298,11 @@ class Labels:
     source: str = ""  # "sim" | "reviewer" | free text
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "radar_id", "string"), *_stamps(2),
-        WireField(5, "bins", "uint32", repeated=True), WireField(6, "source", "string"))
+        WireField(1, "radar_id", "string"),
+        *_stamps(2),
+        WireField(5, "bins", "uint32", repeated=True),
+        WireField(6, "source", "string"),
+    )
 
 
 @dataclass(frozen=True)
@@ -290,7 +318,10 @@ class MavlinkTx:
     packet: bytes
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        *_stamps(1), WireField(4, "msg_name", "string"), WireField(5, "packet", "bytes"))
+        *_stamps(1),
+        WireField(4, "msg_name", "string"),
+        WireField(5, "packet", "bytes"),
+    )
 
 
 @dataclass(frozen=True)
@@ -307,8 +338,11 @@ class FrameTiming:
     latency_ns: int  # from arrival to the end of the bridge step [ns]
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "radar_id", "string"), *_stamps(2), WireField(5, "arrival_ns", "int64"),
-        WireField(6, "latency_ns", "int64"))
+        WireField(1, "radar_id", "string"),
+        *_stamps(2),
+        WireField(5, "arrival_ns", "int64"),
+        WireField(6, "latency_ns", "int64"),
+    )
 
 
 @dataclass(frozen=True)
@@ -323,9 +357,12 @@ class NlosTarget:
     confirmed: bool
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "x_m", "double"), WireField(2, "y_m", "double"),
-        WireField(3, "t_level", "double"), WireField(4, "threshold", "double"),
-        WireField(5, "confirmed", "bool"))
+        WireField(1, "x_m", "double"),
+        WireField(2, "y_m", "double"),
+        WireField(3, "t_level", "double"),
+        WireField(4, "threshold", "double"),
+        WireField(5, "confirmed", "bool"),
+    )
 
 
 @dataclass(frozen=True)
@@ -341,8 +378,10 @@ class NlosTargets:
     targets: tuple[NlosTarget, ...] = ()
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        *_stamps(1), WireField(4, "method", "string"),
-        WireField(5, "targets", NlosTarget, repeated=True))
+        *_stamps(1),
+        WireField(4, "method", "string"),
+        WireField(5, "targets", NlosTarget, repeated=True),
+    )
 
 
 @dataclass(frozen=True)
@@ -359,12 +398,28 @@ class Status:
     text: str
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        *_stamps(1), WireField(4, "node", "string"), WireField(5, "level", "string"),
-        WireField(6, "text", "string"))
+        *_stamps(1),
+        WireField(4, "node", "string"),
+        WireField(5, "level", "string"),
+        WireField(6, "text", "string"),
+    )
 
 
 #: Every message on the wire, nested ones included, by its protobuf name (`avoid.wire`).
-MESSAGES: dict[str, type] = {cls.__name__: cls for cls in (
-    RadarConfig, RadarFrame, Detection, Detections, ObstacleMap, VehicleState, MavlinkTx,
-    Labels, FrameTiming, NlosTarget, NlosTargets, Status)}
-
+MESSAGES: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        RadarConfig,
+        RadarFrame,
+        Detection,
+        Detections,
+        ObstacleMap,
+        VehicleState,
+        MavlinkTx,
+        Labels,
+        FrameTiming,
+        NlosTarget,
+        NlosTargets,
+        Status,
+    )
+}

@@ -42,8 +42,14 @@ class DetectorNode(Node):
     peak cannot mask the scene), and nothing is detected in them.
     """
 
-    def __init__(self, spec: str, threshold: float, params: ObstacleParams = ObstacleParams(),
-                 near_bins: int = 0, far_bins: int = 0):
+    def __init__(
+        self,
+        spec: str,
+        threshold: float,
+        params: ObstacleParams = ObstacleParams(),
+        near_bins: int = 0,
+        far_bins: int = 0,
+    ):
         self.spec = parse_spec(spec)
         self.threshold = float(threshold)
         self.params = params
@@ -55,15 +61,18 @@ class DetectorNode(Node):
         profile = np.asarray(frame.profile)
         stop = profile.size - self.far_bins
         if stop - self.near_bins < 2:
-            raise InputError(f"range gates (near {self.near_bins}, far {self.far_bins} bins) "
-                             f"leave nothing of a profile of {profile.size} bins")
-        inside = score(profile[None, self.near_bins:stop], self.spec)[0]
+            raise InputError(
+                f"range gates (near {self.near_bins}, far {self.far_bins} bins) "
+                f"leave nothing of a profile of {profile.size} bins"
+            )
+        inside = score(profile[None, self.near_bins : stop], self.spec)[0]
         scores = np.full(profile.shape, inside.min())
-        scores[self.near_bins:stop] = inside
+        scores[self.near_bins : stop] = inside
         mask = np.zeros(profile.shape, dtype=bool)
-        mask[self.near_bins:stop] = inside > self.threshold
-        return frame_obstacles(frame, mask, scores, str(self.spec), params=self.params,
-                               t_publish_ns=now_ns)
+        mask[self.near_bins : stop] = inside > self.threshold
+        return frame_obstacles(
+            frame, mask, scores, str(self.spec), params=self.params, t_publish_ns=now_ns
+        )
 
 
 class SectorNode(Node):
@@ -101,5 +110,6 @@ class SectorNode(Node):
         self.mapper.reset()
 
     def update(self, detections: Detections, now_ns: int) -> ObstacleMap:
-        return self.mapper.update({detections.radar_id: detections}, self.configs, self.vehicle,
-                                  now_ns)
+        return self.mapper.update(
+            {detections.radar_id: detections}, self.configs, self.vehicle, now_ns
+        )

@@ -36,7 +36,9 @@ class ObstacleParams:
 
     def __post_init__(self):
         if self.beamformer not in BEAMFORMERS:
-            raise InputError(f"unknown beamformer {self.beamformer!r}; known: {', '.join(BEAMFORMERS)}")
+            raise InputError(
+                f"unknown beamformer {self.beamformer!r}; known: {', '.join(BEAMFORMERS)}"
+            )
         if self.max_targets_per_bin < 1:
             raise InputError("max_targets_per_bin must be >= 1")
 
@@ -79,8 +81,9 @@ def cluster_peaks(profile: np.ndarray, mask: np.ndarray) -> np.ndarray:
     [2, 4, 7]
     """
     if np.ndim(profile) != 1 or np.shape(profile) != np.shape(mask):
-        raise InputError(f"profile {np.shape(profile)} and mask {np.shape(mask)} must be equal "
-                         "1-D arrays")
+        raise InputError(
+            f"profile {np.shape(profile)} and mask {np.shape(mask)} must be equal 1-D arrays"
+        )
     return np.flatnonzero(cluster_peak_mask(profile, mask))
 
 
@@ -111,7 +114,9 @@ def refine_range_bin(profile: np.ndarray, k: int) -> float:
     if k <= 0 or k >= len(profile) - 1:
         return float(k)
     with np.errstate(divide="ignore"):
-        y = 20.0 * np.log10(np.maximum(np.asarray(profile[k - 1 : k + 2], dtype=np.float64), 1e-300))
+        y = 20.0 * np.log10(
+            np.maximum(np.asarray(profile[k - 1 : k + 2], dtype=np.float64), 1e-300)
+        )
     return k + parabolic_offset(y[0], y[1], y[2])
 
 
@@ -153,18 +158,27 @@ def frame_obstacles(
             spectra = doa_bartlett(bins[:, peaks], steering).T  # [K, A]
         else:
             spectra = np.stack([doa_capon(bins[:, k], steering) for k in peaks])
-        azimuths = spectra_peaks(spectra, angles, max_peaks=params.max_targets_per_bin,
-                                 rel_threshold_db=params.rel_threshold_db)
+        azimuths = spectra_peaks(
+            spectra,
+            angles,
+            max_peaks=params.max_targets_per_bin,
+            rel_threshold_db=params.rel_threshold_db,
+        )
         score_at = scores[peaks].tolist()
         power_at = (profile[peaks] * scale).tolist()
-        for k, r, row, sc, pw in zip(peaks.tolist(), ranges_m.tolist(), azimuths.tolist(),
-                                     score_at, power_at):
+        for k, r, row, sc, pw in zip(
+            peaks.tolist(), ranges_m.tolist(), azimuths.tolist(), score_at, power_at
+        ):
             for az in row:
                 if az == az:  # not NaN: a found azimuth
                     out.append(Detection(k, r, az, sc, pw))
     else:
-        for k, r, sc, pw in zip(peaks.tolist(), ranges_m.tolist(), scores[peaks].tolist(),
-                                (profile[peaks] * scale).tolist()):
+        for k, r, sc, pw in zip(
+            peaks.tolist(),
+            ranges_m.tolist(),
+            scores[peaks].tolist(),
+            (profile[peaks] * scale).tolist(),
+        ):
             out.append(Detection(k, r, float("nan"), sc, pw))
     return Detections(
         radar_id=frame.radar_id,

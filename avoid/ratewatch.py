@@ -27,8 +27,7 @@ class RateWatch:
     ['frames at 5.0/s, 83 % below the nominal 30.0/s for 2 s', None]
     """
 
-    def __init__(self, name: str, nominal_hz: float, window_s: float = 2.0,
-                 tolerance: float = 0.2):
+    def __init__(self, name: str, nominal_hz: float, window_s: float = 2.0, tolerance: float = 0.2):
         self.name, self.nominal_hz = name, float(nominal_hz)
         self.window_ns, self.tolerance = round(window_s * NS_PER_S), float(tolerance)
         self.low = False
@@ -52,6 +51,8 @@ class RateWatch:
         self.low = low
         if low:
             below = 100.0 * (1.0 - rate / self.nominal_hz)
-            return (f"{self.name} at {rate:.1f}/s, {below:.0f} % below the nominal "
-                    f"{self.nominal_hz:.1f}/s for {self.window_ns / NS_PER_S:g} s")
+            return (
+                f"{self.name} at {rate:.1f}/s, {below:.0f} % below the nominal "
+                f"{self.nominal_hz:.1f}/s for {self.window_ns / NS_PER_S:g} s"
+            )
         return f"{self.name} back at {rate:.1f}/s (nominal {self.nominal_hz:.1f}/s)"

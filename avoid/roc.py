@@ -24,8 +24,16 @@ from scipy.optimize import linear_sum_assignment
 from avoid.errors import InputError
 
 __all__ = [
-    "FALSE_PER_FRAME_LEVELS", "PFA_LEVELS", "check_labels", "choose_thresholds", "evaluate",
-    "match_frame", "obstacle_roc_curve", "pd_at_false_per_frame", "pd_at_pfa", "roc_curve",
+    "FALSE_PER_FRAME_LEVELS",
+    "PFA_LEVELS",
+    "check_labels",
+    "choose_thresholds",
+    "evaluate",
+    "match_frame",
+    "obstacle_roc_curve",
+    "pd_at_false_per_frame",
+    "pd_at_pfa",
+    "roc_curve",
     "sweep_counts",
 ]
 
@@ -39,8 +47,10 @@ def _as_bins(values, name: str) -> np.ndarray:
     if a.ndim != 1:
         raise InputError(f"{name} must be a 1-D array of bin indexes, got shape {a.shape}")
     if a.size and not np.issubdtype(a.dtype, np.integer):
-        if not np.issubdtype(a.dtype, np.floating) or not np.all(np.isfinite(a)) or np.any(
-            a != np.round(a)
+        if (
+            not np.issubdtype(a.dtype, np.floating)
+            or not np.all(np.isfinite(a))
+            or np.any(a != np.round(a))
         ):
             raise InputError(f"{name} must hold integer bin indexes, got {a[:5]!r}")
     return a.astype(np.int64)
@@ -102,7 +112,7 @@ def _cluster_matched(label_bins, det_bins, tolerance: int) -> int:
     matched, j = 0, 0
     dets = det_bins.tolist() if isinstance(det_bins, np.ndarray) else list(det_bins)
     n_det = len(dets)
-    for lab in (label_bins.tolist() if isinstance(label_bins, np.ndarray) else label_bins):
+    for lab in label_bins.tolist() if isinstance(label_bins, np.ndarray) else label_bins:
         while j < n_det and dets[j] < lab - tolerance:
             j += 1
         if j < n_det and dets[j] <= lab + tolerance:
@@ -135,8 +145,9 @@ def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
     try:
         n_labels = len(labels)
     except TypeError:
-        raise InputError("labels must be a sequence with one array of bin indexes per "
-                         "frame") from None
+        raise InputError(
+            "labels must be a sequence with one array of bin indexes per frame"
+        ) from None
     if n_labels != n_frames:
         raise InputError(f"labels hold {n_labels} frames but the profiles hold {n_frames}")
     out = []
@@ -284,20 +295,23 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
             else:
                 groups.append((f, group))
     lone_frames = np.asarray(lone_frames, dtype=np.int64)
-    hits = _survival_counts(lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)],
-                            t, n_frames)
+    hits = _survival_counts(
+        lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)], t, n_frames
+    )
     for f, group in groups:  # overlapping labels: matched explicitly
         hits[f] += _group_hits(s[f], group, t, tol)
     return hits, false_alarms
 
 
-def _survival_counts(frames: np.ndarray, values: np.ndarray, thresholds: np.ndarray,
-                     n_frames: int) -> np.ndarray:
+def _survival_counts(
+    frames: np.ndarray, values: np.ndarray, thresholds: np.ndarray, n_frames: int
+) -> np.ndarray:
     """int [n_frames, T]: per frame, how many ``values`` exceed each ascending threshold."""
     below = np.searchsorted(thresholds, values, side="left")  # thresholds < value
     width = thresholds.size + 1
     counts = np.bincount(frames * width + below, minlength=n_frames * width).reshape(
-        n_frames, width)
+        n_frames, width
+    )
     # a value counts at thresholds 0 .. below-1: reverse cumulative sum over the threshold axis
     return np.cumsum(counts[:, ::-1], axis=1)[:, ::-1][:, 1:]
 
@@ -315,7 +329,7 @@ def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
     # consecutive labels of a group are at most 2 tol apart (`_clusters`): their windows
     # touch or overlap, so together they cover lo..hi without a hole
     bins = list(range(lo, hi + 1))
-    vals = frame_scores[lo:hi + 1].tolist()
+    vals = frame_scores[lo : hi + 1].tolist()
     order = sorted(range(len(bins)), key=vals.__getitem__, reverse=True)  # stable on ties
     ascending = np.sort(np.asarray(vals))
     k = len(bins) - np.searchsorted(ascending, thresholds, side="right")
@@ -329,8 +343,9 @@ def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
     return hits
 
 
-def obstacle_roc_curve(scores, profiles, labels, tolerance: int = 5, n_points: int = 100,
-                       thresholds=None):
+def obstacle_roc_curve(
+    scores, profiles, labels, tolerance: int = 5, n_points: int = 100, thresholds=None
+):
     """ROC points at the level of obstacles, what the avoidance sees.
 
     At each threshold the detected bins of a frame (score > threshold) become obstacles as
@@ -410,8 +425,9 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
     return out
 
 
-def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100,
-             level: str = "bin") -> dict:
+def evaluate(
+    profiles, labels, specs, tolerance: int = 5, n_points: int = 100, level: str = "bin"
+) -> dict:
     """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
 
     Implements section V-B of Safa et al. 2021 via `roc_curve` and `pd_at_pfa`
@@ -450,18 +466,28 @@ def evaluate(profiles, labels, specs, tolerance: int = 5, n_points: int = 100,
         scores = detectors.score(p, spec)
         if level == "bin":
             points = roc_curve(scores, labels, tolerance, n_points)
-            entry = {"points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
-                     "pd_at_pfa": pd_at_pfa(points)}
+            entry = {
+                "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
+                "pd_at_pfa": pd_at_pfa(points),
+            }
         else:
             obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
             points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]
-            entry = {"points": [{"threshold": t, "pd": d, "pfa": fpf / p.shape[1],
-                                 "false_per_frame": fpf} for t, d, fpf in obstacle_points],
-                     "pd_at_pfa": pd_at_pfa(points),
-                     "pd_at_false_per_frame": pd_at_false_per_frame(obstacle_points)}
+            entry = {
+                "points": [
+                    {"threshold": t, "pd": d, "pfa": fpf / p.shape[1], "false_per_frame": fpf}
+                    for t, d, fpf in obstacle_points
+                ],
+                "pd_at_pfa": pd_at_pfa(points),
+                "pd_at_false_per_frame": pd_at_false_per_frame(obstacle_points),
+            }
         out.append({"spec": spec.text, "name": spec.name, **entry})
-    result = {"frames": int(p.shape[0]), "bins": int(p.shape[1]), "tolerance": int(tolerance),
-              "detectors": out}
+    result = {
+        "frames": int(p.shape[0]),
+        "bins": int(p.shape[1]),
+        "tolerance": int(tolerance),
+        "detectors": out,
+    }
     if level == "obstacle":  # the bin-level document stays exactly DESIGN.md's
         result["level"] = level
     return result

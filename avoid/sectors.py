@@ -192,9 +192,7 @@ def _check_layout(n_sectors: int, increment_rad: float, angle_offset_rad: float)
     if not (np.isfinite(increment_rad) and increment_rad > 0):
         raise InputError(f"increment_rad must be > 0, got {increment_rad}")
     if n_sectors * increment_rad > _TWO_PI * (1 + 1e-9):
-        raise InputError(
-            f"{n_sectors} sectors of {np.rad2deg(increment_rad):g} deg exceed 360 deg"
-        )
+        raise InputError(f"{n_sectors} sectors of {np.rad2deg(increment_rad):g} deg exceed 360 deg")
     if not np.isfinite(angle_offset_rad):
         raise InputError(f"angle_offset_rad must be finite, got {angle_offset_rad}")
 
@@ -318,9 +316,10 @@ def fov_sectors(
     """
     _check_layout(n_sectors, increment_rad, angle_offset_rad)
     az = fov_azimuths_rad(fov_rad)
-    u = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], axis=-1) @ radar_to_level(
-        mount, roll_rad, pitch_rad
-    ).T
+    u = (
+        np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], axis=-1)
+        @ radar_to_level(mount, roll_rad, pitch_rad).T
+    )
     horizontal = np.hypot(u[:, 0], u[:, 1])
     ok = horizontal > 1e-6
     seen = np.zeros(int(n_sectors), dtype=bool)
@@ -460,11 +459,25 @@ class SectorParams:
 
 
 @functools.lru_cache(maxsize=64)
-def _fov_sectors_cached(mount: Mount, fov_rad: float, roll_rad: float, pitch_rad: float,
-                        n_sectors: int, increment_rad: float, angle_offset_rad: float) -> np.ndarray:
+def _fov_sectors_cached(
+    mount: Mount,
+    fov_rad: float,
+    roll_rad: float,
+    pitch_rad: float,
+    n_sectors: int,
+    increment_rad: float,
+    angle_offset_rad: float,
+) -> np.ndarray:
     """`fov_sectors`, memoised: a radar's coverage changes only with the attitude (read-only)."""
-    out = fov_sectors(mount, fov_rad, roll_rad, pitch_rad, n_sectors=n_sectors,
-                      increment_rad=increment_rad, angle_offset_rad=angle_offset_rad)
+    out = fov_sectors(
+        mount,
+        fov_rad,
+        roll_rad,
+        pitch_rad,
+        n_sectors=n_sectors,
+        increment_rad=increment_rad,
+        angle_offset_rad=angle_offset_rad,
+    )
     out.setflags(write=False)
     return out
 
@@ -529,7 +542,10 @@ def m_of_n_probability(p_hit: float, confirm_m: int, confirm_n: int) -> float:
         raise InputError(f"need 1 <= confirm_m <= confirm_n, got {confirm_m}, {confirm_n}")
     n = int(confirm_n)
     return float(
-        sum(math.comb(n, k) * p_hit**k * (1.0 - p_hit) ** (n - k) for k in range(int(confirm_m), n + 1))
+        sum(
+            math.comb(n, k) * p_hit**k * (1.0 - p_hit) ** (n - k)
+            for k in range(int(confirm_m), n + 1)
+        )
     )
 
 
@@ -633,8 +649,13 @@ class SectorMapper:
         }
 
     def _radar_points(
-        self, dets: Detections, cfg: RadarConfig, roll: float, pitch: float,
-        altitude: float | None, max_range_m: float,
+        self,
+        dets: Detections,
+        cfg: RadarConfig,
+        roll: float,
+        pitch: float,
+        altitude: float | None,
+        max_range_m: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Bearings and horizontal ranges of one radar's kept detections."""
         p = self.params
@@ -721,8 +742,15 @@ class SectorMapper:
         bearings, ranges = [np.empty(0)], [np.empty(0)]
         for radar_id, dets in detections_by_radar.items():
             cfg = radar_configs[radar_id]
-            seen |= _fov_sectors_cached(cfg.mount, p.fov_of(radar_id), float(roll), float(pitch),
-                                        p.n_sectors, p.increment_rad, p.angle_offset_rad)
+            seen |= _fov_sectors_cached(
+                cfg.mount,
+                p.fov_of(radar_id),
+                float(roll),
+                float(pitch),
+                p.n_sectors,
+                p.increment_rad,
+                p.angle_offset_rad,
+            )
             b, r = self._radar_points(dets, cfg, roll, pitch, altitude, max_range_m)
             bearings.append(b)
             ranges.append(r)

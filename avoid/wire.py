@@ -25,13 +25,34 @@ from avoid.frames import MESSAGES, WireField
 
 PACKAGE = "radar_avoid"
 _F = descriptor_pb2.FieldDescriptorProto
-_TYPES = {"double": _F.TYPE_DOUBLE, "float": _F.TYPE_FLOAT, "int64": _F.TYPE_INT64,
-          "uint32": _F.TYPE_UINT32, "uint64": _F.TYPE_UINT64, "bool": _F.TYPE_BOOL,
-          "string": _F.TYPE_STRING, "bytes": _F.TYPE_BYTES}
-_CONVERT = {"double": float, "float": float, "int64": int, "uint32": int, "uint64": int,
-            "bool": bool, "string": str, "bytes": bytes}
-_DTYPES = {"double": np.float64, "float": np.float32, "int64": np.int64, "uint32": np.int64,
-           "uint64": np.int64, "bool": bool}
+_TYPES = {
+    "double": _F.TYPE_DOUBLE,
+    "float": _F.TYPE_FLOAT,
+    "int64": _F.TYPE_INT64,
+    "uint32": _F.TYPE_UINT32,
+    "uint64": _F.TYPE_UINT64,
+    "bool": _F.TYPE_BOOL,
+    "string": _F.TYPE_STRING,
+    "bytes": _F.TYPE_BYTES,
+}
+_CONVERT = {
+    "double": float,
+    "float": float,
+    "int64": int,
+    "uint32": int,
+    "uint64": int,
+    "bool": bool,
+    "string": str,
+    "bytes": bytes,
+}
+_DTYPES = {
+    "double": np.float64,
+    "float": np.float32,
+    "int64": np.int64,
+    "uint32": np.int64,
+    "uint64": np.int64,
+    "bool": bool,
+}
 _PACKED = {"float": "<f4", "double": "<f8"}  # written from an array's bytes
 
 
@@ -89,18 +110,26 @@ class Codec:
         self.file_descriptor = self._file_descriptor()
         pool = descriptor_pool.DescriptorPool()
         pool.Add(self.file_descriptor)
-        self.proto = {name: message_factory.GetMessageClass(
-            pool.FindMessageTypeByName(f"{package}.{name}")) for name in self.classes}
+        self.proto = {
+            name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{package}.{name}"))
+            for name in self.classes
+        }
         self.file_descriptor_set = descriptor_pb2.FileDescriptorSet(
-            file=[self.file_descriptor]).SerializeToString()
-        self._hints = {name: typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
-                       for name, cls in self.classes.items()}
+            file=[self.file_descriptor]
+        ).SerializeToString()
+        self._hints = {
+            name: typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
+            for name, cls in self.classes.items()
+        }
         self._default = {name: _defaults(cls) for name, cls in self.classes.items()}
         # messages of plain scalar fields only (Detection, NlosTarget): one add() per item
-        self._flat = {name: [(w.name, w.name, _CONVERT[w.kind]) for w in cls.WIRE]
-                      for name, cls in self.classes.items()
-                      if all(isinstance(w.kind, str) and not (w.repeated or w.path or w.role)
-                             for w in cls.WIRE)}
+        self._flat = {
+            name: [(w.name, w.name, _CONVERT[w.kind]) for w in cls.WIRE]
+            for name, cls in self.classes.items()
+            if all(
+                isinstance(w.kind, str) and not (w.repeated or w.path or w.role) for w in cls.WIRE
+            )
+        }
 
     def _check(self, cls) -> None:
         wire = getattr(cls, "WIRE", None)
@@ -112,17 +141,23 @@ class Codec:
             raise InputError(f"message {cls.__name__}: a field number or name used twice")
         for f in wire:
             if isinstance(f.kind, type) and f.kind.__name__ not in self.classes:
-                raise InputError(f"message {cls.__name__}.{f.name}: nested {f.kind.__name__} "
-                                 "is not in the codec's messages")
+                raise InputError(
+                    f"message {cls.__name__}.{f.name}: nested {f.kind.__name__} "
+                    "is not in the codec's messages"
+                )
 
     def _file_descriptor(self) -> descriptor_pb2.FileDescriptorProto:
-        fd = descriptor_pb2.FileDescriptorProto(name=f"{self.package}.proto",
-                                                package=self.package, syntax="proto3")
+        fd = descriptor_pb2.FileDescriptorProto(
+            name=f"{self.package}.proto", package=self.package, syntax="proto3"
+        )
         for name, cls in self.classes.items():
             msg = fd.message_type.add(name=name)
             for w in cls.WIRE:
-                f = msg.field.add(name=w.name, number=w.number,
-                                  label=_F.LABEL_REPEATED if w.repeated else _F.LABEL_OPTIONAL)
+                f = msg.field.add(
+                    name=w.name,
+                    number=w.number,
+                    label=_F.LABEL_REPEATED if w.repeated else _F.LABEL_OPTIONAL,
+                )
                 if isinstance(w.kind, type):
                     f.type, f.type_name = _F.TYPE_MESSAGE, f".{self.package}.{w.kind.__name__}"
                 else:
@@ -156,8 +191,9 @@ class Codec:
                     continue
                 b = np.asarray(value, np.complex64)
                 if b.ndim != 2:
-                    raise InputError(f"{cls.__name__}.{w.path}: a [rows, n] array, got shape "
-                                     f"{b.shape}")
+                    raise InputError(
+                        f"{cls.__name__}.{w.path}: a [rows, n] array, got shape {b.shape}"
+                    )
                 if w.role == "rows":
                     setattr(pb, w.name, b.shape[0])
                 else:
@@ -222,8 +258,9 @@ class Codec:
             target = w.path or w.name
             if isinstance(w.kind, type):
                 sub = w.kind.__name__
-                value = (tuple(self._build(x, sub) for x in raw) if w.repeated
-                         else self._build(raw, sub))
+                value = (
+                    tuple(self._build(x, sub) for x in raw) if w.repeated else self._build(raw, sub)
+                )
             elif w.repeated:
                 if w.array:
                     value = np.array(raw, _DTYPES[w.kind])
@@ -262,8 +299,9 @@ class Codec:
         re = np.array(got.get("real", ()), np.float32)
         im = np.array(got.get("imag", ()), np.float32)
         if re.size != im.size or re.size % rows:
-            raise InputError(f"{name}: bins of size {re.size} (imaginary {im.size}) do not "
-                             f"make {rows} rows")
+            raise InputError(
+                f"{name}: bins of size {re.size} (imaginary {im.size}) do not make {rows} rows"
+            )
         return (re + 1j * im).astype(np.complex64).reshape(rows, -1)
 
 

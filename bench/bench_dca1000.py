@@ -33,7 +33,10 @@ import numpy as np  # noqa: E402
 
 from avoid.frames import RadarConfig  # noqa: E402
 from radar_driver.dca1000 import (  # noqa: E402
-    deinterleave, frame_bytes, frame_from_adc, interleave,
+    deinterleave,
+    frame_bytes,
+    frame_from_adc,
+    interleave,
 )
 from radar_driver.sim.signal import Paths, if_signal  # noqa: E402
 from radar_driver.source import make_source  # noqa: E402
@@ -58,7 +61,7 @@ def _sender(address, raw: bytes, n_frames: int, fps: float, t0: float, done) -> 
         while off < end:
             n = min(PAYLOAD_BYTES, end - off) if k == n_frames - 1 else PAYLOAD_BYTES
             pos = off % fb
-            pkt = struct.pack("<IIH", seq, off & 0xFFFFFFFF, off >> 32) + ring[pos:pos + n]
+            pkt = struct.pack("<IIH", seq, off & 0xFFFFFFFF, off >> 32) + ring[pos : pos + n]
             while True:
                 try:
                     sock.sendto(pkt, address)
@@ -90,8 +93,9 @@ def _start_sender(address, raw, n_frames, fps):
 
 def run_driver(n_frames: int, fps: float, dsp: bool) -> dict:
     """The Dca1000Source (listen-only) against the sender; CPU of this process."""
-    src = make_source("dca1000:bind=127.0.0.1,data_port=0,cfg_bind_port=0,start=0,"
-                      f"frame_period_s={1.0 / fps}")
+    src = make_source(
+        f"dca1000:bind=127.0.0.1,data_port=0,cfg_bind_port=0,start=0,frame_period_s={1.0 / fps}"
+    )
     src.open()
     proc, done, t0 = _start_sender(src.data_address, _frame_raw(), n_frames, fps)
     got = complete = 0
@@ -122,9 +126,16 @@ def run_driver(n_frames: int, fps: float, dsp: bool) -> dict:
     status = src.status
     src.close()
     proc.join(timeout=10)
-    return {"frames": got, "complete": complete, "cpu_s": cpu, "wall_s": wall,
-            "lost_packets": counters["lost_packets"], "dropped": status.dropped_frames,
-            "rcvbuf": src.rcvbuf_bytes, "last_error": status.last_error}
+    return {
+        "frames": got,
+        "complete": complete,
+        "cpu_s": cpu,
+        "wall_s": wall,
+        "lost_packets": counters["lost_packets"],
+        "dropped": status.dropped_frames,
+        "rcvbuf": src.rcvbuf_bytes,
+        "last_error": status.last_error,
+    }
 
 
 def run_naive(n_frames: int, fps: float, dsp: bool) -> dict:
@@ -155,8 +166,9 @@ def run_naive(n_frames: int, fps: float, dsp: bool) -> dict:
             parts, have = [rest], len(rest)
             got += 1
             if dsp:
-                adc = deinterleave(np.frombuffer(frame, "<i2"), "xwr16xx", True, False,
-                                   256, 128, 4, 1)
+                adc = deinterleave(
+                    np.frombuffer(frame, "<i2"), "xwr16xx", True, False, 256, 128, 4, 1
+                )
                 frame_from_adc(adc, CFG)
         if done.is_set() and got >= n_frames:
             break
@@ -174,22 +186,29 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     n = int(round(args.seconds * args.fps))
     dsp = not args.no_dsp
-    print(f"DCA1000 loopback: {n} frames of 524,288 B (256 x 128 x 4 RX IQ int16) at "
-          f"{args.fps:g} FPS, {PAYLOAD_BYTES} B packets; DSP in the loop: {dsp}")
+    print(
+        f"DCA1000 loopback: {n} frames of 524,288 B (256 x 128 x 4 RX IQ int16) at "
+        f"{args.fps:g} FPS, {PAYLOAD_BYTES} B packets; DSP in the loop: {dsp}"
+    )
     print("CPU = time.process_time() of the receiving process (sender is another process)")
     res = {}
     for name, fn in (("driver", run_driver), ("naive", run_naive)):
         r = res[name] = fn(n, args.fps, dsp)
         extra = ""
         if name == "driver":
-            extra = (f", complete {r['complete']}, lost packets {r['lost_packets']}, "
-                     f"dropped frames {r['dropped']}, SO_RCVBUF granted {r['rcvbuf']} B")
-        print(f"{name:7s}: {r['frames']}/{n} frames received ({n - r['frames']} lost){extra}; "
-              f"{r['frames'] / r['wall_s']:.1f} frames/s over {r['wall_s']:.2f} s; "
-              f"CPU {r['cpu_s']:.3f} s = {100 * r['cpu_s'] / r['wall_s']:.1f} % of a core, "
-              f"{1e3 * r['cpu_s'] / max(r['frames'], 1):.2f} ms/frame")
-    ratio = (res["naive"]["cpu_s"] / max(res["naive"]["frames"], 1)) / \
-        (res["driver"]["cpu_s"] / max(res["driver"]["frames"], 1))
+            extra = (
+                f", complete {r['complete']}, lost packets {r['lost_packets']}, "
+                f"dropped frames {r['dropped']}, SO_RCVBUF granted {r['rcvbuf']} B"
+            )
+        print(
+            f"{name:7s}: {r['frames']}/{n} frames received ({n - r['frames']} lost){extra}; "
+            f"{r['frames'] / r['wall_s']:.1f} frames/s over {r['wall_s']:.2f} s; "
+            f"CPU {r['cpu_s']:.3f} s = {100 * r['cpu_s'] / r['wall_s']:.1f} % of a core, "
+            f"{1e3 * r['cpu_s'] / max(r['frames'], 1):.2f} ms/frame"
+        )
+    ratio = (res["naive"]["cpu_s"] / max(res["naive"]["frames"], 1)) / (
+        res["driver"]["cpu_s"] / max(res["driver"]["frames"], 1)
+    )
     print(f"CPU per frame, naive / driver: {ratio:.2f}x")
     return 0 if res["driver"]["frames"] == n and res["driver"]["complete"] == n else 1
 

@@ -53,8 +53,10 @@ def make_recording(root: Path, n_frames: int) -> tuple[str, list[np.ndarray]]:
     words = [one] * n_frames
     raw = one.tobytes()
     cut = (n_frames // 2) * len(raw) + 100_001  # inside a frame, at an odd byte
-    with open(root / "adc_data_Raw_0.bin", "wb") as f0, \
-            open(root / "adc_data_Raw_1.bin", "wb") as f1:
+    with (
+        open(root / "adc_data_Raw_0.bin", "wb") as f0,
+        open(root / "adc_data_Raw_1.bin", "wb") as f1,
+    ):
         for k in range(n_frames):
             start = k * len(raw)
             if start + len(raw) <= cut:
@@ -62,8 +64,8 @@ def make_recording(root: Path, n_frames: int) -> tuple[str, list[np.ndarray]]:
             elif start >= cut:
                 f1.write(raw)
             else:
-                f0.write(raw[:cut - start])
-                f1.write(raw[cut - start:])
+                f0.write(raw[: cut - start])
+                f1.write(raw[cut - start :])
     return f"dca1000-file:{root}/adc_data_Raw_0.bin,cfg={cfg},speed=0", words
 
 
@@ -90,19 +92,27 @@ def main(argv=None) -> int:
         spec, words = make_recording(Path(tmp), args.frames)
         config = read_layout({"cfg": str(Path(tmp) / "paper.cfg")}).config
         sizes = [p.stat().st_size for p in sorted(Path(tmp).glob("adc_data_Raw_*.bin"))]
-        print(f"DCA1000 recording: {args.frames} frames of 524,288 B (256 x 128 x 4 RX IQ int16) "
-              f"in 2 files of {sizes[0]:,} + {sizes[1]:,} B, split mid-frame; speed=0; "
-              f"best of {args.repeats}")
+        print(
+            f"DCA1000 recording: {args.frames} frames of 524,288 B (256 x 128 x 4 RX IQ int16) "
+            f"in 2 files of {sizes[0]:,} + {sizes[1]:,} B, split mid-frame; speed=0; "
+            f"best of {args.repeats}"
+        )
         assert run_source(spec) == args.frames  # and warms the page cache
         t_file = _common.best_time(lambda: run_source(spec), args.repeats)
         t_mem = _common.best_time(lambda: run_memory(words, config), args.repeats)
     fps_file, fps_mem = args.frames / t_file, args.frames / t_mem
-    print(f"dca1000-file source : {fps_file:7.1f} frames/s ({1e3 * t_file / args.frames:.2f} "
-          f"ms/frame, {args.frames * 524_288 / t_file / 1e6:.0f} MB/s)")
-    print(f"from memory (base.) : {fps_mem:7.1f} frames/s ({1e3 * t_mem / args.frames:.2f} "
-          "ms/frame: deinterleave + frame_from_adc only)")
-    print(f"file / memory: {fps_file / fps_mem:.2f}x "
-          f"(reading the files costs {1e3 * (t_file - t_mem) / args.frames:.2f} ms/frame)")
+    print(
+        f"dca1000-file source : {fps_file:7.1f} frames/s ({1e3 * t_file / args.frames:.2f} "
+        f"ms/frame, {args.frames * 524_288 / t_file / 1e6:.0f} MB/s)"
+    )
+    print(
+        f"from memory (base.) : {fps_mem:7.1f} frames/s ({1e3 * t_mem / args.frames:.2f} "
+        "ms/frame: deinterleave + frame_from_adc only)"
+    )
+    print(
+        f"file / memory: {fps_file / fps_mem:.2f}x "
+        f"(reading the files costs {1e3 * (t_file - t_mem) / args.frames:.2f} ms/frame)"
+    )
     met = fps_file >= TARGET_FPS
     print(f"target >= {TARGET_FPS:g} frames/s: {'met' if met else 'NOT met'}")
     return 0 if met else 1

@@ -44,7 +44,14 @@ SPECS = [
     "ca:train=10,guard=5,peak=1",
 ]
 # cost per profile vs the paper's detector (at most 3x), of the detectors RESULTS.md ranks first
-BEYOND = ("peaks", "peaks:mode=log", "peaks:mode=mean", "fused", "go:train=10,guard=5", "ca:train=10,guard=5,peak=1")
+BEYOND = (
+    "peaks",
+    "peaks:mode=log",
+    "peaks:mode=mean",
+    "fused",
+    "go:train=10,guard=5",
+    "ca:train=10,guard=5,peak=1",
+)
 BASELINE = "os:k=0.7,train=10,guard=5"
 TARGET_RATE = 20_000.0
 TARGET_RATIO = 3.0
@@ -79,8 +86,10 @@ def main() -> int:
     ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO
     for spec in BEYOND:
         print(f"{spec}: {times[spec] / t_safa:.2f}x the cost of safa D=9 per profile")
-    print(f"safa D=9 (quant=paper): {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
-          f"{ratio:.2f}x OS-CFAR (target >= {TARGET_RATIO:.0f}x): {'PASS' if ok else 'FAIL'}")
+    print(
+        f"safa D=9 (quant=paper): {rate:.0f} profiles/s (target >= {TARGET_RATE:.0f}), "
+        f"{ratio:.2f}x OS-CFAR (target >= {TARGET_RATIO:.0f}x): {'PASS' if ok else 'FAIL'}"
+    )
     return 0 if ok else 1
 
 

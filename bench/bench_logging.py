@@ -59,8 +59,14 @@ class Frames:
 
     def labels(self, frame):
         truth = self.truths[(frame.seq - 1) % len(self.truths)]
-        return Labels(frame.radar_id, frame.seq, frame.t_sample_ns, frame.t_publish_ns,
-                      tuple(int(b) for b in truth.labels), "sim")
+        return Labels(
+            frame.radar_id,
+            frame.seq,
+            frame.t_sample_ns,
+            frame.t_publish_ns,
+            tuple(int(b) for b in truth.labels),
+            "sim",
+        )
 
     def take_vehicle_states(self):
         t = self._stamp(self.i)
@@ -68,11 +74,15 @@ class Frames:
 
 
 def pipeline(frames, truths, n: int, log_dir: Path | None):
-    cfg = load_config(None, {}, [f"detector.spec={DETECTOR}", "zenoh.enabled=false",
-                                 f"log.dir={log_dir or 'unused'}"])
+    cfg = load_config(
+        None,
+        {},
+        [f"detector.spec={DETECTOR}", "zenoh.enabled=false", f"log.dir={log_dir or 'unused'}"],
+    )
     logger = make_logger(cfg) if log_dir is not None else None
-    return Pipeline(cfg, source=Frames(frames, truths, n), logger=logger,
-                    clock=time.time_ns), logger
+    return Pipeline(
+        cfg, source=Frames(frames, truths, n), logger=logger, clock=time.time_ns
+    ), logger
 
 
 def cpu_per_frame(frames, truths, n: int, log_dir: Path | None) -> float:
@@ -100,8 +110,11 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=108_000, help="frames of the long log")
     ap.add_argument("--cost-frames", type=int, default=3000)
     ap.add_argument("--dir", help="where to write the logs (default: a temporary directory)")
-    ap.add_argument("--roc-only", action="store_true",
-                    help="only part 3, on the long log a previous run left in --dir")
+    ap.add_argument(
+        "--roc-only",
+        action="store_true",
+        help="only part 3, on the long log a previous run left in --dir",
+    )
     args = ap.parse_args()
     if args.roc_only and not args.dir:
         ap.error("--roc-only needs the --dir of a previous run")
@@ -116,13 +129,16 @@ def main() -> int:
             return roc_part(sorted((work / "long").glob("*.mcap")), work)
         # 1. cost
         without = min(cpu_per_frame(frames, truths, args.cost_frames, None) for _ in range(2))
-        with_log = min(cpu_per_frame(frames, truths, args.cost_frames, work / f"cost{i}")
-                       for i in range(2))
+        with_log = min(
+            cpu_per_frame(frames, truths, args.cost_frames, work / f"cost{i}") for i in range(2)
+        )
         cost = with_log - without
         share = 100 * cost * 30
-        print(f"logging cost: pipeline {without * 1e3:.3f} ms/frame without the logger, "
-              f"{with_log * 1e3:.3f} ms with it: {cost * 1e3:.3f} ms/frame = {share:.1f} % of "
-              f"a core at 30 FPS (target <= 5 %); logging / pipeline {cost / without:.2f}")
+        print(
+            f"logging cost: pipeline {without * 1e3:.3f} ms/frame without the logger, "
+            f"{with_log * 1e3:.3f} ms with it: {cost * 1e3:.3f} ms/frame = {share:.1f} % of "
+            f"a core at 30 FPS (target <= 5 %); logging / pipeline {cost / without:.2f}"
+        )
         ok &= share <= 5.0
         for i in range(2):
             shutil.rmtree(work / f"cost{i}")
@@ -146,11 +162,13 @@ def main() -> int:
         for p in files:
             with open_log(p) as log:
                 n_indexed += log.counts.get("avoid/radar/front/frame", 0)
-        print(f"1-hour log: {args.frames} frames in {wall:.0f} s ({args.frames / wall:.0f} "
-              f"frames/s), {len(files)} file(s), {size / 1e9:.2f} GB = {size / hours / 1e9:.2f} "
-              f"GB per hour at 30 FPS; RSS {rss[0]:.0f} MB at 10 % -> {rss[-1]:.0f} MB at the "
-              f"end; {n_indexed} frames indexed, summaries opened in "
-              f"{time.monotonic() - t1:.2f} s")
+        print(
+            f"1-hour log: {args.frames} frames in {wall:.0f} s ({args.frames / wall:.0f} "
+            f"frames/s), {len(files)} file(s), {size / 1e9:.2f} GB = {size / hours / 1e9:.2f} "
+            f"GB per hour at 30 FPS; RSS {rss[0]:.0f} MB at 10 % -> {rss[-1]:.0f} MB at the "
+            f"end; {n_indexed} frames indexed, summaries opened in "
+            f"{time.monotonic() - t1:.2f} s"
+        )
         ok &= n_indexed == args.frames and rss[-1] - rss[0] < 50
 
         ok &= roc_part(files, work) == 0
@@ -178,10 +196,13 @@ def roc_part(files, work: Path) -> int:
     evaluate(p2, l2, [DETECTOR])
     t_npy = time.monotonic() - t0
     pd = result["detectors"][0]["pd_at_pfa"]["0.005"]
-    print(f"avoid roc on the log: {info['frames_labelled']} frames in {t_log:.1f} s "
-          f"(reading {t_read:.1f} s), target <= 60 s; from .npy files {t_npy:.1f} s; "
-          f"log / npy {t_log / t_npy:.2f}; P_D at P_FA 0.5 % = {pd}")
+    print(
+        f"avoid roc on the log: {info['frames_labelled']} frames in {t_log:.1f} s "
+        f"(reading {t_read:.1f} s), target <= 60 s; from .npy files {t_npy:.1f} s; "
+        f"log / npy {t_log / t_npy:.2f}; P_D at P_FA 0.5 % = {pd}"
+    )
     return 0 if t_log <= 60 else 1
+
 
 if __name__ == "__main__":
     sys.exit(main())

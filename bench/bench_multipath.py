@@ -75,6 +75,7 @@ def main() -> int:
         def run():
             for k in range(f):
                 fn(z[k])
+
         return best_time(run, args.repeats) / f
 
     t_mpf = per_frame(lambda x: mpf_statistic(bases, x))
@@ -101,22 +102,31 @@ def main() -> int:
     nf = min(f, 5)  # the naive loop is slow: fewer frames per timed call
     t_naive = best_time(lambda: [naive(zz[j]) for j in range(nf)], args.repeats) / nf
     t_naive_full = t_naive * n_cells / k
-    agree = np.max(np.abs(naive(zz[0]) - mpf_statistic(bases, z[0])[cells])
-                   / np.maximum(naive(zz[0]), 1e-12))
+    agree = np.max(
+        np.abs(naive(zz[0]) - mpf_statistic(bases, z[0])[cells]) / np.maximum(naive(zz[0]), 1e-12)
+    )
     naive_mb = n_cells * model.n_bins**2 * 16 / 1e6
 
     state_mb = bases.nbytes / 1e6
-    print(f"Table I problem: N = {model.n_bins}, {plan.shape[1]} x {plan.shape[0]} = {n_cells} "
-          f"cells, M(x, y) <= 3 (cells with M = 1, 2, 3: {m_hist[1]}, {m_hist[2]}, "
-          f"{m_hist[3]}), {len(plan.walls)} walls, {plan.max_bounces} bounces per leg; "
-          f"one thread, best of {args.repeats}")
-    print(f"precompute: ray tracing {t_trace:.3f} s + bases {t_bases:.3f} s; best "
-          f"{t_pre:.3f} s (target <= {TARGET_PRECOMPUTE_S:g} s)")
-    print(f"path table {table.nbytes / 1e6:.2f} MB ({table.width} paths/cell); MPF/SLC state "
-          f"{state_mb:.2f} MB (complex64; target <= {TARGET_STATE_MB:g} MB); naive stacked P "
-          f"{naive_mb:.0f} MB (complex128)")
-    print(f"naive timed on {k} of {n_cells} cells, scaled x{n_cells / k:.2f}; max relative "
-          f"difference to the MPF on those cells {agree:.1e}")
+    print(
+        f"Table I problem: N = {model.n_bins}, {plan.shape[1]} x {plan.shape[0]} = {n_cells} "
+        f"cells, M(x, y) <= 3 (cells with M = 1, 2, 3: {m_hist[1]}, {m_hist[2]}, "
+        f"{m_hist[3]}), {len(plan.walls)} walls, {plan.max_bounces} bounces per leg; "
+        f"one thread, best of {args.repeats}"
+    )
+    print(
+        f"precompute: ray tracing {t_trace:.3f} s + bases {t_bases:.3f} s; best "
+        f"{t_pre:.3f} s (target <= {TARGET_PRECOMPUTE_S:g} s)"
+    )
+    print(
+        f"path table {table.nbytes / 1e6:.2f} MB ({table.width} paths/cell); MPF/SLC state "
+        f"{state_mb:.2f} MB (complex64; target <= {TARGET_STATE_MB:g} MB); naive stacked P "
+        f"{naive_mb:.0f} MB (complex128)"
+    )
+    print(
+        f"naive timed on {k} of {n_cells} cells, scaled x{n_cells / k:.2f}; max relative "
+        f"difference to the MPF on those cells {agree:.1e}"
+    )
     print(f"{'per frame':40s} {'ms':>9s} {'vs naive':>9s}")
     rows = [
         ("MPF naive (N x N P per cell, loop)", t_naive_full),
@@ -128,11 +138,17 @@ def main() -> int:
     for name, t in rows:
         print(f"{name:40s} {1e3 * t:9.3f} {t_naive_full / t:9.1f}")
     print(f"naive P construction (scaled): {t_naive_build:.2f} s")
-    ok = (1e3 * t_mpf <= TARGET_MPF_MS and state_mb <= TARGET_STATE_MB
-          and 1e3 * t_slc <= TARGET_SLC_MS and t_pre <= TARGET_PRECOMPUTE_S)
-    print(f"MPF {1e3 * t_mpf:.2f} ms (<= {TARGET_MPF_MS:g}), state {state_mb:.1f} MB "
-          f"(<= {TARGET_STATE_MB:g}), SLC {1e3 * t_slc:.3f} ms (<= {TARGET_SLC_MS:g}), "
-          f"precompute {t_pre:.2f} s (<= {TARGET_PRECOMPUTE_S:g}): {'PASS' if ok else 'FAIL'}")
+    ok = (
+        1e3 * t_mpf <= TARGET_MPF_MS
+        and state_mb <= TARGET_STATE_MB
+        and 1e3 * t_slc <= TARGET_SLC_MS
+        and t_pre <= TARGET_PRECOMPUTE_S
+    )
+    print(
+        f"MPF {1e3 * t_mpf:.2f} ms (<= {TARGET_MPF_MS:g}), state {state_mb:.1f} MB "
+        f"(<= {TARGET_STATE_MB:g}), SLC {1e3 * t_slc:.3f} ms (<= {TARGET_SLC_MS:g}), "
+        f"precompute {t_pre:.2f} s (<= {TARGET_PRECOMPUTE_S:g}): {'PASS' if ok else 'FAIL'}"
+    )
     return 0 if ok else 1
 
 

@@ -62,8 +62,16 @@ def rss_mb() -> float:
 
 
 def paced_run(frames, detector: str, threshold: float, seconds: float, port: int):
-    cfg = load_config(None, {}, [f"detector.spec={detector}", f"detector.threshold={threshold}",
-                                 "zenoh.enabled=false", f"mavlink.url=udpout:127.0.0.1:{port}"])
+    cfg = load_config(
+        None,
+        {},
+        [
+            f"detector.spec={detector}",
+            f"detector.threshold={threshold}",
+            "zenoh.enabled=false",
+            f"mavlink.url=udpout:127.0.0.1:{port}",
+        ],
+    )
     bridge = make_bridge(cfg)
     n = int(seconds * 30)
     pipe = Pipeline(cfg, source=Frames(frames, True, n), bridge=bridge)
@@ -87,12 +95,22 @@ def split_run(frames, seconds: float):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     endpoint = f"tcp/127.0.0.1:{port}"
-    common = ["--set", "zenoh.mode=client", "--set", "zenoh.listen=",
-              "--set", f"zenoh.connect={endpoint}"]
+    common = [
+        "--set",
+        "zenoh.mode=client",
+        "--set",
+        "zenoh.listen=",
+        "--set",
+        f"zenoh.connect={endpoint}",
+    ]
     lat = []
     with Bus(listen=[endpoint], mode="router") as bus:
-        procs = [subprocess.Popen([sys.executable, "-m", "avoid.cli", "node", n, *common],
-                                  stderr=subprocess.DEVNULL) for n in ("sectors", "detector")]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-m", "avoid.cli", "node", n, *common], stderr=subprocess.DEVNULL
+            )
+            for n in ("sectors", "detector")
+        ]
         try:
             sub = bus.subscribe("obstacles", size=1024)
             time.sleep(2.0)
@@ -111,8 +129,11 @@ def split_run(frames, seconds: float):
                 if f is None:
                     break
                 sent[f.t_sample_ns] = time.time_ns()
-                bus.publish("frame", replace(f, radar_id="front",
-                                             config=replace(f.config, radar_id="front")), "front")
+                bus.publish(
+                    "frame",
+                    replace(f, radar_id="front", config=replace(f.config, radar_id="front")),
+                    "front",
+                )
                 while (m := sub.poll()) is not None:
                     lat.append((time.time_ns() - sent[m.t_sample_ns]) / 1e6)
             deadline = time.monotonic() + 2.0
@@ -145,8 +166,13 @@ def soak(frames, n: int):
     wall = time.monotonic() - t0
     lat = np.asarray(pipe.stats.latency_ns) / 1e6
     tenth = max(len(lat) // 10, 1)
-    return (pipe.stats.frames, wall, snap, np.percentile(lat[:tenth], 99),
-            np.percentile(lat[-tenth:], 99))
+    return (
+        pipe.stats.frames,
+        wall,
+        snap,
+        np.percentile(lat[:tenth], 99),
+        np.percentile(lat[-tenth:], 99),
+    )
 
 
 def idle_gap_cost(frames, gaps_s=(0.0, 0.005, 1 / 30), n: int = 150):
@@ -157,8 +183,9 @@ def idle_gap_cost(frames, gaps_s=(0.0, 0.005, 1 / 30), n: int = 150):
     cfg = load_config(None, {}, ["zenoh.enabled=false"])
     pipe = Pipeline(cfg, source=Frames(frames, False, 10**9))
     pipe.step(0.1)  # mounts the config
-    frame = replace(pipe.source.read_frame(0.1), radar_id=pipe._config.radar_id,
-                    config=pipe._config)
+    frame = replace(
+        pipe.source.read_frame(0.1), radar_id=pipe._config.radar_id, config=pipe._config
+    )
     small = np.random.default_rng(0).random(256)
 
     def pipeline_work():
@@ -194,40 +221,50 @@ def main() -> int:
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     port = rx.getsockname()[1]
-    print(f"in-process, 256 bins x 8 antennas, 30 FPS for {args.seconds:g} s, MAVLink to "
-          f"udpout 127.0.0.1:{port}")
+    print(
+        f"in-process, 256 bins x 8 antennas, 30 FPS for {args.seconds:g} s, MAVLink to "
+        f"udpout 127.0.0.1:{port}"
+    )
     results = {}
     default = Config().detector
     for name, spec, threshold in (
-            (f"default ({default.spec})", default.spec, default.threshold),
-            ("safa", "safa:D=9,train=10,guard=5", 0.95), ("os (baseline)", "os:k=0.7", 0.95)):
+        (f"default ({default.spec})", default.spec, default.threshold),
+        ("safa", "safa:D=9,train=10,guard=5", 0.95),
+        ("os (baseline)", "os:k=0.7", 0.95),
+    ):
         lat, cpu, sent = paced_run(frames, spec, threshold, args.seconds, port)
         results[name] = (lat, cpu)
-        print(f"  {name:16s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "
-              f"{np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms; CPU {cpu:.1f} % of a "
-              f"core; {sent} MAVLink messages sent")
+        print(
+            f"  {name:16s} latency p50 {np.percentile(lat, 50):.3f} ms, p99 "
+            f"{np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms; CPU {cpu:.1f} % of a "
+            f"core; {sent} MAVLink messages sent"
+        )
     ratio = np.percentile(results["os (baseline)"][0], 99) / np.percentile(results["safa"][0], 99)
     print(f"  p99 ratio os / safa: {ratio:.2f}")
     lat, cpu = results[f"default ({default.spec})"]
     p99 = np.percentile(lat, 99)
     ok = p99 <= 2.0 and cpu <= 5.0
-    print(f"  targets (the default detector) p99 <= 2 ms, CPU <= 5 %: "
-          f"{'met' if ok else 'NOT met'}")
+    print(f"  targets (the default detector) p99 <= 2 ms, CPU <= 5 %: {'met' if ok else 'NOT met'}")
     gap = idle_gap_cost(frames)
     for name in ("detector+sectors", "control"):
-        cells = ", ".join(f"{us:.0f} us after {g * 1e3:.0f} ms" for (n, g), us in gap.items()
-                          if n == name)
+        cells = ", ".join(
+            f"{us:.0f} us after {g * 1e3:.0f} ms" for (n, g), us in gap.items() if n == name
+        )
         print(f"  idle-gap sensitivity, {name} (median): {cells}")
     if not args.no_split:
         lat, n = split_run(frames, args.seconds)
-        print(f"split over Zenoh (detector and sectors processes): {lat.size}/{n} maps, latency "
-              f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")
+        print(
+            f"split over Zenoh (detector and sectors processes): {lat.size}/{n} maps, latency "
+            f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms"
+        )
     if args.soak > 0:  # (--soak 0: no soak)
         frames_done, wall, mem, p99_first, p99_last = soak(frames, args.soak)
-        print(f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f}"
-              f" frames/s); RSS {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
-              f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
-              f"max RSS {rss_mb():.0f} MB")
+        print(
+            f"soak: {frames_done}/{args.soak} frames in {wall:.0f} s ({frames_done / wall:.0f}"
+            f" frames/s); RSS {mem[0]:.1f} MB at 10 % -> {mem[-1]:.1f} MB at the end; "
+            f"latency p99 first tenth {p99_first:.3f} ms, last tenth {p99_last:.3f} ms; "
+            f"max RSS {rss_mb():.0f} MB"
+        )
     rx.close()
     return 0 if ok else 1
 

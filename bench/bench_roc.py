@@ -87,17 +87,22 @@ def main() -> int:
         for a, b in zip(curves, baseline)
     )
     total = t_score + t_sweep
-    print(f"ROC sweep: {len(specs)} detectors x {min(n_points)}..{max(n_points)} thresholds on "
-          f"{args.frames} frames x {args.bins} bins, 10 labels per frame")
+    print(
+        f"ROC sweep: {len(specs)} detectors x {min(n_points)}..{max(n_points)} thresholds on "
+        f"{args.frames} frames x {args.bins} bins, 10 labels per frame"
+    )
     print(f"  scoring                 {t_score:8.3f} s")
     print(f"  sweep (fast)            {t_sweep:8.3f} s")
     print(f"  sweep (naive Hungarian) {t_naive:8.3f} s")
-    print(f"  speed-up of the sweep   {t_naive / t_sweep:8.1f} x   "
-          f"(scoring + sweep: {(t_score + t_naive) / total:.1f} x)")
+    print(
+        f"  speed-up of the sweep   {t_naive / t_sweep:8.1f} x   "
+        f"(scoring + sweep: {(t_score + t_naive) / total:.1f} x)"
+    )
     print(f"  identical curves        {'yes' if same else 'NO'}")
     ok = total <= BUDGET_S and same and min(n_points) >= 50
-    print(f"  scoring + sweep         {total:8.3f} s  <= {BUDGET_S:.0f} s: "
-          f"{'PASS' if ok else 'FAIL'}")
+    print(
+        f"  scoring + sweep         {total:8.3f} s  <= {BUDGET_S:.0f} s: {'PASS' if ok else 'FAIL'}"
+    )
     return 0 if ok else 1
 
 

@@ -23,10 +23,15 @@ from radar_driver.sim.signal import (  # noqa: E402
 
 
 def make_paths(rng, cfg):
-    walls = [Wall((-1, -4), (16, -4)), Wall((16, -4), (16, 4)), Wall((16, 4), (-1, 4)),
-             Wall((-1, 4), (-1, -4))]
-    pos = np.stack([rng.uniform(1, 14, 20), rng.uniform(-3.5, 3.5, 20),
-                    rng.uniform(-0.5, 0.5, 20)], axis=1)
+    walls = [
+        Wall((-1, -4), (16, -4)),
+        Wall((16, -4), (16, 4)),
+        Wall((16, 4), (-1, 4)),
+        Wall((-1, 4), (-1, -4)),
+    ]
+    pos = np.stack(
+        [rng.uniform(1, 14, 20), rng.uniform(-3.5, 3.5, 20), rng.uniform(-0.5, 0.5, 20)], axis=1
+    )
     vel = rng.normal(0, 0.5, (20, 3))
     ps = specular_paths(np.zeros(3), pos, walls, 2)
     keep = ps.length_m / 2 < 0.98 * cfg.max_range_m
@@ -45,12 +50,20 @@ def naive_cube(cfg, p, noise_std, rng):
     adc = np.zeros((cfg.n_chirps, cfg.n_virtual, cfg.n_samples), complex)
     for i in range(len(p)):
         tau = p.length_m[i] / c + p.range_rate_m_s[i] * q * cfg.chirp_period_s / c
-        adc += p.amplitude[i] * np.exp(1j * (
-            -2 * np.pi * cfg.slope_hz_per_s * p.length_m[i] / c * n * cfg.sample_period_s
-            - 2 * np.pi * cfg.carrier_hz * tau + np.pi * cfg.slope_hz_per_s * tau**2
-            + np.pi * v * np.sin(p.arrival_az_rad[i])))
-    adc += noise_std / np.sqrt(2) * (rng.standard_normal(adc.shape)
-                                     + 1j * rng.standard_normal(adc.shape))
+        adc += p.amplitude[i] * np.exp(
+            1j
+            * (
+                -2 * np.pi * cfg.slope_hz_per_s * p.length_m[i] / c * n * cfg.sample_period_s
+                - 2 * np.pi * cfg.carrier_hz * tau
+                + np.pi * cfg.slope_hz_per_s * tau**2
+                + np.pi * v * np.sin(p.arrival_az_rad[i])
+            )
+        )
+    adc += (
+        noise_std
+        / np.sqrt(2)
+        * (rng.standard_normal(adc.shape) + 1j * rng.standard_normal(adc.shape))
+    )
     return range_fft(adc)
 
 
@@ -81,14 +94,21 @@ def main():
     fps_fast = rate(fast)
     fps_full = rate(full)
     fps_naive = rate(naive, min_time_s=1.0, min_reps=2)
-    print(f"cube {cfg.n_chirps} chirps x {cfg.n_rx} RX x {cfg.n_samples} samples, "
-          f"{len(paths)} paths (20 scatterers, orders 0-2), 1 thread")
+    print(
+        f"cube {cfg.n_chirps} chirps x {cfg.n_rx} RX x {cfg.n_samples} samples, "
+        f"{len(paths)} paths (20 scatterers, orders 0-2), 1 thread"
+    )
     print(f"{'method':<34}{'frames/s':>10}{'ms/frame':>10}")
-    for name, fps in (("matmul cube", fps_fast), ("matmul cube + image method", fps_full),
-                      ("naive per-path np.exp loop", fps_naive)):
+    for name, fps in (
+        ("matmul cube", fps_fast),
+        ("matmul cube + image method", fps_full),
+        ("naive per-path np.exp loop", fps_naive),
+    ):
         print(f"{name:<34}{fps:>10.1f}{1e3 / fps:>10.2f}")
-    print(f"speed-up matmul / naive: {fps_fast / fps_naive:.0f}x "
-          f"(target >= 30 frames/s: {'met' if fps_full >= 30 else 'NOT met'})")
+    print(
+        f"speed-up matmul / naive: {fps_fast / fps_naive:.0f}x "
+        f"(target >= 30 frames/s: {'met' if fps_full >= 30 else 'NOT met'})"
+    )
 
 
 if __name__ == "__main__":

@@ -47,8 +47,7 @@ def _env() -> dict:
 
 def time_help() -> float:
     t0 = time.perf_counter()
-    subprocess.run([*avoid_command(), "--help"], env=_env(), check=True,
-                   stdout=subprocess.DEVNULL)
+    subprocess.run([*avoid_command(), "--help"], env=_env(), check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
@@ -65,9 +64,23 @@ def time_first_map(timeout_s: float = 30.0) -> float:
     with tempfile.TemporaryDirectory() as cwd:
         t0 = time.perf_counter()
         proc = subprocess.Popen(
-            [*avoid_command(), "run", "--source", "sim:aisle", "--mavlink",
-             f"udpout:127.0.0.1:{port}", "--set", "zenoh.listen=", "--duration", "3"],
-            cwd=cwd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            [
+                *avoid_command(),
+                "run",
+                "--source",
+                "sim:aisle",
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "--set",
+                "zenoh.listen=",
+                "--duration",
+                "3",
+            ],
+            cwd=cwd,
+            env=_env(),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         try:
             msg = listener.recv_match(type="OBSTACLE_DISTANCE", blocking=True, timeout=timeout_s)
             elapsed = time.perf_counter() - t0
@@ -78,8 +91,10 @@ def time_first_map(timeout_s: float = 30.0) -> float:
                 proc.wait()
             listener.close()
     if msg is None:
-        raise SystemExit(f"no OBSTACLE_DISTANCE within {timeout_s:g} s; avoid run said:\n"
-                         f"{err.decode(errors='replace')[-2000:]}")
+        raise SystemExit(
+            f"no OBSTACLE_DISTANCE within {timeout_s:g} s; avoid run said:\n"
+            f"{err.decode(errors='replace')[-2000:]}"
+        )
     return elapsed
 
 
@@ -89,16 +104,19 @@ def main() -> int:
     args = ap.parse_args()
     print(f"command: {' '.join(avoid_command())}; {args.repeats} cold runs each")
     ok = True
-    for name, fn, target in (("avoid --help", time_help, TARGET_HELP_S),
-                             ("avoid run -> first OBSTACLE_DISTANCE", time_first_map,
-                              TARGET_FIRST_MAP_S)):
+    for name, fn, target in (
+        ("avoid --help", time_help, TARGET_HELP_S),
+        ("avoid run -> first OBSTACLE_DISTANCE", time_first_map, TARGET_FIRST_MAP_S),
+    ):
         times = [fn() for _ in range(args.repeats)]
         best, median = min(times), statistics.median(times)
         met = best <= target
         ok &= met
-        print(f"{name:38s} best {best:6.3f} s  median {median:6.3f} s  "
-              f"(runs: {', '.join(f'{t:.3f}' for t in times)})  target <= {target:g} s: "
-              f"{'MET' if met else 'NOT MET'}")
+        print(
+            f"{name:38s} best {best:6.3f} s  median {median:6.3f} s  "
+            f"(runs: {', '.join(f'{t:.3f}' for t in times)})  target <= {target:g} s: "
+            f"{'MET' if met else 'NOT MET'}"
+        )
     return 0 if ok else 1
 
 

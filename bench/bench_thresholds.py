@@ -25,10 +25,14 @@ TARGET_S = 60.0
 
 def pfa_table(n_profiles: int = 640, seed: int = 99) -> None:
     noise = {k: th.noise_profiles(k, n_profiles, seed) for k in th.NOISE_KINDS}
-    print(f"\nmeasured P_FA / asked on held-out noise ({n_profiles} x {th.N_BINS} bins per kind, "
-          f"seed {seed})")
-    print(f"{'spec':28s} " + " ".join(f"{k + ' ' + f'{p:g}':>18s}" for k in th.NOISE_KINDS
-                                      for p in (1e-3, 1e-2)))
+    print(
+        f"\nmeasured P_FA / asked on held-out noise ({n_profiles} x {th.N_BINS} bins per kind, "
+        f"seed {seed})"
+    )
+    print(
+        f"{'spec':28s} "
+        + " ".join(f"{k + ' ' + f'{p:g}':>18s}" for k in th.NOISE_KINDS for p in (1e-3, 1e-2))
+    )
     for spec in th.CALIBRATED_SPECS:
         cells = []
         for k in th.NOISE_KINDS:
@@ -56,13 +60,17 @@ def main() -> int:
             score(noise[k], spec)
     t_base = time.perf_counter() - t0
     n = len(table["entries"])
-    print(f"{n} specs x {len(th.NOISE_KINDS)} noise kinds x {th.CAL_PROFILES} profiles x "
-          f"{th.N_BINS} bins + {table['clutter_profiles']} clutter profiles, one thread")
+    print(
+        f"{n} specs x {len(th.NOISE_KINDS)} noise kinds x {th.CAL_PROFILES} profiles x "
+        f"{th.N_BINS} bins + {table['clutter_profiles']} clutter profiles, one thread"
+    )
     print(f"scoring only (baseline): {t_base:6.1f} s")
     print(f"calibration (make thresholds): {t_cal:6.1f} s, {t_cal / t_base:.2f}x the baseline")
     ok = t_cal <= TARGET_S
-    print(f"calibrating all families: {t_cal:.1f} s (target <= {TARGET_S:.0f} s): "
-          f"{'PASS' if ok else 'FAIL'}")
+    print(
+        f"calibrating all families: {t_cal:.1f} s (target <= {TARGET_S:.0f} s): "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
     if args.pfa_table:
         pfa_table()
     return 0 if ok else 1

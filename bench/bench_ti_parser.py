@@ -33,8 +33,9 @@ def make_stream(n_packets: int) -> tuple[bytes, tf.CfgInfo, int]:
     packets = []
     for k in range(16):
         heat = rng.integers(-3000, 3000, (4, 256)) + 1j * rng.integers(-3000, 3000, (4, 256))
-        packets.append(tf.encode_packet(DEVICE, k, profile_raw=rng.integers(3000, 9000, 256),
-                                        heatmap=heat))
+        packets.append(
+            tf.encode_packet(DEVICE, k, profile_raw=rng.integers(3000, 9000, 256), heatmap=heat)
+        )
     # frame numbers increase through the stream (so no drops are counted)
     stream = bytearray()
     for i in range(n_packets):
@@ -48,9 +49,10 @@ def run_framer(stream: bytes, info, chunk: int) -> int:
     framer = tf.PacketFramer(DEVICE)
     n = 0
     for pos in range(0, len(stream), chunk):
-        for packet in framer.feed(stream[pos: pos + chunk]):
-            frame = tf.packet_to_frame(packet, info, DEVICE, SDK, radar_id="r0",
-                                       t_sample_ns=0, t_publish_ns=0)
+        for packet in framer.feed(stream[pos : pos + chunk]):
+            frame = tf.packet_to_frame(
+                packet, info, DEVICE, SDK, radar_id="r0", t_sample_ns=0, t_publish_ns=0
+            )
             n += frame is not None
     return n
 
@@ -64,7 +66,7 @@ def run_naive(stream: bytes, info, chunk: int) -> int:
     packet = bytearray()
     total = 0
     for pos in range(0, len(stream), chunk):
-        for byte in stream[pos: pos + chunk]:
+        for byte in stream[pos : pos + chunk]:
             if matched < 8:  # looking for the magic word, one byte at a time
                 if byte == magic[matched]:
                     matched += 1
@@ -77,8 +79,15 @@ def run_naive(stream: bytes, info, chunk: int) -> int:
             if len(packet) == 16:
                 total = struct.unpack_from("<I", packet, 12)[0]
             if len(packet) >= 16 and len(packet) == total:
-                tf.packet_to_frame(tf.parse_packet(bytes(packet), DEVICE), info, DEVICE, SDK,
-                                   radar_id="r0", t_sample_ns=0, t_publish_ns=0)
+                tf.packet_to_frame(
+                    tf.parse_packet(bytes(packet), DEVICE),
+                    info,
+                    DEVICE,
+                    SDK,
+                    radar_id="r0",
+                    t_sample_ns=0,
+                    t_publish_ns=0,
+                )
                 n += 1
                 matched, packet, total = 0, bytearray(), 0
     return n
@@ -100,10 +109,14 @@ def main() -> int:
     tb = best_time(lambda: run_naive(base_stream, info, args.chunk), 1)
     base_rate = args.baseline_packets / tb
     mb_s = rate * size / 1e6
-    print(f"TI parser, {size} B packets (xwr14xx, 256 bins, 4 virtual antennas), "
-          f"{args.chunk} B reads, to RadarFrame, one core")
-    print(f"  PacketFramer     {rate:10.0f} packets/s  ({mb_s:.1f} MB/s; 921600 baud is "
-          f"{92160 / size:.1f} packets/s)")
+    print(
+        f"TI parser, {size} B packets (xwr14xx, 256 bins, 4 virtual antennas), "
+        f"{args.chunk} B reads, to RadarFrame, one core"
+    )
+    print(
+        f"  PacketFramer     {rate:10.0f} packets/s  ({mb_s:.1f} MB/s; 921600 baud is "
+        f"{92160 / size:.1f} packets/s)"
+    )
     print(f"  naive byte scan  {base_rate:10.0f} packets/s")
     print(f"  ratio            {rate / base_rate:10.1f} x")
     ok = rate >= TARGET_RATE

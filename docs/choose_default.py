@@ -58,8 +58,20 @@ from avoid.roc import obstacle_roc_curve, pd_at_false_per_frame, pd_at_pfa, roc_
 from radar_driver.sim.scenes import make_scene  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
 
-CANDIDATES = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=log", "peaks:mode=rel", "fused",
-              "safa", "ca:peak=1", "go", "go:peak=1", "cha:m=0.4", "os")
+CANDIDATES = (
+    "peaks",
+    "peaks:mode=mean",
+    "peaks:mode=floor",
+    "peaks:mode=log",
+    "peaks:mode=rel",
+    "fused",
+    "safa",
+    "ca:peak=1",
+    "go",
+    "go:peak=1",
+    "cha:m=0.4",
+    "os",
+)
 TOLERANCE = 5
 PFA = 1e-3
 DENSE_SEEDS = tuple(range(1300, 1380))
@@ -81,14 +93,17 @@ def dense_aisle(layouts: int):
 def flight(scene: str, seed: int, frames: int, **kwargs):
     sim = Simulator(make_scene(scene, seed), seed=seed, **kwargs)
     made = list(sim.frames(frames))
-    return (np.stack([f.profile for f, _ in made]).astype(np.float64),
-            [t.labels.astype(np.int64) for _, t in made])
+    return (
+        np.stack([f.profile for f, _ in made]).astype(np.float64),
+        [t.labels.astype(np.int64) for _, t in made],
+    )
 
 
 def swept(s: np.ndarray, profiles: np.ndarray, labels) -> tuple[float, float]:
     by_bin = pd_at_pfa(roc_curve(s, labels, tolerance=TOLERANCE, n_points=150))["0.005"]
-    by_obstacle = pd_at_false_per_frame(obstacle_roc_curve(
-        s, profiles, labels, tolerance=TOLERANCE, n_points=80))["1.0"]
+    by_obstacle = pd_at_false_per_frame(
+        obstacle_roc_curve(s, profiles, labels, tolerance=TOLERANCE, n_points=80)
+    )["1.0"]
     return float(by_bin or 0.0), float(by_obstacle or 0.0)
 
 
@@ -106,9 +121,11 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(ROOT / "docs" / "results" / "default.json"))
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    scenes = {"dense-aisle": dense_aisle(args.layouts),
-              "aisle": flight("aisle", 2021, args.frames, **AISLE_LABELS),
-              "people": flight("people", 2022, args.frames)}
+    scenes = {
+        "dense-aisle": dense_aisle(args.layouts),
+        "aisle": flight("aisle", 2021, args.frames, **AISLE_LABELS),
+        "people": flight("people", 2022, args.frames),
+    }
     noise = {k: th.noise_profiles(k, NOISE_PROFILES, NOISE_SEED) for k in th.NOISE_KINDS}
     print(f"simulated in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     rows = {}
@@ -123,37 +140,51 @@ def main(argv=None) -> int:
         if thr is not None:
             p, lab = scenes["dense-aisle"]
             row["service"] = at_threshold(score(p, spec), lab, thr["exponential"])
-            row["noise_fa_per_256"] = {k: float((score(n, spec) > thr[k]).sum(axis=1).mean()
-                                                * 256 / n.shape[1]) for k, n in noise.items()}
+            row["noise_fa_per_256"] = {
+                k: float((score(n, spec) > thr[k]).sum(axis=1).mean() * 256 / n.shape[1])
+                for k, n in noise.items()
+            }
             row["threshold"] = thr
         rows[spec] = row
         print(f"  {spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     keys = [(name, level) for name in scenes for level in (0, 1)]
     best = {k: max(rows[s][k[0]][k[1]] for s in CANDIDATES) for k in keys}
     for row in rows.values():
-        row["worst_ratio"] = min(row[n][lv] / best[(n, lv)] if best[(n, lv)] else 1.0
-                                 for n, lv in keys)
+        row["worst_ratio"] = min(
+            row[n][lv] / best[(n, lv)] if best[(n, lv)] else 1.0 for n, lv in keys
+        )
     for row in rows.values():
-        row["flies"] = "service" in row and row["service"][0] >= MIN_SERVICE_PD and \
-            row["service"][1] <= MAX_FALSE_PER_FRAME and \
-            max(row["noise_fa_per_256"].values()) <= MAX_NOISE_FA
+        row["flies"] = (
+            "service" in row
+            and row["service"][0] >= MIN_SERVICE_PD
+            and row["service"][1] <= MAX_FALSE_PER_FRAME
+            and max(row["noise_fa_per_256"].values()) <= MAX_NOISE_FA
+        )
     eligible = [s for s in CANDIDATES if rows[s]["flies"]]
     if not eligible:
         raise SystemExit("no candidate passes step 1 of the rule")
     top = max(rows[s]["worst_ratio"] for s in eligible)
     near = [s for s in eligible if rows[s]["worst_ratio"] >= top - 0.01]
     choice = max(near, key=lambda s: rows[s]["service"][0])
-    doc = {"pfa": PFA, "tolerance": TOLERANCE, "dense_aisle_seeds": list(DENSE_SEEDS[:args.layouts]),
-           "frames": args.frames, "rows": rows, "choice": choice}
+    doc = {
+        "pfa": PFA,
+        "tolerance": TOLERANCE,
+        "dense_aisle_seeds": list(DENSE_SEEDS[: args.layouts]),
+        "frames": args.frames,
+        "rows": rows,
+        "choice": choice,
+    }
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print(table(rows, choice))
     return 0
 
 
 def table(rows: dict, choice: str) -> str:
-    head = ("| detector | dense-aisle bin / obstacle | aisle bin / obstacle | people bin / "
-            "obstacle | worst / best | service (pfa 1e-3) on dense-aisle: P_D, false per "
-            "frame | noise-only false per 256 bins (exp / logn / TI) | flies |")
+    head = (
+        "| detector | dense-aisle bin / obstacle | aisle bin / obstacle | people bin / "
+        "obstacle | worst / best | service (pfa 1e-3) on dense-aisle: P_D, false per "
+        "frame | noise-only false per 256 bins (exp / logn / TI) | flies |"
+    )
     lines = [head, "|" + "---|" * 8]
     for spec, r in rows.items():
         name = f"**`{spec}`**" if spec == choice else f"`{spec}`"
@@ -163,8 +194,10 @@ def table(rows: dict, choice: str) -> str:
             fa = " / ".join(f"{r['noise_fa_per_256'][k]:.2f}" for k in th.NOISE_KINDS)
         else:
             svc, fa = "no calibrated threshold", "-"
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {r['worst_ratio']:.2f} | {svc} | "
-                     f"{fa} | {'yes' if r['flies'] else 'no'} |")
+        lines.append(
+            f"| {name} | " + " | ".join(cells) + f" | {r['worst_ratio']:.2f} | {svc} | "
+            f"{fa} | {'yes' if r['flies'] else 'no'} |"
+        )
     return "\n".join(lines)
 
 

@@ -50,7 +50,9 @@ TUNING = {
     "tsln": ("gamma", [1.0, 1.8, 2.5]),
 }
 SCENES = {
-    "aisle": dict(scene="aisle", seed=2021, label_mode="peak", label_multipath=True, label_snr_db=10.0),
+    "aisle": dict(
+        scene="aisle", seed=2021, label_mode="peak", label_multipath=True, label_snr_db=10.0
+    ),
     "aisle-direct": dict(scene="aisle", seed=2021),
     "people": dict(scene="people", seed=2022),
 }
@@ -99,9 +101,11 @@ def tune(name: str) -> dict[str, str]:
 #: Ablations of sec. V-F at D = 15, (10, 5), beside ``safa:D=15,train=10,guard=5``: the
 #: uniform weights of eq. (14) in either mode, and the earlier quantiser with either norm.
 #: (The earlier quantiser with its default weights and norm is the window loop's SLOTS row.)
-ABLATIONS = ["safa:D=15,train=10,guard=5,weights=uniform",
-             "safa:D=15,train=10,guard=5,quant=slots,weights=uniform",
-             "safa:D=15,train=10,guard=5,quant=slots,norm=l2"]
+ABLATIONS = [
+    "safa:D=15,train=10,guard=5,weights=uniform",
+    "safa:D=15,train=10,guard=5,quant=slots,weights=uniform",
+    "safa:D=15,train=10,guard=5,quant=slots,norm=l2",
+]
 #: Specs whose floor (P_D and P_FA of the bins that reach the maximum score 1) and ceiling
 #: (of every bin scoring above 0) are tabulated.
 FLOOR_SPECS = [f"safa:D={D}" for D in D_VALUES] + [SLOTS]
@@ -121,8 +125,9 @@ def floor_cells(d: Path, specs: list[str]) -> tuple[list[str], list[str]]:
     floor, ceiling = [], []
     for spec in specs:
         s = score(ds.profiles, f"{spec},train=10,guard=5")
-        (_, pd0, pfa0), (_, pd1, pfa1) = roc_curve(s, ds.labels, tolerance=5,
-                                                   thresholds=[0.0, 1.0 - 1e-9])
+        (_, pd0, pfa0), (_, pd1, pfa1) = roc_curve(
+            s, ds.labels, tolerance=5, thresholds=[0.0, 1.0 - 1e-9]
+        )
         floor.append(f"{pd1:.3f}, {pfa1:.4f}")
         ceiling.append(f"{pd0:.3f}, {pfa0:.4f}")
     return floor, ceiling
@@ -178,8 +183,10 @@ def main() -> int:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(parents=True, exist_ok=True)
     md = []
-    head = ["| scene | " + " | ".join(f"`{s}`" for s in FLOOR_SPECS) + " |",
-            "|---" * (1 + len(FLOOR_SPECS)) + "|"]
+    head = [
+        "| scene | " + " | ".join(f"`{s}`" for s in FLOOR_SPECS) + " |",
+        "|---" * (1 + len(FLOOR_SPECS)) + "|",
+    ]
     floors, ceilings = list(head), list(head)
     for name in SCENES:
         print(f"{name}:", file=sys.stderr)
@@ -195,40 +202,80 @@ def main() -> int:
             specs += [f"{f}:{w}" for f in ("ca", "go", "so")]
         specs += ABLATIONS
         res = roc(d, specs)
-        res["dataset"] = {k: meta.get(k) for k in ("scene", "seed", "frames", "label_mode",
-                                                    "label_multipath", "label_snr_db", "snr_db")}
+        res["dataset"] = {
+            k: meta.get(k)
+            for k in (
+                "scene",
+                "seed",
+                "frames",
+                "label_mode",
+                "label_multipath",
+                "label_snr_db",
+                "snr_db",
+            )
+        }
         res["tuned_on_seed"] = SCENES[name]["seed"] + 1000
         res["tuned"] = best
         (out / "results" / f"roc-{name}.json").write_text(json.dumps(res, indent=1))
         by_spec = {det["spec"]: det for det in res["detectors"]}
         n_labels = sum(len(lab) for lab in load_dataset(d).labels) / res["frames"]
-        md.append(f"### {name}\n\n{res['frames']} frames, {n_labels:.1f} labels per frame, "
-                  f"rivals tuned on seed {res['tuned_on_seed']}: {best}\n")
+        md.append(
+            f"### {name}\n\n{res['frames']} frames, {n_labels:.1f} labels per frame, "
+            f"rivals tuned on seed {res['tuned_on_seed']}: {best}\n"
+        )
         for train, guard in WINDOWS:
             w = f"train={train},guard={guard}"
             group = [s for s in specs if s.endswith(w)]
-            md.append(f"(train, guard) = ({train}, {guard}) per side\n\n"
-                      + table([(s, by_spec[s]["pd_at_pfa"]) for s in group]) + "\n")
-            fams = ([f"{SAFA},{w}", f"{SLOTS},{w}"]
-                    + [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")] + [f"ca:{w}"])
-            plot_roc({**res, "detectors": [by_spec[s] for s in fams]},
-                     out / "figures" / f"roc-{name}-{train}-{guard}.png",
-                     title=f"{name}: all families, train={train}, guard={guard}")
-        abl = (["safa:D=15,train=10,guard=5", ABLATIONS[0], f"{SLOTS},train=10,guard=5"]
-               + ABLATIONS[1:] + [f"{rival['os']},train=10,guard=5"])
-        md.append("Ablations (sec. V-F), (10, 5)\n\n" + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl]) + "\n")
-        plot_roc({**res, "detectors": [by_spec[s] for s in abl]},
-                 out / "figures" / f"ablation-{name}.png", title=f"{name}: ablations of sec. V-F")
+            md.append(
+                f"(train, guard) = ({train}, {guard}) per side\n\n"
+                + table([(s, by_spec[s]["pd_at_pfa"]) for s in group])
+                + "\n"
+            )
+            fams = (
+                [f"{SAFA},{w}", f"{SLOTS},{w}"]
+                + [f"{rival[f]},{w}" for f in ("os", "cha", "or", "tsln")]
+                + [f"ca:{w}"]
+            )
+            plot_roc(
+                {**res, "detectors": [by_spec[s] for s in fams]},
+                out / "figures" / f"roc-{name}-{train}-{guard}.png",
+                title=f"{name}: all families, train={train}, guard={guard}",
+            )
+        abl = (
+            ["safa:D=15,train=10,guard=5", ABLATIONS[0], f"{SLOTS},train=10,guard=5"]
+            + ABLATIONS[1:]
+            + [f"{rival['os']},train=10,guard=5"]
+        )
+        md.append(
+            "Ablations (sec. V-F), (10, 5)\n\n"
+            + table([(s, by_spec[s]["pd_at_pfa"]) for s in abl])
+            + "\n"
+        )
+        plot_roc(
+            {**res, "detectors": [by_spec[s] for s in abl]},
+            out / "figures" / f"ablation-{name}.png",
+            title=f"{name}: ablations of sec. V-F",
+        )
         floor, ceiling = floor_cells(d, FLOOR_SPECS)
         floors.append(f"| {name} | " + " | ".join(floor) + " |")
         ceilings.append(f"| {name} | " + " | ".join(ceiling) + " |")
         dvar = [f"safa:D={D},train=20,guard=10" for D in D_VALUES]
-        plot_roc({**res, "detectors": [by_spec[s] for s in dvar]}, out / "figures" / f"D-{name}.png",
-                 log_x=True, title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17")
-    md.append("### The floor: P_D, P_FA of the bins at the maximum score 1 (T_2 -> 1), (10, 5)\n\n"
-              + "\n".join(floors) + "\n")
-    md.append("### The ceiling: P_D, P_FA of the bins scoring above 0 (T_2 -> 0), (10, 5)\n\n"
-              + "\n".join(ceilings) + "\n")
+        plot_roc(
+            {**res, "detectors": [by_spec[s] for s in dvar]},
+            out / "figures" / f"D-{name}.png",
+            log_x=True,
+            title=f"{name}: effect of D (train=20, guard=10), cf. Fig. 17",
+        )
+    md.append(
+        "### The floor: P_D, P_FA of the bins at the maximum score 1 (T_2 -> 1), (10, 5)\n\n"
+        + "\n".join(floors)
+        + "\n"
+    )
+    md.append(
+        "### The ceiling: P_D, P_FA of the bins scoring above 0 (T_2 -> 0), (10, 5)\n\n"
+        + "\n".join(ceilings)
+        + "\n"
+    )
     example_figure(dataset("aisle", args.frames), out / "figures" / "example-aisle.png")
     (out / "results" / "tables.md").write_text("\n".join(md))
     print("\n".join(md))

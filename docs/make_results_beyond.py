@@ -47,8 +47,21 @@ FAMILIES = ("safa", "os", "cha", "ca", "go", "so", "or", "tsln")
 SLOTS_ROW = "safa:quant=slots"
 PEAKS = ("peaks", "peaks:mode=mean", "peaks:mode=floor", "peaks:mode=rel", "peaks:mode=log")
 ROWS = list(FAMILIES) + [SLOTS_ROW] + [f"{f},peak=1" for f in FAMILIES] + list(PEAKS) + ["fused"]
-PLOTTED = ["safa", "safa,peak=1", "os", "os,peak=1", "cha", "ca", "ca,peak=1", "go",
-           "go,peak=1", "or", "peaks", "peaks:mode=mean", "fused"]
+PLOTTED = [
+    "safa",
+    "safa,peak=1",
+    "os",
+    "os,peak=1",
+    "cha",
+    "ca",
+    "ca,peak=1",
+    "go",
+    "go,peak=1",
+    "or",
+    "peaks",
+    "peaks:mode=mean",
+    "fused",
+]
 OBSTACLE_LEVEL = "1.0"  # false obstacles per frame
 DIFFICULTIES = (0.5, 1.0, 2.0, 4.0)
 AISLE_SEEDS = (2021, 2031, 2041)
@@ -69,8 +82,7 @@ def dataset(scene: str, seed: int, frames: int, difficulty: float | None = None)
 
 def pooled(dirs: list[Path]):
     sets = [load_dataset(d) for d in dirs]
-    return (np.concatenate([s.profiles for s in sets]),
-            [lab for s in sets for lab in s.labels])
+    return (np.concatenate([s.profiles for s in sets]), [lab for s in sets for lab in s.labels])
 
 
 def specs_of(tuned: dict[str, str]) -> dict[str, str]:
@@ -89,8 +101,9 @@ def both_levels(profiles, labels, specs: dict[str, str]) -> dict:
     label_of = {spec: label for label, spec in specs.items()}
     for level in ("bin", "obstacle"):
         t0 = time.perf_counter()
-        res = evaluate(profiles, labels, list(specs.values()), tolerance=5, n_points=120,
-                       level=level)
+        res = evaluate(
+            profiles, labels, list(specs.values()), tolerance=5, n_points=120, level=level
+        )
         print(f"    {level} level in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         out[level] = {label_of[d["spec"]]: d for d in res["detectors"]}
     return out
@@ -101,13 +114,20 @@ def cell(value) -> str:
 
 
 def table(results: dict, columns: list[str]) -> str:
-    head = ("| detector | " + " | ".join(f"{c} bin" for c in columns) + " | "
-            + " | ".join(f"{c} obstacle" for c in columns) + " |")
+    head = (
+        "| detector | "
+        + " | ".join(f"{c} bin" for c in columns)
+        + " | "
+        + " | ".join(f"{c} obstacle" for c in columns)
+        + " |"
+    )
     out = [head, "|---" * (1 + 2 * len(columns)) + "|"]
     for row in ROWS:
         bins = [cell(results[c]["bin"][row]["pd_at_pfa"]["0.005"]) for c in columns]
-        obs = [cell(results[c]["obstacle"][row]["pd_at_false_per_frame"][OBSTACLE_LEVEL])
-               for c in columns]
+        obs = [
+            cell(results[c]["obstacle"][row]["pd_at_false_per_frame"][OBSTACLE_LEVEL])
+            for c in columns
+        ]
         out.append(f"| `{row}` | " + " | ".join(bins + obs) + " |")
     return "\n".join(out)
 
@@ -119,19 +139,25 @@ def figure(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), dpi=100, sharex=True)
-    colors = dict(zip(PLOTTED, list(plt.get_cmap("tab10").colors)
-                      + ["black", "darkcyan", "magenta"]))
+    colors = dict(
+        zip(PLOTTED, list(plt.get_cmap("tab10").colors) + ["black", "darkcyan", "magenta"])
+    )
     for spec in PLOTTED:
         style = "--" if spec.endswith("peak=1") else "-"
         width = 2.5 if spec in ("fused", "peaks", "peaks:mode=mean") else 1.5
         name = spec
-        bins = [results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0
-                for d in DIFFICULTIES]
-        obs = [results[f"aisle@{d:g}"]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL] or 0.0
-               for d in DIFFICULTIES]
+        bins = [
+            results[f"aisle@{d:g}"]["bin"][spec]["pd_at_pfa"]["0.005"] or 0.0 for d in DIFFICULTIES
+        ]
+        obs = [
+            results[f"aisle@{d:g}"]["obstacle"][spec]["pd_at_false_per_frame"][OBSTACLE_LEVEL]
+            or 0.0
+            for d in DIFFICULTIES
+        ]
         for ax, values in zip(axes, (bins, obs)):
-            ax.plot(DIFFICULTIES, values, style, marker="o", lw=width, color=colors[spec],
-                    label=name)
+            ax.plot(
+                DIFFICULTIES, values, style, marker="o", lw=width, color=colors[spec], label=name
+            )
     axes[0].set_ylabel("P_D at P_FA <= 0.5 % (bin level)")
     axes[1].set_ylabel(f"P_D at <= {OBSTACLE_LEVEL} false obstacle / frame")
     for ax in axes:
@@ -142,8 +168,9 @@ def figure(results: dict, path: Path) -> None:
         ax.axvline(1.0, color="0.8", lw=0.8)
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.suptitle(f"held-out aisle, seeds {', '.join(map(str, AISLE_SEEDS))} pooled "
-                 "(dashed: peak=1)")
+    fig.suptitle(
+        f"held-out aisle, seeds {', '.join(map(str, AISLE_SEEDS))} pooled (dashed: peak=1)"
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -153,8 +180,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--out", default=str(ROOT / "docs"))
-    ap.add_argument("--plot-only", action="store_true",
-                    help="redraw figures/difficulty.png from results/beyond.json")
+    ap.add_argument(
+        "--plot-only",
+        action="store_true",
+        help="redraw figures/difficulty.png from results/beyond.json",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     if args.plot_only:
@@ -165,23 +195,42 @@ def main() -> int:
     specs = {scene: specs_of(tune(scene)) for scene in ("aisle", "people")}
     for d in DIFFICULTIES:
         print(f"aisle at difficulty {d:g}:", file=sys.stderr)
-        results[f"aisle@{d:g}"] = both_levels(*pooled(
-            [dataset("aisle", s, args.frames, d) for s in AISLE_SEEDS]), specs["aisle"])
+        results[f"aisle@{d:g}"] = both_levels(
+            *pooled([dataset("aisle", s, args.frames, d) for s in AISLE_SEEDS]), specs["aisle"]
+        )
     print("people:", file=sys.stderr)
-    results["people"] = both_levels(*pooled([dataset("people", 2022, args.frames)]),
-                                    specs["people"])
+    results["people"] = both_levels(
+        *pooled([dataset("people", 2022, args.frames)]), specs["people"]
+    )
     (out / "results").mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    slim = {name: {level: {spec: {k: det[k] for k in ("pd_at_pfa", "pd_at_false_per_frame")
-                                  if k in det} for spec, det in by.items()}
-                   for level, by in r.items()} for name, r in results.items()}
-    (out / "results" / "beyond.json").write_text(json.dumps(
-        {"frames_per_seed": args.frames, "aisle_seeds": list(AISLE_SEEDS), "people_seed": 2022,
-         "specs": specs, "results": slim}, indent=1))
+    slim = {
+        name: {
+            level: {
+                spec: {k: det[k] for k in ("pd_at_pfa", "pd_at_false_per_frame") if k in det}
+                for spec, det in by.items()
+            }
+            for level, by in r.items()
+        }
+        for name, r in results.items()
+    }
+    (out / "results" / "beyond.json").write_text(
+        json.dumps(
+            {
+                "frames_per_seed": args.frames,
+                "aisle_seeds": list(AISLE_SEEDS),
+                "people_seed": 2022,
+                "specs": specs,
+                "results": slim,
+            },
+            indent=1,
+        )
+    )
     md = table(results, [f"aisle@{d:g}" for d in DIFFICULTIES] + ["people"])
     md += "\n\nSpecs: " + "; ".join(
         f"{scene}: " + ", ".join(f"`{specs[scene][f]}`" for f in ("os", "cha", "or", "tsln"))
-        for scene in specs)
+        for scene in specs
+    )
     (out / "results" / "beyond-tables.md").write_text(md + "\n")
     figure(results, out / "figures" / "difficulty.png")
     print(md)

@@ -29,8 +29,16 @@ MAV_TYPE_GCS = 6
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_COMP_ID_AUTOPILOT1 = 1
 #: The messages the vehicle state is made of (`BridgeLogic.on_vehicle_message`).
-VEHICLE_STATE_TYPES = frozenset({"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED",
-                                 "GLOBAL_POSITION_INT", "DISTANCE_SENSOR", "RANGEFINDER"})
+VEHICLE_STATE_TYPES = frozenset(
+    {
+        "HEARTBEAT",
+        "ATTITUDE",
+        "LOCAL_POSITION_NED",
+        "GLOBAL_POSITION_INT",
+        "DISTANCE_SENSOR",
+        "RANGEFINDER",
+    }
+)
 #: MAV_TYPEs of common.xml that are not vehicles: generic, antenna tracker, GCS, onboard
 #: controller, gimbal, ADS-B, camera, charging station, FLARM, servo, Open Drone ID, battery,
 #: log, OSD, IMU, GPS, winch (a peripheral's HEARTBEAT never makes it "the autopilot").
@@ -100,8 +108,10 @@ class BridgeLogic:
 
     def autopilot_alive(self, now_ns: int) -> bool:
         """True while the autopilot's HEARTBEAT arrived within the last 3 s."""
-        return (self._autopilot_hb_ns is not None
-                and now_ns - self._autopilot_hb_ns <= AUTOPILOT_LOST_S * NS_PER_S)
+        return (
+            self._autopilot_hb_ns is not None
+            and now_ns - self._autopilot_hb_ns <= AUTOPILOT_LOST_S * NS_PER_S
+        )
 
     def encode_map(self, obstacle_map: ObstacleMap) -> tuple[dict, tuple[int, int]]:
         """The OBSTACLE_DISTANCE fields of a map and the (min, max) distance [cm] used.
@@ -113,8 +123,12 @@ class BridgeLogic:
             min_cm, max_cm = map_limits_cm(obstacle_map)
         else:
             min_cm, max_cm = self.params.min_cm, self.params.max_cm
-        fields = encode_obstacle_distance(obstacle_map, min_cm=min_cm, max_cm=max_cm,
-                                          time_usec=max(0, obstacle_map.t_sample_ns) // 1000)
+        fields = encode_obstacle_distance(
+            obstacle_map,
+            min_cm=min_cm,
+            max_cm=max_cm,
+            time_usec=max(0, obstacle_map.t_sample_ns) // 1000,
+        )
         return fields, (min_cm, max_cm)
 
     def on_map(self, obstacle_map: ObstacleMap, now_ns: int) -> None:
@@ -124,9 +138,15 @@ class BridgeLogic:
         self._encoded, limits = self.encode_map(obstacle_map)
         self._map, self._map_rx_ns, self._limits_cm = obstacle_map, now_ns, limits
 
-    def on_vehicle_message(self, msg_type: str, fields: dict, now_ns: int, *,
-                           src_system: int | None = None,
-                           src_component: int | None = None) -> VehicleState | None:
+    def on_vehicle_message(
+        self,
+        msg_type: str,
+        fields: dict,
+        now_ns: int,
+        *,
+        src_system: int | None = None,
+        src_component: int | None = None,
+    ) -> VehicleState | None:
         """Read the autopilot's HEARTBEAT, ATTITUDE, altitude and LOCAL_POSITION_NED messages.
 
         The autopilot is the first sender of a HEARTBEAT from component 1
@@ -148,8 +168,9 @@ class BridgeLogic:
         if msg_type == "HEARTBEAT":
             self._on_heartbeat(fields, now_ns, src_system, src_component)
             return None
-        if src_system is not None and (self.autopilot is None or
-                                       (src_system, src_component) != self.autopilot):
+        if src_system is not None and (
+            self.autopilot is None or (src_system, src_component) != self.autopilot
+        ):
             self.ignored += 1
             return None
         self._state_rx_ns[msg_type] = now_ns
@@ -157,10 +178,16 @@ class BridgeLogic:
             self._att = (now_ns, fields["roll"], fields["pitch"], fields["yaw"])
             self._state_seq += 1
             return VehicleState(
-                seq=self._state_seq, t_sample_ns=now_ns, t_publish_ns=now_ns,
-                roll_rad=float(fields["roll"]), pitch_rad=float(fields["pitch"]),
-                yaw_rad=float(fields["yaw"]), altitude_agl_m=self._altitude_m(now_ns),
-                armed=self._armed, position_ned_m=self._position_ned_m)
+                seq=self._state_seq,
+                t_sample_ns=now_ns,
+                t_publish_ns=now_ns,
+                roll_rad=float(fields["roll"]),
+                pitch_rad=float(fields["pitch"]),
+                yaw_rad=float(fields["yaw"]),
+                altitude_agl_m=self._altitude_m(now_ns),
+                armed=self._armed,
+                position_ned_m=self._position_ned_m,
+            )
         if msg_type == "LOCAL_POSITION_NED":
             self._position_ned_m = (float(fields["x"]), float(fields["y"]), float(fields["z"]))
         elif msg_type == "GLOBAL_POSITION_INT":
@@ -175,14 +202,18 @@ class BridgeLogic:
         return None
 
     def _on_heartbeat(self, fields, now_ns, src_system, src_component):
-        if fields.get("autopilot") == MAV_AUTOPILOT_INVALID or \
-                fields.get("type") in NON_VEHICLE_TYPES:
+        if (
+            fields.get("autopilot") == MAV_AUTOPILOT_INVALID
+            or fields.get("type") in NON_VEHICLE_TYPES
+        ):
             return
         if src_system is not None:
             ident = (src_system, src_component)
-            if (self.params.system_id is not None and src_system != self.params.system_id) \
-                    or src_component != MAV_COMP_ID_AUTOPILOT1 \
-                    or (self.autopilot is not None and ident != self.autopilot):
+            if (
+                (self.params.system_id is not None and src_system != self.params.system_id)
+                or src_component != MAV_COMP_ID_AUTOPILOT1
+                or (self.autopilot is not None and ident != self.autopilot)
+            ):
                 self.ignored += 1  # another vehicle, a peripheral, or a spoofer: locked out
                 return
             self.autopilot = ident
@@ -193,8 +224,10 @@ class BridgeLogic:
     def _altitude_m(self, now_ns: int) -> float | None:
         """Altitude above ground [m], never negative: an EKF estimate a few mm or cm below
         home (normal on the ground, before and after arming) is the ground, 0."""
-        if self._range_m is not None and \
-                now_ns - self._range_m[0] <= RANGEFINDER_FRESH_S * NS_PER_S:
+        if (
+            self._range_m is not None
+            and now_ns - self._range_m[0] <= RANGEFINDER_FRESH_S * NS_PER_S
+        ):
             return self._range_m[1]
         return None if self._rel_alt_m is None else max(self._rel_alt_m, 0.0)
 
@@ -211,24 +244,43 @@ class BridgeLogic:
             self._start_ns = now_ns
             self._next_hb_ns = now_ns
         fresh = self.fresh(now_ns)
-        if not fresh and not self.stale and (
-                self._map_rx_ns is not None or now_ns - self._start_ns > self._stale_ns):
+        if (
+            not fresh
+            and not self.stale
+            and (self._map_rx_ns is not None or now_ns - self._start_ns > self._stale_ns)
+        ):
             self.stale = True
             self._next_od_ns = None
             out.append(("STATUSTEXT", _statustext(MAV_SEVERITY_WARNING, STALE_TEXT)))
-            log.warning("radar data stale (none for > %.0f ms): OBSTACLE_DISTANCE stopped",
-                        self.params.stale_after_s * 1e3)
+            log.warning(
+                "radar data stale (none for > %.0f ms): OBSTACLE_DISTANCE stopped",
+                self.params.stale_after_s * 1e3,
+            )
         elif fresh and self.stale:
             self.stale = False
             out.append(("STATUSTEXT", _statustext(MAV_SEVERITY_INFO, FRESH_TEXT)))
             log.info("radar data fresh again: OBSTACLE_DISTANCE resumed")
         if now_ns >= self._next_hb_ns:
-            status = (MAV_STATE_ACTIVE if fresh else
-                      MAV_STATE_CRITICAL if self.stale else MAV_STATE_STANDBY)
-            out.append(("HEARTBEAT", {
-                "type": MAV_TYPE_ONBOARD_CONTROLLER, "autopilot": MAV_AUTOPILOT_INVALID,
-                "base_mode": 0, "custom_mode": 0, "system_status": status,
-                "mavlink_version": 3}))
+            status = (
+                MAV_STATE_ACTIVE
+                if fresh
+                else MAV_STATE_CRITICAL
+                if self.stale
+                else MAV_STATE_STANDBY
+            )
+            out.append(
+                (
+                    "HEARTBEAT",
+                    {
+                        "type": MAV_TYPE_ONBOARD_CONTROLLER,
+                        "autopilot": MAV_AUTOPILOT_INVALID,
+                        "base_mode": 0,
+                        "custom_mode": 0,
+                        "system_status": status,
+                        "mavlink_version": 3,
+                    },
+                )
+            )
             self._next_hb_ns += self._hb_period_ns
             if self._next_hb_ns <= now_ns:
                 self._next_hb_ns = now_ns + self._hb_period_ns
@@ -243,7 +295,6 @@ class BridgeLogic:
                     self._next_od_ns = now_ns + self._period_ns
         return out
 
-
     def _state_requests(self, now_ns: int) -> list[tuple[str, dict]]:
         """MAV_CMD_SET_MESSAGE_INTERVAL for each state message the autopilot does not stream
         (none in the last `STATE_LATE_S`), once its heartbeat is known, then again every
@@ -252,26 +303,49 @@ class BridgeLogic:
         MAVLink mode). Said once in the log when they do not come."""
         if not self.params.state_hz or self.autopilot is None:
             return []
-        late = [name for name, msg_id in STATE_MESSAGES.items()
-                if now_ns - self._state_rx_ns.get(name, -(1 << 62)) > STATE_LATE_S * NS_PER_S]
+        late = [
+            name
+            for name, msg_id in STATE_MESSAGES.items()
+            if now_ns - self._state_rx_ns.get(name, -(1 << 62)) > STATE_LATE_S * NS_PER_S
+        ]
         if not late or (self._next_request_ns is not None and now_ns < self._next_request_ns):
             return []
         if self._first_request_ns is None:
             self._first_request_ns = now_ns
-        elif not self.state_missing_said and \
-                now_ns - self._first_request_ns >= STATE_WARN_AFTER_S * NS_PER_S:
+        elif (
+            not self.state_missing_said
+            and now_ns - self._first_request_ns >= STATE_WARN_AFTER_S * NS_PER_S
+        ):
             self.state_missing_said = True
-            log.warning("the autopilot does not stream %s although asked (MAV_CMD_SET_MESSAGE_"
-                        "INTERVAL at %g Hz): obstacles stay in the body frame without the "
-                        "vehicle's attitude and altitude", ", ".join(late), self.params.state_hz)
+            log.warning(
+                "the autopilot does not stream %s although asked (MAV_CMD_SET_MESSAGE_"
+                "INTERVAL at %g Hz): obstacles stay in the body frame without the "
+                "vehicle's attitude and altitude",
+                ", ".join(late),
+                self.params.state_hz,
+            )
         self._next_request_ns = now_ns + STATE_REQUEST_EVERY_S * NS_PER_S
         interval_us = round(1e6 / self.params.state_hz)
         self.state_requests += len(late)
-        return [("COMMAND_LONG", {
-            "target_system": self.autopilot[0], "target_component": self.autopilot[1],
-            "command": MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
-            "param1": float(STATE_MESSAGES[name]), "param2": float(interval_us), "param3": 0.0,
-            "param4": 0.0, "param5": 0.0, "param6": 0.0, "param7": 0.0}) for name in late]
+        return [
+            (
+                "COMMAND_LONG",
+                {
+                    "target_system": self.autopilot[0],
+                    "target_component": self.autopilot[1],
+                    "command": MAV_CMD_SET_MESSAGE_INTERVAL,
+                    "confirmation": 0,
+                    "param1": float(STATE_MESSAGES[name]),
+                    "param2": float(interval_us),
+                    "param3": 0.0,
+                    "param4": 0.0,
+                    "param5": 0.0,
+                    "param6": 0.0,
+                    "param7": 0.0,
+                },
+            )
+            for name in late
+        ]
 
 
 #: The autopilot messages the vehicle state is made of, by MAVLink message id.
@@ -313,6 +387,7 @@ def _pymavlink():
     os.environ["MAVLINK20"] = "1"  # before mavutil picks its wire protocol
     from pymavlink import mavutil
     from pymavlink.dialects.v20 import ardupilotmega
+
     if mavutil.mavlink is not ardupilotmega:
         mavutil.set_dialect("ardupilotmega")
     return mavutil, ardupilotmega
@@ -349,8 +424,15 @@ class MavlinkLink:
     `poll`/`send` reopen it ``retry_s`` later. A TCP connect is one blocking attempt.
     """
 
-    def __init__(self, url: str, *, component_id: int, signing_key: bytes | None = None,
-                 require_signing: bool = False, retry_s: float = 1.0):
+    def __init__(
+        self,
+        url: str,
+        *,
+        component_id: int,
+        signing_key: bytes | None = None,
+        require_signing: bool = False,
+        retry_s: float = 1.0,
+    ):
         self.url = url
         self.component_id = component_id
         self.signing_key = signing_key
@@ -374,11 +456,18 @@ class MavlinkLink:
             url, baud = url.rsplit(",", 1)
             kwargs["baud"] = int(baud)
         conn = self._mavutil.mavlink_connection(
-            url, source_system=DEFAULT_SYSTEM_ID, source_component=self.component_id,
-            dialect="ardupilotmega", retries=0, autoreconnect=False, **kwargs)
+            url,
+            source_system=DEFAULT_SYSTEM_ID,
+            source_component=self.component_id,
+            dialect="ardupilotmega",
+            retries=0,
+            autoreconnect=False,
+            **kwargs,
+        )
         try:
             if isinstance(conn, self._mavutil.mavserial):
                 import fcntl  # noqa: PLC0415 (POSIX only, serial only)
+
                 try:
                     fcntl.flock(conn.port.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except OSError:
@@ -393,8 +482,9 @@ class MavlinkLink:
                 conn.handle_disconnect = _raise_lost("TCP connection reset by peer")
             if self.signing_key is not None:
                 allow = None if self.require_signing else (lambda mav, msg_id: True)
-                conn.setup_signing(self.signing_key, sign_outgoing=True,
-                                   allow_unsigned_callback=allow)
+                conn.setup_signing(
+                    self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow
+                )
         except Exception:
             conn.close()
             raise
@@ -412,8 +502,9 @@ class MavlinkLink:
         self.status.last_error = text
         self._next_open_ns = now_ns + self.retry_ns
         if text != self._logged_error:
-            log.warning("mavlink %s: %s; retrying every %.1f s", self.url, text,
-                        self.retry_ns / NS_PER_S)
+            log.warning(
+                "mavlink %s: %s; retrying every %.1f s", self.url, text, self.retry_ns / NS_PER_S
+            )
             self._logged_error = text
 
     def _ensure_open(self, now_ns: int) -> bool:
@@ -467,8 +558,11 @@ class MavlinkLink:
                     else:
                         self.status.bad_data += 1
                     continue
-                if self.signing_key is not None and not msg.get_signed() and \
-                        mtype in VEHICLE_STATE_TYPES:
+                if (
+                    self.signing_key is not None
+                    and not msg.get_signed()
+                    and mtype in VEHICLE_STATE_TYPES
+                ):
                     # signing on but unsigned allowed (require_signing off): a peer may still
                     # talk to us, but only signed messages say where the vehicle is
                     self.status.ignored_unsigned_state += 1
@@ -518,6 +612,7 @@ def _route_source(destination: tuple[str, int]) -> str:
 def _raise_lost(text: str):
     def handler():
         raise _LinkLost(text)
+
     return handler
 
 
@@ -537,10 +632,16 @@ class Bridge:
     def __init__(self, url: str, params: BridgeParams | None = None, *, retry_s: float = 1.0):
         self.params = params or BridgeParams()
         self.logic = BridgeLogic(self.params)
-        key = (signing_key_bytes(self.params.signing_key_hex)
-               if self.params.signing_key_hex else None)
-        self.link = MavlinkLink(url, component_id=self.params.component_id, signing_key=key,
-                                require_signing=self.params.require_signing, retry_s=retry_s)
+        key = (
+            signing_key_bytes(self.params.signing_key_hex) if self.params.signing_key_hex else None
+        )
+        self.link = MavlinkLink(
+            url,
+            component_id=self.params.component_id,
+            signing_key=key,
+            require_signing=self.params.require_signing,
+            retry_s=retry_s,
+        )
         self._autopilot_alive = False
 
     @property
@@ -560,8 +661,9 @@ class Bridge:
             self.logic.on_map(obstacle_map, now_ns)
         state = None
         for mtype, fields, sysid, compid in self.link.poll(now_ns):
-            new = self.logic.on_vehicle_message(mtype, fields, now_ns, src_system=sysid,
-                                                src_component=compid)
+            new = self.logic.on_vehicle_message(
+                mtype, fields, now_ns, src_system=sysid, src_component=compid
+            )
             state = new or state
         self._update_autopilot(now_ns)
         self.link.send(self.logic.tick(now_ns), now_ns, system_id=self.logic.system_id)
@@ -581,24 +683,33 @@ class Bridge:
         if lg.autopilot:
             s.autopilot_sysid, s.autopilot_compid = lg.autopilot
         s.autopilot_type, s.autopilot_kind, s.autopilot_alive = (
-            lg.autopilot_type, lg.autopilot_kind, alive)
+            lg.autopilot_type,
+            lg.autopilot_kind,
+            alive,
+        )
         if lg.ignored and not s.ignored_senders:
-            log.warning("vehicle messages from a sender other than the autopilot are ignored "
-                        "(counted in ignored_senders)")
+            log.warning(
+                "vehicle messages from a sender other than the autopilot are ignored "
+                "(counted in ignored_senders)"
+            )
         s.ignored_senders = lg.ignored
         if alive != self._autopilot_alive:
             if alive:
                 log.info("autopilot %d/%d heartbeat seen", *lg.autopilot)
             else:
-                log.warning("autopilot heartbeat lost for > %.0f s (reboot or link down)",
-                            AUTOPILOT_LOST_S)
+                log.warning(
+                    "autopilot heartbeat lost for > %.0f s (reboot or link down)", AUTOPILOT_LOST_S
+                )
             self._autopilot_alive = alive
 
     def statustext(self, text: str, now_ns: int, warning: bool = True) -> None:
         """Tell the autopilot (and its ground station) one line, at most 50 characters."""
         severity = MAV_SEVERITY_WARNING if warning else MAV_SEVERITY_INFO
-        self.link.send([("STATUSTEXT", _statustext(severity, "avoid: " + text))], now_ns,
-                       system_id=self.logic.system_id)
+        self.link.send(
+            [("STATUSTEXT", _statustext(severity, "avoid: " + text))],
+            now_ns,
+            system_id=self.logic.system_id,
+        )
 
     def close(self) -> None:
         """Close the link."""

@@ -84,7 +84,8 @@ class BridgeParams:
         if not (2 <= self.component_id <= 255):
             raise InputError(
                 f"mavlink component_id must be in 2..255 (1 is the autopilot), "
-                f"got {self.component_id}")
+                f"got {self.component_id}"
+            )
         if self.signing_key_hex is not None:
             signing_key_bytes(self.signing_key_hex)
         if self.require_signing and self.signing_key_hex is None:
@@ -108,7 +109,8 @@ def _check_limits(min_cm: int, max_cm: int) -> None:
     # min >= 1 so a clamped obstacle is never 0; max + 1 must stay below UINT16_MAX.
     if not (1 <= min_cm < max_cm <= UINT16_MAX - 2):
         raise InputError(
-            f"need 1 <= min_cm < max_cm <= {UINT16_MAX - 2}, got min_cm={min_cm}, max_cm={max_cm}")
+            f"need 1 <= min_cm < max_cm <= {UINT16_MAX - 2}, got min_cm={min_cm}, max_cm={max_cm}"
+        )
 
 
 def map_limits_cm(obstacle_map: ObstacleMap) -> tuple[int, int]:
@@ -118,8 +120,14 @@ def map_limits_cm(obstacle_map: ObstacleMap) -> tuple[int, int]:
     return min_cm, max_cm
 
 
-def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: int,
-                             time_usec: int, angle_offset_deg: float = 0.0) -> dict:
+def encode_obstacle_distance(
+    obstacle_map: ObstacleMap,
+    *,
+    min_cm: int,
+    max_cm: int,
+    time_usec: int,
+    angle_offset_deg: float = 0.0,
+) -> dict:
     """The exact OBSTACLE_DISTANCE (id 330) fields for one ObstacleMap.
 
     ==========================  ================================  ============================
@@ -190,7 +198,8 @@ def encode_obstacle_distance(obstacle_map: ObstacleMap, *, min_cm: int, max_cm: 
     if not math.isfinite(steps) or abs(steps - round(steps)) > 1e-6:
         raise InputError(
             f"angle_offset {offset_deg:.4g} deg is not a multiple of the increment "
-            f"{increment_deg:.4g} deg (PX4 maps such data wrongly)")
+            f"{increment_deg:.4g} deg (PX4 maps such data wrongly)"
+        )
     offset_deg = round(steps) * increment_deg
     # ArduPilot's faces: the array starts on the first bin of its front face (see below)
     shift = math.ceil(round((-AP_FACE_DEG / 2.0 - offset_deg) / increment_deg, 6)) % N_SECTORS
@@ -236,13 +245,12 @@ def packet_payload(packet: bytes) -> bytes:
     n = data[1]
     if len(data) < header + n:
         raise InputError(f"MAVLink packet of {len(data)} bytes, its header says {header + n}+")
-    return data[header:header + n].rstrip(b"\0")
+    return data[header : header + n].rstrip(b"\0")
 
 
 def obstacle_distance_time_usec(packet: bytes) -> int:
     """``time_usec`` of an OBSTACLE_DISTANCE packet (the first field of its payload)."""
     return int.from_bytes(packet_payload(packet)[:8].ljust(8, b"\0"), "little")
-
 
 
 def obstacle_distance_payload(fields: dict) -> bytes:
@@ -267,7 +275,7 @@ def decode_obstacle_distance_payload(payload: bytes) -> dict:
     out, i = {}, 0
     for name, n in zip(cls.ordered_fieldnames, cls.array_lengths):
         if n:
-            out[name], i = values[i:i + n], i + n
+            out[name], i = values[i : i + n], i + n
         else:
             out[name], i = values[i], i + 1
     return out

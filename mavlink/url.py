@@ -52,8 +52,10 @@ def check_url(url: str) -> None:
     kind, sep, rest = url.partition(":")
     if sep and kind in _NETWORK:
         if rest.startswith("["):
-            raise UrlError(f"{url!r}: IPv6 addresses are not supported by pymavlink; use an "
-                           "IPv4 address or a host name")
+            raise UrlError(
+                f"{url!r}: IPv6 addresses are not supported by pymavlink; use an "
+                "IPv4 address or a host name"
+            )
         host, sep, port = rest.rpartition(":")
         if not sep or not host:
             raise UrlError(f"{url!r} needs a host and a port: {kind}:HOST:PORT")

@@ -43,14 +43,37 @@ from radar_driver.sim.signal import range_fft
 from radar_driver.source import RadarSource, SourceError, SourceSpec, SourceState, take_options
 
 __all__ = [
-    "CMD_RESET_FPGA", "CMD_RESET_RADAR", "CMD_CONFIG_FPGA", "CMD_START_RECORD",
-    "CMD_STOP_RECORD", "CMD_SYSTEM_ALIVENESS", "CMD_CONFIG_RECORD", "CMD_READ_FPGA_VERSION",
-    "DEVICES", "DATA_HEADER_BYTES", "DEFAULT_PAYLOAD_BYTES",
-    "Dca1000ProtocolError", "FrameAssembler", "ClutterFilter",
-    "Dca1000Source", "encode_command", "decode_command", "decode_response", "encode_response",
-    "encode_data_packet", "parse_data_packet", "encode_frame_packets", "deinterleave",
-    "interleave", "frame_bytes", "frame_from_adc", "frame_from_words", "check_layout",
-    "clutter_filter", "config_fpga_payload", "config_record_payload",
+    "CMD_RESET_FPGA",
+    "CMD_RESET_RADAR",
+    "CMD_CONFIG_FPGA",
+    "CMD_START_RECORD",
+    "CMD_STOP_RECORD",
+    "CMD_SYSTEM_ALIVENESS",
+    "CMD_CONFIG_RECORD",
+    "CMD_READ_FPGA_VERSION",
+    "DEVICES",
+    "DATA_HEADER_BYTES",
+    "DEFAULT_PAYLOAD_BYTES",
+    "Dca1000ProtocolError",
+    "FrameAssembler",
+    "ClutterFilter",
+    "Dca1000Source",
+    "encode_command",
+    "decode_command",
+    "decode_response",
+    "encode_response",
+    "encode_data_packet",
+    "parse_data_packet",
+    "encode_frame_packets",
+    "deinterleave",
+    "interleave",
+    "frame_bytes",
+    "frame_from_adc",
+    "frame_from_words",
+    "check_layout",
+    "clutter_filter",
+    "config_fpga_payload",
+    "config_record_payload",
 ]
 
 # -- commands (reference section 4, xwr types.py / defines.py, TI spruij4a section 5) ------------
@@ -107,10 +130,10 @@ def encode_command(cmd: int, payload: bytes = b"") -> bytes:
     if not 0 <= int(cmd) <= 0xFFFF:
         raise Dca1000ProtocolError(f"command code must fit in 16 bits, got {cmd}")
     if len(payload) >= MAX_PAYLOAD_BYTES:
-        raise Dca1000ProtocolError(f"command payload must be < {MAX_PAYLOAD_BYTES} B, "
-                                   f"got {len(payload)}")
-    return (struct.pack("<HHH", HEADER, int(cmd), len(payload)) + payload
-            + struct.pack("<H", FOOTER))
+        raise Dca1000ProtocolError(
+            f"command payload must be < {MAX_PAYLOAD_BYTES} B, got {len(payload)}"
+        )
+    return struct.pack("<HHH", HEADER, int(cmd), len(payload)) + payload + struct.pack("<H", FOOTER)
 
 
 def decode_command(data: bytes) -> tuple[int, bytes]:
@@ -125,12 +148,13 @@ def decode_command(data: bytes) -> tuple[int, bytes]:
     if header != HEADER:
         raise Dca1000ProtocolError(f"config packet header 0x{header:04X}, expected 0xA55A")
     if len(data) != 8 + n:
-        raise Dca1000ProtocolError(f"config packet of {len(data)} B, its length field says "
-                                   f"{8 + n} B")
+        raise Dca1000ProtocolError(
+            f"config packet of {len(data)} B, its length field says {8 + n} B"
+        )
     (footer,) = struct.unpack_from("<H", data, 6 + n)
     if footer != FOOTER:
         raise Dca1000ProtocolError(f"config packet footer 0x{footer:04X}, expected 0xEEAA")
-    return cmd, data[6:6 + n]
+    return cmd, data[6 : 6 + n]
 
 
 def encode_response(cmd: int, status: int = 0) -> bytes:
@@ -166,8 +190,9 @@ def decode_response(data: bytes) -> tuple[int, int]:
         raise Dca1000ProtocolError(f"FPGA response of {len(data)} B, expected 8 B")
     header, cmd, status, footer = struct.unpack("<HHHH", data)
     if header != HEADER or footer != FOOTER:
-        raise Dca1000ProtocolError(f"FPGA response framed 0x{header:04X}...0x{footer:04X}, "
-                                   "expected 0xA55A...0xEEAA")
+        raise Dca1000ProtocolError(
+            f"FPGA response framed 0x{header:04X}...0x{footer:04X}, expected 0xA55A...0xEEAA"
+        )
     return cmd, status
 
 
@@ -186,16 +211,16 @@ def config_record_payload(payload_bytes: int = 1470, delay_us: float = 25.0) -> 
     """CONFIG_RECORD body ``u16 maxBytesPerPacket, u16 delay (us * 1000 / 8 ns), u16 0``."""
     ticks = int(round(delay_us * 1000.0 / 8.0))
     if not (0 < payload_bytes <= 1470 and 0 <= ticks <= 0xFFFF):
-        raise Dca1000ProtocolError(f"record config out of range: {payload_bytes} B, "
-                                   f"{delay_us} us")
+        raise Dca1000ProtocolError(f"record config out of range: {payload_bytes} B, {delay_us} us")
     return struct.pack("<HHH", payload_bytes, ticks, 0)
 
 
 # -- data packets -----------------------------------------------------------------------------
 def encode_data_packet(seq: int, byte_count: int, payload) -> bytes:
     """One FPGA -> host data packet: ``u32 seq, 48-bit byte count, payload`` (little-endian)."""
-    return (struct.pack("<I", seq & 0xFFFFFFFF) + int(byte_count).to_bytes(6, "little")
-            + bytes(payload))
+    return (
+        struct.pack("<I", seq & 0xFFFFFFFF) + int(byte_count).to_bytes(6, "little") + bytes(payload)
+    )
 
 
 def parse_data_packet(data, n_bytes: int | None = None) -> tuple[int, int, memoryview]:
@@ -224,14 +249,16 @@ def parse_data_packet(data, n_bytes: int | None = None) -> tuple[int, int, memor
     if len(mv) < DATA_HEADER_BYTES:
         raise Dca1000ProtocolError(f"data packet of {len(mv)} B is shorter than its 10 B header")
     if (len(mv) - DATA_HEADER_BYTES) % 2:
-        raise Dca1000ProtocolError(f"data packet payload of {len(mv) - DATA_HEADER_BYTES} B is "
-                                   "not whole int16 words")
+        raise Dca1000ProtocolError(
+            f"data packet payload of {len(mv) - DATA_HEADER_BYTES} B is not whole int16 words"
+        )
     seq, lo, hi = _DATA_HEADER.unpack_from(mv)
     return seq, lo | (hi << 32), mv[DATA_HEADER_BYTES:]
 
 
-def encode_frame_packets(words, start_seq: int = 1, start_byte_count: int = 0,
-                         payload_bytes: int = DEFAULT_PAYLOAD_BYTES) -> list[bytes]:
+def encode_frame_packets(
+    words, start_seq: int = 1, start_byte_count: int = 0, payload_bytes: int = DEFAULT_PAYLOAD_BYTES
+) -> list[bytes]:
     """The data packets an FPGA would send for ``words`` (int16), for tests and benchmarks.
 
     Packets carry ``payload_bytes`` each (the last one less), so a frame whose size is not a
@@ -242,12 +269,16 @@ def encode_frame_packets(words, start_seq: int = 1, start_byte_count: int = 0,
     """
     raw = np.ascontiguousarray(words, dtype="<i2").tobytes()
     if payload_bytes <= 0 or payload_bytes % 2:
-        raise Dca1000ProtocolError(f"payload_bytes must be a positive even number, got "
-                                   f"{payload_bytes}")
+        raise Dca1000ProtocolError(
+            f"payload_bytes must be a positive even number, got {payload_bytes}"
+        )
     out = []
     for i, off in enumerate(range(0, len(raw), payload_bytes)):
-        out.append(encode_data_packet(start_seq + i, start_byte_count + off,
-                                      raw[off:off + payload_bytes]))
+        out.append(
+            encode_data_packet(
+                start_seq + i, start_byte_count + off, raw[off : off + payload_bytes]
+            )
+        )
     return out
 
 
@@ -290,9 +321,19 @@ class FrameAssembler:
     """
 
     REORDER_WINDOW = 8  # a sequence number 1 this far into a stream is a restart
-    COUNTERS = ("packets", "lost_packets", "out_of_order", "duplicates", "late_packets",
-                "incomplete_frames", "missing_bytes", "missing_frames", "byte_count_errors",
-                "restarts", "skipped_partial")
+    COUNTERS = (
+        "packets",
+        "lost_packets",
+        "out_of_order",
+        "duplicates",
+        "late_packets",
+        "incomplete_frames",
+        "missing_bytes",
+        "missing_frames",
+        "byte_count_errors",
+        "restarts",
+        "skipped_partial",
+    )
 
     def __init__(self, frame_bytes: int, max_in_flight: int = 3):
         if frame_bytes <= 0 or frame_bytes % 2:
@@ -341,13 +382,18 @@ class FrameAssembler:
             ``words`` is int16[frame_bytes / 2] (owned by the caller), ``complete`` False when
             bytes are missing (zero-filled).
         """
-        mv = payload if isinstance(payload, memoryview) and payload.format == "B" else \
-            memoryview(payload).cast("B")
+        mv = (
+            payload
+            if isinstance(payload, memoryview) and payload.format == "B"
+            else memoryview(payload).cast("B")
+        )
         n = len(mv)
         self.packets += 1
         out: list = []
-        if self._max_seq is not None and ((seq == 1 and self._max_seq >= self.REORDER_WINDOW)
-                                          or seq + 64 * self.REORDER_WINDOW < self._max_seq):
+        if self._max_seq is not None and (
+            (seq == 1 and self._max_seq >= self.REORDER_WINDOW)
+            or seq + 64 * self.REORDER_WINDOW < self._max_seq
+        ):
             self.restarts += 1
             out.extend(self.reset())
         if self._max_seq is None:
@@ -390,7 +436,7 @@ class FrameAssembler:
                     duplicate = True
                 else:
                     frame.offsets.add(pos)
-                    frame.mv[pos:pos + take] = mv[done:done + take]
+                    frame.mv[pos : pos + take] = mv[done : done + take]
                     frame.filled += take
                     placed = True
                     if frame.filled >= fb:
@@ -439,19 +485,28 @@ def _lanes(device: str) -> int:
     try:
         return DEVICES[device]
     except KeyError:
-        raise InputError(f"unknown DCA1000 device {device!r}; known: {', '.join(DEVICES)}") \
-            from None
+        raise InputError(
+            f"unknown DCA1000 device {device!r}; known: {', '.join(DEVICES)}"
+        ) from None
 
 
-def frame_bytes(n_samples: int, n_chirps: int, n_rx: int, n_tx: int = 1,
-                complex_: bool = True) -> int:
+def frame_bytes(
+    n_samples: int, n_chirps: int, n_rx: int, n_tx: int = 1, complex_: bool = True
+) -> int:
     """Bytes of one raw frame: samples x chirp loops x TX x RX x (2 if IQ) x 2 B."""
     return n_samples * n_chirps * n_tx * n_rx * (2 if complex_ else 1) * 2
 
 
-def deinterleave(words, device: str = "xwr16xx", complex: bool = True, iq_swap: bool = False,
-                 n_samples: int = 256, n_chirps: int = 128, n_rx: int = 4,
-                 n_tx: int = 1) -> np.ndarray:
+def deinterleave(
+    words,
+    device: str = "xwr16xx",
+    complex: bool = True,
+    iq_swap: bool = False,
+    n_samples: int = 256,
+    n_chirps: int = 128,
+    n_rx: int = 4,
+    n_tx: int = 1,
+) -> np.ndarray:
     """ADC words of one frame -> complex64 [chirp loops, virtual antennas, samples].
 
     Parameters
@@ -490,17 +545,22 @@ def deinterleave(words, device: str = "xwr16xx", complex: bool = True, iq_swap: 
     per = 2 if complex else 1
     expected = n_samples * n_slots * n_rx * per
     if w.ndim != 1 or w.size != expected:
-        raise InputError(f"a frame of {n_samples} samples x {n_chirps} chirps x {n_tx} TX x "
-                         f"{n_rx} RX {'IQ' if complex else 'real'} is {expected} words, "
-                         f"got shape {w.shape}")
+        raise InputError(
+            f"a frame of {n_samples} samples x {n_chirps} chirps x {n_tx} TX x "
+            f"{n_rx} RX {'IQ' if complex else 'real'} is {expected} words, "
+            f"got shape {w.shape}"
+        )
     if lanes == 2 and complex and (n_samples * n_rx) % 2:
         raise InputError("2-lane IIQQ needs an even number of samples per chirp and RX")
     out = np.empty((n_slots, n_rx, n_samples), dtype=np.complex64)
     if lanes == 2:
         if complex:
             quad = w.reshape(n_slots, n_rx, n_samples // 2, 2, 2)  # [.., pair, I/Q, lane]
-            a, b = (quad[:, :, :, 1, :], quad[:, :, :, 0, :]) if iq_swap else \
-                (quad[:, :, :, 0, :], quad[:, :, :, 1, :])
+            a, b = (
+                (quad[:, :, :, 1, :], quad[:, :, :, 0, :])
+                if iq_swap
+                else (quad[:, :, :, 0, :], quad[:, :, :, 1, :])
+            )
             o = out.reshape(n_slots, n_rx, n_samples // 2, 2)
             o.real = a
             o.imag = b
@@ -510,8 +570,9 @@ def deinterleave(words, device: str = "xwr16xx", complex: bool = True, iq_swap: 
     else:
         if complex:
             x = w.reshape(n_slots, n_samples, 2, n_rx)
-            i_part, q_part = (x[:, :, 1, :], x[:, :, 0, :]) if iq_swap else \
-                (x[:, :, 0, :], x[:, :, 1, :])
+            i_part, q_part = (
+                (x[:, :, 1, :], x[:, :, 0, :]) if iq_swap else (x[:, :, 0, :], x[:, :, 1, :])
+            )
             out.real = i_part.transpose(0, 2, 1)
             out.imag = q_part.transpose(0, 2, 1)
         else:
@@ -520,8 +581,14 @@ def deinterleave(words, device: str = "xwr16xx", complex: bool = True, iq_swap: 
     return out.reshape(n_chirps, n_tx * n_rx, n_samples)
 
 
-def interleave(adc, device: str = "xwr16xx", complex: bool = True, iq_swap: bool = False,
-               n_tx: int = 1, scale: float = 1.0) -> np.ndarray:
+def interleave(
+    adc,
+    device: str = "xwr16xx",
+    complex: bool = True,
+    iq_swap: bool = False,
+    n_tx: int = 1,
+    scale: float = 1.0,
+) -> np.ndarray:
     """The inverse of `deinterleave`: [chirp loops, V, samples] -> int16 words in wire order.
 
     Values are multiplied by ``scale``, rounded and clipped to int16 (what an ADC does); for
@@ -543,8 +610,10 @@ def interleave(adc, device: str = "xwr16xx", complex: bool = True, iq_swap: bool
         if not complex:
             return re.reshape(-1)
         first, second = (im, re) if iq_swap else (re, im)
-        quad = np.stack([first.reshape(*first.shape[:2], -1, 2),
-                         second.reshape(*second.shape[:2], -1, 2)], axis=3)
+        quad = np.stack(
+            [first.reshape(*first.shape[:2], -1, 2), second.reshape(*second.shape[:2], -1, 2)],
+            axis=3,
+        )
         return quad.reshape(-1)
     if not complex:
         return np.ascontiguousarray(re.transpose(0, 2, 1)).reshape(-1)
@@ -567,8 +636,9 @@ class ClutterFilter:
 
     def __init__(self, tau_s: float, frame_period_s: float):
         if not (tau_s > 0 and frame_period_s > 0):
-            raise InputError(f"clutter time constant and frame period must be > 0, got "
-                             f"{tau_s}, {frame_period_s}")
+            raise InputError(
+                f"clutter time constant and frame period must be > 0, got {tau_s}, {frame_period_s}"
+            )
         self.tau_s = float(tau_s)
         self.alpha = float(-math.expm1(-frame_period_s / tau_s))
         self.background: np.ndarray | None = None
@@ -581,9 +651,15 @@ class ClutterFilter:
         return out
 
 
-def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_ns: int = 0,
-                   t_publish_ns: int | None = None, clutter: ClutterFilter | None = None,
-                   complete: bool = True) -> RadarFrame:
+def frame_from_adc(
+    adc: np.ndarray,
+    config: RadarConfig,
+    seq: int = 0,
+    t_sample_ns: int = 0,
+    t_publish_ns: int | None = None,
+    clutter: ClutterFilter | None = None,
+    complete: bool = True,
+) -> RadarFrame:
     """Range FFT of every chirp and virtual antenna, zero-Doppler bins and profile.
 
     Parameters
@@ -613,22 +689,39 @@ def frame_from_adc(adc: np.ndarray, config: RadarConfig, seq: int = 0, t_sample_
     """
     x = np.asarray(adc)
     if x.ndim != 3 or x.shape[1:] != (config.n_virtual, config.n_samples):
-        raise InputError(f"adc must be [chirps, {config.n_virtual}, {config.n_samples}], got "
-                         f"{x.shape}")
+        raise InputError(
+            f"adc must be [chirps, {config.n_virtual}, {config.n_samples}], got {x.shape}"
+        )
     bins = range_fft(x.mean(axis=0, dtype=np.complex64))
     if clutter is not None:
         bins = clutter(bins)
     bins = np.ascontiguousarray(bins, dtype=np.complex64)
     profile = np.abs(bins).mean(axis=0).astype(np.float32)
-    return RadarFrame(config.radar_id, int(seq), int(t_sample_ns),
-                      int(t_sample_ns if t_publish_ns is None else t_publish_ns), profile,
-                      config, bins, complete=bool(complete))
+    return RadarFrame(
+        config.radar_id,
+        int(seq),
+        int(t_sample_ns),
+        int(t_sample_ns if t_publish_ns is None else t_publish_ns),
+        profile,
+        config,
+        bins,
+        complete=bool(complete),
+    )
 
 
-def frame_from_words(words, config: RadarConfig, device: str = "xwr16xx", complex: bool = True,
-                     iq_swap: bool = False, *, seq: int = 0, t_sample_ns: int = 0,
-                     t_publish_ns: int | None = None, clutter: ClutterFilter | None = None,
-                     complete: bool = True) -> RadarFrame:
+def frame_from_words(
+    words,
+    config: RadarConfig,
+    device: str = "xwr16xx",
+    complex: bool = True,
+    iq_swap: bool = False,
+    *,
+    seq: int = 0,
+    t_sample_ns: int = 0,
+    t_publish_ns: int | None = None,
+    clutter: ClutterFilter | None = None,
+    complete: bool = True,
+) -> RadarFrame:
     """One frame of ADC words in wire order -> `RadarFrame`: `deinterleave`, then
     `frame_from_adc`. What every DCA1000 source (UDP, recorded file) does with a frame.
 
@@ -653,14 +746,23 @@ def frame_from_words(words, config: RadarConfig, device: str = "xwr16xx", comple
     >>> f.seq, int(np.argmax(f.profile))
     (3, 1)
     """
-    adc = deinterleave(words, device, complex, iq_swap, config.n_samples, config.n_chirps,
-                       config.n_rx, config.n_tx)
-    return frame_from_adc(adc, config, seq=seq, t_sample_ns=t_sample_ns,
-                          t_publish_ns=t_publish_ns, clutter=clutter, complete=complete)
+    adc = deinterleave(
+        words, device, complex, iq_swap, config.n_samples, config.n_chirps, config.n_rx, config.n_tx
+    )
+    return frame_from_adc(
+        adc,
+        config,
+        seq=seq,
+        t_sample_ns=t_sample_ns,
+        t_publish_ns=t_publish_ns,
+        clutter=clutter,
+        complete=complete,
+    )
 
 
-def check_layout(kind: str, device: str, complex: bool, n_samples: int, n_chirps: int,
-                 n_rx: int, n_tx: int) -> None:
+def check_layout(
+    kind: str, device: str, complex: bool, n_samples: int, n_chirps: int, n_rx: int, n_tx: int
+) -> None:
     """`SourceError` (one line, starting with ``kind``) for a frame geometry the DCA1000's lanes
     cannot carry: an unknown device, a count outside 1..65536, more than 4 RX on a 4-lane part,
     or an odd ``samples * rx`` in 2-lane IQ (its samples go in pairs)."""
@@ -686,8 +788,10 @@ def clutter_filter(kind: str, tau_s: float, frame_period_s: float) -> ClutterFil
 # -- the source -------------------------------------------------------------------------------
 def _check_port(name: str, port: int, allow_zero: bool) -> None:
     if not ((0 if allow_zero else 1) <= port <= 65535):
-        raise SourceError(f"dca1000: {name}={port} is not a UDP port (1..65535"
-                          f"{', or 0 for any' if allow_zero else ''})")
+        raise SourceError(
+            f"dca1000: {name}={port} is not a UDP port (1..65535"
+            f"{', or 0 for any' if allow_zero else ''})"
+        )
 
 
 class Dca1000Source(RadarSource):
@@ -731,16 +835,48 @@ class Dca1000Source(RadarSource):
     """
 
     kind = "dca1000"
-    OPTIONS = {"host": str, "bind": str, "cfg_port": int, "cfg_bind_port": int,
-               "data_port": int, "device": str, "samples": int, "chirps": int, "rx": int,
-               "tx": int, "complex": bool, "iq_swap": bool, "clutter_tau_s": float,
-               "start": bool, "fpga_timeout_s": float, "frame_period_s": float,
-               "silence_s": float, "rcvbuf": int, "payload_bytes": int, "radar_id": str}
-    DEFAULTS = {"host": "192.168.33.180", "bind": "0.0.0.0", "cfg_port": 4096,
-                "data_port": 4098, "device": "xwr16xx", "samples": 256, "chirps": 128, "rx": 4,
-                "tx": 1, "complex": True, "iq_swap": False, "clutter_tau_s": 0.0, "start": True,
-                "fpga_timeout_s": 0.5, "frame_period_s": 1.0 / 30.0, "rcvbuf": 8 << 20,
-                "payload_bytes": 1470, "radar_id": "radar0"}
+    OPTIONS = {
+        "host": str,
+        "bind": str,
+        "cfg_port": int,
+        "cfg_bind_port": int,
+        "data_port": int,
+        "device": str,
+        "samples": int,
+        "chirps": int,
+        "rx": int,
+        "tx": int,
+        "complex": bool,
+        "iq_swap": bool,
+        "clutter_tau_s": float,
+        "start": bool,
+        "fpga_timeout_s": float,
+        "frame_period_s": float,
+        "silence_s": float,
+        "rcvbuf": int,
+        "payload_bytes": int,
+        "radar_id": str,
+    }
+    DEFAULTS = {
+        "host": "192.168.33.180",
+        "bind": "0.0.0.0",
+        "cfg_port": 4096,
+        "data_port": 4098,
+        "device": "xwr16xx",
+        "samples": 256,
+        "chirps": 128,
+        "rx": 4,
+        "tx": 1,
+        "complex": True,
+        "iq_swap": False,
+        "clutter_tau_s": 0.0,
+        "start": True,
+        "fpga_timeout_s": 0.5,
+        "frame_period_s": 1.0 / 30.0,
+        "rcvbuf": 8 << 20,
+        "payload_bytes": 1470,
+        "radar_id": "radar0",
+    }
     QUEUE_FRAMES = 4
 
     def __init__(self, spec: SourceSpec, clock=None, sleep=None):
@@ -753,12 +889,15 @@ class Dca1000Source(RadarSource):
     # -- options ---------------------------------------------------------------------------
     def _parse(self) -> dict:
         if self.spec.args:
-            raise SourceError(f"dca1000: expected key=value options only, got {self.spec.args[0]!r}"
-                              f"; known: {', '.join(self.OPTIONS)}")
+            raise SourceError(
+                f"dca1000: expected key=value options only, got {self.spec.args[0]!r}"
+                f"; known: {', '.join(self.OPTIONS)}"
+            )
         o = take_options(self.spec, self.OPTIONS, self.DEFAULTS)
         o.setdefault("cfg_bind_port", o["cfg_port"])
-        check_layout("dca1000", o["device"], o["complex"], o["samples"], o["chirps"], o["rx"],
-                     o["tx"])
+        check_layout(
+            "dca1000", o["device"], o["complex"], o["samples"], o["chirps"], o["rx"], o["tx"]
+        )
         _check_port("cfg_port", o["cfg_port"], False)
         _check_port("cfg_bind_port", o["cfg_bind_port"], True)
         _check_port("data_port", o["data_port"], True)
@@ -770,8 +909,9 @@ class Dca1000Source(RadarSource):
         if not o["silence_s"] > 0:
             raise SourceError(f"dca1000: silence_s={o['silence_s']} must be > 0")
         if not 0 < o["payload_bytes"] <= 1470 or o["payload_bytes"] % 2:
-            raise SourceError(f"dca1000: payload_bytes={o['payload_bytes']} must be even, "
-                              "in 2..1470")
+            raise SourceError(
+                f"dca1000: payload_bytes={o['payload_bytes']} must be even, in 2..1470"
+            )
         if o["rcvbuf"] < 0:
             raise SourceError(f"dca1000: rcvbuf={o['rcvbuf']} must be >= 0")
         return o
@@ -782,16 +922,24 @@ class Dca1000Source(RadarSource):
             sock.bind((self.opts["bind"], port))
         except (OSError, OverflowError) as exc:
             sock.close()
-            why = "is in use" if getattr(exc, "errno", None) == errno.EADDRINUSE else \
-                f"cannot be bound ({exc})"
+            why = (
+                "is in use"
+                if getattr(exc, "errno", None) == errno.EADDRINUSE
+                else f"cannot be bound ({exc})"
+            )
             raise SourceError(f"dca1000: {name} {self.opts['bind']}:{port} {why}") from None
         return sock
 
     # -- life cycle ------------------------------------------------------------------------
     def _open(self) -> None:
         o = self.opts = self._parse()
-        self.config = RadarConfig(radar_id=o["radar_id"], n_samples=o["samples"],
-                                  n_chirps=o["chirps"], n_rx=o["rx"], n_tx=o["tx"])
+        self.config = RadarConfig(
+            radar_id=o["radar_id"],
+            n_samples=o["samples"],
+            n_chirps=o["chirps"],
+            n_rx=o["rx"],
+            n_tx=o["tx"],
+        )
         self.frame_period_s = o["frame_period_s"]
         self.frame_bytes = frame_bytes(o["samples"], o["chirps"], o["rx"], o["tx"], o["complex"])
         try:
@@ -833,8 +981,10 @@ class Dca1000Source(RadarSource):
         got = self._data_sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         usable = got // 2 if sys.platform.startswith("linux") else got  # Linux reports 2x
         if usable < want:
-            self._status.last_error = (f"SO_RCVBUF: asked {want} B, the kernel granted {usable} B"
-                                       " (raise net.core.rmem_max for bursts of big frames)")
+            self._status.last_error = (
+                f"SO_RCVBUF: asked {want} B, the kernel granted {usable} B"
+                " (raise net.core.rmem_max for bursts of big frames)"
+            )
         return usable
 
     def _close(self) -> None:
@@ -888,8 +1038,9 @@ class Dca1000Source(RadarSource):
                 if rcmd != cmd:
                     continue  # a late answer to an earlier command
                 if status != 0:
-                    self._status.last_error = f"dca1000: FPGA refused command 0x{cmd:02X} " \
-                                              f"(status {status})"
+                    self._status.last_error = (
+                        f"dca1000: FPGA refused command 0x{cmd:02X} (status {status})"
+                    )
                     return False
                 self.fpga_acks += 1
                 return True
@@ -897,17 +1048,21 @@ class Dca1000Source(RadarSource):
             self._status.last_error = f"dca1000: config port: {exc}"
             return False
         if not self._stop.is_set():
-            self._status.last_error = (f"dca1000: no answer from the FPGA at "
-                                       f"{self._fpga[0]}:{self._fpga[1]} to command 0x{cmd:02X}")
+            self._status.last_error = (
+                f"dca1000: no answer from the FPGA at "
+                f"{self._fpga[0]}:{self._fpga[1]} to command 0x{cmd:02X}"
+            )
         return False
 
     def _start_record(self) -> bool:
         """The start sequence: aliveness, CONFIG_FPGA, CONFIG_RECORD, START_RECORD."""
         o = self.opts
-        steps = [(CMD_SYSTEM_ALIVENESS, b""),
-                 (CMD_CONFIG_FPGA, config_fpga_payload(o["device"])),
-                 (CMD_CONFIG_RECORD, config_record_payload(o["payload_bytes"])),
-                 (CMD_START_RECORD, b"")]
+        steps = [
+            (CMD_SYSTEM_ALIVENESS, b""),
+            (CMD_CONFIG_FPGA, config_fpga_payload(o["device"])),
+            (CMD_CONFIG_RECORD, config_record_payload(o["payload_bytes"])),
+            (CMD_START_RECORD, b""),
+        ]
         for cmd, payload in steps:
             if not self._command(cmd, payload):
                 return False
@@ -937,8 +1092,10 @@ class Dca1000Source(RadarSource):
                 lost = True
                 self._link = "down"
                 self._status.state = SourceState.NOT_CONNECTED
-                self._status.last_error = (f"dca1000: no data for {o['silence_s']:.2f} s on "
-                                           f"{self.data_address[0]}:{self.data_address[1]}")
+                self._status.last_error = (
+                    f"dca1000: no data for {o['silence_s']:.2f} s on "
+                    f"{self.data_address[0]}:{self.data_address[1]}"
+                )
                 self._emit(self.assembler.reset())
             for _ in range(256):  # a burst of packets between housekeeping rounds
                 try:
@@ -991,13 +1148,23 @@ class Dca1000Source(RadarSource):
                 self._cond.wait(wait)
             item = self._queue.popleft() if self._queue else None
         if item is None:
-            self._status.state = (SourceState.NOT_CONNECTED if self._link == "down"
-                                  else SourceState.NO_DATA)
+            self._status.state = (
+                SourceState.NOT_CONNECTED if self._link == "down" else SourceState.NO_DATA
+            )
             return None
         index, words, complete, t_ns = item
         o = self.opts
         if not complete:
             self._status.dropped_frames += 1
-        return frame_from_words(words, self.config, o["device"], o["complex"], o["iq_swap"],
-                                seq=index, t_sample_ns=t_ns, t_publish_ns=self.clock(),
-                                clutter=self._clutter, complete=complete)
+        return frame_from_words(
+            words,
+            self.config,
+            o["device"],
+            o["complex"],
+            o["iq_swap"],
+            seq=index,
+            t_sample_ns=t_ns,
+            t_publish_ns=self.clock(),
+            clutter=self._clutter,
+            complete=complete,
+        )

@@ -126,8 +126,10 @@ class RawLayout:
 
 
 def _describe(samples: int, chirps: int, tx: int, rx: int, complex_: bool) -> str:
-    return (f"{samples} samples x {chirps} chirps x {tx} TX x {rx} RX "
-            f"{'complex' if complex_ else 'real'} int16")
+    return (
+        f"{samples} samples x {chirps} chirps x {tx} TX x {rx} RX "
+        f"{'complex' if complex_ else 'real'} int16"
+    )
 
 
 # -- the configuration ------------------------------------------------------------------------
@@ -148,9 +150,11 @@ def read_layout(opts: dict, given: set[str] | frozenset = frozenset()) -> RawLay
     if "cfg" in opts and "setup" in opts:
         raise SourceError(f"{KIND}: give cfg=FILE.cfg or setup=FILE.json, not both")
     if "cfg" not in opts and "setup" not in opts:
-        raise SourceError(f"{KIND}: the raw files do not hold the frame geometry: give "
-                          "cfg=FILE.cfg (mmWave SDK) or setup=FILE.json (mmWave Studio's "
-                          ".setup.json or .mmwave.json)")
+        raise SourceError(
+            f"{KIND}: the raw files do not hold the frame geometry: give "
+            "cfg=FILE.cfg (mmWave SDK) or setup=FILE.json (mmWave Studio's "
+            ".setup.json or .mmwave.json)"
+        )
     if "cfg" in opts:
         where = f"cfg {opts['cfg']}"
         try:
@@ -166,46 +170,61 @@ def read_layout(opts: dict, given: set[str] | frozenset = frozenset()) -> RawLay
     if device_opt is not None and device_opt not in DEVICES:
         raise SourceError(f"{KIND}: unknown device {device_opt!r}; known: {', '.join(DEVICES)}")
     lanes = facts.get("lanes")
-    parse_device = (device_opt or facts.get("device")
-                    or ("xwr14xx" if lanes == 4 else None))
+    parse_device = device_opt or facts.get("device") or ("xwr14xx" if lanes == 4 else None)
     try:
-        info = ti_format.parse_cfg(lines, device=parse_device,
-                                   radar_id=opts.get("radar_id", "radar0"))
+        info = ti_format.parse_cfg(
+            lines, device=parse_device, radar_id=opts.get("radar_id", "radar0")
+        )
     except SourceError as exc:
         raise SourceError(f"{KIND}: {where}: {exc}") from None
     # the lane layout: named, or the 6-argument guiMonitor of the xWR14xx demos (as parse_cfg)
     device = parse_device or ("xwr14xx" if len(info.gui_monitor) == 6 else "xwr16xx")
     if lanes is not None and DEVICES[device] != lanes:
-        raise SourceError(f"{KIND}: {where} streams over {lanes} LVDS lanes "
-                          f"({facts['lanes_from']}), {device} has {DEVICES[device]}")
+        raise SourceError(
+            f"{KIND}: {where} streams over {lanes} LVDS lanes "
+            f"({facts['lanes_from']}), {device} has {DEVICES[device]}"
+        )
     chirps_per_loop = _chirps_per_loop(info.lines)
     if info.n_tx_elevation:
-        raise SourceError(f"{KIND}: {where}: the chirps use {info.n_tx_elevation} elevation TX "
-                          f"besides {info.config.n_tx} azimuth TX; this source reads an azimuth "
-                          "array only (TX0 and TX2, or TX0 and TX1 on xWR16xx)")
+        raise SourceError(
+            f"{KIND}: {where}: the chirps use {info.n_tx_elevation} elevation TX "
+            f"besides {info.config.n_tx} azimuth TX; this source reads an azimuth "
+            "array only (TX0 and TX2, or TX0 and TX1 on xWR16xx)"
+        )
     if chirps_per_loop != info.n_tx_total:
-        raise SourceError(f"{KIND}: {where}: frameCfg has {chirps_per_loop} chirps per loop on "
-                          f"{info.n_tx_total} TX; this source reads TDM-MIMO with one chirp per "
-                          "TX and loop")
+        raise SourceError(
+            f"{KIND}: {where}: frameCfg has {chirps_per_loop} chirps per loop on "
+            f"{info.n_tx_total} TX; this source reads TDM-MIMO with one chirp per "
+            "TX and loop"
+        )
     complex_fact = _adc_format(info.lines, where)
-    complex_ = _agree("complex", opts, given, complex_fact,
-                      f"{where}: {facts.get('complex_from', 'adcCfg')}", True)
-    iq_swap = _agree("iq_swap", opts, given, facts.get("iq_swap"),
-                     f"{where}: rlDevDataFmtCfg_t.iqSwapSel", False)
+    complex_ = _agree(
+        "complex",
+        opts,
+        given,
+        complex_fact,
+        f"{where}: {facts.get('complex_from', 'adcCfg')}",
+        True,
+    )
+    iq_swap = _agree(
+        "iq_swap", opts, given, facts.get("iq_swap"), f"{where}: rlDevDataFmtCfg_t.iqSwapSel", False
+    )
     config = replace(info.config, n_samples=info.n_adc_samples)
     period_ns = int(round(info.frame_period_ms * 1e6))
     if not period_ns > 0:
         raise SourceError(f"{KIND}: {where}: frame period {info.frame_period_ms} ms must be > 0")
-    check_layout(KIND, device, complex_, config.n_samples, config.n_chirps, config.n_rx,
-                 config.n_tx)
+    check_layout(
+        KIND, device, complex_, config.n_samples, config.n_chirps, config.n_rx, config.n_tx
+    )
     return RawLayout(config, device, complex_, iq_swap, period_ns, where)
 
 
 def _agree(name: str, opts: dict, given, fact, fact_where: str, default: bool) -> bool:
     """An option's value, checked against what the configuration says (``fact``, or None)."""
     if name in given and fact is not None and bool(opts[name]) != bool(fact):
-        raise SourceError(f"{KIND}: {name}={int(opts[name])} contradicts {fact_where} "
-                          f"({name}={int(fact)})")
+        raise SourceError(
+            f"{KIND}: {name}={int(opts[name])} contradicts {fact_where} ({name}={int(fact)})"
+        )
     if name in given:
         return bool(opts[name])
     return default if fact is None else bool(fact)
@@ -232,14 +251,18 @@ def _adc_format(lines, where: str) -> bool | None:
     try:
         bits, fmt = int(float(args[0])), int(float(args[1]))
     except (IndexError, ValueError):
-        raise SourceError(f"{KIND}: {where}: adcCfg needs numADCBits and adcOutputFmt, got "
-                          f"{' '.join(args)!r}") from None
+        raise SourceError(
+            f"{KIND}: {where}: adcCfg needs numADCBits and adcOutputFmt, got {' '.join(args)!r}"
+        ) from None
     if bits != 2:
-        raise SourceError(f"{KIND}: {where}: adcCfg numADCBits={bits}; the DCA1000 words are "
-                          "read as 16-bit ADC samples (numADCBits 2)")
+        raise SourceError(
+            f"{KIND}: {where}: adcCfg numADCBits={bits}; the DCA1000 words are "
+            "read as 16-bit ADC samples (numADCBits 2)"
+        )
     if fmt not in (0, 1, 2):
-        raise SourceError(f"{KIND}: {where}: adcCfg adcOutputFmt={fmt} is not 0 (real), 1 or 2 "
-                          "(complex)")
+        raise SourceError(
+            f"{KIND}: {where}: adcCfg adcOutputFmt={fmt} is not 0 (real), 1 or 2 (complex)"
+        )
     return fmt != 0
 
 
@@ -277,12 +300,16 @@ def setup_to_cfg(path) -> tuple[list[str], dict]:
         data = _load_json(path)
     where = str(path)
     if not isinstance(data, dict) or "mmWaveDevices" not in data:
-        raise SourceError(f"{KIND}: setup {where}: neither mmWaveDevices (an .mmwave.json) nor "
-                          "configUsed (a .setup.json)")
+        raise SourceError(
+            f"{KIND}: setup {where}: neither mmWaveDevices (an .mmwave.json) nor "
+            "configUsed (a .setup.json)"
+        )
     devices = data["mmWaveDevices"]
     if isinstance(devices, list) and len(devices) > 1:
-        raise SourceError(f"{KIND}: setup {where}: mmWaveDevices holds {len(devices)} devices "
-                          "(a cascade); this source reads one")
+        raise SourceError(
+            f"{KIND}: setup {where}: mmWaveDevices holds {len(devices)} devices "
+            "(a cascade); this source reads one"
+        )
 
     def at(dotted: str):
         return _at(data, where, dotted)
@@ -298,37 +325,56 @@ def setup_to_cfg(path) -> tuple[list[str], dict]:
     chirp_lines, used_profiles = [], set()
     for i, _ in enumerate(_items(at(f"{rf}.rlChirps"))):
         c = f"{rf}.rlChirps[{i}].rlChirpCfg_t"
-        lo, hi, profile = int(num(f"{c}.chirpStartIdx")), int(num(f"{c}.chirpEndIdx")), \
-            int(num(f"{c}.profileId"))
+        lo, hi, profile = (
+            int(num(f"{c}.chirpStartIdx")),
+            int(num(f"{c}.chirpEndIdx")),
+            int(num(f"{c}.profileId")),
+        )
         chirp_lines.append(f"chirpCfg {lo} {hi} {profile} 0 0 0 0 {int(num(f'{c}.txEnable'))}")
         if lo <= last and hi >= first:
             used_profiles.add(profile)
     if len(used_profiles) > 1:
-        raise SourceError(f"{KIND}: setup {where}: the frame's chirps use profiles "
-                          f"{sorted(used_profiles)}; this source reads frames of one profile")
+        raise SourceError(
+            f"{KIND}: setup {where}: the frame's chirps use profiles "
+            f"{sorted(used_profiles)}; this source reads frames of one profile"
+        )
     profiles = _items(at(f"{rf}.rlProfiles"))
     index = 0
     for i, _ in enumerate(profiles):
-        if used_profiles and int(num(f"{rf}.rlProfiles[{i}].rlProfileCfg_t.profileId")) \
-                in used_profiles:
+        if (
+            used_profiles
+            and int(num(f"{rf}.rlProfiles[{i}].rlProfileCfg_t.profileId")) in used_profiles
+        ):
             index = i
     p = f"{rf}.rlProfiles[{index}].rlProfileCfg_t"
-    fields = [num(f"{p}.{k}") for k in ("startFreqConst_GHz", "idleTimeConst_usec",
-                                         "adcStartTimeConst_usec", "rampEndTime_usec",
-                                         "freqSlopeConst_MHz_usec", "numAdcSamples",
-                                         "digOutSampleRate")]
+    fields = [
+        num(f"{p}.{k}")
+        for k in (
+            "startFreqConst_GHz",
+            "idleTimeConst_usec",
+            "adcStartTimeConst_usec",
+            "rampEndTime_usec",
+            "freqSlopeConst_MHz_usec",
+            "numAdcSamples",
+            "digOutSampleRate",
+        )
+    ]
     start, idle, adc_start, ramp_end, slope, samples, ksps = fields
     fmt = f"{rf}.rlAdcOutCfg_t.fmt"
     bits, out_fmt = int(num(f"{fmt}.b2AdcBits")), int(num(f"{fmt}.b2AdcOutFmt"))
     if bits != 2:
-        raise SourceError(f"{KIND}: setup {where}: {fmt}.b2AdcBits={bits}; the DCA1000 words "
-                          "are read as 16-bit ADC samples (b2AdcBits 2)")
+        raise SourceError(
+            f"{KIND}: setup {where}: {fmt}.b2AdcBits={bits}; the DCA1000 words "
+            "are read as 16-bit ADC samples (b2AdcBits 2)"
+        )
     facts["complex_from"] = f"{fmt}.b2AdcOutFmt={out_fmt}"
     raw = "mmWaveDevices[0].rawDataCaptureConfig"
     pkt = _get(data, f"{raw}.rlDevDataPathCfg_t.transferFmtPkt0")
     if pkt is not None and int(_num(pkt, where, "transferFmtPkt0")) != 1:
-        raise SourceError(f"{KIND}: setup {where}: {raw}.rlDevDataPathCfg_t.transferFmtPkt0="
-                          f"{pkt}: the stream carries more than ADC data (0x1, ADC only, is read)")
+        raise SourceError(
+            f"{KIND}: setup {where}: {raw}.rlDevDataPathCfg_t.transferFmtPkt0="
+            f"{pkt}: the stream carries more than ADC data (0x1, ADC only, is read)"
+        )
     lane_en = _get(data, f"{raw}.rlDevLaneEnable_t.laneEn")
     if lane_en is not None:
         facts["lanes"] = bin(int(_num(lane_en, where, "laneEn"))).count("1")
@@ -342,15 +388,19 @@ def setup_to_cfg(path) -> tuple[list[str], dict]:
         # per RX, sample by sample (interleaved, 0): the two orders of deinterleave
         want = 1 if facts["lanes"] == 2 else 0
         if int(_num(inter, where, "chInterleave")) != want:
-            raise SourceError(f"{KIND}: setup {where}: chInterleave={inter} on "
-                              f"{facts['lanes']} LVDS lanes is not an order the DCA1000 path "
-                              f"reads (chInterleave={want} is)")
-    lines = [f"channelCfg {int(rx_en)} {int(tx_en)} 0",
-             f"profileCfg 0 {start!r} {idle!r} {adc_start!r} {ramp_end!r} 0 0 {slope!r} 0 "
-             f"{int(samples)} {ksps!r} 0 0 30",
-             *chirp_lines,
-             f"frameCfg {first} {last} {loops} 0 {period_ms!r} 1 0",
-             f"adcCfg {bits} {out_fmt}"]
+            raise SourceError(
+                f"{KIND}: setup {where}: chInterleave={inter} on "
+                f"{facts['lanes']} LVDS lanes is not an order the DCA1000 path "
+                f"reads (chInterleave={want} is)"
+            )
+    lines = [
+        f"channelCfg {int(rx_en)} {int(tx_en)} 0",
+        f"profileCfg 0 {start!r} {idle!r} {adc_start!r} {ramp_end!r} 0 0 {slope!r} 0 "
+        f"{int(samples)} {ksps!r} 0 0 30",
+        *chirp_lines,
+        f"frameCfg {first} {last} {loops} 0 {period_ms!r} 1 0",
+        f"adcCfg {bits} {out_fmt}",
+    ]
     facts["where"] = where
     return lines, facts
 
@@ -363,12 +413,19 @@ def _check_setup(setup: dict, path: Path, facts: dict) -> None:
     dca = setup.get("DCA1000Config")
     mode = dca.get("dataLoggingMode") if isinstance(dca, dict) else None
     if mode is not None and mode != "raw":
-        raise SourceError(f"{KIND}: setup {path}: dataLoggingMode {mode!r}; this source reads "
-                          "raw logging mode (one stream of ADC words)")
+        raise SourceError(
+            f"{KIND}: setup {path}: dataLoggingMode {mode!r}; this source reads "
+            "raw logging mode (one stream of ADC words)"
+        )
     name = str(setup.get("mmWaveDevice") or "").lower()
     m = re.search(r"wr(\d\d)\d\d", name)
-    family = {"12": "xwr14xx", "14": "xwr14xx", "16": "xwr16xx", "18": "xwr18xx",
-              "68": "xwr68xx"}.get(m.group(1)) if m else None
+    family = (
+        {"12": "xwr14xx", "14": "xwr14xx", "16": "xwr16xx", "18": "xwr18xx", "68": "xwr68xx"}.get(
+            m.group(1)
+        )
+        if m
+        else None
+    )
     if family:
         facts["device"] = family
 
@@ -376,12 +433,17 @@ def _check_setup(setup: dict, path: Path, facts: dict) -> None:
 def _config_used(setup_path: Path, value) -> Path:
     if not isinstance(value, str) or not value.strip():
         raise SourceError(f"{KIND}: setup {setup_path}: configUsed is not a file name")
-    for candidate in (Path(value), setup_path.parent / value,
-                      setup_path.parent / PureWindowsPath(value).name):
+    for candidate in (
+        Path(value),
+        setup_path.parent / value,
+        setup_path.parent / PureWindowsPath(value).name,
+    ):
         if candidate.is_file():
             return candidate
-    raise SourceError(f"{KIND}: setup {setup_path}: configUsed {value!r} is not a file, nor "
-                      f"is {PureWindowsPath(value).name} beside the setup")
+    raise SourceError(
+        f"{KIND}: setup {setup_path}: configUsed {value!r} is not a file, nor "
+        f"is {PureWindowsPath(value).name} beside the setup"
+    )
 
 
 def _load_json(path: Path):
@@ -470,15 +532,18 @@ def raw_files(path) -> list[Path]:
     if m:
         base = p.parent / m.group("base")
         if int(m.group("n")) != 0:
-            raise SourceError(f"{KIND}: {p} is part {int(m.group('n'))} of a split recording; "
-                              f"name part 0 ({base.name}_Raw_0.bin) or {base.name}: the parts "
-                              "are split mid-frame")
+            raise SourceError(
+                f"{KIND}: {p} is part {int(m.group('n'))} of a split recording; "
+                f"name part 0 ({base.name}_Raw_0.bin) or {base.name}: the parts "
+                "are split mid-frame"
+            )
         if not p.is_file():
             raise SourceError(f"{KIND}: {p}: no such file")
         return _series(base)
     if p.is_dir():
-        raise SourceError(f"{KIND}: {p} is a directory; name the recording "
-                          "(adc_data.bin or adc_data_Raw_0.bin)")
+        raise SourceError(
+            f"{KIND}: {p} is a directory; name the recording (adc_data.bin or adc_data_Raw_0.bin)"
+        )
     if p.is_file():
         return [p]
     base = p.with_suffix("") if p.suffix == ".bin" else p
@@ -504,8 +569,10 @@ def _series(base: Path) -> list[Path]:
     for i, n in enumerate(numbers):
         if n != i:
             have = ", ".join(f"_Raw_{k}" for k in numbers)
-            raise SourceError(f"{KIND}: {base.name}_Raw_{i}.bin is missing: the recording has "
-                              f"{have} (a split recording is read whole, in order)")
+            raise SourceError(
+                f"{KIND}: {base.name}_Raw_{i}.bin is missing: the recording has "
+                f"{have} (a split recording is read whole, in order)"
+            )
     return [parts[n] for n in numbers]
 
 
@@ -550,7 +617,7 @@ class _Parts:
             take = min(n - done, self.sizes[i] - pos)
             f = self._files[i]
             f.seek(pos)
-            got = f.readinto(mv[done:done + take])
+            got = f.readinto(mv[done : done + take])
             done += got or 0
             if got != take:  # the file shrank after open
                 break
@@ -572,11 +639,14 @@ def _misfit(total: int, layout: RawLayout, files: str) -> str:
     candidates = [(c.n_samples, c.n_chirps, c.n_tx, c.n_rx, not layout.complex)]
     candidates += [(c.n_samples, c.n_chirps, c.n_tx, r, layout.complex) for r in range(1, 5)]
     candidates += [(c.n_samples, c.n_chirps, t, c.n_rx, layout.complex) for t in range(1, 4)]
-    candidates += [(c.n_samples, k, c.n_tx, c.n_rx, layout.complex)
-                   for k in sorted(range(1, 4 * c.n_chirps + 1), key=lambda k: abs(k - c.n_chirps))]
-    candidates += [(s, c.n_chirps, c.n_tx, c.n_rx, layout.complex)
-                   for s in sorted(range(1, 4 * c.n_samples + 1),
-                                   key=lambda s: abs(s - c.n_samples))]
+    candidates += [
+        (c.n_samples, k, c.n_tx, c.n_rx, layout.complex)
+        for k in sorted(range(1, 4 * c.n_chirps + 1), key=lambda k: abs(k - c.n_chirps))
+    ]
+    candidates += [
+        (s, c.n_chirps, c.n_tx, c.n_rx, layout.complex)
+        for s in sorted(range(1, 4 * c.n_samples + 1), key=lambda s: abs(s - c.n_samples))
+    ]
     seen = {(c.n_samples, c.n_chirps, c.n_tx, c.n_rx, layout.complex)}
     changed_chirps = changed_samples = False
     for s, k, t, r, cx in candidates:
@@ -595,14 +665,19 @@ def _misfit(total: int, layout: RawLayout, files: str) -> str:
         fits.append(f"{_describe(s, k, t, r, cx)} ({_frames(total // size)})")
         if len(fits) == 3:
             break
-    hint = ("; a geometry of " + " or ".join(fits) + " would fit" if fits else
-            "; no geometry with one of samples, chirps, TX, RX or complex/real changed fits "
-            "either (a cut recording?)")
+    hint = (
+        "; a geometry of " + " or ".join(fits) + " would fit"
+        if fits
+        else "; no geometry with one of samples, chirps, TX, RX or complex/real changed fits "
+        "either (a cut recording?)"
+    )
     verb = "hold" if files.endswith(" files)") else "holds"
-    return (f"{KIND}: {files} {verb} {total:,} B, not a whole number of {fb:,}-byte frames of "
-            f"{layout.describe()} ({layout.where}): {_frames(n)} and {rest:,} B left over "
-            f"(nearest: {_frames(n)} = {n * fb:,} B, {_frames(n + 1)} = {(n + 1) * fb:,} B)"
-            f"{hint}")
+    return (
+        f"{KIND}: {files} {verb} {total:,} B, not a whole number of {fb:,}-byte frames of "
+        f"{layout.describe()} ({layout.where}): {_frames(n)} and {rest:,} B left over "
+        f"(nearest: {_frames(n)} = {n * fb:,} B, {_frames(n + 1)} = {(n + 1) * fb:,} B)"
+        f"{hint}"
+    )
 
 
 def _frames(n: int) -> str:
@@ -637,20 +712,35 @@ class Dca1000FileSource(RadarSource):
     """
 
     kind = KIND
-    OPTIONS = {"cfg": str, "setup": str, "device": str, "complex": bool, "iq_swap": bool,
-               "speed": float, "clutter_tau_s": float, "radar_id": str}
-    DEFAULTS = {"device": "xwr16xx", "complex": True, "iq_swap": False, "speed": 1.0,
-                "clutter_tau_s": 0.0, "radar_id": "radar0"}
+    OPTIONS = {
+        "cfg": str,
+        "setup": str,
+        "device": str,
+        "complex": bool,
+        "iq_swap": bool,
+        "speed": float,
+        "clutter_tau_s": float,
+        "radar_id": str,
+    }
+    DEFAULTS = {
+        "device": "xwr16xx",
+        "complex": True,
+        "iq_swap": False,
+        "speed": 1.0,
+        "clutter_tau_s": 0.0,
+        "radar_id": "radar0",
+    }
 
     def _open(self) -> None:
         if len(self.spec.args) != 1:
-            raise SourceError(f"{KIND}: expected one recording "
-                              f"({KIND}:adc_data_Raw_0.bin,cfg=FILE.cfg), got "
-                              f"{len(self.spec.args)} file names")
+            raise SourceError(
+                f"{KIND}: expected one recording "
+                f"({KIND}:adc_data_Raw_0.bin,cfg=FILE.cfg), got "
+                f"{len(self.spec.args)} file names"
+            )
         o = take_options(self.spec, self.OPTIONS, self.DEFAULTS)
         if not (o["speed"] >= 0 and math.isfinite(o["speed"])):
-            raise SourceError(f"{KIND}: speed={o['speed']} must be >= 0 (0 = as fast as "
-                              "possible)")
+            raise SourceError(f"{KIND}: speed={o['speed']} must be >= 0 (0 = as fast as possible)")
         self.paths = raw_files(self.spec.args[0])
         self.layout = read_layout(o, set(self.spec.options))
         self._clutter = clutter_filter(KIND, o["clutter_tau_s"], self.layout.frame_period_s)
@@ -688,15 +778,24 @@ class Dca1000FileSource(RadarSource):
                 self.sleep(wait_s)
         got = self._parts.read_into(seq * self.frame_bytes, self._buf)
         if got != self.frame_bytes:  # the recording changed under us: end it, say why
-            self._status.last_error = (f"{KIND}: frame {seq}: read {got} of {self.frame_bytes} B "
-                                       "(a file shrank after open)")
+            self._status.last_error = (
+                f"{KIND}: frame {seq}: read {got} of {self.frame_bytes} B "
+                "(a file shrank after open)"
+            )
             self.exhausted = True
             return None
         lay = self.layout
-        frame = frame_from_words(self._words, self.config, lay.device, lay.complex, lay.iq_swap,
-                                 seq=seq, t_sample_ns=t_sample_ns,
-                                 t_publish_ns=max(self.clock(), t_sample_ns),
-                                 clutter=self._clutter)
+        frame = frame_from_words(
+            self._words,
+            self.config,
+            lay.device,
+            lay.complex,
+            lay.iq_swap,
+            seq=seq,
+            t_sample_ns=t_sample_ns,
+            t_publish_ns=max(self.clock(), t_sample_ns),
+            clutter=self._clutter,
+        )
         self._seq += 1
         self.exhausted = self._seq >= self.frames_total
         return frame

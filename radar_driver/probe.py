@@ -41,8 +41,9 @@ def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
         raise
     if not frames:
         detail = f" ({status.last_error})" if status.last_error else ""
-        exc = SourceError(f"{spec}: no frame within {timeout_s:g} s, status "
-                          f"{status.state.value}{detail}")
+        exc = SourceError(
+            f"{spec}: no frame within {timeout_s:g} s, status {status.state.value}{detail}"
+        )
         exc.status = status.as_dict()
         raise exc
     return src, frames, status, arrivals
@@ -53,8 +54,10 @@ def _rate(times_s, what: str) -> str:
     period = float(np.median(dt))
     if period <= 0:
         return f"- ({what}: the frames share one time stamp)"
-    return (f"{1.0 / period:.2f} Hz {what} over {len(times_s)} frames (period "
-            f"{period * 1e3:.1f} ms, jitter {np.std(dt) * 1e3:.1f} ms)")
+    return (
+        f"{1.0 / period:.2f} Hz {what} over {len(times_s)} frames (period "
+        f"{period * 1e3:.1f} ms, jitter {np.std(dt) * 1e3:.1f} ms)"
+    )
 
 
 def summary(spec: str, frames, status, arrivals_s=None) -> str:
@@ -63,33 +66,50 @@ def summary(spec: str, frames, status, arrivals_s=None) -> str:
     cfg = frames[0].config
     lines = [f"source      {spec}", f"status      {status.state.value}"]
     if len(frames) > 1:
-        lines.append("frame rate  " + _rate(np.array([f.t_sample_ns for f in frames]) / 1e9,
-                                            "on the radar's clock"))
+        lines.append(
+            "frame rate  "
+            + _rate(np.array([f.t_sample_ns for f in frames]) / 1e9, "on the radar's clock")
+        )
         if arrivals_s is not None:
             lines.append("delivered   " + _rate(np.asarray(arrivals_s), "as read here"))
     else:
         lines.append("frame rate  - (one frame)")
     bins = frames[0].bins
-    lines.append(f"range bins  {frames[0].profile.size} x {cfg.range_resolution_m * 100:.2f} cm "
-                 f"= 0 .. {cfg.range_resolution_m * (frames[0].profile.size - 1):.2f} m")
-    lines.append(f"antennas    {cfg.n_rx} RX x {cfg.n_tx} TX"
-                 + (f", per-antenna bins {bins.shape[0]} x {bins.shape[1]}" if bins is not None
-                    else ", no per-antenna bins"))
+    lines.append(
+        f"range bins  {frames[0].profile.size} x {cfg.range_resolution_m * 100:.2f} cm "
+        f"= 0 .. {cfg.range_resolution_m * (frames[0].profile.size - 1):.2f} m"
+    )
+    lines.append(
+        f"antennas    {cfg.n_rx} RX x {cfg.n_tx} TX"
+        + (
+            f", per-antenna bins {bins.shape[0]} x {bins.shape[1]}"
+            if bins is not None
+            else ", no per-antenna bins"
+        )
+    )
     gates = range_gates(spec)
-    lines.append(f"range gates {gates.describe(cfg.range_resolution_m, frames[0].profile.size)}"
-                 f": {gates.why} (radar.gate_near_bins, radar.gate_far_bins)")
+    lines.append(
+        f"range gates {gates.describe(cfg.range_resolution_m, frames[0].profile.size)}"
+        f": {gates.why} (radar.gate_near_bins, radar.gate_far_bins)"
+    )
     last = np.asarray(frames[-1].profile)
     peak = int(np.argmax(last))
-    lines.append(f"strongest   bin {peak} ({peak * cfg.range_resolution_m:.2f} m) in the last frame")
-    inside = last[gates.near_bins:last.size - gates.far_bins]
+    lines.append(
+        f"strongest   bin {peak} ({peak * cfg.range_resolution_m:.2f} m) in the last frame"
+    )
+    inside = last[gates.near_bins : last.size - gates.far_bins]
     if (gates.near_bins or gates.far_bins) and inside.size:
         top = gates.near_bins + int(np.argmax(inside))
         if top != peak:
-            lines.append(f"            bin {top} ({top * cfg.range_resolution_m:.2f} m) "
-                         "between the range gates")
+            lines.append(
+                f"            bin {top} ({top * cfg.range_resolution_m:.2f} m) "
+                "between the range gates"
+            )
     c = status.as_dict()
-    lines.append("counters    " + ", ".join(f"{k} {v}" for k, v in c.items()
-                                          if k not in ("state", "last_error")))
+    lines.append(
+        "counters    "
+        + ", ".join(f"{k} {v}" for k, v in c.items() if k not in ("state", "last_error"))
+    )
     if status.last_error:
         lines.append(f"last error  {status.last_error}")
     return "\n".join(lines)
@@ -101,8 +121,11 @@ def to_json(frames, status, spec: str | None = None) -> dict:
         gates = range_gates(spec)
         out["range_gates"] = {"near_bins": gates.near_bins, "far_bins": gates.far_bins}
     for f in frames:
-        item = {"seq": int(f.seq), "t_sample_ns": int(f.t_sample_ns),
-                "profile": [float(v) for v in f.profile]}
+        item = {
+            "seq": int(f.seq),
+            "t_sample_ns": int(f.t_sample_ns),
+            "profile": [float(v) for v in f.profile],
+        }
         if f.bins is not None:
             item["bins_re"] = np.real(f.bins).astype(float).tolist()
             item["bins_im"] = np.imag(f.bins).astype(float).tolist()
@@ -123,8 +146,9 @@ def run_cli(args) -> int:
         _, frames, status, arrivals = probe(args.source, args.frames, args.timeout)
     except SourceError as exc:
         if args.json:  # the failure too, for a script that asked for JSON
-            _write_json(args.json, {"error": str(exc), "status": getattr(exc, "status", None),
-                                    "frames": []})
+            _write_json(
+                args.json, {"error": str(exc), "status": getattr(exc, "status", None), "frames": []}
+            )
         raise
     print(summary(args.source, frames, status, arrivals))
     if args.json:

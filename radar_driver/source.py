@@ -78,7 +78,9 @@ class SourceSpec:
 def parse_source_spec(spec: str) -> SourceSpec:
     """Split ``KIND[:a,b,key=value,...]``; raise `SourceError` for an empty or unknown kind."""
     if not isinstance(spec, str) or not spec.strip():
-        raise SourceError(f"a source spec must be a non-empty string like 'sim:aisle', got {spec!r}")
+        raise SourceError(
+            f"a source spec must be a non-empty string like 'sim:aisle', got {spec!r}"
+        )
     text = spec.strip()
     kind, _, rest = text.partition(":")
     if kind not in SOURCE_KINDS:
@@ -108,7 +110,9 @@ def take_options(spec: SourceSpec, known: dict[str, type], defaults: dict | None
             else:
                 out[key] = kind(text)
         except ValueError:
-            raise SourceError(f"{spec.kind}: option {key}={text!r} is not a {kind.__name__}") from None
+            raise SourceError(
+                f"{spec.kind}: option {key}={text!r} is not a {kind.__name__}"
+            ) from None
     return out
 
 
@@ -201,35 +205,54 @@ class SimSource(RadarSource):
     """
 
     kind = "sim"
-    OPTIONS = {"seed": int, "n_tx": int, "snr_db": float, "frames": int, "realtime": bool,
-               "frame_period_s": float, "follow": bool, "difficulty": float,
-               "fail_after_s": float}
+    OPTIONS = {
+        "seed": int,
+        "n_tx": int,
+        "snr_db": float,
+        "frames": int,
+        "realtime": bool,
+        "frame_period_s": float,
+        "follow": bool,
+        "difficulty": float,
+        "fail_after_s": float,
+    }
 
     def _open(self) -> None:
         from radar_driver.sim.scenes import SCENES
         from radar_driver.sim.simulator import Simulator
 
         if len(self.spec.args) != 1:
-            raise SourceError(f"sim: expected one scene name (sim:aisle), known: {', '.join(SCENES)}")
-        opts = take_options(self.spec, self.OPTIONS, {"seed": 0, "realtime": True, "frames": 0,
-                                                      "frame_period_s": 1.0 / 30.0})
+            raise SourceError(
+                f"sim: expected one scene name (sim:aisle), known: {', '.join(SCENES)}"
+            )
+        opts = take_options(
+            self.spec,
+            self.OPTIONS,
+            {"seed": 0, "realtime": True, "frames": 0, "frame_period_s": 1.0 / 30.0},
+        )
         scene = self.spec.args[0]
         if scene not in SCENES:
             raise SourceError(f"sim: unknown scene {scene!r}; known: {', '.join(SCENES)}")
         self._t0_ns = self.clock()
         try:
-            self._sim = Simulator(scene, seed=opts["seed"], n_tx=opts.get("n_tx"),
-                                  snr_db=opts.get("snr_db"),
-                                  frame_period_s=opts["frame_period_s"], t0_ns=self._t0_ns,
-                                  difficulty=opts.get("difficulty"))
+            self._sim = Simulator(
+                scene,
+                seed=opts["seed"],
+                n_tx=opts.get("n_tx"),
+                snr_db=opts.get("snr_db"),
+                frame_period_s=opts["frame_period_s"],
+                t0_ns=self._t0_ns,
+                difficulty=opts.get("difficulty"),
+            )
         except InputError as exc:
             raise SourceError(f"sim: {exc}") from None
         self._limit = opts["frames"]
         fail_after_s = opts.get("fail_after_s")
         if fail_after_s is not None and not fail_after_s >= 0:
             raise SourceError(f"sim: fail_after_s must be >= 0, got {fail_after_s:g}")
-        self._fail_at_ns = (None if fail_after_s is None
-                            else self._t0_ns + int(round(fail_after_s * 1e9)))
+        self._fail_at_ns = (
+            None if fail_after_s is None else self._t0_ns + int(round(fail_after_s * 1e9))
+        )
         self._realtime = opts["realtime"]
         self._seq = 0
         self.last_truth = None
@@ -263,15 +286,25 @@ class SimSource(RadarSource):
         frame, self.last_truth = self._sim.frame(self._seq)
         self._truth_seq = frame.seq
         self._seq += 1
-        return replace(frame, t_publish_ns=max(self.clock(), frame.t_sample_ns) if self._realtime
-                       else frame.t_sample_ns)
+        return replace(
+            frame,
+            t_publish_ns=max(self.clock(), frame.t_sample_ns)
+            if self._realtime
+            else frame.t_sample_ns,
+        )
 
     def labels(self, frame: RadarFrame) -> Labels | None:
         """The ground truth of ``frame`` (the last one read) as `Labels`, for the log."""
         if self.last_truth is None or frame.seq != self._truth_seq:
             return None
-        return Labels(frame.radar_id, frame.seq, frame.t_sample_ns, frame.t_publish_ns,
-                      tuple(int(b) for b in self.last_truth.labels), "sim")
+        return Labels(
+            frame.radar_id,
+            frame.seq,
+            frame.t_sample_ns,
+            frame.t_publish_ns,
+            tuple(int(b) for b in self.last_truth.labels),
+            "sim",
+        )
 
     def on_vehicle(self, state) -> None:
         """The vehicle's latest state (used with ``follow=1``)."""
@@ -295,8 +328,9 @@ def _follow_pose(start, vehicle):
         return RadarPose(start.position_m, (0.0, 0.0, 0.0), start.yaw_rad, start.pitch_rad)
     n, e, d = vehicle.position_ned_m
     x0, y0, _ = start.position_m
-    return RadarPose((x0 + n, y0 + e, d), (0.0, 0.0, 0.0), vehicle.yaw_rad,
-                     start.pitch_rad + vehicle.pitch_rad)
+    return RadarPose(
+        (x0 + n, y0 + e, d), (0.0, 0.0, 0.0), vehicle.yaw_rad, start.pitch_rad + vehicle.pitch_rad
+    )
 
 
 @dataclass(frozen=True)
@@ -309,11 +343,16 @@ class RangeGates:
     why: str
 
     def describe(self, range_resolution_m: float, n_bins: int) -> str:
-        near = (f"near {self.near_bins} bins (< {self.near_bins * range_resolution_m:.2f} m)"
-                if self.near_bins else "near none")
-        far = (f"far {self.far_bins} bins (> "
-               f"{(n_bins - self.far_bins) * range_resolution_m:.2f} m)" if self.far_bins
-               else "far none")
+        near = (
+            f"near {self.near_bins} bins (< {self.near_bins * range_resolution_m:.2f} m)"
+            if self.near_bins
+            else "near none"
+        )
+        far = (
+            f"far {self.far_bins} bins (> {(n_bins - self.far_bins) * range_resolution_m:.2f} m)"
+            if self.far_bins
+            else "far none"
+        )
         return f"{near}, {far}"
 
 
@@ -338,9 +377,14 @@ DEFAULT_RANGE_GATES: dict[str, RangeGates] = {
 #: assume (``detector.noise = "auto"``; `avoid.detectors.thresholds.NOISE_KINDS`): TI's demo
 #: sends log2 magnitudes in Q9 averaged over its antennas; raw ADC and the simulator give
 #: linear magnitudes of complex Gaussian noise; a log replays its recorded config.
-NOISE_KINDS: dict[str, str] = {"sim": "exponential", "ti-uart": "ti-q9", "ti-capture": "ti-q9",
-                               "dca1000": "exponential", "dca1000-file": "exponential",
-                               "mcap": "exponential"}
+NOISE_KINDS: dict[str, str] = {
+    "sim": "exponential",
+    "ti-uart": "ti-q9",
+    "ti-capture": "ti-q9",
+    "dca1000": "exponential",
+    "dca1000-file": "exponential",
+    "mcap": "exponential",
+}
 
 
 def range_gates(source_spec: str, near_bins: int = -1, far_bins: int = -1) -> RangeGates:
@@ -348,8 +392,11 @@ def range_gates(source_spec: str, near_bins: int = -1, far_bins: int = -1) -> Ra
     default = DEFAULT_RANGE_GATES[parse_source_spec(source_spec).kind]
     if near_bins < 0 and far_bins < 0:
         return default
-    return RangeGates(default.near_bins if near_bins < 0 else int(near_bins),
-                      default.far_bins if far_bins < 0 else int(far_bins), "configured")
+    return RangeGates(
+        default.near_bins if near_bins < 0 else int(near_bins),
+        default.far_bins if far_bins < 0 else int(far_bins),
+        "configured",
+    )
 
 
 SOURCE_KINDS: dict[str, str] = {

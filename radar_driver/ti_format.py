@@ -46,15 +46,45 @@ from avoid.frames import SPEED_OF_LIGHT_M_S, RadarConfig, RadarFrame
 from radar_driver.source import SourceError
 
 __all__ = [
-    "MAGIC", "TLV_DETECTED_POINTS", "TLV_RANGE_PROFILE", "TLV_NOISE_PROFILE",
-    "TLV_AZIMUTH_STATIC_HEATMAP", "TLV_RANGE_DOPPLER_HEATMAP", "TLV_STATS", "TLV_SIDE_INFO",
-    "TLV_AZIMUTH_ELEVATION_HEATMAP", "TLV_TEMPERATURE", "TiDevice", "DEVICES", "TiFormatError",
-    "TiConfigError", "CfgInfo", "make_cfg", "parse_cfg", "Packet", "parse_packet",
-    "PacketFramer", "Points", "Stats", "SideInfo", "Temperature", "decode_points",
-    "decode_stats", "decode_side_info", "decode_temperature", "decode_profile",
-    "decode_range_doppler", "profile_scale", "profile_to_linear", "profile_from_linear",
-    "heatmap_to_bins", "packet_to_frame", "encode_packet", "uart_seconds_per_frame",
-    "sdk_of_version", "CPU_CYCLES_HZ",
+    "MAGIC",
+    "TLV_DETECTED_POINTS",
+    "TLV_RANGE_PROFILE",
+    "TLV_NOISE_PROFILE",
+    "TLV_AZIMUTH_STATIC_HEATMAP",
+    "TLV_RANGE_DOPPLER_HEATMAP",
+    "TLV_STATS",
+    "TLV_SIDE_INFO",
+    "TLV_AZIMUTH_ELEVATION_HEATMAP",
+    "TLV_TEMPERATURE",
+    "TiDevice",
+    "DEVICES",
+    "TiFormatError",
+    "TiConfigError",
+    "CfgInfo",
+    "make_cfg",
+    "parse_cfg",
+    "Packet",
+    "parse_packet",
+    "PacketFramer",
+    "Points",
+    "Stats",
+    "SideInfo",
+    "Temperature",
+    "decode_points",
+    "decode_stats",
+    "decode_side_info",
+    "decode_temperature",
+    "decode_profile",
+    "decode_range_doppler",
+    "profile_scale",
+    "profile_to_linear",
+    "profile_from_linear",
+    "heatmap_to_bins",
+    "packet_to_frame",
+    "encode_packet",
+    "uart_seconds_per_frame",
+    "sdk_of_version",
+    "CPU_CYCLES_HZ",
 ]
 
 #: Wire bytes of the magic word ``uint16[4] {0x0102, 0x0304, 0x0506, 0x0708}`` (``magicWord``
@@ -139,8 +169,9 @@ class TiDevice:
 
 DEVICES: dict[str, TiDevice] = {
     "xwr14xx": TiDevice("xwr14xx", 36, 0xA1443, 6, 0x40000, (1, 2)),
-    "xwr16xx": TiDevice("xwr16xx", 40, 0xA1642, 7, 0xC0000, (2, 3), max_tx=2,
-                        azimuth_tx_bits=(0, 1)),
+    "xwr16xx": TiDevice(
+        "xwr16xx", 40, 0xA1642, 7, 0xC0000, (2, 3), max_tx=2, azimuth_tx_bits=(0, 1)
+    ),
     "xwr18xx": TiDevice("xwr18xx", 40, 0xA1843, 7, 0x100000, (2, 3)),
     "xwr68xx": TiDevice("xwr68xx", 40, 0xA6843, 7, 0xC0000, (3,), band_hz=(60e9, 64e9)),
 }
@@ -157,8 +188,10 @@ def _sdk(dev: TiDevice, sdk) -> float:
     if sdk is None:
         return float(dev.default_sdk)
     if int(sdk) not in dev.sdk_versions:
-        raise TiConfigError(f"{dev.name}: SDK {sdk} not supported; use one of "
-                            f"{', '.join(map(str, dev.sdk_versions))}")
+        raise TiConfigError(
+            f"{dev.name}: SDK {sdk} not supported; use one of "
+            f"{', '.join(map(str, dev.sdk_versions))}"
+        )
     return float(sdk)
 
 
@@ -186,9 +219,11 @@ def sdk_of_version(version: int) -> float:
     """
     major, minor = (int(version) >> 24) & 0xFF, (int(version) >> 16) & 0xFF
     if major not in KNOWN_SDK_MAJORS:
-        raise TiFormatError(f"header version 0x{int(version):08X} is not a known mmWave SDK "
-                            f"(SDK {major}.{minor}; known 1.x to 3.x): give sdk= if the "
-                            "scaling of a known SDK applies")
+        raise TiFormatError(
+            f"header version 0x{int(version):08X} is not a known mmWave SDK "
+            f"(SDK {major}.{minor}; known 1.x to 3.x): give sdk= if the "
+            "scaling of a known SDK applies"
+        )
     return major + min(minor, 9) / 10.0
 
 
@@ -203,6 +238,7 @@ def _floor_pow2(n: int) -> int:
 # ------------------------------------------------------------------------------------------
 # Configuration
 # ------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class CfgInfo:
@@ -248,9 +284,16 @@ def _packet_bytes(dev: TiDevice, tlv_sizes: Iterable[int]) -> int:
     return n + (-n) % _SEGMENT_BYTES
 
 
-def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: int | None = None,
-             noise_profile: bool = False, stats: bool = False,
-             baud_rate: int | None = 921600) -> list[str]:
+def make_cfg(
+    config: RadarConfig,
+    device: str,
+    *,
+    frame_period_ms: float,
+    sdk: int | None = None,
+    noise_profile: bool = False,
+    stats: bool = False,
+    baud_rate: int | None = 921600,
+) -> list[str]:
     """CLI lines that make the OOB demo send the range profile and the azimuth heatmap.
 
     Parameters
@@ -297,94 +340,159 @@ def make_cfg(config: RadarConfig, device: str, *, frame_period_ms: float, sdk: i
     sdk_v = _sdk(dev, sdk)
     n_az_tx = len(dev.azimuth_tx_bits)
     if not (1 <= config.n_tx <= n_az_tx):
-        raise TiConfigError(f"{dev.name}: n_tx={config.n_tx} azimuth TXs; the demo's linear "
-                            f"array has 1..{n_az_tx}")
+        raise TiConfigError(
+            f"{dev.name}: n_tx={config.n_tx} azimuth TXs; the demo's linear array has 1..{n_az_tx}"
+        )
     if not (1 <= config.n_rx <= 4):
         raise TiConfigError(f"{dev.name}: n_rx={config.n_rx}; the device has 1..4 RXs")
     if config.n_samples < 2 or config.n_chirps < 1:
-        raise TiConfigError(f"need >= 2 samples and >= 1 chirp, got {config.n_samples} x "
-                            f"{config.n_chirps}")
+        raise TiConfigError(
+            f"need >= 2 samples and >= 1 chirp, got {config.n_samples} x {config.n_chirps}"
+        )
     n_range = _next_pow2(config.n_samples)
     n_doppler = _next_pow2(config.n_chirps)
     n_virtual = config.n_virtual
     cube_bytes = n_range * n_doppler * n_virtual * 4
     if cube_bytes > dev.l3_bytes:
         max_chirps = _floor_pow2(dev.l3_bytes // (n_range * n_virtual * 4))
-        hint = (f"at {config.n_samples} samples use at most {max_chirps} chirps" if max_chirps
-                else f"use fewer than {config.n_samples} samples")
+        hint = (
+            f"at {config.n_samples} samples use at most {max_chirps} chirps"
+            if max_chirps
+            else f"use fewer than {config.n_samples} samples"
+        )
         raise TiConfigError(
             f"radar cube {config.n_samples} samples x {config.n_chirps} chirps x {n_virtual} "
             f"antennas = {cube_bytes} B does not fit the {dev.name} demo's {dev.l3_bytes} B: "
-            f"{hint} (or capture raw ADC with a DCA1000)")
+            f"{hint} (or capture raw ADC with a DCA1000)"
+        )
     # -- chirp timing (profileCfg) -------------------------------------------------------
     sample_rate_ksps = 1e-3 / config.sample_period_s
     slope_mhz_us = config.slope_hz_per_s / 1e12
     adc_start_us = 7.0
-    ramp_end_us = math.ceil((adc_start_us + config.n_samples * config.sample_period_s * 1e6
-                             + 1.0) * 100) / 100
+    ramp_end_us = (
+        math.ceil((adc_start_us + config.n_samples * config.sample_period_s * 1e6 + 1.0) * 100)
+        / 100
+    )
     chirp_us = config.chirp_period_s * 1e6
     idle_us = round(chirp_us - ramp_end_us, 2)
     if idle_us < 2.0:
-        raise TiConfigError(f"chirp period {chirp_us:g} us is shorter than the ramp "
-                            f"({ramp_end_us:g} us for {config.n_samples} samples) + 2 us idle")
+        raise TiConfigError(
+            f"chirp period {chirp_us:g} us is shorter than the ramp "
+            f"({ramp_end_us:g} us for {config.n_samples} samples) + 2 us idle"
+        )
     f0, f_stop = config.carrier_hz, config.carrier_hz + config.slope_hz_per_s * ramp_end_us * 1e-6
     lo, hi = dev.band_hz
     if not (lo <= f0 and f_stop <= hi):
-        raise TiConfigError(f"{dev.name}: chirp {f0 / 1e9:g}-{f_stop / 1e9:.3f} GHz is outside "
-                            f"the {lo / 1e9:g}-{hi / 1e9:g} GHz band")
+        raise TiConfigError(
+            f"{dev.name}: chirp {f0 / 1e9:g}-{f_stop / 1e9:.3f} GHz is outside "
+            f"the {lo / 1e9:g}-{hi / 1e9:g} GHz band"
+        )
     active_ms = config.n_chirps * config.n_tx * chirp_us * 1e-3
     if frame_period_ms <= active_ms:
-        raise TiConfigError(f"frame period {frame_period_ms:g} ms <= the {active_ms:g} ms of "
-                            f"chirps ({config.n_chirps} x {config.n_tx} x {chirp_us:g} us)")
-    sizes = [n_range * 2, n_range * n_virtual * 4] + ([n_range * 2] if noise_profile else []) \
+        raise TiConfigError(
+            f"frame period {frame_period_ms:g} ms <= the {active_ms:g} ms of "
+            f"chirps ({config.n_chirps} x {config.n_tx} x {chirp_us:g} us)"
+        )
+    sizes = (
+        [n_range * 2, n_range * n_virtual * 4]
+        + ([n_range * 2] if noise_profile else [])
         + ([24] if stats else [])
+    )
     if baud_rate:
         uart_ms = uart_seconds_per_frame(_packet_bytes(dev, sizes), baud_rate) * 1e3
         if uart_ms >= frame_period_ms:
-            raise TiConfigError(f"{dev.name}: a {_packet_bytes(dev, sizes)} B packet takes "
-                                f"{uart_ms:.1f} ms at {baud_rate} baud; use a frame period "
-                                f"> {uart_ms:.1f} ms (got {frame_period_ms:g} ms)")
+            raise TiConfigError(
+                f"{dev.name}: a {_packet_bytes(dev, sizes)} B packet takes "
+                f"{uart_ms:.1f} ms at {baud_rate} baud; use a frame period "
+                f"> {uart_ms:.1f} ms (got {frame_period_ms:g} ms)"
+            )
     rx_mask = (1 << config.n_rx) - 1
     tx_bits = dev.azimuth_tx_bits[: config.n_tx]
     tx_mask = sum(1 << b for b in tx_bits)
     n_slices = max(1, min(127, config.n_samples // 2 - 1))
-    profile = (f"profileCfg 0 {_fmt(f0 / 1e9)} {_fmt(idle_us)} {_fmt(adc_start_us)} "
-               f"{_fmt(ramp_end_us)} 0 0 {_fmt(slope_mhz_us)} 1 {config.n_samples} "
-               f"{int(round(sample_rate_ksps))} 0 0 30")
+    profile = (
+        f"profileCfg 0 {_fmt(f0 / 1e9)} {_fmt(idle_us)} {_fmt(adc_start_us)} "
+        f"{_fmt(ramp_end_us)} 0 0 {_fmt(slope_mhz_us)} 1 {config.n_samples} "
+        f"{int(round(sample_rate_ksps))} 0 0 30"
+    )
     chirps = [f"chirpCfg {i} {i} 0 0 0 0 0 {1 << b}" for i, b in enumerate(tx_bits)]
     frame = f"frameCfg 0 {config.n_tx - 1} {config.n_chirps} 0 {_fmt(frame_period_ms)} 1 0"
     comp = "compRangeBiasAndRxChanPhase 0.0" + " 1 0" * (dev.max_tx * 4)
     nz, st = int(noise_profile), int(stats)
     if dev.guimonitor_args == 6:  # xWR14xx, SDK 1.x/2.x: SDK 1.2 profile_2d.cfg
-        return ["sensorStop", "flushCfg", "dfeDataOutputMode 1",
-                f"channelCfg {rx_mask} {tx_mask} 0", "adcCfg 2 1", "adcbufCfg 0 1 0 1", profile,
-                *chirps, frame,
-                f"guiMonitor 0 1 {nz} 1 0 {st}", "cfarCfg 0 2 8 4 3 0 1200",
-                f"peakGrouping 1 1 1 1 {config.n_samples - 1}", "multiObjBeamForming 1 0.5",
-                "calibDcRangeSig 0 -5 8 256", "clutterRemoval 0", comp,
-                "measureRangeBiasAndRxChanPhase 0 1.5 0.2", "CQRxSatMonitor 0 3 4 127 0",
-                f"CQSigImgMonitor 0 {n_slices} 4", "analogMonitor 0 0", "sensorStart"]
-    head = ["sensorStop", "flushCfg", "dfeDataOutputMode 1", f"channelCfg {rx_mask} {tx_mask} 0",
-            "adcCfg 2 1", "adcbufCfg -1 0 1 1 1", profile, *chirps, frame, "lowPower 0 0",
-            f"guiMonitor -1 0 1 {nz} 1 0 {st}"]
-    tail = [comp, "measureRangeBiasAndRxChanPhase 0 1.5 0.2", "CQRxSatMonitor 0 3 5 121 0",
-            f"CQSigImgMonitor 0 {n_slices} 4", "analogMonitor 0 0"]
+        return [
+            "sensorStop",
+            "flushCfg",
+            "dfeDataOutputMode 1",
+            f"channelCfg {rx_mask} {tx_mask} 0",
+            "adcCfg 2 1",
+            "adcbufCfg 0 1 0 1",
+            profile,
+            *chirps,
+            frame,
+            f"guiMonitor 0 1 {nz} 1 0 {st}",
+            "cfarCfg 0 2 8 4 3 0 1200",
+            f"peakGrouping 1 1 1 1 {config.n_samples - 1}",
+            "multiObjBeamForming 1 0.5",
+            "calibDcRangeSig 0 -5 8 256",
+            "clutterRemoval 0",
+            comp,
+            "measureRangeBiasAndRxChanPhase 0 1.5 0.2",
+            "CQRxSatMonitor 0 3 4 127 0",
+            f"CQSigImgMonitor 0 {n_slices} 4",
+            "analogMonitor 0 0",
+            "sensorStart",
+        ]
+    head = [
+        "sensorStop",
+        "flushCfg",
+        "dfeDataOutputMode 1",
+        f"channelCfg {rx_mask} {tx_mask} 0",
+        "adcCfg 2 1",
+        "adcbufCfg -1 0 1 1 1",
+        profile,
+        *chirps,
+        frame,
+        "lowPower 0 0",
+        f"guiMonitor -1 0 1 {nz} 1 0 {st}",
+    ]
+    tail = [
+        comp,
+        "measureRangeBiasAndRxChanPhase 0 1.5 0.2",
+        "CQRxSatMonitor 0 3 5 121 0",
+        f"CQSigImgMonitor 0 {n_slices} 4",
+        "analogMonitor 0 0",
+    ]
     if sdk_v < 3:  # SDK 2.x xWR16xx/18xx (derived)
-        return head + ["cfarCfg -1 0 2 8 4 3 0 5120", "cfarCfg -1 1 0 8 4 4 1 5120",
-                       f"peakGrouping -1 1 0 0 1 {config.n_samples - 1}",
-                       "multiObjBeamForming -1 1 0.5", "clutterRemoval -1 0",
-                       "calibDcRangeSig -1 0 -5 8 256", "extendedMaxVelocity -1 0",
-                       *tail, "sensorStart"]
+        return head + [
+            "cfarCfg -1 0 2 8 4 3 0 5120",
+            "cfarCfg -1 1 0 8 4 4 1 5120",
+            f"peakGrouping -1 1 0 0 1 {config.n_samples - 1}",
+            "multiObjBeamForming -1 1 0.5",
+            "clutterRemoval -1 0",
+            "calibDcRangeSig -1 0 -5 8 256",
+            "extendedMaxVelocity -1 0",
+            *tail,
+            "sensorStart",
+        ]
     bin_m = SPEED_OF_LIGHT_M_S / (2 * config.slope_hz_per_s * config.sample_period_s * n_range)
     range_fov_m = math.floor(bin_m * (n_range - 1) * 100) / 100
     v_max = config.wavelength_m / (4 * config.n_tx * config.chirp_period_s)
     v_fov = max(math.floor(v_max * 100) / 100, 0.01)
-    return head + ["cfarCfg -1 0 2 8 4 3 0 15 1", "cfarCfg -1 1 0 4 2 3 1 15 1",
-                   "multiObjBeamForming -1 1 0.5", "clutterRemoval -1 0",
-                   "calibDcRangeSig -1 0 -5 8 256", "extendedMaxVelocity -1 0",
-                   "lvdsStreamCfg -1 0 0 0", *tail, "aoaFovCfg -1 -90 90 -90 90",
-                   f"cfarFovCfg -1 0 0 {_fmt(range_fov_m)}",
-                   f"cfarFovCfg -1 1 -{_fmt(v_fov)} {_fmt(v_fov)}", "sensorStart"]
+    return head + [
+        "cfarCfg -1 0 2 8 4 3 0 15 1",
+        "cfarCfg -1 1 0 4 2 3 1 15 1",
+        "multiObjBeamForming -1 1 0.5",
+        "clutterRemoval -1 0",
+        "calibDcRangeSig -1 0 -5 8 256",
+        "extendedMaxVelocity -1 0",
+        "lvdsStreamCfg -1 0 0 0",
+        *tail,
+        "aoaFovCfg -1 -90 90 -90 90",
+        f"cfarFovCfg -1 0 0 {_fmt(range_fov_m)}",
+        f"cfarFovCfg -1 1 -{_fmt(v_fov)} {_fmt(v_fov)}",
+        "sensorStart",
+    ]
 
 
 def _clean_lines(lines: Sequence[str] | str) -> list[str]:
@@ -407,8 +515,9 @@ def _nums(cmd: str, args: list[str], n_min: int) -> list[float]:
         raise TiConfigError(f"{cmd}: non-numeric argument in {' '.join(args)!r}") from None
 
 
-def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
-              radar_id: str = "radar0") -> CfgInfo:
+def parse_cfg(
+    lines: Sequence[str] | str, *, device: str | None = None, radar_id: str = "radar0"
+) -> CfgInfo:
     """Read a ``.cfg`` (lines or text): the `RadarConfig` and the TLVs the demo will send.
 
     ``%`` starts a comment, as in the SDK's ``profiles/*.cfg``; blank lines are skipped. The
@@ -442,13 +551,17 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
     for text in clean:
         name, *args = text.split(" ")
         cmds.setdefault(name, []).append(args)
-    missing = [c for c in ("channelCfg", "profileCfg", "chirpCfg", "frameCfg", "guiMonitor")
-               if c not in cmds]
+    missing = [
+        c
+        for c in ("channelCfg", "profileCfg", "chirpCfg", "frameCfg", "guiMonitor")
+        if c not in cmds
+    ]
     if missing:
         raise TiConfigError(f"cfg lacks {', '.join(missing)}")
     if "advFrameCfg" in cmds or any(a and a[0] == "3" for a in cmds.get("dfeDataOutputMode", [])):
-        raise TiConfigError("advanced frame configurations (dfeDataOutputMode 3) are not "
-                            "supported; use frameCfg")
+        raise TiConfigError(
+            "advanced frame configurations (dfeDataOutputMode 3) are not supported; use frameCfg"
+        )
     ch = _nums("channelCfg", cmds["channelCfg"][0], 2)
     rx_mask, tx_en = int(ch[0]), int(ch[1])
     n_rx = bin(rx_mask & 0xF).count("1")
@@ -481,8 +594,11 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
         raise TiConfigError(f"guiMonitor: expected 6 or 7 arguments, got {len(gui)}")
     flags = gui[-6:]
     sdk3: bool | None = None
-    if any(len(a) >= 9 for a in cmds.get("cfarCfg", [])) or "aoaFovCfg" in cmds \
-            or "cfarFovCfg" in cmds:
+    if (
+        any(len(a) >= 9 for a in cmds.get("cfarCfg", []))
+        or "aoaFovCfg" in cmds
+        or "cfarFovCfg" in cmds
+    ):
         sdk3 = True
     elif len(gui) == 6 or any(len(a) in (7, 8) for a in cmds.get("cfarCfg", [])):
         sdk3 = False
@@ -491,8 +607,15 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
         tlvs.add(TLV_DETECTED_POINTS)
         if sdk3 and flags[0] == 1:
             tlvs.add(TLV_SIDE_INFO)
-    for flag, tlv in zip(flags[1:5], (TLV_RANGE_PROFILE, TLV_NOISE_PROFILE,
-                                      TLV_AZIMUTH_STATIC_HEATMAP, TLV_RANGE_DOPPLER_HEATMAP)):
+    for flag, tlv in zip(
+        flags[1:5],
+        (
+            TLV_RANGE_PROFILE,
+            TLV_NOISE_PROFILE,
+            TLV_AZIMUTH_STATIC_HEATMAP,
+            TLV_RANGE_DOPPLER_HEATMAP,
+        ),
+    ):
         if flag:
             tlvs.add(tlv)
     if flags[5]:
@@ -503,21 +626,39 @@ def parse_cfg(lines: Sequence[str] | str, *, device: str | None = None,
     n_range = _next_pow2(n_adc)
     ksps = prof[10]
     if ksps <= 0 or prof[7] == 0 or n_loops < 1 or n_adc < 1:
-        raise TiConfigError("profileCfg/frameCfg: sample rate, slope, samples and loops must "
-                            "be positive")
-    config = RadarConfig(radar_id=radar_id, carrier_hz=prof[1] * 1e9,
-                         slope_hz_per_s=prof[7] * 1e12, sample_period_s=1e-3 / ksps,
-                         n_samples=n_range, n_chirps=n_loops,
-                         chirp_period_s=(prof[2] + prof[4]) * 1e-6, n_rx=n_rx, n_tx=n_tx_az)
-    return CfgInfo(config=config, n_adc_samples=n_adc, n_range_bins=n_range,
-                   n_doppler_bins=_next_pow2(n_loops), n_virtual_azimuth=n_tx_az * n_rx,
-                   n_tx_elevation=n_tx_el, tlvs=frozenset(tlvs), frame_period_ms=period_ms,
-                   sdk3=sdk3, gui_monitor=tuple(gui), lines=tuple(clean))
+        raise TiConfigError(
+            "profileCfg/frameCfg: sample rate, slope, samples and loops must be positive"
+        )
+    config = RadarConfig(
+        radar_id=radar_id,
+        carrier_hz=prof[1] * 1e9,
+        slope_hz_per_s=prof[7] * 1e12,
+        sample_period_s=1e-3 / ksps,
+        n_samples=n_range,
+        n_chirps=n_loops,
+        chirp_period_s=(prof[2] + prof[4]) * 1e-6,
+        n_rx=n_rx,
+        n_tx=n_tx_az,
+    )
+    return CfgInfo(
+        config=config,
+        n_adc_samples=n_adc,
+        n_range_bins=n_range,
+        n_doppler_bins=_next_pow2(n_loops),
+        n_virtual_azimuth=n_tx_az * n_rx,
+        n_tx_elevation=n_tx_el,
+        tlvs=frozenset(tlvs),
+        frame_period_ms=period_ms,
+        sdk3=sdk3,
+        gui_monitor=tuple(gui),
+        lines=tuple(clean),
+    )
 
 
 # ------------------------------------------------------------------------------------------
 # Packets
 # ------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class Packet:
@@ -574,8 +715,11 @@ def _header(buf, header_bytes: int, max_packet_bytes: int):
     fields = _HEAD.unpack_from(buf, 8)
     total, platform, num_tlvs = fields[1], fields[2], fields[6]
     if total % _SEGMENT_BYTES or total < header_bytes or total > max_packet_bytes:
-        return None, f"totalPacketLen {total} (not a multiple of 32 in [{header_bytes}, " \
-                     f"{max_packet_bytes}])"
+        return (
+            None,
+            f"totalPacketLen {total} (not a multiple of 32 in [{header_bytes}, "
+            f"{max_packet_bytes}])",
+        )
     if not _plausible_platform(platform):
         return None, f"platform 0x{platform:X} is not a TI mmWave code"
     if num_tlvs > _MAX_TLVS:
@@ -589,11 +733,21 @@ def _make_packet(buf, fields, header_bytes: int, consumed: int) -> Packet:
     for _ in range(fields[6]):
         t, length = _TL.unpack_from(buf, off)
         if t not in tlvs:
-            tlvs[t] = bytes(buf[off + 8: off + 8 + length])
+            tlvs[t] = bytes(buf[off + 8 : off + 8 + length])
         off += 8 + length
     sub = struct.unpack_from("<I", buf, 36)[0] if header_bytes == 40 else None
-    return Packet(fields[0], fields[1], fields[2], fields[3], fields[4], fields[5], fields[6],
-                  sub, tlvs, consumed)
+    return Packet(
+        fields[0],
+        fields[1],
+        fields[2],
+        fields[3],
+        fields[4],
+        fields[5],
+        fields[6],
+        sub,
+        tlvs,
+        consumed,
+    )
 
 
 def parse_packet(data: bytes, device: str, max_packet_bytes: int = 1 << 20) -> Packet:
@@ -681,7 +835,7 @@ class PacketFramer:
             mv = memoryview(data).cast("B")
             step = self.CHUNK_BYTES
             for pos in range(0, len(mv), step):
-                self._buf += mv[pos: pos + step]
+                self._buf += mv[pos : pos + step]
                 self._drain(out)
         except Exception as exc:  # noqa: BLE001 - the read loop must survive anything
             self.last_error = f"framer: {type(exc).__name__}: {exc}"
@@ -759,6 +913,7 @@ class PacketFramer:
 # TLV payloads
 # ------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True, eq=False)
 class Points:
     """Detected points (TLV 1). Coordinates [m]; SDK 1/2 carry indices, SDK 3 a velocity."""
@@ -811,8 +966,16 @@ class Temperature:
     dig_c: tuple[int, int]
 
 
-_POINT_Q = np.dtype([("range_idx", "<u2"), ("doppler_idx", "<i2"), ("peak_val", "<u2"),
-                     ("x", "<i2"), ("y", "<i2"), ("z", "<i2")])
+_POINT_Q = np.dtype(
+    [
+        ("range_idx", "<u2"),
+        ("doppler_idx", "<i2"),
+        ("peak_val", "<u2"),
+        ("x", "<i2"),
+        ("y", "<i2"),
+        ("z", "<i2"),
+    ]
+)
 _POINT_F = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("v", "<f4")])
 
 
@@ -836,17 +999,33 @@ def decode_points(payload: bytes, sdk3: bool) -> Points:
         return Points(a["x"].copy(), a["y"].copy(), a["z"].copy(), a["v"].copy())
     if len(payload) == 0:
         e = np.zeros(0, np.float32)
-        return Points(e, e, e, None, np.zeros(0, np.uint16), np.zeros(0, np.int16),
-                      np.zeros(0, np.uint16), None)
+        return Points(
+            e,
+            e,
+            e,
+            None,
+            np.zeros(0, np.uint16),
+            np.zeros(0, np.int16),
+            np.zeros(0, np.uint16),
+            None,
+        )
     if len(payload) < 4:
         raise TiFormatError(f"SDK 1/2 points: {len(payload)} B < the 4-byte descriptor")
     n, q = struct.unpack_from("<HH", payload, 0)
     if len(payload) != 4 + n * _POINT_Q.itemsize or q > 15:
         raise TiFormatError(f"SDK 1/2 points: {len(payload)} B for {n} points (Q{q})")
     a = np.frombuffer(payload, _POINT_Q, offset=4)
-    s = np.float32(2.0 ** -q)
-    return Points(a["x"] * s, a["y"] * s, a["z"] * s, None, a["range_idx"].copy(),
-                  a["doppler_idx"].copy(), a["peak_val"].copy(), q)
+    s = np.float32(2.0**-q)
+    return Points(
+        a["x"] * s,
+        a["y"] * s,
+        a["z"] * s,
+        None,
+        a["range_idx"].copy(),
+        a["doppler_idx"].copy(),
+        a["peak_val"].copy(),
+        q,
+    )
 
 
 def decode_stats(payload: bytes) -> Stats:
@@ -879,23 +1058,27 @@ def decode_temperature(payload: bytes) -> Temperature:
 def decode_profile(payload: bytes, n_range_bins: int) -> np.ndarray:
     """TLV 2 or 3: ``n_range_bins`` x uint16 log2 magnitude (``mmw_output.h``) -> uint16 array."""
     if len(payload) != 2 * n_range_bins:
-        raise TiFormatError(f"profile: {len(payload)} B, expected {2 * n_range_bins} "
-                            f"({n_range_bins} bins)")
+        raise TiFormatError(
+            f"profile: {len(payload)} B, expected {2 * n_range_bins} ({n_range_bins} bins)"
+        )
     return np.frombuffer(payload, "<u2")
 
 
 def decode_range_doppler(payload: bytes, n_range_bins: int, n_doppler_bins: int) -> np.ndarray:
     """TLV 5: uint16 [L, D], range-major, Doppler bin 0 = zero velocity (``mmw_output.h``)."""
     if len(payload) != 2 * n_range_bins * n_doppler_bins:
-        raise TiFormatError(f"range-Doppler: {len(payload)} B, expected "
-                            f"{2 * n_range_bins * n_doppler_bins}")
+        raise TiFormatError(
+            f"range-Doppler: {len(payload)} B, expected {2 * n_range_bins * n_doppler_bins}"
+        )
     return np.frombuffer(payload, "<u2").reshape(n_range_bins, n_doppler_bins)
 
 
 def _comp1(fft_min: int, fft: int) -> float:
     """Visualizer ``dspFftScalComp1`` (DSP FFT, radix-4 stage count; mmWave.js)."""
+
     def s(n):
         return (math.ceil(math.log2(n) / math.log2(4) - 1)) ** 2 / n
+
     return s(fft) / s(fft_min)
 
 
@@ -936,8 +1119,7 @@ def profile_scale(info: CfgInfo, device: str, sdk) -> tuple[float, float]:
         return scale, 32.0 / n_range
     nv = info.n_tx_total * info.config.n_rx
     if sdk_v < 3.0:  # SDK 1.x/2.x: the Q8 sum over the antennas
-        comp = (_comp1(64, n_range) * (16.0 / n_dopp) if dev.name == "xwr16xx"
-                else 32.0 / n_range)
+        comp = _comp1(64, n_range) * (16.0 / n_dopp) if dev.name == "xwr16xx" else 32.0 / n_range
         return 1.0 / (256.0 * nv), comp
     q = 512.0 if dev.name in ("xwr18xx", "xwr68xx") and sdk_v < 3.2 else 256.0
     scale = 2.0 ** math.ceil(math.log2(nv)) / nv / q
@@ -984,8 +1166,10 @@ def heatmap_to_bins(payload: bytes, n_range_bins: int, n_virtual: int) -> np.nda
     [(2+1j), (4-3j)]
     """
     if len(payload) != 4 * n_range_bins * n_virtual:
-        raise TiFormatError(f"azimuth heatmap: {len(payload)} B, expected "
-                            f"{4 * n_range_bins * n_virtual} ({n_range_bins} x {n_virtual})")
+        raise TiFormatError(
+            f"azimuth heatmap: {len(payload)} B, expected "
+            f"{4 * n_range_bins * n_virtual} ({n_range_bins} x {n_virtual})"
+        )
     iq = np.frombuffer(payload, "<i2").reshape(n_range_bins, n_virtual, 2)
     out = np.empty((n_virtual, n_range_bins), np.complex64)
     out.real = iq[:, :, 1].T
@@ -993,8 +1177,16 @@ def heatmap_to_bins(payload: bytes, n_range_bins: int, n_virtual: int) -> np.nda
     return out
 
 
-def packet_to_frame(packet: Packet, info: CfgInfo, device: str, sdk, *, radar_id: str,
-                    t_sample_ns: int, t_publish_ns: int) -> RadarFrame | None:
+def packet_to_frame(
+    packet: Packet,
+    info: CfgInfo,
+    device: str,
+    sdk,
+    *,
+    radar_id: str,
+    t_sample_ns: int,
+    t_publish_ns: int,
+) -> RadarFrame | None:
     """A `RadarFrame` from a packet: profile from TLV 2, bins from TLV 4 when present.
 
     ``seq`` is the packet's frameNumber; ``config`` is ``info.config`` with ``radar_id``.
@@ -1010,19 +1202,29 @@ def packet_to_frame(packet: Packet, info: CfgInfo, device: str, sdk, *, radar_id
         return None
     linear = profile_to_linear(decode_profile(prof, info.n_range_bins), info, device, sdk)
     heat = packet.tlvs.get(TLV_AZIMUTH_STATIC_HEATMAP)
-    bins = None if heat is None else heatmap_to_bins(heat, info.n_range_bins,
-                                                     info.n_virtual_azimuth)
-    config = info.config if info.config.radar_id == radar_id else replace(info.config,
-                                                                          radar_id=radar_id)
-    return RadarFrame(radar_id, int(packet.frame_number), int(t_sample_ns), int(t_publish_ns),
-                      linear, config, bins)
+    bins = (
+        None if heat is None else heatmap_to_bins(heat, info.n_range_bins, info.n_virtual_azimuth)
+    )
+    config = (
+        info.config if info.config.radar_id == radar_id else replace(info.config, radar_id=radar_id)
+    )
+    return RadarFrame(
+        radar_id,
+        int(packet.frame_number),
+        int(t_sample_ns),
+        int(t_publish_ns),
+        linear,
+        config,
+        bins,
+    )
 
 
 def _points_payload(points, sdk3: bool, q_format: int) -> bytes:
     p = np.asarray(points, np.float64)
     if p.ndim != 2 or p.shape[1] not in (3, 4):
-        raise TiFormatError(f"points must be [N, 3] (x, y, z) or [N, 4] (+ velocity), got "
-                            f"{p.shape}")
+        raise TiFormatError(
+            f"points must be [N, 3] (x, y, z) or [N, 4] (+ velocity), got {p.shape}"
+        )
     if sdk3:
         a = np.zeros(len(p), _POINT_F)
         a["x"], a["y"], a["z"] = p[:, 0], p[:, 1], p[:, 2]
@@ -1031,16 +1233,30 @@ def _points_payload(points, sdk3: bool, q_format: int) -> bytes:
         return a.tobytes()
     a = np.zeros(len(p), _POINT_Q)
     for k, name in enumerate("xyz"):
-        a[name] = np.clip(np.rint(p[:, k] * 2.0 ** q_format), -32768, 32767)
+        a[name] = np.clip(np.rint(p[:, k] * 2.0**q_format), -32768, 32767)
     return struct.pack("<HH", len(p), q_format) + a.tobytes()
 
 
-def encode_packet(device: str, frame_number: int, *, profile_raw=None, noise_raw=None,
-                  heatmap=None, points=None, stats=None, sdk3: bool = False, pad_byte: int = 0,
-                  side_info=None, range_doppler_raw=None, temperature: bytes | None = None,
-                  extra_tlvs: Sequence[tuple[int, bytes]] = (), version: int | None = None,
-                  time_cpu_cycles: int = 0, sub_frame_number: int = 0,
-                  q_format: int = 9) -> bytes:
+def encode_packet(
+    device: str,
+    frame_number: int,
+    *,
+    profile_raw=None,
+    noise_raw=None,
+    heatmap=None,
+    points=None,
+    stats=None,
+    sdk3: bool = False,
+    pad_byte: int = 0,
+    side_info=None,
+    range_doppler_raw=None,
+    temperature: bytes | None = None,
+    extra_tlvs: Sequence[tuple[int, bytes]] = (),
+    version: int | None = None,
+    time_cpu_cycles: int = 0,
+    sub_frame_number: int = 0,
+    q_format: int = 9,
+) -> bytes:
     """Build a valid packet (``mmw_output.h``): header, TLVs in TI's order, padding to 32 bytes.
 
     Parameters
@@ -1083,14 +1299,22 @@ def encode_packet(device: str, frame_number: int, *, profile_raw=None, noise_raw
         iq = np.empty(h.shape[::-1] + (2,), np.float64)
         iq[..., 0] = h.imag.T
         iq[..., 1] = h.real.T
-        tl.append((TLV_AZIMUTH_STATIC_HEATMAP,
-                   np.clip(np.rint(iq), -32768, 32767).astype("<i2").tobytes()))
+        tl.append(
+            (
+                TLV_AZIMUTH_STATIC_HEATMAP,
+                np.clip(np.rint(iq), -32768, 32767).astype("<i2").tobytes(),
+            )
+        )
     if range_doppler_raw is not None:
-        tl.append((TLV_RANGE_DOPPLER_HEATMAP, np.asarray(range_doppler_raw).astype("<u2")
-                   .tobytes()))
+        tl.append(
+            (TLV_RANGE_DOPPLER_HEATMAP, np.asarray(range_doppler_raw).astype("<u2").tobytes())
+        )
     if stats is not None:
-        vals = [getattr(stats, f) for f in Stats.__dataclass_fields__] \
-            if isinstance(stats, Stats) else list(stats)
+        vals = (
+            [getattr(stats, f) for f in Stats.__dataclass_fields__]
+            if isinstance(stats, Stats)
+            else list(stats)
+        )
         tl.append((TLV_STATS, struct.pack("<6I", *vals)))
     if temperature is not None:
         tl.append((TLV_TEMPERATURE, bytes(temperature)))
@@ -1101,8 +1325,9 @@ def encode_packet(device: str, frame_number: int, *, profile_raw=None, noise_raw
     total = n + pad
     if version is None:
         version = 0x03050004 if sdk3 else 0x01020005
-    head = MAGIC + _HEAD.pack(version, total, dev.platform, frame_number & 0xFFFFFFFF,
-                              time_cpu_cycles, n_obj, len(tl))
+    head = MAGIC + _HEAD.pack(
+        version, total, dev.platform, frame_number & 0xFFFFFFFF, time_cpu_cycles, n_obj, len(tl)
+    )
     if dev.header_bytes == 40:
         head += struct.pack("<I", sub_frame_number)
     return head + body + bytes([pad_byte & 0xFF]) * pad

@@ -39,7 +39,9 @@ def read_cfg_file(path) -> list[str]:
     try:
         text = Path(path).read_text(errors="replace")
     except OSError as exc:
-        raise SourceError(f"{path}: cannot read the configuration ({exc.strerror or exc})") from None
+        raise SourceError(
+            f"{path}: cannot read the configuration ({exc.strerror or exc})"
+        ) from None
     lines = []
     for raw in text.splitlines():
         line = raw.split("%", 1)[0].strip()
@@ -73,7 +75,7 @@ def send_config(port, lines: list[str], timeout_s: float = 2.0) -> list[str]:
         # the echo of the command comes first; the rest is the demo's answer
         answer = " ".join(s.strip() for s in text.replace("\r", "\n").split("\n") if s.strip())
         if answer.startswith(line):
-            answer = answer[len(line):].strip()
+            answer = answer[len(line) :].strip()
         if "Error" in answer or "not recognized" in answer:
             raise TiCliError(f"the radar rejected {line!r}: {answer}")
         if "Done" not in answer:
@@ -94,13 +96,23 @@ def _infer_info(packet, device: str, sdk, frame_period_s: float | None = None):
     n_virtual = len(heat) // (4 * n_bins) if heat else 4
     n_rx = min(4, max(n_virtual, 1))
     config = RadarConfig(n_samples=n_bins, n_rx=n_rx, n_tx=max(n_virtual // n_rx, 1))
-    tlvs = frozenset(t for t in (ti_format.TLV_RANGE_PROFILE, ti_format.TLV_AZIMUTH_STATIC_HEATMAP)
-                     if packet.tlv(t))
+    tlvs = frozenset(
+        t
+        for t in (ti_format.TLV_RANGE_PROFILE, ti_format.TLV_AZIMUTH_STATIC_HEATMAP)
+        if packet.tlv(t)
+    )
     period_ms = 1e3 * frame_period_s if frame_period_s else 100.0
-    return ti_format.CfgInfo(config=config, n_adc_samples=n_bins, n_range_bins=n_bins,
-                             n_doppler_bins=config.n_chirps, n_virtual_azimuth=n_virtual,
-                             n_tx_elevation=0, tlvs=tlvs, frame_period_ms=period_ms,
-                             sdk3=float(sdk) >= 3)
+    return ti_format.CfgInfo(
+        config=config,
+        n_adc_samples=n_bins,
+        n_range_bins=n_bins,
+        n_doppler_bins=config.n_chirps,
+        n_virtual_azimuth=n_virtual,
+        n_tx_elevation=0,
+        tlvs=tlvs,
+        frame_period_ms=period_ms,
+        sdk3=float(sdk) >= 3,
+    )
 
 
 def _sdk_option(text):
@@ -130,8 +142,9 @@ class _TiStream(RadarSource):
     def _setup_format(self, opts: dict, lines: list[str] | None) -> None:
         device = opts.get("device", "xwr18xx")
         if device not in ti_format.DEVICES:
-            raise SourceError(f"{self.kind}: unknown device {device!r}; known: "
-                              f"{', '.join(ti_format.DEVICES)}")
+            raise SourceError(
+                f"{self.kind}: unknown device {device!r}; known: {', '.join(ti_format.DEVICES)}"
+            )
         self.device = device
         self.sdk_option = opts.get("sdk")
         self.sdk = self.sdk_option or ti_format.DEVICES[device].default_sdk
@@ -184,9 +197,15 @@ class _TiStream(RadarSource):
                 self.config = self.info.config
             t_sample = self._stamp(packet, now)
             try:
-                frame = ti_format.packet_to_frame(packet, self.info, self.device, self.sdk,
-                                                  radar_id=self.radar_id, t_sample_ns=t_sample,
-                                                  t_publish_ns=max(now, t_sample))
+                frame = ti_format.packet_to_frame(
+                    packet,
+                    self.info,
+                    self.device,
+                    self.sdk,
+                    radar_id=self.radar_id,
+                    t_sample_ns=t_sample,
+                    t_publish_ns=max(now, t_sample),
+                )
             except ti_format.TiFormatError as exc:  # the stream does not match the cfg
                 self._status.bad_frames += 1
                 self._status.last_error = str(exc)
@@ -196,10 +215,15 @@ class _TiStream(RadarSource):
                 if self.queue_frames is not None and len(self._pending) > self.queue_frames:
                     self._pending.popleft()  # the reader fell behind: the newest frames win
                     self._status.shed_frames += 1
-                    if self._status.shed_frames in (1, 10, 100) or \
-                            self._status.shed_frames % 1000 == 0:
-                        log.warning("%s: reader behind the radar, %d frame(s) shed so far",
-                                    self.kind, self._status.shed_frames)
+                    if (
+                        self._status.shed_frames in (1, 10, 100)
+                        or self._status.shed_frames % 1000 == 0
+                    ):
+                        log.warning(
+                            "%s: reader behind the radar, %d frame(s) shed so far",
+                            self.kind,
+                            self._status.shed_frames,
+                        )
         self._counters()
 
 
@@ -231,8 +255,9 @@ class TiCaptureSource(_TiStream):
     def _open(self) -> None:
         if len(self.spec.args) != 1:
             raise SourceError("ti-capture: expected one file (ti-capture:FILE)")
-        opts = take_options(self.spec, {**self.OPTIONS, "chunk": int, "speed": float},
-                            {"chunk": 4096, "speed": 1.0})
+        opts = take_options(
+            self.spec, {**self.OPTIONS, "chunk": int, "speed": float}, {"chunk": 4096, "speed": 1.0}
+        )
         if opts["speed"] < 0:
             raise SourceError(f"ti-capture: speed must be >= 0, got {opts['speed']:g}")
         lines = read_cfg_file(opts["cfg"]) if "cfg" in opts else None
@@ -272,13 +297,15 @@ class TiCaptureSource(_TiStream):
         if not n_packets:
             raise SourceError(
                 f"ti-capture: {path}: no TI packet in the file (device={self.device}: "
-                f"{ti_format.DEVICES[self.device].header_bytes}-byte headers; is device= right?)")
+                f"{ti_format.DEVICES[self.device].header_bytes}-byte headers; is device= right?)"
+            )
         if not with_profile:
             tlvs = ", ".join(str(t) for t in sorted(kinds)) or "none"
             raise SourceError(
                 f"ti-capture: {path}: {n_packets} packets and no range profile (TLV 2; TLVs "
                 f"present: {tlvs}): the radar was configured without it; set logMagRange to 1 "
-                "in the cfg's guiMonitor line (e.g. guiMonitor -1 1 1 0 0 0 1)")
+                "in the cfg's guiMonitor line (e.g. guiMonitor -1 1 1 0 0 0 1)"
+            )
         if not self._sdk_known:
             try:
                 self.sdk = ti_format.sdk_of_version(packets[0].version)
@@ -372,11 +399,31 @@ class TiUartSource(_TiStream):
             raise SourceError("ti-uart: expected two ports, ti-uart:CLI_PORT,DATA_PORT")
         opts = take_options(
             self.spec,
-            {**self.OPTIONS, "baud": int, "cli_baud": int, "samples": int, "chirps": int,
-             "rx": int, "tx": int, "period_ms": float, "retry_s": float, "cli_timeout_s": float,
-             "configure": bool},
-            {"baud": 921600, "cli_baud": 115200, "samples": 256, "chirps": 32, "rx": 4, "tx": 1,
-             "period_ms": 100.0, "retry_s": 0.5, "cli_timeout_s": 2.0, "configure": True},
+            {
+                **self.OPTIONS,
+                "baud": int,
+                "cli_baud": int,
+                "samples": int,
+                "chirps": int,
+                "rx": int,
+                "tx": int,
+                "period_ms": float,
+                "retry_s": float,
+                "cli_timeout_s": float,
+                "configure": bool,
+            },
+            {
+                "baud": 921600,
+                "cli_baud": 115200,
+                "samples": 256,
+                "chirps": 32,
+                "rx": 4,
+                "tx": 1,
+                "period_ms": 100.0,
+                "retry_s": 0.5,
+                "cli_timeout_s": 2.0,
+                "configure": True,
+            },
         )
         self._opts = opts
         if "cfg" in opts:
@@ -384,12 +431,15 @@ class TiUartSource(_TiStream):
         else:
             device = opts.get("device", "xwr18xx")
             if device not in ti_format.DEVICES:
-                raise SourceError(f"ti-uart: unknown device {device!r}; known: "
-                                  f"{', '.join(ti_format.DEVICES)}")
-            cfg = RadarConfig(n_samples=opts["samples"], n_chirps=opts["chirps"],
-                              n_rx=opts["rx"], n_tx=opts["tx"])
-            lines = ti_format.make_cfg(cfg, device, frame_period_ms=opts["period_ms"],
-                                       sdk=opts.get("sdk"))
+                raise SourceError(
+                    f"ti-uart: unknown device {device!r}; known: {', '.join(ti_format.DEVICES)}"
+                )
+            cfg = RadarConfig(
+                n_samples=opts["samples"], n_chirps=opts["chirps"], n_rx=opts["rx"], n_tx=opts["tx"]
+            )
+            lines = ti_format.make_cfg(
+                cfg, device, frame_period_ms=opts["period_ms"], sdk=opts.get("sdk")
+            )
         self.cfg_lines = lines
         self._setup_format(opts, lines)
         self._cli = self._data = None
@@ -400,10 +450,12 @@ class TiUartSource(_TiStream):
         cli_name, data_name = self.spec.args
         try:
             if self._opts["configure"]:
-                self._cli = self._serial.Serial(cli_name, self._opts["cli_baud"], timeout=0.05,
-                                                exclusive=True)
-            self._data = self._serial.Serial(data_name, self._opts["baud"], timeout=0,
-                                             exclusive=True)
+                self._cli = self._serial.Serial(
+                    cli_name, self._opts["cli_baud"], timeout=0.05, exclusive=True
+                )
+            self._data = self._serial.Serial(
+                data_name, self._opts["baud"], timeout=0, exclusive=True
+            )
             if self._cli is not None:
                 send_config(self._cli, self.cfg_lines, self._opts["cli_timeout_s"])
         except (self._serial.SerialException, OSError) as exc:

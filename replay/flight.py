@@ -22,7 +22,9 @@ from avoid.errors import InputError
 from replay.reader import LogError, open_logs
 
 __all__ = [
-    "Flight", "RadarTrack", "read_flight",
+    "Flight",
+    "RadarTrack",
+    "read_flight",
 ]
 
 PROGRESS_MIN_MESSAGES = 20_000  # a shorter read shows no progress line (about 2 min of flight)
@@ -100,8 +102,12 @@ class _SeqTracker:
         self.last = sequence
 
     def as_dict(self) -> dict:
-        return {"messages": self.messages, "gaps": self.gaps, "missing": self.missing,
-                "backwards": self.backwards}
+        return {
+            "messages": self.messages,
+            "gaps": self.gaps,
+            "missing": self.missing,
+            "backwards": self.backwards,
+        }
 
 
 def _mavlink_parser():
@@ -144,16 +150,24 @@ def _read(logs, progress) -> Flight:
     ends = [lg.end_ns for lg in logs if lg.counts and sum(lg.counts.values())]
     if "RadarFrame" not in topics.values():
         have = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "none"
-        raise LogError(f"{logs[0].path}: no RadarFrame channel, which avoid review needs "
-                       f"(channels: {have})")
+        raise LogError(
+            f"{logs[0].path}: no RadarFrame channel, which avoid review needs (channels: {have})"
+        )
     start_ns = min(starts) if starts else 0
     end_ns = max(ends) if ends else 0
     metadata: dict = {}
     for lg in logs:
         for name, md in lg.metadata.items():
             metadata.setdefault(name, dict(md))
-    flight = Flight(paths=[lg.path for lg in logs], start_ns=start_ns, end_ns=end_ns,
-                    metadata=metadata, topics=topics, radars={}, seq_gaps={})
+    flight = Flight(
+        paths=[lg.path for lg in logs],
+        start_ns=start_ns,
+        end_ns=end_ns,
+        metadata=metadata,
+        topics=topics,
+        radars={},
+        seq_gaps={},
+    )
     trackers: dict[str, _SeqTracker] = {}
     total = sum(sum(lg.counts.values()) for lg in logs)
     mav = None
@@ -168,8 +182,11 @@ def _read(logs, progress) -> Flight:
     for lg in logs:
         for m in lg.messages():
             done += 1
-            if progress is not None and total >= PROGRESS_MIN_MESSAGES and (
-                    done % 2000 == 0 or done == total):
+            if (
+                progress is not None
+                and total >= PROGRESS_MIN_MESSAGES
+                and (done % 2000 == 0 or done == total)
+            ):
                 progress(done, total)
             if m.topic.startswith("foxglove/"):
                 continue
@@ -185,8 +202,9 @@ def _read(logs, progress) -> Flight:
                 try:
                     pb.ParseFromString(m.payload)
                 except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
-                    raise LogError(f"{lg.path}: {m.topic}: a RadarFrame payload does not "
-                                   f"parse") from None
+                    raise LogError(
+                        f"{lg.path}: {m.topic}: a RadarFrame payload does not parse"
+                    ) from None
                 rid = pb.radar_id or _topic_radar(m.topic)
                 tr = radar(rid)
                 tr.seq.append(int(pb.seq))
@@ -221,8 +239,11 @@ def _read(logs, progress) -> Flight:
                 flight.map_t_s.append(t_s)
                 flight.map_seq.append(int(d.seq))
                 flight.maps.append(np.asarray(d.distances_m, np.float64))
-                flight.map_layout = (d.increment_rad or 2 * math.pi / max(len(d.distances_m), 1),
-                                     d.angle_offset_rad, d.max_range_m)
+                flight.map_layout = (
+                    d.increment_rad or 2 * math.pi / max(len(d.distances_m), 1),
+                    d.angle_offset_rad,
+                    d.max_range_m,
+                )
             elif mt == "MavlinkTx":
                 d = _decode(m, lg)
                 name = d.msg_name or "?"
@@ -234,10 +255,12 @@ def _read(logs, progress) -> Flight:
                         mav = _mavlink_parser()
                     try:
                         pkt = mav.decode(bytearray(d.packet))
-                        text = pkt.text if isinstance(pkt.text, str) else \
-                            bytes(pkt.text).decode("ascii", "replace")
-                        flight.statustext.append((t_s, int(pkt.severity),
-                                                  text.rstrip("\0")))
+                        text = (
+                            pkt.text
+                            if isinstance(pkt.text, str)
+                            else bytes(pkt.text).decode("ascii", "replace")
+                        )
+                        flight.statustext.append((t_s, int(pkt.severity), text.rstrip("\0")))
                     except Exception:  # noqa: BLE001 (pymavlink's MAVError, struct errors on garbage)
                         flight.mavlink_undecodable += 1
             elif mt == "VehicleState":
@@ -246,8 +269,7 @@ def _read(logs, progress) -> Flight:
                 d = _decode(m, lg)
                 flight.status_lines.append((t_s, d.level, d.text))
     if not any(tr.seq for tr in flight.radars.values()):
-        raise LogError(f"{logs[0].path}: the RadarFrame channel holds no frame: nothing to "
-                       f"review")
+        raise LogError(f"{logs[0].path}: the RadarFrame channel holds no frame: nothing to review")
     flight.seq_gaps = {t: tr.as_dict() for t, tr in trackers.items() if tr.nonzero}
     return flight
 

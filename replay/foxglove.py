@@ -55,10 +55,26 @@ from avoid.frames import Detections, Mount, ObstacleMap, RadarConfig
 from avoid.sectors import rotation_rpy
 
 __all__ = [
-    "SCHEMAS", "ENCODING", "TOPIC_SCAN", "TOPIC_TF", "TOPIC_LOG", "scene_topic",
-    "FRAME_BASE_LINK", "FRAME_BODY_FRD", "radar_frame", "SCENE_LIFETIME_S", "SPHERE_SIZE_M",
-    "INTENSITY_OBSTACLE", "INTENSITY_FREE", "INTENSITY_UNKNOWN", "timestamp",
-    "quaternion_from_matrix", "frame_transforms", "laser_scan", "scene_update", "log_record",
+    "SCHEMAS",
+    "ENCODING",
+    "TOPIC_SCAN",
+    "TOPIC_TF",
+    "TOPIC_LOG",
+    "scene_topic",
+    "FRAME_BASE_LINK",
+    "FRAME_BODY_FRD",
+    "radar_frame",
+    "SCENE_LIFETIME_S",
+    "SPHERE_SIZE_M",
+    "INTENSITY_OBSTACLE",
+    "INTENSITY_FREE",
+    "INTENSITY_UNKNOWN",
+    "timestamp",
+    "quaternion_from_matrix",
+    "frame_transforms",
+    "laser_scan",
+    "scene_update",
+    "log_record",
 ]
 
 #: Message type name -> serialized ``FileDescriptorSet`` (with its dependencies, e.g.
@@ -92,10 +108,22 @@ _COLOUR_NO_AZIMUTH = Color(r=0.2, g=0.6, b=1.0, a=0.9)
 _COLOUR_TEXT = Color(r=1.0, g=1.0, b=1.0, a=1.0)
 _TEXT_FONT_PX = 14.0
 _TEXT_LIFT_M = 0.2  # text above its sphere (-z in the FRD radar frame)
-_LEVELS = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "warn": Log.WARNING,
-           "error": Log.ERROR, "fatal": Log.FATAL, "critical": Log.FATAL}
-_PY_LEVELS = ((logging.CRITICAL, Log.FATAL), (logging.ERROR, Log.ERROR),
-              (logging.WARNING, Log.WARNING), (logging.INFO, Log.INFO), (1, Log.DEBUG))
+_LEVELS = {
+    "debug": Log.DEBUG,
+    "info": Log.INFO,
+    "warning": Log.WARNING,
+    "warn": Log.WARNING,
+    "error": Log.ERROR,
+    "fatal": Log.FATAL,
+    "critical": Log.FATAL,
+}
+_PY_LEVELS = (
+    (logging.CRITICAL, Log.FATAL),
+    (logging.ERROR, Log.ERROR),
+    (logging.WARNING, Log.WARNING),
+    (logging.INFO, Log.INFO),
+    (1, Log.DEBUG),
+)
 
 
 def scene_topic(radar_id: str) -> str:
@@ -202,24 +230,36 @@ def frame_transforms(radar_configs: dict[str, RadarConfig], t_ns: int) -> list[b
         in the dict's order; publish each on ``TOPIC_TF``.
     """
     if not isinstance(radar_configs, dict):
-        raise InputError(f"radar_configs must be a dict of radar id to RadarConfig, got "
-                         f"{type(radar_configs).__name__}")
+        raise InputError(
+            f"radar_configs must be a dict of radar id to RadarConfig, got "
+            f"{type(radar_configs).__name__}"
+        )
     stamp = _stamp(t_ns)
-    out = [_transform(stamp, FRAME_BASE_LINK, FRAME_BODY_FRD, (0.0, 0.0, 0.0),
-                      _BASE_LINK_TO_BODY_FRD)]
+    out = [
+        _transform(stamp, FRAME_BASE_LINK, FRAME_BODY_FRD, (0.0, 0.0, 0.0), _BASE_LINK_TO_BODY_FRD)
+    ]
     for radar_id, config in radar_configs.items():
         if not isinstance(config, RadarConfig):
-            raise InputError(f"radar_configs[{radar_id!r}] must be a RadarConfig, got "
-                             f"{type(config).__name__}")
+            raise InputError(
+                f"radar_configs[{radar_id!r}] must be a RadarConfig, got {type(config).__name__}"
+            )
         if radar_id != config.radar_id:
-            raise InputError(f"radar_configs key {radar_id!r} differs from its radar_id "
-                             f"{config.radar_id!r}")
+            raise InputError(
+                f"radar_configs key {radar_id!r} differs from its radar_id {config.radar_id!r}"
+            )
         mount = config.mount
         if not isinstance(mount, Mount):
             raise InputError(f"radar {radar_id!r}: mount must be a Mount")
         q = quaternion_from_matrix(rotation_rpy(mount.roll_rad, mount.pitch_rad, mount.yaw_rad))
-        out.append(_transform(stamp, FRAME_BODY_FRD, radar_frame(radar_id),
-                              _position(mount.position_m, f"radar {radar_id!r} position_m"), q))
+        out.append(
+            _transform(
+                stamp,
+                FRAME_BODY_FRD,
+                radar_frame(radar_id),
+                _position(mount.position_m, f"radar {radar_id!r} position_m"),
+                q,
+            )
+        )
     return out
 
 
@@ -253,17 +293,25 @@ def laser_scan(obstacle_map: ObstacleMap) -> bytes:
         raise InputError(f"distances_m must be a non-empty 1-D array, got shape {d.shape}")
     if np.any(d < 0):  # nan compares False; -inf is caught
         raise InputError("distances_m must be >= 0, inf (free) or nan (not seen)")
-    inc, offset = _finite(obstacle_map.increment_rad, "increment_rad"), _finite(
-        obstacle_map.angle_offset_rad, "angle_offset_rad")
+    inc, offset = (
+        _finite(obstacle_map.increment_rad, "increment_rad"),
+        _finite(obstacle_map.angle_offset_rad, "angle_offset_rad"),
+    )
     if inc <= 0:
         raise InputError(f"increment_rad must be > 0, got {inc}")
     obstacle = np.isfinite(d)
-    intensity = np.where(obstacle, INTENSITY_OBSTACLE,
-                         np.where(np.isnan(d), INTENSITY_UNKNOWN, INTENSITY_FREE))
-    msg = LaserScan(timestamp=_stamp(obstacle_map.t_sample_ns), frame_id=FRAME_BODY_FRD,
-                    pose=_pose((0.0, 0.0, 0.0)), start_angle=offset,
-                    end_angle=offset + inc * (d.size - 1),
-                    ranges=np.where(obstacle, d, np.nan).tolist(), intensities=intensity.tolist())
+    intensity = np.where(
+        obstacle, INTENSITY_OBSTACLE, np.where(np.isnan(d), INTENSITY_UNKNOWN, INTENSITY_FREE)
+    )
+    msg = LaserScan(
+        timestamp=_stamp(obstacle_map.t_sample_ns),
+        frame_id=FRAME_BODY_FRD,
+        pose=_pose((0.0, 0.0, 0.0)),
+        start_angle=offset,
+        end_angle=offset + inc * (d.size - 1),
+        ranges=np.where(obstacle, d, np.nan).tolist(),
+        intensities=intensity.tolist(),
+    )
     return msg.SerializeToString()
 
 
@@ -299,21 +347,30 @@ def scene_update(detections: Detections, config: RadarConfig, max_labels: int = 
     if not isinstance(config, RadarConfig):
         raise InputError(f"expected a RadarConfig, got {type(config).__name__}")
     if detections.radar_id != config.radar_id:
-        raise InputError(f"detections of radar {detections.radar_id!r} with the config of "
-                         f"{config.radar_id!r}")
+        raise InputError(
+            f"detections of radar {detections.radar_id!r} with the config of {config.radar_id!r}"
+        )
     entity = SceneEntity(
-        timestamp=_stamp(detections.t_sample_ns), frame_id=radar_frame(config.radar_id),
+        timestamp=_stamp(detections.t_sample_ns),
+        frame_id=radar_frame(config.radar_id),
         id=f"detections/{config.radar_id}",
-        lifetime=Duration(seconds=_LIFETIME[0], nanos=_LIFETIME[1]), frame_locked=True,
-        metadata=[KeyValuePair(key="detector", value=str(detections.detector)),
-                  KeyValuePair(key="seq", value=str(detections.seq))])
-    by_range = sorted(range(len(detections.detections)),
-                      key=lambda j: detections.detections[j].range_m)
-    labelled = set(by_range[:max(int(max_labels), 0)])
+        lifetime=Duration(seconds=_LIFETIME[0], nanos=_LIFETIME[1]),
+        frame_locked=True,
+        metadata=[
+            KeyValuePair(key="detector", value=str(detections.detector)),
+            KeyValuePair(key="seq", value=str(detections.seq)),
+        ],
+    )
+    by_range = sorted(
+        range(len(detections.detections)), key=lambda j: detections.detections[j].range_m
+    )
+    labelled = set(by_range[: max(int(max_labels), 0)])
     for i, det in enumerate(detections.detections):
         r, az = _finite(det.range_m, f"detection {i} range_m"), float(det.azimuth_rad)
-        score, power = _finite(det.score, f"detection {i} score"), _finite(
-            det.power, f"detection {i} power")
+        score, power = (
+            _finite(det.score, f"detection {i} score"),
+            _finite(det.power, f"detection {i} power"),
+        )
         if r < 0:
             raise InputError(f"detection {i} range_m must be >= 0, got {r}")
         if math.isinf(az):
@@ -322,19 +379,30 @@ def scene_update(detections: Detections, config: RadarConfig, max_labels: int = 
             xyz, colour = (r, 0.0, 0.0), _COLOUR_NO_AZIMUTH
         else:
             p = min(max(power, 0.0), 1.0)
-            xyz, colour = (r * math.cos(az), r * math.sin(az), 0.0), Color(r=1.0, g=1.0 - p,
-                                                                           b=0.0, a=0.9)
-        entity.spheres.add(pose=_pose(xyz), color=colour,
-                           size=Vector3(x=SPHERE_SIZE_M, y=SPHERE_SIZE_M, z=SPHERE_SIZE_M))
+            xyz, colour = (
+                (r * math.cos(az), r * math.sin(az), 0.0),
+                Color(r=1.0, g=1.0 - p, b=0.0, a=0.9),
+            )
+        entity.spheres.add(
+            pose=_pose(xyz),
+            color=colour,
+            size=Vector3(x=SPHERE_SIZE_M, y=SPHERE_SIZE_M, z=SPHERE_SIZE_M),
+        )
         if i in labelled:
-            entity.texts.add(pose=_pose((xyz[0], xyz[1], -_TEXT_LIFT_M)), billboard=True,
-                             font_size=_TEXT_FONT_PX, scale_invariant=True, color=_COLOUR_TEXT,
-                             text=f"{r:.2f} m, score {score:.3g}")
+            entity.texts.add(
+                pose=_pose((xyz[0], xyz[1], -_TEXT_LIFT_M)),
+                billboard=True,
+                font_size=_TEXT_FONT_PX,
+                scale_invariant=True,
+                color=_COLOUR_TEXT,
+                text=f"{r:.2f} m, score {score:.3g}",
+            )
     return SceneUpdate(entities=[entity]).SerializeToString()
 
 
-def log_record(t_ns: int, level: str | int, message: str, name: str, file: str = "",
-               line: int = 0) -> bytes:
+def log_record(
+    t_ns: int, level: str | int, message: str, name: str, file: str = "", line: int = 0
+) -> bytes:
     """A log line as a ``foxglove.Log`` for Foxglove's Log panel.
 
     Parameters
@@ -363,8 +431,14 @@ def log_record(t_ns: int, level: str | int, message: str, name: str, file: str =
             raise InputError(f"{label} must be a str, got {type(value).__name__}")
     if isinstance(line, bool) or not isinstance(line, numbers.Integral) or not 0 <= line < 2**32:
         raise InputError(f"line must be an integer in [0, 2**32), got {line!r}")
-    return Log(timestamp=_stamp(t_ns), level=_level(level), message=message, name=name,
-               file=file, line=int(line)).SerializeToString()
+    return Log(
+        timestamp=_stamp(t_ns),
+        level=_level(level),
+        message=message,
+        name=name,
+        file=file,
+        line=int(line),
+    ).SerializeToString()
 
 
 def _level(level) -> int:
@@ -405,7 +479,10 @@ def _pose(xyz) -> Pose:
 
 
 def _transform(stamp, parent: str, child: str, xyz, q) -> bytes:
-    return FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
-                          translation=Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
-                          rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
-                          ).SerializeToString()
+    return FrameTransform(
+        timestamp=stamp,
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
+        rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+    ).SerializeToString()

@@ -46,8 +46,10 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
             for m in log.messages(require_topics(log, "RadarFrame", "avoid locate")[:1]):
                 frame = m.decode()
                 if frame.bins is None:
-                    raise InputError(f"{path}: frames without per-antenna bins (log.bins = "
-                                     "false?): nothing to locate from")
+                    raise InputError(
+                        f"{path}: frames without per-antenna bins (log.bins = "
+                        "false?): nothing to locate from"
+                    )
                 rows.append(frame.bins[0])
                 config = frame.config
     if not rows:
@@ -55,8 +57,17 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
     return np.stack(rows), config, None
 
 
-def locate(bins: np.ndarray, plan, config, *, method: str = "mpf", pfa: float = 1e-3,
-           block: int = 8, n_peaks: int = 3, progress=None):
+def locate(
+    bins: np.ndarray,
+    plan,
+    config,
+    *,
+    method: str = "mpf",
+    pfa: float = 1e-3,
+    block: int = 8,
+    n_peaks: int = 3,
+    progress=None,
+):
     """Localisations of every frame: a list of `avoid.multipath.localize.Localization`."""
     from avoid.multipath.detect import (
         build_bases,
@@ -76,8 +87,10 @@ def locate(bins: np.ndarray, plan, config, *, method: str = "mpf", pfa: float = 
         raise InputError(f"bins must be [frames, range bins], got shape {z.shape}")
     model = RangeModel(z.shape[1], float(config.range_resolution_m), window="hann")
     table = trace_grid(plan)
-    bases = build_bases(resolve_paths(table, model, max_columns=plan.n_columns),
-                        memory_budget_mb=plan.memory_budget_mb)
+    bases = build_bases(
+        resolve_paths(table, model, max_columns=plan.n_columns),
+        memory_budget_mb=plan.memory_budget_mb,
+    )
     if block > 1:
         z = zero_doppler_reject(z, block=block)
     statistic = mpf_statistic if method == "mpf" else slc_statistic
@@ -119,8 +132,9 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     import matplotlib.pyplot as plt
 
     if frame is None:  # the frame of the clearest detection
-        ratios = [lc.best.t_level / lc.best.threshold if lc.best is not None else -1.0
-                  for lc in locs]
+        ratios = [
+            lc.best.t_level / lc.best.threshold if lc.best is not None else -1.0 for lc in locs
+        ]
         frame = int(np.argmax(ratios))
     i = frame
     loc = locs[i]
@@ -128,8 +142,14 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     ax.set_facecolor("0.85")
     x0, y0 = plan.area_min_m
     x1, y1 = plan.area_max_m
-    im = ax.imshow(np.maximum(loc.ambiguity_db, -20), origin="lower", extent=(x0, x1, y0, y1),
-                   cmap="viridis", vmin=-20, vmax=0)
+    im = ax.imshow(
+        np.maximum(loc.ambiguity_db, -20),
+        origin="lower",
+        extent=(x0, x1, y0, y1),
+        cmap="viridis",
+        vmin=-20,
+        vmax=0,
+    )
     fig.colorbar(im, ax=ax, label="T level [dB re its max]")
     for w in plan.walls:
         ax.plot([w.start_m[0], w.end_m[0]], [w.start_m[1], w.end_m[1]], "k-", lw=2)
@@ -137,8 +157,16 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     if loc.best is not None:
         ax.plot(loc.best.x_m, loc.best.y_m, "mx", ms=12, mew=2, label="estimate")
     if truth and truth[i]:
-        ax.plot([t["x_m"] for t in truth[i]], [t["y_m"] for t in truth[i]], "o", mfc="none",
-                mec="r", ms=12, mew=2, label="truth")
+        ax.plot(
+            [t["x_m"] for t in truth[i]],
+            [t["y_m"] for t in truth[i]],
+            "o",
+            mfc="none",
+            mec="r",
+            ms=12,
+            mew=2,
+            label="truth",
+        )
     ends = np.array([p for w in plan.walls for p in (w.start_m, w.end_m)] + [plan.radar_xy_m])
     ax.set_xlim(min(x0, ends[:, 0].min()) - 0.5, max(x1, ends[:, 0].max()) + 0.5)
     ax.set_ylim(min(y0, ends[:, 1].min()) - 0.5, max(y1, ends[:, 1].max()) + 0.5)
@@ -160,32 +188,49 @@ def run_cli(args) -> int:
     bins, config, truth = frames_of(args)
     config = config or RadarConfig()
     if bins.shape[1] != int(config.n_samples):
-        raise InputError(f"frames of {bins.shape[1]} bins, but the radar config has "
-                         f"{config.n_samples} samples")
+        raise InputError(
+            f"frames of {bins.shape[1]} bins, but the radar config has {config.n_samples} samples"
+        )
     progress = tty_progress("locate: frames")
-    locs = locate(bins, plan, config, method=args.method, pfa=args.pfa, block=args.block,
-                  n_peaks=args.peaks, progress=progress)
+    locs = locate(
+        bins,
+        plan,
+        config,
+        method=args.method,
+        pfa=args.pfa,
+        block=args.block,
+        n_peaks=args.peaks,
+        progress=progress,
+    )
     if progress is not None:
         progress.finish()
     doc = {"method": args.method, "frames": []}
     for i, loc in enumerate(locs):
-        dets = [{"x_m": p.x_m, "y_m": p.y_m, "t_level": p.t_level, "threshold": p.threshold}
-                for p in loc.peaks]
+        dets = [
+            {"x_m": p.x_m, "y_m": p.y_m, "t_level": p.t_level, "threshold": p.threshold}
+            for p in loc.peaks
+        ]
         doc["frames"].append({"frame": i, "detections": dets})
     shown = min(len(locs), 10)
     for entry in doc["frames"][:shown]:
         best = entry["detections"][:1]
-        text = (f"({best[0]['x_m']:.2f}, {best[0]['y_m']:.2f}) m, T/threshold "
-                f"{best[0]['t_level'] / best[0]['threshold']:.2f}" if best else "no cell")
+        text = (
+            f"({best[0]['x_m']:.2f}, {best[0]['y_m']:.2f}) m, T/threshold "
+            f"{best[0]['t_level'] / best[0]['threshold']:.2f}"
+            if best
+            else "no cell"
+        )
         print(f"frame {entry['frame']}: {text}")
     if len(locs) > shown:
         print(f"... {len(locs) - shown} more frames (--json OUT has them all)")
     err = errors_m(locs, truth, plan)
     if np.isfinite(err).any():
         ok = err[np.isfinite(err)]
-        print(f"error to the truth: median {np.median(ok):.2f} m, {np.mean(ok <= 0.75):.0%} "
-              f"of {ok.size} frames within 0.75 m (frames whose target is in the area with a "
-              f"traced path; {len(locs) - ok.size} others)")
+        print(
+            f"error to the truth: median {np.median(ok):.2f} m, {np.mean(ok <= 0.75):.0%} "
+            f"of {ok.size} frames within 0.75 m (frames whose target is in the area with a "
+            f"traced path; {len(locs) - ok.size} others)"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if args.plot:

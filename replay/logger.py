@@ -121,17 +121,32 @@ class McapLogger:
     when it interrupts a `write`, the file is finished as soon as that write returns.
     """
 
-    def __init__(self, directory, *, prefix: str = "avoid", chunk_size: int = 128 * 1024,
-                 flush_interval_s: float = 1.0, rotate_bytes: int = 256 << 20,
-                 rotate_s: float = 3600.0, metadata: dict[str, str] | None = None,
-                 attachments: list[tuple[str, str, bytes]] | None = None,
-                 clock: Callable[[], int] = time.time_ns, max_total_bytes: int | None = None,
-                 fsync: bool = True, retry_s: float = 10.0, file_name: str | None = None):
+    def __init__(
+        self,
+        directory,
+        *,
+        prefix: str = "avoid",
+        chunk_size: int = 128 * 1024,
+        flush_interval_s: float = 1.0,
+        rotate_bytes: int = 256 << 20,
+        rotate_s: float = 3600.0,
+        metadata: dict[str, str] | None = None,
+        attachments: list[tuple[str, str, bytes]] | None = None,
+        clock: Callable[[], int] = time.time_ns,
+        max_total_bytes: int | None = None,
+        fsync: bool = True,
+        retry_s: float = 10.0,
+        file_name: str | None = None,
+    ):
         if not re.fullmatch(r"[A-Za-z0-9_.]+", prefix):
             raise InputError(f"MCAP file prefix must be letters, digits, '_' or '.': {prefix!r}")
-        for name, value in (("chunk_size", chunk_size), ("rotate_bytes", rotate_bytes),
-                            ("flush_interval_s", flush_interval_s), ("rotate_s", rotate_s),
-                            ("retry_s", retry_s)):
+        for name, value in (
+            ("chunk_size", chunk_size),
+            ("rotate_bytes", rotate_bytes),
+            ("flush_interval_s", flush_interval_s),
+            ("rotate_s", rotate_s),
+            ("retry_s", retry_s),
+        ):
             if not value > 0:
                 raise InputError(f"{name} must be > 0, got {value}")
         if max_total_bytes is not None and not max_total_bytes > 0:
@@ -145,8 +160,10 @@ class McapLogger:
         self.retry_ns = int(retry_s * 1e9)
         self.max_total_bytes = max_total_bytes
         self.fsync = bool(fsync)
-        self.metadata = {"version": avoid.__version__, **{str(k): str(v)
-                                                         for k, v in (metadata or {}).items()}}
+        self.metadata = {
+            "version": avoid.__version__,
+            **{str(k): str(v) for k, v in (metadata or {}).items()},
+        }
         self.attachments = [(str(n), str(m), bytes(d)) for n, m, d in (attachments or [])]
         self.clock = clock
         self._name_re = re.compile(re.escape(prefix) + r"-\d{8}T\d{6}Z-(\d+)\.mcap")
@@ -183,13 +200,22 @@ class McapLogger:
             self._open()
         except OSError as exc:
             self._abandon()
-            raise InputError(f"cannot write MCAP files in {self.directory}: "
-                             f"{exc.strerror or exc}") from None
+            raise InputError(
+                f"cannot write MCAP files in {self.directory}: {exc.strerror or exc}"
+            ) from None
 
     # ------------------------------------------------------------------ public API
 
-    def write(self, key: str, message_type: str, payload: bytes, *, log_time_ns: int,
-              publish_time_ns: int, sequence: int = 0) -> None:
+    def write(
+        self,
+        key: str,
+        message_type: str,
+        payload: bytes,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int,
+        sequence: int = 0,
+    ) -> None:
         """Log one message; its payload bytes go into the file untouched.
 
         Parameters
@@ -215,8 +241,7 @@ class McapLogger:
             and a new file is tried later (see ``retry_s``).
         """
         if self._types.get(key, message_type) != message_type:
-            raise InputError(f"key {key!r} is logged as {self._types[key]}, "
-                             f"not {message_type}")
+            raise InputError(f"key {key!r} is logged as {self._types[key]}, not {message_type}")
         if message_type not in wire.PROTO and message_type not in foxglove.SCHEMAS:
             raise InputError(f"unknown message type {message_type!r}")
         if self._closed:
@@ -230,10 +255,14 @@ class McapLogger:
                 if now_ns < self._next_open_ns or not self._try_open():
                     self.dropped_messages += 1
                     return
-            elif (now_ns - self._opened_ns >= self.rotate_ns
-                  or self._file.tell() >= self.rotate_bytes
-                  or (self.max_total_bytes is not None
-                      and self._file.tell() >= self.max_total_bytes - self.chunk_size)):
+            elif (
+                now_ns - self._opened_ns >= self.rotate_ns
+                or self._file.tell() >= self.rotate_bytes
+                or (
+                    self.max_total_bytes is not None
+                    and self._file.tell() >= self.max_total_bytes - self.chunk_size
+                )
+            ):
                 self._rotate()
                 if self._writer is None:
                     self.dropped_messages += 1
@@ -242,13 +271,19 @@ class McapLogger:
                 channel_id = self._channels.get(key)
                 if channel_id is None:
                     channel_id = self._register(key, message_type)
-                self._writer.add_message(channel_id, log_time=int(log_time_ns), data=payload,
-                                         publish_time=int(publish_time_ns),
-                                         sequence=int(sequence) & 0xFFFFFFFF)
+                self._writer.add_message(
+                    channel_id,
+                    log_time=int(log_time_ns),
+                    data=payload,
+                    publish_time=int(publish_time_ns),
+                    sequence=int(sequence) & 0xFFFFFFFF,
+                )
                 if now_ns - self._last_flush_ns >= self.flush_interval_ns:
                     self._flush(now_ns)
-                if self.max_total_bytes is not None and \
-                        self._file.tell() - self._quota_checked_at >= self.chunk_size:
+                if (
+                    self.max_total_bytes is not None
+                    and self._file.tell() - self._quota_checked_at >= self.chunk_size
+                ):
                     # the quota holds within one chunk: counted with the growing file
                     self._quota_checked_at = self._file.tell()
                     self._enforce_quota(self._quota_checked_at)
@@ -303,10 +338,14 @@ class McapLogger:
 
     def counters(self) -> dict:
         """The counters as a plain dict (for status messages and tests)."""
-        return dict(path=str(self.path) if self.path else None, files_written=self.files_written,
-                    write_errors=self.write_errors, dropped_messages=self.dropped_messages,
-                    messages_by_key=dict(self.messages_by_key),
-                    bytes_by_key=dict(self.bytes_by_key))
+        return dict(
+            path=str(self.path) if self.path else None,
+            files_written=self.files_written,
+            write_errors=self.write_errors,
+            dropped_messages=self.dropped_messages,
+            messages_by_key=dict(self.messages_by_key),
+            bytes_by_key=dict(self.bytes_by_key),
+        )
 
     def __enter__(self) -> McapLogger:
         return self
@@ -343,8 +382,9 @@ class McapLogger:
         self._writer.start(profile="", library=f"radar_avoid/{avoid.__version__}")
         self._writer.add_metadata(METADATA_NAME, dict(self.metadata))
         for name, media_type, data in self.attachments:
-            self._writer.add_attachment(create_time=now_ns, log_time=now_ns, name=name,
-                                        media_type=media_type, data=data)
+            self._writer.add_attachment(
+                create_time=now_ns, log_time=now_ns, name=name, media_type=media_type, data=data
+            )
         for key, message_type in self._types.items():  # every known channel, in each file
             self._register(key, message_type)
         self._file.flush()
@@ -416,12 +456,16 @@ class McapLogger:
         now_ns = self.clock()
         self._next_open_ns = now_ns + self.retry_ns
         if self._writer is not None:  # the rotation time of the failing file, if sooner
-            self._next_open_ns = min(self._next_open_ns,
-                                     max(self._opened_ns + self.rotate_ns, now_ns))
+            self._next_open_ns = min(
+                self._next_open_ns, max(self._opened_ns + self.rotate_ns, now_ns)
+            )
         where = self.path or self.directory
-        log.error("MCAP write to %s failed (%s); messages are dropped until a new file opens"
-                  " in %.0f s", where, os.strerror(exc.errno) if exc.errno else exc,
-                  (self._next_open_ns - now_ns) / 1e9)
+        log.error(
+            "MCAP write to %s failed (%s); messages are dropped until a new file opens in %.0f s",
+            where,
+            os.strerror(exc.errno) if exc.errno else exc,
+            (self._next_open_ns - now_ns) / 1e9,
+        )
         self._abandon()
 
     def _abandon(self) -> None:
@@ -490,8 +534,9 @@ class FoxgloveViews:
 
     def _write(self, topic: str, message_type: str, payload: bytes, t_ns: int) -> None:
         self._seq += 1
-        self.logger.write(topic, message_type, payload, log_time_ns=t_ns, publish_time_ns=t_ns,
-                          sequence=self._seq)
+        self.logger.write(
+            topic, message_type, payload, log_time_ns=t_ns, publish_time_ns=t_ns, sequence=self._seq
+        )
 
     def on_message(self, message, log_time_ns: int) -> None:
         """Take one pipeline message (RadarFrame, Detections, ObstacleMap; others ignored)."""
@@ -502,19 +547,23 @@ class FoxgloveViews:
             self.configs[message.radar_id] = message.config
             if new or self._next_tf_ns is None or log_time_ns >= self._next_tf_ns:
                 for payload in foxglove.frame_transforms(self.configs, message.t_sample_ns):
-                    self._write(foxglove.TOPIC_TF, "foxglove.FrameTransform", payload,
-                                log_time_ns)
+                    self._write(foxglove.TOPIC_TF, "foxglove.FrameTransform", payload, log_time_ns)
                 self._next_tf_ns = log_time_ns + self.tf_period_ns
         elif isinstance(message, Detections):
             config = self.configs.get(message.radar_id)
             due = self._next_scene_ns.get(message.radar_id, 0)
             if config is not None and message.t_sample_ns >= due:
                 self._next_scene_ns[message.radar_id] = message.t_sample_ns + self.scene_period_ns
-                self._write(foxglove.scene_topic(message.radar_id), "foxglove.SceneUpdate",
-                            foxglove.scene_update(message, config), log_time_ns)
+                self._write(
+                    foxglove.scene_topic(message.radar_id),
+                    "foxglove.SceneUpdate",
+                    foxglove.scene_update(message, config),
+                    log_time_ns,
+                )
         elif isinstance(message, ObstacleMap):
-            self._write(foxglove.TOPIC_SCAN, "foxglove.LaserScan", foxglove.laser_scan(message),
-                        log_time_ns)
+            self._write(
+                foxglove.TOPIC_SCAN, "foxglove.LaserScan", foxglove.laser_scan(message), log_time_ns
+            )
 
 
 class McapLogHandler(logging.Handler):
@@ -555,9 +604,21 @@ class McapLogHandler(logging.Handler):
         try:
             t_ns = int(record.created * 1e9)
             self._seq += 1
-            payload = foxglove.log_record(t_ns, record.levelno, record.getMessage(), record.name,
-                                          record.pathname, record.lineno)
-            self.logger.write(foxglove.TOPIC_LOG, "foxglove.Log", payload, log_time_ns=t_ns,
-                              publish_time_ns=t_ns, sequence=self._seq)
+            payload = foxglove.log_record(
+                t_ns,
+                record.levelno,
+                record.getMessage(),
+                record.name,
+                record.pathname,
+                record.lineno,
+            )
+            self.logger.write(
+                foxglove.TOPIC_LOG,
+                "foxglove.Log",
+                payload,
+                log_time_ns=t_ns,
+                publish_time_ns=t_ns,
+                sequence=self._seq,
+            )
         except Exception:  # noqa: BLE001 (a log line must never break the service)
             self.errors += 1

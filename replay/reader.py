@@ -36,8 +36,16 @@ from avoid.errors import InputError
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."
 
-__all__ = ["FlightLog", "LogError", "LogMessage", "RecoverReport", "UnfinishedLogError",
-           "expand_paths", "open_log", "recover"]
+__all__ = [
+    "FlightLog",
+    "LogError",
+    "LogMessage",
+    "RecoverReport",
+    "UnfinishedLogError",
+    "expand_paths",
+    "open_log",
+    "recover",
+]
 
 
 class LogError(InputError):
@@ -72,7 +80,7 @@ class LogMessage:
 def message_type_of(schema: Schema | None) -> str:
     if schema is None:
         return ""
-    return schema.name[len(OUR_PREFIX):] if schema.name.startswith(OUR_PREFIX) else schema.name
+    return schema.name[len(OUR_PREFIX) :] if schema.name.startswith(OUR_PREFIX) else schema.name
 
 
 def schema_conflicts(schema: Schema) -> list[str]:
@@ -100,8 +108,10 @@ def schema_conflicts(schema: Schema) -> list[str]:
     for f in theirs.field:
         mine = ours.get(f.number)
         if mine is not None and (mine.name != f.name or mine.type != f.type):
-            out.append(f"field {f.number} is {f.name!r} (type {f.type}) there, "
-                       f"{mine.name!r} (type {mine.type}) here")
+            out.append(
+                f"field {f.number} is {f.name!r} (type {f.type}) there, "
+                f"{mine.name!r} (type {mine.type}) here"
+            )
     return out
 
 
@@ -122,7 +132,8 @@ def _check_file(path: Path) -> None:
     if tail != MCAP_MAGIC or size < 2 * len(MCAP_MAGIC) + 9:
         raise UnfinishedLogError(
             f"{path}: truncated MCAP file (no footer: the writer did not finish); "
-                       f"recover it with: avoid review --recover {path} --out FIXED.mcap")
+            f"recover it with: avoid review --recover {path} --out FIXED.mcap"
+        )
 
 
 class FlightLog:
@@ -151,22 +162,29 @@ class FlightLog:
             self._reader = make_reader(self._fh, validate_crcs=True)
             summary = self._reader.get_summary()
             if summary is None:
-                raise UnfinishedLogError(f"{self.path}: MCAP file without a summary; recover "
-                                         f"it with: avoid review --recover {self.path} --out "
-                                         "FIXED.mcap")
+                raise UnfinishedLogError(
+                    f"{self.path}: MCAP file without a summary; recover "
+                    f"it with: avoid review --recover {self.path} --out "
+                    "FIXED.mcap"
+                )
             self.topics: dict[str, str] = {}
             for ch in summary.channels.values():
                 schema = summary.schemas.get(ch.schema_id)
                 if schema is not None:
                     bad = schema_conflicts(schema)
                     if bad:
-                        raise LogError(f"{self.path}: channel {ch.topic}: schema {schema.name} "
-                                       f"is from an incompatible version ({bad[0]})")
+                        raise LogError(
+                            f"{self.path}: channel {ch.topic}: schema {schema.name} "
+                            f"is from an incompatible version ({bad[0]})"
+                        )
                 self.topics[ch.topic] = message_type_of(schema)
             stats = summary.statistics
             by_channel = stats.channel_message_counts if stats else {}
-            self.counts = {summary.channels[cid].topic: n for cid, n in by_channel.items()
-                           if cid in summary.channels}
+            self.counts = {
+                summary.channels[cid].topic: n
+                for cid, n in by_channel.items()
+                if cid in summary.channels
+            }
             self.start_ns = stats.message_start_time if stats else 0
             self.end_ns = stats.message_end_time if stats else 0
             self.metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
@@ -174,11 +192,19 @@ class FlightLog:
         except LogError:
             self._fh.close()
             raise
-        except (McapError, ValueError, KeyError, EOFError, OSError, struct.error,
-                IndexError) as exc:
+        except (
+            McapError,
+            ValueError,
+            KeyError,
+            EOFError,
+            OSError,
+            struct.error,
+            IndexError,
+        ) as exc:
             self._fh.close()
-            raise LogError(f"{self.path}: corrupt MCAP file ({type(exc).__name__}: {exc})") \
-                from None
+            raise LogError(
+                f"{self.path}: corrupt MCAP file ({type(exc).__name__}: {exc})"
+            ) from None
 
     @property
     def config_toml(self) -> str | None:
@@ -201,12 +227,20 @@ class FlightLog:
         wanted = None if topics is None else list(topics)
         try:
             for schema, channel, message in self._reader.iter_messages(
-                    topics=wanted, log_time_order=False):
-                yield LogMessage(channel.topic, message_type_of(schema), message.log_time,
-                                 message.publish_time, message.sequence, message.data)
+                topics=wanted, log_time_order=False
+            ):
+                yield LogMessage(
+                    channel.topic,
+                    message_type_of(schema),
+                    message.log_time,
+                    message.publish_time,
+                    message.sequence,
+                    message.data,
+                )
         except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
-            raise LogError(f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})") \
-                from None
+            raise LogError(
+                f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
+            ) from None
 
     def close(self) -> None:
         self._fh.close()
@@ -244,8 +278,7 @@ def _expand(paths: Iterable) -> list[tuple[Path, bool]]:
     return out
 
 
-def open_logs(paths: Iterable, *, on_skip: Callable[[str], None] | None = None
-              ) -> list[FlightLog]:
+def open_logs(paths: Iterable, *, on_skip: Callable[[str], None] | None = None) -> list[FlightLog]:
     """Every log of ``paths`` (files, directories of ``*.mcap``), opened and checked.
 
     A file named on its own must be a finished log. In a directory, an unfinished file (the
@@ -264,8 +297,11 @@ def open_logs(paths: Iterable, *, on_skip: Callable[[str], None] | None = None
                 if on_skip is not None:
                     on_skip(f"skipped {exc}")
         if not logs:
-            raise LogError("no finished log among " + ", ".join(map(str, paths))
-                           + " (recover the unfinished ones with avoid review --recover)")
+            raise LogError(
+                "no finished log among "
+                + ", ".join(map(str, paths))
+                + " (recover the unfinished ones with avoid review --recover)"
+            )
     except BaseException:
         for lg in logs:
             lg.close()
@@ -278,8 +314,9 @@ def require_topics(log: FlightLog, message_type: str, what: str) -> list[str]:
     found = log.topics_of(message_type)
     if not found:
         have = ", ".join(f"{t} ({m})" for t, m in sorted(log.topics.items())) or "none"
-        raise LogError(f"{log.path}: no {message_type} channel, which {what} needs "
-                       f"(channels: {have})")
+        raise LogError(
+            f"{log.path}: no {message_type} channel, which {what} needs (channels: {have})"
+        )
     return found
 
 
@@ -302,8 +339,9 @@ class RecoverReport:
     messages_by_topic: dict[str, int] = field(default_factory=dict)
 
 
-def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None = None
-            ) -> RecoverReport:
+def recover(
+    bad_path, good_path, *, progress: Callable[[int, int], None] | None = None
+) -> RecoverReport:
     """Rebuild a readable, indexed MCAP file from a truncated or damaged one.
 
     Every record before the first one that cannot be read is kept: schemas, channels,
@@ -349,28 +387,40 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
                 if isinstance(record, Schema):
                     schema_records[record.id] = record
                     if record.id not in schemas:
-                        schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                                    record.data)
+                        schemas[record.id] = writer.register_schema(
+                            record.name, record.encoding, record.data
+                        )
                 elif isinstance(record, Channel):
                     pending_channels[record.id] = record
                     if record.id not in channels:
                         channels[record.id] = writer.register_channel(
-                            record.topic, record.message_encoding,
-                            schemas.get(record.schema_id, 0), dict(record.metadata))
+                            record.topic,
+                            record.message_encoding,
+                            schemas.get(record.schema_id, 0),
+                            dict(record.metadata),
+                        )
                 elif isinstance(record, Message):
                     cid = channels.get(record.channel_id)
                     if cid is None:
                         continue  # a message of a channel never declared: not recoverable
-                    writer.add_message(cid, log_time=record.log_time, data=record.data,
-                                       publish_time=record.publish_time,
-                                       sequence=record.sequence)
+                    writer.add_message(
+                        cid,
+                        log_time=record.log_time,
+                        data=record.data,
+                        publish_time=record.publish_time,
+                        sequence=record.sequence,
+                    )
                     report.messages += 1
                     topic = pending_channels[record.channel_id].topic
                     report.messages_by_topic[topic] = report.messages_by_topic.get(topic, 0) + 1
                 elif isinstance(record, Attachment):
-                    writer.add_attachment(create_time=record.create_time,
-                                          log_time=record.log_time, name=record.name,
-                                          media_type=record.media_type, data=record.data)
+                    writer.add_attachment(
+                        create_time=record.create_time,
+                        log_time=record.log_time,
+                        name=record.name,
+                        media_type=record.media_type,
+                        data=record.data,
+                    )
                     report.attachments += 1
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
@@ -385,8 +435,7 @@ def recover(bad_path, good_path, *, progress: Callable[[int, int], None] | None 
     return report
 
 
-_READ_ERRORS = (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error,
-                IndexError)
+_READ_ERRORS = (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error, IndexError)
 _OP_FOOTER = 0x02
 
 
@@ -410,8 +459,9 @@ def _records_skipping_damage(data: bytes, report: RecoverReport):
         records = []
         try:
             try:
-                for record in StreamReader(io.BytesIO(data[off:end]), skip_magic=True,
-                                           validate_crcs=True).records:
+                for record in StreamReader(
+                    io.BytesIO(data[off:end]), skip_magic=True, validate_crcs=True
+                ).records:
                     records.append(record)
             except EndOfFile:
                 if not records:  # the record itself was short
@@ -420,8 +470,11 @@ def _records_skipping_damage(data: bytes, report: RecoverReport):
             report.skipped_records += 1
             report.skipped_bytes += end - off
             if not report.first_skip:
-                report.first_skip = (f"byte {off}: {type(exc).__name__}: {exc}" if str(exc)
-                                     else f"byte {off}: {type(exc).__name__}")
+                report.first_skip = (
+                    f"byte {off}: {type(exc).__name__}: {exc}"
+                    if str(exc)
+                    else f"byte {off}: {type(exc).__name__}"
+                )
             off = end
             continue
         for record in records:

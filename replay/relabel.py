@@ -16,7 +16,8 @@ from replay.flight import _topic_radar
 from replay.reader import LogError, open_log
 
 __all__ = [
-    "add_labels", "load_labels",
+    "add_labels",
+    "load_labels",
 ]
 
 
@@ -33,8 +34,10 @@ def load_labels(path) -> list | dict:
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DatasetError(f"--label {p}: bad JSON ({exc})") from None
         if not isinstance(doc, dict):
-            raise DatasetError(f"--label {p}: JSON must map frame seq (string) to a list of "
-                               f"bins, got {type(doc).__name__}")
+            raise DatasetError(
+                f"--label {p}: JSON must map frame seq (string) to a list of "
+                f"bins, got {type(doc).__name__}"
+            )
         out = {}
         for k, v in doc.items():
             try:
@@ -51,11 +54,13 @@ def load_labels(path) -> list | dict:
         except (OSError, ValueError, EOFError) as exc:
             raise DatasetError(f"--label {p}: not a readable .npy array ({exc})") from None
         if arr.ndim == 0 or (arr.ndim != 1 and arr.dtype == object) or arr.ndim > 2:
-            raise DatasetError(f"--label {p}: must hold one array of bins per frame, got "
-                               f"shape {arr.shape}")
+            raise DatasetError(
+                f"--label {p}: must hold one array of bins per frame, got shape {arr.shape}"
+            )
         return [_bins_of(v, f"--label {p}: frame {i}") for i, v in enumerate(arr)]
-    raise DatasetError(f"--label {p}: give a .npy (one bin array per frame) or a .json "
-                       f"({{seq: [bins]}}) file")
+    raise DatasetError(
+        f"--label {p}: give a .npy (one bin array per frame) or a .json ({{seq: [bins]}}) file"
+    )
 
 
 def _bins_of(value, where: str) -> tuple[int, ...]:
@@ -133,18 +138,26 @@ def add_labels(log_path, labels_path, out_path) -> dict:
             for rec in StreamReader(inp, validate_crcs=True).records:
                 if isinstance(rec, Channel):
                     channel_topics.setdefault(rec.id, rec.topic)
-                elif isinstance(rec, Message) and channel_topics.get(rec.channel_id) in \
-                        frame_topics:
+                elif (
+                    isinstance(rec, Message) and channel_topics.get(rec.channel_id) in frame_topics
+                ):
                     topic = channel_topics[rec.channel_id]
                     pb = wire.PROTO["RadarFrame"]()
                     try:
                         pb.ParseFromString(rec.data)
                     except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
-                        raise LogError(f"{src}: {topic}: a RadarFrame payload does not "
-                                       f"parse") from None
-                    frames.append(_FrameRef(pb.radar_id or _topic_radar(topic), int(pb.seq),
-                                            int(pb.t_sample_ns), int(pb.t_publish_ns),
-                                            len(pb.profile)))
+                        raise LogError(
+                            f"{src}: {topic}: a RadarFrame payload does not parse"
+                        ) from None
+                    frames.append(
+                        _FrameRef(
+                            pb.radar_id or _topic_radar(topic),
+                            int(pb.seq),
+                            int(pb.t_sample_ns),
+                            int(pb.t_publish_ns),
+                            len(pb.profile),
+                        )
+                    )
         except (McapError, ValueError, KeyError, EOFError) as exc:
             raise LogError(f"{src}: corrupt MCAP data ({type(exc).__name__}: {exc})") from None
     if not frames:
@@ -153,26 +166,31 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     per_frame: list[tuple[int, ...] | None]
     if isinstance(given, list):
         if len(given) != len(frames):
-            raise DatasetError(f"--label {labels_path}: {len(given)} label arrays for the "
-                               f"{len(frames)} frames of the log")
+            raise DatasetError(
+                f"--label {labels_path}: {len(given)} label arrays for the "
+                f"{len(frames)} frames of the log"
+            )
         per_frame = list(given)
     else:
         seqs = {f.seq for f in frames}
         unknown = sorted(set(given) - seqs)
         if unknown:
-            raise DatasetError(f"--label {labels_path}: seq {unknown[0]} is not a frame of the "
-                               f"log (frames {min(seqs)}..{max(seqs)})")
+            raise DatasetError(
+                f"--label {labels_path}: seq {unknown[0]} is not a frame of the "
+                f"log (frames {min(seqs)}..{max(seqs)})"
+            )
         per_frame = [given.get(f.seq) for f in frames]
     for i, (f, lab) in enumerate(zip(frames, per_frame)):
         if lab:
             bad = [b for b in lab if b < 0 or b >= f.bins]
             if bad:
-                raise DatasetError(f"--label {labels_path}: frame {i} (seq {f.seq}): bin "
-                                   f"{bad[0]} is outside 0..{f.bins - 1}")
+                raise DatasetError(
+                    f"--label {labels_path}: frame {i} (seq {f.seq}): bin "
+                    f"{bad[0]} is outside 0..{f.bins - 1}"
+                )
 
     tmp = dst.with_name(dst.name + ".part")
-    report = {"frames": len(frames), "labelled": 0, "dropped_labels_messages": 0,
-              "out": str(dst)}
+    report = {"frames": len(frames), "labelled": 0, "dropped_labels_messages": 0, "out": str(dst)}
     try:
         fh = open(tmp, "xb")
     except FileExistsError:
@@ -203,8 +221,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                     if sid is None:
                         sid = writer.register_schema(name, "protobuf", wire.FILE_DESCRIPTOR_SET)
                         schema_by_name[name] = sid
-                    cid = writer.register_channel(topics.key("labels", radar_id), "protobuf",
-                                                  sid)
+                    cid = writer.register_channel(topics.key("labels", radar_id), "protobuf", sid)
                     label_channels[radar_id] = cid
                 return cid
 
@@ -227,8 +244,11 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                             skipped_channels.add(rec.id)
                             continue
                         channel_map[rec.id] = writer.register_channel(
-                            rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0),
-                            dict(rec.metadata))
+                            rec.topic,
+                            rec.message_encoding,
+                            schema_map.get(rec.schema_id, 0),
+                            dict(rec.metadata),
+                        )
                         if rec.topic in frame_topics:
                             frame_channels.add(rec.id)
                     elif isinstance(rec, Message):
@@ -237,32 +257,53 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                             continue
                         cid = channel_map.get(rec.channel_id)
                         if cid is None:
-                            raise LogError(f"{src}: a message of undeclared channel "
-                                           f"{rec.channel_id}")
-                        writer.add_message(cid, log_time=rec.log_time, data=rec.data,
-                                           publish_time=rec.publish_time, sequence=rec.sequence)
+                            raise LogError(
+                                f"{src}: a message of undeclared channel {rec.channel_id}"
+                            )
+                        writer.add_message(
+                            cid,
+                            log_time=rec.log_time,
+                            data=rec.data,
+                            publish_time=rec.publish_time,
+                            sequence=rec.sequence,
+                        )
                         if rec.channel_id in frame_channels:
                             f, lab = frames[k], per_frame[k]
                             k += 1
                             if lab is not None:
-                                _, payload = wire.encode(Labels(f.radar_id, f.seq, f.t_sample_ns,
-                                                                f.t_publish_ns, tuple(lab),
-                                                                "reviewer"))
-                                writer.add_message(labels_channel(f.radar_id),
-                                                   log_time=rec.log_time, data=payload,
-                                                   publish_time=rec.publish_time,
-                                                   sequence=f.seq & 0xFFFFFFFF)
+                                _, payload = wire.encode(
+                                    Labels(
+                                        f.radar_id,
+                                        f.seq,
+                                        f.t_sample_ns,
+                                        f.t_publish_ns,
+                                        tuple(lab),
+                                        "reviewer",
+                                    )
+                                )
+                                writer.add_message(
+                                    labels_channel(f.radar_id),
+                                    log_time=rec.log_time,
+                                    data=payload,
+                                    publish_time=rec.publish_time,
+                                    sequence=f.seq & 0xFFFFFFFF,
+                                )
                                 report["labelled"] += 1
                     elif isinstance(rec, Metadata):
                         writer.add_metadata(rec.name, dict(rec.metadata))
                     elif isinstance(rec, Attachment):
-                        writer.add_attachment(create_time=rec.create_time,
-                                              log_time=rec.log_time, name=rec.name,
-                                              media_type=rec.media_type, data=rec.data)
+                        writer.add_attachment(
+                            create_time=rec.create_time,
+                            log_time=rec.log_time,
+                            name=rec.name,
+                            media_type=rec.media_type,
+                            data=rec.data,
+                        )
                     # chunk indexes, statistics, footer...: the writer makes its own
             except (McapError, ValueError, KeyError, EOFError) as exc:
-                raise LogError(f"{src}: corrupt MCAP data while copying "
-                               f"({type(exc).__name__}: {exc})") from None
+                raise LogError(
+                    f"{src}: corrupt MCAP data while copying ({type(exc).__name__}: {exc})"
+                ) from None
             if k != len(frames):
                 raise LogError(f"{src}: read {k} frames while copying, {len(frames)} before")
             writer.finish()

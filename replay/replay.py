@@ -66,12 +66,17 @@ class ReplayReport:
         return self.detector_logged == self.detector_replayed
 
     def as_dict(self) -> dict:
-        return {"frames": self.frames, "maps": self.maps,
-                "logged_obstacle_distance": self.logged_obstacle_distance,
-                "compared": self.compared, "identical": self.identical,
-                "not_replayed": self.not_replayed, "detector_logged": self.detector_logged,
-                "detector_replayed": self.detector_replayed,
-                "diffs": [d.__dict__ for d in self.diffs]}
+        return {
+            "frames": self.frames,
+            "maps": self.maps,
+            "logged_obstacle_distance": self.logged_obstacle_distance,
+            "compared": self.compared,
+            "identical": self.identical,
+            "not_replayed": self.not_replayed,
+            "detector_logged": self.detector_logged,
+            "detector_replayed": self.detector_replayed,
+            "diffs": [d.__dict__ for d in self.diffs],
+        }
 
 
 def logged_obstacle_distance(paths) -> dict[int, bytes]:
@@ -94,9 +99,12 @@ def _compare(time_usec: int, ours: bytes, theirs: bytes) -> FrameDiff | None:
     a, b = decode_obstacle_distance_payload(ours), decode_obstacle_distance_payload(theirs)
     da, db = np.asarray(a["distances"], np.int64), np.asarray(b["distances"], np.int64)
     changed = da != db
-    return FrameDiff(time_usec, int(changed.sum()),
-                     int(np.abs(da - db)[changed].max()) if changed.any() else 0,
-                     sorted(k for k in a if k != "distances" and a[k] != b[k]))
+    return FrameDiff(
+        time_usec,
+        int(changed.sum()),
+        int(np.abs(da - db)[changed].max()) if changed.any() else 0,
+        sorted(k for k in a if k != "distances" and a[k] != b[k]),
+    )
 
 
 def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
@@ -136,8 +144,9 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
         # the injected clock: the sample stamp of the frame being processed
         pipe = Pipeline(cfg, source=source, logger=logger, clock=lambda: source.t_ns)
         encoder = BridgeLogic(bridge_params(cfg))
-        report = ReplayReport(logged_obstacle_distance=len(logged),
-                              detector_replayed=str(pipe.detector.spec))
+        report = ReplayReport(
+            logged_obstacle_distance=len(logged), detector_replayed=str(pipe.detector.spec)
+        )
         made: set[int] = set()
         while not source.exhausted:
             obstacle_map = pipe.step(0.0)
@@ -211,16 +220,22 @@ def run_cli(args) -> int:
     if report.frames == 0:
         raise InputError(f"{paths[0]}: no frames to replay")
     same = report.same_detector and not args.set and args.config is None
-    print(f"replayed {report.frames} frames with {report.detector_replayed} (recorded with "
-          f"{report.detector_logged or 'unknown'}): {report.maps} maps")
-    print(f"OBSTACLE_DISTANCE: {report.logged_obstacle_distance} logged, {report.compared} "
-          f"compared, {report.identical} identical payloads, {len(report.diffs)} different, "
-          f"{report.not_replayed} without a replayed map")
+    print(
+        f"replayed {report.frames} frames with {report.detector_replayed} (recorded with "
+        f"{report.detector_logged or 'unknown'}): {report.maps} maps"
+    )
+    print(
+        f"OBSTACLE_DISTANCE: {report.logged_obstacle_distance} logged, {report.compared} "
+        f"compared, {report.identical} identical payloads, {len(report.diffs)} different, "
+        f"{report.not_replayed} without a replayed map"
+    )
     t0_usec = report.diffs[0].time_usec if report.diffs else 0
     for d in report.diffs[:20]:
         extra = f", fields {', '.join(d.fields_changed)}" if d.fields_changed else ""
-        print(f"  t={(d.time_usec - t0_usec) / 1e6:+.3f} s (time_usec {d.time_usec}): "
-              f"{d.sectors_changed} sectors changed, at most {d.max_change_cm} cm{extra}")
+        print(
+            f"  t={(d.time_usec - t0_usec) / 1e6:+.3f} s (time_usec {d.time_usec}): "
+            f"{d.sectors_changed} sectors changed, at most {d.max_change_cm} cm{extra}"
+        )
     if len(report.diffs) > 20:
         print(f"  ... {len(report.diffs) - 20} more (--json OUT has them all)")
     if args.out:
@@ -229,7 +244,9 @@ def run_cli(args) -> int:
         with open(args.json, "w") as fh:
             json.dump(report.as_dict(), fh, indent=1)
     if same and report.compared and report.diffs:
-        print("the recording's own detector and config gave different payloads: a regression",
-              file=sys.stderr)
+        print(
+            "the recording's own detector and config gave different payloads: a regression",
+            file=sys.stderr,
+        )
         return 1
     return 0

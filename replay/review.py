@@ -63,10 +63,15 @@ def run_cli(args) -> int:
         if not out:
             raise InputError("--label needs --out LABELED.mcap (a new file)")
         rep = add_labels(logs[0], args.label, out)
-        dropped = (f"; replaced {rep['dropped_labels_messages']} Labels messages of the log"
-                   if rep["dropped_labels_messages"] else "")
-        print(f"wrote {out}: {rep['labelled']} of {rep['frames']} frames labelled "
-              f"(source reviewer){dropped}")
+        dropped = (
+            f"; replaced {rep['dropped_labels_messages']} Labels messages of the log"
+            if rep["dropped_labels_messages"]
+            else ""
+        )
+        print(
+            f"wrote {out}: {rep['labelled']} of {rep['frames']} frames labelled "
+            f"(source reviewer){dropped}"
+        )
         return 0
     if not logs:
         raise LogError("no log files given (avoid review LOG.mcap [LOG2.mcap ...])")
@@ -87,8 +92,11 @@ def run_cli(args) -> int:
             Path(args.json).write_text(to_json(summary))
         except OSError as exc:
             raise InputError(f"cannot write --json {args.json}: {exc.strerror or exc}") from None
-    print(f"plots in {out_dir}/: " + ", ".join(p.name for p in written)
-          + (f"; summary JSON in {args.json}" if args.json else ""))
+    print(
+        f"plots in {out_dir}/: "
+        + ", ".join(p.name for p in written)
+        + (f"; summary JSON in {args.json}" if args.json else "")
+    )
     return 0
 
 
@@ -105,9 +113,15 @@ def _recover_cli(bad, good) -> int:
     finally:
         _finish(progress)
     why = f"reading stopped at: {rep.error}" if rep.error else "the file was complete"
-    skipped = (f"; skipped {rep.skipped_records} damaged record(s), {rep.skipped_bytes} "
-               f"bytes (first at {rep.first_skip})" if rep.skipped_records else "")
-    print(f"recovered {good}: {rep.messages} messages kept ({rep.chunks} chunks, "
-          f"{rep.attachments} attachment(s), {rep.metadata} metadata record(s)); dropped "
-          f"{rep.dropped_tail_bytes} bytes of damaged tail; {why}{skipped}")
+    skipped = (
+        f"; skipped {rep.skipped_records} damaged record(s), {rep.skipped_bytes} "
+        f"bytes (first at {rep.first_skip})"
+        if rep.skipped_records
+        else ""
+    )
+    print(
+        f"recovered {good}: {rep.messages} messages kept ({rep.chunks} chunks, "
+        f"{rep.attachments} attachment(s), {rep.metadata} metadata record(s)); dropped "
+        f"{rep.dropped_tail_bytes} bytes of damaged tail; {why}{skipped}"
+    )
     return 0

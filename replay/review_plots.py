@@ -19,7 +19,8 @@ from replay.flight import Flight, RadarTrack
 from replay.summary import OD_GAP_S, nearest_series
 
 __all__ = [
-    "parse_at", "plot_review",
+    "parse_at",
+    "plot_review",
 ]
 
 WATERFALL_MAX_COLUMNS = 1500  # longer flights are max-pooled in time to this many columns
@@ -37,8 +38,9 @@ def parse_at(text: str | None) -> list[float] | None:
         try:
             v = float(part)
         except ValueError:
-            raise InputError(f"--at: {part!r} is not a time in seconds "
-                             f"(give T[,T...], e.g. --at 1.5,3)") from None
+            raise InputError(
+                f"--at: {part!r} is not a time in seconds (give T[,T...], e.g. --at 1.5,3)"
+            ) from None
         if not math.isfinite(v) or v < 0:
             raise InputError(f"--at: {part} must be a finite time >= 0 s from the start")
         out.append(v)
@@ -54,8 +56,9 @@ def _plt():
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise InputError("avoid review's plots need matplotlib: pip install "
-                         "'radar-avoid[plot]'") from None
+        raise InputError(
+            "avoid review's plots need matplotlib: pip install 'radar-avoid[plot]'"
+        ) from None
     return plt
 
 
@@ -72,10 +75,13 @@ def _waterfall_columns(tr: RadarTrack, n_bins: int):
     if k > 1:
         n = len(t) // k * k
         rest_t, rest_db = t[n:], db[n:]
-        t = np.concatenate([t[:n].reshape(-1, k).mean(axis=1),
-                            rest_t.mean(keepdims=True) if rest_t.size else []])
-        db = np.vstack([db[:n].reshape(-1, k, n_bins).max(axis=1)]
-                       + ([rest_db.max(axis=0, keepdims=True)] if rest_db.size else []))
+        t = np.concatenate(
+            [t[:n].reshape(-1, k).mean(axis=1), rest_t.mean(keepdims=True) if rest_t.size else []]
+        )
+        db = np.vstack(
+            [db[:n].reshape(-1, k, n_bins).max(axis=1)]
+            + ([rest_db.max(axis=0, keepdims=True)] if rest_db.size else [])
+        )
     return t, db
 
 
@@ -106,38 +112,67 @@ def _mesh_with_gaps(t: np.ndarray, db: np.ndarray):
 def plot_waterfall(flight: Flight, path) -> None:
     plt = _plt()
     tracks = [tr for _, tr in sorted(flight.radars.items()) if tr.profiles]
-    fig, axes = plt.subplots(len(tracks), 1, figsize=(10, 4.2 * len(tracks)), dpi=100,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(tracks), 1, figsize=(10, 4.2 * len(tracks)), dpi=100, squeeze=False
+    )
     try:
         for ax, tr in zip(axes[:, 0], tracks):
             n_bins = Counter(p.size for p in tr.profiles).most_common(1)[0][0]
             if n_bins == 0:
                 ax.axis("off")
-                ax.text(0.5, 0.5, f"radar {tr.radar_id}: frames without a profile",
-                        ha="center", transform=ax.transAxes)
+                ax.text(
+                    0.5,
+                    0.5,
+                    f"radar {tr.radar_id}: frames without a profile",
+                    ha="center",
+                    transform=ax.transAxes,
+                )
                 continue
-            rng = tr.range_m if tr.range_m is not None and tr.range_m.size == n_bins \
+            rng = (
+                tr.range_m
+                if tr.range_m is not None and tr.range_m.size == n_bins
                 else np.arange(n_bins, dtype=float)
+            )
             step = float(rng[1] - rng[0]) if rng.size > 1 else 1.0
             y_edges = np.concatenate([rng - step / 2, [rng[-1] + step / 2]])
             t, db = _waterfall_columns(tr, n_bins)
             x_edges, cols = _mesh_with_gaps(t, db)
-            mesh = ax.pcolormesh(x_edges, y_edges, np.ma.masked_invalid(cols.T), shading="flat",
-                                 cmap="viridis", vmin=WATERFALL_FLOOR_DB, vmax=0.0,
-                                 rasterized=True)
+            mesh = ax.pcolormesh(
+                x_edges,
+                y_edges,
+                np.ma.masked_invalid(cols.T),
+                shading="flat",
+                cmap="viridis",
+                vmin=WATERFALL_FLOOR_DB,
+                vmax=0.0,
+                rasterized=True,
+            )
             cb = fig.colorbar(mesh, ax=ax, pad=0.01)
             cb.set_label("dB re frame max")
             if tr.det_ranges:
                 seq_t = dict(zip(tr.seq, tr.t_s))
-                xs = np.concatenate([np.full(r.size, seq_t.get(s, ts))
-                                     for s, ts, r in zip(tr.det_seq, tr.det_t_s, tr.det_ranges)])
+                xs = np.concatenate(
+                    [
+                        np.full(r.size, seq_t.get(s, ts))
+                        for s, ts, r in zip(tr.det_seq, tr.det_t_s, tr.det_ranges)
+                    ]
+                )
                 ys = np.concatenate(tr.det_ranges)
                 if xs.size > WATERFALL_MAX_MARKERS:
                     pick = np.linspace(0, xs.size - 1, WATERFALL_MAX_MARKERS).astype(int)
                     xs, ys = xs[pick], ys[pick]
                 spec = ", ".join(tr.detectors) or "detections"
-                ax.scatter(xs, ys, s=5, marker="o", facecolors="none", edgecolors="#ff3030",
-                           linewidths=0.6, alpha=0.8, label=f"detections ({spec})")
+                ax.scatter(
+                    xs,
+                    ys,
+                    s=5,
+                    marker="o",
+                    facecolors="none",
+                    edgecolors="#ff3030",
+                    linewidths=0.6,
+                    alpha=0.8,
+                    label=f"detections ({spec})",
+                )
                 ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
             ax.set_ylim(y_edges[0], y_edges[-1])
             ax.set_xlim(x_edges[0], x_edges[-1])
@@ -154,13 +189,26 @@ def _shade_stale(ax, flight: Flight, summary: dict) -> None:
     end = flight.duration_s
     first = True
     for p in summary["stale"]["periods"]:
-        ax.axvspan(p["start_s"], p["end_s"] if p["end_s"] is not None else end, color="#d62728",
-                   alpha=0.18, lw=0, label="stale (STATUSTEXT)" if first else None)
+        ax.axvspan(
+            p["start_s"],
+            p["end_s"] if p["end_s"] is not None else end,
+            color="#d62728",
+            alpha=0.18,
+            lw=0,
+            label="stale (STATUSTEXT)" if first else None,
+        )
         first = False
     first = True
     for g in summary["stale"]["obstacle_distance_gaps"]:
-        ax.axvspan(g["start_s"], g["end_s"], facecolor="none", edgecolor="#ff7f0e", hatch="//",
-                   lw=0, label=f"no OBSTACLE_DISTANCE > {OD_GAP_S * 1e3:.0f} ms" if first else None)
+        ax.axvspan(
+            g["start_s"],
+            g["end_s"],
+            facecolor="none",
+            edgecolor="#ff7f0e",
+            hatch="//",
+            lw=0,
+            label=f"no OBSTACLE_DISTANCE > {OD_GAP_S * 1e3:.0f} ms" if first else None,
+        )
         first = False
 
 
@@ -174,8 +222,14 @@ def plot_nearest(flight: Flight, summary: dict, path) -> None:
             ax.plot(t, near, lw=1.2, color="#1f77b4", label="nearest obstacle (min of sectors)")
         n = summary["nearest_obstacle"]
         if n["min_m"] is not None:
-            ax.plot([n["t_s"]], [n["min_m"]], "v", color="#d62728", ms=8,
-                    label=f"min {n['min_m']:.2f} m at {n['t_s']:.2f} s")
+            ax.plot(
+                [n["t_s"]],
+                [n["min_m"]],
+                "v",
+                color="#d62728",
+                ms=8,
+                label=f"min {n['min_m']:.2f} m at {n['t_s']:.2f} s",
+            )
         ax.set_xlim(0, max(flight.duration_s, 1e-3))
         ax.set_ylim(bottom=0)
         if not np.isfinite(near).any():
@@ -245,34 +299,61 @@ def plot_sectors(flight: Flight, at: list[float], path) -> None:
                 obst = np.isfinite(d)
                 for mask, colour in ((unseen, "#b0b0b0"), (free, "#c9efc9")):
                     starts, widths = _runs(mask)  # one wedge per run of sectors: fast
-                    ax.bar(theta[0] + (starts - 0.5) * inc, np.full(starts.size, r_max),
-                           width=widths * inc, bottom=0, align="edge", color=colour,
-                           alpha=0.7, edgecolor="none")
-                ax.bar(theta[obst], np.minimum(d[obst], r_max), width=inc, bottom=0,
-                       color="#d62728", alpha=0.85, edgecolor="#7f0000", lw=0.4)
-                ax.scatter(theta[obst], np.minimum(d[obst], r_max), s=6, color="#7f0000",
-                           zorder=3)
+                    ax.bar(
+                        theta[0] + (starts - 0.5) * inc,
+                        np.full(starts.size, r_max),
+                        width=widths * inc,
+                        bottom=0,
+                        align="edge",
+                        color=colour,
+                        alpha=0.7,
+                        edgecolor="none",
+                    )
+                ax.bar(
+                    theta[obst],
+                    np.minimum(d[obst], r_max),
+                    width=inc,
+                    bottom=0,
+                    color="#d62728",
+                    alpha=0.85,
+                    edgecolor="#7f0000",
+                    lw=0.4,
+                )
+                ax.scatter(theta[obst], np.minimum(d[obst], r_max), s=6, color="#7f0000", zorder=3)
                 ax.set_ylim(0, r_max)
                 ax.set_rlabel_position(135)
                 ax.tick_params(labelsize=8)
                 ax.set_xticks(np.deg2rad(np.arange(0, 360, 45)))
                 ax.set_xticklabels(["nose", "45", "90 R", "135", "tail", "225", "270 L", "315"])
                 near = f", nearest {d[obst].min():.2f} m" if obst.any() else ""
-                ax.set_title(f"t = {flight.map_t_s[i]:.2f} s (map seq {flight.map_seq[i]}){near}"
-                             if flight.map_seq else f"t = {flight.map_t_s[i]:.2f} s{near}",
-                             fontsize=10, pad=14)
+                ax.set_title(
+                    f"t = {flight.map_t_s[i]:.2f} s (map seq {flight.map_seq[i]}){near}"
+                    if flight.map_seq
+                    else f"t = {flight.map_t_s[i]:.2f} s{near}",
+                    fontsize=10,
+                    pad=14,
+                )
             from matplotlib.patches import Patch
 
-            handles = [Patch(color="#d62728", label="obstacle: bar to its distance"),
-                       Patch(color="#c9efc9", label="seen and free (inf)"),
-                       Patch(color="#b0b0b0", label="not seen (nan)")]
-            fig.legend(handles=handles, loc="lower center", ncol=3, fontsize="small",
-                       frameon=False)
-            fig.suptitle(f"Sector map (body frame, from above; 0 = nose, clockwise; "
-                         f"radius 0-{r_max:.0f} m)", fontsize=11)
+            handles = [
+                Patch(color="#d62728", label="obstacle: bar to its distance"),
+                Patch(color="#c9efc9", label="seen and free (inf)"),
+                Patch(color="#b0b0b0", label="not seen (nan)"),
+            ]
+            fig.legend(handles=handles, loc="lower center", ncol=3, fontsize="small", frameon=False)
+            fig.suptitle(
+                f"Sector map (body frame, from above; 0 = nose, clockwise; radius 0-{r_max:.0f} m)",
+                fontsize=11,
+            )
         height = 4.6 * nrows + 0.6
-        fig.subplots_adjust(left=0.04, right=0.96, bottom=0.55 / height, top=1 - 1.0 / height,
-                            wspace=0.35, hspace=0.3)  # tight_layout is slow on polar axes
+        fig.subplots_adjust(
+            left=0.04,
+            right=0.96,
+            bottom=0.55 / height,
+            top=1 - 1.0 / height,
+            wspace=0.35,
+            hspace=0.3,
+        )  # tight_layout is slow on polar axes
         fig.savefig(os.fspath(path), format="png")
     finally:
         plt.close(fig)
@@ -293,16 +374,26 @@ def plot_latency(flight: Flight, summary: dict, path) -> None:
             bins = np.linspace(0, hi, 60)
             for tr in tracks:
                 v = np.asarray(tr.latency_ms)
-                ax.hist(np.clip(v, 0, hi), bins=bins, alpha=0.7,
-                        label=f"radar {tr.radar_id} ({v.size} frames)")
+                ax.hist(
+                    np.clip(v, 0, hi),
+                    bins=bins,
+                    alpha=0.7,
+                    label=f"radar {tr.radar_id} ({v.size} frames)",
+                )
             lat = summary["latency_ms"]
             for key, style in (("p50", "-"), ("p99", "--")):
-                ax.axvline(min(lat[key], hi), color="k", ls=style, lw=1,
-                           label=f"{key} {lat[key]:.2f} ms")
+                ax.axvline(
+                    min(lat[key], hi), color="k", ls=style, lw=1, label=f"{key} {lat[key]:.2f} ms"
+                )
             n_over = int(np.count_nonzero(allv > hi))
             if n_over:
-                ax.plot([], [], " ", label=f"{n_over} frame(s) > {hi:.2f} ms in the last bin "
-                                           f"(max {lat['max']:.2f} ms)")
+                ax.plot(
+                    [],
+                    [],
+                    " ",
+                    label=f"{n_over} frame(s) > {hi:.2f} ms in the last bin "
+                    f"(max {lat['max']:.2f} ms)",
+                )
             ax.set_xlabel("latency, frame arrival to MAVLink sent [ms]")
             ax.set_ylabel("frames")
             ax.set_title("Per-frame latency")
@@ -315,8 +406,9 @@ def plot_latency(flight: Flight, summary: dict, path) -> None:
         plt.close(fig)
 
 
-def plot_review(flight: Flight, summary: dict, out_dir, at: list[float] | None = None,
-                roc: dict | None = None) -> list[Path]:
+def plot_review(
+    flight: Flight, summary: dict, out_dir, at: list[float] | None = None, roc: dict | None = None
+) -> list[Path]:
     """Draw the review PNGs into ``out_dir`` (created); the paths written.
 
     ``at``: times [s from the start] of the sector maps (default: 4 evenly spaced);
@@ -329,8 +421,9 @@ def plot_review(flight: Flight, summary: dict, out_dir, at: list[float] | None =
         at = default_at(flight)
     for t in at:
         if t > flight.duration_s + 1e-9:
-            raise InputError(f"--at {t:g} s is after the end of the log "
-                             f"({flight.duration_s:.2f} s)")
+            raise InputError(
+                f"--at {t:g} s is after the end of the log ({flight.duration_s:.2f} s)"
+            )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -349,7 +442,10 @@ def plot_review(flight: Flight, summary: dict, out_dir, at: list[float] | None =
     if roc is not None:
         from replay.roc import plot_roc
 
-        plot_roc(roc, dest("roc.png"),
-                 title=f"ROC of the log, radar {roc.get('radar_id')}: {roc['frames']} labelled "
-                       f"frames, tolerance {roc['tolerance']} bins")
+        plot_roc(
+            roc,
+            dest("roc.png"),
+            title=f"ROC of the log, radar {roc.get('radar_id')}: {roc['frames']} labelled "
+            f"frames, tolerance {roc['tolerance']} bins",
+        )
     return written

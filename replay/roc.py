@@ -36,8 +36,14 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
         markers = "osD^v<>px*h"
         for i, det in enumerate(result["detectors"]):
             pts = sorted(det["points"], key=lambda p: -p["threshold"])
-            ax.plot([p["pfa"] for p in pts], [p["pd"] for p in pts], marker=markers[i % 11],
-                    markersize=3, linewidth=1.2, label=det["spec"])
+            ax.plot(
+                [p["pfa"] for p in pts],
+                [p["pd"] for p in pts],
+                marker=markers[i % 11],
+                markersize=3,
+                linewidth=1.2,
+                label=det["spec"],
+            )
         if log_x:
             ax.set_xscale("log")
             ax.set_xlim(1e-4, 1.0)
@@ -46,8 +52,11 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
         ax.set_ylim(0.0, 1.02)
         ax.set_xlabel("$P_{FA}$")
         ax.set_ylabel("$P_D$")
-        ax.set_title(title or f"ROC, {result['frames']} frames x {result['bins']} bins, "
-                     f"tolerance {result['tolerance']} bins")
+        ax.set_title(
+            title
+            or f"ROC, {result['frames']} frames x {result['bins']} bins, "
+            f"tolerance {result['tolerance']} bins"
+        )
         ax.grid(True, which="both", alpha=0.4)
         ax.legend(loc="lower right", fontsize="small")
         fig.tight_layout()
@@ -109,8 +118,10 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
             frame_topics = require_topics(log, "RadarFrame", "avoid roc")
             labels_topics = {t.rsplit("/", 1)[0] + "/labels" for t in frame_topics}
             if not labels_topics & set(log.topics):
-                raise LogError(f"{path}: no labels channel (avoid/radar/<id>/labels); add "
-                               "labels with: avoid review LOG --label LABELS --out LABELED.mcap")
+                raise LogError(
+                    f"{path}: no labels channel (avoid/radar/<id>/labels); add "
+                    "labels with: avoid review LOG --label LABELS --out LABELED.mcap"
+                )
             for m in log.messages(frame_topics + sorted(labels_topics & set(log.topics))):
                 radar = m.topic.rsplit("/", 2)[-2]
                 if m.message_type == "RadarFrame":
@@ -136,11 +147,16 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
         raise LogError(f"no labelled frames in {len(files)} log(s) ({frames_read} frames read)")
     sizes = {r.size for r in rows}
     if len(sizes) > 1:
-        raise LogError(f"frames of different sizes ({sorted(sizes)} bins) cannot be scored "
-                       "together; give logs of one radar configuration")
+        raise LogError(
+            f"frames of different sizes ({sorted(sizes)} bins) cannot be scored "
+            "together; give logs of one radar configuration"
+        )
     profiles = np.stack(rows)
-    return profiles, check_labels(labs, *profiles.shape), {
-        "logs": len(files), "frames_read": frames_read, "frames_labelled": len(rows)}
+    return (
+        profiles,
+        check_labels(labs, *profiles.shape),
+        {"logs": len(files), "frames_read": frames_read, "frames_labelled": len(rows)},
+    )
 
 
 def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -159,8 +175,11 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
         profiles, labels, info = load_log_inputs(logs, progress)
         if progress is not None:
             progress.finish()
-        print(f"{info['frames_labelled']} labelled frames of {info['frames_read']} in "
-              f"{info['logs']} log(s)", file=sys.stderr)
+        print(
+            f"{info['frames_labelled']} labelled frames of {info['frames_read']} in "
+            f"{info['logs']} log(s)",
+            file=sys.stderr,
+        )
         return profiles, labels
     if args.dataset is not None:
         if any(pair):
@@ -204,15 +223,19 @@ def format_table(result: dict) -> str:
     for det in result["detectors"]:
         cells = [("-" if v is None else f"{v:.3f}") for v in det["pd_at_pfa"].values()]
         if obstacle:
-            cells += [("-" if v is None else f"{v:.3f}")
-                      for v in det["pd_at_false_per_frame"].values()]
+            cells += [
+                ("-" if v is None else f"{v:.3f}") for v in det["pd_at_false_per_frame"].values()
+            ]
         widths = [15] * len(det["pd_at_pfa"]) + [20] * (len(cells) - len(det["pd_at_pfa"]))
-        rows.append(f"{det['spec']:<{width}}  " + "  ".join(f"{c:<{w}}"
-                                                            for c, w in zip(cells, widths)))
+        rows.append(
+            f"{det['spec']:<{width}}  " + "  ".join(f"{c:<{w}}" for c, w in zip(cells, widths))
+        )
     what = "obstacles (runs of detected bins -> one per local maximum)" if obstacle else "bins"
-    rows.append(f"{result['frames']} frames x {result['bins']} bins, tolerance "
-                f"{result['tolerance']} bins, scored on {what}; '-' = no threshold reaches "
-                "that level")
+    rows.append(
+        f"{result['frames']} frames x {result['bins']} bins, tolerance "
+        f"{result['tolerance']} bins, scored on {what}; '-' = no threshold reaches "
+        "that level"
+    )
     return "\n".join(r.rstrip() for r in rows)
 
 
@@ -225,8 +248,9 @@ def run_cli(args) -> int:
     for spec in args.detector:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read
     profiles, labels = load_roc_inputs(args)
-    result = evaluate(profiles, labels, args.detector, args.tolerance,
-                      level=getattr(args, "level", "bin"))
+    result = evaluate(
+        profiles, labels, args.detector, args.tolerance, level=getattr(args, "level", "bin")
+    )
     print(format_table(result))
     if args.json:
         try:

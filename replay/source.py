@@ -28,8 +28,9 @@ class McapSource(RadarSource):
         if not self.spec.args:
             raise SourceError("mcap: expected one or more log files (mcap:LOG.mcap)")
         if not opts["speed"] >= 0:
-            raise SourceError(f"mcap: speed must be >= 0 (0 = as fast as possible), "
-                              f"got {opts['speed']}")
+            raise SourceError(
+                f"mcap: speed must be >= 0 (0 = as fast as possible), got {opts['speed']}"
+            )
         try:
             self.paths = expand_paths(self.spec.args)
             self._logs = [open_log(p) for p in self.paths]
@@ -44,14 +45,15 @@ class McapSource(RadarSource):
                 if not frames:
                     raise SourceError(f"mcap: {log.path}: no frames of radar {radar!r}")
             elif len(frames) > 1:
-                raise SourceError(f"mcap: {log.path} holds several radars "
-                                  f"({', '.join(frames)}); choose one with radar=ID")
+                raise SourceError(
+                    f"mcap: {log.path} holds several radars "
+                    f"({', '.join(frames)}); choose one with radar=ID"
+                )
             frame_topic = frames[0]
             labels_topic = frame_topic.rsplit("/", 1)[0] + "/labels"
             self._topics[log.path] = (frame_topic, labels_topic, log.topics_of("VehicleState"))
         self.speed = opts["speed"]
-        self.frames_total = sum(log.counts.get(self._topics[log.path][0], 0)
-                                for log in self._logs)
+        self.frames_total = sum(log.counts.get(self._topics[log.path][0], 0) for log in self._logs)
         self._messages = self._iter_messages()
         self._pending: tuple[RadarFrame, list] | None = None
         self._states_before: list[VehicleState] = []
@@ -83,8 +85,9 @@ class McapSource(RadarSource):
                 return message, states, labels
             if isinstance(message, VehicleState):
                 states.append(message)
-            elif isinstance(message, Labels) and previous is not None \
-                    and message.seq == previous.seq:
+            elif (
+                isinstance(message, Labels) and previous is not None and message.seq == previous.seq
+            ):
                 labels = message
         return None, states, labels
 
@@ -124,4 +127,3 @@ class McapSource(RadarSource):
     def _close(self) -> None:
         for log in getattr(self, "_logs", []):
             log.close()
-

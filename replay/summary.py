@@ -22,8 +22,16 @@ from avoid.errors import InputError
 from replay.flight import Flight, RadarTrack, read_flight
 
 __all__ = [
-    "BASELINE_SPEC", "OD_GAP_S", "format_summary", "nearest_series", "od_gaps", "roc_of",
-    "stale_periods", "summarize", "summary_of", "to_json",
+    "BASELINE_SPEC",
+    "OD_GAP_S",
+    "format_summary",
+    "nearest_series",
+    "od_gaps",
+    "roc_of",
+    "stale_periods",
+    "summarize",
+    "summary_of",
+    "to_json",
 ]
 
 BASELINE_SPEC = "os:k=0.7"  # the ROC baseline scored beside the log's own detector(s)
@@ -37,8 +45,13 @@ def _percentiles(values) -> dict | None:
     if a.size == 0:
         return None
     p50, p90, p99 = np.percentile(a, [50, 90, 99])
-    return {"p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(a.max()),
-            "frames": int(a.size)}
+    return {
+        "p50": float(p50),
+        "p90": float(p90),
+        "p99": float(p99),
+        "max": float(a.max()),
+        "frames": int(a.size),
+    }
 
 
 def _frame_rate(tr: RadarTrack) -> float | None:
@@ -108,8 +121,14 @@ def od_gaps(flight: Flight, gap_s: float = OD_GAP_S) -> list[dict]:
         if b - a > gap_s:
             inside = np.count_nonzero((frames > a) & (frames < b))
             if inside:
-                out.append({"start_s": float(a), "end_s": float(b), "duration_s": float(b - a),
-                            "frames_inside": int(inside)})
+                out.append(
+                    {
+                        "start_s": float(a),
+                        "end_s": float(b),
+                        "duration_s": float(b - a),
+                        "frames_inside": int(inside),
+                    }
+                )
     return out
 
 
@@ -118,8 +137,9 @@ def _roc_track(flight: Flight) -> RadarTrack | None:
     return max(tracks, key=lambda tr: len(tr.labels)) if tracks else None
 
 
-def roc_of(flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,),
-           tolerance: int = ROC_TOLERANCE) -> dict | None:
+def roc_of(
+    flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,), tolerance: int = ROC_TOLERANCE
+) -> dict | None:
     """`avoid.roc.evaluate` of the labelled frames of the radar with the most labels, for the
     log's detector spec(s) and ``extra_specs``; None without labels.
 
@@ -168,8 +188,7 @@ def roc_of(flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,),
     return result
 
 
-def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None = None
-               ) -> dict:
+def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None = None) -> dict:
     """The summary document of a `Flight` (plain JSON types; inf/nan become None in `to_json`).
 
     ``roc``: an `roc_of` result to summarise (P_D at the P_FA levels per spec);
@@ -203,17 +222,28 @@ def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None
     t, near = nearest_series(flight)
     if near.size and np.isfinite(near).any():
         i = int(np.nanargmin(near))
-        nearest = {"min_m": float(near[i]), "t_s": float(t[i]), "maps": int(near.size),
-                   "maps_without_obstacle": int(np.count_nonzero(np.isnan(near)))}
+        nearest = {
+            "min_m": float(near[i]),
+            "t_s": float(t[i]),
+            "maps": int(near.size),
+            "maps_without_obstacle": int(np.count_nonzero(np.isnan(near))),
+        }
     else:
-        nearest = {"min_m": None, "t_s": None, "maps": int(near.size),
-                   "maps_without_obstacle": int(near.size)}
+        nearest = {
+            "min_m": None,
+            "t_s": None,
+            "maps": int(near.size),
+            "maps_without_obstacle": int(near.size),
+        }
     sources = Counter()
     for tr in flight.radars.values():
         sources.update(tr.label_sources)
     labelled = sum(r["labelled_frames"] for r in radars.values())
-    warnings = [f"{tt:.1f} s {lvl}: {txt}" for tt, lvl, txt in flight.status_lines
-                if lvl not in ("info", "debug", "")]
+    warnings = [
+        f"{tt:.1f} s {lvl}: {txt}"
+        for tt, lvl, txt in flight.status_lines
+        if lvl not in ("info", "debug", "")
+    ]
     out = {
         "files": [str(p) for p in flight.paths],
         "software_version": md.get("software_version") or md.get("version"),
@@ -232,8 +262,9 @@ def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None
         "nearest_obstacle": nearest,
         "mavlink_sent": dict(sorted(flight.mavlink_counts.items())),
         "mavlink_undecodable": flight.mavlink_undecodable,
-        "statustext": [{"t_s": tt, "severity": sev, "text": txt}
-                       for tt, sev, txt in flight.statustext],
+        "statustext": [
+            {"t_s": tt, "severity": sev, "text": txt} for tt, sev, txt in flight.statustext
+        ],
         "stale": {
             "method": "STATUSTEXT stale/fresh packets in avoid/mavlink/tx",
             "periods": stale_periods(flight),
@@ -241,20 +272,27 @@ def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None
             "gap_threshold_s": OD_GAP_S,
         },
         "labels": {"frames_labelled": labelled, "frames": frames, "sources": dict(sources)},
-        "status": {"lines": len(flight.status_lines),
-                   "last": flight.status_lines[-1][2] if flight.status_lines else None,
-                   "warnings": warnings[:20]},
+        "status": {
+            "lines": len(flight.status_lines),
+            "last": flight.status_lines[-1][2] if flight.status_lines else None,
+            "warnings": warnings[:20],
+        },
         "vehicle_states": flight.vehicle_states,
         "radars": radars,
         "roc": None,
         "roc_error": roc_error,
     }
     if roc is not None:
-        out["roc"] = {"radar_id": roc.get("radar_id"), "frames": roc["frames"],
-                      "labelled_frames": roc.get("labelled_frames", roc["frames"]),
-                      "bins": roc["bins"], "tolerance": roc["tolerance"],
-                      "detectors": [{"spec": d["spec"], "pd_at_pfa": d["pd_at_pfa"]}
-                                    for d in roc["detectors"]]}
+        out["roc"] = {
+            "radar_id": roc.get("radar_id"),
+            "frames": roc["frames"],
+            "labelled_frames": roc.get("labelled_frames", roc["frames"]),
+            "bins": roc["bins"],
+            "tolerance": roc["tolerance"],
+            "detectors": [
+                {"spec": d["spec"], "pd_at_pfa": d["pd_at_pfa"]} for d in roc["detectors"]
+            ],
+        }
     return out
 
 
@@ -311,15 +349,18 @@ def format_summary(s: dict) -> str:
     """The text block ``avoid review`` prints."""
     files = s["files"]
     more = len(files) - 1
-    name = Path(files[0]).name + (f" (+{more} more file{'s' if more > 1 else ''})"
-                                  if more else "")
-    lines = [f"flight   {name}: {_f(s['duration_s'], '.1f')} s, {s['messages']} messages, "
-             f"software {s['software_version'] or '?'}"]
+    name = Path(files[0]).name + (f" (+{more} more file{'s' if more > 1 else ''})" if more else "")
+    lines = [
+        f"flight   {name}: {_f(s['duration_s'], '.1f')} s, {s['messages']} messages, "
+        f"software {s['software_version'] or '?'}"
+    ]
     radar_bits = []
     for rid, r in s["radars"].items():
-        radar_bits.append(f"{rid}: {r['frames']} frames at {_f(r['frame_rate_hz'], '.1f')} Hz, "
-                          f"{r['dropped_frames']} dropped ({r['frame_seq_gaps']} gap(s)), "
-                          f"{r['bins']} bins")
+        radar_bits.append(
+            f"{rid}: {r['frames']} frames at {_f(r['frame_rate_hz'], '.1f')} Hz, "
+            f"{r['dropped_frames']} dropped ({r['frame_seq_gaps']} gap(s)), "
+            f"{r['bins']} bins"
+        )
     src = f" [{s['radar_source']}]" if s.get("radar_source") else ""
     lines.append("radar    " + "; ".join(radar_bits) + src)
     lines.append(f"detector {', '.join(s['detectors']) or '?'}")
@@ -328,20 +369,28 @@ def format_summary(s: dict) -> str:
         lines.append(f"detections per frame: mean {dpf['mean']:.1f}, max {dpf['max']}")
     lat = s["latency_ms"]
     if lat:
-        lines.append(f"latency  p50 {lat['p50']:.2f} ms, p90 {lat['p90']:.2f} ms, "
-                     f"p99 {lat['p99']:.2f} ms, max {lat['max']:.2f} ms ({lat['frames']} frames)")
+        lines.append(
+            f"latency  p50 {lat['p50']:.2f} ms, p90 {lat['p90']:.2f} ms, "
+            f"p99 {lat['p99']:.2f} ms, max {lat['max']:.2f} ms ({lat['frames']} frames)"
+        )
     else:
         lines.append("latency  - (no FrameTiming)")
     n = s["nearest_obstacle"]
     if n["min_m"] is not None:
-        lines.append(f"nearest  {n['min_m']:.2f} m at {n['t_s']:.2f} s ({n['maps']} maps, "
-                     f"{n['maps_without_obstacle']} without an obstacle)")
+        lines.append(
+            f"nearest  {n['min_m']:.2f} m at {n['t_s']:.2f} s ({n['maps']} maps, "
+            f"{n['maps_without_obstacle']} without an obstacle)"
+        )
     else:
         lines.append(f"nearest  no obstacle in {n['maps']} maps")
     sent = s["mavlink_sent"]
-    lines.append("mavlink  " + (", ".join(f"{k} {v}" for k, v in
-                                         sorted(sent.items(), key=lambda kv: -kv[1]))
-                                or "nothing sent"))
+    lines.append(
+        "mavlink  "
+        + (
+            ", ".join(f"{k} {v}" for k, v in sorted(sent.items(), key=lambda kv: -kv[1]))
+            or "nothing sent"
+        )
+    )
     st = s["stale"]
     per = st["periods"]
     per_txt = ", ".join(f"{p['start_s']:.2f}-{_f(p['end_s'], '.2f', 'end')} s" for p in per)
@@ -351,14 +400,18 @@ def format_summary(s: dict) -> str:
         gap_txt = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in gaps[:6])
         more = f" (+{len(gaps) - 6})" if len(gaps) > 6 else ""
         limit_ms = st["gap_threshold_s"] * 1e3
-        lines.append(f"         {len(gaps)} OBSTACLE_DISTANCE gap(s) > {limit_ms:.0f} ms while "
-                     f"frames arrived: {gap_txt}{more}")
+        lines.append(
+            f"         {len(gaps)} OBSTACLE_DISTANCE gap(s) > {limit_ms:.0f} ms while "
+            f"frames arrived: {gap_txt}{more}"
+        )
     bad = {t: g for t, g in s["sequence_gaps"].items() if g["gaps"] or g["backwards"]}
     if bad:
         for k, (t, g) in enumerate(bad.items()):
-            lines.append(("seq gaps " if k == 0 else " " * 9)
-                         + f"{t}: {g['gaps']} gap(s), {g['missing']} missing"
-                         + (f", went back {g['backwards']} time(s)" if g["backwards"] else ""))
+            lines.append(
+                ("seq gaps " if k == 0 else " " * 9)
+                + f"{t}: {g['gaps']} gap(s), {g['missing']} missing"
+                + (f", went back {g['backwards']} time(s)" if g["backwards"] else "")
+            )
     else:
         lines.append(f"seq gaps none ({len(s['sequence_gaps'])} topics)")
     lab = s["labels"]
@@ -368,19 +421,25 @@ def format_summary(s: dict) -> str:
     else:
         lines.append("labels   none")
     if s["status"]["warnings"]:
-        lines.append(f"status   {len(s['status']['warnings'])} warning(s), first: "
-                     f"{s['status']['warnings'][0]}")
+        lines.append(
+            f"status   {len(s['status']['warnings'])} warning(s), first: "
+            f"{s['status']['warnings'][0]}"
+        )
     roc = s.get("roc")
     if s.get("roc_error"):
         lines.append(f"ROC      not scored: {s['roc_error']}")
     if roc:
         levels = list(roc["detectors"][0]["pd_at_pfa"]) if roc["detectors"] else []
         width = max(len(d["spec"]) for d in roc["detectors"])
-        thinned = (f" (evenly spaced of {roc['labelled_frames']})"
-                   if roc["labelled_frames"] > roc["frames"] else "")
-        lines.append(f"ROC      radar {roc['radar_id']}, {roc['frames']} labelled frames"
-                     f"{thinned}, tolerance {roc['tolerance']} bins; P_D at P_FA <= "
-                     + " / ".join(levels))
+        thinned = (
+            f" (evenly spaced of {roc['labelled_frames']})"
+            if roc["labelled_frames"] > roc["frames"]
+            else ""
+        )
+        lines.append(
+            f"ROC      radar {roc['radar_id']}, {roc['frames']} labelled frames"
+            f"{thinned}, tolerance {roc['tolerance']} bins; P_D at P_FA <= " + " / ".join(levels)
+        )
         for d in roc["detectors"]:
             vals = "  ".join(_f(v, ".3f") for v in d["pd_at_pfa"].values())
             lines.append(f"         {d['spec']:<{width}}  {vals}")

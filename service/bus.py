@@ -25,8 +25,12 @@ def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (), mode: 
     """A Zenoh config with multicast scouting off and only the given endpoints."""
     import zenoh
 
-    doc = {"mode": mode, "scouting": {"multicast": {"enabled": False}},
-           "listen": {"endpoints": list(listen)}, "connect": {"endpoints": list(connect)}}
+    doc = {
+        "mode": mode,
+        "scouting": {"multicast": {"enabled": False}},
+        "listen": {"endpoints": list(listen)},
+        "connect": {"endpoints": list(connect)},
+    }
     return zenoh.Config.from_json5(json.dumps(doc))
 
 
@@ -44,8 +48,10 @@ class Bus:
         try:
             self.session = zenoh.open(zenoh_config(listen, connect, mode))
         except Exception as exc:  # noqa: BLE001 (zenoh's ZError, and others, on a bad endpoint)
-            raise BusError(f"zenoh: cannot open a {mode} session listening on {list(listen)}, "
-                           f"connecting to {list(connect)}: {exc}") from None
+            raise BusError(
+                f"zenoh: cannot open a {mode} session listening on {list(listen)}, "
+                f"connecting to {list(connect)}: {exc}"
+            ) from None
         self._publishers: dict[str, object] = {}
         self._subscribers: list = []
 
@@ -53,8 +59,9 @@ class Bus:
         """Encode and put ``message`` on topic ``name``."""
         message_type, payload = wire.encode(message)
         if message_type != TOPICS[name].message_type:
-            raise InputError(f"topic {name} carries {TOPICS[name].message_type}, "
-                             f"not {message_type}")
+            raise InputError(
+                f"topic {name} carries {TOPICS[name].message_type}, not {message_type}"
+            )
         self.put(key(name, radar_id), message_type, payload)
 
     def put(self, k: str, message_type: str, payload: bytes) -> None:
@@ -73,16 +80,20 @@ class Bus:
             z = self._zenoh
             enc = z.Encoding.APPLICATION_PROTOBUF.with_schema(wire.schema_name(message_type))
             # the safety path must not drop silently: block rather than lose a frame
-            pub = self.session.declare_publisher(k, encoding=enc, express=True,
-                                                 congestion_control=z.CongestionControl.BLOCK)
+            pub = self.session.declare_publisher(
+                k, encoding=enc, express=True, congestion_control=z.CongestionControl.BLOCK
+            )
             self._publishers[k] = pub
         return pub
 
     def subscribe(self, name: str, radar_id: str = "*", size: int = 64):
         """A `Subscription` to topic ``name`` (``radar_id`` ``*`` = every radar)."""
         z = self._zenoh
-        handler = (z.handlers.RingChannel(size) if TOPICS[name].queue == "ring"
-                   else z.handlers.FifoChannel(size))
+        handler = (
+            z.handlers.RingChannel(size)
+            if TOPICS[name].queue == "ring"
+            else z.handlers.FifoChannel(size)
+        )
         sub = self.session.declare_subscriber(key(name, radar_id), handler)
         self._subscribers.append(sub)
         return Subscription(sub, TOPICS[name].message_type)
@@ -122,8 +133,13 @@ class Subscription:
             except InputError as exc:
                 self.malformed += 1
                 if self.malformed <= 3 or self.malformed % 1000 == 0:
-                    log.warning("%s on %s dropped (%d so far): %s", self.message_type,
-                                sample.key_expr, self.malformed, exc)
+                    log.warning(
+                        "%s on %s dropped (%d so far): %s",
+                        self.message_type,
+                        sample.key_expr,
+                        self.malformed,
+                        exc,
+                    )
 
     def get(self, timeout_s: float):
         deadline = time.monotonic() + timeout_s

@@ -16,8 +16,11 @@ from service.config import load_config  # noqa: E402 (after the BLAS settings, b
 
 def _config(args):
     overrides = list(args.set)
-    for flag, key in (("source", "radar.source"), ("mavlink", "mavlink.url"),
-                      ("detector", "detector.spec")):
+    for flag, key in (
+        ("source", "radar.source"),
+        ("mavlink", "mavlink.url"),
+        ("detector", "detector.spec"),
+    ):
         value = getattr(args, flag, None)
         if value is not None:  # given, even empty: `--mavlink ''` is refused, not ignored
             overrides.append(f"{key}={value}")
@@ -27,7 +30,11 @@ def _config(args):
 def _logging() -> None:
     # under systemd (JOURNAL_STREAM set) the journal adds the time; a priority prefix instead
     journal = "JOURNAL_STREAM" in os.environ
-    fmt = "<%(levelno)s>%(name)s: %(message)s" if journal else "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    fmt = (
+        "<%(levelno)s>%(name)s: %(message)s"
+        if journal
+        else "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
     logging.basicConfig(level=logging.INFO, format=fmt, stream=sys.stderr)
 
 

@@ -39,13 +39,30 @@ class ConfigError(RadarAvoidError, ValueError):
     """A config file, environment variable or ``--set`` override that cannot be accepted."""
 
 
-def _key(default: Any, description: str, *, unit: str = "", min: float | None = None,
-         max: float | None = None, choices: tuple[str, ...] = (), pattern: str = "",
-         secret: bool = False, unset: bool = False) -> Any:
+def _key(
+    default: Any,
+    description: str,
+    *,
+    unit: str = "",
+    min: float | None = None,
+    max: float | None = None,
+    choices: tuple[str, ...] = (),
+    pattern: str = "",
+    secret: bool = False,
+    unset: bool = False,
+) -> Any:
     """A dataclass field with the metadata the loader checks and the docs show; ``unset``: a
     float whose NaN (the default) means "not set"."""
-    meta = {"description": description, "unit": unit, "min": min, "max": max,
-            "choices": choices, "pattern": pattern, "secret": secret, "unset": unset}
+    meta = {
+        "description": description,
+        "unit": unit,
+        "min": min,
+        "max": max,
+        "choices": choices,
+        "pattern": pattern,
+        "secret": secret,
+        "unset": unset,
+    }
     return field(default=default, metadata=meta)
 
 
@@ -53,55 +70,96 @@ def _key(default: Any, description: str, *, unit: str = "", min: float | None = 
 class RadarSection:
     """The radar source and where it is mounted on the vehicle."""
 
-    source: str = _key("sim:aisle", "Radar source spec KIND[:ARGS]: sim:SCENE, "
-                       "ti-uart:CLI_PORT,DATA_PORT, ti-capture:FILE, dca1000[:k=v], "
-                       "dca1000-file:PATH,cfg=FILE (radar_driver.source.SOURCE_KINDS); "
-                       "name serial ports by /dev/serial/by-id paths")
-    radar_id: str = _key("front", "Name of this radar in the Zenoh keys avoid/radar/<id>/...",
-                         pattern=r"[A-Za-z0-9_-]+")
-    mount_yaw_deg: float = _key(0.0, "Mount yaw of the boresight, clockwise from the nose (FRD)",
-                                unit="deg", min=-180.0, max=180.0)
-    mount_pitch_deg: float = _key(0.0, "Mount pitch of the boresight, up positive", unit="deg",
-                                  min=-90.0, max=90.0)
-    mount_roll_deg: float = _key(0.0, "Mount roll about the boresight", unit="deg",
-                                 min=-180.0, max=180.0)
-    mount_x_m: float = _key(0.0, "Mount position forward of the vehicle origin (FRD x)", unit="m",
-                            min=-10.0, max=10.0)
-    mount_y_m: float = _key(0.0, "Mount position right of the vehicle origin (FRD y)", unit="m",
-                            min=-10.0, max=10.0)
-    mount_z_m: float = _key(0.0, "Mount position below the vehicle origin (FRD z)", unit="m",
-                            min=-10.0, max=10.0)
-    gate_near_bins: int = _key(-1, "Range bins at the start of the profile the detector "
-                               "ignores (DC, antenna coupling); -1 = the source's default "
-                               "(ti-uart, ti-capture, dca1000, dca1000-file: 4; sim, mcap: 0; "
-                               "avoid probe shows them)", min=-1, max=4096)
-    gate_far_bins: int = _key(-1, "Range bins at the end of the profile the detector ignores "
-                              "(TI's end-of-range rise); -1 = the source's default (ti-uart, "
-                              "ti-capture: 16; others: 0)", min=-1, max=4096)
+    source: str = _key(
+        "sim:aisle",
+        "Radar source spec KIND[:ARGS]: sim:SCENE, "
+        "ti-uart:CLI_PORT,DATA_PORT, ti-capture:FILE, dca1000[:k=v], "
+        "dca1000-file:PATH,cfg=FILE (radar_driver.source.SOURCE_KINDS); "
+        "name serial ports by /dev/serial/by-id paths",
+    )
+    radar_id: str = _key(
+        "front",
+        "Name of this radar in the Zenoh keys avoid/radar/<id>/...",
+        pattern=r"[A-Za-z0-9_-]+",
+    )
+    mount_yaw_deg: float = _key(
+        0.0,
+        "Mount yaw of the boresight, clockwise from the nose (FRD)",
+        unit="deg",
+        min=-180.0,
+        max=180.0,
+    )
+    mount_pitch_deg: float = _key(
+        0.0, "Mount pitch of the boresight, up positive", unit="deg", min=-90.0, max=90.0
+    )
+    mount_roll_deg: float = _key(
+        0.0, "Mount roll about the boresight", unit="deg", min=-180.0, max=180.0
+    )
+    mount_x_m: float = _key(
+        0.0, "Mount position forward of the vehicle origin (FRD x)", unit="m", min=-10.0, max=10.0
+    )
+    mount_y_m: float = _key(
+        0.0, "Mount position right of the vehicle origin (FRD y)", unit="m", min=-10.0, max=10.0
+    )
+    mount_z_m: float = _key(
+        0.0, "Mount position below the vehicle origin (FRD z)", unit="m", min=-10.0, max=10.0
+    )
+    gate_near_bins: int = _key(
+        -1,
+        "Range bins at the start of the profile the detector "
+        "ignores (DC, antenna coupling); -1 = the source's default "
+        "(ti-uart, ti-capture, dca1000, dca1000-file: 4; sim, mcap: 0; "
+        "avoid probe shows them)",
+        min=-1,
+        max=4096,
+    )
+    gate_far_bins: int = _key(
+        -1,
+        "Range bins at the end of the profile the detector ignores "
+        "(TI's end-of-range rise); -1 = the source's default (ti-uart, "
+        "ti-capture: 16; others: 0)",
+        min=-1,
+        max=4096,
+    )
 
 
 @dataclass(frozen=True)
 class DetectorSection:
     """The range-bin detector."""
 
-    spec: str = _key("peaks:mode=mean", "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
-                     "avoid.detectors; why this default: README, Detectors)")
-    pfa: float = _key(1e-3, "Per-bin false-alarm rate: the threshold is the spec's calibrated "
-                      "threshold for this rate on noise-only profiles of detector.noise "
-                      "(avoid/detectors/thresholds.json, `make thresholds`), interpolated in "
-                      "log pfa", min=1e-5, max=1e-1)
-    noise: str = _key("auto", "Noise statistics the threshold is calibrated on: exponential "
-                      "(linear magnitude of complex Gaussian noise: the simulator, DCA1000 raw "
-                      "ADC), ti-q9 (TI demo's log2 Q9 logMagRange, averaged over 4 antennas), "
-                      "lognormal (5.6 dB); auto = the source's kind (ti-uart, ti-capture: "
-                      "ti-q9; others: exponential)",
-                      choices=("auto", "exponential", "lognormal", "ti-q9"))
-    threshold: float = _key(math.nan, "Explicit threshold on the detector statistic instead of "
-                            "the calibrated one; nan = unset. It belongs to its spec: it applies "
-                            "only when set in the same or a later layer (defaults < file < "
-                            "environment < --set) than detector.spec, detector.pfa and "
-                            "detector.noise, else it is dropped with a WARNING naming both. A "
-                            "spec with neither is refused at start", unset=True)
+    spec: str = _key(
+        "peaks:mode=mean",
+        "Detector spec NAME[:KEY=VALUE,...] (families and parameters: "
+        "avoid.detectors; why this default: README, Detectors)",
+    )
+    pfa: float = _key(
+        1e-3,
+        "Per-bin false-alarm rate: the threshold is the spec's calibrated "
+        "threshold for this rate on noise-only profiles of detector.noise "
+        "(avoid/detectors/thresholds.json, `make thresholds`), interpolated in "
+        "log pfa",
+        min=1e-5,
+        max=1e-1,
+    )
+    noise: str = _key(
+        "auto",
+        "Noise statistics the threshold is calibrated on: exponential "
+        "(linear magnitude of complex Gaussian noise: the simulator, DCA1000 raw "
+        "ADC), ti-q9 (TI demo's log2 Q9 logMagRange, averaged over 4 antennas), "
+        "lognormal (5.6 dB); auto = the source's kind (ti-uart, ti-capture: "
+        "ti-q9; others: exponential)",
+        choices=("auto", "exponential", "lognormal", "ti-q9"),
+    )
+    threshold: float = _key(
+        math.nan,
+        "Explicit threshold on the detector statistic instead of "
+        "the calibrated one; nan = unset. It belongs to its spec: it applies "
+        "only when set in the same or a later layer (defaults < file < "
+        "environment < --set) than detector.spec, detector.pfa and "
+        "detector.noise, else it is dropped with a WARNING naming both. A "
+        "spec with neither is refused at start",
+        unset=True,
+    )
 
 
 @dataclass(frozen=True)
@@ -109,55 +167,110 @@ class ObstaclesSection:
     """Detected range bins to obstacles (azimuth estimation)."""
 
     beamformer: str = _key("bartlett", "Azimuth estimator", choices=("bartlett", "capon"))
-    fov_deg: float = _key(60.0, "Azimuth search half-width: +-fov_deg around the boresight",
-                          unit="deg", min=1.0, max=90.0)
+    fov_deg: float = _key(
+        60.0,
+        "Azimuth search half-width: +-fov_deg around the boresight",
+        unit="deg",
+        min=1.0,
+        max=90.0,
+    )
 
 
 @dataclass(frozen=True)
 class SectorsSection:
     """Obstacles to the 72 OBSTACLE_DISTANCE sectors (range gates, M-of-N, hold)."""
 
-    min_range_m: float = _key(0.3, "Obstacles nearer than this are ignored (and min_distance)",
-                              unit="m", min=0.01, max=100.0)
-    max_range_m: float = _key(20.0, "Obstacles farther than this are ignored (and max_distance)",
-                              unit="m", min=0.1, max=655.0)
-    confirm_m: int = _key(2, "A sector reports an obstacle seen in confirm_m of the last "
-                          "confirm_n frames", min=1, max=100)
+    min_range_m: float = _key(
+        0.3,
+        "Obstacles nearer than this are ignored (and min_distance)",
+        unit="m",
+        min=0.01,
+        max=100.0,
+    )
+    max_range_m: float = _key(
+        20.0,
+        "Obstacles farther than this are ignored (and max_distance)",
+        unit="m",
+        min=0.1,
+        max=655.0,
+    )
+    confirm_m: int = _key(
+        2,
+        "A sector reports an obstacle seen in confirm_m of the last confirm_n frames",
+        min=1,
+        max=100,
+    )
     confirm_n: int = _key(3, "Window of the M-of-N confirmation, in frames", min=1, max=100)
-    hold_s: float = _key(0.3, "A confirmed obstacle is kept this long after its last detection",
-                         unit="s", min=0.0, max=10.0)
-    ground_margin_m: float = _key(0.5, "Detections within this height above the ground are "
-                                  "dropped", unit="m", min=0.0, max=10.0)
+    hold_s: float = _key(
+        0.3,
+        "A confirmed obstacle is kept this long after its last detection",
+        unit="s",
+        min=0.0,
+        max=10.0,
+    )
+    ground_margin_m: float = _key(
+        0.5,
+        "Detections within this height above the ground are dropped",
+        unit="m",
+        min=0.0,
+        max=10.0,
+    )
 
 
 @dataclass(frozen=True)
 class MavlinkSection:
     """The link to the flight controller."""
 
-    url: str = _key("udpout:127.0.0.1:14550", "pymavlink connection string: udpout:HOST:PORT, "
-                    "tcp:HOST:PORT or a serial device path (with baud)")
-    baud: int = _key(921600, "Serial baud rate (ignored for UDP and TCP)", unit="bit/s",
-                     min=1200, max=4000000)
-    rate_hz: float = _key(15.0, "OBSTACLE_DISTANCE send rate while the radar is fresh",
-                          unit="Hz", min=1.0, max=50.0)
-    stale_after_s: float = _key(0.3, "Radar data older than this stops the sending (below the "
-                                "autopilots' 0.5 s timeout)", unit="s", min=0.05, max=0.5)
-    state_hz: float = _key(20.0, "Rate to ask the autopilot to stream ATTITUDE, "
-                           "LOCAL_POSITION_NED and GLOBAL_POSITION_INT at "
-                           "(MAV_CMD_SET_MESSAGE_INTERVAL, asked again while one is missing); "
-                           "0 = do not ask", unit="Hz", min=0.0, max=100.0)
-    system_id: int = _key(1, "MAVLink system id; 0 = follow the autopilot's heartbeat",
-                          min=0, max=255)
-    component_id: int = _key(196, "MAVLink component id (196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE)",
-                             min=1, max=255)
-    signing_key: str = _key("", "MAVLink 2 signing key, 64 hex digits; empty = unsigned. "
-                            "Prefer AVOID_MAVLINK_SIGNING_KEY in a mode-0600 EnvironmentFile",
-                            pattern=r"(|[0-9A-Fa-f]{64})", secret=True)
-    require_signing: bool = _key(False, "Drop incoming messages that are not signed with "
-                                 "signing_key (needs signing_key)")
-    allow_remote: bool = _key(False, "Allow a network URL whose host is not loopback (a flight "
-                              "controller or ground station on another computer, udpin on "
-                              "every interface); off, such a URL is refused at start")
+    url: str = _key(
+        "udpout:127.0.0.1:14550",
+        "pymavlink connection string: udpout:HOST:PORT, "
+        "tcp:HOST:PORT or a serial device path (with baud)",
+    )
+    baud: int = _key(
+        921600, "Serial baud rate (ignored for UDP and TCP)", unit="bit/s", min=1200, max=4000000
+    )
+    rate_hz: float = _key(
+        15.0, "OBSTACLE_DISTANCE send rate while the radar is fresh", unit="Hz", min=1.0, max=50.0
+    )
+    stale_after_s: float = _key(
+        0.3,
+        "Radar data older than this stops the sending (below the autopilots' 0.5 s timeout)",
+        unit="s",
+        min=0.05,
+        max=0.5,
+    )
+    state_hz: float = _key(
+        20.0,
+        "Rate to ask the autopilot to stream ATTITUDE, "
+        "LOCAL_POSITION_NED and GLOBAL_POSITION_INT at "
+        "(MAV_CMD_SET_MESSAGE_INTERVAL, asked again while one is missing); "
+        "0 = do not ask",
+        unit="Hz",
+        min=0.0,
+        max=100.0,
+    )
+    system_id: int = _key(
+        1, "MAVLink system id; 0 = follow the autopilot's heartbeat", min=0, max=255
+    )
+    component_id: int = _key(
+        196, "MAVLink component id (196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE)", min=1, max=255
+    )
+    signing_key: str = _key(
+        "",
+        "MAVLink 2 signing key, 64 hex digits; empty = unsigned. "
+        "Prefer AVOID_MAVLINK_SIGNING_KEY in a mode-0600 EnvironmentFile",
+        pattern=r"(|[0-9A-Fa-f]{64})",
+        secret=True,
+    )
+    require_signing: bool = _key(
+        False, "Drop incoming messages that are not signed with signing_key (needs signing_key)"
+    )
+    allow_remote: bool = _key(
+        False,
+        "Allow a network URL whose host is not loopback (a flight "
+        "controller or ground station on another computer, udpin on "
+        "every interface); off, such a URL is refused at start",
+    )
 
 
 @dataclass(frozen=True)
@@ -166,16 +279,24 @@ class ZenohSection:
 
     enabled: bool = _key(True, "Publish on Zenoh")
     mode: str = _key("peer", "Zenoh session mode", choices=("peer", "client", "router"))
-    listen: tuple[str, ...] = _key(("tcp/127.0.0.1:7447",), "Endpoints to listen on "
-                                   "(loopback by default; [] listens nowhere)",
-                                   pattern=r"[a-z0-9]+/\S+")
-    connect: tuple[str, ...] = _key((), "Endpoints to connect to (required in client mode)",
-                                    pattern=r"[a-z0-9]+/\S+")
-    allow_remote: bool = _key(False, "Allow listen/connect endpoints that are not loopback "
-                              "(127.0.0.0/8, localhost, ::1); off, a non-loopback endpoint is "
-                              "refused at start")
-    multicast_scouting: bool = _key(False, "UDP multicast scouting (224.0.0.224:7446); off "
-                                    "so nothing is sent on the other interfaces")
+    listen: tuple[str, ...] = _key(
+        ("tcp/127.0.0.1:7447",),
+        "Endpoints to listen on (loopback by default; [] listens nowhere)",
+        pattern=r"[a-z0-9]+/\S+",
+    )
+    connect: tuple[str, ...] = _key(
+        (), "Endpoints to connect to (required in client mode)", pattern=r"[a-z0-9]+/\S+"
+    )
+    allow_remote: bool = _key(
+        False,
+        "Allow listen/connect endpoints that are not loopback "
+        "(127.0.0.0/8, localhost, ::1); off, a non-loopback endpoint is "
+        "refused at start",
+    )
+    multicast_scouting: bool = _key(
+        False,
+        "UDP multicast scouting (224.0.0.224:7446); off so nothing is sent on the other interfaces",
+    )
 
 
 @dataclass(frozen=True)
@@ -183,22 +304,44 @@ class LogSection:
     """MCAP logging."""
 
     enabled: bool = _key(True, "Write MCAP logs")
-    dir: str = _key("logs", "MCAP directory; a relative path is taken under $LOGS_DIRECTORY "
-                    "(systemd LogsDirectory=) when set, else under the working directory")
-    chunk_kib: int = _key(128, "MCAP chunk size: a kill -9 loses at most the open chunk",
-                          unit="KiB", min=4, max=65536)
-    flush_interval_s: float = _key(1.0, "End the open chunk, flush and fsync at least this often; "
-                                   "a power cut loses at most this much", unit="s", min=0.05,
-                                   max=600.0)
+    dir: str = _key(
+        "logs",
+        "MCAP directory; a relative path is taken under $LOGS_DIRECTORY "
+        "(systemd LogsDirectory=) when set, else under the working directory",
+    )
+    chunk_kib: int = _key(
+        128, "MCAP chunk size: a kill -9 loses at most the open chunk", unit="KiB", min=4, max=65536
+    )
+    flush_interval_s: float = _key(
+        1.0,
+        "End the open chunk, flush and fsync at least this often; "
+        "a power cut loses at most this much",
+        unit="s",
+        min=0.05,
+        max=600.0,
+    )
     rotate_mb: int = _key(256, "Start a new file at this size", unit="MB", min=1, max=1_000_000)
-    rotate_min: float = _key(60.0, "Start a new file at this age", unit="min", min=0.1,
-                             max=10_080.0)
-    quota_mb: int = _key(0, "Disk quota of the log directory: the oldest logs are deleted to stay "
-                         "under it; 0 = no quota", unit="MB", min=0, max=100_000_000)
-    bins: bool = _key(True, "Log the per-antenna bins of every frame (needed to replay the "
-                      "beamformer; ~16 kB a frame of 8 antennas)")
-    foxglove: bool = _key(True, "Also write the Foxglove views (LaserScan of the sectors, "
-                          "SceneUpdate of the detections, transforms, log lines)")
+    rotate_min: float = _key(
+        60.0, "Start a new file at this age", unit="min", min=0.1, max=10_080.0
+    )
+    quota_mb: int = _key(
+        0,
+        "Disk quota of the log directory: the oldest logs are deleted to stay "
+        "under it; 0 = no quota",
+        unit="MB",
+        min=0,
+        max=100_000_000,
+    )
+    bins: bool = _key(
+        True,
+        "Log the per-antenna bins of every frame (needed to replay the "
+        "beamformer; ~16 kB a frame of 8 antennas)",
+    )
+    foxglove: bool = _key(
+        True,
+        "Also write the Foxglove views (LaserScan of the sectors, "
+        "SceneUpdate of the detections, transforms, log lines)",
+    )
 
 
 @dataclass(frozen=True)
@@ -206,34 +349,50 @@ class NlosSection:
     """Around the corner (off by default): moving targets out of line of sight, located with a
     floor plan, published on avoid/nlos; near an opening they become obstacles."""
 
-    plan: str = _key("", "Floor plan TOML (avoid/multipath/plan.py); empty = off. The radar is "
-                     "taken as static at the plan's pose")
-    method: str = _key("mpf", "Multipath matched filter or square-law combiner",
-                       choices=("mpf", "slc"))
-    pfa: float = _key(1e-3, "False-alarm rate per cell of the chi-square threshold", min=1e-9,
-                      max=0.5)
+    plan: str = _key(
+        "",
+        "Floor plan TOML (avoid/multipath/plan.py); empty = off. The radar is "
+        "taken as static at the plan's pose",
+    )
+    method: str = _key(
+        "mpf", "Multipath matched filter or square-law combiner", choices=("mpf", "slc")
+    )
+    pfa: float = _key(
+        1e-3, "False-alarm rate per cell of the chi-square threshold", min=1e-9, max=0.5
+    )
     block_frames: int = _key(8, "Frames whose mean is removed as fixed echoes", min=2, max=256)
     confirm_m: int = _key(3, "A target is confirmed when found in M ...", min=1, max=64)
     confirm_n: int = _key(5, "... of the last N frames", min=1, max=64)
-    gate_m: float = _key(1.0, "Detections of two frames this close are one target", unit="m",
-                         min=0.05, max=10.0)
-    openings: tuple[str, ...] = _key((), "Openings of the plan as \"x,y\" [m] (doorways, "
-                                     "junctions), a TOML list such as [\"7,1\"]: a confirmed "
-                                     "target near one is an obstacle there",
-                                     pattern=r"-?[0-9.]+,-?[0-9.]+")
-    opening_radius_m: float = _key(1.5, "How near an opening a confirmed target must be",
-                                   unit="m", min=0.1, max=20.0)
+    gate_m: float = _key(
+        1.0, "Detections of two frames this close are one target", unit="m", min=0.05, max=10.0
+    )
+    openings: tuple[str, ...] = _key(
+        (),
+        'Openings of the plan as "x,y" [m] (doorways, '
+        'junctions), a TOML list such as ["7,1"]: a confirmed '
+        "target near one is an obstacle there",
+        pattern=r"-?[0-9.]+,-?[0-9.]+",
+    )
+    opening_radius_m: float = _key(
+        1.5, "How near an opening a confirmed target must be", unit="m", min=0.1, max=20.0
+    )
 
 
 @dataclass(frozen=True)
 class ServiceSection:
     """Running under systemd."""
 
-    watchdog_s: float = _key(0.0, "systemd watchdog period; pinged every watchdog_s/2 from the "
-                             "main loop. Set from WATCHDOG_USEC when systemd exports it; 0 = off",
-                             unit="s", min=0.0, max=3600.0)
-    status_interval_s: float = _key(5.0, "Period of the STATUS= line sent to systemd", unit="s",
-                                    min=0.1, max=3600.0)
+    watchdog_s: float = _key(
+        0.0,
+        "systemd watchdog period; pinged every watchdog_s/2 from the "
+        "main loop. Set from WATCHDOG_USEC when systemd exports it; 0 = off",
+        unit="s",
+        min=0.0,
+        max=3600.0,
+    )
+    status_interval_s: float = _key(
+        5.0, "Period of the STATUS= line sent to systemd", unit="s", min=0.1, max=3600.0
+    )
 
 
 @dataclass(frozen=True)
@@ -340,7 +499,8 @@ def _check(value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
         if not math.isfinite(value):
             raise bad
         if (meta["min"] is not None and value < meta["min"]) or (
-                meta["max"] is not None and value > meta["max"]):
+            meta["max"] is not None and value > meta["max"]
+        ):
             raise bad
         return value
     if tp == tuple[str, ...]:
@@ -375,19 +535,22 @@ class _Layers:
 
     def set(self, origin: str, section: str, key: str, value: Any, *, text: bool) -> None:
         if section not in self.sections:
-            raise ConfigError(f"{origin}: unknown section {section!r}; "
-                              f"{_unknown(section, list(self.sections))}")
+            raise ConfigError(
+                f"{origin}: unknown section {section!r}; {_unknown(section, list(self.sections))}"
+            )
         keys = _keys(self.sections[section])
         if key not in keys:
-            raise ConfigError(f"{origin}: {section}.{key}: unknown key; "
-                              f"{_unknown(key, list(keys))}")
+            raise ConfigError(
+                f"{origin}: {section}.{key}: unknown key; {_unknown(key, list(keys))}"
+            )
         f, tp = keys[key]
         parsed = _from_text(value, tp) if text and isinstance(value, str) else value
         try:
             checked = _check(parsed, tp, f.metadata)
         except ValueError as exc:
-            raise ConfigError(f"{origin}: {section}.{key}: expected {exc}, "
-                              f"got {_show(value, f.metadata)}") from None
+            raise ConfigError(
+                f"{origin}: {section}.{key}: expected {exc}, got {_show(value, f.metadata)}"
+            ) from None
         self.values.setdefault(section, {})[key] = checked
         self.origin[f"{section}.{key}"] = origin
         self.order[f"{section}.{key}"] = len(self.order) + 1
@@ -409,14 +572,24 @@ def _cross_check(config: Config, layers: _Layers) -> None:
 
     s = config.sectors
     if s.min_range_m >= s.max_range_m:
-        fail("sectors.max_range_m", f"min_range_m must be below max_range_m, got "
-             f"{_fmt_num(s.min_range_m)} >= {_fmt_num(s.max_range_m)}", "sectors.min_range_m")
+        fail(
+            "sectors.max_range_m",
+            f"min_range_m must be below max_range_m, got "
+            f"{_fmt_num(s.min_range_m)} >= {_fmt_num(s.max_range_m)}",
+            "sectors.min_range_m",
+        )
     if s.confirm_m > s.confirm_n:
-        fail("sectors.confirm_m", f"confirm_m must be <= confirm_n, got {s.confirm_m} > "
-             f"{s.confirm_n}", "sectors.confirm_n")
+        fail(
+            "sectors.confirm_m",
+            f"confirm_m must be <= confirm_n, got {s.confirm_m} > {s.confirm_n}",
+            "sectors.confirm_n",
+        )
     if config.mavlink.require_signing and not config.mavlink.signing_key:
-        fail("mavlink.require_signing", "true needs mavlink.signing_key (64 hex digits)",
-             "mavlink.signing_key")
+        fail(
+            "mavlink.require_signing",
+            "true needs mavlink.signing_key (64 hex digits)",
+            "mavlink.signing_key",
+        )
     from mavlink.url import UrlError, check_url, remote_host
 
     try:
@@ -425,27 +598,39 @@ def _cross_check(config: Config, layers: _Layers) -> None:
         fail("mavlink.url", str(exc))
     remote = remote_host(config.mavlink.url)
     if remote is not None and not config.mavlink.allow_remote:
-        fail("mavlink.url", f"{remote} is not loopback: vehicle state would be taken from, or "
-             "obstacles sent, beyond this computer; set mavlink.allow_remote = true to allow "
-             "it", "mavlink.allow_remote")
+        fail(
+            "mavlink.url",
+            f"{remote} is not loopback: vehicle state would be taken from, or "
+            "obstacles sent, beyond this computer; set mavlink.allow_remote = true to allow "
+            "it",
+            "mavlink.allow_remote",
+        )
     if remote is not None:
         logging.getLogger("radar_avoid.config").warning(
             "mavlink.url: %s is not loopback (mavlink.allow_remote = true): the link is open "
-            "beyond this computer", remote)
+            "beyond this computer",
+            remote,
+        )
     z = config.zenoh
     if z.enabled and z.mode == "client" and not z.connect:
-        fail("zenoh.connect", "client mode needs at least one endpoint to connect to",
-             "zenoh.mode")
+        fail("zenoh.connect", "client mode needs at least one endpoint to connect to", "zenoh.mode")
     for name in ("listen", "connect"):
         remote = [e for e in getattr(z, name) if not _loopback_endpoint(e)]
         if remote and not z.allow_remote:
-            fail(f"zenoh.{name}", f"{', '.join(remote)} is not a loopback endpoint: every "
-                 "message would be offered beyond this computer; set zenoh.allow_remote = "
-                 "true to allow it", "zenoh.allow_remote")
+            fail(
+                f"zenoh.{name}",
+                f"{', '.join(remote)} is not a loopback endpoint: every "
+                "message would be offered beyond this computer; set zenoh.allow_remote = "
+                "true to allow it",
+                "zenoh.allow_remote",
+            )
         if remote and z.enabled:
             logging.getLogger("radar_avoid.config").warning(
                 "zenoh.%s: %s is not loopback (zenoh.allow_remote = true): the bus is open "
-                "beyond this computer", name, ", ".join(remote))
+                "beyond this computer",
+                name,
+                ", ".join(remote),
+            )
     _check_spec(config, layers.origin)
 
 
@@ -465,8 +650,10 @@ def _check_spec(config: Config, origin: Mapping[str, str]) -> None:
     from avoid.detectors import parse_spec
     from radar_driver.source import parse_source_spec
 
-    for key, value, parse in (("detector.spec", config.detector.spec, parse_spec),
-                              ("radar.source", config.radar.source, parse_source_spec)):
+    for key, value, parse in (
+        ("detector.spec", config.detector.spec, parse_spec),
+        ("radar.source", config.radar.source, parse_source_spec),
+    ):
         try:
             parse(value)
         except RadarAvoidError as exc:
@@ -496,11 +683,17 @@ def _check_threshold(config: Config, layers: _Layers) -> Config:
         if later:
             logging.getLogger("radar_avoid.config").warning(
                 "%s: detector.threshold = %s dropped: %s set %s in a later layer; the "
-                "threshold of %s is its calibrated one at pfa %g", mine,
-                _fmt_num(d.threshold), " and ".join(later),
-                " and ".join(f"by {origin[k]}" for k in later), d.spec, d.pfa)
-            config = dataclasses.replace(config, detector=dataclasses.replace(
-                d, threshold=math.nan))
+                "threshold of %s is its calibrated one at pfa %g",
+                mine,
+                _fmt_num(d.threshold),
+                " and ".join(later),
+                " and ".join(f"by {origin[k]}" for k in later),
+                d.spec,
+                d.pfa,
+            )
+            config = dataclasses.replace(
+                config, detector=dataclasses.replace(d, threshold=math.nan)
+            )
     try:
         resolve_threshold(config.detector, config.radar.source)
     except RadarAvoidError as exc:
@@ -533,8 +726,12 @@ def resolve_threshold(detector: DetectorSection, source: str) -> float:
 def with_threshold(config: Config) -> Config:
     """``config`` with detector.threshold resolved (`resolve_threshold`): what a run logs, so
     that a replay of the log uses the very threshold the run did."""
-    return dataclasses.replace(config, detector=dataclasses.replace(
-        config.detector, threshold=resolve_threshold(config.detector, config.radar.source)))
+    return dataclasses.replace(
+        config,
+        detector=dataclasses.replace(
+            config.detector, threshold=resolve_threshold(config.detector, config.radar.source)
+        ),
+    )
 
 
 def _watchdog_from_env(env: Mapping[str, str]) -> float | None:
@@ -548,16 +745,22 @@ def _watchdog_from_env(env: Mapping[str, str]) -> float | None:
     try:
         value = int(usec)
     except ValueError:
-        raise ConfigError(f"environment WATCHDOG_USEC: expected an integer number of "
-                          f"microseconds, got {usec!r}") from None
+        raise ConfigError(
+            f"environment WATCHDOG_USEC: expected an integer number of microseconds, got {usec!r}"
+        ) from None
     if value <= 0:
         raise ConfigError(f"environment WATCHDOG_USEC: expected an integer > 0, got {usec!r}")
     return value / 1e6
 
 
-def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
-                overrides: list[str], *, toml_text: str | None = None,
-                origin: str = "") -> Config:
+def load_config(
+    path: str | os.PathLike | None,
+    env: Mapping[str, str],
+    overrides: list[str],
+    *,
+    toml_text: str | None = None,
+    origin: str = "",
+) -> Config:
     """Load the effective configuration.
 
     Parameters
@@ -606,11 +809,14 @@ def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
             raise ConfigError(f"{origin}: invalid TOML: {exc}") from None
         for section, table in data.items():
             if section not in layers.sections:
-                raise ConfigError(f"{origin}: unknown section {section!r}; "
-                                  f"{_unknown(section, list(layers.sections))}")
+                raise ConfigError(
+                    f"{origin}: unknown section {section!r}; "
+                    f"{_unknown(section, list(layers.sections))}"
+                )
             if not isinstance(table, dict):
-                raise ConfigError(f"{origin}: {section}: expected a table [{section}], "
-                                  f"got {table!r}")
+                raise ConfigError(
+                    f"{origin}: {section}: expected a table [{section}], got {table!r}"
+                )
             for key, value in table.items():
                 layers.set(origin, section, key, value, text=False)
 
@@ -621,14 +827,16 @@ def load_config(path: str | os.PathLike | None, env: Mapping[str, str],
     for name in sorted(env):
         if not name.startswith(ENV_PREFIX):
             continue
-        rest = name[len(ENV_PREFIX):]
+        rest = name[len(ENV_PREFIX) :]
         section = next((s for s in section_names if rest.startswith(s.upper() + "_")), None)
         origin = f"environment {name}"
         if section is None:
-            raise ConfigError(f"{origin}: unknown section {rest.partition('_')[0].lower()!r}; "
-                              f"expected {ENV_PREFIX}<SECTION>_<KEY> with a section of "
-                              f"{', '.join(layers.sections)}")
-        key = rest[len(section) + 1:].lower()
+            raise ConfigError(
+                f"{origin}: unknown section {rest.partition('_')[0].lower()!r}; "
+                f"expected {ENV_PREFIX}<SECTION>_<KEY> with a section of "
+                f"{', '.join(layers.sections)}"
+            )
+        key = rest[len(section) + 1 :].lower()
         layers.set(origin, section, key, env[name], text=True)
 
     for item in overrides:
@@ -690,8 +898,13 @@ def config_to_toml(config: Config, *, comments: bool = False) -> str:
             value = getattr(section, key)
             meta = f.metadata
             if comments:
-                out += textwrap.wrap(_doc_line(tp, meta), 98, initial_indent="# ",
-                                     subsequent_indent="# ", break_on_hyphens=False)
+                out += textwrap.wrap(
+                    _doc_line(tp, meta),
+                    98,
+                    initial_indent="# ",
+                    subsequent_indent="# ",
+                    break_on_hyphens=False,
+                )
             if meta["secret"] and value:
                 out.append(f'{key} = ""  # redacted: a key is set')
             else:
@@ -755,14 +968,26 @@ def config_docs() -> str:
     ]
     defaults = Config()
     for name, cls in _sections().items():
-        out += ["", f"## [{name}]", "", cls.__doc__.strip().splitlines()[0], "",
-                "| Key | Type | Default | Unit | Range | Description |",
-                "|---|---|---|---|---|---|"]
+        out += [
+            "",
+            f"## [{name}]",
+            "",
+            cls.__doc__.strip().splitlines()[0],
+            "",
+            "| Key | Type | Default | Unit | Range | Description |",
+            "|---|---|---|---|---|---|",
+        ]
         for key, (f, tp) in _keys(cls).items():
             meta = f.metadata
             default = _toml_value(getattr(getattr(defaults, name), key))
-            cells = [f"`{name}.{key}`", _type_name(tp), f"`{default}`", meta["unit"],
-                     _range_text(meta), meta["description"]]
+            cells = [
+                f"`{name}.{key}`",
+                _type_name(tp),
+                f"`{default}`",
+                meta["unit"],
+                _range_text(meta),
+                meta["description"],
+            ]
             out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(out) + "\n"
 

@@ -42,8 +42,13 @@ class Notifier:
         Monotonic seconds, injectable for tests.
     """
 
-    def __init__(self, socket_path: str | None, watchdog_s: float = 0.0, *,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        socket_path: str | None,
+        watchdog_s: float = 0.0,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.socket_path = socket_path or None
         self.watchdog_s = max(0.0, float(watchdog_s))
         self._clock = clock
@@ -51,14 +56,20 @@ class Notifier:
         self._warned = False
         self._address = _address(self.socket_path) if self.socket_path else None
         if self.socket_path and self._address is None:
-            log.warning("NOTIFY_SOCKET %r is not a path or @name; systemd notifications are off",
-                        self.socket_path)
+            log.warning(
+                "NOTIFY_SOCKET %r is not a path or @name; systemd notifications are off",
+                self.socket_path,
+            )
             self._warned = True
 
     @classmethod
-    def from_env(cls, env: Mapping[str, str] | None = None, *,
-                 watchdog_s: float | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> Notifier:
+    def from_env(
+        cls,
+        env: Mapping[str, str] | None = None,
+        *,
+        watchdog_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> Notifier:
         """A notifier for ``env["NOTIFY_SOCKET"]``; the watchdog period from ``WATCHDOG_USEC``.
 
         ``WATCHDOG_USEC`` is ignored when ``WATCHDOG_PID`` names another process (as
@@ -73,8 +84,10 @@ class Notifier:
                 try:
                     watchdog_s = max(0, int(env.get("WATCHDOG_USEC", "0") or 0)) / 1e6
                 except ValueError:
-                    log.warning("WATCHDOG_USEC=%r is not an integer; no watchdog pings",
-                                env.get("WATCHDOG_USEC"))
+                    log.warning(
+                        "WATCHDOG_USEC=%r is not an integer; no watchdog pings",
+                        env.get("WATCHDOG_USEC"),
+                    )
         return cls(env.get("NOTIFY_SOCKET"), watchdog_s, clock=clock)
 
     @property

@@ -34,11 +34,14 @@ from service.config import Config, noise_kind, resolve_threshold, with_threshold
 log = logging.getLogger("radar_avoid.service")
 
 
-
 def _mount(cfg: Config) -> Mount:
     r = cfg.radar
-    return Mount(math.radians(r.mount_yaw_deg), math.radians(r.mount_pitch_deg),
-                 math.radians(r.mount_roll_deg), (r.mount_x_m, r.mount_y_m, r.mount_z_m))
+    return Mount(
+        math.radians(r.mount_yaw_deg),
+        math.radians(r.mount_pitch_deg),
+        math.radians(r.mount_roll_deg),
+        (r.mount_x_m, r.mount_y_m, r.mount_z_m),
+    )
 
 
 def make_detector(cfg: Config) -> DetectorNode:
@@ -46,10 +49,15 @@ def make_detector(cfg: Config) -> DetectorNode:
     from radar_driver.source import range_gates
 
     gates = range_gates(cfg.radar.source, cfg.radar.gate_near_bins, cfg.radar.gate_far_bins)
-    return DetectorNode(cfg.detector.spec, resolve_threshold(cfg.detector, cfg.radar.source),
-                        ObstacleParams(beamformer=cfg.obstacles.beamformer,
-                                       fov_rad=math.radians(cfg.obstacles.fov_deg)),
-                        near_bins=gates.near_bins, far_bins=gates.far_bins)
+    return DetectorNode(
+        cfg.detector.spec,
+        resolve_threshold(cfg.detector, cfg.radar.source),
+        ObstacleParams(
+            beamformer=cfg.obstacles.beamformer, fov_rad=math.radians(cfg.obstacles.fov_deg)
+        ),
+        near_bins=gates.near_bins,
+        far_bins=gates.far_bins,
+    )
 
 
 def _resolved(cfg: Config) -> Config:
@@ -57,17 +65,26 @@ def _resolved(cfg: Config) -> Config:
     the MCAP file's config.toml, which `avoid replay` reads back)."""
     out = with_threshold(cfg)
     d = cfg.detector
-    how = "explicit" if not math.isnan(d.threshold) else (f"calibrated: pfa {d.pfa:g}, "
-                                                  f"{noise_kind(d, cfg.radar.source)} noise")
+    how = (
+        "explicit"
+        if not math.isnan(d.threshold)
+        else (f"calibrated: pfa {d.pfa:g}, {noise_kind(d, cfg.radar.source)} noise")
+    )
     log.info("detector %s: threshold %.6g (%s)", d.spec, out.detector.threshold, how)
     return out
 
 
 def make_sectors(cfg: Config) -> SectorNode:
     s = cfg.sectors
-    params = SectorParams(min_range_m=s.min_range_m, max_range_m=s.max_range_m,
-                          fov_rad=math.radians(cfg.obstacles.fov_deg), confirm_m=s.confirm_m,
-                          confirm_n=s.confirm_n, hold_s=s.hold_s, ground_margin_m=s.ground_margin_m)
+    params = SectorParams(
+        min_range_m=s.min_range_m,
+        max_range_m=s.max_range_m,
+        fov_rad=math.radians(cfg.obstacles.fov_deg),
+        confirm_m=s.confirm_m,
+        confirm_n=s.confirm_n,
+        hold_s=s.hold_s,
+        ground_margin_m=s.ground_margin_m,
+    )
     return SectorNode(SectorMapper(params))
 
 
@@ -76,12 +93,17 @@ def bridge_params(cfg: Config):
     from mavlink.bridge import BridgeParams
 
     m = cfg.mavlink
-    return BridgeParams(rate_hz=m.rate_hz, stale_after_s=m.stale_after_s,
-                        min_cm=int(round(cfg.sectors.min_range_m * 100)),
-                        max_cm=int(round(cfg.sectors.max_range_m * 100)),
-                        system_id=m.system_id or None, component_id=m.component_id,
-                        signing_key_hex=m.signing_key or None,
-                        require_signing=m.require_signing, state_hz=m.state_hz)
+    return BridgeParams(
+        rate_hz=m.rate_hz,
+        stale_after_s=m.stale_after_s,
+        min_cm=int(round(cfg.sectors.min_range_m * 100)),
+        max_cm=int(round(cfg.sectors.max_range_m * 100)),
+        system_id=m.system_id or None,
+        component_id=m.component_id,
+        signing_key_hex=m.signing_key or None,
+        require_signing=m.require_signing,
+        state_hz=m.state_hz,
+    )
 
 
 def make_bridge(cfg: Config):
@@ -152,9 +174,11 @@ class RunStats:
     def line(self, now_ns: int) -> str:
         dt = max((now_ns - self.started_ns) / 1e9, 1e-9)
         near = "none" if not math.isfinite(self.nearest_m) else f"{self.nearest_m:.2f} m"
-        return (f"frames {self.frames} ({self.frames / dt:.1f}/s), detections "
-                f"{self.detections}, nearest {near}, latency p50 {self.latency_ms(50):.2f} ms "
-                f"p99 {self.latency_ms(99):.2f} ms")
+        return (
+            f"frames {self.frames} ({self.frames / dt:.1f}/s), detections "
+            f"{self.detections}, nearest {near}, latency p50 {self.latency_ms(50):.2f} ms "
+            f"p99 {self.latency_ms(99):.2f} ms"
+        )
 
 
 class Pipeline:
@@ -220,8 +244,9 @@ class Pipeline:
                 # afresh, keep running
                 self._bad_frames += 1
                 if self._bad_frames <= 3 or self._bad_frames % 100 == 0:
-                    log.warning("frame %d dropped (%d so far): %s", frame.seq, self._bad_frames,
-                                exc)
+                    log.warning(
+                        "frame %d dropped (%d so far): %s", frame.seq, self._bad_frames, exc
+                    )
                 self.sectors.reset()
                 frame = None
         state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
@@ -246,16 +271,23 @@ class Pipeline:
             labels = self._side("labels", self.source.labels, frame)  # truth, logged labels
             if labels is not None:
                 self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
-            self._emit("timing", FrameTiming(frame.radar_id, frame.seq, frame.t_sample_ns,
-                                             self.clock(), arrival, latency_ns), frame.radar_id)
+            self._emit(
+                "timing",
+                FrameTiming(
+                    frame.radar_id, frame.seq, frame.t_sample_ns, self.clock(), arrival, latency_ns
+                ),
+                frame.radar_id,
+            )
             self._emit("obstacles", obstacle_map)
         for name, packet in sent:
             self._tx_seq += 1
             # an OBSTACLE_DISTANCE is stamped with its map's sample time (its time_usec)
-            t_sample = (obstacle_distance_time_usec(packet) * 1000
-                        if name == "OBSTACLE_DISTANCE" else self.clock())
-            self._emit("mavlink_tx", MavlinkTx(self._tx_seq, t_sample, self.clock(), name,
-                                               packet))
+            t_sample = (
+                obstacle_distance_time_usec(packet) * 1000
+                if name == "OBSTACLE_DISTANCE"
+                else self.clock()
+            )
+            self._emit("mavlink_tx", MavlinkTx(self._tx_seq, t_sample, self.clock(), name, packet))
         if state is not None:
             self._emit("vehicle", state)
         return obstacle_map
@@ -285,25 +317,45 @@ class Pipeline:
         self._emit("nlos", nlos)
         return self._with_openings(detections, nlos)
 
-    def _publish(self, k: str, message_type: str, payload: bytes, *, log_time_ns: int,
-                 publish_time_ns: int, sequence: int, log_payload: bytes | None = None) -> None:
+    def _publish(
+        self,
+        k: str,
+        message_type: str,
+        payload: bytes,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int,
+        sequence: int,
+        log_payload: bytes | None = None,
+    ) -> None:
         """One message on Zenoh and in the log (``log_payload`` when the log keeps less)."""
         if self.bus is not None:
             self._side("zenoh", self.bus.put, k, message_type, payload)
         if self.logger is not None:
-            self._side("log", lambda: self.logger.write(
-                k, message_type, payload if log_payload is None else log_payload,
-                log_time_ns=log_time_ns, publish_time_ns=publish_time_ns,
-                sequence=sequence & 0xFFFFFFFF))
+            self._side(
+                "log",
+                lambda: self.logger.write(
+                    k,
+                    message_type,
+                    payload if log_payload is None else log_payload,
+                    log_time_ns=log_time_ns,
+                    publish_time_ns=publish_time_ns,
+                    sequence=sequence & 0xFFFFFFFF,
+                ),
+            )
 
     def _with_openings(self, detections, nlos):
         """The detections plus the obstacles of the opening rule (`opening_detections`)."""
         from avoid.multipath.tracker import opening_detections
 
-        extra = opening_detections(nlos, self.openings, self.cfg.nlos.opening_radius_m,
-                                   self.nlos.plan)
-        return replace(detections, detections=detections.detections + tuple(extra)) \
-            if extra else detections
+        extra = opening_detections(
+            nlos, self.openings, self.cfg.nlos.opening_radius_m, self.nlos.plan
+        )
+        return (
+            replace(detections, detections=detections.detections + tuple(extra))
+            if extra
+            else detections
+        )
 
     def emit_status(self, node: str, level: str, text: str) -> None:
         """A Status message (the status line: rates, nearest obstacle, latency) on Zenoh and
@@ -320,17 +372,25 @@ class Pipeline:
             return
         message_type, payload = wire.encode(message)
         log_payload = None
-        if self.logger is not None and name == "frame" and message.bins is not None \
-                and not self.cfg.log.bins:
+        if (
+            self.logger is not None
+            and name == "frame"
+            and message.bins is not None
+            and not self.cfg.log.bins
+        ):
             log_payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
         t_ns = self.clock()
-        self._publish(key(name, radar_id), message_type, payload, log_time_ns=t_ns,
-                      publish_time_ns=int(message.t_publish_ns), sequence=int(message.seq),
-                      log_payload=log_payload)
+        self._publish(
+            key(name, radar_id),
+            message_type,
+            payload,
+            log_time_ns=t_ns,
+            publish_time_ns=int(message.t_publish_ns),
+            sequence=int(message.seq),
+            log_payload=log_payload,
+        )
         if self.views is not None:
             self._side("foxglove views", self.views.on_message, message, t_ns)
-
-
 
 
 class _Stop:
@@ -368,10 +428,17 @@ def make_nlos(cfg: Config):
         try:
             x, y = (float(v) for v in text.split(","))
         except ValueError:
-            raise ConfigError(f"nlos.openings: {text!r} is not \"x,y\" in metres") from None
+            raise ConfigError(f'nlos.openings: {text!r} is not "x,y" in metres') from None
         openings.append((x, y))
-    node = NlosNode(load_plan(n.plan), method=n.method, pfa=n.pfa, block=n.block_frames,
-                    confirm_m=n.confirm_m, confirm_n=n.confirm_n, gate_m=n.gate_m)
+    node = NlosNode(
+        load_plan(n.plan),
+        method=n.method,
+        pfa=n.pfa,
+        block=n.block_frames,
+        confirm_m=n.confirm_m,
+        confirm_n=n.confirm_n,
+        gate_m=n.gate_m,
+    )
     return node, tuple(openings)
 
 
@@ -388,15 +455,23 @@ def make_logger(cfg: Config, file_name: str | None = None, clock=None):
 
     toml = config_to_toml(cfg).encode()
     lg = cfg.log
-    return McapLogger(resolve_log_dir(lg, os.environ),
-                      metadata={"software_version": avoid.__version__,
-                                "radar_source": cfg.radar.source, "radar_id": cfg.radar.radar_id,
-                                "detector": cfg.detector.spec},
-                      attachments=[("config.toml", "application/toml", toml)],
-                      chunk_size=lg.chunk_kib * 1024, flush_interval_s=lg.flush_interval_s,
-                      rotate_bytes=lg.rotate_mb * 1_000_000, rotate_s=lg.rotate_min * 60.0,
-                      max_total_bytes=lg.quota_mb * 1_000_000 or None, file_name=file_name,
-                      **({} if clock is None else {"clock": clock}))
+    return McapLogger(
+        resolve_log_dir(lg, os.environ),
+        metadata={
+            "software_version": avoid.__version__,
+            "radar_source": cfg.radar.source,
+            "radar_id": cfg.radar.radar_id,
+            "detector": cfg.detector.spec,
+        },
+        attachments=[("config.toml", "application/toml", toml)],
+        chunk_size=lg.chunk_kib * 1024,
+        flush_interval_s=lg.flush_interval_s,
+        rotate_bytes=lg.rotate_mb * 1_000_000,
+        rotate_s=lg.rotate_min * 60.0,
+        max_total_bytes=lg.quota_mb * 1_000_000 or None,
+        file_name=file_name,
+        **({} if clock is None else {"clock": clock}),
+    )
 
 
 def _bus_from(cfg: Config):
@@ -419,8 +494,14 @@ def _side_job(name: str, start, disabled: list[str]):
         return None
 
 
-def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.0,
-        out=sys.stderr, clock=None, sleep=None) -> RunStats:
+def run(
+    cfg: Config,
+    duration_s: float | None = None,
+    status_every_s: float = 1.0,
+    out=sys.stderr,
+    clock=None,
+    sleep=None,
+) -> RunStats:
     """`avoid run`: the whole pipeline until SIGTERM/SIGINT/SIGHUP or ``duration_s``.
 
     ``clock`` (ns) and ``sleep`` (s) replace the system's for every stamp, deadline and
@@ -468,9 +549,10 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
             now_ns = pipe.clock()
             if not (bridge.logic.fresh(now_ns) and bridge.status.connected):
                 send_watch.reset()  # not meant to send now (stale radar, link down)
-            for watch, count in ((frames_watch, pipe.stats.frames),
-                                 (send_watch, bridge.status.sent_by_type.get(
-                                     "OBSTACLE_DISTANCE", 0))):
+            for watch, count in (
+                (frames_watch, pipe.stats.frames),
+                (send_watch, bridge.status.sent_by_type.get("OBSTACLE_DISTANCE", 0)),
+            ):
                 said = watch.update(count, now_ns)
                 if said is not None:
                     (log.warning if watch.low else log.info)("%s", said)
@@ -481,13 +563,19 @@ def run(cfg: Config, duration_s: float | None = None, status_every_s: float = 1.
                 ready = True
             if monotonic_ns() >= next_status:
                 next_status += status_every_ns
-                line = pipe.stats.line(stamp()) + "".join(
-                    f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low) + "".join(
-                    f"; {job} errors {n}" for job, n in pipe.side_errors.items())
+                line = (
+                    pipe.stats.line(stamp())
+                    + "".join(f"; {w.name} LOW" for w in (frames_watch, send_watch) if w.low)
+                    + "".join(f"; {job} errors {n}" for job, n in pipe.side_errors.items())
+                )
                 notifier.status(line)
                 pipe.emit_status("runner", "info", line)
-                print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=out,
-                      flush=True)
+                print(
+                    ("\r" + line + "   ") if tty else line,
+                    end="" if tty else "\n",
+                    file=out,
+                    flush=True,
+                )
         notifier.stopping()
         pipe.emit_status("runner", "info", "stopped: " + pipe.stats.line(stamp()))
         if tty:
@@ -523,8 +611,9 @@ class Stage:
 #: chains them in one process; ``avoid node NAME`` runs one over Zenoh (`_run_stage`).
 STAGES: dict[str, Stage] = {
     "detector": Stage(make_detector, "frame", "detections"),
-    "sectors": Stage(make_sectors, "detections", "obstacles",
-                     (("frame", "on_frame"), ("vehicle", "on_vehicle"))),
+    "sectors": Stage(
+        make_sectors, "detections", "obstacles", (("frame", "on_frame"), ("vehicle", "on_vehicle"))
+    ),
 }
 NODES = ("radar", *STAGES, "bridge", "logger")
 
@@ -536,8 +625,9 @@ def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock)
     a warning and the node reset."""
     node = stage.make(cfg)
     sub = bus.subscribe(stage.takes, size=256)
-    sides = [(bus.subscribe(topic, size=256), getattr(node, method))
-             for topic, method in stage.side]
+    sides = [
+        (bus.subscribe(topic, size=256), getattr(node, method)) for topic, method in stage.side
+    ]
 
     def take_sides() -> None:
         for side_sub, tell in sides:
@@ -556,8 +646,13 @@ def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock)
         try:
             out = node.update(message, clock())
         except RadarAvoidError as exc:
-            log.warning("%s: %s %d dropped: %s", stage.make.__name__.removeprefix("make_"),
-                        type(message).__name__, message.seq, exc)
+            log.warning(
+                "%s: %s %d dropped: %s",
+                stage.make.__name__.removeprefix("make_"),
+                type(message).__name__,
+                message.seq,
+                exc,
+            )
             node.reset()
             continue
         if out is not None:
@@ -578,6 +673,7 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
     bus = Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
     clock = time.time_ns
     try:
+
         def alive() -> bool:
             return not stop.requested and (t_end is None or time.monotonic() < t_end)
 
@@ -587,8 +683,11 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                     frame = src.read_frame(src.frame_period_s or 0.1)
                     if frame is not None:
                         config = with_mount(frame.config, cfg)
-                        bus.publish("frame", replace(frame, radar_id=config.radar_id,
-                                                     config=config), config.radar_id)
+                        bus.publish(
+                            "frame",
+                            replace(frame, radar_id=config.radar_id, config=config),
+                            config.radar_id,
+                        )
         elif name in STAGES:
             _run_stage(STAGES[name], cfg, bus, alive, clock)
         elif name == "logger":
@@ -632,8 +731,14 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                         gaps[k] = gaps.get(k, 0) + seq - last_seq[k] - 1
                     last_seq[k] = seq
                     t_log = clock()
-                    logger.write(k, message_type, payload, log_time_ns=t_log,
-                                 publish_time_ns=t_pub, sequence=seq & 0xFFFFFFFF)
+                    logger.write(
+                        k,
+                        message_type,
+                        payload,
+                        log_time_ns=t_log,
+                        publish_time_ns=t_pub,
+                        sequence=seq & 0xFFFFFFFF,
+                    )
                     if views is not None and message is not None:
                         try:
                             views.on_message(message, t_log)
@@ -642,8 +747,9 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
             finally:
                 logger.close()
                 if gaps or unknown:
-                    log.warning("sequence gaps per key: %s; %d samples of unknown types", gaps,
-                                unknown)
+                    log.warning(
+                        "sequence gaps per key: %s; %d samples of unknown types", gaps, unknown
+                    )
         elif name == "bridge":
             bridge = make_bridge(cfg)
             sub = bus.subscribe("obstacles", size=256)

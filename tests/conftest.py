@@ -20,8 +20,10 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.system)
 
 
-FAMILY_SPECS = [f"{name}:train=8,guard=2" if "train" in family.params else name
-                for name, family in DETECTORS.items()]
+FAMILY_SPECS = [
+    f"{name}:train=8,guard=2" if "train" in family.params else name
+    for name, family in DETECTORS.items()
+]
 
 
 @pytest.fixture

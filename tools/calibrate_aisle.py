@@ -74,15 +74,26 @@ GRID = {
 # (docs/CALIBRATION.md).
 
 #: The starting point of the search: the result of the earlier rounds (docs/CALIBRATION.md).
-START = dict(snr_db=70.0, hall_length_m=25.0, n_floor=150, floor_sigma0=0.01,
-             floor_spread_db=5.0, n_far=150, far_rcs_dbsm=(-11.0, 4.5), n_clutter=10,
-             n_clutter_mp=2)
+START = dict(
+    snr_db=70.0,
+    hall_length_m=25.0,
+    n_floor=150,
+    floor_sigma0=0.01,
+    floor_spread_db=5.0,
+    n_far=150,
+    far_rcs_dbsm=(-11.0, 4.5),
+    n_clutter=10,
+    n_clutter_mp=2,
+)
 
 #: A candidate must keep the make-results task meaningful: on ``DETECTION_FRAMES`` frames of
 #: the first calibration seed, labelled as docs/make_results.py labels ``aisle``, every
 #: detector of ``DETECTION_SPECS`` reaches P_D >= ``MIN_PD`` at P_FA <= 0.5 %.
-DETECTION_SPECS = ("safa:D=15,train=10,guard=5", "os:k=0.5,train=10,guard=5",
-                   "cha:m=0.2,train=10,guard=5")
+DETECTION_SPECS = (
+    "safa:D=15,train=10,guard=5",
+    "os:k=0.5,train=10,guard=5",
+    "cha:m=0.2,train=10,guard=5",
+)
 DETECTION_FRAMES = 150
 MIN_PD = 0.4
 
@@ -103,15 +114,31 @@ def aisle_before(seed: int) -> Scene:
         parts.append(Scatterers.make(pos, 10 ** rng.uniform(-1.0, 0.5, 4), True, object_id=oid))
         oid += 1
     n_other = 10
-    pos = np.stack([rng.uniform(2.0, 14.0, n_other), rng.uniform(-3.0, 3.0, n_other),
-                    -rng.uniform(0.4, 1.0, n_other)], axis=1)
-    parts.append(Scatterers(pos, np.zeros((n_other, 3)), 10 ** rng.uniform(-1.7, 0.3, n_other),
-                            np.ones(n_other, bool), np.ones(n_other, bool),
-                            np.arange(oid, oid + n_other)))
+    pos = np.stack(
+        [
+            rng.uniform(2.0, 14.0, n_other),
+            rng.uniform(-3.0, 3.0, n_other),
+            -rng.uniform(0.4, 1.0, n_other),
+        ],
+        axis=1,
+    )
+    parts.append(
+        Scatterers(
+            pos,
+            np.zeros((n_other, 3)),
+            10 ** rng.uniform(-1.7, 0.3, n_other),
+            np.ones(n_other, bool),
+            np.ones(n_other, bool),
+            np.arange(oid, oid + n_other),
+        )
+    )
     parts.append(floor_patches(rng, (0.3, 18.0), (-3.5, 3.5), 150, 0.003))
     static = Scatterers.concat(parts)
-    walls = (Wall((-2.0, -3.5), (16.0, -3.5), "right"), Wall((-2.0, 3.5), (16.0, 3.5), "left"),
-             Wall((15.0, -3.5), (15.0, 3.5), "back"))
+    walls = (
+        Wall((-2.0, -3.5), (16.0, -3.5), "right"),
+        Wall((-2.0, 3.5), (16.0, 3.5), "left"),
+        Wall((15.0, -3.5), (15.0, 3.5), "back"),
+    )
 
     def pose(t_s: float) -> RadarPose:
         return RadarPose((0.3 * t_s, 0.0, -1.2), (0.3, 0.0, 0.0), 0.0, -0.12)
@@ -139,8 +166,14 @@ def evaluate(build, seeds, step: int) -> dict:
         per_frame.append(np.median(ks_per_profile(p), axis=0))
         paths.append(n_paths)
     r = np.array(rows)
-    return dict(ks=r, mean=r.mean(axis=0), sd=r.std(axis=0), paths=float(np.mean(paths)),
-                per_frame=np.mean(per_frame, axis=0), all_bins=np.mean(full, axis=0))
+    return dict(
+        ks=r,
+        mean=r.mean(axis=0),
+        sd=r.std(axis=0),
+        paths=float(np.mean(paths)),
+        per_frame=np.mean(per_frame, axis=0),
+        all_bins=np.mean(full, axis=0),
+    )
 
 
 def detection(params: dict) -> dict:
@@ -148,11 +181,21 @@ def detection(params: dict) -> dict:
     from avoid.roc import evaluate as roc
 
     seed = CAL_SEEDS[0]
-    sim = Simulator(make_scene("aisle", seed, **params), seed=seed, label_mode="peak",
-                    label_multipath=True, label_snr_db=10.0)
+    sim = Simulator(
+        make_scene("aisle", seed, **params),
+        seed=seed,
+        label_mode="peak",
+        label_multipath=True,
+        label_snr_db=10.0,
+    )
     made = [sim.frame(q) for q in range(DETECTION_FRAMES)]
-    res = roc(np.array([f.profile for f, _ in made]), [t.labels for _, t in made],
-              list(DETECTION_SPECS), tolerance=5, n_points=120)
+    res = roc(
+        np.array([f.profile for f, _ in made]),
+        [t.labels for _, t in made],
+        list(DETECTION_SPECS),
+        tolerance=5,
+        n_points=120,
+    )
     return {d["spec"].split(",")[0]: (d["pd_at_pfa"]["0.005"] or 0.0) for d in res["detectors"]}
 
 
@@ -165,8 +208,7 @@ def loss(res: dict) -> float:
 
 def fmt(res: dict) -> str:
     m, sd = res["mean"], res["sd"]
-    return (f"ln {m[0]:.3f}+-{sd[0]:.3f}  exp {m[1]:.3f}+-{sd[1]:.3f}  "
-            f"paths {res['paths']:.0f}")
+    return f"ln {m[0]:.3f}+-{sd[0]:.3f}  exp {m[1]:.3f}+-{sd[1]:.3f}  paths {res['paths']:.0f}"
 
 
 def search(passes: int, step: int) -> dict:
@@ -178,8 +220,11 @@ def search(passes: int, step: int) -> dict:
     best = evaluate(build_of(cur), CAL_SEEDS, step)
     best_loss = loss(best)
     pd = detection(cur)
-    print(f"start                                  {fmt(best)}  loss {best_loss:.4f} P_D "
-          + " ".join(f"{k} {v:.2f}" for k, v in pd.items()), flush=True)
+    print(
+        f"start                                  {fmt(best)}  loss {best_loss:.4f} P_D "
+        + " ".join(f"{k} {v:.2f}" for k, v in pd.items()),
+        flush=True,
+    )
     for sweep in range(passes):
         changed = False
         for key, values in GRID.items():
@@ -198,12 +243,17 @@ def search(passes: int, step: int) -> dict:
                         note += " (rejected)"
                     else:
                         cur, best, best_loss, changed = cand, res, val, True
-                print(f"pass {sweep + 1} {key:>17} = {str(v):<14} {fmt(res)}  loss {val:.4f}"
-                      f"{note}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+                print(
+                    f"pass {sweep + 1} {key:>17} = {str(v):<14} {fmt(res)}  loss {val:.4f}"
+                    f"{note}  ({time.perf_counter() - t0:.0f} s)",
+                    flush=True,
+                )
             print(f"  -> {key} = {cur[key]}", flush=True)
         if not changed:
             break
-    print("best:", json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in cur.items()}))
+    print(
+        "best:", json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in cur.items()})
+    )
     return cur
 
 
@@ -226,9 +276,13 @@ def figure(build, seeds, path: Path, title: str) -> tuple[float, float]:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
     edges = np.logspace(np.log10(x.min()), np.log10(x.max()), 80)
     grid = np.sqrt(edges[1:] * edges[:-1])
-    for ax, (name, pdf, d, paper) in zip(axes, [
+    for ax, (name, pdf, d, paper) in zip(
+        axes,
+        [
             ("log-normal", stats.lognorm.pdf(grid, s, 0, scale), d_ln, PAPER_KS[0]),
-            ("exponential", stats.expon.pdf(grid, 0, 1.0), d_ex, PAPER_KS[1])]):
+            ("exponential", stats.expon.pdf(grid, 0, 1.0), d_ex, PAPER_KS[1]),
+        ],
+    ):
         h, _, _ = ax.hist(x, bins=edges, density=True, color="0.7", label="simulated RP data")
         ax.plot(grid, pdf, "r", lw=1.5, label=f"ML {name} fit")
         ax.set_xscale("log")
@@ -248,14 +302,19 @@ def figure(build, seeds, path: Path, title: str) -> tuple[float, float]:
 
 def report(params: dict | None, step: int) -> None:
     """Before/after numbers on the held-out seeds."""
-    after = (lambda s: make_scene("aisle", s)) if params is None else \
-        (lambda s: make_scene("aisle", s, **params))
+    after = (
+        (lambda s: make_scene("aisle", s))
+        if params is None
+        else (lambda s: make_scene("aisle", s, **params))
+    )
     for name, build in (("before", aisle_before), ("after", after)):
         res = evaluate(build, HELD_OUT, step)
-        print(f"held-out {name:>6}: pooled echo bins {fmt(res)}; "
-              f"pooled all bins ln {res['all_bins'][0]:.3f} exp {res['all_bins'][1]:.3f}; "
-              f"per-frame median (all bins) ln {res['per_frame'][0]:.3f} "
-              f"exp {res['per_frame'][1]:.3f}")
+        print(
+            f"held-out {name:>6}: pooled echo bins {fmt(res)}; "
+            f"pooled all bins ln {res['all_bins'][0]:.3f} exp {res['all_bins'][1]:.3f}; "
+            f"per-frame median (all bins) ln {res['per_frame'][0]:.3f} "
+            f"exp {res['per_frame'][1]:.3f}"
+        )
         print("   per seed:", " ".join(f"{a:.3f}/{b:.3f}" for a, b in res["ks"]))
 
 
@@ -263,8 +322,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--passes", type=int, default=2)
     ap.add_argument("--frames", type=int, default=15, help="frames per seed")
-    ap.add_argument("--report-only", action="store_true",
-                    help="skip the search; report the scene's current defaults")
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="skip the search; report the scene's current defaults",
+    )
     ap.add_argument("--figures", action="store_true", help="write docs/figures/calibration/")
     args = ap.parse_args()
     params = None
@@ -274,13 +336,20 @@ def main() -> int:
     report(params, step)
     if args.figures:
         out = ROOT / "docs" / "figures" / "calibration"
-        after = (lambda s: make_scene("aisle", s)) if params is None else \
-            (lambda s: make_scene("aisle", s, **params))
+        after = (
+            (lambda s: make_scene("aisle", s))
+            if params is None
+            else (lambda s: make_scene("aisle", s, **params))
+        )
         eb = echo_bins(min_range_m=ALTITUDE_M)
         for name, build in (("before", aisle_before), ("after", after)):
-            d = figure(build, HELD_OUT[:4], out / f"{name}.png",
-                       f"aisle {name} calibration: held-out seeds {HELD_OUT[0]}-{HELD_OUT[3]} "
-                       f"pooled, frames 0-490 every 10th, echo bins {eb.start}-{eb.stop - 1}")
+            d = figure(
+                build,
+                HELD_OUT[:4],
+                out / f"{name}.png",
+                f"aisle {name} calibration: held-out seeds {HELD_OUT[0]}-{HELD_OUT[3]} "
+                f"pooled, frames 0-490 every 10th, echo bins {eb.start}-{eb.stop - 1}",
+            )
             print(f"wrote {out / f'{name}.png'} (KS {d[0]:.3f} / {d[1]:.3f})")
     return 0
 

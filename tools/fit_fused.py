@@ -98,8 +98,9 @@ def mean_pd(sets, weights: np.ndarray) -> float:
     for profiles, is_peak, f, labels in sets:
         s = fused.spread_peak_scores(is_peak, f @ weights)
         by_bin = pd_at_pfa(roc_curve(s, labels, tolerance=TOLERANCE, n_points=100))[PFA]
-        by_obstacle = pd_at_false_per_frame(obstacle_roc_curve(
-            s, profiles, labels, tolerance=TOLERANCE, n_points=60))[FALSE_PER_FRAME]
+        by_obstacle = pd_at_false_per_frame(
+            obstacle_roc_curve(s, profiles, labels, tolerance=TOLERANCE, n_points=60)
+        )[FALSE_PER_FRAME]
         vals.append(0.5 * ((by_bin or 0.0) + (by_obstacle or 0.0)))
     return float(np.mean(vals))
 
@@ -118,8 +119,12 @@ def search(sets, w0: np.ndarray, iterations: int) -> tuple[np.ndarray, float, fl
             w, best = cand, value
         else:
             step *= 0.97
-        print(f"\r  search {k + 1}/{iterations}: objective {best:.3f}", end="",
-              file=sys.stderr, flush=True)
+        print(
+            f"\r  search {k + 1}/{iterations}: objective {best:.3f}",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
     print(file=sys.stderr)
     return w / np.abs(w).max(), start, best
 
@@ -140,12 +145,15 @@ def main() -> int:
         is_peak, f = fused.peak_features(p, **WINDOW)
         sets.append((p, is_peak, f, lab))
         used.append(f"{SCENE}/seeds {part[0]}-{part[-1]}")
-        print(f"  {used[-1]}: {is_peak.sum()} peaks ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr)
+        print(
+            f"  {used[-1]}: {is_peak.sum()} peaks ({time.perf_counter() - t0:.0f} s)",
+            file=sys.stderr,
+        )
     x = np.concatenate([f for _, _, f, _ in sets])
     # a peak within the ROC tolerance of a label: the protocol's own near-label mask
-    y = np.concatenate([_near_mask(lab, is_peak.shape[1], TOLERANCE)[is_peak]
-                        for _, is_peak, _, lab in sets])
+    y = np.concatenate(
+        [_near_mask(lab, is_peak.shape[1], TOLERANCE)[is_peak] for _, is_peak, _, lab in sets]
+    )
     w0 = logistic(x, y)
     weights, start, best = search(sets, w0, args.iterations)
     text = f'''"""Fitted parameters of the ``fused`` detector (`avoid.detectors.fused`).
@@ -167,8 +175,10 @@ PARAMS = {{
 }}
 '''
     Path(args.out).write_text(text)
-    print(f"weights {dict(zip(fused.FEATURES, np.round(weights, 3)))}; training objective "
-          f"{start:.3f} -> {best:.3f}; wrote {args.out}")
+    print(
+        f"weights {dict(zip(fused.FEATURES, np.round(weights, 3)))}; training objective "
+        f"{start:.3f} -> {best:.3f}; wrote {args.out}"
+    )
     return 0
 
 

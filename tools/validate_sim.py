@@ -113,25 +113,34 @@ REFINE = {"snr_db": [46.0, 47.0, 48.0, 50.0]}
 REFINE_SEEDS = tuple(range(600, 720))
 
 
-def simulate(scene_params: dict, seeds, frames_per_seed: int = FRAMES_PER_SEED,
-             frame_period_s: float = FRAME_PERIOD_S):
+def simulate(
+    scene_params: dict,
+    seeds,
+    frames_per_seed: int = FRAMES_PER_SEED,
+    frame_period_s: float = FRAME_PERIOD_S,
+):
     """Profiles float32 [frames_per_seed, L] and the simulator's labels, per seed."""
     profiles, labels = [], []
     for seed in seeds:
-        sim = Simulator(make_scene(SCENE, seed, **scene_params), seed=seed,
-                        frame_period_s=frame_period_s)
+        sim = Simulator(
+            make_scene(SCENE, seed, **scene_params), seed=seed, frame_period_s=frame_period_s
+        )
         frames = list(sim.frames(frames_per_seed))
         profiles.append(np.stack([fr.profile for fr, _ in frames]))
         labels.append([truth.labels for _, truth in frames])
     return profiles, labels
 
 
-def labels_of(profiles, seeds, prominence_db: float, level_db: float,
-              jitter_db: float) -> list[np.ndarray]:
+def labels_of(
+    profiles, seeds, prominence_db: float, level_db: float, jitter_db: float
+) -> list[np.ndarray]:
     """The ``observed`` labels of per-seed profiles for another labeller setting (the same
     judgement-noise streams as the simulator's, :func:`labeller_rng`)."""
-    return [observed_peaks(p, prominence_db, level_db, jitter_db, labeller_rng(seed, seq))
-            for seed, block in zip(seeds, profiles) for seq, p in enumerate(block)]
+    return [
+        observed_peaks(p, prominence_db, level_db, jitter_db, labeller_rng(seed, seq))
+        for seed, block in zip(seeds, profiles)
+        for seq, p in enumerate(block)
+    ]
 
 
 def pd_levels(scores: np.ndarray, labels) -> tuple[float, float]:
@@ -164,24 +173,32 @@ def best_labeller(per_seed, seeds) -> tuple[float, dict, dict, tuple]:
         lo = loss(pd, counts)
         if lo < best[0]:
             n = (float(counts.mean()), float(np.mean((counts < 10) | (counts > 17))))
-            best = (lo, dict(label_prominence_db=prom, label_level_db=level,
-                             label_jitter_db=jitter), pd, n)
+            best = (
+                lo,
+                dict(label_prominence_db=prom, label_level_db=level, label_jitter_db=jitter),
+                pd,
+                n,
+            )
     return best
 
 
 def fit(passes: int, refine_only: bool = False) -> dict:
     """Coordinate search on the calibration seeds; returns the best scene parameters."""
     defaults = make_scene(SCENE, 0).params
-    current = {k: (tuple(defaults[k]) if isinstance(defaults[k], list) else defaults[k])
-               for k in GRID}
+    current = {
+        k: (tuple(defaults[k]) if isinstance(defaults[k], list) else defaults[k]) for k in GRID
+    }
 
     def evaluate_candidate(params, seeds=CAL_SEEDS, design=(FRAMES_PER_SEED, FRAME_PERIOD_S)):
         t0 = time.perf_counter()
         res = best_labeller(simulate(params, seeds, *design)[0], seeds)
-        print(f"  {params} -> loss {res[0]:.2f} labeller {res[1]} labels {res[3][0]:.1f} "
-              f"(outside 10-17: {res[3][1]:.2f}) "
-              + " ".join(f"{s.split(':')[0]}={v:.2f}" for s, v in res[2].items())
-              + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(
+            f"  {params} -> loss {res[0]:.2f} labeller {res[1]} labels {res[3][0]:.1f} "
+            f"(outside 10-17: {res[3][1]:.2f}) "
+            + " ".join(f"{s.split(':')[0]}={v:.2f}" for s, v in res[2].items())
+            + f" ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
         return res
 
     best_params = dict(current)
@@ -202,13 +219,17 @@ def fit(passes: int, refine_only: bool = False) -> dict:
     for key, values in REFINE.items():
         for v in values:
             cand = dict(best_params, **{key: v})
-            res = evaluate_candidate(cand, REFINE_SEEDS,
-                                     (TEST_FRAMES_PER_SEED, TEST_FRAME_PERIOD_S))
+            res = evaluate_candidate(
+                cand, REFINE_SEEDS, (TEST_FRAMES_PER_SEED, TEST_FRAME_PERIOD_S)
+            )
             if res[0] < best[0]:
                 best, refined = res, cand
     out = dict(refined, **best[1])
-    print("best:", json.dumps({k: list(v) if isinstance(v, tuple) else v
-                               for k, v in out.items()}), f"loss {best[0]:.2f}")
+    print(
+        "best:",
+        json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}),
+        f"loss {best[0]:.2f}",
+    )
     return out
 
 
@@ -219,70 +240,116 @@ def report(params: dict | None = None, seeds=HELD_OUT) -> dict:
     scene_defaults = make_scene(SCENE, seeds[0], **params)
     datasets = []
     for i in range(0, len(seeds) - LAYOUTS_PER_DATASET + 1, LAYOUTS_PER_DATASET):
-        profiles = np.concatenate(per_seed[i:i + LAYOUTS_PER_DATASET])
-        labels = [lab for block in per_seed_labels[i:i + LAYOUTS_PER_DATASET] for lab in block]
+        profiles = np.concatenate(per_seed[i : i + LAYOUTS_PER_DATASET])
+        labels = [lab for block in per_seed_labels[i : i + LAYOUTS_PER_DATASET] for lab in block]
         counts = [lab.size for lab in labels]
         pd = {s: pd_levels(score(profiles, s), labels) for s in REAL}
-        datasets.append(dict(seeds=list(seeds[i:i + LAYOUTS_PER_DATASET]), pd=pd,
-                             labels_mean=float(np.mean(counts)), labels_min=int(min(counts)),
-                             labels_max=int(max(counts))))
+        datasets.append(
+            dict(
+                seeds=list(seeds[i : i + LAYOUTS_PER_DATASET]),
+                pd=pd,
+                labels_mean=float(np.mean(counts)),
+                labels_min=int(min(counts)),
+                labels_max=int(max(counts)),
+            )
+        )
     summary = {}
     for s in REAL:
         v = np.array([d["pd"][s] for d in datasets])  # [datasets, 2]
-        summary[s] = dict(real=list(REAL[s]), sim_mean=v.mean(axis=0).tolist(),
-                          sim_sd=v.std(axis=0, ddof=1).tolist() if len(v) > 1 else [0.0, 0.0])
+        summary[s] = dict(
+            real=list(REAL[s]),
+            sim_mean=v.mean(axis=0).tolist(),
+            sim_sd=v.std(axis=0, ddof=1).tolist() if len(v) > 1 else [0.0, 0.0],
+        )
     counts = np.array([d["labels_mean"] for d in datasets])
     # the spread of the test's design: five sets of len(TEST_SEEDS) layouts
-    per_seed, per_seed_labels = simulate(params, SPREAD_SEEDS, TEST_FRAMES_PER_SEED,
-                                         TEST_FRAME_PERIOD_S)
+    per_seed, per_seed_labels = simulate(
+        params, SPREAD_SEEDS, TEST_FRAMES_PER_SEED, TEST_FRAME_PERIOD_S
+    )
     k = SPREAD_LAYOUTS
     test_sets = []
     for i in range(0, len(SPREAD_SEEDS) - k + 1, k):
-        profiles = np.concatenate(per_seed[i:i + k])
-        labels = [lab for block in per_seed_labels[i:i + k] for lab in block]
+        profiles = np.concatenate(per_seed[i : i + k])
+        labels = [lab for block in per_seed_labels[i : i + k] for lab in block]
         test_sets.append({s: pd_levels(score(profiles, s), labels)[0] for s in MAIN})
-    test_design = {s: dict(mean=float(np.mean([t[s] for t in test_sets])),
-                           sd=float(np.std([t[s] for t in test_sets], ddof=1)))
-                   for s in MAIN}
-    return dict(test_design=dict(layouts=k, frames_per_seed=TEST_FRAMES_PER_SEED,
-                                 frame_period_s=TEST_FRAME_PERIOD_S,
-                                 seeds=[SPREAD_SEEDS[0], SPREAD_SEEDS[-1]], pd=test_design,
-                                 sets=test_sets),
-                scene=SCENE, scene_params=scene_defaults.params, frames_per_seed=FRAMES_PER_SEED,
-                frame_period_s=FRAME_PERIOD_S, layouts_per_dataset=LAYOUTS_PER_DATASET,
-                held_out_seeds=list(seeds), datasets=datasets, summary=summary,
-                labels_per_profile=dict(real=REAL_LABELS_PER_PROFILE, sim_mean=float(counts.mean()),
-                                        sim_min=min(d["labels_min"] for d in datasets),
-                                        sim_max=max(d["labels_max"] for d in datasets)),
-                main=MAIN)
+    test_design = {
+        s: dict(
+            mean=float(np.mean([t[s] for t in test_sets])),
+            sd=float(np.std([t[s] for t in test_sets], ddof=1)),
+        )
+        for s in MAIN
+    }
+    return dict(
+        test_design=dict(
+            layouts=k,
+            frames_per_seed=TEST_FRAMES_PER_SEED,
+            frame_period_s=TEST_FRAME_PERIOD_S,
+            seeds=[SPREAD_SEEDS[0], SPREAD_SEEDS[-1]],
+            pd=test_design,
+            sets=test_sets,
+        ),
+        scene=SCENE,
+        scene_params=scene_defaults.params,
+        frames_per_seed=FRAMES_PER_SEED,
+        frame_period_s=FRAME_PERIOD_S,
+        layouts_per_dataset=LAYOUTS_PER_DATASET,
+        held_out_seeds=list(seeds),
+        datasets=datasets,
+        summary=summary,
+        labels_per_profile=dict(
+            real=REAL_LABELS_PER_PROFILE,
+            sim_mean=float(counts.mean()),
+            sim_min=min(d["labels_min"] for d in datasets),
+            sim_max=max(d["labels_max"] for d in datasets),
+        ),
+        main=MAIN,
+    )
 
 
 def table(res: dict) -> str:
     """The sim-versus-real markdown table of a `report` result."""
     n = len(res["datasets"])
-    out = [f"`{res['scene']}` on held-out seeds {res['held_out_seeds'][0]}-"
-           f"{res['held_out_seeds'][-1]}: {n} datasets of {res['layouts_per_dataset']} layouts "
-           f"x {res['frames_per_seed']} frames; sim = mean +- spread (sd) between datasets",
-           "",
-           "| detector spec | real @ 0.5 % | sim @ 0.5 % | real @ 1 % | sim @ 1 % | main: target |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        f"`{res['scene']}` on held-out seeds {res['held_out_seeds'][0]}-"
+        f"{res['held_out_seeds'][-1]}: {n} datasets of {res['layouts_per_dataset']} layouts "
+        f"x {res['frames_per_seed']} frames; sim = mean +- spread (sd) between datasets",
+        "",
+        "| detector spec | real @ 0.5 % | sim @ 0.5 % | real @ 1 % | sim @ 1 % | main: target |",
+        "|---|---|---|---|---|---|",
+    ]
     for s, row in res["summary"].items():
         m, sd = row["sim_mean"], row["sim_sd"]
         tgt = res["main"].get(s)
-        mark = "" if tgt is None else (f"{tgt[0]:.2f} +- {tgt[1]:.2f} "
-                                       + ("ok" if abs(m[0] - tgt[0]) <= tgt[1] else "**out**"))
-        name = f"`{s}`" + (" (real: the model then fitted on `aisle`; sim: the shipped one)"
-                           if s == "fused" else "")
-        out.append(f"| {name} | {row['real'][0]:.3f} | {m[0]:.3f} +- {sd[0]:.3f} | "
-                   f"{row['real'][1]:.3f} | {m[1]:.3f} +- {sd[1]:.3f} | {mark} |")
+        mark = (
+            ""
+            if tgt is None
+            else (
+                f"{tgt[0]:.2f} +- {tgt[1]:.2f} "
+                + ("ok" if abs(m[0] - tgt[0]) <= tgt[1] else "**out**")
+            )
+        )
+        name = f"`{s}`" + (
+            " (real: the model then fitted on `aisle`; sim: the shipped one)"
+            if s == "fused"
+            else ""
+        )
+        out.append(
+            f"| {name} | {row['real'][0]:.3f} | {m[0]:.3f} +- {sd[0]:.3f} | "
+            f"{row['real'][1]:.3f} | {m[1]:.3f} +- {sd[1]:.3f} | {mark} |"
+        )
     lp = res["labels_per_profile"]
-    out.append(f"| labels per profile | {lp['real']:.2f} (10-17) | {lp['sim_mean']:.2f} "
-               f"({lp['sim_min']}-{lp['sim_max']}) | | | |")
+    out.append(
+        f"| labels per profile | {lp['real']:.2f} (10-17) | {lp['sim_mean']:.2f} "
+        f"({lp['sim_min']}-{lp['sim_max']}) | | | |"
+    )
     td = res["test_design"]
-    out += ["", f"Spread of the test's design ({td['layouts']} layouts x {td['frames_per_seed']} "
-                f"frames, {td['frame_period_s']} s apart; five sets, seeds {td['seeds'][0]}-"
-                f"{td['seeds'][1]}): P_D at P_FA <= 0.5 %, mean +- sd: "
-            + ", ".join(f"`{s}` {v['mean']:.3f} +- {v['sd']:.3f}" for s, v in td["pd"].items())]
+    out += [
+        "",
+        f"Spread of the test's design ({td['layouts']} layouts x {td['frames_per_seed']} "
+        f"frames, {td['frame_period_s']} s apart; five sets, seeds {td['seeds'][0]}-"
+        f"{td['seeds'][1]}): P_D at P_FA <= 0.5 %, mean +- sd: "
+        + ", ".join(f"`{s}` {v['mean']:.3f} +- {v['sd']:.3f}" for s, v in td["pd"].items()),
+    ]
     return "\n".join(out)
 
 
@@ -290,8 +357,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fit", action="store_true", help="run the search first (slow)")
     ap.add_argument("--passes", type=int, default=1)
-    ap.add_argument("--refine-only", action="store_true",
-                    help="with --fit: only the second stage, from the scene's defaults")
+    ap.add_argument(
+        "--refine-only",
+        action="store_true",
+        help="with --fit: only the second stage, from the scene's defaults",
+    )
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "validation.json"))
     args = ap.parse_args(argv)
     params = None

@@ -110,13 +110,19 @@ DETECTORS: dict[str, Family] = {
     "or": Family(
         "or",
         cfar_trunc.score_or,
-        {**_WINDOW, "gamma": Param(float, 1.3, low=0.1, high=10.0, doc="truncation depth, eq. (3)")},
+        {
+            **_WINDOW,
+            "gamma": Param(float, 1.3, low=0.1, high=10.0, doc="truncation depth, eq. (3)"),
+        },
         "outlier-robust CFAR (truncated Gaussian ML)",
     ),
     "tsln": Family(
         "tsln",
         cfar_trunc.score_tsln,
-        {**_WINDOW, "gamma": Param(float, 1.8, low=0.1, high=10.0, doc="truncation depth, eq. (7)")},
+        {
+            **_WINDOW,
+            "gamma": Param(float, 1.8, low=0.1, high=10.0, doc="truncation depth, eq. (7)"),
+        },
         "truncated-statistics log-normal CFAR",
     ),
     "cha": Family(
@@ -131,28 +137,48 @@ DETECTORS: dict[str, Family] = {
         {
             **_WINDOW,
             "D": Param(int, 9, low=2, high=256, doc="one-hot levels, eq. (21)"),
-            "weights": Param(str, "centroid", choices=("centroid", "uniform"), doc="eq. (16) or (14)"),
-            "norm": Param(str, "linf", choices=("linf", "l2"), doc="norm of eq. (20) (l2: slots only)"),
-            "quant": Param(str, "paper", choices=("paper", "slots"),
-                           doc="paper: the reference code's quantiser and weights; slots: "
-                               "uniform slots, mirrored borders"),
+            "weights": Param(
+                str, "centroid", choices=("centroid", "uniform"), doc="eq. (16) or (14)"
+            ),
+            "norm": Param(
+                str, "linf", choices=("linf", "l2"), doc="norm of eq. (20) (l2: slots only)"
+            ),
+            "quant": Param(
+                str,
+                "paper",
+                choices=("paper", "slots"),
+                doc="paper: the reference code's quantiser and weights; slots: "
+                "uniform slots, mirrored borders",
+            ),
         },
         "one-hot KRX-derived detector of Safa et al. 2021",
-        lambda p: ("norm=l2 needs quant=slots (the reference code's score is a signed maximum)"
-                   if p["quant"] == "paper" and p["norm"] != "linf" else None),
+        lambda p: (
+            "norm=l2 needs quant=slots (the reference code's score is a signed maximum)"
+            if p["quant"] == "paper" and p["norm"] != "linf"
+            else None
+        ),
     ),
     "peaks": Family(
         "peaks",
         peaks.score_peaks,
         {
             "wlen": Param(int, 0, low=0, high=4096, doc="base search window [bins], 0 = all"),
-            "mode": Param(str, "abs", choices=peaks.MODES, doc="abs | rel (of height) | log (dB) | floor, mean (over the frame's median, mean)"),
+            "mode": Param(
+                str,
+                "abs",
+                choices=peaks.MODES,
+                doc="abs | rel (of height) | log (dB) | floor, mean (over the frame's median, mean)",
+            ),
         },
         "local maxima scored by their topographic prominence",
     ),
-    "fused": Family("fused", fused.score_fused, {},
-                    "linear score of the prominence, the level and the CA/GO/SO ratios of "
-                    "each peak, fitted on simulated data (tools/fit_fused.py)"),
+    "fused": Family(
+        "fused",
+        fused.score_fused,
+        {},
+        "linear score of the prominence, the level and the CA/GO/SO ratios of "
+        "each peak, fitted on simulated data (tools/fit_fused.py)",
+    ),
 }
 
 #: The modifier every family takes: ``peak=1`` keeps the family's score at the local maxima of

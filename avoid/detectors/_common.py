@@ -21,7 +21,9 @@ def as_profiles(profiles) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise InputError(f"profiles must be a numeric array: {exc}") from None
     if x.ndim != 2:
-        raise InputError(f"profiles must be a 2-D array [frames, bins], got {x.ndim}-D shape {x.shape}")
+        raise InputError(
+            f"profiles must be a 2-D array [frames, bins], got {x.ndim}-D shape {x.shape}"
+        )
     if x.size == 0:
         raise InputError(f"profiles must not be empty, got shape {x.shape}")
     # One pass each for max and min: NaN propagates through both, +-inf shows in one of them.
@@ -161,4 +163,3 @@ def kernel_library():
             except OSError:
                 return None
     return None
-

@@ -63,7 +63,9 @@ def truncated_ml(cells: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarra
 
 def _truncated_score(x: np.ndarray, train: int, guard: int, gamma: float) -> np.ndarray:
     """(x - mu_hat) / sigma_hat with the truncated ML estimates from x's training cells."""
-    mu_hat, sigma_hat = truncated_ml(np.concatenate(training_cells(x, train, guard), axis=-1), gamma)
+    mu_hat, sigma_hat = truncated_ml(
+        np.concatenate(training_cells(x, train, guard), axis=-1), gamma
+    )
     return (x - mu_hat) / np.maximum(sigma_hat, TINY)
 
 

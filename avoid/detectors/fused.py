@@ -90,14 +90,20 @@ def load_params() -> dict:
     try:
         from avoid.detectors import fused_params
     except ImportError:
-        raise SpecError(f"fused: no fitted parameters (avoid/detectors/fused_params.py); fit "
-                        f"them with: {REFIT}") from None
+        raise SpecError(
+            f"fused: no fitted parameters (avoid/detectors/fused_params.py); fit them with: {REFIT}"
+        ) from None
     params = getattr(fused_params, "PARAMS", None)
-    if not isinstance(params, dict) or params.get("features_version") != FEATURES_VERSION \
-            or tuple(params.get("features", ())) != FEATURES:
+    if (
+        not isinstance(params, dict)
+        or params.get("features_version") != FEATURES_VERSION
+        or tuple(params.get("features", ())) != FEATURES
+    ):
         found = params.get("features_version") if isinstance(params, dict) else None
-        raise SpecError(f"fused: the fitted parameters are stale (fitted for {found!r}, the "
-                        f"code computes {FEATURES_VERSION!r}); refit with: {REFIT}")
+        raise SpecError(
+            f"fused: the fitted parameters are stale (fitted for {found!r}, the "
+            f"code computes {FEATURES_VERSION!r}); refit with: {REFIT}"
+        )
     return params
 
 

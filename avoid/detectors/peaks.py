@@ -43,8 +43,9 @@ def _nearest_higher(x: np.ndarray, step: int) -> np.ndarray:
     n_frames, n_bins = x.shape
     idx = np.arange(n_bins)
     ptr = np.broadcast_to(idx + step, x.shape).copy()
-    padded = np.concatenate([np.full((n_frames, 1), np.inf), x, np.full((n_frames, 1), np.inf)],
-                            axis=1)  # index j lives at j + 1; the borders are "higher"
+    padded = np.concatenate(
+        [np.full((n_frames, 1), np.inf), x, np.full((n_frames, 1), np.inf)], axis=1
+    )  # index j lives at j + 1; the borders are "higher"
     rows = np.arange(n_frames)[:, None]
     for _ in range(n_bins):
         not_higher = padded[rows, ptr + 1] <= x
@@ -90,8 +91,9 @@ def _bases(x: np.ndarray, wlen: int) -> tuple[np.ndarray, np.ndarray]:
     left = np.clip(left, 0, n_bins - 1)
     right = np.clip(right, 0, n_bins - 1)
     centre = np.broadcast_to(idx, x.shape)
-    return _range_min(x, np.minimum(left, centre), centre), \
-        _range_min(x, centre, np.maximum(right, centre))
+    return _range_min(x, np.minimum(left, centre), centre), _range_min(
+        x, centre, np.maximum(right, centre)
+    )
 
 
 def score_peaks(profiles, wlen: int = 0, mode: str = "abs") -> np.ndarray:
@@ -172,15 +174,17 @@ def bases(x: np.ndarray, wlen: int = 0, use_kernel: bool | None = None) -> np.nd
     return np.maximum(left, right)
 
 
-def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = None
-                 ) -> np.ndarray:
+def _score_chunk(x: np.ndarray, wlen: int, mode: str, use_kernel: bool | None = None) -> np.ndarray:
     peaks = local_maxima(x)
     base = bases(x, wlen, use_kernel)
     if mode == "abs":
         value = x - base
     elif mode in ("floor", "mean"):
-        floor = np.median(x, axis=1, keepdims=True) if mode == "floor" else \
-            x.mean(axis=1, keepdims=True)
+        floor = (
+            np.median(x, axis=1, keepdims=True)
+            if mode == "floor"
+            else x.mean(axis=1, keepdims=True)
+        )
         value = (x - base) / np.maximum(floor, TINY)
     elif mode == "rel":
         value = 1.0 - base / np.where(x > 0, x, 1.0)

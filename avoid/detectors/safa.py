@@ -85,8 +85,7 @@ def _zeroed_start(n_bins: int, train: int, guard: int) -> np.ndarray:
     return np.where(i >= half, i - guard, np.minimum(i, train))
 
 
-def _score_paper_numpy(x: np.ndarray, train: int, guard: int, D: int, weights: str
-                       ) -> np.ndarray:
+def _score_paper_numpy(x: np.ndarray, train: int, guard: int, D: int, weights: str) -> np.ndarray:
     n_frames, n_bins = x.shape
     half = train + guard
     offsets = np.arange(-half, half + 1)
@@ -122,11 +121,12 @@ class _Workspace:
         self.totals = np.empty(self.coded.size, np.float32)
         self.cells = np.arange(n_frames)[:, None] * (D * width) + np.arange(width)[None, :]
         # flat index of (frame f, slot 0, bin n) in the [F, D, width] layout
-        self.base = (np.arange(n_frames)[:, None] * (D * width) + np.arange(n_bins)[None, :])
+        self.base = np.arange(n_frames)[:, None] * (D * width) + np.arange(n_bins)[None, :]
 
 
-def _score_chunk(x: np.ndarray, train: int, guard: int, D: int, weights: str, norm: str,
-                 ws: _Workspace) -> np.ndarray:
+def _score_chunk(
+    x: np.ndarray, train: int, guard: int, D: int, weights: str, norm: str, ws: _Workspace
+) -> np.ndarray:
     n_frames, n_bins = x.shape
     half = train + guard
     n_slots = D - 1
@@ -207,8 +207,9 @@ PAPER_KERNEL = _load_paper_kernel()
 def _score_paper_kernel(x, train, guard, D, weights) -> np.ndarray:
     x = np.ascontiguousarray(x, dtype=np.float64)
     out = np.empty(x.shape, np.float64)
-    status = PAPER_KERNEL(x, x.shape[0], x.shape[1], train, guard, D,
-                          int(weights == "centroid"), out)
+    status = PAPER_KERNEL(
+        x, x.shape[0], x.shape[1], train, guard, D, int(weights == "centroid"), out
+    )
     if status != 0:  # parameters are checked before; a failure here is a bug
         raise RuntimeError(f"safa paper kernel failed with status {status}")
     return out
@@ -217,8 +218,18 @@ def _score_paper_kernel(x, train, guard, D, weights) -> np.ndarray:
 def _score_kernel(x, train, guard, D, weights, norm) -> np.ndarray:
     padded = np.ascontiguousarray(mirror_pad(x, train + guard))
     out = np.empty(x.shape, np.float64)
-    status = KERNEL(padded, x.shape[0], x.shape[1], train, guard, D, int(weights == "centroid"),
-                    int(norm == "l2"), _EPS_WEIGHT, out)
+    status = KERNEL(
+        padded,
+        x.shape[0],
+        x.shape[1],
+        train,
+        guard,
+        D,
+        int(weights == "centroid"),
+        int(norm == "l2"),
+        _EPS_WEIGHT,
+        out,
+    )
     if status != 0:  # parameters are checked before; a failure here is a bug
         raise RuntimeError(f"safa kernel failed with status {status}")
     return out
@@ -252,16 +263,19 @@ def score_safa(
     """
     if quant == "paper":
         if norm != "linf":
-            raise SpecError("safa: norm=l2 exists only with quant=slots (the reference code "
-                            "scores max_n (Phi_n - N_n))")
+            raise SpecError(
+                "safa: norm=l2 exists only with quant=slots (the reference code "
+                "scores max_n (Phi_n - N_n))"
+            )
         return score_safa_paper(profiles, train=train, guard=guard, D=D, weights=weights)
     if quant != "slots":
         raise SpecError(f"safa: quant={quant!r} is not one of paper, slots")
     return score_safa_slots(profiles, train=train, guard=guard, D=D, weights=weights, norm=norm)
 
 
-def score_safa_paper(profiles, *, train: int = 10, guard: int = 5, D: int = 9,
-                     weights: str = "centroid") -> np.ndarray:
+def score_safa_paper(
+    profiles, *, train: int = 10, guard: int = 5, D: int = 9, weights: str = "centroid"
+) -> np.ndarray:
     """The paper's detector as its reference code computes it: max_n (Phi(x)_n - N_n).
 
     Parameters

@@ -81,10 +81,27 @@ TABLE_FORMAT = 1
 
 #: The specs in the shipped table; a user adds theirs with ``make thresholds SPECS=...``.
 CALIBRATED_SPECS: tuple[str, ...] = (
-    "ca", "go", "so", "os", "or", "tsln", "cha", "safa", "peaks", "fused",
-    "ca:peak=1", "go:peak=1", "so:peak=1", "os:peak=1", "or:peak=1", "tsln:peak=1",
+    "ca",
+    "go",
+    "so",
+    "os",
+    "or",
+    "tsln",
+    "cha",
+    "safa",
+    "peaks",
+    "fused",
+    "ca:peak=1",
+    "go:peak=1",
+    "so:peak=1",
+    "os:peak=1",
+    "or:peak=1",
+    "tsln:peak=1",
     "cha:peak=1",
-    "safa:D=9,train=10,guard=5", "peaks:mode=log", "peaks:mode=rel", "peaks:mode=floor",
+    "safa:D=9,train=10,guard=5",
+    "peaks:mode=log",
+    "peaks:mode=rel",
+    "peaks:mode=floor",
     "peaks:mode=mean",
 )
 
@@ -106,11 +123,21 @@ TOP_FRACTION = 0.25  # only the highest quarter of the scores matters for p <= 0
 
 def generator() -> dict:
     """The constants a table was made with; a table with other constants is stale."""
-    return {"format": TABLE_FORMAT, "kinds": list(NOISE_KINDS), "pfa_grid": list(PFA_GRID),
-            "bins": N_BINS, "lognormal_sigma_db": LOGNORMAL_SIGMA_DB,
-            "ti_antennas": TI_ANTENNAS, "ti_q": TI_Q, "ti_adc_gain_log2": TI_ADC_GAIN_LOG2,
-            "profiles": CAL_PROFILES, "seed": CAL_SEED, "max_factor": MAX_FACTOR,
-            "clutter_margin": CLUTTER_MARGIN, "clutter_min_expected": CLUTTER_MIN_EXPECTED}
+    return {
+        "format": TABLE_FORMAT,
+        "kinds": list(NOISE_KINDS),
+        "pfa_grid": list(PFA_GRID),
+        "bins": N_BINS,
+        "lognormal_sigma_db": LOGNORMAL_SIGMA_DB,
+        "ti_antennas": TI_ANTENNAS,
+        "ti_q": TI_Q,
+        "ti_adc_gain_log2": TI_ADC_GAIN_LOG2,
+        "profiles": CAL_PROFILES,
+        "seed": CAL_SEED,
+        "max_factor": MAX_FACTOR,
+        "clutter_margin": CLUTTER_MARGIN,
+        "clutter_min_expected": CLUTTER_MIN_EXPECTED,
+    }
 
 
 def canonical_spec(spec: str | DetectorSpec) -> str:
@@ -128,6 +155,7 @@ def canonical_spec(spec: str | DetectorSpec) -> str:
 
 
 # -- noise-only profiles ------------------------------------------------------------------
+
 
 def _window(n: int = N_BINS) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)  # periodic Hann (sim.signal.hann)
@@ -155,8 +183,7 @@ def noise_profiles(kind: str, n_profiles: int, seed: int, n_bins: int = N_BINS) 
 
     Raises `ThresholdError` for an unknown kind.
     """
-    rng = np.random.default_rng([int(seed), NOISE_KINDS.index(kind) if kind in NOISE_KINDS
-                                 else 99])
+    rng = np.random.default_rng([int(seed), NOISE_KINDS.index(kind) if kind in NOISE_KINDS else 99])
     if kind == "exponential":
         return _range_fft_magnitude(_complex_noise(rng, (n_profiles, n_bins)))
     if kind == "lognormal":
@@ -173,6 +200,7 @@ def noise_profiles(kind: str, n_profiles: int, seed: int, n_bins: int = N_BINS) 
 
 # -- the rule -----------------------------------------------------------------------------
 
+
 class Survival:
     """P_FA(t) = fraction of the scores > t, from the highest ``TOP_FRACTION`` of them."""
 
@@ -181,7 +209,7 @@ class Survival:
         flat = flat[np.isfinite(flat)] if not np.all(np.isfinite(flat)) else flat
         self.n = int(np.asarray(scores).size)
         k = min(flat.size, max(int(self.n * TOP_FRACTION), 1))
-        top = np.partition(flat, flat.size - k)[flat.size - k:] if k < flat.size else flat
+        top = np.partition(flat, flat.size - k)[flat.size - k :] if k < flat.size else flat
         self.ascending = np.sort(top)
 
     def __call__(self, t) -> np.ndarray:
@@ -191,8 +219,7 @@ class Survival:
     def candidates(self, pfa: float) -> np.ndarray:
         """The two score steps around the 1 - pfa quantile (the thresholds worth trying)."""
         k = int(round(pfa * self.n))
-        idx = np.clip(self.ascending.size - np.array([k + 1, k, k - 1]), 0,
-                      self.ascending.size - 1)
+        idx = np.clip(self.ascending.size - np.array([k + 1, k, k - 1]), 0, self.ascending.size - 1)
         return np.unique(self.ascending[idx])
 
 
@@ -246,8 +273,9 @@ def probe_fingerprint(spec: str | DetectorSpec) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def calibrate(spec: str, noise: dict[str, np.ndarray] | None = None,
-              clutter: np.ndarray | None = None) -> dict:
+def calibrate(
+    spec: str, noise: dict[str, np.ndarray] | None = None, clutter: np.ndarray | None = None
+) -> dict:
     """The table entry of one spec: per kind the thresholds over ``PFA_GRID`` (None where
     unreachable) and their calibration factors, the clutter P_FA, the minimax threshold.
 
@@ -278,8 +306,11 @@ def calibrate(spec: str, noise: dict[str, np.ndarray] | None = None,
     return entry
 
 
-def calibrate_table(specs=CALIBRATED_SPECS, clutter: np.ndarray | None = None,
-                    progress: Callable[[int, int, str], None] | None = None) -> dict:
+def calibrate_table(
+    specs=CALIBRATED_SPECS,
+    clutter: np.ndarray | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> dict:
     """The whole table: `generator` constants and one `calibrate` entry per canonical spec."""
     noise = {k: noise_profiles(k, CAL_PROFILES, CAL_SEED) for k in NOISE_KINDS}
     entries = {}
@@ -290,11 +321,15 @@ def calibrate_table(specs=CALIBRATED_SPECS, clutter: np.ndarray | None = None,
         entries[canonical_spec(spec)] = calibrate(spec, noise, clutter)
     if progress is not None:
         progress(len(specs), len(specs), "")
-    return {"generator": generator(), "clutter_profiles": None if clutter is None
-            else int(np.asarray(clutter).shape[0]), "entries": entries}
+    return {
+        "generator": generator(),
+        "clutter_profiles": None if clutter is None else int(np.asarray(clutter).shape[0]),
+        "entries": entries,
+    }
 
 
 # -- the stored table and its lookup ------------------------------------------------------
+
 
 @functools.lru_cache(maxsize=4)
 def _load(path: str, stamp: tuple) -> dict:
@@ -316,8 +351,9 @@ def load_table(path: str | Path | None = None) -> dict:
     return _load(path, stamp)  # read again when the file changed
 
 
-def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exponential",
-                         table: dict | None = None) -> float:
+def calibrated_threshold(
+    spec: str | DetectorSpec, pfa: float, noise: str = "exponential", table: dict | None = None
+) -> float:
     """The threshold of ``spec`` for the per-bin false-alarm rate ``pfa`` on ``noise``.
 
     Raises `ThresholdError`: ``pfa`` outside ``PFA_GRID``, an unknown noise kind, a spec not
@@ -327,17 +363,21 @@ def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exp
     grid = np.asarray(table["generator"]["pfa_grid"], dtype=np.float64)
     pfa = float(pfa)
     if not (math.isfinite(pfa) and grid[0] * (1 - 1e-9) <= pfa <= grid[-1] * (1 + 1e-9)):
-        raise ThresholdError(f"pfa {pfa:g} is outside the calibrated range "
-                             f"{grid[0]:g} .. {grid[-1]:g}")
+        raise ThresholdError(
+            f"pfa {pfa:g} is outside the calibrated range {grid[0]:g} .. {grid[-1]:g}"
+        )
     if noise not in table["generator"]["kinds"]:
-        raise ThresholdError(f"unknown noise kind {noise!r}; known: "
-                             f"{', '.join(table['generator']['kinds'])}")
+        raise ThresholdError(
+            f"unknown noise kind {noise!r}; known: {', '.join(table['generator']['kinds'])}"
+        )
     canon = canonical_spec(spec)
     entry = table["entries"].get(canon)
     if entry is None:
-        raise ThresholdError(f"{spec}: no calibrated threshold (the table holds "
-                             f"{len(table['entries'])} specs; add it with `make thresholds "
-                             f"SPECS='{canon}'`) and no explicit detector.threshold")
+        raise ThresholdError(
+            f"{spec}: no calibrated threshold (the table holds "
+            f"{len(table['entries'])} specs; add it with `make thresholds "
+            f"SPECS='{canon}'`) and no explicit detector.threshold"
+        )
     kind = entry["kinds"][noise]
     x = np.log(grid)
     i = int(np.clip(np.searchsorted(x, math.log(pfa)), 1, len(grid) - 1))
@@ -349,11 +389,16 @@ def calibrated_threshold(spec: str | DetectorSpec, pfa: float, noise: str = "exp
     if lo is None or hi is None:
         j = i - 1 if lo is None else i
         factor = kind["factor"][j]
-        best = (f"a factor {factor:.3g} off" if math.isfinite(factor) else
-                "its scores saturate: too many noise bins reach its maximum score")
-        raise ThresholdError(f"{spec}: no threshold reaches pfa {pfa:g} on {noise} noise "
-                             f"within a factor {MAX_FACTOR:g} ({best}); set detector.threshold "
-                             "explicitly")
+        best = (
+            f"a factor {factor:.3g} off"
+            if math.isfinite(factor)
+            else "its scores saturate: too many noise bins reach its maximum score"
+        )
+        raise ThresholdError(
+            f"{spec}: no threshold reaches pfa {pfa:g} on {noise} noise "
+            f"within a factor {MAX_FACTOR:g} ({best}); set detector.threshold "
+            "explicitly"
+        )
     if lo == hi:
         return float(lo)
     w = (math.log(pfa) - x[i - 1]) / (x[i] - x[i - 1])
@@ -364,20 +409,36 @@ def stale_entries(table: dict | None = None, specs=None) -> list[str]:
     """One message per reason the table no longer matches the code (empty: current)."""
     table = load_table() if table is None else table
     if table.get("generator") != generator():
-        return ["threshold table is stale: its generation constants differ from "
-                "avoid/detectors/thresholds.py; run `make thresholds`"]
+        return [
+            "threshold table is stale: its generation constants differ from "
+            "avoid/detectors/thresholds.py; run `make thresholds`"
+        ]
     out = []
     for canon, entry in table["entries"].items():
         if specs is not None and canon not in {canonical_spec(s) for s in specs}:
             continue
         if entry["probe"] != probe_fingerprint(canon):
-            out.append(f"threshold table is stale for {entry['spec']!r}: its scores on the "
-                       f"probe profiles changed (the detector's code, defaults or fitted "
-                       f"parameters changed since the table was made); run `make thresholds`")
+            out.append(
+                f"threshold table is stale for {entry['spec']!r}: its scores on the "
+                f"probe profiles changed (the detector's code, defaults or fitted "
+                f"parameters changed since the table was made); run `make thresholds`"
+            )
     return out
 
 
-__all__ = ["CALIBRATED_SPECS", "NOISE_KINDS", "PFA_GRID", "ThresholdError", "calibrate",
-           "calibrate_table", "calibrated_threshold", "canonical_spec", "choose_threshold",
-           "load_table", "minimax_threshold", "noise_profiles", "probe_fingerprint",
-           "stale_entries"]
+__all__ = [
+    "CALIBRATED_SPECS",
+    "NOISE_KINDS",
+    "PFA_GRID",
+    "ThresholdError",
+    "calibrate",
+    "calibrate_table",
+    "calibrated_threshold",
+    "canonical_spec",
+    "choose_threshold",
+    "load_table",
+    "minimax_threshold",
+    "noise_profiles",
+    "probe_fingerprint",
+    "stale_entries",
+]

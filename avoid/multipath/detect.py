@@ -91,8 +91,9 @@ class ResolvedPaths:
         return int(self.count.shape[0])
 
 
-def resolve_paths(table: PathTable, model: RangeModel, max_columns: int = 5,
-                  min_separation_bins: float = 1.0) -> ResolvedPaths:
+def resolve_paths(
+    table: PathTable, model: RangeModel, max_columns: int = 5, min_separation_bins: float = 1.0
+) -> ResolvedPaths:
     """The strongest resolved paths of every cell, as candidate columns of R(x, y).
 
     Paths are taken in decreasing gain; a path is kept when its fractional bin lies in
@@ -143,12 +144,21 @@ def resolve_paths(table: PathTable, model: RangeModel, max_columns: int = 5,
         sel_g[rows, cnt[rows]] = table.gain[rows, p]
         sel_i[rows, cnt[rows]] = p
         cnt[rows] += 1
-    return ResolvedPaths(model, table.cells_m, tuple(table.shape), cnt, sel_b, sel_g, sel_i,
-                         float(min_separation_bins))
+    return ResolvedPaths(
+        model,
+        table.cells_m,
+        tuple(table.shape),
+        cnt,
+        sel_b,
+        sel_g,
+        sel_i,
+        float(min_separation_bins),
+    )
 
 
-def paths_from_bins(model: RangeModel, bins, gain=None, cells_m=None,
-                    shape: tuple[int, ...] | None = None) -> ResolvedPaths:
+def paths_from_bins(
+    model: RangeModel, bins, gain=None, cells_m=None, shape: tuple[int, ...] | None = None
+) -> ResolvedPaths:
     """Candidate columns from explicit fractional bins, without a floor plan.
 
     For tests, Monte Carlo studies and delays that come from elsewhere (another propagation
@@ -181,9 +191,16 @@ def paths_from_bins(model: RangeModel, bins, gain=None, cells_m=None,
     g = np.ones(b.shape) if gain is None else np.broadcast_to(np.asarray(gain, float), b.shape)
     cells = np.zeros((n_cells, 2)) if cells_m is None else np.asarray(cells_m, dtype=float)
     idx = np.where(ok, np.arange(b.shape[1])[None, :], -1).astype(np.int32)
-    return ResolvedPaths(model, cells, tuple(shape) if shape else (n_cells,),
-                         ok.sum(axis=1).astype(np.int32), np.where(ok, b, np.nan),
-                         np.where(ok, g, 0.0), idx, 1.0)
+    return ResolvedPaths(
+        model,
+        cells,
+        tuple(shape) if shape else (n_cells,),
+        ok.sum(axis=1).astype(np.int32),
+        np.where(ok, b, np.nan),
+        np.where(ok, g, 0.0),
+        idx,
+        1.0,
+    )
 
 
 def _check_pfa(pfa) -> np.ndarray:
@@ -241,8 +258,9 @@ def marcum_q(m, a, b) -> np.ndarray:
     return ncx2.sf(np.asarray(b, dtype=float) ** 2, 2.0 * m, np.asarray(a, dtype=float) ** 2)
 
 
-def detection_probability(energy, m, pfa: float, noise_var: float = 1.0,
-                          n_frames: int = 1) -> np.ndarray:
+def detection_probability(
+    energy, m, pfa: float, noise_var: float = 1.0, n_frames: int = 1
+) -> np.ndarray:
     """Theoretical P_D of the MPF or SLC (eqs. 9, 14) via the Marcum Q-function.
 
     ``P_D = Q_{MF}(sqrt(2 E / sigma^2), sqrt(2 lambda / sigma^2))
@@ -396,12 +414,17 @@ class CellBases:
     @property
     def nbytes(self) -> int:
         """Bytes of the precomputed state (equal to :func:`bases_nbytes`)."""
-        return int(sum(getattr(self, k).nbytes for k in (
-            "cells_m", "n_paths", "bins", "gain", "slc_bins", "qh", "u")))
+        return int(
+            sum(
+                getattr(self, k).nbytes
+                for k in ("cells_m", "n_paths", "bins", "gain", "slc_bins", "qh", "u")
+            )
+        )
 
 
-def build_bases(paths: ResolvedPaths, n_paths=None, dtype=np.complex64,
-                memory_budget_mb: float | None = None) -> CellBases:
+def build_bases(
+    paths: ResolvedPaths, n_paths=None, dtype=np.complex64, memory_budget_mb: float | None = None
+) -> CellBases:
     """Orthonormal bases of every cell's R(x, y), computed once (eqs. 6-7 with P = Q Q^H).
 
     Parameters
@@ -433,9 +456,11 @@ def build_bases(paths: ResolvedPaths, n_paths=None, dtype=np.complex64,
     width = max(int(m_c.max()) if n_cells else 1, 1)
     need = bases_nbytes(n_cells, n_bins, width, dtype)
     if memory_budget_mb is not None and need > memory_budget_mb * 1e6:
-        raise PlanError(f"the MPF bases of {n_cells} cells, N = {n_bins}, M = {width} "
-                        f"({np.dtype(dtype).name}) need {need / 1e6:.1f} MB, over the memory "
-                        f"budget of {memory_budget_mb:g} MB")
+        raise PlanError(
+            f"the MPF bases of {n_cells} cells, N = {n_bins}, M = {width} "
+            f"({np.dtype(dtype).name}) need {need / 1e6:.1f} MB, over the memory "
+            f"budget of {memory_budget_mb:g} MB"
+        )
     used = np.arange(width)[None, :] < m_c[:, None]
     bins = np.where(used, paths.bins[:, :width], np.nan)
     gain = np.where(used, paths.gain[:, :width], 0.0)
@@ -461,8 +486,9 @@ def _frames(bases: CellBases, z) -> tuple[np.ndarray, bool]:
     single = arr.ndim == 1
     arr = np.atleast_2d(arr)
     if arr.ndim != 2 or arr.shape[1] != bases.model.n_bins:
-        raise InputError(f"z must be complex[N] or [F, N] with N = {bases.model.n_bins}, got "
-                         f"shape {np.shape(z)}")
+        raise InputError(
+            f"z must be complex[N] or [F, N] with N = {bases.model.n_bins}, got shape {np.shape(z)}"
+        )
     return arr, single
 
 

@@ -270,8 +270,9 @@ def _occluded(p: np.ndarray, q: np.ndarray, starts, ends, skip: set[int]) -> np.
     return hit
 
 
-def leg_geometry(radar_m, targets_m, walls, sequence: tuple[int, ...],
-                 check_occlusion: bool = False) -> Leg:
+def leg_geometry(
+    radar_m, targets_m, walls, sequence: tuple[int, ...], check_occlusion: bool = False
+) -> Leg:
     """Unfolded geometry of one leg radar -> walls[sequence] -> target, for N targets.
 
     Parameters
@@ -340,8 +341,14 @@ def leg_geometry(radar_m, targets_m, walls, sequence: tuple[int, ...],
     return Leg(tuple(sequence), length, valid, radar_dir, target_dir, points)
 
 
-def specular_paths(radar_m, targets_m, walls, max_order: int = 2,
-                   check_occlusion: bool = False, valid_only: bool = True) -> PathSet:
+def specular_paths(
+    radar_m,
+    targets_m,
+    walls,
+    max_order: int = 2,
+    check_occlusion: bool = False,
+    valid_only: bool = True,
+) -> PathSet:
     """All round-trip specular paths radar -> target -> radar up to ``max_order`` reflections.
 
     The image method is applied per leg (:func:`leg_geometry`) and the legs are paired, so

@@ -68,8 +68,14 @@ class Localization:
         return self.peaks[0] if self.peaks else None
 
 
-def localize(t, threshold, grid, n_peaks: int = 5, criterion: str = "t",
-             min_separation_m: float | None = None) -> Localization:
+def localize(
+    t,
+    threshold,
+    grid,
+    n_peaks: int = 5,
+    criterion: str = "t",
+    min_separation_m: float | None = None,
+) -> Localization:
     """Arg-max localisation (eqs. 11, 15) and the strongest local maxima of a T-level map.
 
     Parameters
@@ -128,7 +134,7 @@ def localize(t, threshold, grid, n_peaks: int = 5, criterion: str = "t",
     score = tt / thr if criterion == "ratio" else tt.copy()
     score = np.where(usable, score, -np.inf)
     smap = score.reshape(shape)
-    local = (smap >= maximum_filter(smap, size=3, mode="constant", cval=-np.inf))
+    local = smap >= maximum_filter(smap, size=3, mode="constant", cval=-np.inf)
     local &= np.isfinite(smap)
     cand = np.flatnonzero(local.ravel())
     cand = cand[np.argsort(-score[cand], kind="stable")]
@@ -141,10 +147,23 @@ def localize(t, threshold, grid, n_peaks: int = 5, criterion: str = "t",
             break
         if any(np.hypot(*(cells[c] - cells[p.cell])) < min_separation_m for p in peaks):
             continue
-        peaks.append(Peak(int(c), float(cells[c, 0]), float(cells[c, 1]), float(tt[c]),
-                          float(thr[c]), bool(tt[c] > thr[c])))
+        peaks.append(
+            Peak(
+                int(c),
+                float(cells[c, 0]),
+                float(cells[c, 1]),
+                float(tt[c]),
+                float(thr[c]),
+                bool(tt[c] > thr[c]),
+            )
+        )
     top = score.max() if usable.any() else np.nan
     with np.errstate(divide="ignore", invalid="ignore"):
         amb = 10 * np.log10(np.where(usable, score, np.nan) / top)
-    return Localization(np.where(usable, tt, np.nan).reshape(shape), thr.reshape(shape).copy(),
-                        amb.reshape(shape), tuple(peaks), criterion)
+    return Localization(
+        np.where(usable, tt, np.nan).reshape(shape),
+        thr.reshape(shape).copy(),
+        amb.reshape(shape),
+        tuple(peaks),
+        criterion,
+    )

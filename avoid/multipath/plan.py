@@ -234,8 +234,10 @@ def _wall_contact(w1: Wall, w2: Wall) -> str | None:
     if at_end1 and at_end2:
         return None
     if at_end1 or at_end2:
-        return (f"touch at {where}, an end point of one but inside the other "
-                f"(split the wall there so that they share an end point)")
+        return (
+            f"touch at {where}, an end point of one but inside the other "
+            f"(split the wall there so that they share an end point)"
+        )
     return f"cross at {where}"
 
 
@@ -261,15 +263,22 @@ def _validate(plan: Plan) -> None:
             raise PlanError(f"area: {axis} max ({hi}) must be greater than {axis} min ({lo})")
         n = (hi - lo) / plan.step_m
         if abs(n - round(n)) > 1e-6 * max(1.0, n):
-            raise PlanError(f"area: the {axis} extent {hi - lo:g} m is not a multiple of "
-                            f"step_m = {plan.step_m:g} m")
+            raise PlanError(
+                f"area: the {axis} extent {hi - lo:g} m is not a multiple of "
+                f"step_m = {plan.step_m:g} m"
+            )
     if not 0.0 < plan.fov_rad <= 2.0 * math.pi + 1e-12:
         raise PlanError(f"radar fov_deg must be in (0, 360], got {math.degrees(plan.fov_rad):g}")
     if not (math.isfinite(plan.reflection_loss_db) and plan.reflection_loss_db >= 0):
-        raise PlanError(f"propagation reflection_loss_db must be finite and >= 0, got "
-                        f"{plan.reflection_loss_db}")
-    for key, lo, hi in (("max_bounces", 0, MAX_BOUNCES_LIMIT), ("max_paths", 1, 4096),
-                        ("n_bins", 1, 1 << 20), ("n_columns", 1, 64)):
+        raise PlanError(
+            f"propagation reflection_loss_db must be finite and >= 0, got {plan.reflection_loss_db}"
+        )
+    for key, lo, hi in (
+        ("max_bounces", 0, MAX_BOUNCES_LIMIT),
+        ("max_paths", 1, 4096),
+        ("n_bins", 1, 1 << 20),
+        ("n_columns", 1, 64),
+    ):
         v = getattr(plan, key)
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
             raise PlanError(f"{key} must be an integer in [{lo}, {hi}], got {v!r}")
@@ -285,13 +294,14 @@ def _validate(plan: Plan) -> None:
         for j in range(i + 1, len(plan.walls)):
             why = _wall_contact(wi, plan.walls[j])
             if why:
-                raise PlanError(f"{_wall_label(i, wi)} and {_wall_label(j, plan.walls[j])} "
-                                f"{why}")
+                raise PlanError(f"{_wall_label(i, wi)} and {_wall_label(j, plan.walls[j])} {why}")
     for i, w in enumerate(plan.walls):
         d = _point_segment_distance(plan.radar_xy_m, w.start_m, w.end_m)
         if d < RADAR_CLEARANCE_M:
-            raise PlanError(f"the radar at {plan.radar_xy_m} is on {_wall_label(i, w)} "
-                            f"({d:.3g} m from it, clearance {RADAR_CLEARANCE_M} m)")
+            raise PlanError(
+                f"the radar at {plan.radar_xy_m} is on {_wall_label(i, w)} "
+                f"({d:.3g} m from it, clearance {RADAR_CLEARANCE_M} m)"
+            )
     est = estimate_bytes(plan)
     budget = plan.memory_budget_mb * 1e6
     if est["total"] > budget:
@@ -302,11 +312,13 @@ def _validate(plan: Plan) -> None:
             f"ray-tracing workspace {est['trace_workspace'] / 1e6:.1f} MB, bases "
             f"{est['bases'] / 1e6:.1f} MB for N = {plan.n_bins}, M = {plan.n_columns}), over "
             f"limits.memory_budget_mb = {plan.memory_budget_mb:g} MB; use a coarser step_m, a "
-            f"smaller area, a smaller max_paths or a larger budget")
+            f"smaller area, a smaller max_paths or a larger budget"
+        )
 
 
-def estimate_bytes(plan: Plan, n_bins: int | None = None,
-                   n_columns: int | None = None) -> dict[str, int]:
+def estimate_bytes(
+    plan: Plan, n_bins: int | None = None, n_columns: int | None = None
+) -> dict[str, int]:
     """Bytes the plan's state will take, computed before anything is allocated.
 
     Parameters
@@ -331,8 +343,12 @@ def estimate_bytes(plan: Plan, n_bins: int | None = None,
     table = sizes.table_nbytes(plan.n_cells, plan.max_paths, plan.max_bounces)
     work = sizes.trace_workspace_nbytes(plan)
     bases = sizes.bases_nbytes(plan.n_cells, n, min(m, plan.max_paths), np.complex64)
-    return {"path_table": table, "trace_workspace": work, "bases": bases,
-            "total": table + work + bases}
+    return {
+        "path_table": table,
+        "trace_workspace": work,
+        "bases": bases,
+        "total": table + work + bases,
+    }
 
 
 # ------------------------------------------------------------------------------- from dict
@@ -345,8 +361,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
     "limits": {"memory_budget_mb": "float", "n_bins": "int", "n_columns": "int"},
     "walls": {"start_m": "pair", "end_m": "pair", "name": "str"},
 }
-_REQUIRED = {"radar": ("position_m",), "area": ("min_m", "max_m"),
-             "walls": ("start_m", "end_m")}
+_REQUIRED = {"radar": ("position_m",), "area": ("min_m", "max_m"), "walls": ("start_m", "end_m")}
 
 
 def _typed(where: str, value: Any, kind: str):
@@ -374,13 +389,15 @@ def _section(data: dict, name: str, where: str) -> dict:
     keys = _SCHEMA[name]
     unknown = sorted(set(data) - set(keys))
     if unknown:
-        raise PlanError(f"unknown key(s) in {where}: {', '.join(unknown)} "
-                        f"(known: {', '.join(keys)})")
+        raise PlanError(
+            f"unknown key(s) in {where}: {', '.join(unknown)} (known: {', '.join(keys)})"
+        )
     missing = [k for k in _REQUIRED.get(name, ()) if k not in data]
     if missing:
         raise PlanError(f"missing key(s) in {where}: {', '.join(missing)}")
-    return {k: _typed(f"{where}.{k}" if where != "plan" else k, v, keys[k])
-            for k, v in data.items()}
+    return {
+        k: _typed(f"{where}.{k}" if where != "plan" else k, v, keys[k]) for k, v in data.items()
+    }
 
 
 def plan_from_dict(data: dict) -> Plan:
@@ -425,8 +442,9 @@ def plan_from_dict(data: dict) -> Plan:
     limits = _section(data.get("limits", {}), "limits", "limits")
     raw_walls = data.get("walls", [])
     if not isinstance(raw_walls, list):
-        raise PlanError(f"walls must be an array of tables [[walls]], got "
-                        f"{type(raw_walls).__name__}")
+        raise PlanError(
+            f"walls must be an array of tables [[walls]], got {type(raw_walls).__name__}"
+        )
     walls = []
     for i, w in enumerate(raw_walls):
         if not isinstance(w, dict):
@@ -434,8 +452,12 @@ def plan_from_dict(data: dict) -> Plan:
         w = _section(w, "walls", f"walls[{i}]")
         walls.append(Wall(w["start_m"], w["end_m"], w.get("name", "")))
     kwargs: dict[str, Any] = dict(
-        walls=tuple(walls), radar_xy_m=radar["position_m"], area_min_m=area["min_m"],
-        area_max_m=area["max_m"], name=top.get("name", ""))
+        walls=tuple(walls),
+        radar_xy_m=radar["position_m"],
+        area_min_m=area["min_m"],
+        area_max_m=area["max_m"],
+        name=top.get("name", ""),
+    )
     if "step_m" in area:
         kwargs["step_m"] = area["step_m"]
     if "yaw_deg" in radar:
@@ -476,17 +498,29 @@ def plan_to_dict(plan: Plan) -> dict:
     """The ``plan.toml`` structure of ``plan``; ``plan_from_dict(plan_to_dict(p)) == p``."""
     return {
         "name": plan.name,
-        "radar": {"position_m": list(plan.radar_xy_m),
-                  "yaw_deg": math.degrees(plan.radar_yaw_rad),
-                  "fov_deg": math.degrees(plan.fov_rad)},
-        "area": {"min_m": list(plan.area_min_m), "max_m": list(plan.area_max_m),
-                 "step_m": plan.step_m},
-        "propagation": {"reflection_loss_db": plan.reflection_loss_db,
-                        "max_bounces": int(plan.max_bounces), "max_paths": int(plan.max_paths)},
-        "limits": {"memory_budget_mb": plan.memory_budget_mb, "n_bins": int(plan.n_bins),
-                   "n_columns": int(plan.n_columns)},
-        "walls": [{"start_m": list(w.start_m), "end_m": list(w.end_m), "name": w.name}
-                  for w in plan.walls],
+        "radar": {
+            "position_m": list(plan.radar_xy_m),
+            "yaw_deg": math.degrees(plan.radar_yaw_rad),
+            "fov_deg": math.degrees(plan.fov_rad),
+        },
+        "area": {
+            "min_m": list(plan.area_min_m),
+            "max_m": list(plan.area_max_m),
+            "step_m": plan.step_m,
+        },
+        "propagation": {
+            "reflection_loss_db": plan.reflection_loss_db,
+            "max_bounces": int(plan.max_bounces),
+            "max_paths": int(plan.max_paths),
+        },
+        "limits": {
+            "memory_budget_mb": plan.memory_budget_mb,
+            "n_bins": int(plan.n_bins),
+            "n_columns": int(plan.n_columns),
+        },
+        "walls": [
+            {"start_m": list(w.start_m), "end_m": list(w.end_m), "name": w.name} for w in plan.walls
+        ],
     }
 
 
@@ -551,8 +585,13 @@ def t_junction_plan(**overrides) -> Plan:
         Wall((-10.0, 10.0), (-10.0, 20.0), "street-west-end"),
         Wall((30.0, 10.0), (30.0, 20.0), "street-east-end"),
     )
-    base = Plan(walls=walls, radar_xy_m=(6.8, 0.0), area_min_m=(10.0, 10.0),
-                area_max_m=(20.0, 20.0), step_m=0.25, radar_yaw_rad=math.pi / 2,
-                name="t-junction")
+    base = Plan(
+        walls=walls,
+        radar_xy_m=(6.8, 0.0),
+        area_min_m=(10.0, 10.0),
+        area_max_m=(20.0, 20.0),
+        step_m=0.25,
+        radar_yaw_rad=math.pi / 2,
+        name="t-junction",
+    )
     return replace(base, **overrides) if overrides else base
-

@@ -43,8 +43,15 @@ from avoid.multipath.images import leg_geometry
 from avoid.multipath.plan import Plan
 from avoid.multipath.sizes import BLOCK_CELLS, table_nbytes, trace_workspace_nbytes
 
-__all__ = ["PathTable", "leg_sequences", "trace_points", "trace_grid", "table_nbytes",
-           "trace_workspace_nbytes", "BLOCK_CELLS"]
+__all__ = [
+    "PathTable",
+    "leg_sequences",
+    "trace_points",
+    "trace_grid",
+    "table_nbytes",
+    "trace_workspace_nbytes",
+    "BLOCK_CELLS",
+]
 
 _MIN_LEG_M = 1e-6
 
@@ -134,25 +141,41 @@ class PathTable:
 
     @property
     def nbytes(self) -> int:
-        return int(sum(getattr(self, k).nbytes for k in (
-            "cells_m", "count", "length_m", "gain", "n_reflections", "multiplicity",
-            "out_walls", "back_walls", "departure_az_rad", "arrival_az_rad")))
+        return int(
+            sum(
+                getattr(self, k).nbytes
+                for k in (
+                    "cells_m",
+                    "count",
+                    "length_m",
+                    "gain",
+                    "n_reflections",
+                    "multiplicity",
+                    "out_walls",
+                    "back_walls",
+                    "departure_az_rad",
+                    "arrival_az_rad",
+                )
+            )
+        )
 
     def paths(self, cell: int) -> list[dict]:
         """The paths of one cell as a list of plain dicts (for reports and debugging)."""
         out = []
         for p in range(int(self.count[cell])):
-            out.append({
-                "length_m": float(self.length_m[cell, p]),
-                "delay_s": float(self.length_m[cell, p] / SPEED_OF_LIGHT_M_S),
-                "gain": float(self.gain[cell, p]),
-                "n_reflections": int(self.n_reflections[cell, p]),
-                "multiplicity": int(self.multiplicity[cell, p]),
-                "out_walls": tuple(int(w) for w in self.out_walls[cell, p] if w >= 0),
-                "back_walls": tuple(int(w) for w in self.back_walls[cell, p] if w >= 0),
-                "departure_az_rad": float(self.departure_az_rad[cell, p]),
-                "arrival_az_rad": float(self.arrival_az_rad[cell, p]),
-            })
+            out.append(
+                {
+                    "length_m": float(self.length_m[cell, p]),
+                    "delay_s": float(self.length_m[cell, p] / SPEED_OF_LIGHT_M_S),
+                    "gain": float(self.gain[cell, p]),
+                    "n_reflections": int(self.n_reflections[cell, p]),
+                    "multiplicity": int(self.multiplicity[cell, p]),
+                    "out_walls": tuple(int(w) for w in self.out_walls[cell, p] if w >= 0),
+                    "back_walls": tuple(int(w) for w in self.back_walls[cell, p] if w >= 0),
+                    "departure_az_rad": float(self.departure_az_rad[cell, p]),
+                    "arrival_az_rad": float(self.arrival_az_rad[cell, p]),
+                }
+            )
         return out
 
 
@@ -191,14 +214,22 @@ def _trace_block(plan: Plan, targets: np.ndarray, seqs, orders, walls, k_keep, m
     good = pg > 0
     count = good.sum(axis=0).astype(np.int32)
     nref = orders[i_out] + orders[i_back]
-    return (count, np.where(good, pl, np.nan).T, np.where(good, pg, 0.0).T,
-            np.where(good, nref, -1).T, np.where(good, mult[order], 0).T,
-            np.where(good, i_out, -1).T, np.where(good, i_back, -1).T,
-            np.where(good, az[i_out, cols], np.nan).T, np.where(good, az[i_back, cols], np.nan).T)
+    return (
+        count,
+        np.where(good, pl, np.nan).T,
+        np.where(good, pg, 0.0).T,
+        np.where(good, nref, -1).T,
+        np.where(good, mult[order], 0).T,
+        np.where(good, i_out, -1).T,
+        np.where(good, i_back, -1).T,
+        np.where(good, az[i_out, cols], np.nan).T,
+        np.where(good, az[i_back, cols], np.nan).T,
+    )
 
 
-def trace_points(plan: Plan, points_m, max_paths: int | None = None,
-                 shape: tuple[int, ...] | None = None) -> PathTable:
+def trace_points(
+    plan: Plan, points_m, max_paths: int | None = None, shape: tuple[int, ...] | None = None
+) -> PathTable:
     """Round-trip specular paths between the plan's radar and arbitrary points.
 
     Parameters
@@ -273,12 +304,20 @@ def trace_points(plan: Plan, points_m, max_paths: int | None = None,
     out_w = np.where(pad[..., None], -1, seq_walls[np.maximum(i_out[:, :p], 0)])
     back_w = np.where(pad[..., None], -1, back_walls[np.maximum(i_back[:, :p], 0)])
     return PathTable(
-        cells_m=pts.copy(), shape=tuple(shape) if shape is not None else (n,), count=count,
-        length_m=length[:, :p].copy(), gain=gain[:, :p].copy(), n_reflections=nref[:, :p].copy(),
-        multiplicity=mult[:, :p].copy(), out_walls=out_w.astype(np.int16),
-        back_walls=back_w.astype(np.int16), departure_az_rad=dep[:, :p].copy(),
-        arrival_az_rad=arr[:, :p].copy(), max_bounces=int(plan.max_bounces),
-        reflection_loss_db=float(plan.reflection_loss_db))
+        cells_m=pts.copy(),
+        shape=tuple(shape) if shape is not None else (n,),
+        count=count,
+        length_m=length[:, :p].copy(),
+        gain=gain[:, :p].copy(),
+        n_reflections=nref[:, :p].copy(),
+        multiplicity=mult[:, :p].copy(),
+        out_walls=out_w.astype(np.int16),
+        back_walls=back_w.astype(np.int16),
+        departure_az_rad=dep[:, :p].copy(),
+        arrival_az_rad=arr[:, :p].copy(),
+        max_bounces=int(plan.max_bounces),
+        reflection_loss_db=float(plan.reflection_loss_db),
+    )
 
 
 def trace_grid(plan: Plan) -> PathTable:

@@ -76,8 +76,11 @@ class RangeModel:
     def __post_init__(self) -> None:
         if self.window not in ("none", "hann"):
             raise InputError(f"window must be 'none' or 'hann', got {self.window!r}")
-        if isinstance(self.n_bins, bool) or not isinstance(self.n_bins, (int, np.integer)) \
-                or self.n_bins < 2:
+        if (
+            isinstance(self.n_bins, bool)
+            or not isinstance(self.n_bins, (int, np.integer))
+            or self.n_bins < 2
+        ):
             raise InputError(f"n_bins must be an integer >= 2, got {self.n_bins!r}")
         if not (np.isfinite(self.bin_width_m) and self.bin_width_m > 0):
             raise InputError(f"bin_width_m must be > 0, got {self.bin_width_m!r}")
@@ -213,8 +216,8 @@ def zero_doppler_reject(profiles, block: int | None = None) -> np.ndarray:
         raise InputError(f"block must be >= 1, got {block}")
     out = np.empty(z.shape, dtype=np.result_type(z.dtype, np.complex64))
     for b0 in range(0, f, k):
-        seg = z[b0:b0 + k]
-        out[b0:b0 + k] = seg - seg.mean(axis=0, keepdims=True)
+        seg = z[b0 : b0 + k]
+        out[b0 : b0 + k] = seg - seg.mean(axis=0, keepdims=True)
     return out
 
 
@@ -238,8 +241,9 @@ def estimate_noise_var(z) -> float:
     return float(np.median(a) / np.log(2.0))
 
 
-def complex_noise(rng: np.random.Generator, shape, noise_var: float = 1.0,
-                  dtype=np.complex128) -> np.ndarray:
+def complex_noise(
+    rng: np.random.Generator, shape, noise_var: float = 1.0, dtype=np.complex128
+) -> np.ndarray:
     """Circular complex white Gaussian noise with ``E|n|^2 = noise_var``."""
     s = np.sqrt(noise_var / 2.0)
     return (rng.normal(0.0, s, shape) + 1j * rng.normal(0.0, s, shape)).astype(dtype)

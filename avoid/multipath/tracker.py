@@ -47,8 +47,18 @@ class NlosNode:
         Local maxima examined per frame.
     """
 
-    def __init__(self, plan, *, method: str = "mpf", pfa: float = 1e-3, block: int = 8,
-                 confirm_m: int = 3, confirm_n: int = 5, gate_m: float = 1.0, n_peaks: int = 3):
+    def __init__(
+        self,
+        plan,
+        *,
+        method: str = "mpf",
+        pfa: float = 1e-3,
+        block: int = 8,
+        confirm_m: int = 3,
+        confirm_n: int = 5,
+        gate_m: float = 1.0,
+        n_peaks: int = 3,
+    ):
         if method not in ("mpf", "slc"):
             raise InputError(f"nlos method must be mpf or slc, got {method!r}")
         if block < 2:
@@ -69,9 +79,10 @@ class NlosNode:
         from avoid.multipath.received import RangeModel
 
         model = RangeModel.from_radar_config(config, window="hann")
-        self._bases = build_bases(resolve_paths(trace_grid(self.plan), model,
-                                                max_columns=self.plan.n_columns),
-                                  memory_budget_mb=self.plan.memory_budget_mb)
+        self._bases = build_bases(
+            resolve_paths(trace_grid(self.plan), model, max_columns=self.plan.n_columns),
+            memory_budget_mb=self.plan.memory_budget_mb,
+        )
         self._config = config
         self._history.clear()
         self._candidates.clear()
@@ -84,8 +95,11 @@ class NlosNode:
 
         if frame.bins is None:
             return None
-        if self._config is None or frame.config.n_samples != self._config.n_samples or \
-                frame.config.range_resolution_m != self._config.range_resolution_m:
+        if (
+            self._config is None
+            or frame.config.n_samples != self._config.n_samples
+            or frame.config.range_resolution_m != self._config.range_resolution_m
+        ):
             self._prepare(frame.config)
         self._history.append(np.conj(np.asarray(frame.bins[0], dtype=np.complex128)))
         if len(self._history) < self.block:
@@ -94,23 +108,29 @@ class NlosNode:
         z = stack[-1] - stack.mean(axis=0)
         statistic = mpf_statistic if self.method == "mpf" else slc_statistic
         noise_var = estimate_noise_var(z)
-        loc = localize(statistic(self._bases, z),
-                       chi2_threshold(self._bases.n_paths, self.pfa, noise_var=noise_var),
-                       self._bases, n_peaks=self.n_peaks)
+        loc = localize(
+            statistic(self._bases, z),
+            chi2_threshold(self._bases.n_paths, self.pfa, noise_var=noise_var),
+            self._bases,
+            n_peaks=self.n_peaks,
+        )
         found = [p for p in loc.peaks if p.detected]
         self._candidates.append([(p.x_m, p.y_m) for p in found])
-        targets = tuple(NlosTarget(p.x_m, p.y_m, p.t_level, p.threshold,
-                                   self._confirmed(p.x_m, p.y_m)) for p in found)
+        targets = tuple(
+            NlosTarget(p.x_m, p.y_m, p.t_level, p.threshold, self._confirmed(p.x_m, p.y_m))
+            for p in found
+        )
         return NlosTargets(frame.seq, frame.t_sample_ns, now_ns, self.method, targets)
 
     def _confirmed(self, x: float, y: float) -> bool:
-        hits = sum(any(math.hypot(x - cx, y - cy) <= self.gate_m for cx, cy in frame)
-                   for frame in self._candidates)
+        hits = sum(
+            any(math.hypot(x - cx, y - cy) <= self.gate_m for cx, cy in frame)
+            for frame in self._candidates
+        )
         return hits >= self.confirm_m
 
 
-def opening_detections(targets: NlosTargets, openings_m, radius_m: float, plan
-                       ) -> list[Detection]:
+def opening_detections(targets: NlosTargets, openings_m, radius_m: float, plan) -> list[Detection]:
     """Obstacles of the opening rule (module docstring) as radar-frame detections.
 
     Parameters
@@ -133,13 +153,17 @@ def opening_detections(targets: NlosTargets, openings_m, radius_m: float, plan
     out = []
     rx, ry = plan.radar_xy_m
     for ox, oy in openings_m:
-        near = [t for t in targets.targets
-                if t.confirmed and math.hypot(t.x_m - ox, t.y_m - oy) <= radius_m]
+        near = [
+            t
+            for t in targets.targets
+            if t.confirmed and math.hypot(t.x_m - ox, t.y_m - oy) <= radius_m
+        ]
         if not near:
             continue
         best = max(near, key=lambda t: t.t_level / t.threshold)
         az = math.atan2(oy - ry, ox - rx) - plan.radar_yaw_rad
         az = (az + math.pi) % (2 * math.pi) - math.pi
-        out.append(Detection(0, math.hypot(ox - rx, oy - ry), az,
-                             best.t_level / best.threshold, 1.0))
+        out.append(
+            Detection(0, math.hypot(ox - rx, oy - ry), az, best.t_level / best.threshold, 1.0)
+        )
     return out

@@ -87,15 +87,32 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
     # The simulator traces at most 2 reflections per round trip (1 + 1 or 2 + 0); a plan of 1
     # bounce per leg models the 1 + 1 and single-bounce paths and, unlike 2 per leg, no path
     # the data lack (docs/LOCATE.md measures both)
-    return Plan(walls=tuple(scene.walls), radar_xy_m=(pose.position_m[0], pose.position_m[1]),
-                area_min_m=lo, area_max_m=hi, radar_yaw_rad=float(pose.yaw_rad),
-                max_bounces=1, n_bins=int(config.n_samples), name=scene_name)
+    return Plan(
+        walls=tuple(scene.walls),
+        radar_xy_m=(pose.position_m[0], pose.position_m[1]),
+        area_min_m=lo,
+        area_max_m=hi,
+        radar_yaw_rad=float(pose.yaw_rad),
+        max_bounces=1,
+        n_bins=int(config.n_samples),
+        name=scene_name,
+    )
 
 
-def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float | None = None,
-                  label_snr_db: float | None = None, label_multipath: bool = False,
-                  n_tx: int | None = None, config: RadarConfig | None = None,
-                  progress=None, difficulty: float | None = None, **sim_kwargs) -> Path:
+def write_dataset(
+    out_dir,
+    scene: str,
+    n_frames: int,
+    seed: int,
+    snr_db: float | None = None,
+    label_snr_db: float | None = None,
+    label_multipath: bool = False,
+    n_tx: int | None = None,
+    config: RadarConfig | None = None,
+    progress=None,
+    difficulty: float | None = None,
+    **sim_kwargs,
+) -> Path:
     """Simulate ``n_frames`` of ``scene`` and write the dataset to ``out_dir``.
 
     Parameters
@@ -135,9 +152,16 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     if int(n_frames) < 1:
         raise InputError(f"frames must be >= 1, got {n_frames}")
     extra = {} if difficulty is None else {"difficulty": difficulty}
-    sim = Simulator(make_scene(scene, seed, **extra), seed=seed, config=config, n_tx=n_tx,
-                    snr_db=snr_db, label_snr_db=label_snr_db,
-                    label_multipath=label_multipath, **sim_kwargs)
+    sim = Simulator(
+        make_scene(scene, seed, **extra),
+        seed=seed,
+        config=config,
+        n_tx=n_tx,
+        snr_db=snr_db,
+        label_snr_db=label_snr_db,
+        label_multipath=label_multipath,
+        **sim_kwargs,
+    )
     cfg = sim.config
     profiles = np.empty((n_frames, cfg.n_samples), dtype=np.float32)
     bins = np.empty((n_frames, cfg.n_virtual, cfg.n_samples), dtype=np.complex64)
@@ -155,9 +179,15 @@ def write_dataset(out_dir, scene: str, n_frames: int, seed: int, snr_db: float |
     np.save(out / "profiles.npy", profiles)
     np.save(out / "labels.npy", labels, allow_pickle=True)
     np.save(out / "bins.npy", bins)
-    meta = dict(format_version=FORMAT_VERSION, software="radar-avoid",
-                software_version=avoid.__version__, frames=int(n_frames), seed=int(seed),
-                radar_config=config_to_dict(cfg), **sim.meta())
+    meta = dict(
+        format_version=FORMAT_VERSION,
+        software="radar-avoid",
+        software_version=avoid.__version__,
+        frames=int(n_frames),
+        seed=int(seed),
+        radar_config=config_to_dict(cfg),
+        **sim.meta(),
+    )
     if any(targets):
         meta["targets"] = targets
     (out / "meta.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
@@ -205,36 +235,51 @@ def load_dataset(directory) -> Dataset:
         raise DatasetError(f"{d}: dataset directory not found")
     profiles = _load_npy(d / "profiles.npy")
     if profiles.ndim != 2 or profiles.dtype.kind != "f":
-        raise DatasetError(f"{d / 'profiles.npy'}: expected a float array [frames, bins], got "
-                           f"{profiles.dtype} with shape {profiles.shape}")
+        raise DatasetError(
+            f"{d / 'profiles.npy'}: expected a float array [frames, bins], got "
+            f"{profiles.dtype} with shape {profiles.shape}"
+        )
     if not np.all(np.isfinite(profiles)):
         raise DatasetError(f"{d / 'profiles.npy'}: contains NaN or inf")
     n_frames, n_bins = profiles.shape
     raw = _load_npy(d / "labels.npy", allow_pickle=True)
     if raw.ndim != 1 or raw.dtype != object:
-        raise DatasetError(f"{d / 'labels.npy'}: expected a 1-D object array of index arrays, "
-                           f"got {raw.dtype} with shape {raw.shape}")
+        raise DatasetError(
+            f"{d / 'labels.npy'}: expected a 1-D object array of index arrays, "
+            f"got {raw.dtype} with shape {raw.shape}"
+        )
     if raw.shape[0] != n_frames:
-        raise DatasetError(f"{d / 'labels.npy'}: {raw.shape[0]} label arrays for {n_frames} "
-                           "profiles")
+        raise DatasetError(
+            f"{d / 'labels.npy'}: {raw.shape[0]} label arrays for {n_frames} profiles"
+        )
     labels = np.empty(n_frames, dtype=object)
     for i, lab in enumerate(raw):
         arr = np.asarray(lab)
         if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
-            raise DatasetError(f"{d / 'labels.npy'}: frame {i}: expected a 1-D integer array, "
-                               f"got {arr.dtype} with shape {arr.shape}")
+            raise DatasetError(
+                f"{d / 'labels.npy'}: frame {i}: expected a 1-D integer array, "
+                f"got {arr.dtype} with shape {arr.shape}"
+            )
         arr = arr.astype(np.int64)
         if arr.size and (arr.min() < 0 or arr.max() >= n_bins):
-            raise DatasetError(f"{d / 'labels.npy'}: frame {i}: label index out of range "
-                               f"0..{n_bins - 1} (got {arr.min()}..{arr.max()})")
+            raise DatasetError(
+                f"{d / 'labels.npy'}: frame {i}: label index out of range "
+                f"0..{n_bins - 1} (got {arr.min()}..{arr.max()})"
+            )
         labels[i] = arr
     bins = None
     if (d / "bins.npy").exists():
         bins = _load_npy(d / "bins.npy")
-        if bins.ndim != 3 or bins.dtype.kind != "c" or bins.shape[0] != n_frames \
-                or bins.shape[2] != n_bins:
-            raise DatasetError(f"{d / 'bins.npy'}: expected complex [{n_frames}, V, {n_bins}], "
-                               f"got {bins.dtype} with shape {bins.shape}")
+        if (
+            bins.ndim != 3
+            or bins.dtype.kind != "c"
+            or bins.shape[0] != n_frames
+            or bins.shape[2] != n_bins
+        ):
+            raise DatasetError(
+                f"{d / 'bins.npy'}: expected complex [{n_frames}, V, {n_bins}], "
+                f"got {bins.dtype} with shape {bins.shape}"
+            )
     meta: dict = {}
     if (d / "meta.json").exists():
         try:
@@ -258,13 +303,22 @@ def run_cli(args) -> int:
     extra = {}
     if getattr(args, "frame_period_s", None) is not None:
         extra["frame_period_s"] = args.frame_period_s
-    out = write_dataset(args.out, args.scene, args.frames, args.seed, snr_db=args.snr_db,
-                        label_snr_db=args.label_snr_db,
-                        label_multipath=bool(args.label_multipath), n_tx=args.n_tx,
-                        progress=_progress(), label_mode=args.label_mode,
-                        label_prominence_db=args.label_prominence_db,
-                        label_level_db=getattr(args, "label_level_db", None),
-                        label_jitter_db=getattr(args, "label_jitter_db", None),
-                        difficulty=getattr(args, "difficulty", None), **extra)
+    out = write_dataset(
+        args.out,
+        args.scene,
+        args.frames,
+        args.seed,
+        snr_db=args.snr_db,
+        label_snr_db=args.label_snr_db,
+        label_multipath=bool(args.label_multipath),
+        n_tx=args.n_tx,
+        progress=_progress(),
+        label_mode=args.label_mode,
+        label_prominence_db=args.label_prominence_db,
+        label_level_db=getattr(args, "label_level_db", None),
+        label_jitter_db=getattr(args, "label_jitter_db", None),
+        difficulty=getattr(args, "difficulty", None),
+        **extra,
+    )
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0

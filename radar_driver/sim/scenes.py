@@ -31,8 +31,15 @@ import numpy as np
 from avoid.errors import InputError
 from avoid.multipath.images import Wall
 
-__all__ = ["RadarPose", "Scatterers", "Scene", "SCENES", "DIFFICULTY_SCENES", "make_scene",
-           "floor_patches"]
+__all__ = [
+    "RadarPose",
+    "Scatterers",
+    "Scene",
+    "SCENES",
+    "DIFFICULTY_SCENES",
+    "make_scene",
+    "floor_patches",
+]
 
 
 @dataclass(frozen=True)
@@ -74,18 +81,30 @@ class Scatterers:
 
     @staticmethod
     def concat(parts: list[Scatterers]) -> Scatterers:
-        return Scatterers(*(np.concatenate([getattr(p, f) for p in parts])
-                            for f in Scatterers.__dataclass_fields__))
+        return Scatterers(
+            *(
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in Scatterers.__dataclass_fields__
+            )
+        )
 
     @staticmethod
     def make(position_m, rcs_m2, target, multipath=True, velocity_m_s=None, object_id=0):
         pos = np.atleast_2d(np.asarray(position_m, dtype=float))
         n = pos.shape[0]
-        vel = np.zeros((n, 3)) if velocity_m_s is None else np.broadcast_to(
-            np.asarray(velocity_m_s, dtype=float), (n, 3)).copy()
-        return Scatterers(pos, vel, np.broadcast_to(np.asarray(rcs_m2, float), (n,)).copy(),
-                          np.full(n, bool(target)), np.full(n, bool(multipath)),
-                          np.broadcast_to(np.asarray(object_id), (n,)).astype(np.int64))
+        vel = (
+            np.zeros((n, 3))
+            if velocity_m_s is None
+            else np.broadcast_to(np.asarray(velocity_m_s, dtype=float), (n, 3)).copy()
+        )
+        return Scatterers(
+            pos,
+            vel,
+            np.broadcast_to(np.asarray(rcs_m2, float), (n,)).copy(),
+            np.full(n, bool(target)),
+            np.full(n, bool(multipath)),
+            np.broadcast_to(np.asarray(object_id), (n,)).astype(np.int64),
+        )
 
 
 @dataclass
@@ -134,8 +153,9 @@ class Scene:
     label_jitter_db: float = 0.0
 
 
-def floor_patches(rng: np.random.Generator, x_range_m, y_range_m, n: int,
-                  sigma0: float) -> Scatterers:
+def floor_patches(
+    rng: np.random.Generator, x_range_m, y_range_m, n: int, sigma0: float
+) -> Scatterers:
     """Distributed floor return: ``n`` random static patches on z = 0.
 
     Each patch has RCS ``sigma0 * area / n`` (sigma0 = backscatter coefficient [m^2/m^2]);
@@ -145,13 +165,16 @@ def floor_patches(rng: np.random.Generator, x_range_m, y_range_m, n: int,
     y = rng.uniform(*y_range_m, n)
     area = (x_range_m[1] - x_range_m[0]) * (y_range_m[1] - y_range_m[0])
     pos = np.stack([x, y, np.zeros(n)], axis=1)
-    return Scatterers.make(pos, sigma0 * area / n, target=False, multipath=False,
-                           object_id=-1)
+    return Scatterers.make(pos, sigma0 * area / n, target=False, multipath=False, object_id=-1)
 
 
 def _box_walls(x0, y0, x1, y1) -> tuple[Wall, ...]:
-    return (Wall((x0, y0), (x1, y0), "south"), Wall((x1, y0), (x1, y1), "east"),
-            Wall((x1, y1), (x0, y1), "north"), Wall((x0, y1), (x0, y0), "west"))
+    return (
+        Wall((x0, y0), (x1, y0), "south"),
+        Wall((x1, y0), (x1, y1), "east"),
+        Wall((x1, y1), (x0, y1), "north"),
+        Wall((x0, y1), (x0, y0), "west"),
+    )
 
 
 def _nested_uniform(seed_seq, n: int, k: int) -> np.ndarray:
@@ -172,14 +195,27 @@ def _scaled_count(n: int, difficulty: float) -> int:
 SHELF_X_M = (9.5, 11.0, 12.5)
 
 
-def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
-          pitch_rad: float = -0.12, n_obstacles: int = 22, floor_sigma0: float = 0.01,
-          n_floor: int = 150, start_x_m: float = 0.0, hall_length_m: float = 25.0,
-          floor_spread_db: float = 5.0, n_far: int = 150,
-          far_rcs_dbsm: tuple[float, float] = (-11.0, 4.5), n_clutter: int = 10,
-          clutter_rcs_dbsm: tuple[float, float] = (-25.0, -5.0), n_clutter_mp: int = 2,
-          clutter_mp_rcs_dbsm: tuple[float, float] = (-15.0, 0.0), snr_db: float = 70.0,
-          label_snr_db: float | None = None, difficulty: float = 1.0) -> Scene:
+def aisle(
+    seed: int,
+    speed_m_s: float = 0.3,
+    altitude_m: float = 1.2,
+    pitch_rad: float = -0.12,
+    n_obstacles: int = 22,
+    floor_sigma0: float = 0.01,
+    n_floor: int = 150,
+    start_x_m: float = 0.0,
+    hall_length_m: float = 25.0,
+    floor_spread_db: float = 5.0,
+    n_far: int = 150,
+    far_rcs_dbsm: tuple[float, float] = (-11.0, 4.5),
+    n_clutter: int = 10,
+    clutter_rcs_dbsm: tuple[float, float] = (-25.0, -5.0),
+    n_clutter_mp: int = 2,
+    clutter_mp_rcs_dbsm: tuple[float, float] = (-15.0, 0.0),
+    snr_db: float = 70.0,
+    label_snr_db: float | None = None,
+    difficulty: float = 1.0,
+) -> Scene:
     """Drone flying along +x toward three shelves past benches and chairs (section V-A).
 
     Obstacles (``target``, labelled): three shelves (x = 9.5, 11, 12.5 m; four scatterers
@@ -235,15 +271,27 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
         ys = rng.uniform(-2.0, 2.0, 4)
         zs = -rng.uniform(0.3, 1.8, 4)
         pos = np.stack([xs + rng.uniform(-0.2, 0.2, 4), ys, zs], axis=1)
-        parts.append(Scatterers.make(pos, 10 ** rng.uniform(-1.0, 0.5, 4), True,
-                                     object_id=oid))
+        parts.append(Scatterers.make(pos, 10 ** rng.uniform(-1.0, 0.5, 4), True, object_id=oid))
         oid += 1
     n_other = max(n_obstacles - 12, 0)
-    pos = np.stack([rng.uniform(2.0, 14.0, n_other), rng.uniform(-3.0, 3.0, n_other),
-                    -rng.uniform(0.4, 1.0, n_other)], axis=1)
-    parts.append(Scatterers(pos, np.zeros((n_other, 3)), 10 ** rng.uniform(-1.7, 0.3, n_other),
-                            np.ones(n_other, bool), np.ones(n_other, bool),
-                            np.arange(oid, oid + n_other)))
+    pos = np.stack(
+        [
+            rng.uniform(2.0, 14.0, n_other),
+            rng.uniform(-3.0, 3.0, n_other),
+            -rng.uniform(0.4, 1.0, n_other),
+        ],
+        axis=1,
+    )
+    parts.append(
+        Scatterers(
+            pos,
+            np.zeros((n_other, 3)),
+            10 ** rng.uniform(-1.7, 0.3, n_other),
+            np.ones(n_other, bool),
+            np.ones(n_other, bool),
+            np.arange(oid, oid + n_other),
+        )
+    )
     floor = floor_patches(rng, (0.3, hall), (-3.5, 3.5), n_floor, floor_sigma0)
     if floor_spread_db > 0 and len(floor):
         s = float(floor_spread_db) / 10.0 * np.log(10.0)  # ln-std of the patch power
@@ -254,54 +302,108 @@ def aisle(seed: int, speed_m_s: float = 0.3, altitude_m: float = 1.2,
     def clutter(u: np.ndarray, rcs_dbsm, multipath: bool, object_id: int) -> Scatterers:
         kind = np.minimum((u[:, 0] * 3).astype(int), 2)  # 0 shelf item, 1 wall fixture, 2 floor
         shelf = np.asarray(SHELF_X_M)[np.minimum((u[:, 1] * 3).astype(int), 2)]
-        x = np.where(kind == 0, shelf + ((u[:, 1] * 3) % 1.0 - 0.5) * 0.6,
-                     0.5 + u[:, 1] * (hall - 0.7))
-        y = np.where(kind == 0, -2.2 + 4.4 * u[:, 2],
-                     np.where(kind == 1, np.where(u[:, 2] < 0.5, -3.3, 3.3),
-                              -3.3 + 6.6 * u[:, 2]))
+        x = np.where(
+            kind == 0, shelf + ((u[:, 1] * 3) % 1.0 - 0.5) * 0.6, 0.5 + u[:, 1] * (hall - 0.7)
+        )
+        y = np.where(
+            kind == 0,
+            -2.2 + 4.4 * u[:, 2],
+            np.where(kind == 1, np.where(u[:, 2] < 0.5, -3.3, 3.3), -3.3 + 6.6 * u[:, 2]),
+        )
         z = -np.where(kind == 2, 0.05 + 0.6 * u[:, 3], 0.1 + 2.0 * u[:, 3])
-        return Scatterers.make(np.stack([x, y, z], axis=1), _log_uniform_rcs(u[:, 4], rcs_dbsm),
-                               False, multipath=multipath, object_id=object_id)
+        return Scatterers.make(
+            np.stack([x, y, z], axis=1),
+            _log_uniform_rcs(u[:, 4], rcs_dbsm),
+            False,
+            multipath=multipath,
+            object_id=object_id,
+        )
 
     u = _nested_uniform([seed, 15], n_far, 4)
     x_far = SHELF_X_M[-1] + 0.5
-    far = np.stack([x_far + u[:, 0] * (hall - 0.3 - x_far), -3.3 + 6.6 * u[:, 1],
-                    -(0.1 + 2.2 * u[:, 2])], axis=1)
+    far = np.stack(
+        [x_far + u[:, 0] * (hall - 0.3 - x_far), -3.3 + 6.6 * u[:, 1], -(0.1 + 2.2 * u[:, 2])],
+        axis=1,
+    )
     oid += n_other
-    parts.append(Scatterers(far, np.zeros((len(u), 3)), _log_uniform_rcs(u[:, 3], far_rcs_dbsm),
-                            np.ones(len(u), bool), np.zeros(len(u), bool),
-                            np.arange(oid, oid + len(u))))
+    parts.append(
+        Scatterers(
+            far,
+            np.zeros((len(u), 3)),
+            _log_uniform_rcs(u[:, 3], far_rcs_dbsm),
+            np.ones(len(u), bool),
+            np.zeros(len(u), bool),
+            np.arange(oid, oid + len(u)),
+        )
+    )
     u = _nested_uniform([seed, 14], _scaled_count(n_clutter, difficulty), 5)
     parts.append(clutter(u, clutter_rcs_dbsm, False, -3))
     u = _nested_uniform([seed, 16], _scaled_count(n_clutter_mp, difficulty), 5)
     parts.append(clutter(u, clutter_mp_rcs_dbsm, True, -5))
     static = Scatterers.concat(parts)
-    walls = (Wall((-2.0, -3.5), (hall + 1.0, -3.5), "right"),
-             Wall((-2.0, 3.5), (hall + 1.0, 3.5), "left"),
-             Wall((hall, -3.5), (hall, 3.5), "back"))
+    walls = (
+        Wall((-2.0, -3.5), (hall + 1.0, -3.5), "right"),
+        Wall((-2.0, 3.5), (hall + 1.0, 3.5), "left"),
+        Wall((hall, -3.5), (hall, 3.5), "back"),
+    )
 
     def pose(t_s: float) -> RadarPose:
-        return RadarPose((start_x_m + speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0),
-                         0.0, pitch_rad)
+        return RadarPose(
+            (start_x_m + speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0), 0.0, pitch_rad
+        )
 
-    params = dict(seed=seed, speed_m_s=speed_m_s, altitude_m=altitude_m, pitch_rad=pitch_rad,
-                  n_obstacles=n_obstacles, floor_sigma0=floor_sigma0, n_floor=n_floor,
-                  start_x_m=start_x_m, hall_length_m=hall, floor_spread_db=floor_spread_db,
-                  n_far=n_far, far_rcs_dbsm=list(far_rcs_dbsm), n_clutter=n_clutter,
-                  clutter_rcs_dbsm=list(clutter_rcs_dbsm), n_clutter_mp=n_clutter_mp,
-                  clutter_mp_rcs_dbsm=list(clutter_mp_rcs_dbsm), snr_db=snr_db,
-                  label_snr_db=label_snr, difficulty=difficulty)
-    return Scene("aisle", params, walls, pose, lambda t_s: static, snr_db=float(snr_db),
-                 label_snr_db=label_snr, profile_mode="noncoherent", zero_doppler_removal=False)
+    params = dict(
+        seed=seed,
+        speed_m_s=speed_m_s,
+        altitude_m=altitude_m,
+        pitch_rad=pitch_rad,
+        n_obstacles=n_obstacles,
+        floor_sigma0=floor_sigma0,
+        n_floor=n_floor,
+        start_x_m=start_x_m,
+        hall_length_m=hall,
+        floor_spread_db=floor_spread_db,
+        n_far=n_far,
+        far_rcs_dbsm=list(far_rcs_dbsm),
+        n_clutter=n_clutter,
+        clutter_rcs_dbsm=list(clutter_rcs_dbsm),
+        n_clutter_mp=n_clutter_mp,
+        clutter_mp_rcs_dbsm=list(clutter_mp_rcs_dbsm),
+        snr_db=snr_db,
+        label_snr_db=label_snr,
+        difficulty=difficulty,
+    )
+    return Scene(
+        "aisle",
+        params,
+        walls,
+        pose,
+        lambda t_s: static,
+        snr_db=float(snr_db),
+        label_snr_db=label_snr,
+        profile_mode="noncoherent",
+        zero_doppler_removal=False,
+    )
 
 
-def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = (-15.0, 5.0),
-                range_m: tuple[float, float] = (2.0, 9.0), az_span_rad: float = 0.8,
-                n_floor: int = 300, floor_sigma0: float = 0.01, floor_spread_db: float = 5.0,
-                snr_db: float = 46.0, speed_m_s: float = 0.3, altitude_m: float = 1.2,
-                pitch_rad: float = -0.12, half_width_m: float = 3.5,
-                label_prominence_db: float = 6.0, label_level_db: float = -21.0,
-                label_jitter_db: float = 3.0) -> Scene:
+def dense_aisle(
+    seed: int,
+    n_objects: int = 30,
+    rcs_dbsm: tuple[float, float] = (-15.0, 5.0),
+    range_m: tuple[float, float] = (2.0, 9.0),
+    az_span_rad: float = 0.8,
+    n_floor: int = 300,
+    floor_sigma0: float = 0.01,
+    floor_spread_db: float = 5.0,
+    snr_db: float = 46.0,
+    speed_m_s: float = 0.3,
+    altitude_m: float = 1.2,
+    pitch_rad: float = -0.12,
+    half_width_m: float = 3.5,
+    label_prominence_db: float = 6.0,
+    label_level_db: float = -21.0,
+    label_jitter_db: float = 3.0,
+) -> Scene:
     """The dense part of the paper's indoor flight: the drone closing on shelves, benches and
     chairs (Safa et al. 2021, sec. V-A), for the paper's labelling.
 
@@ -360,33 +462,68 @@ def dense_aisle(seed: int, n_objects: int = 30, rcs_dbsm: tuple[float, float] = 
     y = np.clip(r * np.sin(az), -half_width_m + 0.2, half_width_m - 0.2)
     pos = np.stack([r * np.cos(az), y, -(0.1 + 1.9 * u[:, 2])], axis=1)
     n = len(u)
-    objects = Scatterers(pos, np.zeros((n, 3)), _log_uniform_rcs(u[:, 3], rcs_dbsm),
-                         np.ones(n, bool), np.ones(n, bool), np.arange(n))
-    floor = floor_patches(np.random.default_rng([seed, 22]), (0.3, hi_r + 2.0),
-                          (-half_width_m, half_width_m), int(n_floor), floor_sigma0)
+    objects = Scatterers(
+        pos,
+        np.zeros((n, 3)),
+        _log_uniform_rcs(u[:, 3], rcs_dbsm),
+        np.ones(n, bool),
+        np.ones(n, bool),
+        np.arange(n),
+    )
+    floor = floor_patches(
+        np.random.default_rng([seed, 22]),
+        (0.3, hi_r + 2.0),
+        (-half_width_m, half_width_m),
+        int(n_floor),
+        floor_sigma0,
+    )
     if floor_spread_db > 0 and len(floor):
         sd = float(floor_spread_db) / 10.0 * np.log(10.0)  # ln-std of the patch power
         g = np.random.default_rng([seed, 23]).normal(0.0, sd, len(floor))
         floor = replace(floor, rcs_m2=floor.rcs_m2 * np.exp(g - sd * sd / 2))  # mean kept
     static = Scatterers.concat([objects, floor])
     far = hi_r + 4.0
-    walls = (Wall((-2.0, -half_width_m), (far, -half_width_m), "right"),
-             Wall((-2.0, half_width_m), (far, half_width_m), "left"))
+    walls = (
+        Wall((-2.0, -half_width_m), (far, -half_width_m), "right"),
+        Wall((-2.0, half_width_m), (far, half_width_m), "left"),
+    )
 
     def pose(t_s: float) -> RadarPose:
-        return RadarPose((speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0), 0.0,
-                         pitch_rad)
+        return RadarPose((speed_m_s * t_s, 0.0, -altitude_m), (speed_m_s, 0.0, 0.0), 0.0, pitch_rad)
 
-    params = dict(seed=seed, n_objects=int(n_objects), rcs_dbsm=list(rcs_dbsm),
-                  range_m=[lo_r, hi_r], az_span_rad=az_span_rad, n_floor=int(n_floor),
-                  floor_sigma0=floor_sigma0, floor_spread_db=floor_spread_db, snr_db=snr_db,
-                  speed_m_s=speed_m_s, altitude_m=altitude_m, pitch_rad=pitch_rad,
-                  half_width_m=half_width_m, label_prominence_db=label_prominence_db,
-                  label_level_db=label_level_db, label_jitter_db=label_jitter_db)
-    return Scene("dense-aisle", params, walls, pose, lambda t_s: static, snr_db=float(snr_db),
-                 label_snr_db=10.0, profile_mode="noncoherent", zero_doppler_removal=False,
-                 label_mode="observed", label_prominence_db=float(label_prominence_db),
-                 label_level_db=float(label_level_db), label_jitter_db=float(label_jitter_db))
+    params = dict(
+        seed=seed,
+        n_objects=int(n_objects),
+        rcs_dbsm=list(rcs_dbsm),
+        range_m=[lo_r, hi_r],
+        az_span_rad=az_span_rad,
+        n_floor=int(n_floor),
+        floor_sigma0=floor_sigma0,
+        floor_spread_db=floor_spread_db,
+        snr_db=snr_db,
+        speed_m_s=speed_m_s,
+        altitude_m=altitude_m,
+        pitch_rad=pitch_rad,
+        half_width_m=half_width_m,
+        label_prominence_db=label_prominence_db,
+        label_level_db=label_level_db,
+        label_jitter_db=label_jitter_db,
+    )
+    return Scene(
+        "dense-aisle",
+        params,
+        walls,
+        pose,
+        lambda t_s: static,
+        snr_db=float(snr_db),
+        label_snr_db=10.0,
+        profile_mode="noncoherent",
+        zero_doppler_removal=False,
+        label_mode="observed",
+        label_prominence_db=float(label_prominence_db),
+        label_level_db=float(label_level_db),
+        label_jitter_db=float(label_jitter_db),
+    )
 
 
 def _walker(rng, a, b, speed):
@@ -406,9 +543,15 @@ def _walker(rng, a, b, speed):
     return at
 
 
-def people(seed: int, room_x_m: float = 9.0, room_y_m: float = 7.0, height_m: float = 1.0,
-           walk_speed_m_s: float = 1.2, person_rcs_m2: float = 0.8,
-           n_clutter: int = 8) -> Scene:
+def people(
+    seed: int,
+    room_x_m: float = 9.0,
+    room_y_m: float = 7.0,
+    height_m: float = 1.0,
+    walk_speed_m_s: float = 1.2,
+    person_rcs_m2: float = 0.8,
+    n_clutter: int = 8,
+) -> Scene:
     """Empty room, static radar near the west wall, two people walking (section V-C).
 
     Radar at (0.3, 0, -height) looking +x. People walk back and forth on seeded straight
@@ -432,11 +575,11 @@ def people(seed: int, room_x_m: float = 9.0, room_y_m: float = 7.0, height_m: fl
         tracks.append(_walker(rng, a, b, walk_speed_m_s * rng.uniform(0.8, 1.1)))
     side = rng.integers(0, 3, n_clutter)
     cx = np.where(side == 0, room_x_m - 0.2, rng.uniform(1.0, room_x_m - 0.2, n_clutter))
-    cy = np.where(side == 1, y0 + 0.2, np.where(side == 2, y1 - 0.2,
-                                                 rng.uniform(y0, y1, n_clutter)))
+    cy = np.where(
+        side == 1, y0 + 0.2, np.where(side == 2, y1 - 0.2, rng.uniform(y0, y1, n_clutter))
+    )
     cpos = np.stack([cx, cy, -rng.uniform(0.2, 1.5, n_clutter)], axis=1)
-    clutter = Scatterers.make(cpos, 10 ** rng.uniform(-1.0, 0.7, n_clutter), False,
-                              object_id=-2)
+    clutter = Scatterers.make(cpos, 10 ** rng.uniform(-1.0, 0.7, n_clutter), False, object_id=-2)
     floor = floor_patches(rng, (0.5, room_x_m), (y0, y1), 60, 0.003)
     fluct_seed = int(rng.integers(2**31))
 
@@ -448,20 +591,36 @@ def people(seed: int, room_x_m: float = 9.0, room_y_m: float = 7.0, height_m: fl
             pos = np.array([[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]])
             vel = np.array([[v[0], v[1], 0.0]] * 2)
             rcs = np.array([person_rcs_m2, 0.1]) * frng.gamma(4.0, 0.25, 2)
-            parts.append(Scatterers(pos, vel, rcs, np.ones(2, bool), np.ones(2, bool),
-                                    np.array([i, i])))
+            parts.append(
+                Scatterers(pos, vel, rcs, np.ones(2, bool), np.ones(2, bool), np.array([i, i]))
+            )
         return Scatterers.concat(parts)
 
-    params = dict(seed=seed, room_x_m=room_x_m, room_y_m=room_y_m, height_m=height_m,
-                  walk_speed_m_s=walk_speed_m_s, person_rcs_m2=person_rcs_m2,
-                  n_clutter=n_clutter)
-    return Scene("people", params, walls, lambda t_s: RadarPose((0.3, 0.0, -height_m)),
-                 scat, snr_db=60.0, label_snr_db=6.0, profile_mode="noncoherent",
-                 zero_doppler_removal=True)
+    params = dict(
+        seed=seed,
+        room_x_m=room_x_m,
+        room_y_m=room_y_m,
+        height_m=height_m,
+        walk_speed_m_s=walk_speed_m_s,
+        person_rcs_m2=person_rcs_m2,
+        n_clutter=n_clutter,
+    )
+    return Scene(
+        "people",
+        params,
+        walls,
+        lambda t_s: RadarPose((0.3, 0.0, -height_m)),
+        scat,
+        snr_db=60.0,
+        label_snr_db=6.0,
+        profile_mode="noncoherent",
+        zero_doppler_removal=True,
+    )
 
 
-def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.0,
-                    person_rcs_m2: float = 0.8) -> Scene:
+def corridor_corner(
+    seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.0, person_rcs_m2: float = 0.8
+) -> Scene:
     """A corridor (y in [-1, 1], x from -1 to 12 m) with a side corridor to the right.
 
     The side opening spans x in [6, 8] and the side corridor runs to y = 10 m. A static radar
@@ -490,16 +649,30 @@ def corridor_corner(seed: int, height_m: float = 1.0, walk_speed_m_s: float = 1.
 
     def scat(t_s: float) -> Scatterers:
         xy, v = track(t_s)
-        person = Scatterers.make([[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
-                                 [person_rcs_m2, 0.1], True, velocity_m_s=(v[0], v[1], 0.0),
-                                 object_id=0)
+        person = Scatterers.make(
+            [[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
+            [person_rcs_m2, 0.1],
+            True,
+            velocity_m_s=(v[0], v[1], 0.0),
+            object_id=0,
+        )
         return Scatterers.concat([clutter, person])
 
-    params = dict(seed=seed, height_m=height_m, walk_speed_m_s=walk_speed_m_s,
-                  person_rcs_m2=person_rcs_m2)
-    return Scene("corridor-corner", params, walls, lambda t_s: RadarPose((0.0, 0.0, -height_m)),
-                 scat, snr_db=60.0, label_snr_db=6.0, profile_mode="noncoherent",
-                 zero_doppler_removal=True, check_occlusion=True)
+    params = dict(
+        seed=seed, height_m=height_m, walk_speed_m_s=walk_speed_m_s, person_rcs_m2=person_rcs_m2
+    )
+    return Scene(
+        "corridor-corner",
+        params,
+        walls,
+        lambda t_s: RadarPose((0.0, 0.0, -height_m)),
+        scat,
+        snr_db=60.0,
+        label_snr_db=6.0,
+        profile_mode="noncoherent",
+        zero_doppler_removal=True,
+        check_occlusion=True,
+    )
 
 
 SCENES: dict[str, Callable[..., Scene]] = {
@@ -534,8 +707,10 @@ def make_scene(name: str, seed: int, difficulty: float = 1.0, **params) -> Scene
     if name in DIFFICULTY_SCENES:
         params["difficulty"] = difficulty
     elif difficulty != 1.0:
-        raise InputError(f"scene {name!r} has no difficulty knob (only "
-                         f"{', '.join(DIFFICULTY_SCENES)}); got difficulty={difficulty:g}")
+        raise InputError(
+            f"scene {name!r} has no difficulty knob (only "
+            f"{', '.join(DIFFICULTY_SCENES)}); got difficulty={difficulty:g}"
+        )
     try:
         return SCENES[name](int(seed), **params)
     except TypeError as exc:

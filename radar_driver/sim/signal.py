@@ -82,8 +82,9 @@ class Paths:
         n = np.shape(self.length_m)
         for name in ("amplitude", "range_rate_m_s", "departure_az_rad", "arrival_az_rad"):
             if np.shape(getattr(self, name)) != n:
-                raise InputError(f"Paths.{name} has shape {np.shape(getattr(self, name))}, "
-                                 f"expected {n}")
+                raise InputError(
+                    f"Paths.{name} has shape {np.shape(getattr(self, name))}, expected {n}"
+                )
 
     def __len__(self) -> int:
         return int(np.shape(self.length_m)[0])
@@ -92,8 +93,12 @@ class Paths:
     def direct(cls, range_m, azimuth_rad=0.0, amplitude=1.0, radial_velocity_m_s=0.0):
         """Direct (monostatic) paths of targets at one-way ``range_m`` [m] and azimuth [rad]."""
         r = np.atleast_1d(np.asarray(range_m, dtype=float))
-        b = np.broadcast_arrays(r, np.asarray(azimuth_rad, dtype=float),
-                                np.asarray(amplitude), np.asarray(radial_velocity_m_s, float))
+        b = np.broadcast_arrays(
+            r,
+            np.asarray(azimuth_rad, dtype=float),
+            np.asarray(amplitude),
+            np.asarray(radial_velocity_m_s, float),
+        )
         r, az, amp, v = (np.array(x) for x in b)
         return cls(2.0 * r, amp.astype(complex), 2.0 * v, az, az)
 
@@ -166,10 +171,16 @@ def _slow_phasors(config: RadarConfig, paths: Paths) -> np.ndarray:
     cycles = -config.carrier_hz * np.asarray(paths.range_rate_m_s) / c * config.chirp_period_s
     doppler = _phasor_powers(cycles, config.n_chirps * config.n_tx, time_major=True)
     doppler = doppler.reshape(config.n_chirps, config.n_tx, -1)  # [Nc, ntx, P]
-    tx = np.exp(1j * np.pi * config.n_rx * np.arange(config.n_tx)[:, None]
-                * np.sin(paths.departure_az_rad)[None, :])  # [ntx, P]
-    rx = np.exp(1j * np.pi * np.arange(config.n_rx)[:, None]
-                * np.sin(paths.arrival_az_rad)[None, :])  # [nrx, P]
+    tx = np.exp(
+        1j
+        * np.pi
+        * config.n_rx
+        * np.arange(config.n_tx)[:, None]
+        * np.sin(paths.departure_az_rad)[None, :]
+    )  # [ntx, P]
+    rx = np.exp(
+        1j * np.pi * np.arange(config.n_rx)[:, None] * np.sin(paths.arrival_az_rad)[None, :]
+    )  # [nrx, P]
     per_tx = (doppler * (tx * base)[None]).astype(np.complex64)
     return per_tx[:, :, None, :] * rx.astype(np.complex64)[None, None]
 
@@ -198,8 +209,12 @@ def _phasor_powers(cycles: np.ndarray, n: int, time_major: bool = False) -> np.n
     return (hi.T[:, :, None] * lo.T[:, None, :]).reshape(len(cycles), -1)[:, :n]
 
 
-def if_signal(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
-              rng: np.random.Generator | None = None) -> np.ndarray:
+def if_signal(
+    config: RadarConfig,
+    paths: Paths,
+    noise_std: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
     """Sampled IF signal r_qm[n] of eq. (2) for every chirp loop, virtual antenna and sample.
 
     Parameters
@@ -260,8 +275,12 @@ def range_fft(adc: np.ndarray) -> np.ndarray:
     return out.astype(np.complex64, copy=False)
 
 
-def range_cube(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
-               rng: np.random.Generator | None = None) -> np.ndarray:
+def range_cube(
+    config: RadarConfig,
+    paths: Paths,
+    noise_std: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
     """Range-FFT cube of eq. (2), computed as a matrix product (the fast path).
 
     Equal to ``range_fft(if_signal(...))`` by linearity: the windowed range DFT of each path's
@@ -294,8 +313,9 @@ def range_cube(config: RadarConfig, paths: Paths, noise_std: float = 0.0,
     return cube.reshape(config.n_chirps, config.n_virtual, config.n_samples)
 
 
-def frame_outputs(cube: np.ndarray, profile_mode: str = "noncoherent",
-                  zero_doppler_removal: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def frame_outputs(
+    cube: np.ndarray, profile_mode: str = "noncoherent", zero_doppler_removal: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Range profile and single-snapshot virtual-array bins of one frame.
 
     Parameters
@@ -326,8 +346,7 @@ def frame_outputs(cube: np.ndarray, profile_mode: str = "noncoherent",
         raise InputError(f"cube must be [chirps, antennas, bins], got shape {x.shape}")
     if zero_doppler_removal:
         if profile_mode == "zero-doppler":
-            raise InputError("zero_doppler_removal leaves nothing for profile_mode "
-                             "'zero-doppler'")
+            raise InputError("zero_doppler_removal leaves nothing for profile_mode 'zero-doppler'")
         x = x - x.mean(axis=0, keepdims=True)
     if profile_mode == "noncoherent":
         p = np.sqrt(np.mean(x.real**2 + x.imag**2, axis=(0, 1)))
@@ -338,9 +357,13 @@ def frame_outputs(cube: np.ndarray, profile_mode: str = "noncoherent",
     return p.astype(np.float32), np.ascontiguousarray(x[0], dtype=np.complex64)
 
 
-def expected_profile_snr_db(config: RadarConfig, paths: Paths, noise_std: float,
-                            profile_mode: str = "noncoherent",
-                            zero_doppler_removal: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def expected_profile_snr_db(
+    config: RadarConfig,
+    paths: Paths,
+    noise_std: float,
+    profile_mode: str = "noncoherent",
+    zero_doppler_removal: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
     """Expected SNR of each path, alone, at its nearest range bin of the profile.
 
     The SNR is the ratio of the path's mean power to the noise's mean power in the squared
@@ -374,8 +397,15 @@ def expected_profile_snr_db(config: RadarConfig, paths: Paths, noise_std: float,
     resp = hann_response(pos - k, L)  # |F| at bin k, the tone offset pos - k from its centre
     sig = np.abs(np.asarray(paths.amplitude)) ** 2 * resp**2
     noise = noise_std**2 * np.sum(w**2)
-    dphi = (-2.0 * np.pi * config.carrier_hz * np.asarray(paths.range_rate_m_s)
-            / SPEED_OF_LIGHT_M_S * config.chirp_period_s * config.n_tx)
+    dphi = (
+        -2.0
+        * np.pi
+        * config.carrier_hz
+        * np.asarray(paths.range_rate_m_s)
+        / SPEED_OF_LIGHT_M_S
+        * config.chirp_period_s
+        * config.n_tx
+    )
     d = np.mean(np.exp(1j * np.arange(config.n_chirps)[:, None] * dphi[None, :]), axis=0)
     if profile_mode == "zero-doppler":
         sig = sig * np.abs(d) ** 2

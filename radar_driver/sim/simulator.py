@@ -35,8 +35,14 @@ from radar_driver.sim.signal import (
 
 LABEL_MODES = ("echo", "peak", "observed")
 
-__all__ = ["Truth", "Simulator", "scene_paths", "radar_frame_dirs", "observed_peaks",
-           "labeller_rng"]
+__all__ = [
+    "Truth",
+    "Simulator",
+    "scene_paths",
+    "radar_frame_dirs",
+    "observed_peaks",
+    "labeller_rng",
+]
 
 
 @dataclass(frozen=True)
@@ -98,9 +104,15 @@ def _gain(az, el, hpbw_az, hpbw_el):
     return np.where(np.abs(az) < np.pi / 2, g, 0.0)
 
 
-def scene_paths(scene: Scene, t_s: float, config: RadarConfig, max_order: int = 2,
-                reflection_loss_db: float = 3.0, hpbw_az_rad: float = np.radians(120.0),
-                hpbw_el_rad: float = np.radians(30.0)):
+def scene_paths(
+    scene: Scene,
+    t_s: float,
+    config: RadarConfig,
+    max_order: int = 2,
+    reflection_loss_db: float = 3.0,
+    hpbw_az_rad: float = np.radians(120.0),
+    hpbw_el_rad: float = np.radians(30.0),
+):
     """Propagation paths of ``scene`` at time ``t_s`` for the radar ``config``.
 
     Returns
@@ -118,14 +130,21 @@ def scene_paths(scene: Scene, t_s: float, config: RadarConfig, max_order: int = 
     cy, sy = np.cos(pose.yaw_rad), np.sin(pose.yaw_rad)
     off = np.asarray(m.position_m, dtype=float)
     radar = np.asarray(pose.position_m, dtype=float) + np.array(
-        [cy * off[0] - sy * off[1], sy * off[0] + cy * off[1], off[2]])
+        [cy * off[0] - sy * off[1], sy * off[0] + cy * off[1], off[2]]
+    )
     v_radar = np.asarray(pose.velocity_m_s, dtype=float)
     sets = []
     mp = np.nonzero(sc.multipath)[0]
     dp = np.nonzero(~sc.multipath)[0]
     if mp.size:
-        sets.append((mp, specular_paths(radar, sc.position_m[mp], scene.walls, max_order,
-                                        scene.check_occlusion)))
+        sets.append(
+            (
+                mp,
+                specular_paths(
+                    radar, sc.position_m[mp], scene.walls, max_order, scene.check_occlusion
+                ),
+            )
+        )
     if dp.size:
         sets.append((dp, specular_paths(radar, sc.position_m[dp], [], 0)))
     cols = {k: [] for k in ("len", "amp", "rate", "daz", "aaz", "ael", "nref", "scat")}
@@ -133,21 +152,31 @@ def scene_paths(scene: Scene, t_s: float, config: RadarConfig, max_order: int = 
         s = idx[ps.scatterer]
         daz, delv = radar_frame_dirs(ps.departure_dir, yaw, pitch)
         aaz, aelv = radar_frame_dirs(ps.arrival_dir, yaw, pitch)
-        g = np.sqrt(_gain(daz, delv, hpbw_az_rad, hpbw_el_rad)
-                    * _gain(aaz, aelv, hpbw_az_rad, hpbw_el_rad))
-        amp = (np.sqrt(sc.rcs_m2[s]) / (ps.out_length_m * ps.back_length_m)
-               * 10.0 ** (-reflection_loss_db * ps.n_reflections / 20.0) * g)
+        g = np.sqrt(
+            _gain(daz, delv, hpbw_az_rad, hpbw_el_rad) * _gain(aaz, aelv, hpbw_az_rad, hpbw_el_rad)
+        )
+        amp = (
+            np.sqrt(sc.rcs_m2[s])
+            / (ps.out_length_m * ps.back_length_m)
+            * 10.0 ** (-reflection_loss_db * ps.n_reflections / 20.0)
+            * g
+        )
         v_t = sc.velocity_m_s[s]
-        rate = (np.sum((ps.out_target_dir + ps.back_target_dir) * v_t, axis=1)
-                - (ps.departure_dir + ps.arrival_dir) @ v_radar)
+        rate = (
+            np.sum((ps.out_target_dir + ps.back_target_dir) * v_t, axis=1)
+            - (ps.departure_dir + ps.arrival_dir) @ v_radar
+        )
         for k, v in zip(cols, (ps.length_m, amp, rate, daz, aaz, aelv, ps.n_reflections, s)):
             cols[k].append(v)
     cat = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in cols.items()}
     scat = cat["scat"].astype(np.int64)
     paths = Paths(cat["len"], cat["amp"].astype(complex), cat["rate"], cat["daz"], cat["aaz"])
-    info = dict(n_reflections=cat["nref"].astype(np.int64), scatterer=scat,
-                target=sc.target[scat] if scat.size else np.zeros(0, bool),
-                elevation_rad=cat["ael"])
+    info = dict(
+        n_reflections=cat["nref"].astype(np.int64),
+        scatterer=scat,
+        target=sc.target[scat] if scat.size else np.zeros(0, bool),
+        elevation_rad=cat["ael"],
+    )
     return paths, info
 
 
@@ -158,8 +187,13 @@ def labeller_rng(seed: int, seq: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), 0x1AB, int(seq)])
 
 
-def observed_peaks(profile: np.ndarray, prominence_db: float, level_db: float,
-                   jitter_db: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+def observed_peaks(
+    profile: np.ndarray,
+    prominence_db: float,
+    level_db: float,
+    jitter_db: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
     """The peaks a reader of the plotted profile marks (the ``observed`` label mode).
 
     The paper's labeller looked at each profile normalised to [0, 1] and marked "each
@@ -268,21 +302,36 @@ class Simulator:
         allowed with a built scene.
     """
 
-    def __init__(self, scene: Scene | str, seed: int = 0, config: RadarConfig | None = None,
-                 n_tx: int | None = None, snr_db: float | None = None,
-                 label_snr_db: float | None = None, label_multipath: bool = False,
-                 label_mode: str | None = None, label_prominence_db: float | None = None,
-                 label_level_db: float | None = None, label_jitter_db: float | None = None,
-                 profile_mode: str | None = None, zero_doppler_removal: bool | None = None,
-                 frame_period_s: float = 1.0 / 30.0, max_order: int = 2,
-                 reflection_loss_db: float = 3.0, t0_ns: int = 0,
-                 difficulty: float | None = None):
+    def __init__(
+        self,
+        scene: Scene | str,
+        seed: int = 0,
+        config: RadarConfig | None = None,
+        n_tx: int | None = None,
+        snr_db: float | None = None,
+        label_snr_db: float | None = None,
+        label_multipath: bool = False,
+        label_mode: str | None = None,
+        label_prominence_db: float | None = None,
+        label_level_db: float | None = None,
+        label_jitter_db: float | None = None,
+        profile_mode: str | None = None,
+        zero_doppler_removal: bool | None = None,
+        frame_period_s: float = 1.0 / 30.0,
+        max_order: int = 2,
+        reflection_loss_db: float = 3.0,
+        t0_ns: int = 0,
+        difficulty: float | None = None,
+    ):
         if isinstance(scene, str):
-            self.scene = make_scene(scene, seed, **({} if difficulty is None
-                                                    else {"difficulty": difficulty}))
+            self.scene = make_scene(
+                scene, seed, **({} if difficulty is None else {"difficulty": difficulty})
+            )
         elif difficulty is not None:
-            raise InputError("difficulty applies to a scene given by name; build the scene "
-                             "with make_scene(name, seed, difficulty=...) instead")
+            raise InputError(
+                "difficulty applies to a scene given by name; build the scene "
+                "with make_scene(name, seed, difficulty=...) instead"
+            )
         else:
             self.scene = scene
         if config is None:
@@ -293,29 +342,34 @@ class Simulator:
             config = replace(config, n_tx=int(n_tx))
         self.config = config
         self.snr_db = float(self.scene.snr_db if snr_db is None else snr_db)
-        self.label_snr_db = float(self.scene.label_snr_db if label_snr_db is None
-                                  else label_snr_db)
+        self.label_snr_db = float(self.scene.label_snr_db if label_snr_db is None else label_snr_db)
         self.label_multipath = bool(label_multipath)
         label_mode = self.scene.label_mode if label_mode is None else label_mode
         if label_mode not in LABEL_MODES:
             raise InputError(f"unknown label_mode {label_mode!r}; known: {', '.join(LABEL_MODES)}")
         self.label_mode = label_mode
-        self.label_prominence_db = float(self.scene.label_prominence_db
-                                         if label_prominence_db is None else label_prominence_db)
-        self.label_level_db = float(self.scene.label_level_db if label_level_db is None
-                                    else label_level_db)
-        self.label_jitter_db = float(self.scene.label_jitter_db if label_jitter_db is None
-                                     else label_jitter_db)
+        self.label_prominence_db = float(
+            self.scene.label_prominence_db if label_prominence_db is None else label_prominence_db
+        )
+        self.label_level_db = float(
+            self.scene.label_level_db if label_level_db is None else label_level_db
+        )
+        self.label_jitter_db = float(
+            self.scene.label_jitter_db if label_jitter_db is None else label_jitter_db
+        )
         if not (np.isfinite(self.label_jitter_db) and self.label_jitter_db >= 0):
             raise InputError(f"label_jitter_db must be >= 0, got {label_jitter_db}")
         self._seed = int(seed)
         self.profile_mode = profile_mode or self.scene.profile_mode
         if self.profile_mode not in PROFILE_MODES:
-            raise InputError(f"unknown profile_mode {self.profile_mode!r}; "
-                             f"known: {', '.join(PROFILE_MODES)}")
-        self.zero_doppler_removal = bool(self.scene.zero_doppler_removal
-                                         if zero_doppler_removal is None
-                                         else zero_doppler_removal)
+            raise InputError(
+                f"unknown profile_mode {self.profile_mode!r}; known: {', '.join(PROFILE_MODES)}"
+            )
+        self.zero_doppler_removal = bool(
+            self.scene.zero_doppler_removal
+            if zero_doppler_removal is None
+            else zero_doppler_removal
+        )
         if self.profile_mode == "zero-doppler":
             self.zero_doppler_removal = False
         if not frame_period_s > 0:
@@ -329,11 +383,13 @@ class Simulator:
 
     def paths(self, t_s: float):
         """Pruned paths and their info at time ``t_s`` (see :func:`scene_paths`)."""
-        paths, info = scene_paths(self.scene, t_s, self.config, self.max_order,
-                                  self.reflection_loss_db)
-        per_chirp_snr = (np.abs(paths.amplitude) ** 2 * 10 ** (self.snr_db / 10))
-        keep = ((np.asarray(paths.length_m) / 2 < 0.98 * self.config.max_range_m)
-                & (per_chirp_snr > 1e-3))
+        paths, info = scene_paths(
+            self.scene, t_s, self.config, self.max_order, self.reflection_loss_db
+        )
+        per_chirp_snr = np.abs(paths.amplitude) ** 2 * 10 ** (self.snr_db / 10)
+        keep = (np.asarray(paths.length_m) / 2 < 0.98 * self.config.max_range_m) & (
+            per_chirp_snr > 1e-3
+        )
         return _select(paths, info, keep)
 
     def target_positions(self, seq: int) -> list[tuple[float, float]]:
@@ -360,8 +416,9 @@ class Simulator:
         else:
             cube = range_cube(self.config, paths, self.noise_std, self._rng)
         profile, bins = frame_outputs(cube, self.profile_mode, self.zero_doppler_removal)
-        k, snr = expected_profile_snr_db(self.config, paths, self.noise_std, self.profile_mode,
-                                         self.zero_doppler_removal)
+        k, snr = expected_profile_snr_db(
+            self.config, paths, self.noise_std, self.profile_mode, self.zero_doppler_removal
+        )
         good = info["target"] & (snr >= self.label_snr_db)
         direct = np.unique(k[good & (info["n_reflections"] == 0)])
         multi = np.unique(k[good & (info["n_reflections"] > 0)])
@@ -370,14 +427,28 @@ class Simulator:
             clean_profile, _ = frame_outputs(clean, self.profile_mode, self.zero_doppler_removal)
             labels = self._significant_peaks(clean_profile, labels)
         elif self.label_mode == "observed":
-            labels = observed_peaks(profile, self.label_prominence_db, self.label_level_db,
-                                    self.label_jitter_db, labeller_rng(self._seed, seq))
-        frame = RadarFrame(self.config.radar_id, int(seq), t_ns, t_ns, profile, self.config,
-                           bins)
-        truth = Truth(int(seq), t_ns, labels.astype(np.int64), direct.astype(np.int64),
-                      multi.astype(np.int64), k, snr, info["n_reflections"], info["scatterer"],
-                      info["target"], np.asarray(paths.arrival_az_rad),
-                      self.scene.radar_pose(t_s))
+            labels = observed_peaks(
+                profile,
+                self.label_prominence_db,
+                self.label_level_db,
+                self.label_jitter_db,
+                labeller_rng(self._seed, seq),
+            )
+        frame = RadarFrame(self.config.radar_id, int(seq), t_ns, t_ns, profile, self.config, bins)
+        truth = Truth(
+            int(seq),
+            t_ns,
+            labels.astype(np.int64),
+            direct.astype(np.int64),
+            multi.astype(np.int64),
+            k,
+            snr,
+            info["n_reflections"],
+            info["scatterer"],
+            info["target"],
+            np.asarray(paths.arrival_az_rad),
+            self.scene.radar_pose(t_s),
+        )
         return frame, truth
 
     def _significant_peaks(self, clean_profile: np.ndarray, echo_bins: np.ndarray) -> np.ndarray:
@@ -408,14 +479,21 @@ class Simulator:
 
     def meta(self) -> dict:
         """Simulator settings as a JSON-able dict (for a dataset's meta.json)."""
-        return dict(scene=self.scene.name, scene_params=self.scene.params,
-                    snr_db=self.snr_db, label_snr_db=self.label_snr_db,
-                    label_multipath=self.label_multipath, label_mode=self.label_mode,
-                    label_prominence_db=self.label_prominence_db,
-                    label_level_db=self.label_level_db, label_jitter_db=self.label_jitter_db,
-                    profile_mode=self.profile_mode,
-                    zero_doppler_removal=self.zero_doppler_removal,
-                    frame_period_s=self.frame_period_s, max_order=self.max_order,
-                    reflection_loss_db=self.reflection_loss_db,
-                    snr_definition="post-range-FFT SNR per chirp and virtual antenna of a "
-                                   "1 m^2 scatterer at 1 m on boresight, at a bin centre")
+        return dict(
+            scene=self.scene.name,
+            scene_params=self.scene.params,
+            snr_db=self.snr_db,
+            label_snr_db=self.label_snr_db,
+            label_multipath=self.label_multipath,
+            label_mode=self.label_mode,
+            label_prominence_db=self.label_prominence_db,
+            label_level_db=self.label_level_db,
+            label_jitter_db=self.label_jitter_db,
+            profile_mode=self.profile_mode,
+            zero_doppler_removal=self.zero_doppler_removal,
+            frame_period_s=self.frame_period_s,
+            max_order=self.max_order,
+            reflection_loss_db=self.reflection_loss_db,
+            snr_definition="post-range-FFT SNR per chirp and virtual antenna of a "
+            "1 m^2 scatterer at 1 m on boresight, at a bin centre",
+        )

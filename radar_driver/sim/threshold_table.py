@@ -41,8 +41,9 @@ def clutter_profiles(n_frames: int = CLUTTER_FRAMES, seed: int = CLUTTER_SEED) -
         keep = ~np.asarray(s.target, bool)
         return Scatterers(*(getattr(s, f.name)[keep] for f in fields(Scatterers)))
 
-    sim = Simulator(replace(scene, scatterers=clutter_only), seed=seed,
-                    frame_period_s=CLUTTER_PERIOD_S)
+    sim = Simulator(
+        replace(scene, scatterers=clutter_only), seed=seed, frame_period_s=CLUTTER_PERIOD_S
+    )
     return np.stack([np.asarray(sim.frame(i)[0].profile, np.float64) for i in range(n_frames)])
 
 
@@ -50,8 +51,13 @@ def _progress(t0: float):
     def show(done: int, total: int, spec: str) -> None:
         end = "\n" if done == total else ""
         what = f" {spec}" if spec else ""
-        print(f"\rthresholds: {done}/{total} specs, {time.perf_counter() - t0:5.1f} s{what:40s}",
-              end=end, file=sys.stderr, flush=True)
+        print(
+            f"\rthresholds: {done}/{total} specs, {time.perf_counter() - t0:5.1f} s{what:40s}",
+            end=end,
+            file=sys.stderr,
+            flush=True,
+        )
+
     return show
 
 
@@ -67,13 +73,12 @@ def write_table(table: dict, path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m radar_driver.sim.threshold_table",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--specs", nargs="+", help="calibrate these specs instead of the shipped "
-                                                "list")
+    ap = argparse.ArgumentParser(
+        prog="python -m radar_driver.sim.threshold_table", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("--specs", nargs="+", help="calibrate these specs instead of the shipped list")
     ap.add_argument("--add", nargs="+", metavar="SPEC", help="add these specs to the table")
-    ap.add_argument("--out", default=str(th.TABLE_PATH), help="table path (default: the "
-                                                              "package's)")
+    ap.add_argument("--out", default=str(th.TABLE_PATH), help="table path (default: the package's)")
     ap.add_argument("--check", action="store_true", help="only report a stale table")
     args = ap.parse_args(argv)
     if args.check:
@@ -86,15 +91,19 @@ def main(argv=None) -> int:
         table = th.load_table(args.out)
         extra = th.calibrate_table(args.add, clutter_profiles(), progress=_progress(t0))
         if table["generator"] != extra["generator"]:
-            print("the stored table has other generation constants: regenerate it whole",
-                  file=sys.stderr)
+            print(
+                "the stored table has other generation constants: regenerate it whole",
+                file=sys.stderr,
+            )
             return 2
         table = {**table, "entries": {**table["entries"], **extra["entries"]}}
     else:
         table = regenerate(args.specs or th.CALIBRATED_SPECS, progress=_progress(t0))
     write_table(table, args.out)
-    print(f"wrote {args.out}: {len(table['entries'])} specs in "
-          f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    print(
+        f"wrote {args.out}: {len(table['entries'])} specs in {time.perf_counter() - t0:.1f} s",
+        file=sys.stderr,
+    )
     return 0
 
 

@@ -89,8 +89,11 @@ class Peer:
             self.received += [(now_ns, m) for m in self.parser.parse_buffer(data) or []]
 
     def times_s(self, message_type: str) -> list[float]:
-        return [(t - self.clock.start_ns) / 1e9 for t, m in self.received
-                if m.get_type() == message_type]
+        return [
+            (t - self.clock.start_ns) / 1e9
+            for t, m in self.received
+            if m.get_type() == message_type
+        ]
 
     def send(self, msg, system_id: int, component_id: int = 1) -> None:
         """``msg`` (a pymavlink message object) from (system_id, component_id)."""
@@ -133,8 +136,14 @@ class Flight:
         return [r.getMessage() for r in self.records if r.levelno >= floor]
 
 
-def fly(overrides: list[str], duration_s: float, *, clock: SimulatedTime | None = None,
-        peer: Peer | None = None, source: str = "sim:aisle,seed=2") -> Flight:
+def fly(
+    overrides: list[str],
+    duration_s: float,
+    *,
+    clock: SimulatedTime | None = None,
+    peer: Peer | None = None,
+    source: str = "sim:aisle,seed=2",
+) -> Flight:
     """`avoid run` for ``duration_s`` of simulated time with ``--set`` overrides, sending to a
     `Peer`; the run's statistics, the peer (what it received), and every log record."""
     import logging
@@ -144,8 +153,11 @@ def fly(overrides: list[str], duration_s: float, *, clock: SimulatedTime | None 
 
     clock = clock or SimulatedTime()
     peer = peer or Peer(clock)
-    cfg = load_config(None, {}, [f"radar.source={source}", f"mavlink.url={peer.url}",
-                                 "zenoh.enabled=false", *overrides])
+    cfg = load_config(
+        None,
+        {},
+        [f"radar.source={source}", f"mavlink.url={peer.url}", "zenoh.enabled=false", *overrides],
+    )
     records = []
 
     class Keep(logging.Handler):

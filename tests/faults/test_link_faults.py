@@ -55,9 +55,11 @@ def test_vehicle_state_only_from_the_autopilot_after_its_heartbeat(tmp_path):
         if not bound:
             bound.append(local_address_of_udp_port(autopilot.service_address[1]))
         spoof = mav.MAVLink(None, srcSystem=66, srcComponent=1)
-        for msg in (mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3),  # a GCS, not a vehicle
-                    mav.MAVLink_attitude_message(0, 0.5, 0.5, 0.5, 0, 0, 0),
-                    mav.MAVLink_local_position_ned_message(0, 99.0, 99.0, -9.0, 0, 0, 0)):
+        for msg in (
+            mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3),  # a GCS, not a vehicle
+            mav.MAVLink_attitude_message(0, 0.5, 0.5, 0.5, 0, 0, 0),
+            mav.MAVLink_local_position_ned_message(0, 99.0, 99.0, -9.0, 0, 0, 0),
+        ):
             spoofer.sendto(msg.pack(spoof), autopilot.service_address)
         if t_s >= 2.0:
             autopilot.send(mav.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3), 1)  # a quadrotor
@@ -66,8 +68,13 @@ def test_vehicle_state_only_from_the_autopilot_after_its_heartbeat(tmp_path):
 
     clock.every_sleep(talk)
     try:
-        flight = fly([f"log.dir={tmp_path}", "mavlink.system_id=0", "log.foxglove=false"], 5.0,
-                     clock=clock, peer=autopilot, source=SOURCE)
+        flight = fly(
+            [f"log.dir={tmp_path}", "mavlink.system_id=0", "log.foxglove=false"],
+            5.0,
+            clock=clock,
+            peer=autopilot,
+            source=SOURCE,
+        )
     finally:
         spoofer.close()
     # Then the service's socket listens on loopback only
@@ -75,8 +82,9 @@ def test_vehicle_state_only_from_the_autopilot_after_its_heartbeat(tmp_path):
     # and every vehicle state it used is the autopilot's, none from before its heartbeat
     states = logged_vehicle_states(tmp_path)
     assert len(states) >= 20
-    assert all(s.position_ned_m == (5.0, 0.0, -1.0) and s.yaw_rad == pytest.approx(0.1)
-               for s in states), {s.position_ned_m for s in states}
+    assert all(
+        s.position_ned_m == (5.0, 0.0, -1.0) and s.yaw_rad == pytest.approx(0.1) for s in states
+    ), {s.position_ned_m for s in states}
     assert min(s.t_sample_ns for s in states) >= clock.start_ns + 2_000_000_000
     # and the spoofer was said once, and OBSTACLE_DISTANCE never stopped
     said = [line for line in flight.lines() if "other than the autopilot are ignored" in line]
@@ -101,17 +109,34 @@ def test_a_peer_that_goes_away_and_comes_back(tmp_path):
     assert not any(r.exc_info for r in flight.records)
 
 
-URLS = [("bogus", "bogus"), ("udpout:", "udpout"), ("udpout:127.0.0.1", "port"),
-        ("udpout:h:abc", "abc"), ("udpout:127.0.0.1:99999", "99999"),
-        ("udpout:[::1]:14550", "::1"), ("", "mavlink.url")]
+URLS = [
+    ("bogus", "bogus"),
+    ("udpout:", "udpout"),
+    ("udpout:127.0.0.1", "port"),
+    ("udpout:h:abc", "abc"),
+    ("udpout:127.0.0.1:99999", "99999"),
+    ("udpout:[::1]:14550", "::1"),
+    ("", "mavlink.url"),
+]
 
 
 @pytest.mark.parametrize("url, match", URLS)
 def test_a_url_that_can_never_work_is_one_line_and_exit_2(url, match, capsys):
     from avoid.cli import main
 
-    status = main(["run", "--mavlink", url, "--duration", "5", "--set", "zenoh.listen=",
-                   "--set", "log.enabled=false"])
+    status = main(
+        [
+            "run",
+            "--mavlink",
+            url,
+            "--duration",
+            "5",
+            "--set",
+            "zenoh.listen=",
+            "--set",
+            "log.enabled=false",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and match in err[0], err
 
@@ -120,7 +145,16 @@ def test_a_url_that_can_never_work_is_one_line_and_exit_2(url, match, capsys):
 def test_a_zenoh_endpoint_off_loopback_needs_allow_remote(endpoint, capsys):
     from avoid.cli import main
 
-    status = main(["run", "--duration", "5", "--set", f"zenoh.listen={endpoint}",
-                   "--set", "log.enabled=false"])
+    status = main(
+        [
+            "run",
+            "--duration",
+            "5",
+            "--set",
+            f"zenoh.listen={endpoint}",
+            "--set",
+            "log.enabled=false",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "allow_remote" in err[0], err

@@ -37,8 +37,9 @@ def obstacle_distance_kept_flowing(flight, start_s=0.5):
 
 
 def no_traceback(flight):
-    assert not any(r.exc_info for r in flight.records), [r.getMessage() for r in flight.records
-                                                         if r.exc_info]
+    assert not any(r.exc_info for r in flight.records), [
+        r.getMessage() for r in flight.records if r.exc_info
+    ]
 
 
 def test_a_log_directory_that_is_a_file_disables_the_log_not_avoidance(tmp_path):
@@ -68,8 +69,9 @@ def test_a_card_remounted_read_only_mid_flight_keeps_what_was_logged(tmp_path, m
     files = FailingFiles(monkeypatch)
     clock = SimulatedTime()
     clock.at(5.0, files.fail(errno.EROFS))
-    flight = fly([f"log.dir={tmp_path}", "log.rotate_mb=1"], 7.0, clock=clock,
-                 source="sim:aisle,seed=2")
+    flight = fly(
+        [f"log.dir={tmp_path}", "log.rotate_mb=1"], 7.0, clock=clock, source="sim:aisle,seed=2"
+    )
     # Then OBSTACLE_DISTANCE went on through it
     obstacle_distance_kept_flowing(flight)
     # and the log said so once (not at every message), without a traceback
@@ -137,8 +139,12 @@ def test_a_quota_holds_at_every_moment_and_leaves_readable_files(tmp_path, capsy
         worst[0] = max(worst[0], sum(p.stat().st_size for p in mcap_files(tmp_path)))
 
     clock.every_sleep(on_disk)
-    flight = fly([f"log.dir={tmp_path}", "log.quota_mb=1", "log.chunk_kib=256"], 8.0,
-                 clock=clock, source="sim:aisle,seed=2")
+    flight = fly(
+        [f"log.dir={tmp_path}", "log.quota_mb=1", "log.chunk_kib=256"],
+        8.0,
+        clock=clock,
+        source="sim:aisle,seed=2",
+    )
     obstacle_distance_kept_flowing(flight)
     no_traceback(flight)
     # Then the directory never held more than the quota and one chunk
@@ -150,10 +156,10 @@ def test_a_quota_holds_at_every_moment_and_leaves_readable_files(tmp_path, capsy
     assert "skipped" not in review_directory(tmp_path, capsys)
 
 
-@pytest.mark.parametrize("job, target", [("log", "McapLogger.write"),
-                                         ("foxglove views", "FoxgloveViews.on_message")])
-def test_a_bug_in_a_side_job_is_said_and_counted_never_a_stop(tmp_path, monkeypatch, job,
-                                                              target):
+@pytest.mark.parametrize(
+    "job, target", [("log", "McapLogger.write"), ("foxglove views", "FoxgloveViews.on_message")]
+)
+def test_a_bug_in_a_side_job_is_said_and_counted_never_a_stop(tmp_path, monkeypatch, job, target):
     import replay.logger as logger_module
 
     # Given a side job that raises an unexpected exception from 1 s on (a bug, not an I/O
@@ -175,8 +181,9 @@ def test_a_bug_in_a_side_job_is_said_and_counted_never_a_stop(tmp_path, monkeypa
     obstacle_distance_kept_flowing(flight)
     # (the views write through the logger: a broken logger breaks them too, said apart)
     errors = [e for e in flight.lines("ERROR") if e.startswith(f"{job} failed")]
-    assert len(errors) == 1 and errors[0].startswith(f"{job} failed (1 so far): "
-                                                     "ZeroDivisionError: a bug"), errors
+    assert len(errors) == 1 and errors[0].startswith(
+        f"{job} failed (1 so far): ZeroDivisionError: a bug"
+    ), errors
     texts = [m.text for _, m in flight.peer.received if m.get_type() == "STATUSTEXT"]
     assert f"avoid: {job} failed" in texts, texts
     assert f"; {job} errors " in flight.out.splitlines()[-1]

@@ -22,7 +22,8 @@ def test_a_10_hz_radar_gets_15_hz_obstacle_distance_without_a_gap():
 
 
 def test_a_radar_losing_four_frames_in_five_is_said_and_obstacle_distance_keeps_its_rate(
-        monkeypatch):
+    monkeypatch,
+):
     from radar_driver.source import SimSource
 
     # Given a 30 Hz radar of which only every fifth frame arrives (6 frames/s)
@@ -60,7 +61,8 @@ def test_a_starved_cpu_slowing_the_loop_is_said_for_both_streams(monkeypatch):
     # Then both are said, with their rates, to the log and the autopilot
     lines = flight.lines()
     assert any("radar frames at" in line and "below the nominal 30.0/s" in line for line in lines)
-    assert any("OBSTACLE_DISTANCE at" in line and "below the nominal 15.0/s" in line
-               for line in lines), lines
+    assert any(
+        "OBSTACLE_DISTANCE at" in line and "below the nominal 15.0/s" in line for line in lines
+    ), lines
     texts = statustexts(flight)
     assert any("OBSTACLE_DISTANCE at" in t for t in texts), texts

@@ -16,9 +16,24 @@ def test_a_hang_up_or_ctrl_c_closes_the_log_complete(tmp_path, stop_signal):
     # (SIGTERM, systemd's stop, is tested with sd_notify in tests/system/test_avoid_run.py)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("AVOID_", "NOTIFY_"))}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=2",
-         "--mavlink", "udpout:127.0.0.1:9", "--set", "zenoh.listen=",
-         "--set", f"log.dir={tmp_path}"], env=env, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "avoid.cli",
+            "run",
+            "--source",
+            "sim:aisle,seed=2",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--set",
+            "zenoh.listen=",
+            "--set",
+            f"log.dir={tmp_path}",
+        ],
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         # Real time on purpose: a real process and a real signal; its status line comes after
         # 1 s of its own clock, whatever the source's pacing.
@@ -58,7 +73,7 @@ def test_recover_skips_a_damaged_chunk_of_a_flight_log_and_keeps_the_rest(tmp_pa
     victim = chunks[len(chunks) // 3]
     data = bytearray(path.read_bytes())
     mid = victim.chunk_start_offset + victim.chunk_length // 2
-    data[mid:mid + 32] = bytes(b ^ 0xFF for b in data[mid:mid + 32])
+    data[mid : mid + 32] = bytes(b ^ 0xFF for b in data[mid : mid + 32])
     bad = tmp_path / "damaged.bin"
     bad.write_bytes(bytes(data))
     # When it is recovered
@@ -68,7 +83,8 @@ def test_recover_skips_a_damaged_chunk_of_a_flight_log_and_keeps_the_rest(tmp_pa
     # Then every message outside the damaged chunk's time span is back, and it is said
     with open(good, "rb") as fh:
         kept = {(c.topic, m.log_time, m.sequence) for _, c, m in make_reader(fh).iter_messages()}
-    outside = [m for m in logged
-               if not victim.message_start_time <= m[1] <= victim.message_end_time]
+    outside = [
+        m for m in logged if not victim.message_start_time <= m[1] <= victim.message_end_time
+    ]
     assert len(chunks) >= 6 and outside and all(m in kept for m in outside)
     assert len(kept) < len(logged) and "skipped 1 damaged record(s)" in said, said

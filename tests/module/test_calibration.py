@@ -37,8 +37,9 @@ class TestStatistic:
         assert ks_distances(x, bins)[0] < ks_distances(x)[0] - 0.03
         assert ks_per_profile(x).shape == (3, 2)
 
-    @pytest.mark.parametrize("bad", [np.zeros((2, 256)), np.ones((2, 2, 4)), np.ones((1, 3)),
-                                     np.full((2, 16), np.nan)])
+    @pytest.mark.parametrize(
+        "bad", [np.zeros((2, 256)), np.ones((2, 2, 4)), np.ones((1, 3)), np.full((2, 16), np.nan)]
+    )
     def test_bad_input(self, bad):
         with pytest.raises(InputError):
             ks_distances(bad)
@@ -66,8 +67,14 @@ def test_default_aisle_matches_the_paper():
 
 
 def _counts(difficulty, seed=3, frames=(0, 150, 300)):
-    sim = Simulator("aisle", seed=seed, difficulty=difficulty, label_mode="peak",
-                    label_multipath=True, label_snr_db=10.0)  # as docs/make_results.py
+    sim = Simulator(
+        "aisle",
+        seed=seed,
+        difficulty=difficulty,
+        label_mode="peak",
+        label_multipath=True,
+        label_snr_db=10.0,
+    )  # as docs/make_results.py
     scat = sim.scene.scatterers(0.0)
     labels = [len(sim.frame(q)[1].labels) for q in frames]
     paths = [len(sim.paths(q / 30.0)[0]) for q in frames]
@@ -76,7 +83,8 @@ def _counts(difficulty, seed=3, frames=(0, 150, 300)):
 
 def test_difficulty_is_monotone_and_nested():
     (s_lo, lab_lo, p_lo), (s_1, lab_1, p_1), (s_hi, lab_hi, p_hi) = (
-        _counts(d) for d in (0.5, 1.0, 2.0))
+        _counts(d) for d in (0.5, 1.0, 2.0)
+    )
     # more unlabelled scatterers, more paths (denser multipath), the same obstacles and labels
     assert (~s_lo.target).sum() < (~s_1.target).sum() < (~s_hi.target).sum()
     assert s_lo.target.sum() == s_1.target.sum() == s_hi.target.sum()
@@ -93,8 +101,9 @@ def test_difficulty_is_monotone_and_nested():
             shelf = scat.object_id == k
             assert shelf.sum() == 4 and np.all(np.abs(scat.position_m[shelf, 0] - x) <= 0.2)
             assert np.all(scat.target[shelf])
-        np.testing.assert_array_equal(s_lo.position_m[s_lo.object_id == k],
-                                      s_hi.position_m[s_hi.object_id == k])
+        np.testing.assert_array_equal(
+            s_lo.position_m[s_lo.object_id == k], s_hi.position_m[s_hi.object_id == k]
+        )
 
 
 def test_difficulty_leaves_the_flight_and_defaults():
@@ -129,10 +138,41 @@ def test_difficulty_in_the_source_and_the_cli(tmp_path):
     from avoid.cli import main
 
     out = tmp_path / "ds"
-    rc = main(["sim", "dataset", "--scene", "aisle", "--frames", "2", "--seed", "3", "--out",
-               str(out), "--difficulty", "0.5"])
+    rc = main(
+        [
+            "sim",
+            "dataset",
+            "--scene",
+            "aisle",
+            "--frames",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--difficulty",
+            "0.5",
+        ]
+    )
     assert rc == 0
     meta = json.loads((out / "meta.json").read_text())
     assert meta["scene_params"]["difficulty"] == 0.5
-    assert main(["sim", "dataset", "--scene", "people", "--frames", "2", "--seed", "3", "--out",
-                 str(tmp_path / "p"), "--difficulty", "2"]) == 2
+    assert (
+        main(
+            [
+                "sim",
+                "dataset",
+                "--scene",
+                "people",
+                "--frames",
+                "2",
+                "--seed",
+                "3",
+                "--out",
+                str(tmp_path / "p"),
+                "--difficulty",
+                "2",
+            ]
+        )
+        == 2
+    )

@@ -17,10 +17,14 @@ def test_fused_beats_the_paper_on_held_out_aisle():
     made = [sim.frame(q) for q in range(0, 300, 2)]
     profiles = np.array([f.profile for f, _ in made])
     labels = [t.labels for _, t in made]
-    by_bin = {d["spec"]: d["pd_at_pfa"]["0.005"] or 0.0
-              for d in evaluate(profiles, labels, SPECS, n_points=120)["detectors"]}
-    by_obstacle = {d["spec"]: d["pd_at_false_per_frame"]["1.0"] or 0.0 for d in evaluate(
-        profiles, labels, SPECS, n_points=120, level="obstacle")["detectors"]}
+    by_bin = {
+        d["spec"]: d["pd_at_pfa"]["0.005"] or 0.0
+        for d in evaluate(profiles, labels, SPECS, n_points=120)["detectors"]
+    }
+    by_obstacle = {
+        d["spec"]: d["pd_at_false_per_frame"]["1.0"] or 0.0
+        for d in evaluate(profiles, labels, SPECS, n_points=120, level="obstacle")["detectors"]
+    }
     # Then fused keeps a margin of 0.10 over the paper's detector at P_FA 0.5 % (measured
     # with the model refit on dense-aisle: 0.82 against 0.53 here; layouts move both by up
     # to ~0.2, so 0.10 is the claim, not the measurement)

@@ -22,9 +22,17 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
     source = make_source("sim:corridor-corner,seed=11,realtime=0,frames=150").open()
     plan = plan_of_scene("corridor-corner", 11, source.config)
     (tmp_path / "plan.toml").write_text(plan_to_toml(plan))
-    cfg = load_config(None, {}, [f"nlos.plan={tmp_path / 'plan.toml'}", "zenoh.enabled=false",
-                                 f'nlos.openings=["{OPENING[0]},{OPENING[1]}"]',
-                                 "nlos.opening_radius_m=2.0", f"log.dir={tmp_path / 'logs'}"])
+    cfg = load_config(
+        None,
+        {},
+        [
+            f"nlos.plan={tmp_path / 'plan.toml'}",
+            "zenoh.enabled=false",
+            f'nlos.openings=["{OPENING[0]},{OPENING[1]}"]',
+            "nlos.opening_radius_m=2.0",
+            f"log.dir={tmp_path / 'logs'}",
+        ],
+    )
     logger = make_logger(cfg)
     pipe = Pipeline(cfg, source=source, logger=logger)
     maps = []
@@ -43,9 +51,14 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
     assert confirmed, "no target was ever confirmed"
     assert all(6.0 <= t.x_m <= 8.0 and 1.0 <= t.y_m <= 10.0 for n in nlos for t in n.targets)
     # the opening's sector carries the opening's range when a confirmed target is near it
-    near = {n.seq for n in nlos if any(t.confirmed and math.hypot(t.x_m - OPENING[0],
-                                                                   t.y_m - OPENING[1]) <= 2.0
-                                      for t in n.targets)}
+    near = {
+        n.seq
+        for n in nlos
+        if any(
+            t.confirmed and math.hypot(t.x_m - OPENING[0], t.y_m - OPENING[1]) <= 2.0
+            for t in n.targets
+        )
+    }
     assert near
     sector = round(math.degrees(math.atan2(OPENING[1], OPENING[0])) / 5.0)
     opening_range = math.hypot(*OPENING)

@@ -69,10 +69,16 @@ def _mav():
 def _packets():
     m, mav = _mav()
     od = m.MAVLink_obstacle_distance_message(
-        time_usec=1, sensor_type=3, distances=[2000] * 72, increment=5, min_distance=20,
-        max_distance=1800).pack(mav)
-    hb = m.MAVLink_heartbeat_message(type=18, autopilot=8, base_mode=0, custom_mode=0,
-                                     system_status=4, mavlink_version=3).pack(mav)
+        time_usec=1,
+        sensor_type=3,
+        distances=[2000] * 72,
+        increment=5,
+        min_distance=20,
+        max_distance=1800,
+    ).pack(mav)
+    hb = m.MAVLink_heartbeat_message(
+        type=18, autopilot=8, base_mode=0, custom_mode=0, system_status=4, mavlink_version=3
+    ).pack(mav)
     stale = m.MAVLink_statustext_message(severity=4, text=STALE_TEXT[:50].encode()).pack(mav)
     fresh = m.MAVLink_statustext_message(severity=6, text=FRESH_TEXT[:50].encode()).pack(mav)
     return bytes(od), bytes(hb), bytes(stale), bytes(fresh)
@@ -100,10 +106,14 @@ def nearest_m(i):
 def write_flight(directory, *, rotate_s=3600.0, with_labels=True, with_frames=True):
     """The test flight; returns (paths, expected)."""
     clock = FakeClock()
-    lg = McapLogger(directory, clock=clock, rotate_s=rotate_s, fsync=False,
-                    metadata={"software_version": "9.9.9", "radar_id": RID,
-                              "radar_source": "test"},
-                    attachments=[("config.toml", "application/toml", b"[radar]\n")])
+    lg = McapLogger(
+        directory,
+        clock=clock,
+        rotate_s=rotate_s,
+        fsync=False,
+        metadata={"software_version": "9.9.9", "radar_id": RID, "radar_source": "test"},
+        attachments=[("config.toml", "application/toml", b"[radar]\n")],
+    )
     od, hb, stale, fresh = _packets()
     tx_seq = 0
     expected = {"od": 0, "hb": 0, "st": 0, "frame_t": [], "map_t": [], "last_t": 0}
@@ -119,21 +129,39 @@ def write_flight(directory, *, rotate_s=3600.0, with_labels=True, with_frames=Tr
         expected["frame_t"].append(t)
         frame = RadarFrame(RID, seq, t, t, _profile(i), CONFIG)
         put(topics.key("frame", RID), *wire.encode(frame), t, seq)
-        dets = tuple(Detection(LABEL_BIN + k, (LABEL_BIN + k) * CONFIG.range_resolution_m,
-                               0.0, 1.0, 1.0) for k in range(n_detections(i)))
-        put(topics.key("detections", RID), *wire.encode(Detections(RID, seq, t, t + 1, DETECTOR,
-                                                                   dets)), t + 1, seq)
+        dets = tuple(
+            Detection(LABEL_BIN + k, (LABEL_BIN + k) * CONFIG.range_resolution_m, 0.0, 1.0, 1.0)
+            for k in range(n_detections(i))
+        )
+        put(
+            topics.key("detections", RID),
+            *wire.encode(Detections(RID, seq, t, t + 1, DETECTOR, dets)),
+            t + 1,
+            seq,
+        )
         if with_labels:
-            put(topics.key("labels", RID),
-                *wire.encode(Labels(RID, seq, t, t, (LABEL_BIN,), "sim")), t + 2, seq)
-        put(topics.key("timing", RID),
-            *wire.encode(FrameTiming(RID, seq, t, t + 3, t, latency_ns(i))), t + 3, seq)
+            put(
+                topics.key("labels", RID),
+                *wire.encode(Labels(RID, seq, t, t, (LABEL_BIN,), "sim")),
+                t + 2,
+                seq,
+            )
+        put(
+            topics.key("timing", RID),
+            *wire.encode(FrameTiming(RID, seq, t, t + 3, t, latency_ns(i))),
+            t + 3,
+            seq,
+        )
         d = np.full(72, np.inf)
         d[36:] = np.nan
         d[2] = nearest_m(i)
         d[5] = 7.5
-        put(topics.key("obstacles"), *wire.encode(ObstacleMap(seq, t, t + 4, d, 0.3, 18.0)),
-            t + 4, seq)
+        put(
+            topics.key("obstacles"),
+            *wire.encode(ObstacleMap(seq, t, t + 4, d, 0.3, 18.0)),
+            t + 4,
+            seq,
+        )
         expected["map_t"].append(t + 4)
         sends = []
         if i == STALE_AT:
@@ -149,13 +177,21 @@ def write_flight(directory, *, rotate_s=3600.0, with_labels=True, with_frames=Tr
             expected[{"OBSTACLE_DISTANCE": "od", "HEARTBEAT": "hb", "STATUSTEXT": "st"}[name]] += 1
             if name == "STATUSTEXT":
                 expected["stale_t" if pkt == stale else "fresh_t"] = t + 5
-            put(topics.key("mavlink_tx"), *wire.encode(MavlinkTx(tx_seq, t, t, name, pkt)),
-                t + 5, tx_seq)
+            put(
+                topics.key("mavlink_tx"),
+                *wire.encode(MavlinkTx(tx_seq, t, t, name, pkt)),
+                t + 5,
+                tx_seq,
+            )
         if i in (10, 25, 50):
             status_t.append(t + 6)
     for seq, t in zip(STATUS_SEQS, status_t or [T0_NS, T0_NS + 1, T0_NS + 2]):
-        put(topics.key("status"),
-            *wire.encode(Status(seq, t, t, "runner", "info", f"status {seq}")), t, seq)
+        put(
+            topics.key("status"),
+            *wire.encode(Status(seq, t, t, "runner", "info", f"status {seq}")),
+            t,
+            seq,
+        )
     lg.close()
     return list(lg.paths), expected
 
@@ -199,7 +235,11 @@ def test_summary_matches_what_was_written(flight):
     assert r["bins"] == N_BINS
     # MCAP sequence gaps: the frame topics share the frame seq gap; status 1, 2, 5
     assert s["sequence_gaps"][topics.key("frame", RID)] == {
-        "messages": 60, "gaps": 1, "missing": 2, "backwards": 0}
+        "messages": 60,
+        "gaps": 1,
+        "missing": 2,
+        "backwards": 0,
+    }
     assert s["sequence_gaps"][topics.key("status")]["gaps"] == 1
     assert s["sequence_gaps"][topics.key("status")]["missing"] == 2
     assert s["sequence_gaps"][topics.key("mavlink_tx")]["gaps"] == 0
@@ -215,8 +255,11 @@ def test_summary_matches_what_was_written(flight):
     assert s["nearest_obstacle"]["min_m"] == pytest.approx(1.0)
     assert s["nearest_obstacle"]["t_s"] == pytest.approx(t_s(exp["map_t"][NEAREST_AT]))
     assert s["nearest_obstacle"]["maps"] == 60
-    assert s["mavlink_sent"] == {"OBSTACLE_DISTANCE": exp["od"], "HEARTBEAT": exp["hb"],
-                                 "STATUSTEXT": 2}
+    assert s["mavlink_sent"] == {
+        "OBSTACLE_DISTANCE": exp["od"],
+        "HEARTBEAT": exp["hb"],
+        "STATUSTEXT": 2,
+    }
     (period,) = s["stale"]["periods"]
     assert period["start_s"] == pytest.approx(t_s(exp["stale_t"]))
     assert period["end_s"] == pytest.approx(t_s(exp["fresh_t"]))
@@ -238,8 +281,16 @@ def test_summary_matches_what_was_written(flight):
 def test_summary_of_one_file_equals_rotated(flight, single):
     a = summarize(flight[0])
     b = summarize([single[0]])
-    for key in ("frames", "dropped_frames", "latency_ms", "nearest_obstacle", "mavlink_sent",
-                "detections_per_frame", "labels", "sequence_gaps"):
+    for key in (
+        "frames",
+        "dropped_frames",
+        "latency_ms",
+        "nearest_obstacle",
+        "mavlink_sent",
+        "detections_per_frame",
+        "labels",
+        "sequence_gaps",
+    ):
         assert a[key] == b[key], key
 
 
@@ -257,8 +308,9 @@ def test_review_cli_writes_plots_and_json(flight, tmp_path, capsys):
     paths, _ = flight
     out = tmp_path / "plots"
     js = tmp_path / "s.json"
-    rc = main(["review", *map(str, paths), "--out", str(out), "--json", str(js),
-               "--at", "0.2,1.0,1.9"])
+    rc = main(
+        ["review", *map(str, paths), "--out", str(out), "--json", str(js), "--at", "0.2,1.0,1.9"]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert cap.err == ""  # no progress line: stderr is not a terminal
@@ -294,8 +346,10 @@ def _records(path):
     """[(topic, schema name, log_time, publish_time, sequence, data)] in file order."""
     with open(path, "rb") as fh:
         r = make_reader(fh)
-        return [(c.topic, s.name if s else "", m.log_time, m.publish_time, m.sequence,
-                 bytes(m.data)) for s, c, m in r.iter_messages(log_time_order=False)]
+        return [
+            (c.topic, s.name if s else "", m.log_time, m.publish_time, m.sequence, bytes(m.data))
+            for s, c, m in r.iter_messages(log_time_order=False)
+        ]
 
 
 def test_label_npy_round_trip_copies_everything_else(single, tmp_path, capsys):
@@ -323,7 +377,11 @@ def test_label_npy_round_trip_copies_everything_else(single, tmp_path, capsys):
             frame = wire.decode("RadarFrame", r[5])
             labels = wire.decode("Labels", nxt[5])
             assert (labels.seq, labels.t_sample_ns, labels.radar_id, labels.source) == (
-                frame.seq, frame.t_sample_ns, RID, "reviewer")
+                frame.seq,
+                frame.t_sample_ns,
+                RID,
+                "reviewer",
+            )
             assert (nxt[2], nxt[4]) == (r[2], r[4])
             got.append(labels.bins)
     assert [tuple(g) for g in got] == [tuple(int(b) for b in g) for g in given]
@@ -342,8 +400,7 @@ def test_label_json_labels_the_named_frames(single, tmp_path, capsys):
     assert main(["review", str(path), "--label", str(lab), "--out", str(out)]) == 0
     assert "3 of 60 frames labelled" in capsys.readouterr().out
     with open_log(out) as lg:
-        got = {m.decode().seq: m.decode().bins
-               for m in lg.messages([topics.key("labels", RID)])}
+        got = {m.decode().seq: m.decode().bins for m in lg.messages([topics.key("labels", RID)])}
     assert got == {3: (5, 6), 40: (), 61: (63,)}
 
 
@@ -379,8 +436,11 @@ def _bad_inputs(tmp_path, single):
     trunc.write_bytes(path.read_bytes()[:5000])
     (noframes,), _ = write_flight(tmp_path / "noframes", with_frames=False)
     npy_short = tmp_path / "short.npy"
-    np.save(npy_short, np.array([np.array([1])] * 3 + [np.array([], np.int64)], dtype=object),
-            allow_pickle=True)
+    np.save(
+        npy_short,
+        np.array([np.array([1])] * 3 + [np.array([], np.int64)], dtype=object),
+        allow_pickle=True,
+    )
     npy_range = tmp_path / "range.npy"
     arr = np.empty(len(SEQS), dtype=object)
     for i in range(len(SEQS)):
@@ -402,10 +462,14 @@ def _bad_inputs(tmp_path, single):
         "missing file": (["review", str(tmp_path / "nope.mcap")], "no such file"),
         "recover without --out": (["review", "--recover", str(trunc)], "--out"),
         "label without --out": (["review", p, "--label", str(npy_short)], "--out"),
-        "label count mismatch": (["review", p, "--label", str(npy_short), "--out", out],
-                                 "4 label arrays for the 60 frames"),
-        "label bin out of range": (["review", p, "--label", str(npy_range), "--out", out],
-                                   f"outside 0..{N_BINS - 1}"),
+        "label count mismatch": (
+            ["review", p, "--label", str(npy_short), "--out", out],
+            "4 label arrays for the 60 frames",
+        ),
+        "label bin out of range": (
+            ["review", p, "--label", str(npy_range), "--out", out],
+            f"outside 0..{N_BINS - 1}",
+        ),
         "label bad json": (["review", p, "--label", str(bad_json), "--out", out], "bad JSON"),
     }
 
@@ -436,9 +500,22 @@ def test_parse_at():
 @pytest.mark.slow
 def test_review_of_a_real_avoid_run(tmp_path):
     logs = tmp_path / "logs"
-    cmd = [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,realtime=0,frames=45",
-           "--duration", "20", "--set", f"log.dir={logs}", "--set", "zenoh.enabled=false",
-           "--mavlink", "udpout:127.0.0.1:14598"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "avoid.cli",
+        "run",
+        "--source",
+        "sim:aisle,realtime=0,frames=45",
+        "--duration",
+        "20",
+        "--set",
+        f"log.dir={logs}",
+        "--set",
+        "zenoh.enabled=false",
+        "--mavlink",
+        "udpout:127.0.0.1:14598",
+    ]
     root = Path(__file__).resolve().parents[2]
     run = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr[-2000:]

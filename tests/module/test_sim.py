@@ -39,12 +39,14 @@ def test_lone_scatterer_lands_at_its_bin(range_m):
 @pytest.mark.parametrize("n_samples", [8, 64, 256, 512])
 def test_hann_response_closed_form_equals_the_windowed_dft_sum(n_samples):
     # Given tone offsets over a bin (its centre and both edges included)
-    offset = np.concatenate([[0.0, 0.5, -0.5, 1e-13],
-                             np.random.default_rng(3).uniform(-0.5, 0.5, 200)])
+    offset = np.concatenate(
+        [[0.0, 0.5, -0.5, 1e-13], np.random.default_rng(3).uniform(-0.5, 0.5, 200)]
+    )
     # When the closed form and the direct sum over the window's samples are compared
     n = np.arange(n_samples)
-    direct = np.abs(np.exp(-2j * np.pi * offset[:, None] * n[None, :] / n_samples)
-                    @ hann(n_samples))
+    direct = np.abs(
+        np.exp(-2j * np.pi * offset[:, None] * n[None, :] / n_samples) @ hann(n_samples)
+    )
     # Then they agree to float64 rounding (a few ulp of an L-term sum)
     np.testing.assert_allclose(hann_response(offset, n_samples), direct, rtol=1e-12)
 
@@ -64,8 +66,9 @@ def test_phase_across_virtual_elements(n_tx, theta):
     sim_snr_db = 60.0  # 1 m^2 at 4 m: 60 - 24 dB = 36 dB per element -> ~1 deg phase noise
     rng = np.random.default_rng(1)
     r = 4.0
-    cube = range_cube(cfg, Paths.direct([r], theta, 1 / r**2), noise_std_for_snr(cfg, sim_snr_db),
-                      rng)
+    cube = range_cube(
+        cfg, Paths.direct([r], theta, 1 / r**2), noise_std_for_snr(cfg, sim_snr_db), rng
+    )
     _, bins = frame_outputs(cube)
     k = round(r / DR)
     v = np.arange(cfg.n_virtual)
@@ -84,8 +87,9 @@ def test_noise_floor_matches_snr():
     assert np.abs(ref) == pytest.approx(hann(CFG.n_samples).sum(), rel=1e-4)
     measured = 10 * np.log10(np.abs(ref) ** 2 / noise_power)
     assert measured == pytest.approx(snr_db, abs=0.05)
-    k, snr = expected_profile_snr_db(CFG, Paths.direct([40 * DR], 0.0, 1.0),
-                                     noise_std_for_snr(CFG, snr_db))
+    k, snr = expected_profile_snr_db(
+        CFG, Paths.direct([40 * DR], 0.0, 1.0), noise_std_for_snr(CFG, snr_db)
+    )
     assert k[0] == 40 and snr[0] == pytest.approx(snr_db, abs=1e-6)
 
 
@@ -152,8 +156,13 @@ def test_aisle_label_count_is_dense():
     truths = [t for _, t in sim.frames(6)]
     # the shelves and benches (the first 22 scatterers): as before the clutter calibration,
     # whose label threshold follows the noise level (docs/CALIBRATION.md)
-    good = [t.path_target & (t.path_snr_db >= sim.label_snr_db) & (t.path_n_reflections == 0)
-            & (t.path_scatterer < 22) for t in truths]
+    good = [
+        t.path_target
+        & (t.path_snr_db >= sim.label_snr_db)
+        & (t.path_n_reflections == 0)
+        & (t.path_scatterer < 22)
+        for t in truths
+    ]
     counts = [len(np.unique(t.path_bin[g])) for t, g in zip(truths, good)]
     assert 8 <= np.mean(counts) <= 20
     # all obstacles, with the furniture in the far part of the hall

@@ -39,8 +39,15 @@ def test_peak_mode_keeps_the_noise_of_echo_mode():
 def test_peak_below_label_snr_is_not_labelled():
     # 1 m^2 at 60 bins (4.4 m): 70 - 40 log10(4.4) = 44 dB; at snr_db = 40 it is 14 dB
     sc = scene([60 * DR], [1.0])
-    assert Simulator(sc, seed=1, snr_db=40.0, label_snr_db=10.0, label_mode="peak").frame(0)[1].labels.tolist() == [60]
-    assert Simulator(sc, seed=1, snr_db=40.0, label_snr_db=20.0, label_mode="peak").frame(0)[1].labels.size == 0
+    assert Simulator(sc, seed=1, snr_db=40.0, label_snr_db=10.0, label_mode="peak").frame(0)[
+        1
+    ].labels.tolist() == [60]
+    assert (
+        Simulator(sc, seed=1, snr_db=40.0, label_snr_db=20.0, label_mode="peak")
+        .frame(0)[1]
+        .labels.size
+        == 0
+    )
 
 
 def test_unknown_label_mode():

@@ -20,8 +20,11 @@ from radar_driver.source import (
 class TestSpecs:
     def test_parse(self):
         s = parse_source_spec("ti-uart:/dev/ttyUSB0,/dev/ttyUSB1,baud=921600")
-        assert (s.kind, s.args, s.options) == ("ti-uart", ["/dev/ttyUSB0", "/dev/ttyUSB1"],
-                                               {"baud": "921600"})
+        assert (s.kind, s.args, s.options) == (
+            "ti-uart",
+            ["/dev/ttyUSB0", "/dev/ttyUSB1"],
+            {"baud": "921600"},
+        )
         assert parse_source_spec("dca1000").args == []
 
     @pytest.mark.parametrize("bad, match", [("", "non-empty"), ("usb:x", "unknown source 'usb'")])
@@ -73,8 +76,14 @@ class TestSimSource:
             frames = list(src)
         assert len(frames) == 3 and frames[0].config.n_rx == 4
 
-    @pytest.mark.parametrize("spec, match", [("sim", "one scene"), ("sim:warehouse", "unknown scene"),
-                                             ("sim:aisle,speed=1", "unknown option")])
+    @pytest.mark.parametrize(
+        "spec, match",
+        [
+            ("sim", "one scene"),
+            ("sim:warehouse", "unknown scene"),
+            ("sim:aisle,speed=1", "unknown option"),
+        ],
+    )
     def test_bad_sim_specs(self, spec, match):
         with pytest.raises(SourceError, match=match):
             make_source(spec).open()
@@ -93,8 +102,14 @@ class TestProbe:
         assert set(f0) == {"seq", "t_sample_ns", "profile", "bins_re", "bins_im"}
         assert len(f0["profile"]) == 256 and np.array(f0["bins_re"]).shape == (8, 256)
 
-    @pytest.mark.parametrize("argv", [["probe", "nope:x"], ["probe", "sim:aisle", "--frames", "0"],
-                                      ["probe", "sim:aisle,seed=x"]])
+    @pytest.mark.parametrize(
+        "argv",
+        [
+            ["probe", "nope:x"],
+            ["probe", "sim:aisle", "--frames", "0"],
+            ["probe", "sim:aisle,seed=x"],
+        ],
+    )
     def test_bad_input_exits_2(self, argv, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -135,8 +150,9 @@ def test_a_simulated_radar_that_fails_stays_open_and_sends_nothing():
     from tests.faults.flight import SimulatedTime
 
     clock = SimulatedTime()
-    src = make_source("sim:aisle,seed=1,fail_after_s=0.5", clock=clock.now_ns,
-                      sleep=clock.sleep).open()
+    src = make_source(
+        "sim:aisle,seed=1,fail_after_s=0.5", clock=clock.now_ns, sleep=clock.sleep
+    ).open()
     try:
         frames = [src.read_frame(0.1) for _ in range(40)]
         st = src.status

@@ -56,8 +56,9 @@ def test_fused_params_reproduce_the_fit_they_record():
     assert PARAMS["window"] == ff.WINDOW
     assert f"{len(seeds)} layouts" in PARAMS_DOC.replace("\n", " ")
     peaks_recorded = int(re.search(r"(\d+) peaks", PARAMS_DOC).group(1))
-    objective_recorded = float(re.search(r"([0-9.]+) after the direct search",
-                                         PARAMS_DOC.replace("\n", " ")).group(1))
+    objective_recorded = float(
+        re.search(r"([0-9.]+) after the direct search", PARAMS_DOC.replace("\n", " ")).group(1)
+    )
     sets = []
     for part in np.array_split(np.array(seeds), ff.N_SETS):
         p, lab = ff.simulate(part.tolist())
@@ -75,8 +76,9 @@ def test_fit_fused_writes_a_module_of_the_shipped_format(tmp_path, monkeypatch):
     numbers in the header: those the test above checks)."""
     ff = _tool("fit_fused")
     out = tmp_path / "fused_params.py"
-    monkeypatch.setattr(sys, "argv", ["fit_fused.py", "--layouts", "2", "--iterations", "1",
-                                      "--out", str(out)])
+    monkeypatch.setattr(
+        sys, "argv", ["fit_fused.py", "--layouts", "2", "--iterations", "1", "--out", str(out)]
+    )
     assert ff.main() == 0
     spec = importlib.util.spec_from_file_location("written_fused_params", out)
     written = importlib.util.module_from_spec(spec)
@@ -89,8 +91,9 @@ def test_fit_fused_writes_a_module_of_the_shipped_format(tmp_path, monkeypatch):
     header = written.__doc__.splitlines()[:3]
     shipped = PARAMS_DOC.splitlines()[:3]
     assert header[0] == shipped[0]
-    assert header[2].split("``")[1].replace("--layouts 2 --iterations 1", "") == \
-        shipped[2].split("``")[1].replace("--layouts 40 --iterations 60", "")
+    assert header[2].split("``")[1].replace("--layouts 2 --iterations 1", "") == shipped[2].split(
+        "``"
+    )[1].replace("--layouts 40 --iterations 60", "")
 
 
 # --------------------------------------------------------------------------- aisle
@@ -141,8 +144,9 @@ def test_dense_aisle_defaults_are_in_the_validation_search():
         assert key in shipped, key
         assert shipped[key] in [list(v) if isinstance(v, tuple) else v for v in values], key
     report = json.loads((ROOT / "docs" / "results" / "validation.json").read_text())
-    assert {k: v for k, v in report["scene_params"].items() if k != "seed"} == \
-        {k: v for k, v in shipped.items() if k != "seed"}
+    assert {k: v for k, v in report["scene_params"].items() if k != "seed"} == {
+        k: v for k, v in shipped.items() if k != "seed"
+    }
     seeds = vs.CAL_SEEDS[:1]
     per_seed, _ = vs.simulate({}, seeds, 5, vs.TEST_FRAME_PERIOD_S)
     loss, labeller, pd, _counts = vs.best_labeller(per_seed, seeds)

@@ -49,8 +49,10 @@ def held_out():
             profiles.append(frame.profile)
             labels.append(truth.labels)
     profiles = np.stack(profiles)
-    pd = {spec: pd_at_pfa(roc_curve(score(profiles, spec), labels), (0.005,))["0.005"]
-          for spec in TARGETS}
+    pd = {
+        spec: pd_at_pfa(roc_curve(score(profiles, spec), labels), (0.005,))["0.005"]
+        for spec in TARGETS
+    }
     return profiles, labels, pd
 
 
@@ -82,8 +84,13 @@ def test_observed_labels_ignore_what_made_a_peak():
     # the labels come from the measured profile alone: same profile, same labels
     sim = Simulator("dense-aisle", seed=820, frame_period_s=FRAME_PERIOD_S)
     frame, truth = sim.frame(3)
-    again = observed_peaks(frame.profile, sim.label_prominence_db, sim.label_level_db,
-                           sim.label_jitter_db, labeller_rng(820, 3))
+    again = observed_peaks(
+        frame.profile,
+        sim.label_prominence_db,
+        sim.label_level_db,
+        sim.label_jitter_db,
+        labeller_rng(820, 3),
+    )
     assert truth.labels.tolist() == again.tolist()
 
 

@@ -46,9 +46,16 @@ SERIAL0, SERIAL1, SERIAL2 = 5760, 5762, 5763  # TCP ports of instance 0
 # EKF_STATUS_REPORT flags ArduPilot's autotest waits for before an absolute-position flight:
 # attitude, horizontal and vertical velocity, relative and absolute horizontal position,
 # absolute vertical position, predicted relative and absolute horizontal position
-EKF_POSITION = (MAV.EKF_ATTITUDE | MAV.EKF_VELOCITY_HORIZ | MAV.EKF_VELOCITY_VERT
-                | MAV.EKF_POS_HORIZ_REL | MAV.EKF_POS_HORIZ_ABS | MAV.EKF_POS_VERT_ABS
-                | MAV.EKF_PRED_POS_HORIZ_REL | MAV.EKF_PRED_POS_HORIZ_ABS)
+EKF_POSITION = (
+    MAV.EKF_ATTITUDE
+    | MAV.EKF_VELOCITY_HORIZ
+    | MAV.EKF_VELOCITY_VERT
+    | MAV.EKF_POS_HORIZ_REL
+    | MAV.EKF_POS_HORIZ_ABS
+    | MAV.EKF_POS_VERT_ABS
+    | MAV.EKF_PRED_POS_HORIZ_REL
+    | MAV.EKF_PRED_POS_HORIZ_ABS
+)
 
 #: MAVLink proximity on SERIAL1 and simple avoidance: what every test of this tier sets (the
 #: service asks for the vehicle state it needs itself, MAV_CMD_SET_MESSAGE_INTERVAL).
@@ -151,7 +158,8 @@ class Sitl:
         if msg.get_type() == "STATUSTEXT":
             self.statustexts.append(
                 f"t={time.monotonic() - self.started:.1f}s {msg.get_srcSystem()}/"
-                f"{msg.get_srcComponent()} sev {msg.severity}: {msg.text}")
+                f"{msg.get_srcComponent()} sev {msg.severity}: {msg.text}"
+            )
 
     def texts(self, last: int = 15) -> str:
         """The last STATUSTEXTs, one a line, for failure messages."""
@@ -177,8 +185,7 @@ class Sitl:
             if self.process.poll() is not None:
                 self.fail(f"SITL instance {self.instance} exited before SERIAL0 listened")
             try:
-                self.gcs = mavutil.mavlink_connection(self.gcs_url, source_system=255,
-                                                      retries=0)
+                self.gcs = mavutil.mavlink_connection(self.gcs_url, source_system=255, retries=0)
                 break
             except OSError:
                 if time.monotonic() >= deadline:
@@ -194,8 +201,12 @@ class Sitl:
         """Ask for a message at a rate on the ground-station link."""
         fly.request_message(self.gcs, msg_id, rate_hz)
 
-    def wait_ready(self, timeout_s: float = 120.0, position: bool = True,
-                   warmup_speedup: float = WARMUP_SPEEDUP) -> float:
+    def wait_ready(
+        self,
+        timeout_s: float = 120.0,
+        position: bool = True,
+        warmup_speedup: float = WARMUP_SPEEDUP,
+    ) -> float:
         """Wait until ArduPilot's pre-arm checks pass (SYS_STATUS) and, with ``position``, its
         EKF has an absolute horizontal position (EKF_STATUS_REPORT, not in constant-position
         mode), which GUIDED take-off needs and the pre-arm bit of a non-GPS mode does not
@@ -220,8 +231,9 @@ class Sitl:
                 self.request(1, 2.0)  # SYS_STATUS
                 self.request(193, 2.0)  # EKF_STATUS_REPORT
                 asked = time.monotonic()
-            msg = self.gcs.recv_match(type=["SYS_STATUS", "EKF_STATUS_REPORT"], blocking=True,
-                                      timeout=0.5)
+            msg = self.gcs.recv_match(
+                type=["SYS_STATUS", "EKF_STATUS_REPORT"], blocking=True, timeout=0.5
+            )
             if msg is None or msg.get_srcComponent() != 1:
                 pass
             elif msg.get_type() == "SYS_STATUS":
@@ -235,9 +247,11 @@ class Sitl:
                 return time.monotonic() - self.started
             if self.process.poll() is not None:
                 break
-        self.fail(f"ArduPilot not ready within {timeout_s:.0f} s (pre-arm checks "
-                  f"{'pass' if prearm else 'fail'}, EKF {'position' if position else 'attitude'}"
-                  f" {'yes' if ekf else 'no'})")
+        self.fail(
+            f"ArduPilot not ready within {timeout_s:.0f} s (pre-arm checks "
+            f"{'pass' if prearm else 'fail'}, EKF {'position' if position else 'attitude'}"
+            f" {'yes' if ekf else 'no'})"
+        )
 
     def stop(self) -> None:
         if self.gcs is not None:
@@ -257,8 +271,9 @@ def stop_process(proc: subprocess.Popen, grace_s: float = 15.0) -> None:
 
 
 @contextlib.contextmanager
-def arducopter(tmp_path: Path, params: str, *, ready: bool = True, timeout_s: float = 120.0,
-               model: str = "+"):
+def arducopter(
+    tmp_path: Path, params: str, *, ready: bool = True, timeout_s: float = 120.0, model: str = "+"
+):
     """An ArduCopter SITL with ``params`` (a parameter file's text) after ``copter.parm``.
 
     Yields a `Sitl` once the autopilot's HEARTBEAT has arrived on the ground-station link and,
@@ -275,9 +290,24 @@ def arducopter(tmp_path: Path, params: str, *, ready: bool = True, timeout_s: fl
     (workdir / "extra.parm").write_text(params)
     with open(workdir / "sitl.out", "wb") as out:
         proc = subprocess.Popen(
-            [sitl_binary(), "--model", model, "--speedup", "1", "-I", str(instance),
-             "--serial0", "tcp:0", "--defaults", f"{copter_defaults()},{workdir / 'extra.parm'}"],
-            cwd=workdir, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            [
+                sitl_binary(),
+                "--model",
+                model,
+                "--speedup",
+                "1",
+                "-I",
+                str(instance),
+                "--serial0",
+                "tcp:0",
+                "--defaults",
+                f"{copter_defaults()},{workdir / 'extra.parm'}",
+            ],
+            cwd=workdir,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
     sitl = Sitl(instance, workdir, proc)
     try:
         sitl._connect(time.monotonic() + 60.0)
@@ -299,16 +329,30 @@ def avoid_service(sitl: Sitl, tmp_path: Path, source: str, *sets: str):
     """``avoid run`` from ``source`` into SITL's SERIAL1 as a subprocess (its MAVLink system id
     following the autopilot's, no Zenoh endpoint unless ``sets`` gives one, logs under
     ``tmp_path``); stderr goes to ``service.err`` (`service_tail`). SIGTERM at exit."""
-    args = [sys.executable, "-m", "avoid.cli", "run", "--source", source,
-            "--mavlink", sitl.serial1_url, "--set", "mavlink.system_id=0",
-            "--set", "zenoh.listen=", "--set", f"log.dir={tmp_path / 'avoid-logs'}"]
+    args = [
+        sys.executable,
+        "-m",
+        "avoid.cli",
+        "run",
+        "--source",
+        source,
+        "--mavlink",
+        sitl.serial1_url,
+        "--set",
+        "mavlink.system_id=0",
+        "--set",
+        "zenoh.listen=",
+        "--set",
+        f"log.dir={tmp_path / 'avoid-logs'}",
+    ]
     for item in sets:
         args += ["--set", item]
     env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
     tmp_path.mkdir(parents=True, exist_ok=True)
     with open(tmp_path / "service.err", "wb") as err:
-        proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=err,
-                                stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            args, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL
+        )
     proc.stderr_path = tmp_path / "service.err"
     sitl.notes.append(lambda: service_tail(proc))
     try:

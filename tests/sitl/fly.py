@@ -78,12 +78,14 @@ class Track:
         t_max = max(self.samples, key=lambda s: s[1])[0]
         last = self.samples[-1]
         fast = next((s[0] for s in self.samples if math.hypot(s[4], s[5]) >= 1.0), None)
-        return (f"largest north {self.north_max:.2f} m at t={t_max:.1f} s, top speed "
-                f"{self.speed_max:.2f} m/s"
-                + (f" (1 m/s from t={fast:.1f} s)" if fast is not None else "")
-                + f", {len(self.samples)} samples over {last[0]:.1f} s, "
-                f"last n={last[1]:.2f} e={last[2]:.2f} m"
-                + (f" (ended: {self.ended})" if self.ended else ""))
+        return (
+            f"largest north {self.north_max:.2f} m at t={t_max:.1f} s, top speed "
+            f"{self.speed_max:.2f} m/s"
+            + (f" (1 m/s from t={fast:.1f} s)" if fast is not None else "")
+            + f", {len(self.samples)} samples over {last[0]:.1f} s, "
+            f"last n={last[1]:.2f} e={last[2]:.2f} m"
+            + (f" (ended: {self.ended})" if self.ended else "")
+        )
 
 
 def _from_autopilot(conn, msg) -> bool:
@@ -101,8 +103,7 @@ def wait_for(conn, types, predicate, timeout_s: float, what: str):
     raise FlightError(f"{what}: not within {timeout_s:.0f} s")
 
 
-def ask_until(conn, send, types, predicate, timeout_s: float, what: str,
-              every_s: float = 1.0):
+def ask_until(conn, send, types, predicate, timeout_s: float, what: str, every_s: float = 1.0):
     """Call ``send()`` again every ``every_s`` until an autopilot message of ``types``
     satisfies ``predicate``; FlightError naming ``what`` after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
@@ -140,10 +141,20 @@ def command(conn, cmd: int, *params: float) -> None:
 
 def set_param(conn, name: str, value: float, timeout_s: float = 5.0) -> None:
     """PARAM_SET until the autopilot's PARAM_VALUE echoes the value."""
-    ask_until(conn, lambda: conn.mav.param_set_send(
-        conn.target_system, conn.target_component, name.encode(), value,
-        MAV.MAV_PARAM_TYPE_REAL32), "PARAM_VALUE", lambda m: m.param_id == name
-        and math.isclose(m.param_value, value, abs_tol=1e-4), timeout_s, f"{name} = {value}")
+    ask_until(
+        conn,
+        lambda: conn.mav.param_set_send(
+            conn.target_system,
+            conn.target_component,
+            name.encode(),
+            value,
+            MAV.MAV_PARAM_TYPE_REAL32,
+        ),
+        "PARAM_VALUE",
+        lambda m: m.param_id == name and math.isclose(m.param_value, value, abs_tol=1e-4),
+        timeout_s,
+        f"{name} = {value}",
+    )
 
 
 def request_message(conn, msg_id: int, rate_hz: float) -> None:
@@ -162,9 +173,14 @@ def set_mode(conn, name: str, timeout_s: float = 30.0) -> None:
     """Switch to flight mode ``name`` (GUIDED, LOITER, LAND, ...), asking again every second
     until the HEARTBEAT shows it (a GPS mode is refused until the EKF has a position)."""
     mode = conn.mode_mapping()[name]
-    ask_until(conn, lambda: command(conn, MAV.MAV_CMD_DO_SET_MODE,
-                                    MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode),
-              "HEARTBEAT", lambda m: m.custom_mode == mode, timeout_s, f"mode {name}")
+    ask_until(
+        conn,
+        lambda: command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode),
+        "HEARTBEAT",
+        lambda m: m.custom_mode == mode,
+        timeout_s,
+        f"mode {name}",
+    )
 
 
 def _armed(msg) -> bool:
@@ -174,8 +190,15 @@ def _armed(msg) -> bool:
 def arm(conn, timeout_s: float = 60.0) -> None:
     """Arm, asking again every 2 s until the HEARTBEAT says armed (pre-arm checks can still be
     settling)."""
-    ask_until(conn, lambda: command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), "HEARTBEAT",
-              _armed, timeout_s, "arm", every_s=2.0)
+    ask_until(
+        conn,
+        lambda: command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+        "HEARTBEAT",
+        _armed,
+        timeout_s,
+        "arm",
+        every_s=2.0,
+    )
 
 
 def disarm(conn, force: bool = False) -> None:
@@ -186,14 +209,24 @@ def takeoff(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 30.0) -> fl
     """MAV_CMD_NAV_TAKEOFF (in GUIDED, armed); wait until within 0.1 m of ``altitude_m`` and
     no longer climbing; returns the height reached."""
     command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, altitude_m)
-    msg = wait_for(conn, "LOCAL_POSITION_NED",
-                   lambda m: -m.z >= altitude_m - 0.1 and abs(m.vz) < 0.1, timeout_s,
-                   f"take-off to {altitude_m} m")
+    msg = wait_for(
+        conn,
+        "LOCAL_POSITION_NED",
+        lambda m: -m.z >= altitude_m - 0.1 and abs(m.vz) < 0.1,
+        timeout_s,
+        f"take-off to {altitude_m} m",
+    )
     return -msg.z
 
 
-def _fly(conn, seconds: float, rate_hz: float, send, stall_s: float | None = None,
-         past_m: float | None = None) -> Track:
+def _fly(
+    conn,
+    seconds: float,
+    rate_hz: float,
+    send,
+    stall_s: float | None = None,
+    past_m: float | None = None,
+) -> Track:
     """Call ``send()`` at ``rate_hz`` for ``seconds`` while recording LOCAL_POSITION_NED; end
     early once the copter has got no closer north for ``stall_s`` (`Track.stalled`) or is more
     than ``past_m`` north: the outcome of the leg is known then."""
@@ -205,8 +238,9 @@ def _fly(conn, seconds: float, rate_hz: float, send, stall_s: float | None = Non
         if now >= next_send:
             send()
             next_send += period
-        msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True,
-                              timeout=max(0.0, next_send - time.monotonic()))
+        msg = conn.recv_match(
+            type="LOCAL_POSITION_NED", blocking=True, timeout=max(0.0, next_send - time.monotonic())
+        )
         if msg is None or not _from_autopilot(conn, msg):
             continue
         t = time.monotonic() - t0
@@ -220,8 +254,15 @@ def _fly(conn, seconds: float, rate_hz: float, send, stall_s: float | None = Non
     return track
 
 
-def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
-                 rate_hz: float = 10.0, yaw_deg: float | None = 0.0, **until) -> Track:
+def fly_velocity(
+    conn,
+    north_m_s: float,
+    east_m_s: float,
+    seconds: float,
+    rate_hz: float = 10.0,
+    yaw_deg: float | None = 0.0,
+    **until,
+) -> Track:
     """GUIDED: SET_POSITION_TARGET_LOCAL_NED velocity setpoints re-sent at ``rate_hz`` for
     ``seconds`` (``until``: `_fly`'s ``stall_s``, ``past_m``), with the heading held at
     ``yaw_deg`` (None: yaw left to ArduPilot).
@@ -237,14 +278,28 @@ def fly_velocity(conn, north_m_s: float, east_m_s: float, seconds: float,
 
     def send():
         conn.mav.set_position_target_local_ned_send(
-            0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
-            mask, 0, 0, 0, north_m_s, east_m_s, 0, 0, 0, 0, yaw_rad, 0)
+            0,
+            conn.target_system,
+            conn.target_component,
+            MAV.MAV_FRAME_LOCAL_NED,
+            mask,
+            0,
+            0,
+            0,
+            north_m_s,
+            east_m_s,
+            0,
+            0,
+            0,
+            0,
+            yaw_rad,
+            0,
+        )
 
     return _fly(conn, seconds, rate_hz, send, **until)
 
 
-def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0, **until
-              ) -> Track:
+def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0, **until) -> Track:
     """GUIDED velocity north at ``speed_m_s``, heading north, for ``seconds`` (``until``: end
     early, `_fly`); then a zero velocity target."""
     track = fly_velocity(conn, speed_m_s, 0.0, seconds, rate_hz=rate_hz, **until)
@@ -252,27 +307,54 @@ def fly_north(conn, speed_m_s: float, seconds: float, rate_hz: float = 10.0, **u
     return track
 
 
-def goto(conn, north_m: float, east_m: float, altitude_m: float = ALTITUDE_M,
-         timeout_s: float = 30.0, yaw_deg: float = 0.0) -> None:
+def goto(
+    conn,
+    north_m: float,
+    east_m: float,
+    altitude_m: float = ALTITUDE_M,
+    timeout_s: float = 30.0,
+    yaw_deg: float = 0.0,
+) -> None:
     """GUIDED position target (local NED, fixed yaw); wait until within 0.3 m and slow."""
     conn.mav.set_position_target_local_ned_send(
-        0, conn.target_system, conn.target_component, MAV.MAV_FRAME_LOCAL_NED,
-        POSITION_AND_YAW, north_m, east_m, -altitude_m, 0, 0, 0, 0, 0, 0,
-        math.radians(yaw_deg), 0)
-    wait_for(conn, "LOCAL_POSITION_NED",
-             lambda m: math.hypot(m.x - north_m, m.y - east_m) < 0.3
-             and math.hypot(m.vx, m.vy) < 0.2, timeout_s, f"go to n={north_m} e={east_m}")
+        0,
+        conn.target_system,
+        conn.target_component,
+        MAV.MAV_FRAME_LOCAL_NED,
+        POSITION_AND_YAW,
+        north_m,
+        east_m,
+        -altitude_m,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        math.radians(yaw_deg),
+        0,
+    )
+    wait_for(
+        conn,
+        "LOCAL_POSITION_NED",
+        lambda m: math.hypot(m.x - north_m, m.y - east_m) < 0.3 and math.hypot(m.vx, m.vy) < 0.2,
+        timeout_s,
+        f"go to n={north_m} e={east_m}",
+    )
 
 
-def rc_override(conn, pitch: int = 1500, throttle: int = 1500, roll: int = 1500,
-                yaw: int = 1500) -> None:
+def rc_override(
+    conn, pitch: int = 1500, throttle: int = 1500, roll: int = 1500, yaw: int = 1500
+) -> None:
     """RC_CHANNELS_OVERRIDE of channels 1-4 (roll, pitch, throttle, yaw; 0 releases them)."""
-    conn.mav.rc_channels_override_send(conn.target_system, conn.target_component,
-                                       roll, pitch, throttle, yaw, 0, 0, 0, 0)
+    conn.mav.rc_channels_override_send(
+        conn.target_system, conn.target_component, roll, pitch, throttle, yaw, 0, 0, 0, 0
+    )
 
 
-def push_north(conn, seconds: float, pitch_pwm: int = 1300, rate_hz: float = 10.0, **until
-               ) -> Track:
+def push_north(
+    conn, seconds: float, pitch_pwm: int = 1300, rate_hz: float = 10.0, **until
+) -> Track:
     """LOITER: switch to it (sticks centred, so it holds height) and push the pitch stick
     forward (channel 2 low = forward) for ``seconds`` (``until``: end early, `_fly`); then
     centre the sticks."""
@@ -296,8 +378,7 @@ def land(conn, timeout_s: float = 60.0) -> bool:
         return False
 
 
-def arm_and_take_off(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 90.0
-                     ) -> float:
+def arm_and_take_off(conn, altitude_m: float = ALTITUDE_M, timeout_s: float = 90.0) -> float:
     """Streams, GUIDED, arm and take off; returns the height reached."""
     request_streams(conn)
     set_mode(conn, "GUIDED", timeout_s)
@@ -316,7 +397,8 @@ def main() -> int:
     args = ap.parse_args()
     conn = connect(args.url)
     conn.message_hooks.append(
-        lambda _c, m: m.get_type() == "STATUSTEXT" and print(f"STATUSTEXT: {m.text}"))
+        lambda _c, m: m.get_type() == "STATUSTEXT" and print(f"STATUSTEXT: {m.text}")
+    )
     arm_and_take_off(conn, args.altitude_m)
     if args.mode == "guided":
         track = fly_north(conn, args.speed, args.seconds)
@@ -324,8 +406,10 @@ def main() -> int:
         track = push_north(conn, args.seconds, args.pitch_pwm)
     land(conn)
     approach = FIRST_SHELF_M - track.north_max
-    print(f"{track.summary()}; closest approach to the first shelf {approach:.2f} m"
-          + (" (flew through it)" if approach < 0 else ""))
+    print(
+        f"{track.summary()}; closest approach to the first shelf {approach:.2f} m"
+        + (" (flew through it)" if approach < 0 else "")
+    )
     return 0 if approach > 0 else 1
 
 

@@ -91,17 +91,20 @@ def clearance_m(track: fly.Track, seed: int) -> float:
     return float(np.linalg.norm(pos[:, None, :] - obstacles[None], axis=2).min())
 
 
-def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_without(
-        tmp_path):
+def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_without(tmp_path):
     with arducopter(tmp_path, PROXIMITY, ready=False) as sitl:
         rows: list[tuple[str, int, fly.Track]] = []  # (leg, seed, track)
         rates: list[str] = []  # the service's own summary: frames and frames/s of its radar
 
         def summary() -> str:
-            return "\n".join(
-                f"  {leg:<34} {FIRST_SHELF_M - t.north_max:6.2f} m short, clearance "
-                f"{clearance_m(t, seed) if seed else math.nan:5.2f} m; {t.summary()}"
-                for leg, seed, t in rows) or "  none"
+            return (
+                "\n".join(
+                    f"  {leg:<34} {FIRST_SHELF_M - t.north_max:6.2f} m short, clearance "
+                    f"{clearance_m(t, seed) if seed else math.nan:5.2f} m; {t.summary()}"
+                    for leg, seed, t in rows
+                )
+                or "  none"
+            )
 
         def fail(what: str) -> None:
             sitl.fail(f"{what}; flights so far:\n{summary()}")
@@ -117,8 +120,9 @@ def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_w
             return track
 
         for i, (seed, speed) in enumerate(SEEDS_AND_SPEEDS):
-            with avoid_service(sitl, tmp_path / f"seed{seed}",
-                               f"sim:aisle,follow=1,seed={seed}") as service:
+            with avoid_service(
+                sitl, tmp_path / f"seed{seed}", f"sim:aisle,follow=1,seed={seed}"
+            ) as service:
                 if i == 0:
                     sitl.wait_ready()  # its pre-arm checks include the service's proximity data
                     try:
@@ -128,47 +132,82 @@ def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_w
                 # Given ArduPilot's defaults, When GUIDED flies north at 2 m/s
                 for name, value in ARDUPILOT_DEFAULTS.items():
                     fly.set_param(sitl.gcs, name, value)
-                fly_leg("GUIDED 2 m/s, defaults", seed, lambda: fly.fly_north(
-                    sitl.gcs, DEFAULTS_SPEED_M_S, SERVICE_SECONDS, **UNTIL))
+                fly_leg(
+                    "GUIDED 2 m/s, defaults",
+                    seed,
+                    lambda: fly.fly_north(sitl.gcs, DEFAULTS_SPEED_M_S, SERVICE_SECONDS, **UNTIL),
+                )
                 # Given the documented stand-off, When GUIDED and then LOITER fly north
                 for name, value in AVOID_STANDOFF.items():
                     fly.set_param(sitl.gcs, name, value)
-                fly_leg(f"GUIDED {speed:g} m/s, documented", seed, lambda: fly.fly_north(
-                    sitl.gcs, speed, SERVICE_SECONDS, **UNTIL))  # noqa: B023 (flown at once)
-                fly_leg("LOITER, documented", seed,
-                        lambda: fly.push_north(sitl.gcs, LOITER_SECONDS, **UNTIL))
-            done = [line for line in service.stderr_path.read_text().splitlines()
-                    if line.startswith("done:")]
+                fly_leg(
+                    f"GUIDED {speed:g} m/s, documented",
+                    seed,
+                    lambda speed=speed: fly.fly_north(sitl.gcs, speed, SERVICE_SECONDS, **UNTIL),
+                )
+                fly_leg(
+                    "LOITER, documented",
+                    seed,
+                    lambda: fly.push_north(sitl.gcs, LOITER_SECONDS, **UNTIL),
+                )
+            done = [
+                line
+                for line in service.stderr_path.read_text().splitlines()
+                if line.startswith("done:")
+            ]
             rates.append(f"seed {seed}: {done[-1] if done else 'no summary line'}")
         # Given the radar lost in flight: a service whose source stops sending 4 s into its run
         # (fail_after_s, an unplugged radar: the service stays up), the copter hovering at home
         sitl.request(SYS_STATUS_ID, 20.0)
         try:  # (the last service's data gone first, so that healthy means the new one's)
-            fly.wait_for(sitl.gcs, "SYS_STATUS", lambda m: not m.onboard_control_sensors_health
-                         & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY, 10.0,
-                         "ArduPilot's proximity unhealthy after the last service stopped")
+            fly.wait_for(
+                sitl.gcs,
+                "SYS_STATUS",
+                lambda m: (
+                    not m.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY
+                ),
+                10.0,
+                "ArduPilot's proximity unhealthy after the last service stopped",
+            )
         except fly.FlightError as exc:
             fail(str(exc))
         lost_dir = tmp_path / "radar-lost"
-        with avoid_service(sitl, lost_dir, f"sim:aisle,follow=1,seed=1,fail_after_s={LOST_AFTER_S}"):
+        with avoid_service(
+            sitl, lost_dir, f"sim:aisle,follow=1,seed=1,fail_after_s={LOST_AFTER_S}"
+        ):
             health = proximity_health(sitl, LOST_GUARD_S)
             # When the same command flies it north with the radar lost
-            control = fly_leg("GUIDED 2 m/s, radar lost", 0, lambda: fly.fly_north(
-                sitl.gcs, DEFAULTS_SPEED_M_S, CONTROL_SECONDS, past_m=UNTIL["past_m"]))
+            control = fly_leg(
+                "GUIDED 2 m/s, radar lost",
+                0,
+                lambda: fly.fly_north(
+                    sitl.gcs, DEFAULTS_SPEED_M_S, CONTROL_SECONDS, past_m=UNTIL["past_m"]
+                ),
+            )
         sitl.request(SYS_STATUS_ID, 2.0)
         # Given the hand-written wall sender and the defaults, When GUIDED flies north at 2 m/s
         for name, value in ARDUPILOT_DEFAULTS.items():
             fly.set_param(sitl.gcs, name, value)
         with WallSender(sitl.serial1_url, FIRST_SHELF_M) as wall:
             sitl.notes.append(lambda: f"wall sender: {wall.sent} sent, error {wall.error!r}")
-            fly.wait_for(sitl.gcs, "SYS_STATUS", lambda m: m.onboard_control_sensors_health
-                         & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY, 10.0, "the wall's proximity")
-            wall_track = fly_leg("GUIDED 2 m/s, defaults, wall sender", 0, lambda: fly.fly_north(
-                sitl.gcs, DEFAULTS_SPEED_M_S, SERVICE_SECONDS, **UNTIL))
+            fly.wait_for(
+                sitl.gcs,
+                "SYS_STATUS",
+                lambda m: m.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY,
+                10.0,
+                "the wall's proximity",
+            )
+            wall_track = fly_leg(
+                "GUIDED 2 m/s, defaults, wall sender",
+                0,
+                lambda: fly.fly_north(sitl.gcs, DEFAULTS_SPEED_M_S, SERVICE_SECONDS, **UNTIL),
+            )
         fly.land(sitl.gcs)
         print(f"stopped short of the first shelf at {FIRST_SHELF_M} m:\n{summary()}")
-        print("the service's simulated radar (follow=1, nominal 30 frames/s):\n  "
-              + "\n  ".join(rates))
+        print(
+            "the service's simulated radar (follow=1, nominal 30 frames/s):\n  "
+            + "\n  ".join(rates)
+        )
 
         # Then ArduPilot's proximity, healthy while the service sent, went unhealthy within
         # 0.6 s of its last OBSTACLE_DISTANCE, and the service's STATUSTEXT reached the GCS
@@ -180,38 +219,54 @@ def test_the_copter_stops_short_of_the_shelves_over_three_seeds_and_flies_past_w
         if not (any(ok for t, ok in health if t < last_sent_ns) and unhealthy):
             fail(f"ArduPilot's proximity health around the radar loss: {health[-10:]}")
         delay_s = (unhealthy[0] - last_sent_ns) / 1e9
-        print(f"radar lost in flight: proximity unhealthy {delay_s:.2f} s after the last "
-              "OBSTACLE_DISTANCE")
+        print(
+            f"radar lost in flight: proximity unhealthy {delay_s:.2f} s after the last "
+            "OBSTACLE_DISTANCE"
+        )
         if not delay_s <= 0.6:
-            fail(f"ArduPilot's proximity went unhealthy {delay_s:.2f} s after the last "
-                 "OBSTACLE_DISTANCE (<= 0.6 s wanted)")
+            fail(
+                f"ArduPilot's proximity went unhealthy {delay_s:.2f} s after the last "
+                "OBSTACLE_DISTANCE (<= 0.6 s wanted)"
+            )
         if not [t for t in sitl.statustexts if " 1/196 " in t and "stale" in t]:
-            fail("the service's 'radar stale' STATUSTEXT (component 196) did not reach the "
-                 "ground station")
+            fail(
+                "the service's 'radar stale' STATUSTEXT (component 196) did not reach the "
+                "ground station"
+            )
         # And without radar data the copter flew past the shelf: ArduPilot fails open, as
         # docs/INSTALL.md says
         if not control.north_max > FIRST_SHELF_M:
-            fail("the control flight with the radar lost did not pass the shelf: the flight "
-                 "itself is too short")
+            fail(
+                "the control flight with the radar lost did not pass the shelf: the flight "
+                "itself is too short"
+            )
         # And the control sender's wall stopped it, by less than AVOID_MARGIN (2 m): the lag of
         # the PRX_FILT low-pass (docs/INSTALL.md section 7)
         wall_short = FIRST_SHELF_M - wall_track.north_max
         if not 0.0 < wall_short < ARDUPILOT_DEFAULTS["AVOID_MARGIN"]:
-            fail(f"the wall sender's flight with the defaults stopped {wall_short:.2f} m short "
-                 f"of its wall, not within (0, {ARDUPILOT_DEFAULTS['AVOID_MARGIN']:g}) m")
+            fail(
+                f"the wall sender's flight with the defaults stopped {wall_short:.2f} m short "
+                f"of its wall, not within (0, {ARDUPILOT_DEFAULTS['AVOID_MARGIN']:g}) m"
+            )
         for leg, seed, track in rows:
             if not seed:
                 continue
             short, clear = FIRST_SHELF_M - track.north_max, clearance_m(track, seed)
             # And never in contact with an obstacle
             if not clear >= CONTACT_M:
-                fail(f"{leg}, seed {seed}: came within {clear:.2f} m of an obstacle "
-                     f"(>= {CONTACT_M:g} m wanted)")
+                fail(
+                    f"{leg}, seed {seed}: came within {clear:.2f} m of an obstacle "
+                    f"(>= {CONTACT_M:g} m wanted)"
+                )
             # And with the defaults never closer to the shelf than the control to its wall
             if leg.endswith("defaults") and not short >= wall_short:
-                fail(f"{leg}, seed {seed}: {short:.2f} m short of the shelf, closer than the "
-                     f"wall sender's {wall_short:.2f} m with the same defaults")
+                fail(
+                    f"{leg}, seed {seed}: {short:.2f} m short of the shelf, closer than the "
+                    f"wall sender's {wall_short:.2f} m with the same defaults"
+                )
             # And with the documented parameters at least 1 m short
             if leg.endswith("documented") and not short >= SHORT_M:
-                fail(f"{leg}, seed {seed}: {short:.2f} m short of the shelf (>= {SHORT_M:g} m "
-                     "wanted)")
+                fail(
+                    f"{leg}, seed {seed}: {short:.2f} m short of the shelf (>= {SHORT_M:g} m "
+                    "wanted)"
+                )

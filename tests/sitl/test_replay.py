@@ -39,8 +39,9 @@ def test_a_recorded_flight_replayed_into_ardupilot(tmp_path):
         sitl.request(DISTANCE_SENSOR_ID, 10.0)
         # (mavlink.state_hz = 0: the recorded flight had no autopilot, so the replay takes no
         # vehicle state from this one either, and its maps are the recorded ones)
-        with avoid_service(sitl, tmp_path, f"mcap:{FIXTURE}", "mavlink.state_hz=0",
-                           "log.foxglove=false") as service:
+        with avoid_service(
+            sitl, tmp_path, f"mcap:{FIXTURE}", "mavlink.state_hz=0", "log.foxglove=false"
+        ) as service:
             reports, _ = collect(sitl, 7.0, guard_s=40.0)
             service.wait(30)  # the log ends: the replay stops by itself
     assert service.returncode == 0, service_tail(service)

@@ -47,8 +47,9 @@ def sent_obstacle_distance(log_dir):
             for m in log.messages(["avoid/mavlink/tx"]):
                 tx = wire.decode("MavlinkTx", m.payload)
                 if tx.msg_name == "OBSTACLE_DISTANCE":
-                    out.append((m.log_time_ns,
-                                decode_obstacle_distance_payload(packet_payload(tx.packet))))
+                    out.append(
+                        (m.log_time_ns, decode_obstacle_distance_payload(packet_payload(tx.packet)))
+                    )
     return out
 
 
@@ -66,8 +67,11 @@ def collect(sitl, seconds: float, guard_s: float = 60.0, step=None):
     while time.monotonic() < deadline:
         if step is not None:
             step(time.monotonic_ns())
-        msg = sitl.gcs.recv_match(type=["DISTANCE_SENSOR", "SYS_STATUS"], blocking=True,
-                                  timeout=0.02 if step is not None else 0.5)
+        msg = sitl.gcs.recv_match(
+            type=["DISTANCE_SENSOR", "SYS_STATUS"],
+            blocking=True,
+            timeout=0.02 if step is not None else 0.5,
+        )
         now = time.time_ns()
         if msg is None:
             continue
@@ -116,15 +120,23 @@ def test_every_ardupilot_sector_reports_the_minimum_we_sent(tmp_path):
 
         def step(now_ns):
             if not current or now_ns - current["t"] > 500_000_000:
-                current.update(t=now_ns, map=ObstacleMap(
-                    seq=0, t_sample_ns=time.time_ns(), t_publish_ns=time.time_ns(),
-                    distances_m=rng.uniform(0.5, 15.0, 72), min_range_m=0.2,
-                    max_range_m=20.0))
+                current.update(
+                    t=now_ns,
+                    map=ObstacleMap(
+                        seq=0,
+                        t_sample_ns=time.time_ns(),
+                        t_publish_ns=time.time_ns(),
+                        distances_m=rng.uniform(0.5, 15.0, 72),
+                        min_range_m=0.2,
+                        max_range_m=20.0,
+                    ),
+                )
             bridge.step(now_ns, current["map"])
             for name, packet in bridge.take_sent():
                 if name == "OBSTACLE_DISTANCE":
-                    sent.append((time.time_ns(),
-                                 decode_obstacle_distance_payload(packet_payload(packet))))
+                    sent.append(
+                        (time.time_ns(), decode_obstacle_distance_payload(packet_payload(packet)))
+                    )
 
         try:
             reports, _ = collect(sitl, 10.0, step=step)
@@ -137,15 +149,21 @@ def test_every_ardupilot_sector_reports_the_minimum_we_sent(tmp_path):
         # 2. The service and its simulator for 20 s: the simulated radar flies the aisle at
         # 1.2 m while the copter stands at home, so the ground rule (which takes the copter's
         # altitude, 0) is off here
-        with avoid_service(sitl, tmp_path, "sim:aisle,seed=3", "sectors.ground_margin_m=0",
-                           "log.foxglove=false") as service:
+        with avoid_service(
+            sitl, tmp_path, "sim:aisle,seed=3", "sectors.ground_margin_m=0", "log.foxglove=false"
+        ) as service:
             reports, health = collect(sitl, WINDOW_S)
         err = service_tail(service)
         sent = sent_obstacle_distance(tmp_path / "avoid-logs")
     assert reports and sent, f"no reports or nothing sent\n{err}"
     share, total, with_data = agreement(reports, sent)
-    print("the service, per-face agreement:", np.round(share, 3).tolist(), total.tolist(),
-          "faces with data", sorted(with_data))
+    print(
+        "the service, per-face agreement:",
+        np.round(share, 3).tolist(),
+        total.tolist(),
+        "faces with data",
+        sorted(with_data),
+    )
     # Then every face we sent obstacles in agrees on >= 95 % of ArduPilot's reports (a forward
     # radar fills the front faces; the others get "not seen" and ArduPilot reports nothing)
     assert with_data and all(total[k] >= 0.5 * WINDOW_S * 10 for k in with_data), total

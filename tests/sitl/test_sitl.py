@@ -46,8 +46,9 @@ def test_arducopter_reports_our_obstacle(tmp_path):
     with arducopter(tmp_path, PARAMS, ready=False) as sitl:
         sitl.request(132, 10.0)  # DISTANCE_SENSOR at 10 Hz on the ground-station link
         endpoint = f"tcp/127.0.0.1:{_free_port()}"
-        with avoid_service(sitl, tmp_path, "sim:aisle,seed=3,n_tx=2",
-                           f"zenoh.listen={endpoint}") as service:
+        with avoid_service(
+            sitl, tmp_path, "sim:aisle,seed=3,n_tx=2", f"zenoh.listen={endpoint}"
+        ) as service:
             bus = _connect(Bus, endpoint, service, 30.0)  # once the service listens
             with bus:
                 maps = bus.subscribe("obstacles", size=8)
@@ -67,6 +68,7 @@ def test_arducopter_reports_our_obstacle(tmp_path):
                             break
                 context = f"\n{service_tail(service)}\nSTATUSTEXTs:\n{sitl.texts()}"
                 assert ours is not None, "the service published no forward obstacle" + context
-                assert theirs is not None, \
+                assert theirs is not None, (
                     "ArduPilot reported no forward proximity sector" + context
+                )
                 assert math.isclose(theirs, ours, abs_tol=0.3), (theirs, ours, context)

@@ -21,8 +21,10 @@ UNTIL = {"stall_s": 2.0, "past_m": WALL_M + 0.5}  # the outcome of a leg is know
 
 
 def test_documented_params_keep_a_metre_from_the_wall_in_guided_and_loiter(tmp_path):
-    with arducopter(tmp_path, PARAMS, ready=False) as sitl, \
-            WallSender(sitl.serial1_url, WALL_M) as wall:
+    with (
+        arducopter(tmp_path, PARAMS, ready=False) as sitl,
+        WallSender(sitl.serial1_url, WALL_M) as wall,
+    ):
         sitl.notes.append(lambda: f"wall sender: {wall.sent} sent, error {wall.error!r}")
         sitl.wait_ready()  # its pre-arm checks include the wall's proximity data
         short = {}
@@ -35,8 +37,7 @@ def test_documented_params_keep_a_metre_from_the_wall_in_guided_and_loiter(tmp_p
             fly.land(sitl.gcs)
         except fly.FlightError as exc:
             sitl.fail(f"{exc}; stopped short so far: {short}")
-        print("stopped short of the wall [m]:",
-              ", ".join(f"{k} {v:.2f}" for k, v in short.items()))
+        print("stopped short of the wall [m]:", ", ".join(f"{k} {v:.2f}" for k, v in short.items()))
         # Then by at least 1 m, in GUIDED and in LOITER
         assert short["GUIDED 2 m/s"] >= 1.0, sitl.report(f"stopped short by {short}")
         assert short["LOITER"] >= 1.0, sitl.report(f"stopped short by {short}")

@@ -32,8 +32,7 @@ MIN_CM, MAX_CM = 20, 2000
 NO_OBSTACLE = MAX_CM + 1
 
 
-def wall_distances(north_m: float, east_m: float, yaw_rad: float, wall_north_m: float
-                   ) -> list[int]:
+def wall_distances(north_m: float, east_m: float, yaw_rad: float, wall_north_m: float) -> list[int]:
     """The 72 OBSTACLE_DISTANCE values [cm] of a wall along ``x = wall_north_m`` seen from
     (``north_m``, ``east_m``) heading ``yaw_rad``: the ray length to the wall where it is within
     range, ``max_distance + 1`` (no obstacle) elsewhere.
@@ -57,8 +56,9 @@ class WallSender:
     (MAV_COMP_ID_OBSTACLE_AVOIDANCE), with a 1 Hz HEARTBEAT. It asks for LOCAL_POSITION_NED and
     ATTITUDE at 20 Hz on that link and sends nothing until both have arrived."""
 
-    def __init__(self, url: str, wall_north_m: float = 9.5, rate_hz: float = 10.0,
-                 system_id: int = 1):
+    def __init__(
+        self, url: str, wall_north_m: float = 9.5, rate_hz: float = 10.0, system_id: int = 1
+    ):
         self.url, self.wall_north_m, self.period_s = url, wall_north_m, 1.0 / rate_hz
         self.system_id = system_id
         self.sent = 0
@@ -81,8 +81,11 @@ class WallSender:
             self.error = exc
 
     def _loop(self) -> None:
-        conn = mavutil.mavlink_connection(self.url, source_system=self.system_id,
-                                          source_component=MAV.MAV_COMP_ID_OBSTACLE_AVOIDANCE)
+        conn = mavutil.mavlink_connection(
+            self.url,
+            source_system=self.system_id,
+            source_component=MAV.MAV_COMP_ID_OBSTACLE_AVOIDANCE,
+        )
         conn.target_system, conn.target_component = self.system_id, 1
         try:
             position = yaw = None
@@ -93,15 +96,23 @@ class WallSender:
                     fly.request_streams(conn, 20.0)
                     next_ask = now + 5.0
                 if now >= next_beat:
-                    conn.mav.heartbeat_send(MAV.MAV_TYPE_ONBOARD_CONTROLLER,
-                                            MAV.MAV_AUTOPILOT_INVALID, 0, 0, MAV.MAV_STATE_ACTIVE)
+                    conn.mav.heartbeat_send(
+                        MAV.MAV_TYPE_ONBOARD_CONTROLLER,
+                        MAV.MAV_AUTOPILOT_INVALID,
+                        0,
+                        0,
+                        MAV.MAV_STATE_ACTIVE,
+                    )
                     next_beat = now + 1.0
                 if now >= next_send:
                     next_send = max(next_send + self.period_s, now)
                     if position is not None and yaw is not None:
                         self._send(conn, position, yaw)
-                msg = conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True,
-                                      timeout=max(0.0, min(next_send, next_beat) - now))
+                msg = conn.recv_match(
+                    type=["LOCAL_POSITION_NED", "ATTITUDE"],
+                    blocking=True,
+                    timeout=max(0.0, min(next_send, next_beat) - now),
+                )
                 if msg is None or msg.get_srcComponent() != 1:
                     continue
                 if msg.get_type() == "LOCAL_POSITION_NED":
@@ -114,8 +125,16 @@ class WallSender:
     def _send(self, conn, position, yaw) -> None:
         distances = wall_distances(position[0], position[1], yaw, self.wall_north_m)
         conn.mav.obstacle_distance_send(
-            int(time.time() * 1e6), MAV.MAV_DISTANCE_SENSOR_RADAR, distances, int(INCREMENT_DEG),
-            MIN_CM, MAX_CM, INCREMENT_DEG, OFFSET_DEG, MAV.MAV_FRAME_BODY_FRD)
+            int(time.time() * 1e6),
+            MAV.MAV_DISTANCE_SENSOR_RADAR,
+            distances,
+            int(INCREMENT_DEG),
+            MIN_CM,
+            MAX_CM,
+            INCREMENT_DEG,
+            OFFSET_DEG,
+            MAV.MAV_FRAME_BODY_FRD,
+        )
         self.sent += 1
 
 

@@ -33,10 +33,24 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
     notify.bind(notify_path)
     notify.settimeout(0.05)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,seed=2,n_tx=2",
-         "--mavlink", f"udpout:127.0.0.1:{peer.getsockname()[1]}", "--set", "zenoh.listen=",
-         "--set", f"log.dir={tmp_path / 'logs'}"],
-        env=_env(tmp_path, notify_path), stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "avoid.cli",
+            "run",
+            "--source",
+            "sim:aisle,seed=2,n_tx=2",
+            "--mavlink",
+            f"udpout:127.0.0.1:{peer.getsockname()[1]}",
+            "--set",
+            "zenoh.listen=",
+            "--set",
+            f"log.dir={tmp_path / 'logs'}",
+        ],
+        env=_env(tmp_path, notify_path),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     parser = mav.MAVLink(None)
     got, states = {}, []
     try:
@@ -89,27 +103,41 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
         reader = make_reader(fh)
         summary = reader.get_summary()
         topics = {c.topic for c in summary.channels.values()}
-        assert {"avoid/radar/front/frame", "avoid/radar/front/detections",
-                "avoid/obstacles", "avoid/status"} <= topics
+        assert {
+            "avoid/radar/front/frame",
+            "avoid/radar/front/detections",
+            "avoid/obstacles",
+            "avoid/status",
+        } <= topics
         assert summary.statistics.message_count >= 30
         assert [a.name for a in reader.iter_attachments()] == ["config.toml"]
         from avoid import wire
 
-        texts = [wire.decode("Status", m.data).text
-                 for _, _, m in reader.iter_messages(topics=["avoid/status"])]
+        texts = [
+            wire.decode("Status", m.data).text
+            for _, _, m in reader.iter_messages(topics=["avoid/status"])
+        ]
         assert texts and texts[-1].startswith("stopped: frames ")  # the summary, logged last
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["run", "--set", "sectors.confirm_m=two"], "sectors.confirm_m"),
-    (["run", "--set", "nope.key=1"], "nope"),
-    (["run", "--source", "sim:warehouse", "--duration", "1"], "warehouse"),
-    (["node", "planner", "--set", "zenoh.listen="], "planner"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["run", "--set", "sectors.confirm_m=two"], "sectors.confirm_m"),
+        (["run", "--set", "nope.key=1"], "nope"),
+        (["run", "--source", "sim:warehouse", "--duration", "1"], "warehouse"),
+        (["node", "planner", "--set", "zenoh.listen="], "planner"),
+    ],
+)
 def test_bad_input_one_line_exit_2(argv, match):
     env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
-    proc = subprocess.run([sys.executable, "-m", "avoid.cli", *argv], env=env,
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "avoid.cli", *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and match in lines[0] and "Traceback" not in proc.stderr

@@ -33,17 +33,25 @@ def test_real_process_bad_spec_no_traceback(tmp_path):
     ds = write_dataset(tmp_path / "ds", "people", 2, 1)
     proc = subprocess.run(
         [sys.executable, "-m", "avoid.cli", "roc", "--dataset", str(ds), "--detector", "safa:Q=1"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "avoid roc: error: safa: unknown parameter 'Q'; known: train, guard, D, weights, norm, quant, peak"
+    assert (
+        proc.stderr.strip()
+        == "avoid roc: error: safa: unknown parameter 'Q'; known: train, guard, D, weights, norm, quant, peak"
+    )
     assert "Traceback" not in proc.stderr
 
 
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory):
     d = write_dataset(tmp_path_factory.mktemp("fuzz") / "ds", "people", 3, 2)
-    return {name: (d / name).read_bytes() for name in ("profiles.npy", "labels.npy", "bins.npy", "meta.json")}
+    return {
+        name: (d / name).read_bytes()
+        for name in ("profiles.npy", "labels.npy", "bins.npy", "meta.json")
+    }
 
 
 def test_fuzzed_dataset_files_raise_only_dataset_errors(pristine, tmp_path):

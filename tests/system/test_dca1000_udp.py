@@ -97,9 +97,20 @@ def fpga():
 
 
 def _spec(fpga_port, **extra):
-    opts = {"host": "127.0.0.1", "bind": "127.0.0.1", "cfg_port": fpga_port,
-            "cfg_bind_port": 0, "data_port": 0, "samples": 64, "chirps": 8, "rx": 4, "tx": 2,
-            "frame_period_s": PERIOD_S, "fpga_timeout_s": 0.3, "device": "xwr18xx"}
+    opts = {
+        "host": "127.0.0.1",
+        "bind": "127.0.0.1",
+        "cfg_port": fpga_port,
+        "cfg_bind_port": 0,
+        "data_port": 0,
+        "samples": 64,
+        "chirps": 8,
+        "rx": 4,
+        "tx": 2,
+        "frame_period_s": PERIOD_S,
+        "fpga_timeout_s": 0.3,
+        "device": "xwr18xx",
+    }
     opts.update(extra)
     return "dca1000:" + ",".join(f"{k}={v}" for k, v in opts.items())
 
@@ -127,8 +138,12 @@ def test_handshake_and_a_target_at_its_bin_and_angle(fpga):
     r_m, theta = 20 * CFG.range_resolution_m, np.deg2rad(15.0)
     with make_source(_spec(fpga.port)) as src:
         _wait_start(fpga)
-        assert [c for c, _ in fpga.commands] == [CMD_SYSTEM_ALIVENESS, CMD_CONFIG_FPGA,
-                                                 CMD_CONFIG_RECORD, CMD_START_RECORD]
+        assert [c for c, _ in fpga.commands] == [
+            CMD_SYSTEM_ALIVENESS,
+            CMD_CONFIG_FPGA,
+            CMD_CONFIG_RECORD,
+            CMD_START_RECORD,
+        ]
         assert fpga.commands[1][1] == bytes([1, 2, 1, 2, 3, 30])  # raw, 2 lanes, ethernet
         words = _target_words(r_m, theta)
         fpga.send(src.data_address, fpga.packets([words] * 3))
@@ -155,8 +170,12 @@ def test_loss_and_reordering_give_counters_and_flagged_frames(fpga):
         pkts = fpga.packets(words)  # 45 packets: frame 1 = bytes 16384..32767 = packets 11..22
         fpga.send(src.data_address, pkts, drop={15}, swap=[(30, 31)])
         frames = _read(src, 4)
-        assert [(f.seq, f.complete) for f in frames] == [(0, True), (1, False), (2, True),
-                                                         (3, True)]
+        assert [(f.seq, f.complete) for f in frames] == [
+            (0, True),
+            (1, False),
+            (2, True),
+            (3, True),
+        ]
         assert src.assembler.last_missing[1] == 1456
         c = src.counters
         assert c["lost_packets"] == 1 and c["out_of_order"] == 1 and c["incomplete_frames"] == 1

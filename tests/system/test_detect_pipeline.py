@@ -38,8 +38,10 @@ def detect_frame(scene, spec, threshold, seed=3):
     return frame_obstacles(frame, s > threshold, s, spec), truth
 
 
-@pytest.mark.parametrize("spec, threshold", [("safa:D=15,train=10,guard=5,quant=slots", 0.95),
-                                             ("os:k=0.7,train=10,guard=5", 8.0)])
+@pytest.mark.parametrize(
+    "spec, threshold",
+    [("safa:D=15,train=10,guard=5,quant=slots", 0.95), ("os:k=0.7,train=10,guard=5", 8.0)],
+)
 def test_targets_within_half_bin_and_two_degrees(spec, threshold):
     # Given three targets at different ranges and azimuths, at high SNR
     truth_r_az = [(3.03, -25.0), (6.2, 10.0), (9.71, 40.0)]
@@ -47,8 +49,7 @@ def test_targets_within_half_bin_and_two_degrees(spec, threshold):
     # Then each comes back within half a range bin and 2 degrees (Bartlett, 8 antennas)
     for r, az in truth_r_az:
         err = [
-            (abs(d.range_m - r) / DR, abs(np.rad2deg(d.azimuth_rad) - az))
-            for d in det.detections
+            (abs(d.range_m - r) / DR, abs(np.rad2deg(d.azimuth_rad) - az)) for d in det.detections
         ]
         best = min(err, key=lambda e: e[0] + e[1] / 4)
         assert best[0] <= 0.5, f"target at {r} m: nearest detection {best[0]:.2f} bins away"
@@ -59,7 +60,9 @@ def test_targets_within_half_bin_and_two_degrees(spec, threshold):
 
 def test_two_targets_30_degrees_apart_in_one_range_bin():
     # Given two equal targets at the same range, 30 degrees apart
-    det, _ = detect_frame(point_scene([(5.0, -15.0), (5.0, 15.0)]), "os:k=0.7,train=10,guard=5", 8.0)
+    det, _ = detect_frame(
+        point_scene([(5.0, -15.0), (5.0, 15.0)]), "os:k=0.7,train=10,guard=5", 8.0
+    )
     # Then the range peak at 5 m gives two obstacles, one at each azimuth
     near = [d for d in det.detections if abs(d.range_m - 5.0) < DR]
     azimuths = sorted(np.rad2deg(d.azimuth_rad) for d in near)

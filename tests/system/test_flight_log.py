@@ -32,10 +32,22 @@ def _run_and_listen(args, seconds_max=60.0):
     peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     peer.bind(("127.0.0.1", 0))
     peer.settimeout(0.1)
-    proc = subprocess.Popen([sys.executable, "-m", "avoid.cli", "run", *args, "--mavlink",
-                             f"udpout:127.0.0.1:{peer.getsockname()[1]}",
-                             "--set", "zenoh.enabled=false"],
-                            env=_env(), stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "avoid.cli",
+            "run",
+            *args,
+            "--mavlink",
+            f"udpout:127.0.0.1:{peer.getsockname()[1]}",
+            "--set",
+            "zenoh.enabled=false",
+        ],
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     datagrams = []
     deadline = time.monotonic() + seconds_max
     try:
@@ -65,8 +77,15 @@ def flight(tmp_path_factory):
     # realtime=0: the frames as fast as the simulator makes them (~7 s of CPU here for 150
     # frames with 2 TX), not paced at 30 frames/s; every OBSTACLE_DISTANCE still goes out at
     # 15 Hz of the process's clock while it runs
-    datagrams = _run_and_listen(["--source", f"sim:aisle,seed=4,n_tx=2,frames={FRAMES},realtime=0",
-                                 "--set", f"log.dir={logs}"], seconds_max=120.0)
+    datagrams = _run_and_listen(
+        [
+            "--source",
+            f"sim:aisle,seed=4,n_tx=2,frames={FRAMES},realtime=0",
+            "--set",
+            f"log.dir={logs}",
+        ],
+        seconds_max=120.0,
+    )
     (path,) = sorted(logs.glob("*.mcap"))
     return path, datagrams
 
@@ -84,17 +103,23 @@ def _logged_packets(path, name):
 def test_the_log_holds_every_channel_and_the_exact_packets_sent(flight):
     path, datagrams = flight
     with open_log(path) as log:
-        for topic in ("avoid/radar/front/frame", "avoid/radar/front/detections",
-                      "avoid/radar/front/labels", "avoid/radar/front/timing",
-                      "avoid/obstacles"):
+        for topic in (
+            "avoid/radar/front/frame",
+            "avoid/radar/front/detections",
+            "avoid/radar/front/labels",
+            "avoid/radar/front/timing",
+            "avoid/obstacles",
+        ):
             assert log.counts[topic] == FRAMES, topic
         assert log.topics["foxglove/obstacles/scan"] == "foxglove.LaserScan"
         assert log.topics["foxglove/radar/front/scene"] == "foxglove.SceneUpdate"
         assert log.counts["foxglove/tf"] >= 1
-        assert "[detector]\nspec = \"peaks:mode=mean\"" in log.config_toml
+        assert '[detector]\nspec = "peaks:mode=mean"' in log.config_toml
         assert log.metadata["radar_avoid"]["radar_id"] == "front"
-        latencies = [wire.decode("FrameTiming", m.payload).latency_ns
-                     for m in log.messages(["avoid/radar/front/timing"])]
+        latencies = [
+            wire.decode("FrameTiming", m.payload).latency_ns
+            for m in log.messages(["avoid/radar/front/timing"])
+        ]
         assert all(0 < t < 1e9 for t in latencies)
     logged = _logged_packets(path, "OBSTACLE_DISTANCE")
     sent = [d for d in datagrams if d[0] == 0xFD and int.from_bytes(d[7:10], "little") == 330]
@@ -117,8 +142,21 @@ def test_replay_with_the_recorded_detector_is_bit_exact(flight, capsys):
 def test_replay_with_another_detector_reports_the_differences(flight, capsys, tmp_path):
     path, _ = flight
     out_log = tmp_path / "replayed.mcap"
-    assert main(["replay", str(path), "--detector", "os:k=0.7,train=10,guard=5",
-                 "--out", str(out_log), "--json", str(tmp_path / "r.json")]) == 0
+    assert (
+        main(
+            [
+                "replay",
+                str(path),
+                "--detector",
+                "os:k=0.7,train=10,guard=5",
+                "--out",
+                str(out_log),
+                "--json",
+                str(tmp_path / "r.json"),
+            ]
+        )
+        == 0
+    )
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["detector_replayed"].startswith("os:") and report["diffs"]
     assert all(d["sectors_changed"] >= 1 and d["max_change_cm"] >= 1 for d in report["diffs"])
@@ -137,20 +175,34 @@ def test_replay_with_another_detector_reports_the_differences(flight, capsys, tm
 def test_roc_scores_a_labelled_log(flight, tmp_path, capsys):
     path, _ = flight
     out = tmp_path / "roc.json"
-    assert main(["roc", str(path), "--detector", "safa:D=15,train=10,guard=5",
-                 "--detector", "os:k=0.7,train=10,guard=5", "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "roc",
+                str(path),
+                "--detector",
+                "safa:D=15,train=10,guard=5",
+                "--detector",
+                "os:k=0.7,train=10,guard=5",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     result = json.loads(out.read_text())
     assert result["frames"] == FRAMES and result["bins"] == 256
-    assert [d["spec"] for d in result["detectors"]] == ["safa:D=15,train=10,guard=5",
-                                                        "os:k=0.7,train=10,guard=5"]
+    assert [d["spec"] for d in result["detectors"]] == [
+        "safa:D=15,train=10,guard=5",
+        "os:k=0.7,train=10,guard=5",
+    ]
     assert all(len(d["points"]) >= 10 for d in result["detectors"])
 
 
 def test_a_log_is_a_source_for_avoid_run(flight, tmp_path):
     path, _ = flight
     again = tmp_path / "again"
-    datagrams = _run_and_listen(["--source", f"mcap:{path},speed=0",
-                                 "--set", f"log.dir={again}"])
+    datagrams = _run_and_listen(["--source", f"mcap:{path},speed=0", "--set", f"log.dir={again}"])
     (second,) = sorted(again.glob("*.mcap"))
     with open_log(path) as a, open_log(second) as b:
         stamps_a = [m.decode().t_sample_ns for m in a.messages(["avoid/radar/front/frame"])]
@@ -163,12 +215,17 @@ def test_a_log_is_a_source_for_avoid_run(flight, tmp_path):
 def test_bad_logs_fail_in_one_line(tmp_path, capsys, flight):
     path, _ = flight
     data = path.read_bytes()
-    cases = {"empty.mcap": b"", "text.mcap": b"not a log at all\n" * 10,
-             "cut.mcap": data[: len(data) // 2]}
+    cases = {
+        "empty.mcap": b"",
+        "text.mcap": b"not a log at all\n" * 10,
+        "cut.mcap": data[: len(data) // 2],
+    }
     for name, content in cases.items():
         (tmp_path / name).write_bytes(content)
-        for argv in (["replay", str(tmp_path / name)],
-                     ["roc", str(tmp_path / name), "--detector", "os:k=0.7"]):
+        for argv in (
+            ["replay", str(tmp_path / name)],
+            ["roc", str(tmp_path / name), "--detector", "os:k=0.7"],
+        ):
             assert main(argv) == 2, (name, argv)
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and name in err[0]
@@ -196,8 +253,9 @@ for seq in range(1, 10**9):
 
 def test_kill_9_loses_at_most_the_open_chunk_and_recover_rebuilds_the_rest(tmp_path):
     # Given a logger writing 18.5 kB frames in 64 KiB chunks, killed with SIGKILL mid-run
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(tmp_path)], env=_env(),
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(tmp_path)], env=_env(), stdout=subprocess.PIPE, text=True
+    )
     last = 0
     for line in proc.stdout:
         last = int(line)

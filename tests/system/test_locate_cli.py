@@ -29,8 +29,24 @@ def test_dataset_has_plan_and_truth(corridor):
 
 def test_locate_writes_the_design_json_and_a_map(corridor, tmp_path, capsys):
     out, png = tmp_path / "loc.json", tmp_path / "map.png"
-    assert main(["locate", "--plan", str(corridor / "plan.toml"), "--dataset", str(corridor),
-                 "--json", str(out), "--plot", str(png), "--peaks", "2"]) == 0
+    assert (
+        main(
+            [
+                "locate",
+                "--plan",
+                str(corridor / "plan.toml"),
+                "--dataset",
+                str(corridor),
+                "--json",
+                str(out),
+                "--plot",
+                str(png),
+                "--peaks",
+                "2",
+            ]
+        )
+        == 0
+    )
     doc = json.loads(out.read_text())
     assert doc["method"] == "mpf" and len(doc["frames"]) == 60
     for i, frame in enumerate(doc["frames"]):
@@ -46,13 +62,33 @@ def test_visible_positions_are_located_near_the_truth(corridor, tmp_path):
     # Where the walker has traced paths to the radar (around the corner, in the plan's
     # area), the MPF estimate lies within 0.75 m of it in most frames
     out = tmp_path / "loc.json"
-    assert main(["locate", "--plan", str(corridor / "plan.toml"), "--dataset", str(corridor),
-                 "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "locate",
+                "--plan",
+                str(corridor / "plan.toml"),
+                "--dataset",
+                str(corridor),
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     plan = load_plan(corridor / "plan.toml")
-    truth = np.array([[t[0]["x_m"], t[0]["y_m"]]
-                      for t in json.loads((corridor / "meta.json").read_text())["targets"]])
-    est = np.array([[f["detections"][0]["x_m"], f["detections"][0]["y_m"]]
-                    for f in json.loads(out.read_text())["frames"]])
+    truth = np.array(
+        [
+            [t[0]["x_m"], t[0]["y_m"]]
+            for t in json.loads((corridor / "meta.json").read_text())["targets"]
+        ]
+    )
+    est = np.array(
+        [
+            [f["detections"][0]["x_m"], f["detections"][0]["y_m"]]
+            for f in json.loads(out.read_text())["frames"]
+        ]
+    )
     inside = (truth[:, 1] >= plan.area_min_m[1]) & (truth[:, 1] <= plan.area_max_m[1])
     visible = inside & (trace_points(plan, truth).count > 0)
     assert visible.sum() >= 5
@@ -79,8 +115,7 @@ end_m = [2.0, 5.0]
         (["--plan", str(crossing), "--dataset", str(corridor)], "cross"),
         (["--plan", str(tmp_path / "none.toml"), "--dataset", str(corridor)], "none.toml"),
         (["--plan", str(corridor / "plan.toml")], "--dataset"),
-        (["--plan", str(corridor / "plan.toml"), "--dataset", str(corridor), "--pfa", "2"],
-         "pfa"),
+        (["--plan", str(corridor / "plan.toml"), "--dataset", str(corridor), "--pfa", "2"], "pfa"),
     ]
     for argv, needle in cases:
         assert main(["locate", *argv]) == 2, argv

@@ -32,8 +32,9 @@ def free_port(kind=socket.SOCK_DGRAM):
 def rule_map(t_ns):
     d = np.full(72, np.nan)
     d[:8] = [0.0, 0.10, 0.20, 5.0, 20.0, 30.0, np.inf, 7.777]
-    return ObstacleMap(seq=0, t_sample_ns=t_ns, t_publish_ns=t_ns, distances_m=d,
-                       min_range_m=0.2, max_range_m=20.0)
+    return ObstacleMap(
+        seq=0, t_sample_ns=t_ns, t_publish_ns=t_ns, distances_m=d, min_range_m=0.2, max_range_m=20.0
+    )
 
 
 # the map's sectors 0..7 (0..35 deg), sent from the array's fifth bin: the array starts at
@@ -63,9 +64,11 @@ class Peer:
                 self.msgs.append((now, m))
 
     def send_autopilot(self, armed=True):
-        for m in (mav2.MAVLink_heartbeat_message(2, 3, 128 if armed else 0, 0, 4, 3),
-                  mav2.MAVLink_attitude_message(1000, 0.1, -0.2, 1.5, 0, 0, 0),
-                  mav2.MAVLink_global_position_int_message(1000, 0, 0, 0, 12500, 0, 0, 0, 0)):
+        for m in (
+            mav2.MAVLink_heartbeat_message(2, 3, 128 if armed else 0, 0, 4, 3),
+            mav2.MAVLink_attitude_message(1000, 0.1, -0.2, 1.5, 0, 0, 0),
+            mav2.MAVLink_global_position_int_message(1000, 0, 0, 0, 12500, 0, 0, 0, 0),
+        ):
             self.write(m.pack(self.mav))
 
     def of(self, name):
@@ -248,15 +251,21 @@ def test_udp_every_field_and_vehicle_state(udp):
     assert states and states[-1].altitude_agl_m == 12.5 and states[-1].armed
     assert (states[-1].roll_rad, states[-1].pitch_rad) == pytest.approx((0.1, -0.2))
     st = bridge.status
-    assert (st.connected, st.autopilot_sysid, st.autopilot_compid, st.autopilot_alive) == \
-        (True, AP_SYSID, 1, True)
+    assert (st.connected, st.autopilot_sysid, st.autopilot_compid, st.autopilot_alive) == (
+        True,
+        AP_SYSID,
+        1,
+        True,
+    )
     assert (st.autopilot_type, st.autopilot_kind) == (2, 3)
     # the state the peer does not stream was asked for (MAV_CMD_SET_MESSAGE_INTERVAL)
     asks = [m for _, m in peer.all_of("COMMAND_LONG")]
-    assert asks and all((m.command, m.target_system, m.target_component) == (511, AP_SYSID, 1)
-                        for m in asks)
-    assert st.sent == len(peer.all_of("OBSTACLE_DISTANCE")) + len(hb) + len(asks) and \
-        st.received > 0
+    assert asks and all(
+        (m.command, m.target_system, m.target_component) == (511, AP_SYSID, 1) for m in asks
+    )
+    assert (
+        st.sent == len(peer.all_of("OBSTACLE_DISTANCE")) + len(hb) + len(asks) and st.received > 0
+    )
 
 
 def test_rate_10_s(udp):
@@ -429,8 +438,9 @@ def test_signing_accepted_by_peer_with_key():
         bridge.close()
         peer.close()
     wrong = UdpPeer(free_port(), key=b"\x01" * 32)
-    bridge = Bridge(f"udpout:127.0.0.1:{wrong.sock.getsockname()[1]}",
-                    BridgeParams(signing_key_hex=KEY_HEX))
+    bridge = Bridge(
+        f"udpout:127.0.0.1:{wrong.sock.getsockname()[1]}", BridgeParams(signing_key_hex=KEY_HEX)
+    )
     try:
         pump(bridge, wrong, 0.3)
         assert not wrong.of("OBSTACLE_DISTANCE") and wrong.mav.signing.badsig_count > 0

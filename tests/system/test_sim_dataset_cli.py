@@ -13,8 +13,24 @@ from radar_driver.sim.dataset import load_dataset, write_dataset
 
 def test_cli_writes_a_dataset_that_round_trips(tmp_path):
     out = tmp_path / "ds"
-    rc = main(["sim", "dataset", "--scene", "aisle", "--frames", "4", "--seed", "3",
-               "--out", str(out), "--n-tx", "2", "--label-snr-db", "8"])
+    rc = main(
+        [
+            "sim",
+            "dataset",
+            "--scene",
+            "aisle",
+            "--frames",
+            "4",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--n-tx",
+            "2",
+            "--label-snr-db",
+            "8",
+        ]
+    )
     assert rc == 0
     ds = load_dataset(out)
     assert ds.profiles.shape == (4, 256) and ds.profiles.dtype == np.float32
@@ -31,10 +47,13 @@ def test_cli_writes_a_dataset_that_round_trips(tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(ds.labels, ds2.labels))
 
 
-@pytest.mark.parametrize("argv", [
-    ["--scene", "warehouse", "--frames", "2"],
-    ["--scene", "aisle", "--frames", "0"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--scene", "warehouse", "--frames", "2"],
+        ["--scene", "aisle", "--frames", "0"],
+    ],
+)
 def test_cli_bad_input_exits_2(tmp_path, capsys, argv):
     rc = main(["sim", "dataset", *argv, "--seed", "1", "--out", str(tmp_path / "x")])
     assert rc == 2

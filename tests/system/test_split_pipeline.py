@@ -29,8 +29,9 @@ def centimetres(distances_m):
 
 
 def in_process_maps():
-    cfg = load_config(None, {}, [f"radar.source={SOURCE},realtime=0", "zenoh.enabled=false",
-                                 "log.enabled=false"])
+    cfg = load_config(
+        None, {}, [f"radar.source={SOURCE},realtime=0", "zenoh.enabled=false", "log.enabled=false"]
+    )
     src = make_source(cfg).open()
     pipe = Pipeline(cfg, source=src)
     maps = []
@@ -49,9 +50,18 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     assert len(reference) == N_FRAMES and any((r > 0).any() for r in reference)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    common = ["--set", "zenoh.mode=client", "--set", "zenoh.listen=",
-              "--set", f"zenoh.connect={endpoint}", "--set", f"log.dir={tmp_path}",
-              "--duration", "60"]
+    common = [
+        "--set",
+        "zenoh.mode=client",
+        "--set",
+        "zenoh.listen=",
+        "--set",
+        f"zenoh.connect={endpoint}",
+        "--set",
+        f"log.dir={tmp_path}",
+        "--duration",
+        "60",
+    ]
     env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
     procs = []
     # Given a router on loopback (this process) and the detector and sectors nodes
@@ -59,16 +69,34 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
         sub = bus.subscribe("obstacles", size=256)
         try:
             for name in ("sectors", "detector", "logger"):
-                procs.append(subprocess.Popen([sys.executable, "-m", "avoid.cli", "node", name,
-                                               *common], env=env, stderr=subprocess.PIPE))
+                procs.append(
+                    subprocess.Popen(
+                        [sys.executable, "-m", "avoid.cli", "node", name, *common],
+                        env=env,
+                        stderr=subprocess.PIPE,
+                    )
+                )
             # Real time on purpose: real processes on a real Zenoh session. The nodes do not
             # say when their subscriptions are up, and a frame published before is lost: a
             # wall-clock wait for both nodes to subscribe before the radar starts.
             time.sleep(2.0)
             # When the radar node plays the same simulated flight
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "avoid.cli", "node", "radar", *common,
-                 "--set", f"radar.source={SOURCE}"], env=env, stderr=subprocess.PIPE))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "avoid.cli",
+                        "node",
+                        "radar",
+                        *common,
+                        "--set",
+                        f"radar.source={SOURCE}",
+                    ],
+                    env=env,
+                    stderr=subprocess.PIPE,
+                )
+            )
             got = []
             deadline = time.monotonic() + 30.0
             while len(got) < N_FRAMES and time.monotonic() < deadline:
@@ -99,8 +127,10 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     logs = sorted(tmp_path.glob("*.mcap"))
     assert len(logs) == 1, logs
     with open(logs[0], "rb") as fh:
-        logged = [centimetres(wire.decode("ObstacleMap", m.data).distances_m)
-                  for _, _, m in make_reader(fh).iter_messages(topics=["avoid/obstacles"])]
+        logged = [
+            centimetres(wire.decode("ObstacleMap", m.data).distances_m)
+            for _, _, m in make_reader(fh).iter_messages(topics=["avoid/obstacles"])
+        ]
     assert len(logged) == N_FRAMES
     for a, b in zip(reference, logged):
         np.testing.assert_array_equal(a, b)

@@ -22,8 +22,9 @@ INSTALLED_EXEC = "/opt/avoid/venv/bin/avoid"
 # (exposure x 10), so 25 allows 2.5 for scoring changes between systemd releases.
 SECURITY_THRESHOLD = 25
 
-needs_analyze = pytest.mark.skipif(shutil.which("systemd-analyze") is None,
-                                   reason="systemd-analyze is not installed")
+needs_analyze = pytest.mark.skipif(
+    shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed"
+)
 
 
 class FakeSupervisor:
@@ -122,8 +123,11 @@ class TestNotifier:
 
     def test_watchdog_for_another_pid(self, path_socket):
         spec, _ = path_socket
-        env = {"NOTIFY_SOCKET": spec, "WATCHDOG_USEC": "4000000",
-               "WATCHDOG_PID": str(os.getpid() + 1)}
+        env = {
+            "NOTIFY_SOCKET": spec,
+            "WATCHDOG_USEC": "4000000",
+            "WATCHDOG_PID": str(os.getpid() + 1),
+        }
         assert Notifier.from_env(env).watchdog_s == 0.0
         env["WATCHDOG_PID"] = str(os.getpid())
         assert Notifier.from_env(env).watchdog_s == 4.0
@@ -188,15 +192,21 @@ def run(*args: str) -> subprocess.CompletedProcess:
 @needs_analyze
 def test_unit_verifies_without_output(tmp_path):
     # verify exits 0 on parse warnings ("..., ignoring"), so any output is a failure.
-    res = run("systemd-analyze", "verify", "--man=no", "--recursive-errors=no",
-              str(unit_copy(tmp_path)))
+    res = run(
+        "systemd-analyze", "verify", "--man=no", "--recursive-errors=no", str(unit_copy(tmp_path))
+    )
     assert res.returncode == 0 and res.stdout + res.stderr == "", res.stdout + res.stderr
 
 
 @needs_analyze
 def test_unit_security_below_threshold(tmp_path):
-    res = run("systemd-analyze", "security", "--offline=yes",
-              f"--threshold={SECURITY_THRESHOLD}", str(unit_copy(tmp_path)))
+    res = run(
+        "systemd-analyze",
+        "security",
+        "--offline=yes",
+        f"--threshold={SECURITY_THRESHOLD}",
+        str(unit_copy(tmp_path)),
+    )
     last = [line for line in res.stdout.splitlines() if "Overall exposure" in line]
     assert res.returncode == 0, "\n".join(last) or res.stderr
 
@@ -210,27 +220,43 @@ def test_verify_catches_a_typo(tmp_path):
     assert "ProtectSytem" in res.stdout + res.stderr
 
 
-@pytest.mark.skipif(shutil.which("systemd-sysusers") is None,
-                    reason="systemd-sysusers is not installed")
+@pytest.mark.skipif(
+    shutil.which("systemd-sysusers") is None, reason="systemd-sysusers is not installed"
+)
 def test_sysusers_creates_drone_in_dialout(tmp_path):
     (tmp_path / "etc").mkdir()
     (tmp_path / "etc" / "passwd").write_text("root:x:0:0:root:/root:/bin/sh\n")
     (tmp_path / "etc" / "group").write_text("root:x:0:\ndialout:x:20:\n")
-    res = subprocess.run(["systemd-sysusers", f"--root={tmp_path}", "-"],
-                         input=SYSUSERS.read_text(), capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        ["systemd-sysusers", f"--root={tmp_path}", "-"],
+        input=SYSUSERS.read_text(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 0, res.stderr
     passwd = (tmp_path / "etc" / "passwd").read_text()
     group = (tmp_path / "etc" / "group").read_text()
-    assert any(line.startswith("drone:") and ":/var/lib/avoid:" in line
-               for line in passwd.splitlines())
+    assert any(
+        line.startswith("drone:") and ":/var/lib/avoid:" in line for line in passwd.splitlines()
+    )
     assert "dialout:x:20:drone" in group.splitlines()
 
 
 def test_unit_settings():
     text = UNIT.read_text()
-    for line in ("Type=notify", "NotifyAccess=main", "WatchdogSec=5s", "Restart=on-failure",
-                 "User=drone", "SupplementaryGroups=dialout", "StateDirectory=avoid",
-                 "LogsDirectory=avoid", "ProtectSystem=strict", "DevicePolicy=closed",
-                 "ExecStart=/opt/avoid/venv/bin/avoid run --config /etc/avoid/avoid.toml"):
+    for line in (
+        "Type=notify",
+        "NotifyAccess=main",
+        "WatchdogSec=5s",
+        "Restart=on-failure",
+        "User=drone",
+        "SupplementaryGroups=dialout",
+        "StateDirectory=avoid",
+        "LogsDirectory=avoid",
+        "ProtectSystem=strict",
+        "DevicePolicy=closed",
+        "ExecStart=/opt/avoid/venv/bin/avoid run --config /etc/avoid/avoid.toml",
+    ):
         assert line in text.splitlines(), line
     assert "PrivateDevices=yes" not in text.splitlines()  # it would hide the serial ports

@@ -28,21 +28,36 @@ def test_capture_with_cfg(tmp_path):
     assert [f.seq for f in frames] == [0, 1, 2, 3, 4]
     assert frames[0].config.n_samples == 256 and frames[0].bins.shape == (4, 256)
     assert st.bytes_discarded >= 6 * 37 and st.frames == 5
-    np.testing.assert_allclose(frames[2].bins, np.round(made[2][1].real) + 1j * np.round(made[2][1].imag), atol=1)
+    np.testing.assert_allclose(
+        frames[2].bins, np.round(made[2][1].real) + 1j * np.round(made[2][1].imag), atol=1
+    )
 
 
 def test_capture_without_cfg_infers_sizes(tmp_path):
     cap, _, _ = write_capture(tmp_path)
     with make_source(f"ti-capture:{cap},device=xwr18xx,speed=0") as src:
         frames = list(src)
-    assert len(frames) == 5 and frames[0].profile.shape == (256,) and frames[0].bins.shape == (4, 256)
+    assert (
+        len(frames) == 5 and frames[0].profile.shape == (256,) and frames[0].bins.shape == (4, 256)
+    )
 
 
 def test_probe_on_capture(tmp_path, capsys):
     cap, cfg, _ = write_capture(tmp_path)
     out = tmp_path / "probe.json"
-    assert main(["probe", f"ti-capture:{cap},device=xwr18xx,cfg={cfg}", "--frames", "3",
-                 "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "probe",
+                f"ti-capture:{cap},device=xwr18xx,cfg={cfg}",
+                "--frames",
+                "3",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     doc = json.loads(out.read_text())
     assert doc["status"]["frames"] == 3 and len(doc["frames"][0]["bins_re"]) == 4
     assert "antennas    4 RX x 1 TX" in capsys.readouterr().out
@@ -72,8 +87,9 @@ def test_a_live_reader_behind_the_radar_sheds_the_oldest_and_counts_them(tmp_pat
         queue_frames = TiUartSource.queue_frames
 
     cap, cfg, _ = write_capture(tmp_path)
-    with Behind(parse_source_spec(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},"
-                                  "chunk=1000000,speed=0")) as src:
+    with Behind(
+        parse_source_spec(f"ti-capture:{cap},device=xwr18xx,cfg={cfg},chunk=1000000,speed=0")
+    ) as src:
         frames = list(src)
         st = src.status
     # Then the newest four are kept; the one shed is counted apart from the radar's losses
@@ -85,8 +101,19 @@ def test_a_live_reader_behind_the_radar_sheds_the_oldest_and_counts_them(tmp_pat
 def test_probe_shows_the_range_gates(tmp_path, capsys):
     cap, cfg, _ = write_capture(tmp_path)
     out = tmp_path / "probe.json"
-    assert main(["probe", f"ti-capture:{cap},device=xwr18xx,cfg={cfg}", "--frames", "2",
-                 "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "probe",
+                f"ti-capture:{cap},device=xwr18xx,cfg={cfg}",
+                "--frames",
+                "2",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     # TI's demo defaults: the coupling peak's 4 bins and the end-of-range rise's 16 bins
     line = next(line for line in text.splitlines() if line.startswith("range gates"))

@@ -32,10 +32,15 @@ def write_capture(tmp_path, rng):
     lines = ti_format.make_cfg(cfg, DEVICE, frame_period_ms=100.0)
     info = ti_format.parse_cfg(lines, device=DEVICE)
     sdk = ti_format.DEVICES[DEVICE].default_sdk
-    packets = [ti_format.encode_packet(
-        DEVICE, k, profile_raw=ti_format.profile_from_linear(ti_like_profile(rng), info, DEVICE,
-                                                             sdk), sdk3=True)
-        for k in range(N_FRAMES)]
+    packets = [
+        ti_format.encode_packet(
+            DEVICE,
+            k,
+            profile_raw=ti_format.profile_from_linear(ti_like_profile(rng), info, DEVICE, sdk),
+            sdk3=True,
+        )
+        for k in range(N_FRAMES)
+    ]
     (tmp_path / "radar.cfg").write_text("\n".join(lines) + "\n")
     (tmp_path / "capture.bin").write_bytes(b"".join(packets))
     return tmp_path / "capture.bin", tmp_path / "radar.cfg"

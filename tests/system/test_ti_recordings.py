@@ -16,19 +16,26 @@ from tests.faults.flight import SimulatedTime
 CYCLES_PER_FRAME = 20_000_000  # 100 ms at 200 MHz, as measured on SDK 2.1 xWR16xx captures
 
 
-def small_packets(n, *, device="xwr16xx", version=0x03050004, n_bins=64, first=0, gap_at=None,
-                  cycles0=0, raw=None):
+def small_packets(
+    n, *, device="xwr16xx", version=0x03050004, n_bins=64, first=0, gap_at=None, cycles0=0, raw=None
+):
     """``n`` packets of a 64-bin profile (~190 B each) with a point cloud, frame numbers from
     ``first`` (one frame skipped after ``gap_at``), timeCpuCycles stepping 100 ms."""
     rng = np.random.default_rng(3)
     out, fn = [], first
     for k in range(n):
-        profile = raw if raw is not None else rng.integers(20_000, 30_000, n_bins).astype(
-            np.uint16)
-        out.append(ti_format.encode_packet(
-            device, fn, profile_raw=profile, points=np.zeros((2, 4), np.float32), sdk3=True,
-            version=version, time_cpu_cycles=(cycles0 + (fn - first) * CYCLES_PER_FRAME)
-            & 0xFFFFFFFF))
+        profile = raw if raw is not None else rng.integers(20_000, 30_000, n_bins).astype(np.uint16)
+        out.append(
+            ti_format.encode_packet(
+                device,
+                fn,
+                profile_raw=profile,
+                points=np.zeros((2, 4), np.float32),
+                sdk3=True,
+                version=version,
+                time_cpu_cycles=(cycles0 + (fn - first) * CYCLES_PER_FRAME) & 0xFFFFFFFF,
+            )
+        )
         fn += 2 if gap_at is not None and k == gap_at else 1
     return out
 
@@ -61,7 +68,7 @@ def test_a_recording_cut_mid_packet_at_both_ends(tmp_path):
     data = b"".join(small_packets(20))
     size = len(small_packets(1)[0])
     path = tmp_path / "cut.bin"
-    path.write_bytes(data[size // 2: len(data) - size // 3])  # starts and ends mid-packet
+    path.write_bytes(data[size // 2 : len(data) - size // 3])  # starts and ends mid-packet
     frames, st, _ = read_all(f"ti-capture:{path},device=xwr16xx,speed=0")
     # Then the 18 whole packets are frames; the two cut ones are said as such, not as losses
     assert [f.seq for f in frames] == list(range(1, 19))
@@ -72,8 +79,12 @@ def sdk21_capture(tmp_path):
     # An SDK 2.1 xWR16xx capture (header 0x02010004), 4 RX x 2 TX, TLV 2 of 31,000-35,000
     from avoid.frames import RadarConfig
 
-    lines = ti_format.make_cfg(RadarConfig(n_samples=256, n_chirps=32, n_rx=4, n_tx=2),
-                               "xwr16xx", frame_period_ms=100.0, sdk=2)
+    lines = ti_format.make_cfg(
+        RadarConfig(n_samples=256, n_chirps=32, n_rx=4, n_tx=2),
+        "xwr16xx",
+        frame_period_ms=100.0,
+        sdk=2,
+    )
     cfg = tmp_path / "sdk21.cfg"
     cfg.write_text("\n".join(lines) + "\n")
     raw = np.linspace(31_000, 35_000, 256).astype(np.uint16)
@@ -132,16 +143,21 @@ def test_replay_speed_paces_on_the_radars_clock(tmp_path, speed, expected_s):
     path = tmp_path / "paced.bin"
     path.write_bytes(b"".join(small_packets(40)))
     clock = SimulatedTime()
-    frames, _, _ = read_all(f"ti-capture:{path},device=xwr16xx,speed={speed:g}",
-                            clock=clock.now_ns, sleep=clock.sleep)
+    frames, _, _ = read_all(
+        f"ti-capture:{path},device=xwr16xx,speed={speed:g}", clock=clock.now_ns, sleep=clock.sleep
+    )
     # 40 frames 100 ms apart take 3.9 s at the recorded rate (in simulated time)
     assert len(frames) == 40 and clock.elapsed_s == pytest.approx(expected_s, abs=0.01)
 
 
 def test_a_capture_without_a_range_profile_says_so_and_how_to_turn_it_on(tmp_path, capsys):
     # Given a points-only capture (guiMonitor logMagRange 0: TLVs 1 and 7 only)
-    packets = [ti_format.encode_packet("xwr16xx", k, points=np.zeros((3, 4), np.float32),
-                                       side_info=np.zeros((3, 2)), sdk3=True) for k in range(25)]
+    packets = [
+        ti_format.encode_packet(
+            "xwr16xx", k, points=np.zeros((3, 4), np.float32), side_info=np.zeros((3, 2)), sdk3=True
+        )
+        for k in range(25)
+    ]
     path = tmp_path / "points.bin"
     path.write_bytes(b"".join(packets))
     out = tmp_path / "probe.json"

@@ -44,17 +44,25 @@ class _Pty:
 class FakeDemo:
     """Answers the CLI as the demo firmware does and streams packets after sensorStart."""
 
-    def __init__(self, tmp_path, device="xwr18xx", frames=None, reject=(), silent=False,
-                 period_s=0.05):
+    def __init__(
+        self, tmp_path, device="xwr18xx", frames=None, reject=(), silent=False, period_s=0.05
+    ):
         self.cli = _Pty(str(tmp_path / "ttyCLI"))
         self.data = _Pty(str(tmp_path / "ttyDATA"))
-        self.device, self.frames, self.reject, self.silent = device, frames or [], set(reject), silent
+        self.device, self.frames, self.reject, self.silent = (
+            device,
+            frames or [],
+            set(reject),
+            silent,
+        )
         self.period_s = period_s
         self.received, self.streaming, self.sent = [], threading.Event(), 0
         self.stop = threading.Event()
         self.garbage = b""
-        self.threads = [threading.Thread(target=self._cli_loop, daemon=True),
-                        threading.Thread(target=self._data_loop, daemon=True)]
+        self.threads = [
+            threading.Thread(target=self._cli_loop, daemon=True),
+            threading.Thread(target=self._data_loop, daemon=True),
+        ]
         for t in self.threads:
             t.start()
 
@@ -141,8 +149,9 @@ def sim_packets(device="xwr18xx", n_frames=5):
         made.append((raw, heat))
 
     def packet_maker(k):
-        return lambda i: ti_format.encode_packet(device, i, profile_raw=made[k][0],
-                                                 heatmap=made[k][1], sdk3=device != "xwr14xx")
+        return lambda i: ti_format.encode_packet(
+            device, i, profile_raw=made[k][0], heatmap=made[k][1], sdk3=device != "xwr14xx"
+        )
 
     return lines, info, [packet_maker(k) for k in range(n_frames)], made
 
@@ -173,7 +182,9 @@ def test_configures_then_streams_frames(demo):
     raw, heat = demo.made[1]
     f = frames[1]
     assert f.profile.shape == (256,) and f.bins.shape == (4, 256)
-    assert np.argmax(f.profile) == np.argmax(ti_format.profile_to_linear(raw, demo.info, "xwr18xx", 3))
+    assert np.argmax(f.profile) == np.argmax(
+        ti_format.profile_to_linear(raw, demo.info, "xwr18xx", 3)
+    )
     np.testing.assert_allclose(f.bins, np.round(heat.real) + 1j * np.round(heat.imag), atol=1.0)
     assert st.state is SourceState.OK and st.frames == 4 and st.resyncs == 0
     assert demo.received[-1] == "sensorStop"  # close stops the radar
@@ -193,7 +204,9 @@ def test_rejected_line_fails_with_the_devices_text(tmp_path):
     d = FakeDemo(tmp_path, frames=makers, reject={lines[3]})
     try:
         with pytest.raises(TiCliError, match=r"rejected .*: Error -1"):
-            make_source(spec(type("D", (), {"cli": d.cli, "data": d.data, "lines": lines})())).open()
+            make_source(
+                spec(type("D", (), {"cli": d.cli, "data": d.data, "lines": lines})())
+            ).open()
     finally:
         d.close()
 
@@ -204,8 +217,12 @@ def test_silent_device_times_out_cleanly(tmp_path):
     try:
         t0 = time.monotonic()
         with pytest.raises(TiCliError, match="no answer to 'sensorStop' within 0.3 s"):
-            src = make_source(spec(type("D", (), {"cli": d.cli, "data": d.data, "lines": lines})(),
-                                   ",cli_timeout_s=0.3"))
+            src = make_source(
+                spec(
+                    type("D", (), {"cli": d.cli, "data": d.data, "lines": lines})(),
+                    ",cli_timeout_s=0.3",
+                )
+            )
             src.open()
         assert time.monotonic() - t0 < 2.0
     finally:
@@ -258,8 +275,11 @@ def test_send_config_unit():
         def write(self, b):
             line = b.decode().strip()
             self.out.append(line)
-            self.pending += f"{line}\n\r'{line}' is not recognized as a CLI command\n\rmmwDemo:/>".encode() \
-                if line == "bogus" else f"{line}\n\rDone\n\rmmwDemo:/>".encode()
+            self.pending += (
+                f"{line}\n\r'{line}' is not recognized as a CLI command\n\rmmwDemo:/>".encode()
+                if line == "bogus"
+                else f"{line}\n\rDone\n\rmmwDemo:/>".encode()
+            )
             self.in_waiting = len(self.pending)
 
         def read(self, n):

@@ -84,7 +84,9 @@ class TestCapon:
         x = plane_waves(8, [-4.0, 4.0], [1.0, 1.0], rng, noise=1e-3, phases=[0.0, phase])
         st = steering_matrix(8, GRID)
         bart, _ = spectrum_peaks(doa_bartlett(x, st), GRID, max_peaks=2, rel_threshold_db=10)
-        capon, _ = spectrum_peaks(doa_capon(x, st, loading=1e-3), GRID, max_peaks=2, rel_threshold_db=10)
+        capon, _ = spectrum_peaks(
+            doa_capon(x, st, loading=1e-3), GRID, max_peaks=2, rel_threshold_db=10
+        )
         assert len(bart) == 1 or np.max(np.abs(np.abs(np.rad2deg(bart)) - 4.0)) > 2.0
         assert sorted(np.rad2deg(capon)) == pytest.approx([-4.0, 4.0], abs=0.5)
 
@@ -118,7 +120,7 @@ def test_batched_peaks_equal_per_spectrum(rng):
     for row, spectrum in zip(batch, spectra):
         one, _ = spectrum_peaks(spectrum, GRID, max_peaks=3, rel_threshold_db=6.0)
         np.testing.assert_allclose(row[: one.size], one, atol=1e-12)
-        assert np.all(np.isnan(row[one.size:]))
+        assert np.all(np.isnan(row[one.size :]))
 
 
 def test_batched_peaks_equal_per_spectrum_with_ties_and_edges(rng):
@@ -131,7 +133,7 @@ def test_batched_peaks_equal_per_spectrum_with_ties_and_edges(rng):
     for row, spectrum in zip(batch, spectra):
         one, _ = spectrum_peaks(spectrum, theta, max_peaks=2, rel_threshold_db=3.0)
         np.testing.assert_allclose(row[: one.size], one, atol=1e-12)
-        assert np.all(np.isnan(row[one.size:]))
+        assert np.all(np.isnan(row[one.size :]))
 
 
 def test_one_degree_grid_with_refinement_is_accurate_to_hundredths_of_a_degree():

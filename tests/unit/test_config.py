@@ -64,9 +64,12 @@ class TestDefaults:
 
 class TestPrecedence:
     def test_file_env_cli(self, tmp_path):
-        path = write(tmp_path, "[mavlink]\nrate_hz = 10\nurl = 'udpout:10.0.0.2:14550'\n"
-                               "allow_remote = true\n"
-                               "[sectors]\nhold_s = 0.5\n")
+        path = write(
+            tmp_path,
+            "[mavlink]\nrate_hz = 10\nurl = 'udpout:10.0.0.2:14550'\n"
+            "allow_remote = true\n"
+            "[sectors]\nhold_s = 0.5\n",
+        )
         env = {"AVOID_MAVLINK_RATE_HZ": "12", "AVOID_SECTORS_HOLD_S": "0.7"}
         config = load_config(path, env, ["sectors.hold_s=0.9"])
         assert config.mavlink.url == "udpout:10.0.0.2:14550"  # file over defaults
@@ -87,10 +90,21 @@ class TestPrecedence:
         assert isinstance(config.obstacles.fov_deg, float)
 
     def test_env_and_cli_types(self):
-        env = {"AVOID_ZENOH_ENABLED": "no", "AVOID_RADAR_RADAR_ID": "42",
-               "AVOID_MAVLINK_SYSTEM_ID": "0"}
-        config = load_config(None, env, ["log.enabled=false", "radar.source=sim:aisle,seed=3",
-                                         'detector.spec="os:k=0.5"', "detector.threshold=3"])
+        env = {
+            "AVOID_ZENOH_ENABLED": "no",
+            "AVOID_RADAR_RADAR_ID": "42",
+            "AVOID_MAVLINK_SYSTEM_ID": "0",
+        }
+        config = load_config(
+            None,
+            env,
+            [
+                "log.enabled=false",
+                "radar.source=sim:aisle,seed=3",
+                'detector.spec="os:k=0.5"',
+                "detector.threshold=3",
+            ],
+        )
         assert config.zenoh.enabled is False
         assert config.radar.radar_id == "42"  # a string key stays a string
         assert config.mavlink.system_id == 0
@@ -99,8 +113,9 @@ class TestPrecedence:
         assert config.detector.spec == "os:k=0.5"
 
     def test_value_with_equals_sign(self):
-        config = load_config(None, {}, ["detector.spec=cha:m=0.2,train=10,guard=5",
-                                        "detector.threshold=2.5"])
+        config = load_config(
+            None, {}, ["detector.spec=cha:m=0.2,train=10,guard=5", "detector.threshold=2.5"]
+        )
         assert config.detector.spec == "cha:m=0.2,train=10,guard=5"
 
 
@@ -129,13 +144,16 @@ class TestWatchdog:
 
 
 class TestLists:
-    @pytest.mark.parametrize("raw, expected", [
-        ("tcp/127.0.0.1:7447", ("tcp/127.0.0.1:7447",)),
-        ("tcp/127.0.0.1:1, tcp/127.0.0.1:2", ("tcp/127.0.0.1:1", "tcp/127.0.0.1:2")),
-        ('["tcp/127.0.0.1:1", "udp/127.0.0.1:2"]', ("tcp/127.0.0.1:1", "udp/127.0.0.1:2")),
-        ("", ()),
-        ("[]", ()),
-    ])
+    @pytest.mark.parametrize(
+        "raw, expected",
+        [
+            ("tcp/127.0.0.1:7447", ("tcp/127.0.0.1:7447",)),
+            ("tcp/127.0.0.1:1, tcp/127.0.0.1:2", ("tcp/127.0.0.1:1", "tcp/127.0.0.1:2")),
+            ('["tcp/127.0.0.1:1", "udp/127.0.0.1:2"]', ("tcp/127.0.0.1:1", "udp/127.0.0.1:2")),
+            ("", ()),
+            ("[]", ()),
+        ],
+    )
     def test_cli_and_env(self, raw, expected):
         assert load_config(None, {}, [f"zenoh.listen={raw}"]).zenoh.listen == expected
         assert load_config(None, {"AVOID_ZENOH_LISTEN": raw}, []).zenoh.listen == expected
@@ -174,8 +192,9 @@ class TestErrors:
         self.check(rf"^{path}: detector\.sector: unknown key; did you mean 'spec'\?", path)
 
     def test_unknown_section(self, tmp_path):
-        self.check(r"unknown section 'sector'; did you mean 'sectors'", write(tmp_path,
-                                                                            "[sector]\nx=1\n"))
+        self.check(
+            r"unknown section 'sector'; did you mean 'sectors'", write(tmp_path, "[sector]\nx=1\n")
+        )
 
     def test_section_not_a_table(self, tmp_path):
         self.check(r"sectors: expected a table \[sectors\]", write(tmp_path, 'sectors = "x"\n'))
@@ -191,73 +210,103 @@ class TestErrors:
         self.check(r"confirm_n: expected an integer", path)
 
     def test_int_is_not_a_bool(self, tmp_path):
-        self.check(r"zenoh\.enabled: expected true or false, got 1",
-                   write(tmp_path, "[zenoh]\nenabled = 1\n"))
+        self.check(
+            r"zenoh\.enabled: expected true or false, got 1",
+            write(tmp_path, "[zenoh]\nenabled = 1\n"),
+        )
 
     def test_out_of_range(self):
-        self.check(r"^--set mavlink\.rate_hz=0: mavlink\.rate_hz: expected a number in \[1, 50\], "
-                   r"got '0'$", overrides=["mavlink.rate_hz=0"])
+        self.check(
+            r"^--set mavlink\.rate_hz=0: mavlink\.rate_hz: expected a number in \[1, 50\], "
+            r"got '0'$",
+            overrides=["mavlink.rate_hz=0"],
+        )
 
     def test_not_finite(self):
-        self.check(r"detector\.threshold: expected a number, got 'inf'",
-                   overrides=["detector.threshold=inf"])
-        self.check(r"sectors\.hold_s: expected a number in \[0, 10\], got 'nan'",
-                   overrides=["sectors.hold_s=nan"])
+        self.check(
+            r"detector\.threshold: expected a number, got 'inf'",
+            overrides=["detector.threshold=inf"],
+        )
+        self.check(
+            r"sectors\.hold_s: expected a number in \[0, 10\], got 'nan'",
+            overrides=["sectors.hold_s=nan"],
+        )
 
     def test_choice(self):
-        self.check(r"obstacles\.beamformer: expected one of 'bartlett', 'capon', got 'music'",
-                   env={"AVOID_OBSTACLES_BEAMFORMER": "music"})
+        self.check(
+            r"obstacles\.beamformer: expected one of 'bartlett', 'capon', got 'music'",
+            env={"AVOID_OBSTACLES_BEAMFORMER": "music"},
+        )
 
     def test_env_names_the_variable(self):
-        self.check(r"^environment AVOID_SECTORS_CONFIRM_M: sectors\.confirm_m: expected an integer",
-                   env={"AVOID_SECTORS_CONFIRM_M": "two"})
+        self.check(
+            r"^environment AVOID_SECTORS_CONFIRM_M: sectors\.confirm_m: expected an integer",
+            env={"AVOID_SECTORS_CONFIRM_M": "two"},
+        )
 
     def test_env_unknown_key(self):
-        self.check(r"environment AVOID_SECTORS_CONFRIM_M: sectors\.confrim_m: unknown key",
-                   env={"AVOID_SECTORS_CONFRIM_M": "2"})
+        self.check(
+            r"environment AVOID_SECTORS_CONFRIM_M: sectors\.confrim_m: unknown key",
+            env={"AVOID_SECTORS_CONFRIM_M": "2"},
+        )
 
     def test_env_unknown_section(self):
-        self.check(r"environment AVOID_RADER_SOURCE: unknown section 'rader'",
-                   env={"AVOID_RADER_SOURCE": "sim:aisle"})
+        self.check(
+            r"environment AVOID_RADER_SOURCE: unknown section 'rader'",
+            env={"AVOID_RADER_SOURCE": "sim:aisle"},
+        )
 
     def test_set_without_equals(self):
-        self.check(r"--set sectors\.confirm_m: expected section\.key=value",
-                   overrides=["sectors.confirm_m"])
+        self.check(
+            r"--set sectors\.confirm_m: expected section\.key=value",
+            overrides=["sectors.confirm_m"],
+        )
 
     def test_set_without_section(self):
         self.check(r"--set confirm_m=2: expected section\.key=value", overrides=["confirm_m=2"])
 
     def test_bad_bool_text(self):
-        self.check(r"log\.enabled: expected true or false, got 'maybe'",
-                   overrides=["log.enabled=maybe"])
+        self.check(
+            r"log\.enabled: expected true or false, got 'maybe'", overrides=["log.enabled=maybe"]
+        )
 
     def test_pattern(self):
         self.check(r"radar\.radar_id: expected a string matching", overrides=["radar.radar_id=a b"])
 
     def test_ranges_inverted(self):
-        self.check(r"^--set sectors\.min_range_m=30: sectors\.min_range_m: min_range_m must be "
-                   r"below max_range_m, got 30 >= 20$", overrides=["sectors.min_range_m=30"])
+        self.check(
+            r"^--set sectors\.min_range_m=30: sectors\.min_range_m: min_range_m must be "
+            r"below max_range_m, got 30 >= 20$",
+            overrides=["sectors.min_range_m=30"],
+        )
 
     def test_m_of_n(self, tmp_path):
         path = write(tmp_path, "[sectors]\nconfirm_m = 4\n")
-        self.check(rf"^{path}: sectors\.confirm_m: confirm_m must be <= confirm_n, got 4 > 3$",
-                   path)
+        self.check(
+            rf"^{path}: sectors\.confirm_m: confirm_m must be <= confirm_n, got 4 > 3$", path
+        )
 
     def test_signing_needs_a_key(self):
-        self.check(r"mavlink\.require_signing: true needs mavlink\.signing_key",
-                   overrides=["mavlink.require_signing=true"])
+        self.check(
+            r"mavlink\.require_signing: true needs mavlink\.signing_key",
+            overrides=["mavlink.require_signing=true"],
+        )
 
     def test_signing_key_is_not_shown(self):
-        msg = self.check(r"mavlink\.signing_key: expected a string matching",
-                         env={"AVOID_MAVLINK_SIGNING_KEY": "secret-words"})
+        msg = self.check(
+            r"mavlink\.signing_key: expected a string matching",
+            env={"AVOID_MAVLINK_SIGNING_KEY": "secret-words"},
+        )
         assert "secret-words" not in msg
 
     def test_client_needs_connect(self):
         self.check(r"zenoh\.mode: client mode needs", overrides=["zenoh.mode=client"])
 
     def test_detector_spec(self):
-        self.check(r"^--set detector\.spec=safa:X=1: detector\.spec: safa: unknown parameter 'X'",
-                   overrides=["detector.spec=safa:X=1"])
+        self.check(
+            r"^--set detector\.spec=safa:X=1: detector\.spec: safa: unknown parameter 'X'",
+            overrides=["detector.spec=safa:X=1"],
+        )
 
     def test_radar_source(self):
         self.check(r"radar\.source: unknown source 'usb'", overrides=["radar.source=usb:0"])
@@ -265,8 +314,15 @@ class TestErrors:
 
 class TestToml:
     def test_round_trip(self, tmp_path):
-        config = load_config(None, {}, ["zenoh.connect=tcp/127.0.0.1:7448", "sectors.hold_s=1e-3",
-                                        'radar.source=ti-capture:/tmp/a "b".bin'])
+        config = load_config(
+            None,
+            {},
+            [
+                "zenoh.connect=tcp/127.0.0.1:7448",
+                "sectors.hold_s=1e-3",
+                'radar.source=ti-capture:/tmp/a "b".bin',
+            ],
+        )
         path = write(tmp_path, config_to_toml(config))
         assert load_config(path, {}, []) == config
 
@@ -287,7 +343,8 @@ class TestLogDir:
     def test_relative_under_logs_directory(self):
         log = Config().log
         assert resolve_log_dir(log, {"LOGS_DIRECTORY": "/var/log/avoid"}) == Path(
-            "/var/log/avoid/logs")
+            "/var/log/avoid/logs"
+        )
         assert resolve_log_dir(log, {}) == Path("logs")
 
     def test_absolute_kept(self):

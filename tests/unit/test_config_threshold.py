@@ -22,7 +22,9 @@ class TestRule:
     def test_default_is_the_calibrated_threshold(self):
         cfg = load_config(None, {}, [])
         assert math.isnan(cfg.detector.threshold)
-        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold("peaks:mode=mean", 1e-3)
+        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold(
+            "peaks:mode=mean", 1e-3
+        )
 
     def test_threshold_with_its_spec_applies(self, tmp_path):
         cfg = load_config(write(tmp_path, FUSED_TOML), {}, [])
@@ -34,28 +36,38 @@ class TestRule:
             cfg = load_config(write(tmp_path, FUSED_TOML), {}, ["detector.spec=peaks"])
         # then 3.4 is not used for peaks, and the warning names both keys and their origins
         assert math.isnan(cfg.detector.threshold)
-        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold("peaks", 1e-3)
+        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold(
+            "peaks", 1e-3
+        )
         (rec,) = caplog.records
         assert "avoid.toml: detector.threshold = 3.4 dropped" in rec.getMessage()
         assert "detector.spec set by --set detector.spec=peaks" in rec.getMessage()
 
     def test_a_later_pfa_drops_it_too(self, tmp_path):
         cfg = load_config(write(tmp_path, FUSED_TOML), {"AVOID_DETECTOR_PFA": "1e-2"}, [])
-        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold("fused", 1e-2)
+        assert resolve_threshold(cfg.detector, cfg.radar.source) == calibrated_threshold(
+            "fused", 1e-2
+        )
 
     def test_same_layer_applies_whatever_the_order(self):
-        for order in (["detector.threshold=0.5", "detector.spec=peaks"],
-                      ["detector.spec=peaks", "detector.threshold=0.5"]):
+        for order in (
+            ["detector.threshold=0.5", "detector.spec=peaks"],
+            ["detector.spec=peaks", "detector.threshold=0.5"],
+        ):
             assert resolve_threshold(load_config(None, {}, order).detector, "sim:aisle") == 0.5
 
     def test_later_threshold_applies(self, tmp_path):
-        cfg = load_config(write(tmp_path, "[detector]\nspec = 'peaks'\n"), {},
-                          ["detector.threshold=0.2"])
+        cfg = load_config(
+            write(tmp_path, "[detector]\nspec = 'peaks'\n"), {}, ["detector.threshold=0.2"]
+        )
         assert resolve_threshold(cfg.detector, cfg.radar.source) == 0.2
 
     def test_uncalibrated_spec_without_threshold_is_refused(self):
-        with pytest.raises(ConfigError, match=r"^--set detector\.spec=os:k=0\.5: detector\.spec: "
-                                              r"os:k=0\.5: no calibrated threshold"):
+        with pytest.raises(
+            ConfigError,
+            match=r"^--set detector\.spec=os:k=0\.5: detector\.spec: "
+            r"os:k=0\.5: no calibrated threshold",
+        ):
             load_config(None, {}, ["detector.spec=os:k=0.5"])
 
     def test_unreachable_rate_is_refused(self):
@@ -73,7 +85,10 @@ class TestRule:
 
         cfg = with_threshold(load_config(None, {}, ["detector.spec=peaks"]))
         back = load_config(write(tmp_path, config_to_toml(cfg)), {}, [])
-        assert back == cfg and resolve_threshold(back.detector, back.radar.source) == cfg.detector.threshold
+        assert (
+            back == cfg
+            and resolve_threshold(back.detector, back.radar.source) == cfg.detector.threshold
+        )
 
     def test_unset_round_trips(self, tmp_path):
         assert load_config(write(tmp_path, config_to_toml(Config())), {}, []) == Config()
@@ -83,12 +98,16 @@ def test_auto_noise_follows_the_source():
     from avoid.detectors.thresholds import calibrated_threshold
 
     ti = load_config(None, {}, ["radar.source=ti-capture:x.bin", "detector.spec=ca"])
-    assert resolve_threshold(ti.detector, ti.radar.source) == calibrated_threshold("ca", 1e-3,
-                                                                                   "ti-q9")
+    assert resolve_threshold(ti.detector, ti.radar.source) == calibrated_threshold(
+        "ca", 1e-3, "ti-q9"
+    )
     sim = load_config(None, {}, ["detector.spec=ca"])
     assert resolve_threshold(sim.detector, sim.radar.source) == calibrated_threshold(
-        "ca", 1e-3, "exponential")
-    forced = load_config(None, {}, ["radar.source=ti-capture:x.bin", "detector.spec=ca",
-                                    "detector.noise=lognormal"])
+        "ca", 1e-3, "exponential"
+    )
+    forced = load_config(
+        None, {}, ["radar.source=ti-capture:x.bin", "detector.spec=ca", "detector.noise=lognormal"]
+    )
     assert resolve_threshold(forced.detector, forced.radar.source) == calibrated_threshold(
-        "ca", 1e-3, "lognormal")
+        "ca", 1e-3, "lognormal"
+    )

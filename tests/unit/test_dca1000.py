@@ -67,7 +67,7 @@ def test_data_packet_header_is_u32_seq_and_48_bit_count():
 def test_parse_from_a_larger_buffer_and_bad_packets():
     buf = bytearray(100)
     pkt = encode_data_packet(1, 0, b"\x02\x00")
-    buf[:len(pkt)] = pkt
+    buf[: len(pkt)] = pkt
     assert parse_data_packet(buf, len(pkt))[2].tobytes() == b"\x02\x00"
     with pytest.raises(Dca1000ProtocolError, match="header"):
         parse_data_packet(b"\x00" * 9)
@@ -76,8 +76,9 @@ def test_parse_from_a_larger_buffer_and_bad_packets():
 
 
 def test_encode_frame_packets_sizes():
-    pkts = encode_frame_packets(np.arange(1000, dtype=np.int16), start_seq=5,
-                                start_byte_count=100, payload_bytes=600)
+    pkts = encode_frame_packets(
+        np.arange(1000, dtype=np.int16), start_seq=5, start_byte_count=100, payload_bytes=600
+    )
     assert [len(p) - 10 for p in pkts] == [600, 600, 600, 200]
     assert [parse_data_packet(p)[:2] for p in pkts] == [(5, 100), (6, 700), (7, 1300), (8, 1900)]
 
@@ -112,7 +113,7 @@ def test_frames_not_a_multiple_of_the_payload_are_split_across_packets():
 def test_loss_zero_fills_and_flags_the_frame():
     frames, pkts = _stream(4, 1000, 600)  # 8000 B in 14 packets
     lost = 5  # bytes 3000..3600 of frame 1 (bytes 1000..1600)
-    out = _feed(asm := FrameAssembler(2000), pkts[:lost] + pkts[lost + 1:])
+    out = _feed(asm := FrameAssembler(2000), pkts[:lost] + pkts[lost + 1 :])
     assert [(i, c) for i, _, c in out] == [(0, True), (1, False), (2, True), (3, True)]
     words = out[1][1]
     assert np.all(words[500:800] == 0) and np.all(words[:500] != 0) and np.all(words[800:] != 0)
@@ -195,8 +196,12 @@ def test_four_lane_iq_blocks_by_hand():
     # 1 chirp, 4 RX, 2 samples: per sample I_rx0..3 then Q_rx0..3
     w = np.array([1, 2, 3, 4, 10, 20, 30, 40, 5, 6, 7, 8, 50, 60, 70, 80], dtype=np.int16)
     x = deinterleave(w, "xwr14xx", True, False, n_samples=2, n_chirps=1, n_rx=4)
-    assert x[0].tolist() == [[1 + 10j, 5 + 50j], [2 + 20j, 6 + 60j], [3 + 30j, 7 + 70j],
-                             [4 + 40j, 8 + 80j]]
+    assert x[0].tolist() == [
+        [1 + 10j, 5 + 50j],
+        [2 + 20j, 6 + 60j],
+        [3 + 30j, 7 + 70j],
+        [4 + 40j, 8 + 80j],
+    ]
     swapped = deinterleave(w, "xwr14xx", True, True, n_samples=2, n_chirps=1, n_rx=4)
     assert swapped[0, 0].tolist() == [10 + 1j, 50 + 5j]
 
@@ -212,8 +217,16 @@ def test_real_only_both_layouts():
 def test_tdm_chirps_interleaved_by_tx_become_virtual_elements():
     # 2 chirp loops x 2 TX x 1 RX, 2 samples, 2-lane IQ: chirp slot s = q * n_tx + t
     slots = [np.array([s, s, 100 + s, 100 + s]) for s in range(4)]
-    x = deinterleave(np.concatenate(slots).astype(np.int16), "xwr16xx", True, False,
-                     n_samples=2, n_chirps=2, n_rx=1, n_tx=2)
+    x = deinterleave(
+        np.concatenate(slots).astype(np.int16),
+        "xwr16xx",
+        True,
+        False,
+        n_samples=2,
+        n_chirps=2,
+        n_rx=1,
+        n_tx=2,
+    )
     assert x.shape == (2, 2, 2)
     assert x[1, 0, 0] == 2 + 102j and x[1, 1, 0] == 3 + 103j  # loop 1: TX0 then TX1
 
@@ -221,8 +234,9 @@ def test_tdm_chirps_interleaved_by_tx_become_virtual_elements():
 @pytest.mark.parametrize("device", ["xwr16xx", "xwr14xx"])
 @pytest.mark.parametrize("complex_, iq_swap", [(True, False), (True, True), (False, False)])
 def test_interleave_is_the_inverse(device, complex_, iq_swap, rng):
-    a = rng.integers(-500, 500, (3, 8, 6)) + (1j * rng.integers(-500, 500, (3, 8, 6))
-                                             if complex_ else 0)
+    a = rng.integers(-500, 500, (3, 8, 6)) + (
+        1j * rng.integers(-500, 500, (3, 8, 6)) if complex_ else 0
+    )
     w = interleave(a, device, complex_, iq_swap, n_tx=2)
     np.testing.assert_array_equal(deinterleave(w, device, complex_, iq_swap, 6, 3, 4, 2), a)
 
@@ -261,16 +275,19 @@ def test_clutter_filter_fades_static_echoes_not_new_ones():
 
 
 # -- spec errors (no socket traffic) ------------------------------------------------------------
-@pytest.mark.parametrize("spec, message", [
-    ("dca1000:nope=1", "unknown option 'nope'"),
-    ("dca1000:data_port=70000", "not a UDP port"),
-    ("dca1000:cfg_port=0", "not a UDP port"),
-    ("dca1000:data_port=x", "is not a int"),
-    ("dca1000:device=xwr99xx", "unknown device"),
-    ("dca1000:rx=5,device=xwr14xx", "4 LVDS lanes"),
-    ("dca1000:bind=10.255.255.1,data_port=0,cfg_bind_port=0", "cannot be bound"),
-    ("dca1000:host=no..such..host,data_port=0,cfg_bind_port=0,bind=127.0.0.1", "host="),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("dca1000:nope=1", "unknown option 'nope'"),
+        ("dca1000:data_port=70000", "not a UDP port"),
+        ("dca1000:cfg_port=0", "not a UDP port"),
+        ("dca1000:data_port=x", "is not a int"),
+        ("dca1000:device=xwr99xx", "unknown device"),
+        ("dca1000:rx=5,device=xwr14xx", "4 LVDS lanes"),
+        ("dca1000:bind=10.255.255.1,data_port=0,cfg_bind_port=0", "cannot be bound"),
+        ("dca1000:host=no..such..host,data_port=0,cfg_bind_port=0,bind=127.0.0.1", "host="),
+    ],
+)
 def test_bad_options_are_one_clear_source_error(spec, message):
     src = make_source(spec)
     with pytest.raises(SourceError, match=message) as exc:

@@ -27,13 +27,14 @@ BIN = 21  # the target's range bin
 PERIOD_MS = 62.5  # exactly 62,500,000 ns and 0.0625 s: simulated sleeps are exact
 
 
-def cfg_text(tx_masks=(1, 4), rx_mask=15, adc_fmt=1, samples=64, loops=16, gui=True,
-             adc_cfg=True):
+def cfg_text(tx_masks=(1, 4), rx_mask=15, adc_fmt=1, samples=64, loops=16, gui=True, adc_cfg=True):
     tx_en = 0
     for m in tx_masks:
         tx_en |= m
-    lines = [f"channelCfg {rx_mask} {tx_en} 0",
-             f"profileCfg 0 77 7 6 60 0 0 30 1 {samples} 5000 0 0 30"]
+    lines = [
+        f"channelCfg {rx_mask} {tx_en} 0",
+        f"profileCfg 0 77 7 6 60 0 0 30 1 {samples} 5000 0 0 30",
+    ]
     lines += [f"chirpCfg {i} {i} 0 0 0 0 0 {m}" for i, m in enumerate(tx_masks)]
     lines.append(f"frameCfg 0 {len(tx_masks) - 1} {loops} 0 {PERIOD_MS} 1 0")
     if adc_cfg:
@@ -43,39 +44,86 @@ def cfg_text(tx_masks=(1, 4), rx_mask=15, adc_fmt=1, samples=64, loops=16, gui=T
     return "\n".join(["% a test configuration", *lines, "sensorStart"]) + "\n"
 
 
-def mmwave_json(tx_masks=(1, 4), rx_mask="0xF", adc_fmt=1, lanes="0x3", iq_swap=0,
-                interleave_=1, samples=64, loops=16):
-    return {"mmWaveDevices": [{
-        "mmWaveDeviceId": 0,
-        "rfConfig": {
-            "rlChanCfg_t": {"rxChannelEn": rx_mask,
-                            "txChannelEn": hex(sum(set(tx_masks))), "cascading": 0},
-            "rlAdcOutCfg_t": {"fmt": {"b2AdcBits": 2, "b8FullScaleReducFctr": 0,
-                                      "b2AdcOutFmt": adc_fmt}},
-            "rlProfiles": [{"rlProfileCfg_t": {
-                "profileId": 0, "startFreqConst_GHz": 77.0, "idleTimeConst_usec": 7.0,
-                "adcStartTimeConst_usec": 6.0, "rampEndTime_usec": 60.0,
-                "txOutPowerBackoffCode": "0x0", "txPhaseShifter": "0x0",
-                "freqSlopeConst_MHz_usec": 30.0, "txStartTime_usec": 1.0,
-                "numAdcSamples": samples, "digOutSampleRate": 5000, "hpfCornerFreq1": 0,
-                "hpfCornerFreq2": 0, "rxGain_dB": "0x1E"}}],
-            "rlChirps": [{"rlChirpCfg_t": {
-                "chirpStartIdx": i, "chirpEndIdx": i, "profileId": 0, "startFreqVar_MHz": 0.0,
-                "freqSlopeVar_KHz_usec": 0.0, "idleTimeVar_usec": 0.0,
-                "adcStartTimeVar_usec": 0.0, "txEnable": hex(m)}}
-                for i, m in enumerate(tx_masks)],
-            "rlFrameCfg_t": {"chirpStartIdx": 0, "chirpEndIdx": len(tx_masks) - 1,
-                             "numLoops": loops, "numFrames": 0,
-                             "framePeriodicity_msec": PERIOD_MS, "triggerSelect": 1,
-                             "frameTriggerDelay": 0.0},
-        },
-        "rawDataCaptureConfig": {
-            "rlDevDataFmtCfg_t": {"iqSwapSel": iq_swap, "chInterleave": interleave_},
-            "rlDevDataPathCfg_t": {"intfSel": 1, "transferFmtPkt0": "0x1",
-                                   "transferFmtPkt1": "0x0"},
-            "rlDevLaneEnable_t": {"laneEn": lanes},
-        },
-    }]}
+def mmwave_json(
+    tx_masks=(1, 4),
+    rx_mask="0xF",
+    adc_fmt=1,
+    lanes="0x3",
+    iq_swap=0,
+    interleave_=1,
+    samples=64,
+    loops=16,
+):
+    return {
+        "mmWaveDevices": [
+            {
+                "mmWaveDeviceId": 0,
+                "rfConfig": {
+                    "rlChanCfg_t": {
+                        "rxChannelEn": rx_mask,
+                        "txChannelEn": hex(sum(set(tx_masks))),
+                        "cascading": 0,
+                    },
+                    "rlAdcOutCfg_t": {
+                        "fmt": {"b2AdcBits": 2, "b8FullScaleReducFctr": 0, "b2AdcOutFmt": adc_fmt}
+                    },
+                    "rlProfiles": [
+                        {
+                            "rlProfileCfg_t": {
+                                "profileId": 0,
+                                "startFreqConst_GHz": 77.0,
+                                "idleTimeConst_usec": 7.0,
+                                "adcStartTimeConst_usec": 6.0,
+                                "rampEndTime_usec": 60.0,
+                                "txOutPowerBackoffCode": "0x0",
+                                "txPhaseShifter": "0x0",
+                                "freqSlopeConst_MHz_usec": 30.0,
+                                "txStartTime_usec": 1.0,
+                                "numAdcSamples": samples,
+                                "digOutSampleRate": 5000,
+                                "hpfCornerFreq1": 0,
+                                "hpfCornerFreq2": 0,
+                                "rxGain_dB": "0x1E",
+                            }
+                        }
+                    ],
+                    "rlChirps": [
+                        {
+                            "rlChirpCfg_t": {
+                                "chirpStartIdx": i,
+                                "chirpEndIdx": i,
+                                "profileId": 0,
+                                "startFreqVar_MHz": 0.0,
+                                "freqSlopeVar_KHz_usec": 0.0,
+                                "idleTimeVar_usec": 0.0,
+                                "adcStartTimeVar_usec": 0.0,
+                                "txEnable": hex(m),
+                            }
+                        }
+                        for i, m in enumerate(tx_masks)
+                    ],
+                    "rlFrameCfg_t": {
+                        "chirpStartIdx": 0,
+                        "chirpEndIdx": len(tx_masks) - 1,
+                        "numLoops": loops,
+                        "numFrames": 0,
+                        "framePeriodicity_msec": PERIOD_MS,
+                        "triggerSelect": 1,
+                        "frameTriggerDelay": 0.0,
+                    },
+                },
+                "rawDataCaptureConfig": {
+                    "rlDevDataFmtCfg_t": {"iqSwapSel": iq_swap, "chInterleave": interleave_},
+                    "rlDevDataPathCfg_t": {
+                        "intfSel": 1,
+                        "transferFmtPkt0": "0x1",
+                        "transferFmtPkt1": "0x0",
+                    },
+                    "rlDevLaneEnable_t": {"laneEn": lanes},
+                },
+            }
+        ]
+    }
 
 
 def write_cfg(tmp_path, name="radar.cfg", **kw):
@@ -90,15 +138,28 @@ def signal_words(layout, n_frames, bin_=BIN, seed=0, scale=1000.0):
     rng = np.random.default_rng(seed)
     words, cubes = [], []
     for i in range(n_frames):
-        adc = if_signal(c, Paths.direct([bin_ * c.range_resolution_m], [0.2], 1.0 + 0.1 * i),
-                        noise_std=0.01, rng=rng)
+        adc = if_signal(
+            c,
+            Paths.direct([bin_ * c.range_resolution_m], [0.2], 1.0 + 0.1 * i),
+            noise_std=0.01,
+            rng=rng,
+        )
         if not layout.complex:
             adc = adc.real.astype(np.complex64)
-        w = interleave(adc, layout.device, layout.complex, layout.iq_swap, n_tx=c.n_tx,
-                       scale=scale)
+        w = interleave(adc, layout.device, layout.complex, layout.iq_swap, n_tx=c.n_tx, scale=scale)
         words.append(w)
-        cubes.append(deinterleave(w, layout.device, layout.complex, layout.iq_swap,
-                                  c.n_samples, c.n_chirps, c.n_rx, c.n_tx))
+        cubes.append(
+            deinterleave(
+                w,
+                layout.device,
+                layout.complex,
+                layout.iq_swap,
+                c.n_samples,
+                c.n_chirps,
+                c.n_rx,
+                c.n_tx,
+            )
+        )
     return np.concatenate(words), cubes
 
 
@@ -122,7 +183,7 @@ def read_all(spec, clock=None, sleep=None):
 def peak(frame, complex_=True):
     profile = np.asarray(frame.profile)
     if not complex_:  # a real tone has its mirror at L - bin: look at the first half
-        profile = profile[:profile.size // 2]
+        profile = profile[: profile.size // 2]
     return int(np.argmax(profile))
 
 
@@ -145,10 +206,11 @@ def test_each_layout_reads_back_every_frame_at_the_known_bin(tmp_path, name):
     case = LAYOUTS[name]
     cfg = write_cfg(tmp_path, **case["kw"])
     layout = layout_of(cfg, **case["opts"])
-    assert (layout.device, layout.complex) == (case["opts"].get("device", "xwr16xx"),
-                                               case["complex_"])
-    extra = "".join(f",{k}={int(v) if isinstance(v, bool) else v}"
-                    for k, v in case["opts"].items())
+    assert (layout.device, layout.complex) == (
+        case["opts"].get("device", "xwr16xx"),
+        case["complex_"],
+    )
+    extra = "".join(f",{k}={int(v) if isinstance(v, bool) else v}" for k, v in case["opts"].items())
     spec = f"dca1000-file:{tmp_path}/adc_data_Raw_0.bin,cfg={cfg},speed=0{extra}"
     n = 7
     words, cubes = signal_words(layout, n)
@@ -228,20 +290,29 @@ def test_the_refusal_names_a_geometry_that_fits(tmp_path):
     # Given a real-only recording (16 KiB frames) read with a complex cfg (32 KiB frames)
     cfg = write_cfg(tmp_path)
     (tmp_path / "adc_data.bin").write_bytes(bytes(3 * 16384))
-    with pytest.raises(SourceError, match=r"a geometry of 64 samples x 16 chirps x 2 TX x 4 RX "
-                                          r"real int16 \(3 frames\)"):
+    with pytest.raises(
+        SourceError,
+        match=r"a geometry of 64 samples x 16 chirps x 2 TX x 4 RX "
+        r"real int16 \(3 frames\)",
+    ):
         make_source(f"dca1000-file:{tmp_path}/adc_data.bin,cfg={cfg}").open()
 
 
-@pytest.mark.parametrize("files, path, match", [
-    ([], "none.bin", r"none.bin: no such file, nor none_Raw_0.bin beside it"),
-    ([], "none_Raw_0.bin", r"none_Raw_0.bin: no such file"),
-    (["e_Raw_0.bin:0"], "e.bin", r"e_Raw_0.bin is empty"),
-    (["h_Raw_0.bin:8", "h_Raw_2.bin:8"], "h_Raw_0.bin",
-     r"h_Raw_1.bin is missing: the recording has _Raw_0, _Raw_2"),
-    (["p_Raw_0.bin:8", "p_Raw_1.bin:8"], "p_Raw_1.bin", r"part 1 of a split recording"),
-    (["empty.bin:0"], "empty.bin", r"empty.bin is empty"),
-])
+@pytest.mark.parametrize(
+    "files, path, match",
+    [
+        ([], "none.bin", r"none.bin: no such file, nor none_Raw_0.bin beside it"),
+        ([], "none_Raw_0.bin", r"none_Raw_0.bin: no such file"),
+        (["e_Raw_0.bin:0"], "e.bin", r"e_Raw_0.bin is empty"),
+        (
+            ["h_Raw_0.bin:8", "h_Raw_2.bin:8"],
+            "h_Raw_0.bin",
+            r"h_Raw_1.bin is missing: the recording has _Raw_0, _Raw_2",
+        ),
+        (["p_Raw_0.bin:8", "p_Raw_1.bin:8"], "p_Raw_1.bin", r"part 1 of a split recording"),
+        (["empty.bin:0"], "empty.bin", r"empty.bin is empty"),
+    ],
+)
 def test_bad_files_are_refused_in_one_line(tmp_path, files, path, match):
     cfg = write_cfg(tmp_path)
     for item in files:
@@ -252,16 +323,19 @@ def test_bad_files_are_refused_in_one_line(tmp_path, files, path, match):
     assert "\n" not in str(exc.value)
 
 
-@pytest.mark.parametrize("opts, match", [
-    ("", r"give cfg=FILE.cfg \(mmWave SDK\) or setup=FILE.json"),
-    (",cfg=CFG,setup=CFG", r"not both"),
-    (",cfg=CFG,foo=1", r"unknown option 'foo'; known: cfg, setup"),
-    (",cfg=CFG,speed=-1", r"speed=-1.0 must be >= 0"),
-    (",cfg=CFG,device=xwr99xx", r"unknown device 'xwr99xx'"),
-    (",cfg=CFG,clutter_tau_s=-1", r"clutter_tau_s=-1.0 must be >= 0"),
-    (",cfg=CFG,complex=0", r"complex=0 contradicts cfg .*adcCfg"),
-    (",cfg=NOCFG", r"none.cfg: cannot read the configuration"),
-])
+@pytest.mark.parametrize(
+    "opts, match",
+    [
+        ("", r"give cfg=FILE.cfg \(mmWave SDK\) or setup=FILE.json"),
+        (",cfg=CFG,setup=CFG", r"not both"),
+        (",cfg=CFG,foo=1", r"unknown option 'foo'; known: cfg, setup"),
+        (",cfg=CFG,speed=-1", r"speed=-1.0 must be >= 0"),
+        (",cfg=CFG,device=xwr99xx", r"unknown device 'xwr99xx'"),
+        (",cfg=CFG,clutter_tau_s=-1", r"clutter_tau_s=-1.0 must be >= 0"),
+        (",cfg=CFG,complex=0", r"complex=0 contradicts cfg .*adcCfg"),
+        (",cfg=NOCFG", r"none.cfg: cannot read the configuration"),
+    ],
+)
 def test_bad_options_are_refused_in_one_line(tmp_path, opts, match):
     cfg = write_cfg(tmp_path)
     (tmp_path / "adc_data.bin").write_bytes(bytes(32768))
@@ -271,11 +345,14 @@ def test_bad_options_are_refused_in_one_line(tmp_path, opts, match):
     assert "\n" not in str(exc.value) and str(exc.value).startswith("dca1000-file: ")
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(tx_masks=(1, 2, 4)), r"1 elevation TX besides 2 azimuth TX"),
-    (dict(tx_masks=(1, 1)), r"2 chirps per loop on 1 TX"),
-    (dict(gui=False, adc_cfg=False), None),  # neither is needed: accepted
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(tx_masks=(1, 2, 4)), r"1 elevation TX besides 2 azimuth TX"),
+        (dict(tx_masks=(1, 1)), r"2 chirps per loop on 1 TX"),
+        (dict(gui=False, adc_cfg=False), None),  # neither is needed: accepted
+    ],
+)
 def test_chirp_plans(tmp_path, kw, match):
     cfg = write_cfg(tmp_path, **kw)
     if match is None:
@@ -290,12 +367,20 @@ def test_a_json_setup_and_a_cfg_give_the_same_frames(tmp_path):
     cfg = write_cfg(tmp_path)
     (tmp_path / "cap.mmwave.json").write_text(json.dumps(mmwave_json()))
     # the .setup.json as mmWave Studio writes it, with paths of the Windows machine
-    (tmp_path / "cap.setup.json").write_text(json.dumps({
-        "configUsed": "C:\\ti\\mmwave_studio\\PostProc\\cap.mmwave.json",
-        "mmWaveDevice": "awr1843", "captureHardware": "DCA1000",
-        "DCA1000Config": {"dataLoggingMode": "raw"},
-        "capturedFiles": {"fileBasePath": "C:\\ti\\mmwave_studio\\PostProc",
-                          "files": [{"rawFileName": "adc_data_Raw_0.bin"}]}}))
+    (tmp_path / "cap.setup.json").write_text(
+        json.dumps(
+            {
+                "configUsed": "C:\\ti\\mmwave_studio\\PostProc\\cap.mmwave.json",
+                "mmWaveDevice": "awr1843",
+                "captureHardware": "DCA1000",
+                "DCA1000Config": {"dataLoggingMode": "raw"},
+                "capturedFiles": {
+                    "fileBasePath": "C:\\ti\\mmwave_studio\\PostProc",
+                    "files": [{"rawFileName": "adc_data_Raw_0.bin"}],
+                },
+            }
+        )
+    )
     layout = layout_of(cfg)
     words, _ = signal_words(layout, 4)
     write_parts(tmp_path, words.tobytes(), [50_001])
@@ -306,14 +391,15 @@ def test_a_json_setup_and_a_cfg_give_the_same_frames(tmp_path):
         assert src.layout.config == layout.config and src.frame_period_s == 0.0625
         assert len(by_json) == len(by_cfg) == 4
         for a, b in zip(by_cfg, by_json):
-            assert a.config == b.config and a.t_sample_ns - by_cfg[0].t_sample_ns == \
-                b.t_sample_ns - by_json[0].t_sample_ns
+            assert (
+                a.config == b.config
+                and a.t_sample_ns - by_cfg[0].t_sample_ns == b.t_sample_ns - by_json[0].t_sample_ns
+            )
             np.testing.assert_array_equal(a.bins, b.bins)
 
 
 def test_the_json_says_lanes_and_iq_order(tmp_path):
-    (tmp_path / "a.json").write_text(json.dumps(mmwave_json(lanes="0xF", interleave_=0,
-                                                            iq_swap=1)))
+    (tmp_path / "a.json").write_text(json.dumps(mmwave_json(lanes="0xF", interleave_=0, iq_swap=1)))
     layout = read_layout({"setup": str(tmp_path / "a.json")})
     assert (layout.device, layout.iq_swap, layout.complex) == ("xwr14xx", True, True)
     # an option that contradicts it is refused
@@ -332,17 +418,26 @@ def drop(doc, dotted):
     return doc
 
 
-@pytest.mark.parametrize("doc, match", [
-    (drop(mmwave_json(), "rfConfig.rlFrameCfg_t.framePeriodicity_msec"),
-     r"lacks mmWaveDevices\[0\]\.rfConfig\.rlFrameCfg_t\.framePeriodicity_msec"),
-    (drop(mmwave_json(), "rfConfig.rlProfiles.rlProfileCfg_t.digOutSampleRate"),
-     r"lacks mmWaveDevices\[0\]\.rfConfig\.rlProfiles\[0\]\.rlProfileCfg_t\.digOutSampleRate"),
-    (drop(mmwave_json(), "rfConfig.rlAdcOutCfg_t"),
-     r"lacks mmWaveDevices\[0\]\.rfConfig\.rlAdcOutCfg_t\.fmt\.b2AdcBits"),
-    ({"something": 1}, r"neither mmWaveDevices \(an .mmwave.json\) nor configUsed"),
-    (mmwave_json(interleave_=0), r"chInterleave=0 on 2 LVDS lanes"),
-    ({"configUsed": "D:\\gone.mmwave.json"}, r"configUsed .* is not a file"),
-])
+@pytest.mark.parametrize(
+    "doc, match",
+    [
+        (
+            drop(mmwave_json(), "rfConfig.rlFrameCfg_t.framePeriodicity_msec"),
+            r"lacks mmWaveDevices\[0\]\.rfConfig\.rlFrameCfg_t\.framePeriodicity_msec",
+        ),
+        (
+            drop(mmwave_json(), "rfConfig.rlProfiles.rlProfileCfg_t.digOutSampleRate"),
+            r"lacks mmWaveDevices\[0\]\.rfConfig\.rlProfiles\[0\]\.rlProfileCfg_t\.digOutSampleRate",
+        ),
+        (
+            drop(mmwave_json(), "rfConfig.rlAdcOutCfg_t"),
+            r"lacks mmWaveDevices\[0\]\.rfConfig\.rlAdcOutCfg_t\.fmt\.b2AdcBits",
+        ),
+        ({"something": 1}, r"neither mmWaveDevices \(an .mmwave.json\) nor configUsed"),
+        (mmwave_json(interleave_=0), r"chInterleave=0 on 2 LVDS lanes"),
+        ({"configUsed": "D:\\gone.mmwave.json"}, r"configUsed .* is not a file"),
+    ],
+)
 def test_json_faults_name_the_field(tmp_path, doc, match):
     (tmp_path / "a.json").write_text(json.dumps(doc))
     with pytest.raises(SourceError, match=match) as exc:
@@ -369,8 +464,9 @@ def paced(tmp_path, opts, n=5):
         sleeps.append(s)
         clock.sleep(s)
 
-    src = make_source(f"dca1000-file:{tmp_path}/adc_data.bin,cfg={cfg}{opts}",
-                      clock=clock.now_ns, sleep=sleep)
+    src = make_source(
+        f"dca1000-file:{tmp_path}/adc_data.bin,cfg={cfg}{opts}", clock=clock.now_ns, sleep=sleep
+    )
     return src, clock, sleeps
 
 
@@ -391,8 +487,9 @@ def test_speed_1_sleeps_exactly_the_frame_period(tmp_path):
             frames.append(f)
             at.append(clock.now_ns())
     assert sleeps == [0.0625] * 4
-    assert at == [f.t_sample_ns for f in frames] == [clock.start_ns + k * 62_500_000
-                                                    for k in range(5)]
+    assert (
+        at == [f.t_sample_ns for f in frames] == [clock.start_ns + k * 62_500_000 for k in range(5)]
+    )
     assert [f.t_publish_ns for f in frames] == at
 
 
@@ -437,13 +534,13 @@ def test_the_clutter_filter_is_the_live_one(tmp_path):
     words, _ = signal_words(layout, 1)
     (tmp_path / "rec.bin").write_bytes(words.tobytes() * 2)
     _, plain = read_all(f"dca1000-file:{tmp_path}/rec.bin,cfg={cfg},speed=0")
-    _, filtered = read_all(f"dca1000-file:{tmp_path}/rec.bin,cfg={cfg},speed=0,"
-                           "clutter_tau_s=0.5")
+    _, filtered = read_all(f"dca1000-file:{tmp_path}/rec.bin,cfg={cfg},speed=0,clutter_tau_s=0.5")
     # Then the first passes and the second is what ClutterFilter makes of it
     filt = ClutterFilter(0.5, 0.0625)
     np.testing.assert_array_equal(filtered[0].bins, plain[0].bins)
-    np.testing.assert_allclose(filtered[1].bins, (1 - filt.alpha) * plain[1].bins, rtol=1e-5,
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        filtered[1].bins, (1 - filt.alpha) * plain[1].bins, rtol=1e-5, atol=1e-3
+    )
 
 
 def test_the_kind_is_registered_like_the_live_dca1000():
@@ -458,8 +555,17 @@ def test_probe_prints_the_frames(tmp_path, capsys):
     layout = layout_of(cfg)
     words, _ = signal_words(layout, 4)
     write_parts(tmp_path, words.tobytes(), [33_333])
-    assert main(["probe", f"dca1000-file:{tmp_path}/adc_data_Raw_0.bin,cfg={cfg},speed=0",
-                 "--frames", "3"]) == 0
+    assert (
+        main(
+            [
+                "probe",
+                f"dca1000-file:{tmp_path}/adc_data_Raw_0.bin,cfg={cfg},speed=0",
+                "--frames",
+                "3",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "frame rate  16.00 Hz on the radar's clock over 3 frames" in out
     assert f"strongest   bin {BIN} " in out and "antennas    4 RX x 2 TX" in out

@@ -200,17 +200,39 @@ class TestProperties:
 
 class TestRegistry:
     def test_families(self):
-        assert list(DETECTORS) == ["ca", "go", "so", "os", "or", "tsln", "cha", "safa", "peaks", "fused"]
+        assert list(DETECTORS) == [
+            "ca",
+            "go",
+            "so",
+            "os",
+            "or",
+            "tsln",
+            "cha",
+            "safa",
+            "peaks",
+            "fused",
+        ]
 
     def test_parse_defaults_and_overrides(self):
         spec = parse_spec("safa:D=9,train=10,guard=5")
         assert spec.name == "safa"
-        assert spec.params == {"train": 10, "guard": 5, "D": 9, "weights": "centroid", "norm": "linf",
-                               "quant": "paper", "peak": 0}
+        assert spec.params == {
+            "train": 10,
+            "guard": 5,
+            "D": 9,
+            "weights": "centroid",
+            "norm": "linf",
+            "quant": "paper",
+            "peak": 0,
+        }
         assert str(spec) == "safa:D=9,train=10,guard=5"
         assert parse_spec("os").params["k"] == 0.7
-        assert parse_spec(" cha:m=0.4 , train=16,guard=4 ").params == {"train": 16, "guard": 4, "m": 0.4,
-                                                                      "peak": 0}
+        assert parse_spec(" cha:m=0.4 , train=16,guard=4 ").params == {
+            "train": 16,
+            "guard": 4,
+            "m": 0.4,
+            "peak": 0,
+        }
 
     @pytest.mark.parametrize(
         "bad, match",

@@ -19,9 +19,16 @@ def score_over_median(profiles, gain=1.0):
 
 def test_a_detector_family_is_a_function_and_a_registry_row(monkeypatch):
     # Given a scoring function and its row in the registry
-    monkeypatch.setitem(detectors.DETECTORS, "median", Family(
-        "median", score_over_median,
-        {"gain": Param(float, 1.0, low=0.0, doc="scale of the score")}, "over the median"))
+    monkeypatch.setitem(
+        detectors.DETECTORS,
+        "median",
+        Family(
+            "median",
+            score_over_median,
+            {"gain": Param(float, 1.0, low=0.0, doc="scale of the score")},
+            "over the median",
+        ),
+    )
     # When it is named by a spec, as the CLI and the config name a detector
     profiles = np.full((2, 32), 0.1)
     profiles[:, 7] = 1.0
@@ -52,8 +59,7 @@ class ConstantSource(RadarSource):
 
 def test_a_source_is_a_subclass_and_a_kind_row(monkeypatch):
     # Given a RadarSource subclass and its row in the source kinds
-    monkeypatch.setitem(sources.SOURCE_KINDS, "const",
-                        f"{__name__}:ConstantSource")
+    monkeypatch.setitem(sources.SOURCE_KINDS, "const", f"{__name__}:ConstantSource")
     # When it is opened from a spec, as `--source const:echo=12` would
     with make_source("const:echo=12", clock=lambda: 5) as src:
         frame = src.read_frame(0.1)
@@ -89,8 +95,16 @@ def test_the_sector_node_waits_for_its_radars_config_and_resets():
     # Given detections whose radar's config has not come, Then the node is not ready
     assert not node.ready(detections)
     # When the radar's frame comes (a side input), Then it is, and it maps the detections
-    node.on_frame(RadarFrame("front", 0, 10, 10, np.zeros(64, np.float32),
-                             RadarConfig(radar_id="front", n_samples=64)))
+    node.on_frame(
+        RadarFrame(
+            "front",
+            0,
+            10,
+            10,
+            np.zeros(64, np.float32),
+            RadarConfig(radar_id="front", n_samples=64),
+        )
+    )
     assert node.ready(detections)
     assert node.update(detections, 20).distances_m.shape == (72,)
     node.reset()  # (after a refused message: the map starts afresh)

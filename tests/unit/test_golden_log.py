@@ -30,8 +30,11 @@ def plain(value):
         return {k: plain(v) for k, v in zip(value._fields, value)}
     if isinstance(value, np.ndarray):
         if np.iscomplexobj(value):
-            return {"shape": list(value.shape), "re": plain(value.real.ravel().tolist()),
-                    "im": plain(value.imag.ravel().tolist())}
+            return {
+                "shape": list(value.shape),
+                "re": plain(value.real.ravel().tolist()),
+                "im": plain(value.imag.ravel().tolist()),
+            }
         return {"dtype": str(value.dtype), "values": plain(value.ravel().tolist())}
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
@@ -50,12 +53,22 @@ def test_the_golden_log_of_every_message_type_reads_field_by_field():
     golden = json.loads((DATA / "golden-messages.json").read_text())
     # Given the log an earlier main wrote, When today's reader decodes every message
     with open_log(DATA / "golden-messages.mcap") as log:
-        got = [{"topic": m.topic, "type": m.message_type, "fields": plain(m.decode())}
-               for m in log.messages()]
+        got = [
+            {"topic": m.topic, "type": m.message_type, "fields": plain(m.decode())}
+            for m in log.messages()
+        ]
     # Then every message, type and field is what that day's decoder read
     assert len(got) == len(golden) == 19
     assert {g["type"] for g in golden} == {
-        "RadarFrame", "Detections", "ObstacleMap", "VehicleState", "MavlinkTx", "Labels",
-        "FrameTiming", "NlosTargets", "Status"}
+        "RadarFrame",
+        "Detections",
+        "ObstacleMap",
+        "VehicleState",
+        "MavlinkTx",
+        "Labels",
+        "FrameTiming",
+        "NlosTargets",
+        "Status",
+    }
     for want, have in zip(golden, got):
         assert have == want, f"{want['type']} on {want['topic']}"

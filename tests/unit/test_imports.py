@@ -18,10 +18,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("avoid", "radar_driver", "mavlink", "replay", "service")
 LAYERS = {
-    "avoid.errors": 0, "avoid.frames": 0, "avoid.wire": 0, "avoid.topics": 0, "avoid": 1,
-    "radar_driver.sim": 1, "radar_driver.sim.dataset": 3, "avoid.nodes": 2, "radar_driver": 3,
-    "mavlink": 3, "replay": 3,
-    "service": 4, "avoid.cli": 4, "replay.replay": 4,
+    "avoid.errors": 0,
+    "avoid.frames": 0,
+    "avoid.wire": 0,
+    "avoid.topics": 0,
+    "avoid": 1,
+    "radar_driver.sim": 1,
+    "radar_driver.sim.dataset": 3,
+    "avoid.nodes": 2,
+    "radar_driver": 3,
+    "mavlink": 3,
+    "replay": 3,
+    "service": 4,
+    "avoid.cli": 4,
+    "replay.replay": 4,
 }
 CLI = "avoid.cli"
 
@@ -66,15 +76,19 @@ def test_every_module_has_a_layer():
 
 def test_every_import_goes_to_the_same_layer_or_below_and_none_to_the_cli():
     # Given every import of our modules, at module level or in a function
-    wrong = [f"{module}:{line} imports {target} (layer {layer(module)} -> {layer(target)})"
-             for module, target, line in own_imports()
-             if (target == CLI and module != CLI) or layer(target) > layer(module)]
+    wrong = [
+        f"{module}:{line} imports {target} (layer {layer(module)} -> {layer(target)})"
+        for module, target, line in own_imports()
+        if (target == CLI and module != CLI) or layer(target) > layer(module)
+    ]
     # Then each goes down or sideways, and no one imports the CLI
     assert not wrong, "\n".join(wrong)
 
 
-@pytest.mark.parametrize("probe, imports", [("avoid.wire", {"avoid.errors", "avoid.frames"}),
-                                            ("replay.replay", {"service.runner"})])
+@pytest.mark.parametrize(
+    "probe, imports",
+    [("avoid.wire", {"avoid.errors", "avoid.frames"}), ("replay.replay", {"service.runner"})],
+)
 def test_the_walk_finds_module_and_function_level_imports(probe, imports):
     # The check itself (a rule that sees no import would pass anything): avoid.wire imports
     # the contract at module level, replay.replay the runner inside a function
@@ -89,7 +103,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         state[m] = 1
         for n in sorted(graph.get(m, ())):
             if state.get(n) == 1:
-                return path[path.index(n):] + [m, n] if n in path else [m, n]
+                return path[path.index(n) :] + [m, n] if n in path else [m, n]
             if n not in state and (cycle := visit(n, path + [m])):
                 return cycle
         state[m] = 2

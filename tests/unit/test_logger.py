@@ -60,34 +60,69 @@ def messages(n_each):
     out = []
     for seq in range(n_each):
         frame_type, frame_payload = wire.encode(replace(frame, seq=seq, t_sample_ns=seq))
-        dets = Detections("radar0", seq, 10 + seq, 11 + seq, "safa:train=8",
-                          (Detection(5, 0.37, -0.2, 0.99, 0.5),
-                           Detection(9, 0.66, float("nan"), 1.0, 1.0)))
-        omap = ObstacleMap(seq, 2, 3, np.r_[np.inf, np.nan, 1.25 + seq, np.full(69, np.inf)],
-                           0.3, 18.0)
+        dets = Detections(
+            "radar0",
+            seq,
+            10 + seq,
+            11 + seq,
+            "safa:train=8",
+            (Detection(5, 0.37, -0.2, 0.99, 0.5), Detection(9, 0.66, float("nan"), 1.0, 1.0)),
+        )
+        omap = ObstacleMap(
+            seq, 2, 3, np.r_[np.inf, np.nan, 1.25 + seq, np.full(69, np.inf)], 0.3, 18.0
+        )
         veh = VehicleState(seq, 2, 3, 0.1, -0.2, 3.0, 1.5 if seq % 2 else None, True)
-        out += [(topics.key("frame"), frame_type, frame_payload, seq),
-                (topics.key("detections"), *wire.encode(dets), seq),
-                (topics.key("obstacles"), *wire.encode(omap), seq),
-                (topics.key("vehicle"), *wire.encode(veh), seq),
-                (topics.key("mavlink_tx"), "MavlinkTx",
-                 wire.encode(MavlinkTx(seq, 0, 0, "OBSTACLE_DISTANCE",
-                                       bytes([seq % 256]) * 20))[1], seq),
-                (topics.key("labels"), *wire.encode(Labels("radar0", seq, seq, seq, (4, 9), "sim")),
-                 seq),
-                (topics.key("timing"), "FrameTiming",
-                 wire.encode(FrameTiming("radar0", seq, seq, 0, seq + 5, 1_500_000))[1], seq),
-                (topics.key("nlos"), *wire.encode(NlosTargets(seq, seq, seq, "mpf", (
-                    NlosTarget(7.0, 2.5, 30.0, 12.0, seq % 2 == 0),))), seq),
-                (topics.key("status"), "Status",
-                 wire.encode(Status(seq, 0, 0, "detector", "info", f"ok {seq}"))[1], seq)]
+        out += [
+            (topics.key("frame"), frame_type, frame_payload, seq),
+            (topics.key("detections"), *wire.encode(dets), seq),
+            (topics.key("obstacles"), *wire.encode(omap), seq),
+            (topics.key("vehicle"), *wire.encode(veh), seq),
+            (
+                topics.key("mavlink_tx"),
+                "MavlinkTx",
+                wire.encode(MavlinkTx(seq, 0, 0, "OBSTACLE_DISTANCE", bytes([seq % 256]) * 20))[1],
+                seq,
+            ),
+            (
+                topics.key("labels"),
+                *wire.encode(Labels("radar0", seq, seq, seq, (4, 9), "sim")),
+                seq,
+            ),
+            (
+                topics.key("timing"),
+                "FrameTiming",
+                wire.encode(FrameTiming("radar0", seq, seq, 0, seq + 5, 1_500_000))[1],
+                seq,
+            ),
+            (
+                topics.key("nlos"),
+                *wire.encode(
+                    NlosTargets(
+                        seq, seq, seq, "mpf", (NlosTarget(7.0, 2.5, 30.0, 12.0, seq % 2 == 0),)
+                    )
+                ),
+                seq,
+            ),
+            (
+                topics.key("status"),
+                "Status",
+                wire.encode(Status(seq, 0, 0, "detector", "info", f"ok {seq}"))[1],
+                seq,
+            ),
+        ]
     return out
 
 
 def write_all(log, msgs, clock=None, dt_s=0.0):
     for i, (key, mtype, payload, seq) in enumerate(msgs):
-        log.write(key, mtype, payload, log_time_ns=T0_NS + 1000 * i,
-                  publish_time_ns=T0_NS + 1000 * i - 7, sequence=seq)
+        log.write(
+            key,
+            mtype,
+            payload,
+            log_time_ns=T0_NS + 1000 * i,
+            publish_time_ns=T0_NS + 1000 * i - 7,
+            sequence=seq,
+        )
         if clock is not None:
             clock.advance(dt_s)
 
@@ -107,8 +142,12 @@ def recover(data: bytes):
 def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
     msgs = messages(200)
     clock = FakeClock()
-    with McapLogger(tmp_path, clock=clock, metadata={"git_sha": "abc123"},
-                    attachments=[("config.toml", "application/toml", CONFIG_TOML)]) as log:
+    with McapLogger(
+        tmp_path,
+        clock=clock,
+        metadata={"git_sha": "abc123"},
+        attachments=[("config.toml", "application/toml", CONFIG_TOML)],
+    ) as log:
         write_all(log, msgs, clock, dt_s=0.01)  # 12 s: the flush interval ends chunks early
         path = log.path
     assert log.closed and log.path is None and log.paths == [path] and log.files_written == 1
@@ -120,8 +159,10 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert {s.name for s in summary.schemas.values()} == {
-            wire.schema_name(t) for t in wire.PROTO
-            if t not in ("RadarConfig", "Detection", "NlosTarget")}
+            wire.schema_name(t)
+            for t in wire.PROTO
+            if t not in ("RadarConfig", "Detection", "NlosTarget")
+        }
         for schema in summary.schemas.values():
             assert schema.encoding == "protobuf" and schema.data == wire.FILE_DESCRIPTOR_SET
         by_topic = {c.topic: c for c in summary.channels.values()}
@@ -141,8 +182,11 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
         assert meta.name == "radar_avoid"
         assert meta.metadata == {"version": __version__, "git_sha": "abc123"}
         (att,) = list(reader.iter_attachments())
-        assert (att.name, att.media_type, att.data) == ("config.toml", "application/toml",
-                                                        CONFIG_TOML)
+        assert (att.name, att.media_type, att.data) == (
+            "config.toml",
+            "application/toml",
+            CONFIG_TOML,
+        )
 
         decoded = list(reader.iter_decoded_messages(log_time_order=False))
         assert len(decoded) == len(msgs)
@@ -164,8 +208,9 @@ def test_round_trip_schemas_channels_metadata_and_counts(tmp_path):
 
 def test_rotation_by_size_gives_complete_files(tmp_path):
     msgs = messages(300)
-    with McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=256 * 1024,
-                    clock=FakeClock(), fsync=False) as log:
+    with McapLogger(
+        tmp_path, chunk_size=16 * 1024, rotate_bytes=256 * 1024, clock=FakeClock(), fsync=False
+    ) as log:
         write_all(log, msgs)
     assert len(log.paths) >= 5 and log.files_written == len(log.paths)
     assert sorted(tmp_path.iterdir()) == sorted(log.paths)
@@ -205,15 +250,21 @@ def test_quota_deletes_oldest_of_our_files_only(tmp_path):
     for p in foreign:
         p.write_bytes(b"x" * 500_000)
     quota = 600 * 1024
-    with McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=200 * 1024, fsync=False,
-                    max_total_bytes=quota, clock=FakeClock()) as log:
+    with McapLogger(
+        tmp_path,
+        chunk_size=16 * 1024,
+        rotate_bytes=200 * 1024,
+        fsync=False,
+        max_total_bytes=quota,
+        clock=FakeClock(),
+    ) as log:
         write_all(log, messages(300))
         current = log.path
         assert current.exists()
     left = sorted(p for p in tmp_path.iterdir() if p not in foreign)
     assert all(p.exists() for p in foreign)
     assert len(log.paths) >= 8 and current in left
-    assert left == sorted(log.paths[-len(left):])  # the newest survive, the oldest went
+    assert left == sorted(log.paths[-len(left) :])  # the newest survive, the oldest went
     # before the last file opened, the older ones were under the quota
     assert sum(p.stat().st_size for p in left if p != current) < quota
 
@@ -233,8 +284,9 @@ def test_truncated_file_is_readable_up_to_the_last_complete_chunk(tmp_path):
     log = McapLogger(tmp_path, chunk_size=chunk_size, clock=clock)
     key = topics.key("frame")
     for seq in range(100):
-        log.write(key, frame_type, frame, log_time_ns=T0_NS + seq, publish_time_ns=T0_NS,
-                  sequence=seq)
+        log.write(
+            key, frame_type, frame, log_time_ns=T0_NS + seq, publish_time_ns=T0_NS, sequence=seq
+        )
     cut = log.path.read_bytes()  # what kill -9 would leave on disk
     with pytest.raises(Exception):  # noqa: B017 (no summary, no footer: the seeking reader gives up, with one of several errors)
         list(make_reader(io.BytesIO(cut)).iter_messages())
@@ -308,8 +360,14 @@ def test_disk_full_is_logged_once_counted_and_retried(tmp_path, monkeypatch, cap
     msgs = messages(40)
     clock = FakeClock()
     caplog.set_level(logging.ERROR, logger="radar_avoid.logger")
-    log = McapLogger(tmp_path, chunk_size=16 * 1024, rotate_bytes=50 * 1024, clock=clock,
-                     fsync=False, retry_s=5.0)
+    log = McapLogger(
+        tmp_path,
+        chunk_size=16 * 1024,
+        rotate_bytes=50 * 1024,
+        clock=clock,
+        fsync=False,
+        retry_s=5.0,
+    )
     write_all(log, msgs[:160])  # a few finished files
     closed = list(log.paths[:-1])
     assert len(closed) >= 2
@@ -384,8 +442,9 @@ def test_a_full_disk_at_rotation_leaves_no_empty_file(tmp_path, monkeypatch):
     from avoid import wire as _wire
 
     t = [0]
-    lg = rl.McapLogger(tmp_path, chunk_size=4096, rotate_s=1.0, fsync=False, retry_s=1.0,
-                       clock=lambda: t[0])
+    lg = rl.McapLogger(
+        tmp_path, chunk_size=4096, rotate_s=1.0, fsync=False, retry_s=1.0, clock=lambda: t[0]
+    )
     payload = _wire.encode(Status(1, 1, 1, "n", "info", "ok"))[1]
     lg.write("avoid/status", "Status", payload, log_time_ns=0, publish_time_ns=0)
     real_start = rl.Writer.start
@@ -414,11 +473,18 @@ def test_the_quota_holds_within_one_chunk_at_every_write(tmp_path):
     # Given a quota of 600 kB and default-size rotation (far larger than the quota)
     quota, chunk = 600 * 1024, 16 * 1024
     worst = 0
-    with McapLogger(tmp_path, chunk_size=chunk, fsync=False, max_total_bytes=quota,
-                    clock=FakeClock()) as log:
+    with McapLogger(
+        tmp_path, chunk_size=chunk, fsync=False, max_total_bytes=quota, clock=FakeClock()
+    ) as log:
         for i, (key, mtype, payload, seq) in enumerate(messages(300)):
-            log.write(key, mtype, payload, log_time_ns=T0_NS + 1000 * i,
-                      publish_time_ns=T0_NS + 1000 * i, sequence=seq)
+            log.write(
+                key,
+                mtype,
+                payload,
+                log_time_ns=T0_NS + 1000 * i,
+                publish_time_ns=T0_NS + 1000 * i,
+                sequence=seq,
+            )
             on_disk = sum(p.stat().st_size for p in tmp_path.glob("*.mcap"))
             worst = max(worst, on_disk)
     # Then the directory never held more than the quota and one chunk (and a file's summary)

@@ -21,12 +21,20 @@ MS = 1_000_000
 S = 1_000_000_000
 
 
-def make_map(distances=None, min_m=0.2, max_m=20.0, offset_rad=0.0, inc_rad=2 * math.pi / 72,
-             t_ns=1_000_000):
+def make_map(
+    distances=None, min_m=0.2, max_m=20.0, offset_rad=0.0, inc_rad=2 * math.pi / 72, t_ns=1_000_000
+):
     d = np.full(72, np.nan) if distances is None else np.asarray(distances, float)
-    return ObstacleMap(seq=0, t_sample_ns=t_ns, t_publish_ns=t_ns, distances_m=d,
-                       min_range_m=min_m, max_range_m=max_m, increment_rad=inc_rad,
-                       angle_offset_rad=offset_rad)
+    return ObstacleMap(
+        seq=0,
+        t_sample_ns=t_ns,
+        t_publish_ns=t_ns,
+        distances_m=d,
+        min_range_m=min_m,
+        max_range_m=max_m,
+        increment_rad=inc_rad,
+        angle_offset_rad=offset_rad,
+    )
 
 
 def encode(m, **kw):
@@ -42,8 +50,17 @@ def test_every_rule():
     assert f["distances"][4:13] == [20, 20, 1999, 1999, 2001, 20, 500, 1999, 20]
     assert f["distances"][:4] + f["distances"][13:] == [65535] * 63
     assert 0 not in f["distances"]
-    assert f == {**f, "time_usec": 7, "sensor_type": 3, "increment": 5, "increment_f": 5.0,
-                 "min_distance": 20, "max_distance": 2000, "angle_offset": -20.0, "frame": 12}
+    assert f == {
+        **f,
+        "time_usec": 7,
+        "sensor_type": 3,
+        "increment": 5,
+        "increment_f": 5.0,
+        "min_distance": 20,
+        "max_distance": 2000,
+        "angle_offset": -20.0,
+        "frame": 12,
+    }
     assert len(f["distances"]) == 72 and all(isinstance(v, int) for v in f["distances"])
 
 
@@ -59,15 +76,24 @@ def bin_angles_deg(f) -> np.ndarray:
     return (f["angle_offset"] + f["increment_f"] * np.arange(len(f["distances"]))) % 360.0
 
 
-@pytest.mark.parametrize("offset_deg, extra_deg, inc_deg", [
-    (0.0, 0.0, 5.0), (-10.0, 0.0, 5.0), (0.0, 5.0, 5.0), (0.0, 360.0, 5.0),
-    (15.0, 0.0, 5.0), (0.0, -180.0, 5.0)])
-def test_every_bin_keeps_its_direction_and_the_array_starts_a_face(offset_deg, extra_deg,
-                                                                   inc_deg):
+@pytest.mark.parametrize(
+    "offset_deg, extra_deg, inc_deg",
+    [
+        (0.0, 0.0, 5.0),
+        (-10.0, 0.0, 5.0),
+        (0.0, 5.0, 5.0),
+        (0.0, 360.0, 5.0),
+        (15.0, 0.0, 5.0),
+        (0.0, -180.0, 5.0),
+    ],
+)
+def test_every_bin_keeps_its_direction_and_the_array_starts_a_face(offset_deg, extra_deg, inc_deg):
     n = 72
     d = 1.0 + np.arange(n) / 10.0  # a distinct distance per sector
-    f = encode(make_map(d, inc_rad=math.radians(inc_deg), offset_rad=math.radians(offset_deg)),
-               angle_offset_deg=extra_deg)
+    f = encode(
+        make_map(d, inc_rad=math.radians(inc_deg), offset_rad=math.radians(offset_deg)),
+        angle_offset_deg=extra_deg,
+    )
     # Then each distance goes out in its own direction (the map's sector angle)
     sector_deg = (offset_deg + extra_deg + inc_deg * np.arange(n)) % 360.0
     sent_cm = np.asarray(f["distances"])
@@ -128,9 +154,16 @@ def test_offset_and_increment():
     assert (f["increment"], f["increment_f"]) == (10, pytest.approx(10.0))
 
 
-@pytest.mark.parametrize("bad", [
-    {"min_cm": 0}, {"min_cm": 2000}, {"max_cm": 65534}, {"min_cm": 1.5}, {"time_usec": -1},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"min_cm": 0},
+        {"min_cm": 2000},
+        {"max_cm": 65534},
+        {"min_cm": 1.5},
+        {"time_usec": -1},
+    ],
+)
 def test_bad_parameters(bad):
     with pytest.raises(InputError):
         encode(make_map(), **bad)
@@ -150,11 +183,20 @@ def test_map_limits():
     assert map_limits_cm(make_map(min_m=0.0, max_m=18.3456)) == (1, 1834)
 
 
-@pytest.mark.parametrize("kw", [
-    {"rate_hz": 0}, {"stale_after_s": 0}, {"component_id": 1}, {"system_id": 0},
-    {"min_cm": 10}, {"min_cm": 10, "max_cm": 5}, {"signing_key_hex": "zz"},
-    {"signing_key_hex": "00" * 31}, {"require_signing": True},
-])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"rate_hz": 0},
+        {"stale_after_s": 0},
+        {"component_id": 1},
+        {"system_id": 0},
+        {"min_cm": 10},
+        {"min_cm": 10, "max_cm": 5},
+        {"signing_key_hex": "zz"},
+        {"signing_key_hex": "00" * 31},
+        {"require_signing": True},
+    ],
+)
 def test_bad_bridge_params(kw):
     with pytest.raises(InputError):
         BridgeParams(**kw)
@@ -166,6 +208,7 @@ def test_params_defaults():
 
 
 # --- BridgeLogic on a fake clock --------------------------------------------------------------
+
 
 def run(logic, t0_ns, t1_ns, step_ns=MS, map_every_ns=None, obstacle_map=None):
     """Tick every step_ns over [t0, t1), feeding a map every map_every_ns; returns (t, name, f)."""
@@ -193,8 +236,14 @@ def test_rate_and_heartbeat():
     hb = names(sent, "HEARTBEAT")
     assert len(hb) == 10
     assert np.all(np.diff([t for t, _, _ in hb]) == S)
-    assert hb[-1][2] == {"type": 18, "autopilot": 8, "base_mode": 0, "custom_mode": 0,
-                         "system_status": MAV_STATE_ACTIVE, "mavlink_version": 3}
+    assert hb[-1][2] == {
+        "type": 18,
+        "autopilot": 8,
+        "base_mode": 0,
+        "custom_mode": 0,
+        "system_status": MAV_STATE_ACTIVE,
+        "mavlink_version": 3,
+    }
     assert not names(sent, "STATUSTEXT")
 
 
@@ -220,8 +269,9 @@ def test_stale_stops_once_and_resumes_once():
     assert not [t for t in od if t_stale <= t < t_fresh]
     assert max(t for t in od if t < t_stale) <= last_map + 300 * MS
     assert od[od.index(t_fresh)] == t_fresh  # resumes at once
-    hb_status = {f["system_status"] for t, _, f in names(sent, "HEARTBEAT")
-                 if t_stale <= t < t_fresh}
+    hb_status = {
+        f["system_status"] for t, _, f in names(sent, "HEARTBEAT") if t_stale <= t < t_fresh
+    }
     assert hb_status == {MAV_STATE_CRITICAL}
     assert len(names(sent, "HEARTBEAT")) == 4  # heartbeats never stop
 
@@ -245,11 +295,11 @@ def test_gap_in_ticks_does_not_burst():
 def test_limits_from_params_or_map():
     logic = BridgeLogic(BridgeParams(min_cm=50, max_cm=1500))
     logic.on_map(make_map(np.full(72, 16.0)), 0)
-    (_, f), = [m for m in logic.tick(0) if m[0] == "OBSTACLE_DISTANCE"]
+    ((_, f),) = [m for m in logic.tick(0) if m[0] == "OBSTACLE_DISTANCE"]
     assert (f["min_distance"], f["max_distance"], f["distances"][0]) == (50, 1500, 1499)
     logic = BridgeLogic()
     logic.on_map(make_map(min_m=0.3, max_m=12.0, t_ns=3_000_999), 0)
-    (_, f), = [m for m in logic.tick(0) if m[0] == "OBSTACLE_DISTANCE"]
+    ((_, f),) = [m for m in logic.tick(0) if m[0] == "OBSTACLE_DISTANCE"]
     assert (f["min_distance"], f["max_distance"], f["time_usec"]) == (30, 1200, 3000)
 
 
@@ -264,18 +314,23 @@ def test_vehicle_state_and_autopilot():
     logic = BridgeLogic()
     assert logic.system_id == 1
     gcs = {"type": 6, "autopilot": 8, "base_mode": 0}
-    assert logic.on_vehicle_message("HEARTBEAT", gcs, 0, src_system=255, src_component=190) \
-        is None
+    assert logic.on_vehicle_message("HEARTBEAT", gcs, 0, src_system=255, src_component=190) is None
     assert logic.autopilot is None
     hb = {"type": 2, "autopilot": 3, "base_mode": 128 | 1}
     logic.on_vehicle_message("HEARTBEAT", hb, 0, src_system=7, src_component=1)
     assert logic.autopilot == (7, 1) and logic.system_id == 7
-    logic.on_vehicle_message("GLOBAL_POSITION_INT", {"relative_alt": 12500}, 0,
-                             src_system=7, src_component=1)
+    logic.on_vehicle_message(
+        "GLOBAL_POSITION_INT", {"relative_alt": 12500}, 0, src_system=7, src_component=1
+    )
     att = {"roll": 0.1, "pitch": -0.2, "yaw": 3.0}
     st = logic.on_vehicle_message("ATTITUDE", att, 5, src_system=7, src_component=1)
-    assert (st.roll_rad, st.pitch_rad, st.yaw_rad, st.altitude_agl_m, st.armed) == \
-        (0.1, -0.2, 3.0, 12.5, True)
+    assert (st.roll_rad, st.pitch_rad, st.yaw_rad, st.altitude_agl_m, st.armed) == (
+        0.1,
+        -0.2,
+        3.0,
+        12.5,
+        True,
+    )
     # a downward rangefinder wins while fresh (< 1 s)
     ds = {"orientation": 25, "current_distance": 340, "min_distance": 20, "max_distance": 4000}
     logic.on_vehicle_message("DISTANCE_SENSOR", ds, 10, src_system=7, src_component=1)
@@ -288,8 +343,9 @@ def test_vehicle_state_and_autopilot():
     assert st.altitude_agl_m == 1.25
     # the local position rides along once the autopilot sends LOCAL_POSITION_NED
     assert st.position_ned_m is None
-    logic.on_vehicle_message("LOCAL_POSITION_NED", {"x": 3.5, "y": -1.0, "z": -2.0}, 2 * S,
-                             src_system=7, src_component=1)
+    logic.on_vehicle_message(
+        "LOCAL_POSITION_NED", {"x": 3.5, "y": -1.0, "z": -2.0}, 2 * S, src_system=7, src_component=1
+    )
     st = logic.on_vehicle_message("ATTITUDE", att, 2 * S, src_system=7, src_component=1)
     assert st.position_ned_m == (3.5, -1.0, -2.0)
     # another sender's ATTITUDE is ignored; the first autopilot is locked: a second one does
@@ -299,15 +355,16 @@ def test_vehicle_state_and_autopilot():
     logic.on_vehicle_message("HEARTBEAT", hb, S, src_system=9, src_component=1)
     assert logic.autopilot == (7, 1)
     assert not logic.autopilot_alive(5 * S)
-    logic.on_vehicle_message("HEARTBEAT", {**hb, "base_mode": 0}, 5 * S, src_system=9,
-                             src_component=1)
+    logic.on_vehicle_message(
+        "HEARTBEAT", {**hb, "base_mode": 0}, 5 * S, src_system=9, src_component=1
+    )
     assert logic.autopilot == (7, 1) and logic.system_id == 7 and logic.ignored == ignored + 3
     # the autopilot itself comes back (a reboot) and is taken again
-    logic.on_vehicle_message("HEARTBEAT", {**hb, "base_mode": 0}, 6 * S, src_system=7,
-                             src_component=1)
+    logic.on_vehicle_message(
+        "HEARTBEAT", {**hb, "base_mode": 0}, 6 * S, src_system=7, src_component=1
+    )
     assert logic.autopilot_alive(6 * S)
-    assert not logic.on_vehicle_message("ATTITUDE", att, 6 * S, src_system=7,
-                                        src_component=1).armed
+    assert not logic.on_vehicle_message("ATTITUDE", att, 6 * S, src_system=7, src_component=1).armed
 
 
 def test_only_the_autopilot_is_trusted():
@@ -316,16 +373,15 @@ def test_only_the_autopilot_is_trusted():
     for params in (BridgeParams(), BridgeParams(system_id=1)):
         logic = BridgeLogic(params)
         # vehicle state before any HEARTBEAT of the autopilot: ignored and counted
-        assert logic.on_vehicle_message("ATTITUDE", att, 0, src_system=1, src_component=1) \
-            is None
-        logic.on_vehicle_message("LOCAL_POSITION_NED", {"x": 9.0, "y": 9.0, "z": -9.0}, 0,
-                                 src_system=66, src_component=1)
+        assert logic.on_vehicle_message("ATTITUDE", att, 0, src_system=1, src_component=1) is None
+        logic.on_vehicle_message(
+            "LOCAL_POSITION_NED", {"x": 9.0, "y": 9.0, "z": -9.0}, 0, src_system=66, src_component=1
+        )
         assert logic.ignored == 2
         # a HEARTBEAT of a vehicle type from a component other than the autopilot's, and one
         # of a peripheral (a camera), make no autopilot
         logic.on_vehicle_message("HEARTBEAT", hb, 0, src_system=1, src_component=190)
-        logic.on_vehicle_message("HEARTBEAT", {**hb, "type": 30}, 0, src_system=1,
-                                 src_component=1)
+        logic.on_vehicle_message("HEARTBEAT", {**hb, "type": 30}, 0, src_system=1, src_component=1)
         assert logic.autopilot is None
         logic.on_vehicle_message("HEARTBEAT", hb, 0, src_system=1, src_component=1)
         assert logic.autopilot == (1, 1)
@@ -335,6 +391,7 @@ def test_only_the_autopilot_is_trusted():
 
 def test_fixed_system_id():
     logic = BridgeLogic(BridgeParams(system_id=3))
-    logic.on_vehicle_message("HEARTBEAT", {"type": 2, "autopilot": 3}, 0, src_system=7,
-                             src_component=1)
+    logic.on_vehicle_message(
+        "HEARTBEAT", {"type": 2, "autopilot": 3}, 0, src_system=7, src_component=1
+    )
     assert logic.autopilot is None and logic.system_id == 3

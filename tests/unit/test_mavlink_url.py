@@ -29,25 +29,46 @@ def test_bad_urls_are_refused(url, match):
         load_config(None, {}, [f"mavlink.url={url}"])
 
 
-@pytest.mark.parametrize("url", ["udpout:127.0.0.1:14550", "tcp:localhost:5762",
-                                 "udpin:127.0.0.1:14550", "/dev/ttyAMA0", "/dev/ttyACM0,921600",
-                                 "tcpin:127.0.0.1:5760"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "udpout:127.0.0.1:14550",
+        "tcp:localhost:5762",
+        "udpin:127.0.0.1:14550",
+        "/dev/ttyAMA0",
+        "/dev/ttyACM0,921600",
+        "tcpin:127.0.0.1:5760",
+    ],
+)
 def test_good_urls(url):
     check_url(url)
     assert load_config(None, {}, [f"mavlink.url={url}"]).mavlink.url == url
 
 
 def test_cli_bad_url_is_one_line_and_exit_2():
-    proc = subprocess.run([sys.executable, "-m", "avoid.cli", "run", "--mavlink",
-                           "udpout:127.0.0.1:99999", "--duration", "5"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "avoid.cli",
+            "run",
+            "--mavlink",
+            "udpout:127.0.0.1:99999",
+            "--duration",
+            "5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "not in 1..65535" in proc.stderr
 
 
 @pytest.mark.parametrize("key", ["listen", "connect"])
-@pytest.mark.parametrize("endpoint", ["tcp/0.0.0.0:7447", "tcp/192.168.1.5:7447",
-                                      "udp/[fe80::1]:7447"])
+@pytest.mark.parametrize(
+    "endpoint", ["tcp/0.0.0.0:7447", "tcp/192.168.1.5:7447", "udp/[fe80::1]:7447"]
+)
 def test_remote_zenoh_endpoints_need_allow_remote(key, endpoint):
     with pytest.raises(ConfigError, match="not a loopback endpoint.*allow_remote"):
         load_config(None, {}, [f"zenoh.{key}={endpoint}"])
@@ -55,8 +76,9 @@ def test_remote_zenoh_endpoints_need_allow_remote(key, endpoint):
     assert getattr(cfg.zenoh, key) == (endpoint,)
 
 
-@pytest.mark.parametrize("endpoint", ["tcp/127.0.0.1:7447", "tcp/127.3.2.1:1", "tcp/[::1]:7447",
-                                      "tcp/localhost:7447"])
+@pytest.mark.parametrize(
+    "endpoint", ["tcp/127.0.0.1:7447", "tcp/127.3.2.1:1", "tcp/[::1]:7447", "tcp/localhost:7447"]
+)
 def test_loopback_zenoh_endpoints(endpoint):
     assert load_config(None, {}, [f"zenoh.listen={endpoint}"]).zenoh.listen == (endpoint,)
 
@@ -69,10 +91,15 @@ def test_a_send_error_is_logged_and_retried_never_fatal(caplog):
     peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     peer.bind(("127.0.0.1", 0))
     peer.settimeout(2.0)
-    link = MavlinkLink(f"udpout:127.0.0.1:{peer.getsockname()[1]}", component_id=196,
-                       retry_s=1.0)
-    hb = [("HEARTBEAT", dict(type=18, autopilot=8, base_mode=0, custom_mode=0,
-                             system_status=4, mavlink_version=3))]
+    link = MavlinkLink(f"udpout:127.0.0.1:{peer.getsockname()[1]}", component_id=196, retry_s=1.0)
+    hb = [
+        (
+            "HEARTBEAT",
+            dict(
+                type=18, autopilot=8, base_mode=0, custom_mode=0, system_status=4, mavlink_version=3
+            ),
+        )
+    ]
     try:
         assert link.send(hb, 0, system_id=1) == 1
         peer.recv(4096)
@@ -104,9 +131,26 @@ def test_udpout_to_loopback_binds_to_loopback():
     peer.settimeout(2.0)
     link = MavlinkLink(f"udpout:127.0.0.1:{peer.getsockname()[1]}", component_id=196)
     try:
-        assert link.send([("HEARTBEAT", dict(type=18, autopilot=8, base_mode=0, custom_mode=0,
-                                             system_status=4, mavlink_version=3))], 0,
-                         system_id=1) == 1
+        assert (
+            link.send(
+                [
+                    (
+                        "HEARTBEAT",
+                        dict(
+                            type=18,
+                            autopilot=8,
+                            base_mode=0,
+                            custom_mode=0,
+                            system_status=4,
+                            mavlink_version=3,
+                        ),
+                    )
+                ],
+                0,
+                system_id=1,
+            )
+            == 1
+        )
         _, sender = peer.recvfrom(4096)
         # the service's socket listens on loopback only, not on every interface
         assert link._conn.port.getsockname()[0] == "127.0.0.1" and sender[0] == "127.0.0.1"
@@ -115,8 +159,15 @@ def test_udpout_to_loopback_binds_to_loopback():
         peer.close()
 
 
-@pytest.mark.parametrize("url", ["udpout:10.0.0.2:14550", "udpin:0.0.0.0:14550",
-                                 "tcp:192.168.1.5:5760", "tcp:flight-controller:5760"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "udpout:10.0.0.2:14550",
+        "udpin:0.0.0.0:14550",
+        "tcp:192.168.1.5:5760",
+        "tcp:flight-controller:5760",
+    ],
+)
 def test_a_url_off_loopback_needs_allow_remote_and_is_then_warned(url, caplog):
     from service.config import ConfigError, load_config
 
@@ -124,8 +175,9 @@ def test_a_url_off_loopback_needs_allow_remote_and_is_then_warned(url, caplog):
         load_config(None, {}, [f"mavlink.url={url}"])
     cfg = load_config(None, {}, [f"mavlink.url={url}", "mavlink.allow_remote=true"])
     assert cfg.mavlink.url == url
-    assert any("is not loopback (mavlink.allow_remote = true)" in r.getMessage()
-               for r in caplog.records)
+    assert any(
+        "is not loopback (mavlink.allow_remote = true)" in r.getMessage() for r in caplog.records
+    )
 
 
 def test_udpout_to_another_host_binds_to_the_interface_that_routes_there():

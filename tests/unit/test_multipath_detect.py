@@ -47,8 +47,9 @@ def _se(p, n):
 
 
 def _one_cell(bins, n_bins=N_MC, dtype=np.complex128, n_paths=None):
-    return build_bases(paths_from_bins(RangeModel(n_bins, 1.0), [bins]), n_paths=n_paths,
-                       dtype=dtype)
+    return build_bases(
+        paths_from_bins(RangeModel(n_bins, 1.0), [bins]), n_paths=n_paths, dtype=dtype
+    )
 
 
 class TestSignalModel:
@@ -182,9 +183,12 @@ class TestTheory:
 
     def test_marcum_q_is_eq_10(self):
         for m, a, b in ((1, 1.5, 2.0), (3, 2.0, 4.0), (5, 0.7, 3.1)):
+
             def f(x, a=a, m=m):
-                return x * (x / a) ** (m - 1) * np.exp(-((x - a) ** 2) / 2) * special.ive(
-                    m - 1, a * x)
+                return (
+                    x * (x / a) ** (m - 1) * np.exp(-((x - a) ** 2) / 2) * special.ive(m - 1, a * x)
+                )
+
             ref = integrate.quad(f, b, np.inf)[0]
             assert marcum_q(m, a, b) == pytest.approx(ref, rel=1e-7)
 
@@ -278,8 +282,9 @@ class TestPathSelection:
 
     def test_adaptive_mpf(self, rng):
         m = RangeModel(64, 1.0)
-        bases = build_bases(paths_from_bins(m, [[10.3, 20.6, 33.0], [5.0, 40.0, np.nan]]),
-                            dtype=np.complex128)
+        bases = build_bases(
+            paths_from_bins(m, [[10.3, 20.6, 33.0], [5.0, 40.0, np.nan]]), dtype=np.complex128
+        )
         # strong, useful, negligible: the adaptive test drops the third path
         s = m.synthesize([10.3, 20.6, 33.0], np.array([6.0, 4.0, 0.01]))
         z = s + 0.1 * complex_noise(rng, 64)

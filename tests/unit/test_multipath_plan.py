@@ -75,11 +75,14 @@ class TestValid:
 
 
 class TestRaises:
-    @pytest.mark.parametrize("walls, match", [
-        ((((-5, 2), (5, 2)), ((0, 5), (0, 1))), r"walls\[0\] and walls\[1\] cross at \(0, 2\)"),
-        ((((-5, 2), (5, 2)), ((0, 2), (0, 5))), r"touch at \(0, 2\).*split the wall"),
-        ((((-5, 2), (5, 2)), ((3, 2), (8, 2))), r"overlap along 2 m \(collinear\)"),
-    ])
+    @pytest.mark.parametrize(
+        "walls, match",
+        [
+            ((((-5, 2), (5, 2)), ((0, 5), (0, 1))), r"walls\[0\] and walls\[1\] cross at \(0, 2\)"),
+            ((((-5, 2), (5, 2)), ((0, 2), (0, 5))), r"touch at \(0, 2\).*split the wall"),
+            ((((-5, 2), (5, 2)), ((3, 2), (8, 2))), r"overlap along 2 m \(collinear\)"),
+        ],
+    )
     def test_crossing_walls(self, walls, match):
         with pytest.raises(PlanError, match=match):
             plan_from_dict(_with_walls(*walls))
@@ -93,45 +96,57 @@ class TestRaises:
         with pytest.raises(PlanError, match=r"the radar at .* is on walls\[0\] 'north'"):
             plan_from_dict(_base(radar={"position_m": pos}))
 
-    @pytest.mark.parametrize("mutate, match", [
-        (lambda d: d.update(colour="red"), r"unknown key\(s\) in plan: colour"),
-        (lambda d: d["radar"].update(height_m=1), r"unknown key\(s\) in radar: height_m"),
-        (lambda d: d["walls"][0].update(thickness=0.2), r"walls\[0\]: thickness"),
-        (lambda d: d.update(extras={}), r"unknown key\(s\) in plan: extras"),
-    ])
+    @pytest.mark.parametrize(
+        "mutate, match",
+        [
+            (lambda d: d.update(colour="red"), r"unknown key\(s\) in plan: colour"),
+            (lambda d: d["radar"].update(height_m=1), r"unknown key\(s\) in radar: height_m"),
+            (lambda d: d["walls"][0].update(thickness=0.2), r"walls\[0\]: thickness"),
+            (lambda d: d.update(extras={}), r"unknown key\(s\) in plan: extras"),
+        ],
+    )
     def test_unknown_keys(self, mutate, match):
         d = _base()
         mutate(d)
         with pytest.raises(PlanError, match=match):
             plan_from_dict(d)
 
-    @pytest.mark.parametrize("mutate, match", [
-        (lambda d: d["area"].update(step_m="0.5"), r"area.step_m must be a number, got str"),
-        (lambda d: d["area"].update(step_m=True), r"area.step_m must be a number, got bool"),
-        (lambda d: d["radar"].update(position_m=[0, 0, 1]), r"radar.position_m must be a list"),
-        (lambda d: d["radar"].update(position_m=[0, "a"]), r"radar.position_m\[1\] must be a"),
-        (lambda d: d.update(propagation={"max_bounces": 2.0}), r"max_bounces must be an int"),
-        (lambda d: d.update(name=3), r"name must be a string"),
-        (lambda d: d.update(walls={"start_m": [0, 0]}), r"walls must be an array of tables"),
-        (lambda d: d.update(radar=[1, 2]), r"\[radar\] must be a table"),
-    ])
+    @pytest.mark.parametrize(
+        "mutate, match",
+        [
+            (lambda d: d["area"].update(step_m="0.5"), r"area.step_m must be a number, got str"),
+            (lambda d: d["area"].update(step_m=True), r"area.step_m must be a number, got bool"),
+            (lambda d: d["radar"].update(position_m=[0, 0, 1]), r"radar.position_m must be a list"),
+            (lambda d: d["radar"].update(position_m=[0, "a"]), r"radar.position_m\[1\] must be a"),
+            (lambda d: d.update(propagation={"max_bounces": 2.0}), r"max_bounces must be an int"),
+            (lambda d: d.update(name=3), r"name must be a string"),
+            (lambda d: d.update(walls={"start_m": [0, 0]}), r"walls must be an array of tables"),
+            (lambda d: d.update(radar=[1, 2]), r"\[radar\] must be a table"),
+        ],
+    )
     def test_wrong_types(self, mutate, match):
         d = _base()
         mutate(d)
         with pytest.raises(PlanError, match=match):
             plan_from_dict(d)
 
-    @pytest.mark.parametrize("mutate, match", [
-        (lambda d: d.pop("area"), r"missing section \[area\]"),
-        (lambda d: d["radar"].pop("position_m"), r"missing key\(s\) in radar: position_m"),
-        (lambda d: d["walls"][0].pop("end_m"), r"missing key\(s\) in walls\[0\]: end_m"),
-        (lambda d: d["area"].update(step_m=0.0), r"step_m must be > 0"),
-        (lambda d: d["area"].update(step_m=0.3), r"not a multiple of step_m"),
-        (lambda d: d["area"].update(max_m=[1.0, 1.0]), r"x max \(1.0\) must be greater"),
-        (lambda d: d.update(propagation={"max_bounces": 9}), r"max_bounces must be .* \[0, 4\]"),
-        (lambda d: d.update(propagation={"reflection_loss_db": -1}), r"reflection_loss_db"),
-        (lambda d: d["radar"].update(fov_deg=0), r"fov_deg must be in \(0, 360\]"),
-    ])
+    @pytest.mark.parametrize(
+        "mutate, match",
+        [
+            (lambda d: d.pop("area"), r"missing section \[area\]"),
+            (lambda d: d["radar"].pop("position_m"), r"missing key\(s\) in radar: position_m"),
+            (lambda d: d["walls"][0].pop("end_m"), r"missing key\(s\) in walls\[0\]: end_m"),
+            (lambda d: d["area"].update(step_m=0.0), r"step_m must be > 0"),
+            (lambda d: d["area"].update(step_m=0.3), r"not a multiple of step_m"),
+            (lambda d: d["area"].update(max_m=[1.0, 1.0]), r"x max \(1.0\) must be greater"),
+            (
+                lambda d: d.update(propagation={"max_bounces": 9}),
+                r"max_bounces must be .* \[0, 4\]",
+            ),
+            (lambda d: d.update(propagation={"reflection_loss_db": -1}), r"reflection_loss_db"),
+            (lambda d: d["radar"].update(fov_deg=0), r"fov_deg must be in \(0, 360\]"),
+        ],
+    )
     def test_bad_values(self, mutate, match):
         d = _base()
         mutate(d)
@@ -139,12 +154,16 @@ class TestRaises:
             plan_from_dict(d)
 
     def test_grid_over_memory_budget(self):
-        d = _base(area={"min_m": [-100.0, -100.0], "max_m": [100.0, 100.0], "step_m": 0.1},
-                  walls=[])
-        with pytest.raises(PlanError, match=r"grid 2000 x 2000 = 4000000 cells needs about "
-                                            r"[\d.]+ MB \(path table [\d.]+ MB .*bases "
-                                            r"[\d.]+ MB for N = 300, M = 3\), over "
-                                            r"limits.memory_budget_mb = 256 MB"):
+        d = _base(
+            area={"min_m": [-100.0, -100.0], "max_m": [100.0, 100.0], "step_m": 0.1}, walls=[]
+        )
+        with pytest.raises(
+            PlanError,
+            match=r"grid 2000 x 2000 = 4000000 cells needs about "
+            r"[\d.]+ MB \(path table [\d.]+ MB .*bases "
+            r"[\d.]+ MB for N = 300, M = 3\), over "
+            r"limits.memory_budget_mb = 256 MB",
+        ):
             plan_from_dict(d)
         d["limits"] = {"memory_budget_mb": 1e6}
         assert plan_from_dict(d).n_cells == 4_000_000  # nothing allocated yet

@@ -88,7 +88,9 @@ class TestFrameObstacles:
         bins = np.outer(a[:, 0], p).astype(np.complex64)
         mask = np.zeros(256, bool)
         mask[50] = True
-        det = frame_obstacles(frame_with(p, bins), mask, p, "x", params=ObstacleParams(beamformer="capon"))
+        det = frame_obstacles(
+            frame_with(p, bins), mask, p, "x", params=ObstacleParams(beamformer="capon")
+        )
         assert np.rad2deg(det.detections[0].azimuth_rad) == pytest.approx(12.0, abs=0.5)
 
     def test_no_bins_gives_nan_azimuth(self):

@@ -25,7 +25,7 @@ def test_prominence_is_scipys_at_every_local_maximum(rng, wlen):
     s = score(p, f"peaks:wlen={wlen}")
     x = as_profiles(p)
     for f in range(p.shape[0]):
-        peaks = np.flatnonzero(pk.local_maxima(x[f:f + 1])[0])
+        peaks = np.flatnonzero(pk.local_maxima(x[f : f + 1])[0])
         expect = peak_prominences(x[f], peaks, wlen=wlen or None)[0]
         np.testing.assert_allclose(s[f, peaks], expect, rtol=0, atol=1e-15)
         others = np.setdiff1d(np.arange(p.shape[1]), peaks)
@@ -37,8 +37,10 @@ def test_prominence_is_scipys_at_every_local_maximum(rng, wlen):
 def test_kernel_equals_the_numpy_path(rng, wlen):
     x = as_profiles(_profiles(rng, frames=300))
     for mode in pk.MODES:
-        np.testing.assert_array_equal(pk._score_chunk(x, wlen, mode, use_kernel=True),
-                                      pk._score_chunk(x, wlen, mode, use_kernel=False))
+        np.testing.assert_array_equal(
+            pk._score_chunk(x, wlen, mode, use_kernel=True),
+            pk._score_chunk(x, wlen, mode, use_kernel=False),
+        )
 
 
 def test_modes_relative_and_db():
@@ -124,15 +126,14 @@ def test_fused_scores_peaks_from_their_features_and_ranks_other_bins_below():
         x = p[i] / p[i].max()
         at, props = find_peaks(x, prominence=0)  # scipy's definition of the features
         np.testing.assert_array_equal(np.flatnonzero(is_peak[i]), at)
-        rows = f[is_peak[:i].sum(): is_peak[:i + 1].sum()]
+        rows = f[is_peak[:i].sum() : is_peak[: i + 1].sum()]
         np.testing.assert_allclose(rows[:, 1], np.maximum(20 * np.log10(x[at]), -60))
         base = x[at] - props["prominences"]
         np.testing.assert_allclose(rows[:, 0], np.minimum(20 * np.log10(x[at] / base), 60))
         # the CFAR ratios are those families' scores at the peak, in dB
         for k, fam in ((2, "ca"), (3, "go"), (4, "so")):
-            ref = score(p[i:i + 1], f"{fam}:train=10,guard=5")[0, at]
-            np.testing.assert_allclose(rows[:, k], np.clip(20 * np.log10(ref), -60, 60),
-                                       atol=1e-9)
+            ref = score(p[i : i + 1], f"{fam}:train=10,guard=5")[0, at]
+            np.testing.assert_allclose(rows[:, k], np.clip(20 * np.log10(ref), -60, 60), atol=1e-9)
         w, b = np.array(fused_params.PARAMS["weights"]), fused_params.PARAMS["bias"]
         np.testing.assert_allclose(s[i, at], rows @ w + b)
         others = np.delete(s[i], at)

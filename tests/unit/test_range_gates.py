@@ -66,8 +66,9 @@ def test_every_source_kind_has_documented_defaults():
 def test_config_keys_reach_the_detector():
     det = make_detector(load_config(None, {}, ["radar.source=ti-capture:x.bin"]))
     assert (det.near_bins, det.far_bins) == (4, 16)
-    det = make_detector(load_config(None, {}, ["radar.source=ti-capture:x.bin",
-                                               "radar.gate_far_bins=0"]))
+    det = make_detector(
+        load_config(None, {}, ["radar.source=ti-capture:x.bin", "radar.gate_far_bins=0"])
+    )
     assert (det.near_bins, det.far_bins) == (4, 0)
     det = make_detector(load_config(None, {}, []))  # the simulator
     assert (det.near_bins, det.far_bins) == (0, 0)

@@ -9,8 +9,11 @@ def feed(watch, rate_hz, start_count, start_ns, seconds):
     out = []
     for k in range(1, int(seconds * 10) + 1):
         out.append(watch.update(start_count + int(rate_hz * k / 10), start_ns + k * TICK))
-    return [x for x in out if x], start_count + int(rate_hz * seconds), start_ns + int(
-        seconds * 10) * TICK
+    return (
+        [x for x in out if x],
+        start_count + int(rate_hz * seconds),
+        start_ns + int(seconds * 10) * TICK,
+    )
 
 
 def test_falls_once_and_recovers_once():

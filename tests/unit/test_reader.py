@@ -23,23 +23,38 @@ def _write_log(directory, n=10, t0_ns=None, label_offset=0):
     with McapLogger(directory, fsync=False) as log:
         for i, f in enumerate(frames):
             t = f.t_sample_ns
-            log.write("avoid/vehicle/state", *wire.encode(VehicleState(i, t, t, 0.0, 0.01 * i,
-                                                                       0.0)),
-                      log_time_ns=t, publish_time_ns=t, sequence=i)
-            log.write(FRAME_TOPIC, *wire.encode(f), log_time_ns=t + 1, publish_time_ns=t,
-                      sequence=f.seq)
-            log.write("avoid/radar/front/labels",
-                      *wire.encode(Labels("front", f.seq, t, t,
-                                          (i + label_offset, i + 1 + label_offset), "sim")),
-                      log_time_ns=t + 2, publish_time_ns=t, sequence=f.seq)
+            log.write(
+                "avoid/vehicle/state",
+                *wire.encode(VehicleState(i, t, t, 0.0, 0.01 * i, 0.0)),
+                log_time_ns=t,
+                publish_time_ns=t,
+                sequence=i,
+            )
+            log.write(
+                FRAME_TOPIC, *wire.encode(f), log_time_ns=t + 1, publish_time_ns=t, sequence=f.seq
+            )
+            log.write(
+                "avoid/radar/front/labels",
+                *wire.encode(
+                    Labels("front", f.seq, t, t, (i + label_offset, i + 1 + label_offset), "sim")
+                ),
+                log_time_ns=t + 2,
+                publish_time_ns=t,
+                sequence=f.seq,
+            )
     return log.paths[0], frames
 
 
 def test_bad_files_are_one_line_log_errors(tmp_path):
     path, _ = _write_log(tmp_path)
     data = path.read_bytes()
-    cases = {"missing.mcap": None, "empty.mcap": b"", "junk.mcap": b"\x00" * 100,
-             "head.mcap": data[:7], "cut.mcap": data[:-100]}
+    cases = {
+        "missing.mcap": None,
+        "empty.mcap": b"",
+        "junk.mcap": b"\x00" * 100,
+        "head.mcap": data[:7],
+        "cut.mcap": data[:-100],
+    }
     for name, content in cases.items():
         p = tmp_path / name
         if content is not None:
@@ -63,17 +78,23 @@ def test_a_corrupt_chunk_is_a_log_error(tmp_path):
 
 
 def _log_with_schema(path, fields):
-    fd = descriptor_pb2.FileDescriptorProto(name="x.proto", package="radar_avoid",
-                                            syntax="proto3")
+    fd = descriptor_pb2.FileDescriptorProto(name="x.proto", package="radar_avoid", syntax="proto3")
     msg = fd.message_type.add(name="RadarFrame")
     for number, (name, ftype) in enumerate(fields, start=1):
-        msg.field.add(name=name, number=number, type=ftype,
-                      label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+        msg.field.add(
+            name=name,
+            number=number,
+            type=ftype,
+            label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,
+        )
     with open(path, "wb") as fh:
         w = Writer(fh)
         w.start()
-        sid = w.register_schema("radar_avoid.RadarFrame", "protobuf",
-                                descriptor_pb2.FileDescriptorSet(file=[fd]).SerializeToString())
+        sid = w.register_schema(
+            "radar_avoid.RadarFrame",
+            "protobuf",
+            descriptor_pb2.FileDescriptorSet(file=[fd]).SerializeToString(),
+        )
         cid = w.register_channel(FRAME_TOPIC, "protobuf", sid)
         w.add_message(cid, log_time=1, data=b"", publish_time=1)
         w.finish()
@@ -131,10 +152,12 @@ def test_log_source_paces_at_the_requested_speed(tmp_path):
 
 def test_log_source_bad_specs(tmp_path):
     path, _ = _write_log(tmp_path)
-    for spec, match in ((SourceSpec("mcap", [], {}), "expected one or more"),
-                        (SourceSpec("mcap", [str(path)], {"speed": "-1"}), "speed"),
-                        (SourceSpec("mcap", [str(path)], {"radar": "rear"}), "rear"),
-                        (SourceSpec("mcap", [str(tmp_path / "none.mcap")], {}), "no such file")):
+    for spec, match in (
+        (SourceSpec("mcap", [], {}), "expected one or more"),
+        (SourceSpec("mcap", [str(path)], {"speed": "-1"}), "speed"),
+        (SourceSpec("mcap", [str(path)], {"radar": "rear"}), "rear"),
+        (SourceSpec("mcap", [str(tmp_path / "none.mcap")], {}), "no such file"),
+    ):
         with pytest.raises(SourceError, match=match):
             McapSource(spec).open()
 
@@ -143,13 +166,15 @@ def test_roc_inputs_of_two_flights_with_the_same_sequence_numbers_stay_apart(tmp
     from replay.roc import load_log_inputs
 
     a, frames_a = _write_log(tmp_path / "a")
-    b, frames_b = _write_log(tmp_path / "b", t0_ns=frames_a[-1].t_sample_ns + 10**9,
-                             label_offset=100)
+    b, frames_b = _write_log(
+        tmp_path / "b", t0_ns=frames_a[-1].t_sample_ns + 10**9, label_offset=100
+    )
     assert [f.seq for f in frames_a] == [f.seq for f in frames_b]
     profiles, labels, info = load_log_inputs([a, b])
     assert info == {"logs": 2, "frames_read": 20, "frames_labelled": 20}
     assert [lab.tolist() for lab in labels] == (
-        [[i, i + 1] for i in range(10)] + [[i + 100, i + 101] for i in range(10)])
+        [[i, i + 1] for i in range(10)] + [[i + 100, i + 101] for i in range(10)]
+    )
 
 
 def test_recover_skips_a_damaged_chunk_and_keeps_the_later_ones(tmp_path):

@@ -195,8 +195,9 @@ def _check_shape(doc, n_frames, n_bins, specs, profiles=None):
         assert set(det) == {"spec", "name", "points", "pd_at_pfa"}
         assert det["name"] == det["spec"].partition(":")[0]
         # 50 points, or every distinct score (+ one below all) when the scores have fewer
-        n_distinct = np.unique(score(profiles, det["spec"])).size + 1 if profiles is not None \
-            else 50
+        n_distinct = (
+            np.unique(score(profiles, det["spec"])).size + 1 if profiles is not None else 50
+        )
         assert len(det["points"]) >= min(50, n_distinct)
         for p in det["points"]:
             assert set(p) == {"threshold", "pd", "pfa"}
@@ -233,8 +234,17 @@ def test_cli_dataset_json_and_plot(tmp_path, capsys):
 
 def test_cli_profiles_and_labels_pair(tmp_path, capsys):
     _write(tmp_path, *_tiny_dataset())
-    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"),
-            "--labels", str(tmp_path / "labels.npy"), "--detector", "ca", "--tolerance", "3"]
+    argv = [
+        "roc",
+        "--profiles",
+        str(tmp_path / "profiles.npy"),
+        "--labels",
+        str(tmp_path / "labels.npy"),
+        "--detector",
+        "ca",
+        "--tolerance",
+        "3",
+    ]
     assert main(argv) == 0
     assert "tolerance 3 bins" in capsys.readouterr().out
 
@@ -278,8 +288,13 @@ def test_cli_bad_inputs(tmp_path, capsys, form, case, pair_message, dataset_mess
     if case == "corrupt":
         (root / "profiles.npy").write_bytes(b"not numpy")
     if form == "pair":
-        argv = ["roc", "--profiles", str(root / "profiles.npy"),
-                "--labels", str(root / "labels.npy")]
+        argv = [
+            "roc",
+            "--profiles",
+            str(root / "profiles.npy"),
+            "--labels",
+            str(root / "labels.npy"),
+        ]
     else:
         argv = ["roc", "--dataset", str(tmp_path / "nowhere" if case == "missing" else root)]
     assert main(argv + ["--detector", "ca"]) == 2
@@ -307,8 +322,15 @@ def test_cli_bad_arguments(tmp_path, capsys, argv, message):
 def test_cli_missing_labels_file(tmp_path, capsys):
     profiles, _ = _tiny_dataset()
     np.save(tmp_path / "profiles.npy", profiles)
-    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"),
-            "--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]
+    argv = [
+        "roc",
+        "--profiles",
+        str(tmp_path / "profiles.npy"),
+        "--labels",
+        str(tmp_path / "labels.npy"),
+        "--detector",
+        "ca",
+    ]
     assert main(argv) == 2
     line = _one_error_line(capsys)
     assert "labels file" in line and "does not exist" in line
@@ -330,14 +352,19 @@ def test_obstacle_level_counts_runs_as_obstacles_matched_one_to_one():
     profile[10:15] = [0.5, 0.9, 0.6, 0.8, 0.4]
     profile[40] = 0.7
     scores = np.where(profile > 0.1, 2.0, 0.0)[None, :]
-    (point,) = obstacle_roc_curve(scores, profile[None, :], [np.array([12, 60])], 5,
-                                  thresholds=[1.0])
+    (point,) = obstacle_roc_curve(
+        scores, profile[None, :], [np.array([12, 60])], 5, thresholds=[1.0]
+    )
     assert point == (1.0, 0.5, 2.0)  # one of two labels hit; 13 (near) and 40 (far) are false
-    result = evaluate(profile[None, :], [np.array([12, 60])], ["ca:train=4,guard=1"],
-                      level="obstacle")
+    result = evaluate(
+        profile[None, :], [np.array([12, 60])], ["ca:train=4,guard=1"], level="obstacle"
+    )
     det = result["detectors"][0]
-    assert result["level"] == "obstacle" and set(det["pd_at_false_per_frame"]) == {"0.1", "0.5",
-                                                                                     "1.0"}
+    assert result["level"] == "obstacle" and set(det["pd_at_false_per_frame"]) == {
+        "0.1",
+        "0.5",
+        "1.0",
+    }
     assert all("false_per_frame" in p for p in det["points"])
     with pytest.raises(InputError, match="level"):
         evaluate(profile[None, :], [np.array([12])], ["ca"], level="frame")

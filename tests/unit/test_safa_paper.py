@@ -86,26 +86,34 @@ class TestHandCases:
         assert np.all(s == 0.0)
 
 
-@pytest.mark.parametrize("train, guard, D", [(10, 5, 9), (10, 5, 7), (20, 10, 15), (2, 0, 2),
-                                             (3, 7, 5), (1, 1, 256)])
+@pytest.mark.parametrize(
+    "train, guard, D", [(10, 5, 9), (10, 5, 7), (20, 10, 15), (2, 0, 2), (3, 7, 5), (1, 1, 256)]
+)
 def test_matches_the_reference_loop(rng, train, guard, D):
     x = as_profiles(rayleigh_profiles(rng, frames=6, bins=120) ** 2)
     x[:, ::13] = rng.random((6, 10))
     x[:, 5] = 1.0  # a tie at the maximum
     expect = np.stack([reference_loop(row, train, guard, D) for row in x])
-    np.testing.assert_allclose(safa._score_paper_numpy(x, train, guard, D, "centroid"), expect,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        safa._score_paper_numpy(x, train, guard, D, "centroid"), expect, atol=1e-12
+    )
     if safa.PAPER_KERNEL is not None:
-        np.testing.assert_allclose(safa._score_paper_kernel(x, train, guard, D, "centroid"),
-                                   expect, atol=1e-12)
+        np.testing.assert_allclose(
+            safa._score_paper_kernel(x, train, guard, D, "centroid"), expect, atol=1e-12
+        )
 
 
-@pytest.mark.skipif(safa.PAPER_KERNEL is None,
-                    reason="the optional C kernel was not built (no C compiler at install time)")
+@pytest.mark.skipif(
+    safa.PAPER_KERNEL is None,
+    reason="the optional C kernel was not built (no C compiler at install time)",
+)
 def test_kernel_equals_numpy_uniform(rng):
     x = as_profiles(rayleigh_profiles(rng, frames=30, bins=254))
-    np.testing.assert_allclose(safa._score_paper_kernel(x, 10, 5, 9, "uniform"),
-                               safa._score_paper_numpy(x, 10, 5, 9, "uniform"), atol=1e-12)
+    np.testing.assert_allclose(
+        safa._score_paper_kernel(x, 10, 5, 9, "uniform"),
+        safa._score_paper_numpy(x, 10, 5, 9, "uniform"),
+        atol=1e-12,
+    )
 
 
 def test_spec():

@@ -262,8 +262,9 @@ class TestMinAndRange:
     def test_map_max_range_is_the_shortest_radar(self):
         mapper = SectorMapper(SectorParams(max_range_m=50.0))
         c = cfg()
-        out = mapper.update({"front": dets("front", [(c.max_range_m + 1.0, 0.0)])},
-                            {"front": c}, None, 0)
+        out = mapper.update(
+            {"front": dets("front", [(c.max_range_m + 1.0, 0.0)])}, {"front": c}, None, 0
+        )
         assert out.max_range_m == pytest.approx(c.max_range_m)
         assert np.isinf(out.distances_m[0])
 

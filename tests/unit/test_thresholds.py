@@ -71,8 +71,7 @@ def test_regeneration_is_bit_for_bit(spec):
 
 def test_equivalent_specs_are_one_entry():
     assert th.canonical_spec("os") == th.canonical_spec("os:k=0.7,train=10,guard=5")
-    assert th.calibrated_threshold("os", 1e-3) == th.calibrated_threshold(
-        "os:guard=5,k=0.7", 1e-3)
+    assert th.calibrated_threshold("os", 1e-3) == th.calibrated_threshold("os:guard=5,k=0.7", 1e-3)
 
 
 def test_lookup_interpolates_in_log_pfa():

@@ -80,8 +80,9 @@ sensorStart
 """
 
 
-def header(total, n_tlvs, *, frame=7, platform=0xA1443, n_obj=0, sub=None,
-           version=0x01020005, cycles=1234):
+def header(
+    total, n_tlvs, *, frame=7, platform=0xA1443, n_obj=0, sub=None, version=0x01020005, cycles=1234
+):
     h = MAGIC + struct.pack("<7I", version, total, platform, frame, cycles, n_obj, n_tlvs)
     return h if sub is None else h + struct.pack("<I", sub)
 
@@ -100,11 +101,11 @@ def info_for(device="xwr14xx", n_chirps=32, **kw):
 def good_packet(frame, device="xwr14xx", bins=256, nv=4, seed=0):
     rng = np.random.default_rng(seed + frame)
     heat = rng.integers(-2000, 2000, (nv, bins)) + 1j * rng.integers(-2000, 2000, (nv, bins))
-    return tf.encode_packet(device, frame, profile_raw=rng.integers(0, 20000, bins),
-                            heatmap=heat)
+    return tf.encode_packet(device, frame, profile_raw=rng.integers(0, 20000, bins), heatmap=heat)
 
 
 # -- golden packets ---------------------------------------------------------------------
+
 
 def test_golden_36_byte_header_and_padding():
     prof = struct.pack("<8H", *range(100, 108))
@@ -112,13 +113,21 @@ def test_golden_36_byte_header_and_padding():
     data = header(64, 1) + body + b"\x00" * 4
     assert len(data) == 64
     p = tf.parse_packet(data, "xwr14xx")
-    assert (p.version, p.total_len, p.platform, p.frame_number, p.time_cpu_cycles,
-            p.num_detected_obj, p.num_tlvs, p.sub_frame_number) == \
-        (0x01020005, 64, 0xA1443, 7, 1234, 0, 1, None)
+    assert (
+        p.version,
+        p.total_len,
+        p.platform,
+        p.frame_number,
+        p.time_cpu_cycles,
+        p.num_detected_obj,
+        p.num_tlvs,
+        p.sub_frame_number,
+    ) == (0x01020005, 64, 0xA1443, 7, 1234, 0, 1, None)
     assert p.tlvs == {2: prof}
     assert tf.decode_profile(p.tlvs[2], 8).tolist() == list(range(100, 108))
-    assert data == tf.encode_packet("xwr14xx", 7, profile_raw=np.arange(100, 108),
-                                    time_cpu_cycles=1234)
+    assert data == tf.encode_packet(
+        "xwr14xx", 7, profile_raw=np.arange(100, 108), time_cpu_cycles=1234
+    )
 
 
 def test_golden_40_byte_header_subframe_and_pad_byte():
@@ -127,8 +136,15 @@ def test_golden_40_byte_header_subframe_and_pad_byte():
     p = tf.parse_packet(data, "xwr18xx")
     assert p.sub_frame_number == 3 and p.total_len == 96
     assert tf.decode_stats(p.tlvs[6]) == tf.Stats(1, 2, 3, 4, 5, 6)
-    enc = tf.encode_packet("xwr18xx", 7, stats=(1, 2, 3, 4, 5, 6), sdk3=True, pad_byte=0x0F,
-                           sub_frame_number=3, time_cpu_cycles=1234)
+    enc = tf.encode_packet(
+        "xwr18xx",
+        7,
+        stats=(1, 2, 3, 4, 5, 6),
+        sdk3=True,
+        pad_byte=0x0F,
+        sub_frame_number=3,
+        time_cpu_cycles=1234,
+    )
     assert enc == data
 
 
@@ -146,8 +162,9 @@ def test_zero_length_and_unknown_tlvs_are_accepted():
 
 def test_points_sdk12_q_format():
     desc = struct.pack("<HH", 2, 9)
-    pts = struct.pack("<HhHhhh", 10, -2, 500, 512, 1024, -256) + \
-        struct.pack("<HhHhhh", 11, 3, 600, -512, 256, 0)
+    pts = struct.pack("<HhHhhh", 10, -2, 500, 512, 1024, -256) + struct.pack(
+        "<HhHhhh", 11, 3, 600, -512, 256, 0
+    )
     got = tf.decode_points(desc + pts, sdk3=False)
     assert got.x_m.tolist() == [1.0, -1.0] and got.y_m.tolist() == [2.0, 0.5]
     assert got.z_m.tolist() == [-0.5, 0.0]
@@ -170,8 +187,9 @@ def test_points_sdk3_float_and_side_info():
     assert side.snr_db[0] == pytest.approx(15.3) and side.noise_db[0] == pytest.approx(-2.0)
     with pytest.raises(tf.TiFormatError):
         tf.decode_points(payload[:-1], sdk3=True)
-    enc = tf.encode_packet("xwr18xx", 2, points=[[1.5, 2.25, -0.5, -0.75]],
-                           side_info=[[15.3, -2.0]], sdk3=True)
+    enc = tf.encode_packet(
+        "xwr18xx", 2, points=[[1.5, 2.25, -0.5, -0.75]], side_info=[[15.3, -2.0]], sdk3=True
+    )
     p = tf.parse_packet(enc, "xwr18xx")
     assert list(p.tlvs) == [1, 7] and p.num_detected_obj == 1
 
@@ -204,8 +222,13 @@ def test_plane_wave_angle_sign_through_beamformer(n_virtual):
     n_bins, r = 16, 5
     payload = bytearray(4 * n_bins * n_virtual)
     for ant in range(n_virtual):  # hand-packed: int16 imag, then int16 real
-        struct.pack_into("<hh", payload, 4 * (r * n_virtual + ant),
-                         int(round(x[ant].imag)), int(round(x[ant].real)))
+        struct.pack_into(
+            "<hh",
+            payload,
+            4 * (r * n_virtual + ant),
+            int(round(x[ant].imag)),
+            int(round(x[ant].real)),
+        )
     bins = tf.heatmap_to_bins(bytes(payload), n_bins, n_virtual)
     grid = angle_grid(np.deg2rad(60.0), np.deg2rad(0.25))
     a = steering_matrix(n_virtual, grid)
@@ -216,10 +239,12 @@ def test_plane_wave_angle_sign_through_beamformer(n_virtual):
     mirrored = np.rad2deg(grid[np.argmax(doa_bartlett(misread, a))])
     assert mirrored == pytest.approx(-20.0, abs=0.5)
     # and encode_packet writes the same bytes
-    enc = tf.encode_packet("xwr14xx", 0, heatmap=np.where(np.arange(n_bins) == r, 1, 0)[None]
-                           * np.round(x.real)[:, None] + 1j * np.where(np.arange(n_bins) == r,
-                                                                         1, 0)[None]
-                           * np.round(x.imag)[:, None])
+    enc = tf.encode_packet(
+        "xwr14xx",
+        0,
+        heatmap=np.where(np.arange(n_bins) == r, 1, 0)[None] * np.round(x.real)[:, None]
+        + 1j * np.where(np.arange(n_bins) == r, 1, 0)[None] * np.round(x.imag)[:, None],
+    )
     assert tf.parse_packet(enc, "xwr14xx").tlvs[4] == bytes(payload)
 
 
@@ -237,6 +262,7 @@ def test_parse_packet_rejects():
 
 # -- framer ---------------------------------------------------------------------------------
 
+
 def frames_of(packets):
     return [p.frame_number for p in packets]
 
@@ -246,10 +272,15 @@ def test_framer_clean_stream_4096_chunks():
     fr = tf.PacketFramer("xwr14xx")
     out = []
     for i in range(0, len(data), 4096):
-        out += fr.feed(data[i:i + 4096])
+        out += fr.feed(data[i : i + 4096])
     assert frames_of(out) == list(range(10))
-    assert (fr.packets, fr.resyncs, fr.bytes_discarded, fr.bad_packets, fr.dropped_frames) == \
-        (10, 0, 0, 0, 0)
+    assert (fr.packets, fr.resyncs, fr.bytes_discarded, fr.bad_packets, fr.dropped_frames) == (
+        10,
+        0,
+        0,
+        0,
+        0,
+    )
     assert out[0].total_len == 4672 and out[0].consumed == 4672
 
 
@@ -289,9 +320,9 @@ def test_framer_truncated_packet_resyncs_before_its_claimed_length():
     """The next magic inside a truncated packet resyncs at once, not after totalPacketLen."""
     fr = tf.PacketFramer("xwr14xx")
     assert fr.feed(good_packet(0)[:1000]) == []
-    out = fr.feed(good_packet(1)[:4672 - 100] + b"")  # fewer bytes than packet 0 claimed
+    out = fr.feed(good_packet(1)[: 4672 - 100] + b"")  # fewer bytes than packet 0 claimed
     assert out == []
-    assert frames_of(fr.feed(good_packet(1)[4672 - 100:])) == [1]
+    assert frames_of(fr.feed(good_packet(1)[4672 - 100 :])) == [1]
 
 
 def test_framer_impossible_total_len():
@@ -368,6 +399,7 @@ def test_framer_rejects_bad_arguments():
 
 # -- configuration --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("device", list(tf.DEVICES))
 def test_make_cfg_each_device_round_trips(device):
     cfg = RadarConfig(n_chirps=32, n_tx=2)
@@ -413,7 +445,8 @@ def test_awr1443_refuses_the_paper_cube():
         tf.make_cfg(RadarConfig(), "xwr14xx", frame_period_ms=100)
     assert str(err.value).startswith(
         "radar cube 256 samples x 128 chirps x 4 antennas = 524288 B does not fit the xwr14xx "
-        "demo's 262144 B: at 256 samples use at most 64 chirps")
+        "demo's 262144 B: at 256 samples use at most 64 chirps"
+    )
     assert isinstance(err.value, SourceError)
     tf.make_cfg(RadarConfig(n_chirps=64), "xwr14xx", frame_period_ms=100)  # fits exactly
     tf.make_cfg(RadarConfig(), "xwr18xx", frame_period_ms=100)  # 1 MiB L3: fits
@@ -460,7 +493,8 @@ def test_parse_cfg_18xx_sdk3():
     assert info.sdk3 is True
     assert info.tlvs == {1, 7, 2, 4, 6, 9}
     assert c.slope_hz_per_s == pytest.approx(29.982e12) and c.chirp_period_s == pytest.approx(
-        160e-6)
+        160e-6
+    )
 
 
 def test_parse_cfg_errors():
@@ -477,6 +511,7 @@ def test_parse_cfg_errors():
 
 # -- scaling and frames ---------------------------------------------------------------------
 
+
 def test_profile_scaling_awr1443_formula():
     info = info_for("xwr14xx")
     raw = np.array([0, 512, 5120], np.uint16)
@@ -484,8 +519,9 @@ def test_profile_scaling_awr1443_formula():
     db = 20 * np.log10(lin)
     assert db == pytest.approx(raw / 512 * 6.0206 - 18.06, abs=0.01)  # Visualizer's (docs/TI.md)
     assert lin.dtype == np.float32
-    assert np.all(np.isfinite(tf.profile_to_linear(np.array([65535], np.uint16), info,
-                                                   "xwr14xx", 2)))
+    assert np.all(
+        np.isfinite(tf.profile_to_linear(np.array([65535], np.uint16), info, "xwr14xx", 2))
+    )
 
 
 def test_profile_scale_per_platform():
@@ -493,12 +529,15 @@ def test_profile_scale_per_platform():
     assert tf.profile_scale(i18, "xwr18xx", 3) == (pytest.approx(1 / 256), pytest.approx(1 / 8))
     assert tf.profile_scale(i18, "xwr18xx", 3.1)[0] == pytest.approx(1 / 512)
     i68 = info_for("xwr68xx", n_tx=2)  # Nv = 8; 2D comp 16 / 32 from SDK 3.2
-    assert tf.profile_scale(i68, "xwr68xx", 3) == (pytest.approx(1 / 256),
-                                                   pytest.approx(32 / 256 * 16 / 32))
+    assert tf.profile_scale(i68, "xwr68xx", 3) == (
+        pytest.approx(1 / 256),
+        pytest.approx(32 / 256 * 16 / 32),
+    )
     i18e = tf.parse_cfg(CFG_18XX_SDK3)  # Nv = 12 -> 2**4 / 12
     assert tf.profile_scale(i18e, "xwr18xx", 3)[0] == pytest.approx(16 / 12 / 256)
-    i14e = tf.parse_cfg(CFG_14XX_SDK12.replace("chirpCfg 1 1 0 0 0 0 0 4",
-                                               "chirpCfg 1 1 0 0 0 0 0 2"))
+    i14e = tf.parse_cfg(
+        CFG_14XX_SDK12.replace("chirpCfg 1 1 0 0 0 0 0 4", "chirpCfg 1 1 0 0 0 0 0 2")
+    )
     assert i14e.n_tx_elevation == 1
     assert tf.profile_scale(i14e, "xwr14xx", 1)[0] == pytest.approx(4 / 3 / 512)
     i16 = info_for("xwr16xx")  # comp1(64, 256) = (3**2/256) / (2**2/64)
@@ -515,12 +554,12 @@ def test_simulator_frame_round_trip(device, sdk):
     scale, comp = tf.profile_scale(info, device, sdk)
     profile = frame.profile.astype(np.float64) / frame.profile.max() * 1e4 * comp
     heat = frame.bins / np.abs(frame.bins).max() * 30000
-    packet = tf.encode_packet(device, 42, profile_raw=tf.profile_from_linear(
-        profile, info, device, sdk), heatmap=heat)
+    packet = tf.encode_packet(
+        device, 42, profile_raw=tf.profile_from_linear(profile, info, device, sdk), heatmap=heat
+    )
     fr = tf.PacketFramer(device)
     (p,) = fr.feed(packet)
-    out = tf.packet_to_frame(p, info, device, sdk, radar_id="front", t_sample_ns=5,
-                             t_publish_ns=6)
+    out = tf.packet_to_frame(p, info, device, sdk, radar_id="front", t_sample_ns=5, t_publish_ns=6)
     assert out.seq == 42 and out.radar_id == "front" and out.config.radar_id == "front"
     assert out.profile.dtype == np.float32 and out.profile.shape == (256,)
     rel = np.abs(out.profile / profile - 1)
@@ -533,8 +572,10 @@ def test_simulator_frame_round_trip(device, sdk):
 def test_packet_to_frame_without_profile_and_mismatch():
     info = info_for("xwr14xx")
     p = tf.parse_packet(tf.encode_packet("xwr14xx", 1, stats=(0,) * 6), "xwr14xx")
-    assert tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0,
-                              t_publish_ns=0) is None
+    assert (
+        tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
+        is None
+    )
     p = tf.parse_packet(tf.encode_packet("xwr14xx", 1, profile_raw=np.zeros(128)), "xwr14xx")
     with pytest.raises(tf.TiFormatError, match="256 bins"):
         tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
@@ -552,7 +593,12 @@ def test_range_doppler_decode():
 
 
 def test_devices_table():
-    assert {d: (v.header_bytes, v.platform, v.guimonitor_args, v.l3_bytes)
-            for d, v in tf.DEVICES.items()} == {
-        "xwr14xx": (36, 0xA1443, 6, 262_144), "xwr16xx": (40, 0xA1642, 7, 786_432),
-        "xwr18xx": (40, 0xA1843, 7, 1_048_576), "xwr68xx": (40, 0xA6843, 7, 786_432)}
+    assert {
+        d: (v.header_bytes, v.platform, v.guimonitor_args, v.l3_bytes)
+        for d, v in tf.DEVICES.items()
+    } == {
+        "xwr14xx": (36, 0xA1443, 6, 262_144),
+        "xwr16xx": (40, 0xA1642, 7, 786_432),
+        "xwr18xx": (40, 0xA1843, 7, 1_048_576),
+        "xwr68xx": (40, 0xA6843, 7, 786_432),
+    }

@@ -37,22 +37,32 @@ def _packets(device):
     out = []
     for frame, (bins, nv) in enumerate([(16, 4), (8, 8), (32, 4)]):
         heat = rng.integers(-3000, 3000, (nv, bins)) + 1j * rng.integers(-3000, 3000, (nv, bins))
-        out.append(tf.encode_packet(device, frame, profile_raw=rng.integers(0, 60000, bins),
-                                    heatmap=heat, stats=(1, 2, 3, 4, 5, 6),
-                                    points=[[1.0, 2.0, 0.0]] if frame else None,
-                                    extra_tlvs=[(77, b"")], sdk3=device != "xwr14xx"))
+        out.append(
+            tf.encode_packet(
+                device,
+                frame,
+                profile_raw=rng.integers(0, 60000, bins),
+                heatmap=heat,
+                stats=(1, 2, 3, 4, 5, 6),
+                points=[[1.0, 2.0, 0.0]] if frame else None,
+                extra_tlvs=[(77, b"")],
+                sdk3=device != "xwr14xx",
+            )
+        )
     return out
 
 
 PACKETS = {d: _packets(d) for d in DEVICES}
-SENTINEL = {d: [tf.encode_packet(d, 1000 + k, profile_raw=np.arange(16) * (k + 1))
-                for k in range(3)] for d in DEVICES}
+SENTINEL = {
+    d: [tf.encode_packet(d, 1000 + k, profile_raw=np.arange(16) * (k + 1)) for k in range(3)]
+    for d in DEVICES
+}
 
 
 def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
     pos, out = 0, []
     for c in cuts:
-        out.append(data[pos: pos + c])
+        out.append(data[pos : pos + c])
         pos += c
     out.append(data[pos:])
     return out
@@ -85,20 +95,23 @@ def _mutate(data: bytearray, m, other: bytes) -> bytearray:
     elif kind == "insert":
         data[pos:pos] = m[2]
     elif kind == "delete":
-        del data[pos: pos + m[2]]
+        del data[pos : pos + m[2]]
     elif kind == "truncate":
         del data[pos:]
     elif kind == "splice":
-        data = data[:pos] + other[m[2] % len(other):]
+        data = data[:pos] + other[m[2] % len(other) :]
     elif kind == "word":  # overwrite a header or TLV field with an arbitrary uint32
         pos = (pos // 4) * 4
-        data[pos: pos + 4] = m[2].to_bytes(4, "little")
+        data[pos : pos + 4] = m[2].to_bytes(4, "little")
     return data
 
 
 @SETTINGS
-@given(device=st.sampled_from(DEVICES), data=st.binary(max_size=6000),
-       cuts=st.lists(st.integers(0, 3000), max_size=8))
+@given(
+    device=st.sampled_from(DEVICES),
+    data=st.binary(max_size=6000),
+    cuts=st.lists(st.integers(0, 3000), max_size=8),
+)
 def test_random_bytes_never_raise(device, data, cuts):
     framer = tf.PacketFramer(device, max_packet_bytes=MAX_PACKET)
     _feed_all(framer, data, cuts)
@@ -106,24 +119,31 @@ def test_random_bytes_never_raise(device, data, cuts):
 
 
 @SETTINGS
-@given(device=st.sampled_from(DEVICES), garbage=st.binary(max_size=3000),
-       picks=st.lists(st.integers(0, 2), min_size=1, max_size=4),
-       cuts=st.lists(st.integers(0, 1500), max_size=10))
+@given(
+    device=st.sampled_from(DEVICES),
+    garbage=st.binary(max_size=3000),
+    picks=st.lists(st.integers(0, 2), min_size=1, max_size=4),
+    cuts=st.lists(st.integers(0, 1500), max_size=10),
+)
 def test_valid_packets_after_garbage_are_found(device, garbage, picks, cuts):
     garbage = garbage.replace(tf.MAGIC, b"")
     packets = [PACKETS[device][k] for k in picks]
     framer = tf.PacketFramer(device, max_packet_bytes=MAX_PACKET)
     got = _feed_all(framer, garbage + b"".join(packets), cuts)
-    assert [p.tlvs for p in got][-len(packets):] == \
-        [tf.parse_packet(p, device).tlvs for p in packets]
+    assert [p.tlvs for p in got][-len(packets) :] == [
+        tf.parse_packet(p, device).tlvs for p in packets
+    ]
 
 
 @pytest.mark.slow
 @SETTINGS
-@given(device=st.sampled_from(DEVICES), picks=st.lists(st.integers(0, 2), min_size=1,
-                                                       max_size=3),
-       mutations=st.lists(mutation, min_size=1, max_size=4),
-       cuts=st.lists(st.integers(0, 2000), max_size=10), splice_pick=st.integers(0, 2))
+@given(
+    device=st.sampled_from(DEVICES),
+    picks=st.lists(st.integers(0, 2), min_size=1, max_size=3),
+    mutations=st.lists(mutation, min_size=1, max_size=4),
+    cuts=st.lists(st.integers(0, 2000), max_size=10),
+    splice_pick=st.integers(0, 2),
+)
 def test_mutated_packets_never_raise_and_recover(device, picks, mutations, cuts, splice_pick):
     data = bytearray(b"".join(PACKETS[device][k] for k in picks))
     for m in mutations:
@@ -161,20 +181,28 @@ def test_mutation_storm_on_one_long_stream():
         n_inputs = STORM // len(DEVICES)
         for i in range(n_inputs):
             if rng.random() < 0.2:
-                data = bytearray(rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8)
-                                 .tobytes().replace(tf.MAGIC, b""))
+                data = bytearray(
+                    rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8)
+                    .tobytes()
+                    .replace(tf.MAGIC, b"")
+                )
             else:
                 data = bytearray(b"".join(base[k] for k in rng.integers(0, 3, rng.integers(1, 4))))
                 for _ in range(int(rng.integers(1, 5))):
                     kind = ("flip", "insert", "delete", "truncate", "splice", "word")[
-                        int(rng.integers(0, 6))]
+                        int(rng.integers(0, 6))
+                    ]
                     pos = int(rng.integers(0, 1 << 20))
-                    arg = {"flip": int(rng.integers(0, 8)),
-                           "insert": rng.integers(0, 256, int(rng.integers(1, 65)),
-                                                  dtype=np.uint8).tobytes(),
-                           "delete": int(rng.integers(1, 65)), "truncate": None,
-                           "splice": int(rng.integers(0, 1 << 20)),
-                           "word": int(rng.integers(0, 1 << 32))}[kind]
+                    arg = {
+                        "flip": int(rng.integers(0, 8)),
+                        "insert": rng.integers(
+                            0, 256, int(rng.integers(1, 65)), dtype=np.uint8
+                        ).tobytes(),
+                        "delete": int(rng.integers(1, 65)),
+                        "truncate": None,
+                        "splice": int(rng.integers(0, 1 << 20)),
+                        "word": int(rng.integers(0, 1 << 32)),
+                    }[kind]
                     data = _mutate(data, (kind, pos, arg), base[int(rng.integers(0, 3))])
             stream = bytes(data) + sentinel
             cuts = np.sort(rng.integers(0, len(stream) + 1, int(rng.integers(0, 6))))

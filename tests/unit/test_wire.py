@@ -33,29 +33,44 @@ def test_round_trips():
     assert back.config == frame.config and back.seq == frame.seq
     np.testing.assert_array_equal(back.profile, frame.profile)
     np.testing.assert_array_equal(back.bins, frame.bins)
-    det = Detections("r", 3, 10, 11, "safa", (Detection(5, 0.37, -0.2, 0.99, 0.5),
-                                              Detection(9, 0.66, float("nan"), 1.0, 1.0)))
+    det = Detections(
+        "r",
+        3,
+        10,
+        11,
+        "safa",
+        (Detection(5, 0.37, -0.2, 0.99, 0.5), Detection(9, 0.66, float("nan"), 1.0, 1.0)),
+    )
     back = wire.decode(*wire.encode(det))
     assert back.detections[0] == det.detections[0] and np.isnan(back.detections[1].azimuth_rad)
     m = ObstacleMap(1, 2, 3, np.r_[np.inf, np.nan, 1.25, np.full(69, np.inf)], 0.3, 18.0)
     back = wire.decode(*wire.encode(m))
     np.testing.assert_array_equal(back.distances_m, m.distances_m)
-    for v in (VehicleState(1, 2, 3, 0.1, -0.2, 3.0, None, True),
-              VehicleState(1, 2, 3, 0.1, -0.2, 3.0, 1.5, False, (4.0, -1.25, -2.5))):
+    for v in (
+        VehicleState(1, 2, 3, 0.1, -0.2, 3.0, None, True),
+        VehicleState(1, 2, 3, 0.1, -0.2, 3.0, 1.5, False, (4.0, -1.25, -2.5)),
+    ):
         assert wire.decode(*wire.encode(v)) == v
     for labels in (Labels("front", 7, 100, 101, (3, 17, 200), "sim"), Labels("r", 1, 2, 3)):
         assert wire.decode(*wire.encode(labels)) == labels
     from avoid.frames import NlosTarget, NlosTargets
 
-    nlos = NlosTargets(4, 5, 6, "slc", (NlosTarget(7.125, 2.375, 31.5, 12.25, True),
-                                        NlosTarget(6.5, 9.0, 13.0, 12.25, False)))
+    nlos = NlosTargets(
+        4,
+        5,
+        6,
+        "slc",
+        (NlosTarget(7.125, 2.375, 31.5, 12.25, True), NlosTarget(6.5, 9.0, 13.0, 12.25, False)),
+    )
     assert wire.decode(*wire.encode(nlos)) == nlos
 
 
 def test_the_messages_that_once_had_no_dataclass_round_trip():
-    for message in (MavlinkTx(3, 10, 11, "OBSTACLE_DISTANCE", b"\xfd\x00\x01"),
-                    FrameTiming("front", 4, 10, 12, 11, 1_500_000),
-                    Status(5, 10, 10, "runner", "info", "frames 30 (30.0/s)")):
+    for message in (
+        MavlinkTx(3, 10, 11, "OBSTACLE_DISTANCE", b"\xfd\x00\x01"),
+        FrameTiming("front", 4, 10, 12, 11, 1_500_000),
+        Status(5, 10, 10, "runner", "info", "frames 30 (30.0/s)"),
+    ):
         assert wire.decode(*wire.encode(message)) == message
 
 
@@ -63,8 +78,11 @@ def test_the_messages_that_once_had_no_dataclass_round_trip():
 def test_every_message_has_every_attribute_on_the_wire_once(name):
     # Given a message of the contract
     cls = MESSAGES[name]
-    attrs = ([f.name for f in dataclasses.fields(cls)] if dataclasses.is_dataclass(cls)
-             else list(cls._fields))
+    attrs = (
+        [f.name for f in dataclasses.fields(cls)]
+        if dataclasses.is_dataclass(cls)
+        else list(cls._fields)
+    )
     # When its WIRE table is read
     numbers = [w.number for w in cls.WIRE]
     carried = {(w.path or w.name).split(".")[0] for w in cls.WIRE if w.role != "derived"}
@@ -91,9 +109,12 @@ class BatteryState:
     remaining: tuple[float, ...] = ()  # per cell [0..1]
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
-        WireField(1, "seq", "uint64"), WireField(2, "t_sample_ns", "int64"),
-        WireField(3, "t_publish_ns", "int64"), WireField(4, "voltage_v", "double"),
-        WireField(5, "remaining", "float", repeated=True))
+        WireField(1, "seq", "uint64"),
+        WireField(2, "t_sample_ns", "int64"),
+        WireField(3, "t_publish_ns", "int64"),
+        WireField(4, "voltage_v", "double"),
+        WireField(5, "remaining", "float", repeated=True),
+    )
 
 
 def test_a_new_message_is_a_dataclass_and_a_topic_row():
@@ -114,8 +135,10 @@ def test_a_table_that_reuses_a_number_is_refused():
     class Broken:
         a: int
         b: int
-        WIRE: ClassVar[tuple[WireField, ...]] = (WireField(1, "a", "int64"),
-                                                 WireField(1, "b", "int64"))
+        WIRE: ClassVar[tuple[WireField, ...]] = (
+            WireField(1, "a", "int64"),
+            WireField(1, "b", "int64"),
+        )
 
     with pytest.raises(InputError, match="used twice"):
         wire.Codec([Broken])
