@@ -4,6 +4,7 @@ and the core (``avoid/``) never imports the I/O packages at module level."""
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 from avoid.errors import RadarAvoidError
@@ -255,8 +256,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     module_name, _, fn_name = args.run.partition(":")
     try:
-        import importlib
-
         fn = getattr(importlib.import_module(module_name), fn_name)
         return int(fn(args) or 0)
     except RadarAvoidError as exc:

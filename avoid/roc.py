@@ -21,7 +21,9 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.optimize import linear_sum_assignment
 
+from avoid import detectors
 from avoid.errors import InputError
+from avoid.obstacles import cluster_peak_mask
 
 __all__ = [
     "FALSE_PER_FRAME_LEVELS",
@@ -361,7 +363,6 @@ def obstacle_roc_curve(
     list of tuple (threshold, pd, false_per_frame)
         Ascending threshold; ``false_per_frame`` is the mean number of false obstacles per frame.
     """
-    from avoid.obstacles import cluster_peak_mask
 
     s, labs = _check_scores_labels(scores, labels, tolerance)
     p = np.asarray(profiles, dtype=np.float64)
@@ -452,7 +453,6 @@ def evaluate(
         ``{"frames", "bins", "tolerance", "detectors": [{"spec", "name", "points":
         [{"threshold", "pd", "pfa"}, ...], "pd_at_pfa": {"0.0025", "0.005", "0.01"}}]}``.
     """
-    from avoid import detectors
 
     if level not in ("bin", "obstacle"):
         raise InputError(f"level must be 'bin' or 'obstacle', got {level!r}")

@@ -385,8 +385,9 @@ class LinkStatus:
 def _pymavlink():
     """pymavlink's mavutil and MAVLink 2 ardupilotmega module (a superset of common)."""
     os.environ["MAVLINK20"] = "1"  # before mavutil picks its wire protocol
+    # (pymavlink's dialect module takes ~60 ms to import: only once a link is opened)
     from pymavlink import mavutil
-    from pymavlink.dialects.v20 import ardupilotmega
+    from pymavlink.dialects.v20 import ardupilotmega  # (the same)
 
     if mavutil.mavlink is not ardupilotmega:
         mavutil.set_dialect("ardupilotmega")

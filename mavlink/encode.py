@@ -256,7 +256,7 @@ def obstacle_distance_time_usec(packet: bytes) -> int:
 def obstacle_distance_payload(fields: dict) -> bytes:
     """The MAVLink 2 payload of OBSTACLE_DISTANCE ``fields`` as `packet_payload` returns it:
     the bytes a replay compares with those logged, whatever the header said."""
-    from pymavlink.dialects.v20 import common
+    from pymavlink.dialects.v20 import common  # (~40 ms to import: only to decode a payload)
 
     msg = common.MAVLink_obstacle_distance_message(**fields)
     return packet_payload(msg.pack(common.MAVLink(None, srcSystem=1, srcComponent=1)))
@@ -265,7 +265,7 @@ def obstacle_distance_payload(fields: dict) -> bytes:
 def decode_obstacle_distance_payload(payload: bytes) -> dict:
     """Fields of an OBSTACLE_DISTANCE payload (as `packet_payload` gives it), ``distances`` a
     list of 72 centimetre values."""
-    from pymavlink.dialects.v20 import common
+    from pymavlink.dialects.v20 import common  # (~40 ms to import: only to decode a payload)
 
     cls = common.MAVLink_obstacle_distance_message
     size = cls.unpacker.size

@@ -8,6 +8,7 @@ first send. `check_url` says so at start, in one line.
 
 from __future__ import annotations
 
+import ipaddress
 import re
 
 from avoid.errors import RadarAvoidError
@@ -22,8 +23,6 @@ def is_loopback_host(host: str) -> bool:
     >>> [is_loopback_host(h) for h in ("127.0.0.1", "127.3.2.1", "::1", "0.0.0.0", "box")]
     [True, True, True, False, False]
     """
-    import ipaddress
-
     if host == "localhost":
         return True
     try:

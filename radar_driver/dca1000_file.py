@@ -68,6 +68,7 @@ from pathlib import Path, PureWindowsPath
 import numpy as np
 
 from avoid.frames import RadarConfig, RadarFrame
+from radar_driver import ti_format
 from radar_driver.dca1000 import (
     DEVICES,
     check_layout,
@@ -76,6 +77,7 @@ from radar_driver.dca1000 import (
     frame_from_words,
 )
 from radar_driver.source import RadarSource, SourceError, SourceState, take_options
+from radar_driver.ti_uart import read_cfg_file
 
 __all__ = ["Dca1000FileSource", "RawLayout", "read_layout", "raw_files", "setup_to_cfg"]
 
@@ -144,8 +146,6 @@ def read_layout(opts: dict, given: set[str] | frozenset = frozenset()) -> RawLay
         that contradicts it, or a chirp plan this source does not read (elevation TXs, other
         than one chirp per TX per loop).
     """
-    from radar_driver import ti_format
-    from radar_driver.ti_uart import read_cfg_file
 
     if "cfg" in opts and "setup" in opts:
         raise SourceError(f"{KIND}: give cfg=FILE.cfg or setup=FILE.json, not both")

@@ -20,6 +20,7 @@ frames (a finite source, such as a capture file, ends).
 
 from __future__ import annotations
 
+import importlib
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
@@ -218,8 +219,8 @@ class SimSource(RadarSource):
     }
 
     def _open(self) -> None:
-        from radar_driver.sim.scenes import SCENES
-        from radar_driver.sim.simulator import Simulator
+        from radar_driver.sim.scenes import SCENES  # (the simulator, only for a sim: source)
+        from radar_driver.sim.simulator import Simulator  # (the simulator, only for a sim: source)
 
         if len(self.spec.args) != 1:
             raise SourceError(
@@ -322,7 +323,7 @@ def _follow_pose(start, vehicle):
     z down), z = the vehicle's down (0 on the ground, -1.2 at 1.2 m), yaw the vehicle's, pitch
     the start's + the vehicle's. Before the first position, the scene's start pose.
     """
-    from radar_driver.sim.scenes import RadarPose
+    from radar_driver.sim.scenes import RadarPose  # (the simulator, only for a sim: source)
 
     if vehicle is None or vehicle.position_ned_m is None:
         return RadarPose(start.position_m, (0.0, 0.0, 0.0), start.yaw_rad, start.pitch_rad)
@@ -412,8 +413,6 @@ SOURCE_KINDS: dict[str, str] = {
 def make_source(spec: str, clock: Clock | None = None, sleep: Sleep | None = None) -> RadarSource:
     """The (unopened) source a spec names; `SourceError` for a bad spec. ``clock`` and
     ``sleep`` replace `time.time_ns` and `time.sleep` (a simulated flight in simulated time)."""
-    import importlib
-
     parsed = parse_source_spec(spec)
     module_name, _, cls_name = SOURCE_KINDS[parsed.kind].partition(":")
     try:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from avoid import wire
 from avoid.errors import InputError
 from replay.reader import LogError, open_logs
 
@@ -112,7 +113,7 @@ class _SeqTracker:
 
 def _mavlink_parser():
     os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink.dialects.v20 import ardupilotmega
+    from pymavlink.dialects.v20 import ardupilotmega  # (~60 ms: only for a log's MAVLink)
 
     return ardupilotmega.MAVLink(None)
 
@@ -141,7 +142,6 @@ def read_flight(paths, *, progress: Callable[[int, int], None] | None = None) ->
 
 
 def _read(logs, progress) -> Flight:
-    from avoid import wire
 
     topics: dict[str, str] = {}
     for lg in logs:

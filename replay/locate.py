@@ -20,14 +20,27 @@ from pathlib import Path
 import numpy as np
 
 from avoid.errors import InputError
+from avoid.frames import RadarConfig
+from avoid.multipath.detect import (
+    build_bases,
+    chi2_threshold,
+    mpf_statistic,
+    resolve_paths,
+    slc_statistic,
+)
+from avoid.multipath.localize import localize
+from avoid.multipath.plan import load_plan
+from avoid.multipath.raytrace import trace_grid, trace_points
+from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
+from radar_driver.sim.dataset import config_from_dict, load_dataset
 from replay.progress import tty_progress
+from replay.reader import expand_paths, open_log, require_topics
 
 METHODS = ("mpf", "slc")
 
 
 def frames_of(args) -> tuple[np.ndarray, object, list | None]:
     """(bins [F, N] complex of antenna 0, RadarConfig, truth per frame or None)."""
-    from radar_driver.sim.dataset import config_from_dict, load_dataset
 
     if (args.dataset is None) == (not args.logs):
         raise InputError("give either --dataset DIR or a LOG.mcap")
@@ -38,7 +51,6 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
         meta = ds.meta or {}
         config = config_from_dict(meta["radar_config"]) if "radar_config" in meta else None
         return ds.bins[:, 0, :], config, meta.get("targets")
-    from replay.reader import expand_paths, open_log, require_topics
 
     rows, config = [], None
     for path in expand_paths(args.logs):
@@ -69,16 +81,6 @@ def locate(
     progress=None,
 ):
     """Localisations of every frame: a list of `avoid.multipath.localize.Localization`."""
-    from avoid.multipath.detect import (
-        build_bases,
-        chi2_threshold,
-        mpf_statistic,
-        resolve_paths,
-        slc_statistic,
-    )
-    from avoid.multipath.localize import localize
-    from avoid.multipath.raytrace import trace_grid
-    from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
@@ -109,7 +111,6 @@ def errors_m(locs, truth, plan=None) -> np.ndarray:
     """Distance [m] of each frame's estimate to its nearest true target; nan without one, and
     (with ``plan``) where no target is in the plan's area with a traced path to the radar:
     such a target cannot be located, and its frame would only measure noise."""
-    from avoid.multipath.raytrace import trace_points
 
     out = np.full(len(locs), np.nan)
     for i, (loc, targets) in enumerate(zip(locs, truth or [])):
@@ -126,10 +127,10 @@ def errors_m(locs, truth, plan=None) -> np.ndarray:
 
 def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     """The T-level (ambiguity) map of one frame with walls, radar, estimate and truth."""
-    import matplotlib
+    import matplotlib  # (optional: the plot extra)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # (optional: the plot extra)
 
     if frame is None:  # the frame of the clearest detection
         ratios = [
@@ -181,8 +182,6 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
 
 
 def run_cli(args) -> int:
-    from avoid.frames import RadarConfig
-    from avoid.multipath.plan import load_plan
 
     plan = load_plan(args.plan)
     bins, config, truth = frames_of(args)

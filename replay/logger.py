@@ -27,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 import avoid
 from avoid import wire
 from avoid.errors import InputError
+from avoid.frames import Detections, ObstacleMap, RadarFrame
 from replay import foxglove
 
 try:  # the compression the installed extras allow, best first
@@ -540,7 +541,6 @@ class FoxgloveViews:
 
     def on_message(self, message, log_time_ns: int) -> None:
         """Take one pipeline message (RadarFrame, Detections, ObstacleMap; others ignored)."""
-        from avoid.frames import Detections, ObstacleMap, RadarFrame
 
         if isinstance(message, RadarFrame):
             new = self.configs.get(message.radar_id) != message.config

@@ -10,9 +10,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
 
+from avoid import topics, wire
 from avoid.errors import DatasetError
+from avoid.frames import Labels
 from replay.flight import _topic_radar
+from replay.logger import COMPRESSION
 from replay.reader import LogError, open_log
 
 __all__ = [
@@ -111,14 +118,6 @@ def add_labels(log_path, labels_path, out_path) -> dict:
         An unreadable log or output; a label count that differs from the frames, a bin
         outside ``0..bins-1``, a JSON seq that is no frame of the log.
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-    from mcap.writer import Writer
-
-    from avoid import topics, wire
-    from avoid.frames import Labels
-    from replay.logger import COMPRESSION
 
     src, dst = Path(log_path), Path(out_path)
     if dst.exists():

@@ -25,14 +25,19 @@ import numpy as np
 
 from avoid import wire
 from avoid.errors import InputError
+from mavlink.bridge import BridgeLogic
 from mavlink.encode import (
     decode_obstacle_distance_payload,
     obstacle_distance_payload,
     obstacle_distance_time_usec,
     packet_payload,
 )
+from radar_driver.source import SourceSpec
 from replay.progress import tty_progress
 from replay.reader import LogError, expand_paths, open_log
+from replay.source import McapSource
+from service.config import load_config, with_threshold
+from service.runner import Pipeline, bridge_params, make_logger
 
 TX_TOPIC = "avoid/mavlink/tx"
 
@@ -124,11 +129,6 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
     -------
     ReplayReport
     """
-    from mavlink.bridge import BridgeLogic
-    from radar_driver.source import SourceSpec
-    from replay.source import McapSource
-    from service.config import with_threshold
-    from service.runner import Pipeline, bridge_params, make_logger
 
     cfg = with_threshold(cfg)  # the replayed log records the threshold used, as a run does
     paths = expand_paths(paths)
@@ -192,7 +192,6 @@ def _logged_detector(paths) -> str:
 def config_of_log(path, config_file=None, overrides=(), detector=None):
     """The config a log was recorded with (its ``config.toml`` attachment), or ``config_file``
     if given; then ``overrides`` and ``detector``. Zenoh and MAVLink are off in a replay."""
-    from service.config import load_config
 
     overrides = list(overrides)
     if detector:

@@ -22,7 +22,7 @@ from pathlib import Path
 from avoid.errors import InputError
 from replay.flight import read_flight
 from replay.progress import tty_progress
-from replay.reader import LogError, expand_paths
+from replay.reader import LogError, expand_paths, recover
 from replay.relabel import add_labels
 from replay.review_plots import parse_at, plot_review
 from replay.summary import _roc_or_error, format_summary, summary_of, to_json
@@ -101,7 +101,6 @@ def run_cli(args) -> int:
 
 
 def _recover_cli(bad, good) -> int:
-    from replay.reader import recover
 
     try:
         big = Path(bad).stat().st_size >= PROGRESS_MIN_BYTES

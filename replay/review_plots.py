@@ -16,6 +16,7 @@ import numpy as np
 
 from avoid.errors import InputError
 from replay.flight import Flight, RadarTrack
+from replay.roc import plot_roc
 from replay.summary import OD_GAP_S, nearest_series
 
 __all__ = [
@@ -51,10 +52,10 @@ def parse_at(text: str | None) -> list[float] | None:
 
 def _plt():
     try:
-        import matplotlib
+        import matplotlib  # (optional: the plot extra)
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # (optional: the plot extra)
     except ImportError:
         raise InputError(
             "avoid review's plots need matplotlib: pip install 'radar-avoid[plot]'"
@@ -333,7 +334,7 @@ def plot_sectors(flight: Flight, at: list[float], path) -> None:
                     fontsize=10,
                     pad=14,
                 )
-            from matplotlib.patches import Patch
+            from matplotlib.patches import Patch  # (optional: the plot extra)
 
             handles = [
                 Patch(color="#d62728", label="obstacle: bar to its distance"),
@@ -440,8 +441,6 @@ def plot_review(
     plot_sectors(flight, at, dest("sectors.png"))
     plot_latency(flight, summary, dest("latency.png"))
     if roc is not None:
-        from replay.roc import plot_roc
-
         plot_roc(
             roc,
             dest("roc.png"),

@@ -12,9 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from avoid import detectors, wire
 from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
+from radar_driver.sim.dataset import load_dataset
 from replay.progress import tty_progress
+from replay.reader import LogError, expand_paths, open_log, require_topics
 
 
 def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) -> None:
@@ -25,10 +28,10 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
     Agg backend; `InputError` when it is missing.
     """
     try:
-        import matplotlib
+        import matplotlib  # (optional: the plot extra)
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # (optional: the plot extra)
     except ImportError:
         raise InputError("--plot needs matplotlib: pip install 'radar-avoid[plot]'") from None
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
@@ -103,8 +106,6 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
         An unreadable log, a log without frames or without any labels, or logs whose frames
         have different numbers of bins.
     """
-    from avoid import wire
-    from replay.reader import LogError, expand_paths, open_log, require_topics
 
     files = expand_paths(paths)
     frame_type = wire.PROTO["RadarFrame"]
@@ -184,7 +185,6 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
     if args.dataset is not None:
         if any(pair):
             raise InputError("give either --dataset DIR or --profiles P --labels L, not both")
-        from radar_driver.sim.dataset import load_dataset
 
         dataset = load_dataset(args.dataset)
         return dataset.profiles, check_labels(dataset.labels, *dataset.profiles.shape)
@@ -243,7 +243,6 @@ def run_cli(args) -> int:
     """``avoid roc``: load, evaluate, print the table, write the JSON and the PNG when asked."""
     if args.tolerance < 0:
         raise InputError(f"--tolerance must be >= 0 bins, got {args.tolerance}")
-    from avoid import detectors
 
     for spec in args.detector:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read

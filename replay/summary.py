@@ -18,7 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from avoid import detectors
 from avoid.errors import InputError
+from avoid.roc import evaluate
+from mavlink.bridge import FRESH_TEXT, STALE_TEXT
 from replay.flight import Flight, RadarTrack, read_flight
 
 __all__ = [
@@ -88,7 +91,6 @@ def nearest_series(flight: Flight) -> tuple[np.ndarray, np.ndarray]:
 def stale_periods(flight: Flight) -> list[dict]:
     """Stale periods from the bridge's STATUSTEXT pairs: [{start_s, end_s (None: to the end of
     the log), duration_s}]."""
-    from mavlink.bridge import FRESH_TEXT, STALE_TEXT
 
     out: list[dict] = []
     start = None
@@ -148,8 +150,6 @@ def roc_of(
     more than `ROC_MAX_FRAMES` labelled frames are thinned to that many, evenly spaced.
     Adds ``"radar_id"`` and ``"labelled_frames"`` (before thinning) to the result.
     """
-    from avoid import detectors
-    from avoid.roc import evaluate
 
     tr = _roc_track(flight)
     if tr is None:

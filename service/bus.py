@@ -14,6 +14,8 @@ import logging
 import time
 from collections.abc import Iterable
 
+import zenoh
+
 from avoid import wire
 from avoid.errors import InputError, RadarAvoidError
 from avoid.topics import TOPICS, key
@@ -23,8 +25,6 @@ log = logging.getLogger("radar_avoid.bus")
 
 def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
     """A Zenoh config with multicast scouting off and only the given endpoints."""
-    import zenoh
-
     doc = {
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}},
@@ -42,8 +42,6 @@ class Bus:
     """Publish and subscribe our messages by topic name (`avoid.topics.TOPICS`)."""
 
     def __init__(self, listen: Iterable[str] = (), connect: Iterable[str] = (), mode: str = "peer"):
-        import zenoh
-
         self._zenoh = zenoh
         try:
             self.session = zenoh.open(zenoh_config(listen, connect, mode))

@@ -41,7 +41,9 @@ def _logging() -> None:
 def run_cli(args) -> int:
     _logging()  # first: a dropped detector.threshold is a WARNING of the config loader
     cfg = _config(args)  # before the runner's imports (~0.2 s): a bad config is refused at once
-    from service.runner import run
+    from service.runner import (
+        run,  # (after the config is read: a bad one exits 2 before the pipeline's imports)
+    )
 
     stats = run(cfg, duration_s=args.duration)
     print(f"done: {stats.line(__import__('time').time_ns())}", file=sys.stderr)
@@ -51,6 +53,8 @@ def run_cli(args) -> int:
 def node_cli(args) -> int:
     _logging()
     cfg = _config(args)
-    from service.runner import run_node
+    from service.runner import (
+        run_node,  # (after the config is read: a bad one exits 2 before the pipeline's imports)
+    )
 
     return run_node(args.name, cfg, duration_s=args.duration)

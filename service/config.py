@@ -590,7 +590,11 @@ def _cross_check(config: Config, layers: _Layers) -> None:
             "true needs mavlink.signing_key (64 hex digits)",
             "mavlink.signing_key",
         )
-    from mavlink.url import UrlError, check_url, remote_host
+    from mavlink.url import (  # (the config is checked before the pipeline's imports: a bad one exits fast)
+        UrlError,
+        check_url,
+        remote_host,
+    )
 
     try:
         check_url(config.mavlink.url)
@@ -640,15 +644,21 @@ def _loopback_endpoint(endpoint: str) -> bool:
     proto, _, addr = endpoint.partition("/")
     if proto not in ("tcp", "udp", "quic", "tls", "ws"):
         return proto in ("unixsock-stream", "unixpipe", "vsock")
-    from mavlink.url import is_loopback_host
+    from mavlink.url import (
+        is_loopback_host,  # (the config is checked before the pipeline's imports: a bad one exits fast)
+    )
 
     return is_loopback_host(addr.rsplit(":", 1)[0].strip("[]").split("#")[0])
 
 
 def _check_spec(config: Config, origin: Mapping[str, str]) -> None:
     """The detector and source specs, with the parsers their packages use."""
-    from avoid.detectors import parse_spec
-    from radar_driver.source import parse_source_spec
+    from avoid.detectors import (
+        parse_spec,  # (the config is checked before the pipeline's imports: a bad one exits fast)
+    )
+    from radar_driver.source import (
+        parse_source_spec,  # (the config is checked before the pipeline's imports: a bad one exits fast)
+    )
 
     for key, value, parse in (
         ("detector.spec", config.detector.spec, parse_spec),
@@ -707,7 +717,10 @@ def noise_kind(detector: DetectorSection, source: str) -> str:
     (`radar_driver.source.NOISE_KINDS`)."""
     if detector.noise != "auto":
         return detector.noise
-    from radar_driver.source import NOISE_KINDS, parse_source_spec
+    from radar_driver.source import (  # (the config is checked before the pipeline's imports: a bad one exits fast)
+        NOISE_KINDS,
+        parse_source_spec,
+    )
 
     return NOISE_KINDS[parse_source_spec(source).kind]
 
@@ -718,7 +731,9 @@ def resolve_threshold(detector: DetectorSection, source: str) -> float:
     `ThresholdError`). The one function `avoid run`, `avoid node` and `avoid replay` use."""
     if not math.isnan(detector.threshold):
         return float(detector.threshold)
-    from avoid.detectors.thresholds import calibrated_threshold
+    from avoid.detectors.thresholds import (
+        calibrated_threshold,  # (the config is checked before the pipeline's imports: a bad one exits fast)
+    )
 
     return calibrated_threshold(detector.spec, detector.pfa, noise_kind(detector, source))
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+import avoid
 from avoid import wire
 from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
@@ -28,8 +30,21 @@ from avoid.obstacles import ObstacleParams
 from avoid.ratewatch import RateWatch
 from avoid.sectors import SectorMapper, SectorParams
 from avoid.topics import key
+from mavlink.bridge import Bridge, BridgeParams
 from mavlink.encode import obstacle_distance_time_usec
-from service.config import Config, noise_kind, resolve_threshold, with_threshold
+from radar_driver.source import make_source as _make
+from radar_driver.source import range_gates
+from replay.logger import FoxgloveViews, McapLogger, McapLogHandler
+from service.config import (
+    Config,
+    ConfigError,
+    config_to_toml,
+    noise_kind,
+    resolve_log_dir,
+    resolve_threshold,
+    with_threshold,
+)
+from service.notify import Notifier
 
 log = logging.getLogger("radar_avoid.service")
 
@@ -46,7 +61,6 @@ def _mount(cfg: Config) -> Mount:
 
 def make_detector(cfg: Config) -> DetectorNode:
     """The detector node, its threshold resolved once here (`resolve_threshold`)."""
-    from radar_driver.source import range_gates
 
     gates = range_gates(cfg.radar.source, cfg.radar.gate_near_bins, cfg.radar.gate_far_bins)
     return DetectorNode(
@@ -90,7 +104,6 @@ def make_sectors(cfg: Config) -> SectorNode:
 
 def bridge_params(cfg: Config):
     """The `BridgeParams` of the effective config."""
-    from mavlink.bridge import BridgeParams
 
     m = cfg.mavlink
     return BridgeParams(
@@ -107,7 +120,6 @@ def bridge_params(cfg: Config):
 
 
 def make_bridge(cfg: Config):
-    from mavlink.bridge import Bridge
 
     m = cfg.mavlink
     url = m.url
@@ -117,7 +129,6 @@ def make_bridge(cfg: Config):
 
 
 def make_source(cfg: Config, clock=None, sleep=None):
-    from radar_driver.source import make_source as _make
 
     return _make(cfg.radar.source, clock=clock, sleep=sleep)
 
@@ -210,8 +221,6 @@ class Pipeline:
         self.side_errors: dict[str, int] = {}  # exceptions of each side job, never raised
         self.views = None
         if logger is not None and cfg.log.foxglove:
-            from replay.logger import FoxgloveViews
-
             self.views = FoxgloveViews(logger)
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
@@ -346,7 +355,7 @@ class Pipeline:
 
     def _with_openings(self, detections, nlos):
         """The detections plus the obstacles of the opening rule (`opening_detections`)."""
-        from avoid.multipath.tracker import opening_detections
+        from avoid.multipath.tracker import opening_detections  # (NLOS, off by default)
 
         extra = opening_detections(
             nlos, self.openings, self.cfg.nlos.opening_radius_m, self.nlos.plan
@@ -419,9 +428,8 @@ def make_nlos(cfg: Config):
     n = cfg.nlos
     if not n.plan:
         return None, ()
-    from avoid.multipath.plan import load_plan
-    from avoid.multipath.tracker import NlosNode
-    from service.config import ConfigError
+    from avoid.multipath.plan import load_plan  # (NLOS, off by default)
+    from avoid.multipath.tracker import NlosNode  # (NLOS, off by default)
 
     openings = []
     for text in n.openings:
@@ -447,11 +455,6 @@ def make_logger(cfg: Config, file_name: str | None = None, clock=None):
     names its first file, ``clock`` replaces the wall clock (see `McapLogger`)."""
     if not cfg.log.enabled:
         return None
-    import os
-
-    import avoid
-    from replay.logger import McapLogger
-    from service.config import config_to_toml, resolve_log_dir
 
     toml = config_to_toml(cfg).encode()
     lg = cfg.log
@@ -477,7 +480,7 @@ def make_logger(cfg: Config, file_name: str | None = None, clock=None):
 def _bus_from(cfg: Config):
     if not cfg.zenoh.enabled:
         return None
-    from service.bus import Bus
+    from service.bus import Bus  # (zenoh, imported only when the bus is on)
 
     return Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
 
@@ -507,7 +510,6 @@ def run(
     ``clock`` (ns) and ``sleep`` (s) replace the system's for every stamp, deadline and
     pacing wait, so a simulated flight runs in simulated time (`sleep` advances ``clock``).
     """
-    from service.notify import Notifier
 
     stamp = clock or time.time_ns
     monotonic_ns = clock or time.monotonic_ns
@@ -521,8 +523,6 @@ def run(
         disabled = []  # side jobs that could not start: avoidance goes on without them
         logger = _side_job("log", lambda: make_logger(cfg, clock=clock), disabled)
         if logger is not None and cfg.log.foxglove:
-            from replay.logger import McapLogHandler
-
             handler = McapLogHandler(logger)
             logging.getLogger("radar_avoid").addHandler(handler)
         bridge = make_bridge(cfg)
@@ -661,11 +661,9 @@ def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock)
 
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
     """`avoid node NAME`: one node of the pipeline as its own process, over Zenoh."""
-    from service.bus import Bus
+    from service.bus import Bus  # (zenoh, imported only when the bus is on)
 
     if name not in NODES:
-        from service.config import ConfigError
-
         raise ConfigError(f"unknown node {name!r}; known: {', '.join(NODES)}")
     cfg = _resolved(cfg)
     stop = _Stop()
@@ -694,13 +692,9 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
             # the payload bytes as received, untouched; sequence gaps counted per key
             logger = make_logger(cfg)
             if logger is None:
-                from service.config import ConfigError
-
                 raise ConfigError("avoid node logger: log.enabled is false")
             views = None
             if cfg.log.foxglove:
-                from replay.logger import FoxgloveViews
-
                 views = FoxgloveViews(logger)
             sub = bus.subscribe_all()
             last_seq: dict[str, int] = {}

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import importlib.machinery
+from pathlib import Path
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -150,9 +153,6 @@ TINY = 1e-12  # floor for magnitudes that enter a logarithm or a reciprocal
 def kernel_library():
     """The detectors' compiled C kernels (``_safa_kernel.c``, loaded with ctypes), or None
     when the optional extension was not built (the numpy paths give the same scores)."""
-    import ctypes
-    import importlib.machinery
-    from pathlib import Path
 
     here = Path(__file__).resolve().parent
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:

@@ -88,7 +88,9 @@ def peak_features(profiles, *, train: int = 10, guard: int = 5):
 def load_params() -> dict:
     """The fitted model (`avoid.detectors.fused_params`); `SpecError` if missing or stale."""
     try:
-        from avoid.detectors import fused_params
+        from avoid.detectors import (
+            fused_params,  # (generated: missing until tools/fit_fused.py has run)
+        )
     except ImportError:
         raise SpecError(
             f"fused: no fitted parameters (avoid/detectors/fused_params.py); fit them with: {REFIT}"

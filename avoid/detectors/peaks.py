@@ -22,6 +22,8 @@ scores 0, so the family keeps the one-signature contract: detected where score >
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 
 from avoid.detectors._common import TINY, as_profiles, by_chunks, kernel_library
@@ -145,7 +147,6 @@ def _load_kernel():
     lib = kernel_library()
     if lib is None or not hasattr(lib, "peak_bases"):
         return None
-    import ctypes
 
     fn = lib.peak_bases
     dbl = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")

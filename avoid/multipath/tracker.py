@@ -26,6 +26,16 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.frames import Detection, NlosTarget, NlosTargets, RadarConfig, RadarFrame
+from avoid.multipath.detect import (
+    build_bases,
+    chi2_threshold,
+    mpf_statistic,
+    resolve_paths,
+    slc_statistic,
+)
+from avoid.multipath.localize import localize
+from avoid.multipath.raytrace import trace_grid
+from avoid.multipath.received import RangeModel, estimate_noise_var
 
 
 class NlosNode:
@@ -74,9 +84,6 @@ class NlosNode:
         self._candidates: deque[list[tuple[float, float]]] = deque(maxlen=self.confirm_n)
 
     def _prepare(self, config: RadarConfig) -> None:
-        from avoid.multipath.detect import build_bases, resolve_paths
-        from avoid.multipath.raytrace import trace_grid
-        from avoid.multipath.received import RangeModel
 
         model = RangeModel.from_radar_config(config, window="hann")
         self._bases = build_bases(
@@ -89,9 +96,6 @@ class NlosNode:
 
     def update(self, frame: RadarFrame, now_ns: int) -> NlosTargets | None:
         """The targets of ``frame``; None until ``block`` frames with bins have arrived."""
-        from avoid.multipath.detect import chi2_threshold, mpf_statistic, slc_statistic
-        from avoid.multipath.localize import localize
-        from avoid.multipath.received import estimate_noise_var
 
         if frame.bins is None:
             return None

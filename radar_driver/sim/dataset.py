@@ -23,7 +23,8 @@ import numpy as np
 
 import avoid
 from avoid.errors import DatasetError, InputError
-from avoid.frames import RadarConfig
+from avoid.frames import Mount, RadarConfig
+from avoid.multipath.plan import Plan, plan_to_toml
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
 from replay.progress import tty_progress
@@ -55,7 +56,6 @@ def config_to_dict(config: RadarConfig) -> dict:
 
 def config_from_dict(d: dict) -> RadarConfig:
     """The RadarConfig of `config_to_dict` (derived keys ignored); `DatasetError` if bad."""
-    from avoid.frames import Mount
 
     names = {f.name for f in dataclasses.fields(RadarConfig)}
     try:
@@ -73,7 +73,6 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
     """The floor plan (`avoid.multipath.plan.Plan`) of a scene with walls and moving targets,
     for `avoid locate`: its walls, the radar's start position and heading, and the area the
     targets move in (None for scenes without one)."""
-    from avoid.multipath.plan import Plan
 
     # the side corridor, around the corner (the main corridor is symmetric about the radar's
     # line, so a cell there and its mirror image have the same delays: an ambiguity no
@@ -193,8 +192,6 @@ def write_dataset(
     (out / "meta.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
     plan = plan_of_scene(scene, seed, cfg)
     if plan is not None:  # the floor plan of avoid locate, in the targets' coordinates
-        from avoid.multipath.plan import plan_to_toml
-
         (out / "plan.toml").write_text(plan_to_toml(plan))
     return out
 

@@ -22,6 +22,8 @@ from dataclasses import fields, replace
 import numpy as np
 
 from avoid.detectors import thresholds as th
+from radar_driver.sim.scenes import Scatterers, make_scene
+from radar_driver.sim.simulator import Simulator
 
 CLUTTER_FRAMES = 96
 CLUTTER_SEED = 4242
@@ -30,8 +32,6 @@ CLUTTER_PERIOD_S = 0.25  # frames 0.25 s apart: 24 s of flight, 7 m of the hall
 
 def clutter_profiles(n_frames: int = CLUTTER_FRAMES, seed: int = CLUTTER_SEED) -> np.ndarray:
     """Clutter-only profiles [n_frames, 256]: the ``aisle`` scene without its obstacles."""
-    from radar_driver.sim.scenes import Scatterers, make_scene
-    from radar_driver.sim.simulator import Simulator
 
     scene = make_scene("aisle", seed)
     full = scene.scatterers

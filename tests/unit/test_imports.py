@@ -128,3 +128,22 @@ def test_no_import_cycle_even_through_function_level_imports():
         graph[module].add(target)
     # Then it has no cycle
     assert find_cycle(graph) is None
+
+
+def test_every_import_inside_a_function_says_why():
+    # Given every import inside a function of our packages (an optional or heavy dependency:
+    # matplotlib, zenoh, pymavlink's dialects, NLOS's scipy; the pipeline after the config)
+    unexplained = []
+    for path in SOURCES:
+        lines = path.read_text().split("\n")
+        for fn in ast.walk(ast.parse("\n".join(lines), str(path))):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, (ast.Import, ast.ImportFrom)):
+                    own = lines[node.lineno - 1 : node.end_lineno]
+                    above = lines[node.lineno - 2].strip()
+                    # Then a comment on it, or on the line above it, gives the reason
+                    if not any("#" in line for line in own) and not above.startswith("#"):
+                        unexplained.append(f"{path.relative_to(ROOT)}:{node.lineno}: {own[0]}")
+    assert not unexplained, "\n".join(unexplained)
