@@ -32,12 +32,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from avoid.frames import RadarConfig  # noqa: E402
-from radar_driver.dca1000 import (  # noqa: E402
-    deinterleave,
-    frame_bytes,
-    frame_from_adc,
-    interleave,
-)
+from radar_driver.dca1000_signal import deinterleave, frame_bytes, frame_from_adc, interleave  # noqa: E402
 from radar_driver.sim.signal import Paths, if_signal  # noqa: E402
 from radar_driver.source import make_source  # noqa: E402
 

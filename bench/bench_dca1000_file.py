@@ -24,7 +24,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from radar_driver.dca1000 import deinterleave, frame_bytes, frame_from_adc, interleave  # noqa: E402
+from radar_driver.dca1000_signal import deinterleave, frame_bytes, frame_from_adc, interleave  # noqa: E402
 from radar_driver.dca1000_file import read_layout  # noqa: E402
 from radar_driver.sim.signal import Paths, if_signal  # noqa: E402
 from radar_driver.source import make_source  # noqa: E402

@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from avoid.frames import RadarConfig  # noqa: E402
 from radar_driver import ti_format as tf  # noqa: E402
+from radar_driver import ti_signal as ts  # noqa: E402
 
 DEVICE, SDK = "xwr14xx", 2
 TARGET_RATE = 2_000.0
@@ -50,7 +51,7 @@ def run_framer(stream: bytes, info, chunk: int) -> int:
     n = 0
     for pos in range(0, len(stream), chunk):
         for packet in framer.feed(stream[pos : pos + chunk]):
-            frame = tf.packet_to_frame(
+            frame = ts.packet_to_frame(
                 packet, info, DEVICE, SDK, radar_id="r0", t_sample_ns=0, t_publish_ns=0
             )
             n += frame is not None
@@ -79,7 +80,7 @@ def run_naive(stream: bytes, info, chunk: int) -> int:
             if len(packet) == 16:
                 total = struct.unpack_from("<I", packet, 12)[0]
             if len(packet) >= 16 and len(packet) == total:
-                tf.packet_to_frame(
+                ts.packet_to_frame(
                     tf.parse_packet(bytes(packet), DEVICE),
                     info,
                     DEVICE,

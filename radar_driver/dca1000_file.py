@@ -8,7 +8,7 @@ the capture named ``adc_data.bin`` (or any name the user chose) is written as
 ``adc_data_Raw_0.bin``, ``adc_data_Raw_1.bin``, ..., one stream split into files of about 1 GB
 at arbitrary bytes, not at frame boundaries. In raw logging mode the files hold only the int16
 little-endian ADC words the DCA1000 streamed, no packet headers, in the lane order of
-`radar_driver.dca1000.deinterleave` (2-lane xWR16xx/18xx/68xx "IIQQ", 4-lane xWR14xx one lane per
+`radar_driver.dca1000_signal.deinterleave` (2-lane xWR16xx/18xx/68xx "IIQQ", 4-lane xWR14xx one lane per
 RX, or real-only). ``PATH`` may name:
 
 - a single file (``adc_data.bin``), read as it is;
@@ -41,7 +41,7 @@ The files do not say their geometry; it comes from the configuration the radar r
 
 ``device``, ``complex`` and ``iq_swap`` are needed only where the configuration does not say
 (a ``.cfg`` has no lane count and no IQ order); given where it does, they must agree with it.
-Each frame goes through `radar_driver.dca1000.frame_from_words`, the code of the live
+Each frame goes through `radar_driver.dca1000_signal.frame_from_words`, the code of the live
 ``dca1000`` source (range FFT, zero-Doppler bins, profile, the optional ``clutter_tau_s``
 `ClutterFilter`). Frames are numbered from 0 and stamped ``t_sample_ns = t0_ns + seq *
 frame_period`` with ``t0_ns`` the clock at ``open``. ``speed=1`` (the default) delivers them at
@@ -69,7 +69,7 @@ import numpy as np
 
 from avoid.frames import RadarConfig, RadarFrame
 from radar_driver import ti_format
-from radar_driver.dca1000 import (
+from radar_driver.dca1000_signal import (
     DEVICES,
     check_layout,
     clutter_filter,
@@ -97,7 +97,7 @@ class RawLayout:
         loops per frame, ``n_rx``, ``n_tx`` (chirps per loop, one per TX); the chirp parameters
         of the configuration.
     device : str
-        Lane layout: ``xwr14xx`` (4 lanes) or a 2-lane part (`radar_driver.dca1000.DEVICES`).
+        Lane layout: ``xwr14xx`` (4 lanes) or a 2-lane part (`radar_driver.dca1000_signal.DEVICES`).
     complex, iq_swap : bool
         IQ (else real-only) words, Q before I.
     frame_period_ns : int

@@ -10,9 +10,11 @@ Pieces:
 * `make_cfg` (our `RadarConfig` -> CLI lines) and `parse_cfg` (a user's ``.cfg`` -> `CfgInfo`).
 * `PacketFramer`: magic-word framing of the data port that resynchronises, counts what it
   drops and never raises; `parse_packet` for one packet.
-* Decoders of the TLV payloads (`decode_points`, `decode_stats`, ...), `profile_to_linear`
-  and `heatmap_to_bins`, and `packet_to_frame` (-> `RadarFrame`).
-* `encode_packet` / `profile_from_linear`: the inverse direction, for tests and fixtures.
+* Decoders of the TLV payloads (`decode_points`, `decode_stats`, ...).
+* `encode_packet`: the inverse direction, for tests and fixtures.
+
+From these numbers to a `RadarFrame` (the profile's scale, the heatmap's antenna order, the
+frame): `radar_driver.ti_signal`.
 
 Antenna order and angle sign of the azimuth heatmap (TLV 4)
 ------------------------------------------------------------
@@ -37,12 +39,12 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from avoid.errors import InputError
-from avoid.frames import SPEED_OF_LIGHT_M_S, RadarConfig, RadarFrame
+from avoid.frames import SPEED_OF_LIGHT_M_S, RadarConfig
 from radar_driver.source import SourceError
 
 __all__ = [
@@ -76,11 +78,6 @@ __all__ = [
     "decode_temperature",
     "decode_profile",
     "decode_range_doppler",
-    "profile_scale",
-    "profile_to_linear",
-    "profile_from_linear",
-    "heatmap_to_bins",
-    "packet_to_frame",
     "encode_packet",
     "uart_seconds_per_frame",
     "sdk_of_version",
@@ -177,7 +174,7 @@ DEVICES: dict[str, TiDevice] = {
 }
 
 
-def _device(device: str) -> TiDevice:
+def device_of(device: str) -> TiDevice:
     try:
         return DEVICES[device]
     except (KeyError, TypeError):
@@ -336,7 +333,7 @@ def make_cfg(
     >>> lines[0], lines[-1], [l for l in lines if l.startswith("guiMonitor")]
     ('sensorStop', 'sensorStart', ['guiMonitor 0 1 0 1 0 0'])
     """
-    dev = _device(device)
+    dev = device_of(device)
     sdk_v = _sdk(dev, sdk)
     n_az_tx = len(dev.azimuth_tx_bits)
     if not (1 <= config.n_tx <= n_az_tx):
@@ -757,7 +754,7 @@ def parse_packet(data: bytes, device: str, max_packet_bytes: int = 1 << 20) -> P
     ``MmwDemo_transmitProcessedOutput`` sends it (``length`` excludes the 8-byte type/length
     header; fewer than 32 padding bytes follow the last TLV).
     """
-    hb = _device(device).header_bytes
+    hb = device_of(device).header_bytes
     if len(data) < hb or data[:8] != MAGIC:
         raise TiFormatError(f"not a packet: {len(data)} B, magic {bytes(data[:8]).hex()}")
     fields, err = _header(data, hb, max_packet_bytes)
@@ -798,7 +795,7 @@ class PacketFramer:
     MAX_FRAME_GAP = 1 << 16
 
     def __init__(self, device: str, max_packet_bytes: int = 1 << 20):
-        self.device = _device(device)
+        self.device = device_of(device)
         self.header_bytes = self.device.header_bytes
         if max_packet_bytes < 64:
             raise TiConfigError(f"max_packet_bytes must be >= 64, got {max_packet_bytes}")
@@ -1073,152 +1070,6 @@ def decode_range_doppler(payload: bytes, n_range_bins: int, n_doppler_bins: int)
     return np.frombuffer(payload, "<u2").reshape(n_range_bins, n_doppler_bins)
 
 
-def _comp1(fft_min: int, fft: int) -> float:
-    """Visualizer ``dspFftScalComp1`` (DSP FFT, radix-4 stage count; mmWave.js)."""
-
-    def s(n):
-        return (math.ceil(math.log2(n) / math.log2(4) - 1)) ** 2 / n
-
-    return s(fft) / s(fft_min)
-
-
-def profile_scale(info: CfgInfo, device: str, sdk) -> tuple[float, float]:
-    """``(log2lin_scale, fft_comp_lin)`` of the TI Visualizer for TLVs 2/3 (its
-    ``app/mmWave.js`` and ``app/input_validations.js``; docs/TI.md).
-
-    linear = fft_comp_lin * 2 ** (raw * log2lin_scale); dB = 20 log10(linear). With Nv =
-    (azimuth + elevation TXs) x RXs (Visualizer 3.6 ``app/input_validations.js``; older copy
-    for xWR14xx, arghasen10/demo-visualizer ``app/input_validations.js``):
-
-    ========  ===================================================  =========================
-    device    log2lin_scale                                         fft_comp_lin (1D x 2D)
-    ========  ===================================================  =========================
-    xwr14xx   1/512, x 4/3 with one elevation TX ("MMWSDK-439")      32 / L  x  1
-    xwr16xx   (1/256) 2**ceil(log2 Nv) / Nv                          comp1(64, L) x 16 / D
-    xwr18xx   as 16xx; (1/512) ... below SDK 3.2                     32 / L  x  1
-    xwr68xx   as 18xx                                               32 / L x (16 / D from 3.2)
-    ========  ===================================================  =========================
-
-    SDK 1.x and 2.x xWR16xx/18xx send the *sum* of the antennas' log2 magnitudes in Q8 (SDK 1.2
-    ``mmw_output.h`` doxygen), which TI's Visualizer of those SDKs converts with
-    ``log2lin_scale = 1 / (256 Nv)`` (the older Visualizer copy above); the FFT compensation
-    is that of the same DSP/HWA chain in SDK 3.x (an assumption: the 2.x Visualizer's value
-    is not public here). On public SDK 2.1 xWR16xx captures this puts the profile at
-    47-127 dB, the range of SDK 3.x captures (43-120 dB).
-
-    ``sdk`` is an int major version (a bare 3 means the reference SDK 3.5), or a float
-    ``major + minor / 10`` such as the header's (`sdk_of_version`) where the minor matters.
-    """
-    dev = _device(device)
-    sdk_v = float(sdk) if sdk is not None else float(dev.default_sdk)
-    if isinstance(sdk, int) and sdk == 3 or sdk is None and sdk_v == 3.0:
-        sdk_v = 3.5  # a bare major 3: the reference SDK 3.5
-    n_range, n_dopp = info.n_range_bins, info.n_doppler_bins
-    if dev.name == "xwr14xx":
-        scale = 1.0 / 512 * (4.0 / 3.0 if info.n_tx_elevation == 1 else 1.0)
-        return scale, 32.0 / n_range
-    nv = info.n_tx_total * info.config.n_rx
-    if sdk_v < 3.0:  # SDK 1.x/2.x: the Q8 sum over the antennas
-        comp = _comp1(64, n_range) * (16.0 / n_dopp) if dev.name == "xwr16xx" else 32.0 / n_range
-        return 1.0 / (256.0 * nv), comp
-    q = 512.0 if dev.name in ("xwr18xx", "xwr68xx") and sdk_v < 3.2 else 256.0
-    scale = 2.0 ** math.ceil(math.log2(nv)) / nv / q
-    if dev.name == "xwr16xx":
-        return scale, _comp1(64, n_range) * (16.0 / n_dopp)
-    comp2d = 16.0 / n_dopp if dev.name == "xwr68xx" and sdk_v >= 3.2 else 1.0
-    return scale, 32.0 / n_range * comp2d
-
-
-_MAX_EXP2 = 127.0  # 2**127 is the largest power of 2 below float32 max
-
-
-def profile_to_linear(raw_u16: np.ndarray, info: CfgInfo, device: str, sdk) -> np.ndarray:
-    """Linear magnitude float32 of a TLV 2/3 profile, by the Visualizer formula (`profile_scale`).
-
-    Exponents are clipped at 127 so that any uint16 gives a finite float32 (real profiles are
-    far below: log2 magnitudes of a 16-bit ADC chain are < 40).
-    """
-    scale, comp = profile_scale(info, device, sdk)
-    e = np.minimum(np.asarray(raw_u16, np.float32) * np.float32(scale), np.float32(_MAX_EXP2))
-    out = np.exp2(e)
-    out *= np.float32(comp)
-    return out
-
-
-def profile_from_linear(linear: np.ndarray, info: CfgInfo, device: str, sdk) -> np.ndarray:
-    """Inverse of `profile_to_linear`: uint16 raw values (rounded, clipped to 0..65535)."""
-    scale, comp = profile_scale(info, device, sdk)
-    lin = np.maximum(np.asarray(linear, np.float64) / comp, np.finfo(np.float64).tiny)
-    return np.clip(np.rint(np.log2(lin) / scale), 0, 65535).astype(np.uint16)
-
-
-def heatmap_to_bins(payload: bytes, n_range_bins: int, n_virtual: int) -> np.ndarray:
-    """TLV 4 -> complex64 ``bins[V, L]`` in our antenna order and sign (module docstring).
-
-    The payload is ``n_range_bins x n_virtual`` ``{int16 imag; int16 real}``, antenna fastest
-    (SDK 3.5 ``common/sys_types.h``); ``bins[v, r] = real + 1j imag``, v = TI's
-    virtual index ``tx * n_rx + rx``.
-
-    Examples
-    --------
-    >>> import struct
-    >>> heatmap_to_bins(struct.pack("<4h", 1, 2, -3, 4), 1, 2)[:, 0].tolist()
-    [(2+1j), (4-3j)]
-    """
-    if len(payload) != 4 * n_range_bins * n_virtual:
-        raise TiFormatError(
-            f"azimuth heatmap: {len(payload)} B, expected "
-            f"{4 * n_range_bins * n_virtual} ({n_range_bins} x {n_virtual})"
-        )
-    iq = np.frombuffer(payload, "<i2").reshape(n_range_bins, n_virtual, 2)
-    out = np.empty((n_virtual, n_range_bins), np.complex64)
-    out.real = iq[:, :, 1].T
-    out.imag = iq[:, :, 0].T
-    return out
-
-
-def packet_to_frame(
-    packet: Packet,
-    info: CfgInfo,
-    device: str,
-    sdk,
-    *,
-    radar_id: str,
-    t_sample_ns: int,
-    t_publish_ns: int,
-) -> RadarFrame | None:
-    """A `RadarFrame` from a packet: profile from TLV 2, bins from TLV 4 when present.
-
-    ``seq`` is the packet's frameNumber; ``config`` is ``info.config`` with ``radar_id``.
-    Returns None when the packet has no range profile.
-
-    Raises
-    ------
-    TiFormatError
-        TLV 2 or 4 has a size that does not match ``info`` (a cfg/stream mismatch).
-    """
-    prof = packet.tlvs.get(TLV_RANGE_PROFILE)
-    if prof is None:
-        return None
-    linear = profile_to_linear(decode_profile(prof, info.n_range_bins), info, device, sdk)
-    heat = packet.tlvs.get(TLV_AZIMUTH_STATIC_HEATMAP)
-    bins = (
-        None if heat is None else heatmap_to_bins(heat, info.n_range_bins, info.n_virtual_azimuth)
-    )
-    config = (
-        info.config if info.config.radar_id == radar_id else replace(info.config, radar_id=radar_id)
-    )
-    return RadarFrame(
-        radar_id,
-        int(packet.frame_number),
-        int(t_sample_ns),
-        int(t_publish_ns),
-        linear,
-        config,
-        bins,
-    )
-
-
 def _points_payload(points, sdk3: bool, q_format: int) -> bytes:
     p = np.asarray(points, np.float64)
     if p.ndim != 2 or p.shape[1] not in (3, 4):
@@ -1281,7 +1132,7 @@ def encode_packet(
         Value of the padding bytes (SDK 1.2 xWR16xx writes 0x0F: ``MmwDemo_transmitProcessedOutput``
         in ``demo/xwr16xx/mmw/mss/mss_main.c``).
     """
-    dev = _device(device)
+    dev = device_of(device)
     tl: list[tuple[int, bytes]] = []
     n_obj = 0
     if points is not None:

@@ -23,7 +23,7 @@ from collections import deque
 from pathlib import Path
 
 from avoid.frames import RadarConfig, RadarFrame
-from radar_driver import ti_format
+from radar_driver import ti_format, ti_signal
 from radar_driver.source import RadarSource, SourceError, SourceState, take_options
 
 PROMPT = b"mmwDemo:/>"
@@ -197,7 +197,7 @@ class _TiStream(RadarSource):
                 self.config = self.info.config
             t_sample = self._stamp(packet, now)
             try:
-                frame = ti_format.packet_to_frame(
+                frame = ti_signal.packet_to_frame(
                     packet,
                     self.info,
                     self.device,

@@ -22,7 +22,7 @@ processing (a periodic Hann window over the samples, then the DFT; radar_driver/
     TI's out-of-box demo ``logMagRange``: ``TI_ANTENNAS`` = 4 receive antennas, each complex
     white noise through the window and the DFT, their log2 magnitudes *averaged* (the
     xWR14xx demo; SDK 3 sums them instead), in Q9 fixed point (rounded to 1/512, uint16),
-    converted back to linear as ``radar_driver.ti_format.profile_to_linear`` does
+    converted back to linear as ``radar_driver.ti_signal.profile_to_linear`` does
     (``2 ** (raw / 512)``; its constant gain drops out of the per-profile normalisation). The
     average of four log-magnitudes is a geometric mean: 2.8 dB of spread instead of 5.6.
 

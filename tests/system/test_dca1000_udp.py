@@ -23,8 +23,8 @@ from radar_driver.dca1000 import (
     decode_command,
     encode_frame_packets,
     encode_response,
-    interleave,
 )
+from radar_driver.dca1000_signal import interleave
 from radar_driver.sim.signal import Paths, if_signal
 from radar_driver.source import SourceError, SourceState, make_source
 

@@ -4,7 +4,7 @@ phantom at the end of range, few false alarms in noise-only bins, every strong e
 import numpy as np
 
 from avoid.frames import RadarConfig
-from radar_driver import ti_format
+from radar_driver import ti_format, ti_signal
 from radar_driver.source import make_source
 from service.config import load_config
 from service.runner import make_detector
@@ -36,7 +36,7 @@ def write_capture(tmp_path, rng):
         ti_format.encode_packet(
             DEVICE,
             k,
-            profile_raw=ti_format.profile_from_linear(ti_like_profile(rng), info, DEVICE, sdk),
+            profile_raw=ti_signal.profile_from_linear(ti_like_profile(rng), info, DEVICE, sdk),
             sdk3=True,
         )
         for k in range(N_FRAMES)

@@ -11,7 +11,7 @@ import pytest
 
 from avoid.cli import main
 from avoid.frames import RadarConfig
-from radar_driver import ti_format
+from radar_driver import ti_format, ti_signal
 from radar_driver.source import SourceError, SourceState, make_source
 from radar_driver.ti_uart import TiCliError, send_config
 
@@ -143,7 +143,7 @@ def sim_packets(device="xwr18xx", n_frames=5):
     made = []
     for k in range(n_frames):
         frame, _ = sim.frame(k)
-        raw = ti_format.profile_from_linear(frame.profile, info, device, sdk)
+        raw = ti_signal.profile_from_linear(frame.profile, info, device, sdk)
         peak = np.abs(frame.bins).max()
         heat = frame.bins / peak * 2000.0
         made.append((raw, heat))
@@ -183,7 +183,7 @@ def test_configures_then_streams_frames(demo):
     f = frames[1]
     assert f.profile.shape == (256,) and f.bins.shape == (4, 256)
     assert np.argmax(f.profile) == np.argmax(
-        ti_format.profile_to_linear(raw, demo.info, "xwr18xx", 3)
+        ti_signal.profile_to_linear(raw, demo.info, "xwr18xx", 3)
     )
     np.testing.assert_allclose(f.bins, np.round(heat.real) + 1j * np.round(heat.imag), atol=1.0)
     assert st.state is SourceState.OK and st.frames == 4 and st.resyncs == 0

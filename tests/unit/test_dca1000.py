@@ -9,22 +9,19 @@ from radar_driver.dca1000 import (
     CMD_CONFIG_FPGA,
     CMD_CONFIG_RECORD,
     CMD_START_RECORD,
-    ClutterFilter,
     Dca1000ProtocolError,
     FrameAssembler,
     config_fpga_payload,
     config_record_payload,
     decode_command,
     decode_response,
-    deinterleave,
     encode_command,
     encode_data_packet,
     encode_frame_packets,
     encode_response,
-    frame_from_adc,
-    interleave,
     parse_data_packet,
 )
+from radar_driver.dca1000_signal import ClutterFilter, deinterleave, frame_from_adc, interleave
 from radar_driver.sim.signal import Paths, if_signal
 from radar_driver.source import SourceError, make_source
 

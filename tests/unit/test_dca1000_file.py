@@ -1,7 +1,7 @@
 """`dca1000-file:`: recordings of a DCA1000EVM (mmWave Studio's ``_Raw_N.bin`` files) as a source.
 
 Every recording here is made from a known signal: a beat tone per RX at a known range bin from
-the simulator's `if_signal`, put into wire order by `radar_driver.dca1000.interleave` and split
+the simulator's `if_signal`, put into wire order by `radar_driver.dca1000_signal.interleave` and split
 into ``_Raw_0.bin``, ``_Raw_1.bin`` (, ...) at bytes that are not frame boundaries.
 """
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from avoid.cli import main
-from radar_driver.dca1000 import ClutterFilter, deinterleave, frame_from_adc, interleave
 from radar_driver.dca1000_file import raw_files, read_layout, setup_to_cfg
+from radar_driver.dca1000_signal import ClutterFilter, deinterleave, frame_from_adc, interleave
 from radar_driver.sim.signal import Paths, if_signal
 from radar_driver.source import (
     DEFAULT_RANGE_GATES,

@@ -9,6 +9,7 @@ import pytest
 from avoid.beamform import angle_grid, doa_bartlett, steering_matrix
 from avoid.frames import RadarConfig
 from radar_driver import ti_format as tf
+from radar_driver import ti_signal as ts
 from radar_driver.source import SourceError
 
 MAGIC = bytes([2, 1, 4, 3, 6, 5, 8, 7])
@@ -206,11 +207,11 @@ def test_temperature():
 def test_heatmap_imag_first_golden():
     # range bin 0: ant0 = 1 + 2j, ant1 = -3 + 4j; range bin 1: ant0 = 5 - 6j, ant1 = 7 + 8j
     payload = struct.pack("<8h", 2, 1, 4, -3, -6, 5, 8, 7)
-    bins = tf.heatmap_to_bins(payload, n_range_bins=2, n_virtual=2)
+    bins = ts.heatmap_to_bins(payload, n_range_bins=2, n_virtual=2)
     assert bins.dtype == np.complex64 and bins.shape == (2, 2)
     assert bins.tolist() == [[1 + 2j, 5 - 6j], [-3 + 4j, 7 + 8j]]
     with pytest.raises(tf.TiFormatError):
-        tf.heatmap_to_bins(payload, 2, 3)
+        ts.heatmap_to_bins(payload, 2, 3)
 
 
 @pytest.mark.parametrize("n_virtual", [4, 8])
@@ -229,7 +230,7 @@ def test_plane_wave_angle_sign_through_beamformer(n_virtual):
             int(round(x[ant].imag)),
             int(round(x[ant].real)),
         )
-    bins = tf.heatmap_to_bins(bytes(payload), n_bins, n_virtual)
+    bins = ts.heatmap_to_bins(bytes(payload), n_bins, n_virtual)
     grid = angle_grid(np.deg2rad(60.0), np.deg2rad(0.25))
     a = steering_matrix(n_virtual, grid)
     peak = np.rad2deg(grid[np.argmax(doa_bartlett(bins[:, r], a))])
@@ -515,33 +516,33 @@ def test_parse_cfg_errors():
 def test_profile_scaling_awr1443_formula():
     info = info_for("xwr14xx")
     raw = np.array([0, 512, 5120], np.uint16)
-    lin = tf.profile_to_linear(raw, info, "xwr14xx", 2)
+    lin = ts.profile_to_linear(raw, info, "xwr14xx", 2)
     db = 20 * np.log10(lin)
     assert db == pytest.approx(raw / 512 * 6.0206 - 18.06, abs=0.01)  # Visualizer's (docs/TI.md)
     assert lin.dtype == np.float32
     assert np.all(
-        np.isfinite(tf.profile_to_linear(np.array([65535], np.uint16), info, "xwr14xx", 2))
+        np.isfinite(ts.profile_to_linear(np.array([65535], np.uint16), info, "xwr14xx", 2))
     )
 
 
 def test_profile_scale_per_platform():
     i18 = info_for("xwr18xx")
-    assert tf.profile_scale(i18, "xwr18xx", 3) == (pytest.approx(1 / 256), pytest.approx(1 / 8))
-    assert tf.profile_scale(i18, "xwr18xx", 3.1)[0] == pytest.approx(1 / 512)
+    assert ts.profile_scale(i18, "xwr18xx", 3) == (pytest.approx(1 / 256), pytest.approx(1 / 8))
+    assert ts.profile_scale(i18, "xwr18xx", 3.1)[0] == pytest.approx(1 / 512)
     i68 = info_for("xwr68xx", n_tx=2)  # Nv = 8; 2D comp 16 / 32 from SDK 3.2
-    assert tf.profile_scale(i68, "xwr68xx", 3) == (
+    assert ts.profile_scale(i68, "xwr68xx", 3) == (
         pytest.approx(1 / 256),
         pytest.approx(32 / 256 * 16 / 32),
     )
     i18e = tf.parse_cfg(CFG_18XX_SDK3)  # Nv = 12 -> 2**4 / 12
-    assert tf.profile_scale(i18e, "xwr18xx", 3)[0] == pytest.approx(16 / 12 / 256)
+    assert ts.profile_scale(i18e, "xwr18xx", 3)[0] == pytest.approx(16 / 12 / 256)
     i14e = tf.parse_cfg(
         CFG_14XX_SDK12.replace("chirpCfg 1 1 0 0 0 0 0 4", "chirpCfg 1 1 0 0 0 0 0 2")
     )
     assert i14e.n_tx_elevation == 1
-    assert tf.profile_scale(i14e, "xwr14xx", 1)[0] == pytest.approx(4 / 3 / 512)
+    assert ts.profile_scale(i14e, "xwr14xx", 1)[0] == pytest.approx(4 / 3 / 512)
     i16 = info_for("xwr16xx")  # comp1(64, 256) = (3**2/256) / (2**2/64)
-    assert tf.profile_scale(i16, "xwr16xx", 3)[1] == pytest.approx(9 / 256 / (4 / 64) * 0.5)
+    assert ts.profile_scale(i16, "xwr16xx", 3)[1] == pytest.approx(9 / 256 / (4 / 64) * 0.5)
 
 
 @pytest.mark.parametrize("device,sdk", [("xwr14xx", 2), ("xwr18xx", 3), ("xwr16xx", 3)])
@@ -551,15 +552,15 @@ def test_simulator_frame_round_trip(device, sdk):
     sim = Simulator("aisle", seed=3, config=RadarConfig(n_chirps=32))
     frame, _ = sim.frame(0)
     info = info_for(device)
-    scale, comp = tf.profile_scale(info, device, sdk)
+    scale, comp = ts.profile_scale(info, device, sdk)
     profile = frame.profile.astype(np.float64) / frame.profile.max() * 1e4 * comp
     heat = frame.bins / np.abs(frame.bins).max() * 30000
     packet = tf.encode_packet(
-        device, 42, profile_raw=tf.profile_from_linear(profile, info, device, sdk), heatmap=heat
+        device, 42, profile_raw=ts.profile_from_linear(profile, info, device, sdk), heatmap=heat
     )
     fr = tf.PacketFramer(device)
     (p,) = fr.feed(packet)
-    out = tf.packet_to_frame(p, info, device, sdk, radar_id="front", t_sample_ns=5, t_publish_ns=6)
+    out = ts.packet_to_frame(p, info, device, sdk, radar_id="front", t_sample_ns=5, t_publish_ns=6)
     assert out.seq == 42 and out.radar_id == "front" and out.config.radar_id == "front"
     assert out.profile.dtype == np.float32 and out.profile.shape == (256,)
     rel = np.abs(out.profile / profile - 1)
@@ -573,14 +574,14 @@ def test_packet_to_frame_without_profile_and_mismatch():
     info = info_for("xwr14xx")
     p = tf.parse_packet(tf.encode_packet("xwr14xx", 1, stats=(0,) * 6), "xwr14xx")
     assert (
-        tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
+        ts.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
         is None
     )
     p = tf.parse_packet(tf.encode_packet("xwr14xx", 1, profile_raw=np.zeros(128)), "xwr14xx")
     with pytest.raises(tf.TiFormatError, match="256 bins"):
-        tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
+        ts.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
     p = tf.parse_packet(tf.encode_packet("xwr14xx", 1, profile_raw=np.zeros(256)), "xwr14xx")
-    f = tf.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
+    f = ts.packet_to_frame(p, info, "xwr14xx", 2, radar_id="r", t_sample_ns=0, t_publish_ns=0)
     assert f.bins is None
 
 
