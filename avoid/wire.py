@@ -230,6 +230,12 @@ class Codec:
     def decode(self, message_type: str, payload: bytes):
         """The message of a payload; `InputError` when the type is unknown or it does not
         parse."""
+        return self._build(self.parse(message_type, payload), message_type)
+
+    def parse(self, message_type: str, payload: bytes):
+        """The protobuf object of a payload, without building the message: for a reader that
+        wants a few fields of many frames fast (`replay.flight`, `replay.roc`); `InputError`
+        when the type is unknown or the payload does not parse."""
         if message_type not in self.classes:
             raise InputError(f"unknown message type {message_type!r}")
         pb = self.proto[message_type]()
@@ -237,7 +243,7 @@ class Codec:
             pb.ParseFromString(bytes(payload))
         except Exception as exc:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
             raise InputError(f"{message_type}: payload does not parse ({exc})") from None
-        return self._build(pb, message_type)
+        return pb
 
     def _build(self, pb, name: str):
         cls = self.classes[name]
@@ -311,4 +317,5 @@ PROTO = CODEC.proto
 FILE_DESCRIPTOR_SET = CODEC.file_descriptor_set
 encode = CODEC.encode
 decode = CODEC.decode
+parse = CODEC.parse
 schema_name = CODEC.schema_name

@@ -198,10 +198,9 @@ def _read(logs, progress) -> Flight:
             t_s = (m.log_time_ns - start_ns) / 1e9
             mt = m.message_type
             if mt == "RadarFrame":
-                pb = wire.PROTO["RadarFrame"]()
                 try:
-                    pb.ParseFromString(m.payload)
-                except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
+                    pb = wire.parse("RadarFrame", m.payload)
+                except InputError:
                     raise LogError(
                         f"{lg.path}: {m.topic}: a RadarFrame payload does not parse"
                     ) from None

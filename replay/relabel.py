@@ -16,7 +16,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 from avoid import topics, wire
-from avoid.errors import DatasetError
+from avoid.errors import DatasetError, InputError
 from avoid.frames import Labels
 from replay.flight import _topic_radar
 from replay.logger import COMPRESSION
@@ -141,10 +141,9 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                     isinstance(rec, Message) and channel_topics.get(rec.channel_id) in frame_topics
                 ):
                     topic = channel_topics[rec.channel_id]
-                    pb = wire.PROTO["RadarFrame"]()
                     try:
-                        pb.ParseFromString(rec.data)
-                    except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
+                        pb = wire.parse("RadarFrame", rec.data)
+                    except InputError:
                         raise LogError(
                             f"{src}: {topic}: a RadarFrame payload does not parse"
                         ) from None

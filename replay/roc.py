@@ -108,7 +108,6 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
     """
 
     files = expand_paths(paths)
-    frame_type = wire.PROTO["RadarFrame"]
     rows: list[np.ndarray] = []
     labs: list[np.ndarray] = []
     frames_read = 0
@@ -127,8 +126,8 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
                 radar = m.topic.rsplit("/", 2)[-2]
                 if m.message_type == "RadarFrame":
                     try:
-                        pb = frame_type.FromString(m.payload)
-                    except Exception:  # noqa: BLE001 (protobuf's DecodeError, and others on garbage)
+                        pb = wire.parse("RadarFrame", m.payload)
+                    except InputError:
                         raise LogError(f"{path}: {m.topic}: a frame does not parse") from None
                     key = (radar, pb.seq, pb.t_sample_ns)
                     profiles_by_key[key] = np.array(pb.profile, np.float32)

@@ -163,6 +163,10 @@ def test_fast_frame_encoding_is_the_message_protobuf_would_write():
 def test_garbage_is_an_input_error():
     with pytest.raises(InputError, match="does not parse"):
         wire.decode("RadarFrame", b"\xff\xff\xff\xff")
+    with pytest.raises(InputError, match="does not parse"):
+        wire.parse("RadarFrame", b"\xff\xff\xff\xff")  # the fast readers' path too
+    frame, _ = Simulator("aisle", seed=1).frame(3)
+    assert wire.parse(*wire.encode(frame)).seq == 3
     with pytest.raises(InputError, match="unknown message type"):
         wire.decode("Nope", b"")
     with pytest.raises(InputError, match="no wire format"):
