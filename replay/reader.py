@@ -323,6 +323,74 @@ def require_topics(log: FlightLog, message_type: str, what: str) -> list[str]:
 # --------------------------------------------------------------------------- recovery
 
 
+class RecordCopy:
+    """The records of one MCAP file written again through an `mcap.writer.Writer`: every
+    schema and channel registered once and renumbered, messages of declared channels,
+    attachments and metadata as they are. The one copying path of `recover` and of
+    ``avoid review --label`` (`replay.relabel`); chunk indexes, statistics and the footer
+    are the writer's own."""
+
+    def __init__(self, writer: Writer):
+        self.writer = writer
+        self.schema_ids: dict[int, int] = {}  # input id -> output id
+        self.channel_ids: dict[int, int] = {}
+        self.topics: dict[int, str] = {}  # input channel id -> topic
+        self.schema_names: dict[str, int] = {}  # schema name -> the first output id of it
+
+    @classmethod
+    def start(cls, fh, *, profile: str = "", library: str = "", compression=None) -> RecordCopy:
+        """A copy into the new MCAP file ``fh`` (128 kB chunks; ``compression`` the writer's
+        default when None)."""
+        options = {} if compression is None else {"compression": compression}
+        writer = Writer(fh, chunk_size=128 * 1024, **options)
+        writer.start(profile=profile, library=library)
+        return cls(writer)
+
+    def schema(self, rec: Schema) -> int:
+        if rec.id not in self.schema_ids:
+            sid = self.writer.register_schema(rec.name, rec.encoding, rec.data)
+            self.schema_ids[rec.id] = sid
+            self.schema_names.setdefault(rec.name, sid)
+        return self.schema_ids[rec.id]
+
+    def channel(self, rec: Channel) -> int:
+        self.topics.setdefault(rec.id, rec.topic)
+        if rec.id not in self.channel_ids:
+            self.channel_ids[rec.id] = self.writer.register_channel(
+                rec.topic,
+                rec.message_encoding,
+                self.schema_ids.get(rec.schema_id, 0),
+                dict(rec.metadata),
+            )
+        return self.channel_ids[rec.id]
+
+    def message(self, rec: Message) -> bool:
+        """Write ``rec``; False (nothing written) when its channel was never declared."""
+        cid = self.channel_ids.get(rec.channel_id)
+        if cid is None:
+            return False
+        self.writer.add_message(
+            cid,
+            log_time=rec.log_time,
+            data=rec.data,
+            publish_time=rec.publish_time,
+            sequence=rec.sequence,
+        )
+        return True
+
+    def attachment(self, rec: Attachment) -> None:
+        self.writer.add_attachment(
+            create_time=rec.create_time,
+            log_time=rec.log_time,
+            name=rec.name,
+            media_type=rec.media_type,
+            data=rec.data,
+        )
+
+    def metadata(self, rec: Metadata) -> None:
+        self.writer.add_metadata(rec.name, dict(rec.metadata))
+
+
 @dataclass
 class RecoverReport:
     """What `recover` rebuilt: messages and chunks kept, bytes of the damaged tail dropped."""
@@ -374,62 +442,32 @@ def recover(
     if not data.startswith(MCAP_MAGIC):
         raise LogError(f"{bad}: not an MCAP file (bad magic), nothing to recover")
     report = RecoverReport()
-    schemas: dict[int, int] = {}  # input schema id -> output id
-    channels: dict[int, int] = {}
-    pending_channels: dict[int, Channel] = {}
-    schema_records: dict[int, Schema] = {}
     with open(good, "xb") as out:
-        writer = Writer(out, chunk_size=128 * 1024)
-        writer.start(profile="", library="radar_avoid recover")
+        copy = RecordCopy.start(out, library="radar_avoid recover")
         last_ok = len(MCAP_MAGIC)
         try:
             for record, last_ok in _records_skipping_damage(data, report):
                 if isinstance(record, Schema):
-                    schema_records[record.id] = record
-                    if record.id not in schemas:
-                        schemas[record.id] = writer.register_schema(
-                            record.name, record.encoding, record.data
-                        )
+                    copy.schema(record)
                 elif isinstance(record, Channel):
-                    pending_channels[record.id] = record
-                    if record.id not in channels:
-                        channels[record.id] = writer.register_channel(
-                            record.topic,
-                            record.message_encoding,
-                            schemas.get(record.schema_id, 0),
-                            dict(record.metadata),
-                        )
+                    copy.channel(record)
                 elif isinstance(record, Message):
-                    cid = channels.get(record.channel_id)
-                    if cid is None:
+                    if not copy.message(record):
                         continue  # a message of a channel never declared: not recoverable
-                    writer.add_message(
-                        cid,
-                        log_time=record.log_time,
-                        data=record.data,
-                        publish_time=record.publish_time,
-                        sequence=record.sequence,
-                    )
                     report.messages += 1
-                    topic = pending_channels[record.channel_id].topic
+                    topic = copy.topics[record.channel_id]
                     report.messages_by_topic[topic] = report.messages_by_topic.get(topic, 0) + 1
                 elif isinstance(record, Attachment):
-                    writer.add_attachment(
-                        create_time=record.create_time,
-                        log_time=record.log_time,
-                        name=record.name,
-                        media_type=record.media_type,
-                        data=record.data,
-                    )
+                    copy.attachment(record)
                     report.attachments += 1
                 elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
+                    copy.metadata(record)
                     report.metadata += 1
                 if progress is not None:
                     progress(last_ok, len(data))
         except _READ_ERRORS as exc:
             report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-        writer.finish()
+        copy.writer.finish()
     report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0
     report.chunks = report.messages and _count_chunks(good)
     return report

@@ -13,14 +13,13 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import Writer
 
 from avoid import topics, wire
 from avoid.errors import DatasetError, InputError
 from avoid.frames import Labels
 from replay.flight import _topic_radar
 from replay.logger import COMPRESSION
-from replay.reader import LogError, open_log
+from replay.reader import LogError, RecordCopy, open_log
 
 __all__ = [
     "add_labels",
@@ -197,29 +196,31 @@ def add_labels(log_path, labels_path, out_path) -> dict:
         raise LogError(f"--out {dst}: cannot write ({exc.strerror or exc})") from None
     try:
         with fh, open(src, "rb") as inp:
-            writer = None
-            schema_map: dict[int, int] = {}
-            schema_by_name: dict[str, int] = {}
-            channel_map: dict[int, int] = {}
+            copy: RecordCopy | None = None
             skipped_channels: set[int] = set()
             frame_channels: set[int] = set()
             label_channels: dict[str, int] = {}
             k = 0  # frames seen
 
             def start(profile="", library="radar_avoid review --label"):
-                nonlocal writer
-                writer = Writer(fh, chunk_size=128 * 1024, compression=COMPRESSION)
-                writer.start(profile=profile, library=library)
+                nonlocal copy
+                copy = RecordCopy.start(
+                    fh, profile=profile, library=library, compression=COMPRESSION
+                )
 
             def labels_channel(radar_id: str) -> int:
                 cid = label_channels.get(radar_id)
                 if cid is None:
                     name = wire.schema_name("Labels")
-                    sid = schema_by_name.get(name)
+                    sid = copy.schema_names.get(name)
                     if sid is None:
-                        sid = writer.register_schema(name, "protobuf", wire.FILE_DESCRIPTOR_SET)
-                        schema_by_name[name] = sid
-                    cid = writer.register_channel(topics.key("labels", radar_id), "protobuf", sid)
+                        sid = copy.writer.register_schema(
+                            name, "protobuf", wire.FILE_DESCRIPTOR_SET
+                        )
+                        copy.schema_names[name] = sid
+                    cid = copy.writer.register_channel(
+                        topics.key("labels", radar_id), "protobuf", sid
+                    )
                     label_channels[radar_id] = cid
                 return cid
 
@@ -228,43 +229,27 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                     if isinstance(rec, Header):
                         start(rec.profile, rec.library)
                         continue
-                    if writer is None:
+                    if copy is None:
                         start()
                     if isinstance(rec, Schema):
-                        if rec.id not in schema_map:
-                            sid = writer.register_schema(rec.name, rec.encoding, rec.data)
-                            schema_map[rec.id] = sid
-                            schema_by_name.setdefault(rec.name, sid)
+                        copy.schema(rec)
                     elif isinstance(rec, Channel):
-                        if rec.id in channel_map or rec.id in skipped_channels:
+                        if rec.id in skipped_channels:
                             continue
-                        if rec.topic in labels_topics:
+                        if rec.topic in labels_topics:  # the old labels: replaced below
                             skipped_channels.add(rec.id)
                             continue
-                        channel_map[rec.id] = writer.register_channel(
-                            rec.topic,
-                            rec.message_encoding,
-                            schema_map.get(rec.schema_id, 0),
-                            dict(rec.metadata),
-                        )
+                        copy.channel(rec)
                         if rec.topic in frame_topics:
                             frame_channels.add(rec.id)
                     elif isinstance(rec, Message):
                         if rec.channel_id in skipped_channels:
                             report["dropped_labels_messages"] += 1
                             continue
-                        cid = channel_map.get(rec.channel_id)
-                        if cid is None:
+                        if not copy.message(rec):
                             raise LogError(
                                 f"{src}: a message of undeclared channel {rec.channel_id}"
                             )
-                        writer.add_message(
-                            cid,
-                            log_time=rec.log_time,
-                            data=rec.data,
-                            publish_time=rec.publish_time,
-                            sequence=rec.sequence,
-                        )
                         if rec.channel_id in frame_channels:
                             f, lab = frames[k], per_frame[k]
                             k += 1
@@ -279,7 +264,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                                         "reviewer",
                                     )
                                 )
-                                writer.add_message(
+                                copy.writer.add_message(
                                     labels_channel(f.radar_id),
                                     log_time=rec.log_time,
                                     data=payload,
@@ -288,15 +273,9 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                                 )
                                 report["labelled"] += 1
                     elif isinstance(rec, Metadata):
-                        writer.add_metadata(rec.name, dict(rec.metadata))
+                        copy.metadata(rec)
                     elif isinstance(rec, Attachment):
-                        writer.add_attachment(
-                            create_time=rec.create_time,
-                            log_time=rec.log_time,
-                            name=rec.name,
-                            media_type=rec.media_type,
-                            data=rec.data,
-                        )
+                        copy.attachment(rec)
                     # chunk indexes, statistics, footer...: the writer makes its own
             except (McapError, ValueError, KeyError, EOFError) as exc:
                 raise LogError(
@@ -304,7 +283,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                 ) from None
             if k != len(frames):
                 raise LogError(f"{src}: read {k} frames while copying, {len(frames)} before")
-            writer.finish()
+            copy.writer.finish()
         os.replace(tmp, dst)
     except BaseException:
         tmp.unlink(missing_ok=True)
