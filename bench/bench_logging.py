@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 
 from avoid.frames import Labels, VehicleState  # noqa: E402
 from radar_driver.sim.simulator import Simulator  # noqa: E402
+from radar_driver.source import RadarSource, SourceSpec  # noqa: E402
 from replay.reader import open_log  # noqa: E402
 from avoid.roc import evaluate  # noqa: E402
 from replay.roc import load_log_inputs  # noqa: E402
@@ -36,19 +37,23 @@ from service.runner import Pipeline, make_logger  # noqa: E402
 DETECTOR = "safa:D=15,train=10,guard=5"
 
 
-class Frames:
+class Frames(RadarSource):
     """Pre-made frames with increasing stamps, their truth as labels, a vehicle state each."""
 
-    frame_period_s = 1 / 30
-    exhausted = False
+    kind = "bench"
 
     def __init__(self, frames, truths, limit: int, t0_ns: int = 1_700_000_000 * 10**9):
+        super().__init__(SourceSpec("bench"))
         self.frames, self.truths, self.limit, self.i, self.t0_ns = frames, truths, limit, 0, t0_ns
+        self.frame_period_s = 1 / 30
+
+    def _open(self) -> None:
+        pass
 
     def _stamp(self, i: int) -> int:
         return self.t0_ns + int(i * 1e9 / 30)
 
-    def read_frame(self, timeout_s):
+    def _read(self, timeout_s):
         if self.i >= self.limit:
             self.exhausted = True
             return None
@@ -77,7 +82,14 @@ def pipeline(frames, truths, n: int, log_dir: Path | None):
     cfg = load_config(
         None,
         {},
-        [f"detector.spec={DETECTOR}", "zenoh.enabled=false", f"log.dir={log_dir or 'unused'}"],
+        [
+            f"detector.spec={DETECTOR}",
+            # safa's scores saturate on noise, so it has no calibrated threshold: an explicit
+            # one (what is logged, not how well it detects, is measured here)
+            "detector.threshold=0.999",
+            "zenoh.enabled=false",
+            f"log.dir={log_dir or 'unused'}",
+        ],
     )
     logger = make_logger(cfg) if log_dir is not None else None
     return Pipeline(

@@ -29,21 +29,26 @@ from dataclasses import replace  # noqa: E402
 import numpy as np  # noqa: E402
 
 from radar_driver.sim.simulator import Simulator  # noqa: E402
+from radar_driver.source import RadarSource, SourceSpec  # noqa: E402
 from service.config import Config, load_config  # noqa: E402
 from service.runner import Pipeline, make_bridge  # noqa: E402
 
 
-class Frames:
+class Frames(RadarSource):
     """A source replaying pre-made frames with fresh stamps, optionally paced."""
 
-    frame_period_s = 1 / 30
-    exhausted = False
+    kind = "bench"
 
     def __init__(self, frames, paced: bool, limit: int):
+        super().__init__(SourceSpec("bench"))
         self.frames, self.paced, self.limit, self.i = frames, paced, limit, 0
+        self.frame_period_s = 1 / 30
         self.t0 = time.monotonic()
 
-    def read_frame(self, timeout_s):
+    def _open(self) -> None:
+        pass
+
+    def _read(self, timeout_s):
         if self.i >= self.limit:
             self.exhausted = True
             return None
