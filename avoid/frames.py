@@ -11,7 +11,8 @@ added with a new number, never renumbered or given another type
 (tests/unit/test_golden_log.py reads a log of every message type written before). `MESSAGES`
 is the registry `avoid.wire` derives the schemas and the codec from, and the topic table
 (`avoid.topics`) the only other place that names a message. Adding a message: a dataclass
-here with its ``WIRE``, an entry in `MESSAGES`, a row in the topic table (docs/ARCHITECTURE.md).
+here with its ``WIRE`` (which registers it in `MESSAGES`) and a row in the topic table
+(docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations
@@ -405,21 +406,11 @@ class Status:
     )
 
 
-#: Every message on the wire, nested ones included, by its protobuf name (`avoid.wire`).
+#: Every message on the wire, nested ones included, by its protobuf name (`avoid.wire`): each
+#: class of this module with a ``WIRE`` table, in the order they are defined (a new message is
+#: registered by being written here; the order of the schema file does not matter to a reader).
 MESSAGES: dict[str, type] = {
-    cls.__name__: cls
-    for cls in (
-        RadarConfig,
-        RadarFrame,
-        Detection,
-        Detections,
-        ObstacleMap,
-        VehicleState,
-        MavlinkTx,
-        Labels,
-        FrameTiming,
-        NlosTarget,
-        NlosTargets,
-        Status,
-    )
+    name: obj
+    for name, obj in list(globals().items())
+    if isinstance(obj, type) and obj.__module__ == __name__ and hasattr(obj, "WIRE")
 }
