@@ -108,3 +108,51 @@ def test_the_sector_node_waits_for_its_radars_config_and_resets():
     assert node.ready(detections)
     assert node.update(detections, 20).distances_m.shape == (72,)
     node.reset()  # (after a refused message: the map starts afresh)
+
+
+def test_a_node_is_a_class_and_a_row_of_the_node_table(monkeypatch):
+    """The node example of docs/ARCHITECTURE.md: a Node subclass and its row, run by the one
+    loop of ``avoid node`` over a Zenoh session of this process (no endpoint, no scouting)."""
+    import threading
+    import time
+
+    from avoid.frames import ObstacleMap, Status
+    from avoid.nodes import Node
+    from service import runner
+    from service.bus import Bus
+    from service.config import Config
+    from service.runner import Stage
+
+    class NearestNode(Node):
+        """ObstacleMap -> a Status with its nearest obstacle."""
+
+        def update(self, m, now_ns):
+            finite = m.distances_m[np.isfinite(m.distances_m)]
+            text = f"nearest {finite.min():.2f} m" if finite.size else "nothing near"
+            return Status(m.seq, m.t_sample_ns, now_ns, "nearest", "info", text)
+
+    # Given the node and its row in the node table
+    monkeypatch.setitem(
+        runner.STAGES, "nearest", Stage(lambda cfg: NearestNode(), "obstacles", "status")
+    )
+    distances = np.full(72, np.inf)
+    distances[3] = 2.25
+    stop = threading.Event()
+    with Bus() as bus:
+        sub = bus.subscribe("status")
+        loop = threading.Thread(
+            target=runner._run_stage,
+            args=(runner.STAGES["nearest"], Config(), bus, lambda: not stop.is_set(), time.time_ns),
+        )
+        loop.start()
+        try:
+            # When maps are published on its input topic (again until its subscription is up)
+            got, deadline = None, time.monotonic() + 20.0  # a hang guard
+            while got is None and time.monotonic() < deadline:
+                bus.publish("obstacles", ObstacleMap(1, 10, 11, distances, 0.3, 18.0))
+                got = sub.get(0.2)
+        finally:
+            stop.set()
+            loop.join(5.0)
+    # Then its output comes on its output topic
+    assert got is not None and got.node == "nearest" and got.text == "nearest 2.25 m"
