@@ -33,6 +33,7 @@ from avoid.multipath.plan import load_plan
 from avoid.multipath.raytrace import trace_grid, trace_points
 from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 from radar_driver.sim.dataset import config_from_dict, load_dataset
+from replay.plotting import pyplot
 from replay.progress import tty_progress
 from replay.reader import expand_paths, open_log, require_topics
 
@@ -127,10 +128,7 @@ def errors_m(locs, truth, plan=None) -> np.ndarray:
 
 def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     """The T-level (ambiguity) map of one frame with walls, radar, estimate and truth."""
-    import matplotlib  # (optional: the plot extra)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # (optional: the plot extra)
+    plt = pyplot("--plot needs")
 
     if frame is None:  # the frame of the clearest detection
         ratios = [

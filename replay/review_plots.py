@@ -16,6 +16,7 @@ import numpy as np
 
 from avoid.errors import InputError
 from replay.flight import Flight, RadarTrack
+from replay.plotting import pyplot
 from replay.roc import plot_roc
 from replay.summary import OD_GAP_S, nearest_series
 
@@ -51,16 +52,7 @@ def parse_at(text: str | None) -> list[float] | None:
 
 
 def _plt():
-    try:
-        import matplotlib  # (optional: the plot extra)
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt  # (optional: the plot extra)
-    except ImportError:
-        raise InputError(
-            "avoid review's plots need matplotlib: pip install 'radar-avoid[plot]'"
-        ) from None
-    return plt
+    return pyplot("avoid review's plots need")
 
 
 def _waterfall_columns(tr: RadarTrack, n_bins: int):

@@ -16,6 +16,7 @@ from avoid import detectors, wire
 from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
 from radar_driver.sim.dataset import load_dataset
+from replay.plotting import pyplot
 from replay.progress import tty_progress
 from replay.reader import LogError, expand_paths, open_log, require_topics
 
@@ -27,13 +28,7 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
     axis spans 0..0.02 (linear) or 1e-4..1 (``log_x``). matplotlib is imported lazily with the
     Agg backend; `InputError` when it is missing.
     """
-    try:
-        import matplotlib  # (optional: the plot extra)
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt  # (optional: the plot extra)
-    except ImportError:
-        raise InputError("--plot needs matplotlib: pip install 'radar-avoid[plot]'") from None
+    plt = pyplot("--plot needs")
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
     try:
         markers = "osD^v<>px*h"

@@ -156,3 +156,36 @@ def test_a_node_is_a_class_and_a_row_of_the_node_table(monkeypatch):
             loop.join(5.0)
     # Then its output comes on its output topic
     assert got is not None and got.node == "nearest" and got.text == "nearest 2.25 m"
+
+
+def test_a_plot_is_a_function_of_a_flight(tmp_path):
+    """The plot example of docs/ARCHITECTURE.md: a function of the `Flight` that
+    `replay.flight.read_flight` makes of a log, drawn with the review's matplotlib (Agg)."""
+    from pathlib import Path
+
+    from replay.flight import read_flight
+    from replay.plotting import pyplot
+
+    def plot_frame_peaks(flight, path) -> None:
+        """The strongest bin of each frame of each radar over time."""
+        plt = pyplot()
+        fig, ax = plt.subplots(figsize=(8, 3), dpi=80)
+        try:
+            for radar_id, track in flight.radars.items():
+                peaks = [int(np.argmax(p)) for p in track.profiles]
+                ax.plot(track.t_s, peaks, ".", ms=2, label=radar_id)
+            ax.set_xlabel("time [s from start]")
+            ax.set_ylabel("strongest bin")
+            ax.legend()
+            fig.savefig(path)
+        finally:
+            plt.close(fig)
+
+    # Given a recorded flight (the SITL tier's fixture, 8 s of the aisle)
+    flight = read_flight([Path(__file__).resolve().parents[1] / "data" / "aisle-flight-8s.mcap"])
+    # When the new plot draws it
+    out = tmp_path / "peaks.png"
+    plot_frame_peaks(flight, out)
+    # Then a PNG of it is written
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+    assert sum(len(t.profiles) for t in flight.radars.values()) == 238
