@@ -18,9 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from avoid import wire
 from avoid.errors import InputError
-from replay.reader import LogError, open_logs
+from replay.reader import LogError, open_logs, parse_frame
 
 __all__ = [
     "Flight",
@@ -198,12 +197,7 @@ def _read(logs, progress) -> Flight:
             t_s = (m.log_time_ns - start_ns) / 1e9
             mt = m.message_type
             if mt == "RadarFrame":
-                try:
-                    pb = wire.parse("RadarFrame", m.payload)
-                except InputError:
-                    raise LogError(
-                        f"{lg.path}: {m.topic}: a RadarFrame payload does not parse"
-                    ) from None
+                pb = parse_frame(m.payload, f"{lg.path}: {m.topic}")
                 rid = pb.radar_id or _topic_radar(m.topic)
                 tr = radar(rid)
                 tr.seq.append(int(pb.seq))

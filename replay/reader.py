@@ -57,6 +57,16 @@ class UnfinishedLogError(LogError):
     kill -9): readable up to its last complete chunk with ``avoid review --recover``."""
 
 
+def parse_frame(payload: bytes, where: str):
+    """The protobuf RadarFrame of a logged payload, for readers that take a few fields of
+    many frames (`avoid.wire.parse`); `LogError` naming ``where`` (file and topic) when it
+    does not parse."""
+    try:
+        return wire.parse("RadarFrame", payload)
+    except InputError:
+        raise LogError(f"{where}: a RadarFrame payload does not parse") from None
+
+
 @dataclass(frozen=True)
 class LogMessage:
     """One logged message: its channel's topic and type, times [ns], sequence, payload bytes.

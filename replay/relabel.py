@@ -15,11 +15,11 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from avoid import topics, wire
-from avoid.errors import DatasetError, InputError
+from avoid.errors import DatasetError
 from avoid.frames import Labels
 from replay.flight import _topic_radar
 from replay.logger import COMPRESSION
-from replay.reader import LogError, RecordCopy, open_log
+from replay.reader import LogError, RecordCopy, open_log, parse_frame
 
 __all__ = [
     "add_labels",
@@ -140,12 +140,7 @@ def add_labels(log_path, labels_path, out_path) -> dict:
                     isinstance(rec, Message) and channel_topics.get(rec.channel_id) in frame_topics
                 ):
                     topic = channel_topics[rec.channel_id]
-                    try:
-                        pb = wire.parse("RadarFrame", rec.data)
-                    except InputError:
-                        raise LogError(
-                            f"{src}: {topic}: a RadarFrame payload does not parse"
-                        ) from None
+                    pb = parse_frame(rec.data, f"{src}: {topic}")
                     frames.append(
                         _FrameRef(
                             pb.radar_id or _topic_radar(topic),

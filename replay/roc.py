@@ -18,7 +18,7 @@ from avoid.roc import check_labels, evaluate
 from radar_driver.sim.dataset import load_dataset
 from replay.plotting import pyplot
 from replay.progress import tty_progress
-from replay.reader import LogError, expand_paths, open_log, require_topics
+from replay.reader import LogError, expand_paths, open_log, parse_frame, require_topics
 
 
 def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) -> None:
@@ -120,10 +120,7 @@ def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray],
             for m in log.messages(frame_topics + sorted(labels_topics & set(log.topics))):
                 radar = m.topic.rsplit("/", 2)[-2]
                 if m.message_type == "RadarFrame":
-                    try:
-                        pb = wire.parse("RadarFrame", m.payload)
-                    except InputError:
-                        raise LogError(f"{path}: {m.topic}: a frame does not parse") from None
+                    pb = parse_frame(m.payload, f"{path}: {m.topic}")
                     key = (radar, pb.seq, pb.t_sample_ns)
                     profiles_by_key[key] = np.array(pb.profile, np.float32)
                     frames_read += 1
