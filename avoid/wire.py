@@ -121,7 +121,9 @@ class Codec:
             name: typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
             for name, cls in self.classes.items()
         }
-        self._default = {name: _defaults(cls) for name, cls in self.classes.items()}
+        # a repeated field read empty takes its attribute's default, if it has one
+        # (Mount.position_m: (0, 0, 0)); computed once per field
+        self._empty = {name: self._empty_defaults(name) for name in self.classes}
         # messages of plain scalar fields only (Detection, NlosTarget): one add() per item
         self._flat = {
             name: [(w.name, w.name, _CONVERT[w.kind]) for w in cls.WIRE]
@@ -274,8 +276,8 @@ class Codec:
                     value = tuple(raw)
                     if w.length:
                         value = value if len(value) == w.length else None
-                    elif not value and target.split(".")[-1] in self._nested_defaults(cls, target):
-                        value = self._nested_defaults(cls, target)[target.split(".")[-1]]
+                    elif not value:
+                        value = self._empty[name].get(target, value)
             else:
                 value = raw
             if "." in target:
@@ -292,10 +294,18 @@ class Codec:
             kwargs[head] = self._hints[name][head](**values)
         return cls(**kwargs)
 
-    def _nested_defaults(self, cls, target: str) -> dict:
-        if "." not in target:
-            return self._default[cls.__name__]
-        return _defaults(self._hints[cls.__name__][target.split(".", 1)[0]])
+    def _empty_defaults(self, name: str) -> dict:
+        """{attribute path: its default} of the repeated tuple fields of message ``name``."""
+        out = {}
+        for w in self.classes[name].WIRE:
+            if w.repeated and not (w.array or w.length or w.role or isinstance(w.kind, type)):
+                target = w.path or w.name
+                head, _, attr = target.rpartition(".")
+                owner = self._hints[name][head] if head else self.classes[name]
+                defaults = _defaults(owner)
+                if attr in defaults:
+                    out[target] = defaults[attr]
+        return out
 
     @staticmethod
     def _complex(name: str, got: dict):
