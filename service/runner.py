@@ -618,11 +618,12 @@ STAGES: dict[str, Stage] = {
 NODES = ("radar", *STAGES, "bridge", "logger")
 
 
-def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock) -> None:
+def _run_stage(name: str, cfg: Config, bus, alive: Callable[[], bool], clock) -> None:
     """A stage of the node table as its own process: each message of its input topic through
     ``update`` to its output topic, the side inputs first; a message it cannot take yet
     (``ready``) waits up to 0.5 s for them; one it refuses (`RadarAvoidError`) is dropped with
     a warning and the node reset."""
+    stage = STAGES[name]
     node = stage.make(cfg)
     sub = bus.subscribe(stage.takes, size=256)
     sides = [
@@ -648,7 +649,7 @@ def _run_stage(stage: Stage, cfg: Config, bus, alive: Callable[[], bool], clock)
         except RadarAvoidError as exc:
             log.warning(
                 "%s: %s %d dropped: %s",
-                stage.make.__name__.removeprefix("make_"),
+                name,
                 type(message).__name__,
                 message.seq,
                 exc,
@@ -687,7 +688,7 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
                             config.radar_id,
                         )
         elif name in STAGES:
-            _run_stage(STAGES[name], cfg, bus, alive, clock)
+            _run_stage(name, cfg, bus, alive, clock)
         elif name == "logger":
             # the payload bytes as received, untouched; sequence gaps counted per key
             logger = make_logger(cfg)

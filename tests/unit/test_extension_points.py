@@ -142,7 +142,7 @@ def test_a_node_is_a_class_and_a_row_of_the_node_table(monkeypatch):
         sub = bus.subscribe("status")
         loop = threading.Thread(
             target=runner._run_stage,
-            args=(runner.STAGES["nearest"], Config(), bus, lambda: not stop.is_set(), time.time_ns),
+            args=("nearest", Config(), bus, lambda: not stop.is_set(), time.time_ns),
         )
         loop.start()
         try:
