@@ -6,23 +6,41 @@ give the same outputs either way, which is what the split-pipeline system test c
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import replace
+
 import numpy as np
 
 from avoid.detectors import parse_spec, score
 from avoid.errors import InputError
-from avoid.frames import Detections, ObstacleMap, RadarConfig, RadarFrame, VehicleState
+from avoid.frames import (
+    Detection,
+    Detections,
+    NlosTargets,
+    ObstacleMap,
+    RadarConfig,
+    RadarFrame,
+    VehicleState,
+)
 from avoid.obstacles import ObstacleParams, frame_obstacles
 from avoid.sectors import check_vehicle
 
 
 class Node:
-    """The shape of every stage: ``update(message, now_ns)`` takes one message of its input
+    """The shape of every node: ``update(message, now_ns)`` takes one message of its input
     topic and returns the message of its output topic (or None); ``now_ns`` is given, never
     read. ``ready`` says whether a message can be taken yet (its side inputs have come);
-    ``reset`` starts afresh after a message was refused (`RadarAvoidError`). The node table
-    (`service.runner.STAGES`) names each stage's topics; the in-process pipeline and
-    ``avoid node NAME`` both run what it names.
+    ``reset`` starts afresh after a message was refused (`RadarAvoidError`); ``close``
+    releases what an I/O node holds (a source, a link, a file); ``exhausted`` ends a node
+    that has nothing more to give (a recording played to its end).
+
+    The node table (`service.runner.NODES`) names each node's topics; the in-process pipeline
+    and ``avoid node NAME`` both run what it names. The pure nodes are here; the NLOS node
+    (`avoid.multipath.tracker.NlosNode`), the radar, the bridge (`mavlink.bridge.Bridge`) and
+    the logger (`replay.logger.LogNode`) have the same shape.
     """
+
+    exhausted = False
 
     def update(self, message, now_ns: int):
         raise NotImplementedError
@@ -32,6 +50,9 @@ class Node:
 
     def reset(self) -> None:
         """After a refused message: nothing to forget by default."""
+
+    def close(self) -> None:
+        """Nothing to release by default."""
 
 
 class DetectorNode(Node):
@@ -76,13 +97,26 @@ class DetectorNode(Node):
 
 
 class SectorNode(Node):
-    """Detections of every radar (+ the latest VehicleState) -> one ObstacleMap per frame."""
+    """Detections of every radar (+ the latest VehicleState) -> one ObstacleMap per frame.
 
-    def __init__(self, mapper, radar_configs: dict[str, RadarConfig] | None = None):
+    ``opening_rule`` (NlosTargets -> list of Detection, `avoid.multipath.tracker`'s opening
+    rule) turns the NLOS targets of a frame, a side input (`on_nlos`), into obstacles added to
+    the next detections mapped, once: in one process the frame's own detections, over Zenoh
+    the next ones to arrive. The logged Detections stay the detector's alone.
+    """
+
+    def __init__(
+        self,
+        mapper,
+        radar_configs: dict[str, RadarConfig] | None = None,
+        opening_rule: Callable[[NlosTargets], list[Detection]] | None = None,
+    ):
         self.mapper = mapper
         self.configs: dict[str, RadarConfig] = dict(radar_configs or {})
         self.vehicle: VehicleState | None = None
         self.bad_vehicle_states = 0  # states refused (non-finite attitude, negative altitude)
+        self.opening_rule = opening_rule
+        self._openings: tuple[Detection, ...] = ()
 
     def on_vehicle(self, state: VehicleState) -> None:
         """Take ``state`` for the next maps; an invalid one is counted and the previous state
@@ -101,6 +135,11 @@ class SectorNode(Node):
         """A radar's frame, for its config (mount, range axis) only."""
         self.on_config(frame.config)
 
+    def on_nlos(self, targets: NlosTargets) -> None:
+        """The NLOS targets of a frame: the opening rule's obstacles for the next map."""
+        if self.opening_rule is not None:
+            self._openings = tuple(self.opening_rule(targets))
+
     def ready(self, detections: Detections) -> bool:
         """The config of the detections' radar has come (over Zenoh, the frame that carries it
         may arrive a moment after its detections)."""
@@ -108,8 +147,12 @@ class SectorNode(Node):
 
     def reset(self) -> None:
         self.mapper.reset()
+        self._openings = ()
 
     def update(self, detections: Detections, now_ns: int) -> ObstacleMap:
+        if self._openings:
+            detections = replace(detections, detections=detections.detections + self._openings)
+            self._openings = ()
         return self.mapper.update(
             {detections.radar_id: detections}, self.configs, self.vehicle, now_ns
         )

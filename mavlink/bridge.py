@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from avoid.frames import ObstacleMap, VehicleState
+from avoid.nodes import Node
 from mavlink.encode import (
     BridgeParams,
     encode_obstacle_distance,
@@ -617,8 +618,9 @@ def _raise_lost(text: str):
     return handler
 
 
-class Bridge:
-    """`BridgeLogic` + `MavlinkLink`, stepped by the caller's loop.
+class Bridge(Node):
+    """`BridgeLogic` + `MavlinkLink`, stepped by the caller's loop; a node (`avoid.nodes.Node`):
+    ObstacleMap (or None, to serve the link) in, the newest VehicleState out.
 
     Parameters
     ----------
@@ -671,6 +673,10 @@ class Bridge:
         return state
 
     run_bridge_once = step
+
+    def update(self, obstacle_map: ObstacleMap | None, now_ns: int) -> VehicleState | None:
+        """`step` in the node shape: a map (or None, when nothing came) in, a state out."""
+        return self.step(now_ns, obstacle_map)
 
     def take_sent(self) -> list[tuple[str, bytes]]:
         """The (message name, packet bytes) sent since the last call, oldest first."""

@@ -26,8 +26,9 @@ from mcap.writer import CompressionType, Writer
 
 import avoid
 from avoid import wire
-from avoid.errors import InputError
+from avoid.errors import InputError, RadarAvoidError
 from avoid.frames import Detections, ObstacleMap, RadarFrame
+from avoid.nodes import Node
 from replay import foxglove
 
 try:  # the compression the installed extras allow, best first
@@ -47,7 +48,14 @@ log = logging.getLogger("radar_avoid.logger")
 METADATA_NAME = "radar_avoid"
 _STAMP = "%Y%m%dT%H%M%SZ"
 
-__all__ = ["COMPRESSION", "FoxgloveViews", "McapLogHandler", "McapLogger", "METADATA_NAME"]
+__all__ = [
+    "COMPRESSION",
+    "FoxgloveViews",
+    "LogNode",
+    "McapLogHandler",
+    "McapLogger",
+    "METADATA_NAME",
+]
 
 
 class McapLogger:
@@ -563,6 +571,63 @@ class FoxgloveViews:
         elif isinstance(message, ObstacleMap):
             self._write(
                 foxglove.TOPIC_SCAN, "foxglove.LaserScan", foxglove.laser_scan(message), log_time_ns
+            )
+
+
+class LogNode(Node):
+    """The logger as a node (`avoid node logger`): each (key, message type, payload) received
+    on the bus written as received, untouched, stamped with the message's own ``seq`` and
+    ``t_publish_ns`` when its payload parses (else 0 and the receipt time: it is still logged).
+
+    Messages of types that are not ours have no schema to log them with: they are counted, not
+    written. Sequence gaps are counted per key; both counts are said at `close`. With ``views``
+    (`FoxgloveViews`) the Foxglove view channels are written too.
+    """
+
+    def __init__(self, logger: McapLogger, views: FoxgloveViews | None = None):
+        self.logger, self.views = logger, views
+        self.last_seq: dict[str, int] = {}
+        self.gaps: dict[str, int] = {}
+        self.unknown = 0
+        self.undrawn = 0  # messages logged that the views could not draw
+
+    def update(self, received: tuple[str, str, bytes], now_ns: int) -> None:
+        k, message_type, payload = received
+        if message_type not in wire.PROTO:
+            self.unknown += 1
+            return None
+        seq, t_publish = 0, now_ns
+        try:
+            message = wire.decode(message_type, payload)
+            seq, t_publish = int(message.seq), int(message.t_publish_ns) or now_ns
+        except InputError:  # a payload that does not parse: logged as received
+            message = None
+        if k in self.last_seq and seq > self.last_seq[k] + 1:
+            self.gaps[k] = self.gaps.get(k, 0) + seq - self.last_seq[k] - 1
+        self.last_seq[k] = seq
+        self.logger.write(
+            k,
+            message_type,
+            payload,
+            log_time_ns=now_ns,
+            publish_time_ns=t_publish,
+            sequence=seq & 0xFFFFFFFF,
+        )
+        if self.views is not None and message is not None:
+            try:
+                self.views.on_message(message, now_ns)
+            except RadarAvoidError:
+                self.undrawn += 1  # logged as received; no view of a message it cannot draw
+        return None
+
+    def close(self) -> None:
+        self.logger.close()
+        if self.gaps or self.unknown or self.undrawn:
+            log.warning(
+                "sequence gaps per key: %s; %d samples of unknown types; %d not drawn in the views",
+                self.gaps,
+                self.unknown,
+                self.undrawn,
             )
 
 

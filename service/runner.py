@@ -18,12 +18,13 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
 import avoid
 from avoid import wire
-from avoid.errors import InputError, RadarAvoidError
+from avoid.errors import RadarAvoidError
 from avoid.frames import FrameTiming, MavlinkTx, Mount, ObstacleMap, RadarConfig, Status
 from avoid.nodes import DetectorNode, Node, SectorNode
 from avoid.obstacles import ObstacleParams
@@ -34,7 +35,7 @@ from mavlink.bridge import Bridge, BridgeParams
 from mavlink.encode import obstacle_distance_time_usec
 from radar_driver.source import make_source as _make
 from radar_driver.source import range_gates
-from replay.logger import FoxgloveViews, McapLogger, McapLogHandler
+from replay.logger import FoxgloveViews, LogNode, McapLogger, McapLogHandler
 from service.config import (
     Config,
     ConfigError,
@@ -99,7 +100,31 @@ def make_sectors(cfg: Config) -> SectorNode:
         hold_s=s.hold_s,
         ground_margin_m=s.ground_margin_m,
     )
-    return SectorNode(SectorMapper(params))
+    return SectorNode(SectorMapper(params), opening_rule=_opening_rule(cfg))
+
+
+def _opening_rule(cfg: Config):
+    """The opening rule of the ``[nlos]`` section (`opening_detections` with its openings,
+    radius and plan), or None when NLOS or its openings are off."""
+    n = cfg.nlos
+    if not (n.plan and n.openings):
+        return None
+    from avoid.multipath.plan import load_plan  # (NLOS, off by default)
+    from avoid.multipath.tracker import opening_detections  # (NLOS, off by default)
+
+    openings = []
+    for text in n.openings:
+        try:
+            x, y = (float(v) for v in text.split(","))
+        except ValueError:
+            raise ConfigError(f'nlos.openings: {text!r} is not "x,y" in metres') from None
+        openings.append((x, y))
+    return partial(
+        opening_detections,
+        openings_m=tuple(openings),
+        radius_m=n.opening_radius_m,
+        plan=load_plan(n.plan),
+    )
 
 
 def bridge_params(cfg: Config):
@@ -192,12 +217,46 @@ class RunStats:
         )
 
 
-class Pipeline:
-    """driver -> detector -> sectors -> bridge -> logger in one process, stepped by `step`.
+class RadarNode(Node):
+    """The radar as a node: nothing in (each `update` reads the source, up to one frame period),
+    its frames out, with the configured mount in their config (`with_mount`) and its radar id.
+    """
 
-    ``bridge``, ``bus`` and ``logger`` are optional (None: no MAVLink, no Zenoh, no log), so
-    tests and replays can run the pure chain; ``clock`` gives nanoseconds (default
-    `time.time_ns`).
+    def __init__(self, source, cfg: Config):
+        self.source, self.cfg = source, cfg
+        self._config_in = self._config = None
+
+    @property
+    def exhausted(self) -> bool:
+        return self.source.exhausted
+
+    def read(self, timeout_s: float):
+        """The next frame, mounted, or None after ``timeout_s``."""
+        frame = self.source.read_frame(timeout_s)
+        if frame is None:
+            return None
+        if frame.config is not self._config_in:  # sources reuse one config object
+            self._config_in = frame.config
+            self._config = with_mount(frame.config, self.cfg)
+        return replace(frame, radar_id=self._config.radar_id, config=self._config)
+
+    def update(self, message, now_ns: int):
+        return self.read(self.source.frame_period_s or 0.1)
+
+    def close(self) -> None:
+        self.source.close()
+
+
+class Pipeline:
+    """radar -> the node table's stages -> bridge (-> logger) in one process, stepped by `step`.
+
+    The stages are the rows of `NODES` that are not I/O, each made from the config (a row the
+    config turns off, NLOS without a plan, is left out) and run in the table's order:
+    a stage takes the message its row names as input when an earlier stage (or the radar) gave
+    one in this step, and each message is told first to the side inputs that name its topic,
+    as the bus does between processes. ``bridge``, ``bus`` and ``logger`` are optional (None:
+    no MAVLink, no Zenoh, no log), so tests and replays can run the pure chain; ``clock``
+    gives nanoseconds (default `time.time_ns`).
     """
 
     def __init__(self, cfg: Config, *, source, bridge=None, bus=None, logger=None, clock=None):
@@ -205,23 +264,67 @@ class Pipeline:
         self.logger = logger
         self.clock = clock or time.time_ns
         self.source = source
-        # the stages of the node table (STAGES), chained in its order; NLOS, a side job,
-        # adds its openings to the detections between them
-        self.detector = STAGES["detector"].make(cfg)
-        self.sectors = STAGES["sectors"].make(cfg)
+        self.radar = RadarNode(source, cfg)
+        self.stages: list[tuple[str, Stage, Node]] = [
+            (name, row, node)
+            for name, row in NODES.items()
+            if not row.io and row.on(cfg)
+            for node in (row.make(cfg),)
+        ]
+        self.nodes = {name: node for name, _, node in self.stages}
+        self._sides: dict[str, list[Callable]] = {}
+        for _, row, node in self.stages:
+            for topic, method in row.side:
+                self._sides.setdefault(topic, []).append(getattr(node, method))
         self.bridge = bridge
         self.bus = bus
         self.stats = RunStats(started_ns=self.clock())
         self.last_map: ObstacleMap | None = None
         self._bad_frames = 0
-        self._config_in = self._config = None
         self._status_seq = 0
         self._tx_seq = 0
-        self.nlos, self.openings = make_nlos(cfg)
         self.side_errors: dict[str, int] = {}  # exceptions of each side job, never raised
         self.views = None
         if logger is not None and cfg.log.foxglove:
             self.views = FoxgloveViews(logger)
+
+    @property
+    def detector(self) -> DetectorNode:
+        return self.nodes["detector"]
+
+    def _tell(self, topic: str, message) -> None:
+        for side_input in self._sides.get(topic, ()):
+            side_input(message)
+
+    def _chain(self, frame) -> list[tuple[str, object]] | None:
+        """The stages' messages of one frame, (topic, message) in table order; None when a
+        stage refused it (a bad frame, a clock jump of a restarted source): the frame is
+        dropped and every stage starts afresh, and the service keeps running."""
+        given = {"frame": frame}
+        out = []
+        self._tell("frame", frame)
+        try:
+            for name, row, node in self.stages:
+                message = given.get(row.takes)
+                if message is None:
+                    continue
+                if row.side_job:
+                    result = self._side(name, node.update, message, self.clock())
+                else:
+                    result = node.update(message, self.clock())
+                if result is None:
+                    continue
+                given[row.gives] = result
+                out.append((row.gives, result))
+                self._tell(row.gives, result)
+        except RadarAvoidError as exc:
+            self._bad_frames += 1
+            if self._bad_frames <= 3 or self._bad_frames % 100 == 0:
+                log.warning("frame %d dropped (%d so far): %s", frame.seq, self._bad_frames, exc)
+            for _, _, node in self.stages:
+                node.reset()
+            return None
+        return out
 
     def step(self, timeout_s: float) -> ObstacleMap | None:
         """Read one frame (or time out), process it, service the link; the map made, if any.
@@ -230,53 +333,38 @@ class Pipeline:
         first. The latency of a frame is from its arrival to the end of the bridge step that
         took its map.
         """
-        frame = self.source.read_frame(timeout_s)
+        frame = self.radar.read(timeout_s)
         arrival = self.clock()
-        obstacle_map = detections = None
         replayed_states = self.source.take_vehicle_states()  # a log being replayed
         for state in replayed_states:
-            self.sectors.on_vehicle(state)
-        if frame is not None:
-            if frame.config is not self._config_in:  # sources reuse one config object
-                self._config_in = frame.config
-                self._config = with_mount(frame.config, self.cfg)
-                self.sectors.on_config(self._config)
-            config = self._config
-            frame = replace(frame, radar_id=config.radar_id, config=config)
-            try:
-                detections = self.detector.update(frame, self.clock())
-                if self.nlos is not None:
-                    detections = self._side("nlos", self._nlos, frame, detections) or detections
-                obstacle_map = self.sectors.update(detections, self.clock())
-            except RadarAvoidError as exc:
-                # a bad frame or a clock jump (a source restarted): drop it, start the map
-                # afresh, keep running
-                self._bad_frames += 1
-                if self._bad_frames <= 3 or self._bad_frames % 100 == 0:
-                    log.warning(
-                        "frame %d dropped (%d so far): %s", frame.seq, self._bad_frames, exc
-                    )
-                self.sectors.reset()
-                frame = None
+            self._tell("vehicle", state)
+        messages = self._chain(frame) if frame is not None else None
+        if messages is None:
+            frame = None
+        produced = dict(messages or ())
+        obstacle_map = produced.get("obstacles")
         state = self.bridge.step(self.clock(), obstacle_map) if self.bridge is not None else None
         if state is not None:
-            self.sectors.on_vehicle(state)
+            self._tell("vehicle", state)
             self.source.on_vehicle(state)  # a simulator that rides on the vehicle
         sent = self.bridge.take_sent() if self.bridge is not None else []
         if frame is not None:
             latency_ns = self.clock() - arrival
             self.stats.latency_ns.append(latency_ns)
             self.stats.frames += 1
-            self.stats.detections += len(detections.detections)
-            self.stats.maps += 1
-            finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
-            self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
-            self.last_map = obstacle_map
+            detections = produced.get("detections")
+            self.stats.detections += len(detections.detections) if detections else 0
+            if obstacle_map is not None:
+                self.stats.maps += 1
+                finite = obstacle_map.distances_m[np.isfinite(obstacle_map.distances_m)]
+                self.stats.nearest_m = float(finite.min()) if finite.size else math.inf
+                self.last_map = obstacle_map
         for replayed in replayed_states:
             self._emit("vehicle", replayed)
         if frame is not None:
             self._emit("frame", frame, frame.radar_id)
-            self._emit("detections", detections, frame.radar_id)
+            for topic, message in messages:
+                self._emit(topic, message, getattr(message, "radar_id", "radar0"))
             labels = self._side("labels", self.source.labels, frame)  # truth, logged labels
             if labels is not None:
                 self._emit("labels", replace(labels, radar_id=frame.radar_id), frame.radar_id)
@@ -287,7 +375,6 @@ class Pipeline:
                 ),
                 frame.radar_id,
             )
-            self._emit("obstacles", obstacle_map)
         for name, packet in sent:
             self._tx_seq += 1
             # an OBSTACLE_DISTANCE is stamped with its map's sample time (its time_usec)
@@ -318,14 +405,6 @@ class Pipeline:
                 self.emit_status("runner", "error", text)
             return None
 
-    def _nlos(self, frame, detections):
-        """The NLOS node's step: its message out, its openings added to ``detections``."""
-        nlos = self.nlos.update(frame, self.clock())
-        if nlos is None:
-            return detections
-        self._emit("nlos", nlos)
-        return self._with_openings(detections, nlos)
-
     def _publish(
         self,
         k: str,
@@ -352,19 +431,6 @@ class Pipeline:
                     sequence=sequence & 0xFFFFFFFF,
                 ),
             )
-
-    def _with_openings(self, detections, nlos):
-        """The detections plus the obstacles of the opening rule (`opening_detections`)."""
-        from avoid.multipath.tracker import opening_detections  # (NLOS, off by default)
-
-        extra = opening_detections(
-            nlos, self.openings, self.cfg.nlos.opening_radius_m, self.nlos.plan
-        )
-        return (
-            replace(detections, detections=detections.detections + tuple(extra))
-            if extra
-            else detections
-        )
 
     def emit_status(self, node: str, level: str, text: str) -> None:
         """A Status message (the status line: rates, nearest obstacle, latency) on Zenoh and
@@ -424,21 +490,13 @@ class _Stop:
 
 
 def make_nlos(cfg: Config):
-    """(NlosNode, openings) of the ``[nlos]`` section, or (None, ()) when it is off."""
+    """The NLOS node of the ``[nlos]`` section (on with a plan: `nlos_on`)."""
     n = cfg.nlos
-    if not n.plan:
-        return None, ()
     from avoid.multipath.plan import load_plan  # (NLOS, off by default)
     from avoid.multipath.tracker import NlosNode  # (NLOS, off by default)
 
-    openings = []
-    for text in n.openings:
-        try:
-            x, y = (float(v) for v in text.split(","))
-        except ValueError:
-            raise ConfigError(f'nlos.openings: {text!r} is not "x,y" in metres') from None
-        openings.append((x, y))
-    node = NlosNode(
+    _opening_rule(cfg)  # a bad opening is refused at start, not at the first target near it
+    return NlosNode(
         load_plan(n.plan),
         method=n.method,
         pfa=n.pfa,
@@ -447,7 +505,10 @@ def make_nlos(cfg: Config):
         confirm_n=n.confirm_n,
         gate_m=n.gate_m,
     )
-    return node, tuple(openings)
+
+
+def nlos_on(cfg: Config) -> bool:
+    return bool(cfg.nlos.plan)
 
 
 def make_logger(cfg: Config, file_name: str | None = None, clock=None):
@@ -597,165 +658,143 @@ def run(
 
 @dataclass(frozen=True)
 class Stage:
-    """One row of the node table: a `avoid.nodes.Node` made from the config, the topic its
-    ``update`` takes, the topic its result goes to, and side inputs (topic, method) it is told
-    of before each message (`avoid.topics`)."""
+    """One row of the node table: a `avoid.nodes.Node` made from the config (``on``: whether
+    the config turns it on), the topic its ``update`` takes (None: a producer, called again and again; ``"*"``:
+    every topic, raw), the topic its result goes to, and the side inputs (topic, method) it is
+    told of before each message (`avoid.topics`).
+
+    ``io`` rows (the radar, the bridge, the logger) are the ends of the chain: `Pipeline` is
+    handed them, and chains the others. A ``side_job`` stage's exceptions are counted, never
+    raised, so the safety path goes on. ``idle_s``: ``update(None, now_ns)`` after that long
+    without a message (a link to serve). ``drain_s``: on stop, what still arrives is taken for
+    up to that long (the logger writes what was sent before the stop).
+    """
 
     make: Callable[[Config], Node]
-    takes: str
-    gives: str
+    takes: str | None
+    gives: str | None
     side: tuple[tuple[str, str], ...] = ()
+    io: bool = False
+    side_job: bool = False
+    idle_s: float | None = None
+    drain_s: float = 0.0
+    on: Callable[[Config], bool] = lambda cfg: True
 
 
-#: The node table: the stages between the radar and the bridge, in pipeline order. `Pipeline`
-#: chains them in one process; ``avoid node NAME`` runs one over Zenoh (`_run_stage`).
-STAGES: dict[str, Stage] = {
+def make_radar(cfg: Config) -> RadarNode:
+    return RadarNode(make_source(cfg).open(), cfg)
+
+
+def make_log_node(cfg: Config) -> LogNode:
+    logger = make_logger(cfg)
+    if logger is None:
+        raise ConfigError("avoid node logger: log.enabled is false")
+    return LogNode(logger, FoxgloveViews(logger) if cfg.log.foxglove else None)
+
+
+#: The node table, in pipeline order: every node of the pipeline, its topics and its factory.
+#: `Pipeline` chains the stages between the radar and the bridge in one process; ``avoid node
+#: NAME`` runs any row as its own process over Zenoh (`_run_stage`). Adding a row adds a node
+#: to both.
+NODES: dict[str, Stage] = {
+    "radar": Stage(make_radar, None, "frame", io=True),
     "detector": Stage(make_detector, "frame", "detections"),
+    "nlos": Stage(make_nlos, "frame", "nlos", side_job=True, on=nlos_on),
     "sectors": Stage(
-        make_sectors, "detections", "obstacles", (("frame", "on_frame"), ("vehicle", "on_vehicle"))
+        make_sectors,
+        "detections",
+        "obstacles",
+        (("frame", "on_frame"), ("vehicle", "on_vehicle"), ("nlos", "on_nlos")),
     ),
+    "bridge": Stage(make_bridge, "obstacles", "vehicle", io=True, idle_s=0.01),
+    "logger": Stage(make_log_node, "*", None, io=True, drain_s=1.0),
 }
-NODES = ("radar", *STAGES, "bridge", "logger")
+
+
+def _describe(message) -> str:
+    seq = getattr(message, "seq", None)
+    return type(message).__name__ + ("" if seq is None else f" {seq}")
 
 
 def _run_stage(name: str, cfg: Config, bus, alive: Callable[[], bool], clock) -> None:
-    """A stage of the node table as its own process: each message of its input topic through
+    """A row of the node table as its own process: each message of its input topic through
     ``update`` to its output topic, the side inputs first; a message it cannot take yet
     (``ready``) waits up to 0.5 s for them; one it refuses (`RadarAvoidError`) is dropped with
-    a warning and the node reset."""
-    stage = STAGES[name]
-    node = stage.make(cfg)
-    sub = bus.subscribe(stage.takes, size=256)
-    sides = [
-        (bus.subscribe(topic, size=256), getattr(node, method)) for topic, method in stage.side
-    ]
+    a warning and the node reset. Ends when ``alive()`` turns false (after ``drain_s``) or
+    the node is exhausted; the node is closed."""
+    row = NODES[name]
+    node = row.make(cfg)
+    try:
+        _serve(name, row, node, bus, alive, clock)
+    finally:
+        node.close()
+
+
+def _serve(name: str, row: Stage, node: Node, bus, alive, clock) -> None:
+    if row.takes is None:
+        receive = lambda: None  # noqa: E731 (a producer: its update reads its own input)
+    elif row.takes == "*":
+        receive = bus.subscribe_all().poll_raw
+    else:
+        sub = bus.subscribe(row.takes, size=256)
+        receive = partial(sub.get, row.idle_s or 0.05)
+    sides = [(bus.subscribe(topic, size=256), getattr(node, method)) for topic, method in row.side]
 
     def take_sides() -> None:
         for side_sub, tell in sides:
             while (m := side_sub.poll()) is not None:
                 tell(m)
 
-    while alive():
+    stopped = None  # when alive() turned false
+    while not node.exhausted:
+        if stopped is None and not alive():
+            stopped = time.monotonic()
+        if stopped is not None and time.monotonic() - stopped >= row.drain_s:
+            break
         take_sides()
-        message = sub.get(0.05)
-        if message is None:
-            continue
+        message = receive()
+        if message is None and row.takes is not None:
+            if stopped is not None and time.monotonic() - stopped >= 0.2:
+                break  # stopped a while ago and nothing more came: all taken
+            if row.takes == "*":
+                time.sleep(0.001)  # (a raw poll does not wait)
+            if row.idle_s is None:
+                continue
         deadline = time.monotonic() + 0.5
-        while not node.ready(message) and time.monotonic() < deadline:
+        while message is not None and not node.ready(message) and time.monotonic() < deadline:
             take_sides()
             time.sleep(0.002)
         try:
             out = node.update(message, clock())
         except RadarAvoidError as exc:
-            log.warning(
-                "%s: %s %d dropped: %s",
-                name,
-                type(message).__name__,
-                message.seq,
-                exc,
-            )
+            log.warning("%s: %s dropped: %s", name, _describe(message), exc)
             node.reset()
             continue
-        if out is not None:
-            bus.publish(stage.gives, out, getattr(out, "radar_id", "radar0"))
+        if out is not None and row.gives is not None:
+            bus.publish(row.gives, out, getattr(out, "radar_id", "radar0"))
 
 
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
-    """`avoid node NAME`: one node of the pipeline as its own process, over Zenoh."""
+    """`avoid node NAME`: one row of the node table as its own process, over Zenoh."""
     from service.bus import Bus  # (zenoh, imported only when the bus is on)
 
     if name not in NODES:
         raise ConfigError(f"unknown node {name!r}; known: {', '.join(NODES)}")
+    if not NODES[name].on(cfg):
+        raise ConfigError(
+            f"avoid node {name}: off in this config (its [{name}] section turns it on, "
+            "docs/CONFIG.md)"
+        )
     cfg = _resolved(cfg)
     stop = _Stop()
     t_end = None if duration_s is None else time.monotonic() + duration_s
-    bus = Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
-    clock = time.time_ns
+
+    def alive() -> bool:
+        return not stop.requested and (t_end is None or time.monotonic() < t_end)
+
     try:
-
-        def alive() -> bool:
-            return not stop.requested and (t_end is None or time.monotonic() < t_end)
-
-        if name == "radar":
-            with make_source(cfg, clock) as src:
-                while alive() and not src.exhausted:
-                    frame = src.read_frame(src.frame_period_s or 0.1)
-                    if frame is not None:
-                        config = with_mount(frame.config, cfg)
-                        bus.publish(
-                            "frame",
-                            replace(frame, radar_id=config.radar_id, config=config),
-                            config.radar_id,
-                        )
-        elif name in STAGES:
-            _run_stage(name, cfg, bus, alive, clock)
-        elif name == "logger":
-            # the payload bytes as received, untouched; sequence gaps counted per key
-            logger = make_logger(cfg)
-            if logger is None:
-                raise ConfigError("avoid node logger: log.enabled is false")
-            views = None
-            if cfg.log.foxglove:
-                views = FoxgloveViews(logger)
-            sub = bus.subscribe_all()
-            last_seq: dict[str, int] = {}
-            gaps: dict[str, int] = {}
-            unknown = 0
-            try:
-                drain_until = None  # on stop: write what arrived, for at most 1 s
-                while drain_until is None or time.monotonic() < drain_until:
-                    if drain_until is None and not alive():
-                        drain_until = time.monotonic() + 1.0
-                    item = sub.poll_raw()
-                    if item is None:
-                        if drain_until is not None and time.monotonic() > drain_until - 0.8:
-                            break  # stopped 0.2 s ago and the queue is empty: all written
-                        time.sleep(0.001)
-                        continue
-                    k, message_type, payload = item
-                    if message_type not in wire.PROTO:
-                        unknown += 1  # not one of ours: no schema to log it with
-                        continue
-                    seq, t_pub = 0, clock()
-                    try:
-                        message = wire.decode(message_type, payload)
-                        seq, t_pub = int(message.seq), int(message.t_publish_ns) or t_pub
-                    except InputError:  # a payload that does not parse: logged as received
-                        message = None
-                    if k in last_seq and seq > last_seq[k] + 1:
-                        gaps[k] = gaps.get(k, 0) + seq - last_seq[k] - 1
-                    last_seq[k] = seq
-                    t_log = clock()
-                    logger.write(
-                        k,
-                        message_type,
-                        payload,
-                        log_time_ns=t_log,
-                        publish_time_ns=t_pub,
-                        sequence=seq & 0xFFFFFFFF,
-                    )
-                    if views is not None and message is not None:
-                        try:
-                            views.on_message(message, t_log)
-                        except RadarAvoidError:
-                            pass  # logged as received; no view of a message it cannot draw
-            finally:
-                logger.close()
-                if gaps or unknown:
-                    log.warning(
-                        "sequence gaps per key: %s; %d samples of unknown types", gaps, unknown
-                    )
-        elif name == "bridge":
-            bridge = make_bridge(cfg)
-            sub = bus.subscribe("obstacles", size=256)
-            try:
-                while alive():
-                    m = sub.get(0.01)
-                    state = bridge.step(clock(), m)
-                    if state is not None:
-                        bus.publish("vehicle", state)
-            finally:
-                bridge.close()
+        with Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode) as bus:
+            _run_stage(name, cfg, bus, alive, time.time_ns)
         return 0
     finally:
-        bus.close()
+        stop.restore()

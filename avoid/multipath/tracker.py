@@ -36,9 +36,10 @@ from avoid.multipath.detect import (
 from avoid.multipath.localize import localize
 from avoid.multipath.raytrace import trace_grid
 from avoid.multipath.received import RangeModel, estimate_noise_var
+from avoid.nodes import Node
 
 
-class NlosNode:
+class NlosNode(Node):
     """Frames -> `NlosTargets` with an M-of-N confirmation (module docstring).
 
     Parameters

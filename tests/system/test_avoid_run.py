@@ -127,6 +127,7 @@ def test_run_sends_obstacles_notifies_and_stops_on_sigterm(tmp_path, stop_signal
         (["run", "--set", "nope.key=1"], "nope"),
         (["run", "--source", "sim:warehouse", "--duration", "1"], "warehouse"),
         (["node", "planner", "--set", "zenoh.listen="], "planner"),
+        (["node", "nlos", "--set", "zenoh.listen="], "off in this config"),
     ],
 )
 def test_bad_input_one_line_exit_2(argv, match):

@@ -6,7 +6,8 @@ import numpy as np
 
 from avoid import detectors
 from avoid.detectors import Family, Param, parse_spec, score
-from avoid.frames import RadarConfig, RadarFrame
+from avoid.frames import RadarConfig, RadarFrame, Status
+from avoid.nodes import Node
 from radar_driver import source as sources
 from radar_driver.source import RadarSource, make_source, take_options
 
@@ -71,26 +72,34 @@ def test_a_source_is_a_subclass_and_a_kind_row(monkeypatch):
 
 def test_every_row_of_the_node_table_is_a_node_between_two_topics():
     from avoid import topics
-    from avoid.nodes import Node
     from service.config import Config
-    from service.runner import NODES, STAGES
+    from service.runner import NODES
 
-    for name, stage in STAGES.items():
-        # Given a row of the node table, When its node is made from the default config
+    for name, stage in NODES.items():
+        # Given a row of the node table (its topics, and its node's class: the I/O nodes are
+        # not made here, they would open a radar, a link or a log)
+        topics_named = {stage.takes, stage.gives, *(t for t, _ in stage.side)} - {None, "*"}
+        # Then its topics are in the topic table
+        assert topics_named <= set(topics.TOPICS), name
+        if stage.io:
+            continue
+        # and, When a pure stage is made from the default config (NLOS: off without a plan)
+        if not stage.on(Config()):
+            assert name == "nlos"
+            continue
         node = stage.make(Config())
-        # Then it has the node shape, its topics are in the topic table, its side inputs
-        # are methods of the node, and `avoid node` knows it
-        assert isinstance(node, Node) and name in NODES
-        assert {stage.takes, stage.gives, *(t for t, _ in stage.side)} <= set(topics.TOPICS)
+        # Then it has the node shape and its side inputs are methods of the node
+        assert isinstance(node, Node)
         assert all(callable(getattr(node, method)) for _, method in stage.side)
+    assert list(NODES) == ["radar", "detector", "nlos", "sectors", "bridge", "logger"]
 
 
 def test_the_sector_node_waits_for_its_radars_config_and_resets():
     from avoid.frames import Detections
     from service.config import Config
-    from service.runner import STAGES
+    from service.runner import NODES
 
-    node = STAGES["sectors"].make(Config())
+    node = NODES["sectors"].make(Config())
     detections = Detections("front", 0, 10, 11, "peaks", ())
     # Given detections whose radar's config has not come, Then the node is not ready
     assert not node.ready(detections)
@@ -110,30 +119,30 @@ def test_the_sector_node_waits_for_its_radars_config_and_resets():
     node.reset()  # (after a refused message: the map starts afresh)
 
 
+class NearestNode(Node):
+    """The node example: ObstacleMap -> a Status with its nearest obstacle."""
+
+    def update(self, m, now_ns):
+        finite = m.distances_m[np.isfinite(m.distances_m)]
+        text = f"nearest {finite.min():.2f} m" if finite.size else "nothing near"
+        return Status(m.seq, m.t_sample_ns, now_ns, "nearest", "info", text)
+
+
 def test_a_node_is_a_class_and_a_row_of_the_node_table(monkeypatch):
     """The node example of docs/ARCHITECTURE.md: a Node subclass and its row, run by the one
     loop of ``avoid node`` over a Zenoh session of this process (no endpoint, no scouting)."""
     import threading
     import time
 
-    from avoid.frames import ObstacleMap, Status
-    from avoid.nodes import Node
+    from avoid.frames import ObstacleMap
     from service import runner
     from service.bus import Bus
     from service.config import Config
     from service.runner import Stage
 
-    class NearestNode(Node):
-        """ObstacleMap -> a Status with its nearest obstacle."""
-
-        def update(self, m, now_ns):
-            finite = m.distances_m[np.isfinite(m.distances_m)]
-            text = f"nearest {finite.min():.2f} m" if finite.size else "nothing near"
-            return Status(m.seq, m.t_sample_ns, now_ns, "nearest", "info", text)
-
     # Given the node and its row in the node table
     monkeypatch.setitem(
-        runner.STAGES, "nearest", Stage(lambda cfg: NearestNode(), "obstacles", "status")
+        runner.NODES, "nearest", Stage(lambda cfg: NearestNode(), "obstacles", "status")
     )
     distances = np.full(72, np.inf)
     distances[3] = 2.25
@@ -156,6 +165,33 @@ def test_a_node_is_a_class_and_a_row_of_the_node_table(monkeypatch):
             loop.join(5.0)
     # Then its output comes on its output topic
     assert got is not None and got.node == "nearest" and got.text == "nearest 2.25 m"
+
+
+def test_a_row_of_the_node_table_runs_in_the_in_process_pipeline_too(monkeypatch, tmp_path):
+    """The same row, no other change: `Pipeline` chains it after the sectors, and its Status
+    messages are logged beside the service's own."""
+    from replay.reader import open_log
+    from service import runner
+    from service.config import load_config
+    from service.runner import Pipeline, Stage, make_logger
+
+    monkeypatch.setitem(
+        runner.NODES, "nearest", Stage(lambda cfg: NearestNode(), "obstacles", "status")
+    )
+    cfg = load_config(None, {}, ["zenoh.enabled=false", f"log.dir={tmp_path}"])
+    # Given the pipeline of that table over 5 simulated frames
+    with make_source("sim:aisle,seed=3,frames=5,realtime=0") as src:
+        logger = make_logger(cfg)
+        pipe = Pipeline(cfg, source=src, logger=logger)
+        while not src.exhausted:
+            pipe.step(0.1)
+        logger.close()
+    (path,) = logger.paths
+    with open_log(path) as log:
+        status = [m.decode() for m in log.messages(["avoid/status"])]
+    # Then each frame's map went through the new node
+    nearest = [s for s in status if s.node == "nearest"]
+    assert len(nearest) == 5 and all(s.text.startswith(("nearest", "nothing")) for s in nearest)
 
 
 def test_a_plot_is_a_function_of_a_flight(tmp_path):

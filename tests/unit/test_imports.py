@@ -26,6 +26,7 @@ LAYERS = {
     "radar_driver.sim": 1,
     "radar_driver.sim.dataset": 3,
     "avoid.nodes": 2,
+    "avoid.multipath.tracker": 2,
     "radar_driver": 3,
     "mavlink": 3,
     "replay": 3,
