@@ -187,14 +187,12 @@ def idle_gap_cost(frames, gaps_s=(0.0, 0.005, 1 / 30), n: int = 150):
     slower. A small-footprint loop (a sort) is timed alongside as the control."""
     cfg = load_config(None, {}, ["zenoh.enabled=false"])
     pipe = Pipeline(cfg, source=Frames(frames, False, 10**9))
-    pipe.step(0.1)  # mounts the config
-    frame = replace(
-        pipe.source.read_frame(0.1), radar_id=pipe._config.radar_id, config=pipe._config
-    )
+    pipe.step(0.1)
+    frame = pipe.radar.read(0.1)  # mounted, as the pipeline's stages take it
     small = np.random.default_rng(0).random(256)
 
     def pipeline_work():
-        pipe.sectors.update(pipe.detector.update(frame, 0), time.time_ns())
+        pipe.nodes["sectors"].update(pipe.detector.update(frame, 0), time.time_ns())
 
     def control_work():
         for _ in range(50):

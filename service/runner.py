@@ -263,7 +263,6 @@ class Pipeline:
         self.cfg = cfg
         self.logger = logger
         self.clock = clock or time.time_ns
-        self.source = source
         self.radar = RadarNode(source, cfg)
         self.stages: list[tuple[str, Stage, Node]] = [
             (name, row, node)
@@ -291,6 +290,15 @@ class Pipeline:
     @property
     def detector(self) -> DetectorNode:
         return self.nodes["detector"]
+
+    @property
+    def source(self):
+        return self.radar.source
+
+    @source.setter
+    def source(self, source) -> None:
+        """Read another source from the next step on (the stages keep their state)."""
+        self.radar = RadarNode(source, self.cfg)
 
     def _tell(self, topic: str, message) -> None:
         for side_input in self._sides.get(topic, ()):
