@@ -907,7 +907,7 @@ def config_to_toml(config: Config, *, comments: bool = False) -> str:
         if out:
             out.append("")
         if comments:
-            out.append(f"# {cls.__doc__.strip().splitlines()[0]}")
+            out.extend(f"# {line}" for line in _section_doc(cls).splitlines())
         out.append(f"[{name}]")
         for key, (f, tp) in _keys(cls).items():
             value = getattr(section, key)
@@ -956,6 +956,12 @@ def _doc_line(tp: Any, meta: Mapping[str, Any]) -> str:
     return f"{meta['description']} ({', '.join(extra)})"
 
 
+def _section_doc(cls) -> str:
+    """The first paragraph of a section's docstring, its lines as written (the whole
+    sentence, where a first line alone would cut it)."""
+    return "\n".join(line.strip() for line in cls.__doc__.strip().split("\n\n")[0].splitlines())
+
+
 def config_docs() -> str:
     """Markdown reference of every key, generated from the field metadata (docs/CONFIG.md).
 
@@ -987,7 +993,7 @@ def config_docs() -> str:
             "",
             f"## [{name}]",
             "",
-            cls.__doc__.strip().splitlines()[0],
+            _section_doc(cls),
             "",
             "| Key | Type | Default | Unit | Range | Description |",
             "|---|---|---|---|---|---|",

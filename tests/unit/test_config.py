@@ -351,3 +351,14 @@ class TestLogDir:
         log = load_config(None, {}, ["log.dir=/media/sd/mcap"]).log
         base = {"LOGS_DIRECTORY": "/var/log/avoid"}
         assert resolve_log_dir(log, base) == Path("/media/sd/mcap")
+
+
+def test_every_section_is_described_by_a_whole_sentence():
+    # The docs and the example file take a section's first paragraph, not its first line
+    # (which cut the NLOS section's sentence in two)
+    from service.config import _section_doc, _sections
+
+    for name, cls in _sections().items():
+        text = _section_doc(cls)
+        assert text.endswith("."), (name, text)
+        assert text.replace("\n", " ") in " ".join(config_docs().split()), name
