@@ -427,7 +427,13 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
 
 
 def evaluate(
-    profiles, labels, specs, tolerance: int = 5, n_points: int = 100, level: str = "bin"
+    profiles,
+    labels,
+    specs,
+    tolerance: int = 5,
+    n_points: int = 100,
+    level: str = "bin",
+    operating=None,
 ) -> dict:
     """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
 
@@ -446,6 +452,10 @@ def evaluate(
         Detector specs of `avoid.detectors`, e.g. ``"safa:D=9,train=10,guard=5"``.
     tolerance : int, optional
         Match tolerance in bins (default 5).
+    operating : sequence of (float or None), optional
+        One threshold per spec (None: none), the one a service flies with: that detector's
+        entry gets ``"operating_point": {"threshold", "pd", "pfa"}``, the P_D and P_FA at
+        exactly that threshold (bin level only). Without it the document is unchanged.
 
     Returns
     -------
@@ -461,8 +471,11 @@ def evaluate(
         raise InputError(f"profiles must be a 2-D array [frames, bins], got shape {p.shape}")
     check_labels(labels, p.shape[0], p.shape[1])
     parsed = [detectors.parse_spec(spec) for spec in specs]
+    operating = list(operating) if operating is not None else [None] * len(parsed)
+    if len(operating) != len(parsed):
+        raise InputError(f"{len(operating)} operating thresholds for {len(parsed)} specs")
     out = []
-    for spec in parsed:
+    for spec, at in zip(parsed, operating):
         scores = detectors.score(p, spec)
         if level == "bin":
             points = roc_curve(scores, labels, tolerance, n_points)
@@ -470,6 +483,9 @@ def evaluate(
                 "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
                 "pd_at_pfa": pd_at_pfa(points),
             }
+            if at is not None:
+                ((t, d, f),) = roc_curve(scores, labels, tolerance, thresholds=[float(at)])
+                entry["operating_point"] = {"threshold": t, "pd": d, "pfa": f}
         else:
             obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
             points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]

@@ -66,6 +66,7 @@ class Flight:
     map_seq: list[int] = field(default_factory=list)
     maps: list[np.ndarray] = field(default_factory=list)
     map_layout: tuple[float, float, float] = (2 * math.pi / 72, 0.0, float("nan"))
+    config_toml: str | None = None  # the effective config of the first log that has one
     mavlink_counts: Counter = field(default_factory=Counter)
     od_t_s: list[float] = field(default_factory=list)
     statustext: list[tuple[float, int, str]] = field(default_factory=list)  # t, severity, text
@@ -166,6 +167,7 @@ def _read(logs, progress) -> Flight:
         topics=topics,
         radars={},
         seq_gaps={},
+        config_toml=next((lg.config_toml for lg in logs if lg.config_toml), None),
     )
     trackers: dict[str, _SeqTracker] = {}
     total = sum(sum(lg.counts.values()) for lg in logs)

@@ -155,18 +155,19 @@ def plot_waterfall(flight: Flight, path) -> None:
                     pick = np.linspace(0, xs.size - 1, WATERFALL_MAX_MARKERS).astype(int)
                     xs, ys = xs[pick], ys[pick]
                 spec = ", ".join(tr.detectors) or "detections"
-                ax.scatter(
+                ax.scatter(  # filled red with a white rim: legible on every colour of the map
                     xs,
                     ys,
-                    s=5,
+                    s=16,
                     marker="o",
-                    facecolors="none",
-                    edgecolors="#ff3030",
-                    linewidths=0.6,
-                    alpha=0.8,
+                    facecolors="#ff1f1f",
+                    edgecolors="white",
+                    linewidths=0.5,
+                    alpha=0.95,
+                    zorder=3,
                     label=f"detections ({spec})",
                 )
-                ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+                ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
             ax.set_ylim(y_edges[0], y_edges[-1])
             ax.set_xlim(x_edges[0], x_edges[-1])
             ax.set_xlabel("time [s from start]")
@@ -263,6 +264,8 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_sectors(flight: Flight, at: list[float], path) -> None:
     plt = _plt()
+    from matplotlib.ticker import FuncFormatter  # (optional: the plot extra)
+
     n = len(at)
     ncols = min(n, 4)
     nrows = int(math.ceil(n / ncols))
@@ -314,6 +317,7 @@ def plot_sectors(flight: Flight, at: list[float], path) -> None:
                 )
                 ax.scatter(theta[obst], np.minimum(d[obst], r_max), s=6, color="#7f0000", zorder=3)
                 ax.set_ylim(0, r_max)
+                ax.yaxis.set_major_formatter(FuncFormatter(lambda r, _: f"{r:g} m"))
                 ax.set_rlabel_position(135)
                 ax.tick_params(labelsize=8)
                 ax.set_xticks(np.deg2rad(np.arange(0, 360, 45)))

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from avoid import detectors, wire
+from avoid.detectors.thresholds import ThresholdError, calibrated_threshold
 from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
 from radar_driver.sim.dataset import load_dataset
@@ -24,17 +25,20 @@ from replay.reader import LogError, expand_paths, open_log, parse_frame, require
 def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) -> None:
     """Draw the ROC curves of an `evaluate` result to a PNG, as the figures of Safa et al. 2021.
 
-    P_D against P_FA, one line with markers per detector, legend with the spec, grid. The P_FA
-    axis spans 0..0.02 (linear) or 1e-4..1 (``log_x``). matplotlib is imported lazily with the
-    Agg backend; `InputError` when it is missing.
+    P_D against P_FA, one line with markers per detector, grid; the P_FA axis spans 0..0.02
+    (linear) or 1e-4..1 (``log_x``). A detector's ``operating_point`` (the threshold the
+    service flies with) is a large star in its colour. The legend sits below the axes, so it
+    never covers a curve. matplotlib is imported lazily with the Agg backend; `InputError` when
+    it is missing.
     """
     plt = pyplot("--plot needs")
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
+    n = len(result["detectors"])
+    fig, ax = plt.subplots(figsize=(6.4, 5.0 + 0.22 * n), dpi=100)
     try:
         markers = "osD^v<>px*h"
         for i, det in enumerate(result["detectors"]):
             pts = sorted(det["points"], key=lambda p: -p["threshold"])
-            ax.plot(
+            (line,) = ax.plot(
                 [p["pfa"] for p in pts],
                 [p["pd"] for p in pts],
                 marker=markers[i % 11],
@@ -42,25 +46,73 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
                 linewidth=1.2,
                 label=det["spec"],
             )
+            op = det.get("operating_point")
+            if op is not None:
+                ax.plot(
+                    [op["pfa"]],
+                    [op["pd"]],
+                    marker="*",
+                    markersize=15,
+                    color=line.get_color(),
+                    markeredgecolor="black",
+                    linestyle="none",
+                    zorder=5,
+                    label=f"{det['spec']} as the service flies it (threshold "
+                    f"{op['threshold']:.4g}: P_D {op['pd']:.2f}, P_FA {op['pfa']:.2g})",
+                )
         if log_x:
             ax.set_xscale("log")
             ax.set_xlim(1e-4, 1.0)
         else:
             ax.set_xlim(0.0, 0.02)
         ax.set_ylim(0.0, 1.02)
-        ax.set_xlabel("$P_{FA}$")
-        ax.set_ylabel("$P_D$")
+        ax.set_xlabel("$P_{FA}$ (false alarms per bin)")
+        ax.set_ylabel("$P_D$ (labels detected)")
         ax.set_title(
             title
             or f"ROC, {result['frames']} frames x {result['bins']} bins, "
-            f"tolerance {result['tolerance']} bins"
+            f"tolerance {result['tolerance']} bins",
+            fontsize=10,
         )
         ax.grid(True, which="both", alpha=0.4)
-        ax.legend(loc="lower right", fontsize="small")
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize="small", frameon=False)
         fig.tight_layout()
         fig.savefig(os.fspath(path), format="png")
     finally:
         plt.close(fig)
+
+
+#: detector.pfa's default: the rate the service's calibrated thresholds mean
+SERVICE_PFA = 1e-3
+
+
+def service_thresholds(specs, noise: str = "exponential") -> list[float | None]:
+    """The threshold the service would fly each spec with at `SERVICE_PFA` on ``noise``
+    (`avoid.detectors.thresholds.calibrated_threshold`), None for a spec it cannot calibrate."""
+    out = []
+    for spec in specs:
+        try:
+            out.append(calibrated_threshold(spec, SERVICE_PFA, noise))
+        except ThresholdError:
+            out.append(None)
+    return out
+
+
+def format_operating(result: dict, how: str) -> str:
+    """One line per detector: P_D and P_FA at its operating point, or why it has none."""
+    rows = [f"as the service flies them ({how}):"]
+    width = max(len(d["spec"]) for d in result["detectors"])
+    for det in result["detectors"]:
+        op = det.get("operating_point")
+        rows.append(
+            f"  {det['spec']:<{width}}  "
+            + (
+                f"threshold {op['threshold']:.4g}: P_D {op['pd']:.3f} at P_FA {op['pfa']:.2g}"
+                if op
+                else "no calibrated threshold (give detector.threshold)"
+            )
+        )
+    return "\n".join(rows)
 
 
 def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
@@ -238,13 +290,28 @@ def run_cli(args) -> int:
     for spec in args.detector:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read
     profiles, labels = load_roc_inputs(args)
+    level = getattr(args, "level", "bin")
     result = evaluate(
-        profiles, labels, args.detector, args.tolerance, level=getattr(args, "level", "bin")
+        profiles,
+        labels,
+        args.detector,
+        args.tolerance,
+        level=level,
+        operating=service_thresholds(args.detector) if level == "bin" else None,
     )
     print(format_table(result))
+    if level == "bin":
+        print(format_operating(result, f"the calibrated threshold for pfa {SERVICE_PFA:g}"))
     if args.json:
+        # the document of DESIGN.md, exactly: the operating points are for the table and plot
+        doc = {
+            **result,
+            "detectors": [
+                {k: v for k, v in d.items() if k != "operating_point"} for d in result["detectors"]
+            ],
+        }
         try:
-            Path(args.json).write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+            Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
         except OSError as exc:
             raise InputError(f"cannot write --json {args.json}: {exc.strerror}") from None
     if args.plot:
@@ -255,4 +322,11 @@ def run_cli(args) -> int:
     return 0
 
 
-__all__ = ["format_table", "load_roc_inputs", "plot_roc", "run_cli"]
+__all__ = [
+    "format_operating",
+    "format_table",
+    "load_roc_inputs",
+    "plot_roc",
+    "run_cli",
+    "service_thresholds",
+]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -139,6 +140,19 @@ def _roc_track(flight: Flight) -> RadarTrack | None:
     return max(tracks, key=lambda tr: len(tr.labels)) if tracks else None
 
 
+def flown_threshold(flight: Flight) -> tuple[str, float] | None:
+    """(detector spec, threshold) the service flew with, from the log's effective config (its
+    threshold resolved at start), or None when the log has no config or no finite threshold."""
+    if not flight.config_toml:
+        return None
+    try:
+        section = tomllib.loads(flight.config_toml).get("detector", {})
+        spec, threshold = detectors.parse_spec(section["spec"]).text, float(section["threshold"])
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError, InputError):
+        return None
+    return (spec, threshold) if math.isfinite(threshold) else None
+
+
 def roc_of(
     flight: Flight, extra_specs: Iterable[str] = (BASELINE_SPEC,), tolerance: int = ROC_TOLERANCE
 ) -> dict | None:
@@ -182,7 +196,14 @@ def roc_of(
             specs.append(text)
     if not specs:
         return None
-    result = evaluate(np.vstack(rows), labs, specs, tolerance)
+    flown = flown_threshold(flight)
+    result = evaluate(
+        np.vstack(rows),
+        labs,
+        specs,
+        tolerance,
+        operating=[flown[1] if flown and flown[0] == s else None for s in specs],
+    )
     result["radar_id"] = tr.radar_id
     result["labelled_frames"] = labelled
     return result
@@ -290,7 +311,12 @@ def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None
             "bins": roc["bins"],
             "tolerance": roc["tolerance"],
             "detectors": [
-                {"spec": d["spec"], "pd_at_pfa": d["pd_at_pfa"]} for d in roc["detectors"]
+                {
+                    "spec": d["spec"],
+                    "pd_at_pfa": d["pd_at_pfa"],
+                    **({"operating_point": d["operating_point"]} if "operating_point" in d else {}),
+                }
+                for d in roc["detectors"]
             ],
         }
     return out
@@ -443,4 +469,10 @@ def format_summary(s: dict) -> str:
         for d in roc["detectors"]:
             vals = "  ".join(_f(v, ".3f") for v in d["pd_at_pfa"].values())
             lines.append(f"         {d['spec']:<{width}}  {vals}")
+            op = d.get("operating_point")
+            if op:
+                lines.append(
+                    f"         {'':<{width}}  as flown (threshold {op['threshold']:.4g}): "
+                    f"P_D {op['pd']:.3f} at P_FA {op['pfa']:.2g}"
+                )
     return "\n".join(lines)

@@ -533,3 +533,22 @@ def test_review_of_a_real_avoid_run(tmp_path):
     written = plot_review(flight, s, tmp_path / "plots", roc=roc_of(flight))
     for p in written:
         _png_ok(p)
+
+
+def test_the_review_roc_marks_the_threshold_the_service_flew_with():
+    from pathlib import Path
+
+    from replay.flight import read_flight
+    from replay.summary import flown_threshold, format_summary, roc_of, summary_of
+
+    flight = read_flight([Path(__file__).parents[1] / "data" / "aisle-flight-8s.mcap"])
+    # Given a recorded flight, whose config.toml holds the threshold resolved at start
+    spec, threshold = flown_threshold(flight)
+    roc = roc_of(flight)
+    (flown,) = [d for d in roc["detectors"] if d["spec"] == spec]
+    # Then the flown detector's curve carries its operating point at exactly that threshold,
+    # the baseline none, and the summary says it
+    assert flown["operating_point"]["threshold"] == threshold
+    assert 0.0 <= flown["operating_point"]["pd"] <= 1.0
+    assert all("operating_point" not in d for d in roc["detectors"] if d["spec"] != spec)
+    assert f"as flown (threshold {threshold:.4g})" in format_summary(summary_of(flight, roc))

@@ -368,3 +368,78 @@ def test_obstacle_level_counts_runs_as_obstacles_matched_one_to_one():
     assert all("false_per_frame" in p for p in det["points"])
     with pytest.raises(InputError, match="level"):
         evaluate(profile[None, :], [np.array([12])], ["ca"], level="frame")
+
+
+# --------------------------------------------------------------------------- operating point
+
+
+def test_the_operating_point_is_pd_and_pfa_at_exactly_that_threshold():
+    profiles, labels = _tiny_dataset()
+    specs = ["os:k=0.7,train=10,guard=5", "ca"]
+    threshold = 4.0
+    doc = evaluate(profiles, labels, specs, operating=[threshold, None])
+    op = doc["detectors"][0]["operating_point"]
+    # Then it is the Hungarian matching of section V-B on the bins over that threshold
+    s = score(profiles, specs[0])
+    hits = falses = 0
+    pd_terms = []
+    for f in range(len(labels)):
+        h, fa = match_frame(np.flatnonzero(s[f] > threshold), labels[f], 5)
+        hits, falses = hits + h, falses + fa
+        if len(labels[f]):
+            pd_terms.append(h / len(labels[f]))
+    assert op["threshold"] == threshold
+    assert op["pd"] == pytest.approx(np.mean(pd_terms), abs=1e-12)
+    assert op["pfa"] == pytest.approx(falses / s.size, abs=1e-12)
+    # and a detector without one has none
+    assert "operating_point" not in doc["detectors"][1]
+    with pytest.raises(InputError):
+        evaluate(profiles, labels, specs, operating=[1.0])
+
+
+def test_the_roc_plot_legend_never_covers_the_axes_and_the_point_is_drawn(tmp_path):
+    from replay.plotting import pyplot
+
+    profiles, labels = _tiny_dataset()
+    doc = evaluate(profiles, labels, ["os:k=0.7,train=10,guard=5", "ca"], operating=[4.0, None])
+    plt = pyplot()
+    drawn = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, *a, **k):  # the figure as saved: its legend and axes in pixels
+        fig.canvas.draw()
+        (ax,) = fig.axes
+        drawn["axes"] = ax.get_window_extent()
+        drawn["legend"] = ax.get_legend().get_window_extent()
+        drawn["labels"] = [t.get_text() for t in ax.get_legend().get_texts()]
+        return real_savefig(fig, *a, **k)
+
+    plt.Figure.savefig = spy
+    try:
+        plot_roc(doc, tmp_path / "roc.png")
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert not drawn["axes"].overlaps(drawn["legend"])
+    assert any("as the service flies it" in t for t in drawn["labels"])
+    assert (tmp_path / "roc.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_avoid_roc_prints_the_service_operating_point_and_keeps_the_json_format(tmp_path, capsys):
+    _write(tmp_path, *_tiny_dataset())
+    out_json = tmp_path / "roc.json"
+    argv = ["roc", "--dataset", str(tmp_path), "--json", str(out_json)]
+    argv += ["--detector", "peaks:mode=mean", "--detector", "safa:D=9,train=10,guard=5"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "as the service flies them (the calibrated threshold for pfa 0.001)" in out
+    assert "peaks:mode=mean" in out and "threshold " in out.split("as the service")[1]
+    assert "no calibrated threshold" in out  # the paper's detector
+    specs = ["peaks:mode=mean", "safa:D=9,train=10,guard=5"]
+    _check_shape(json.loads(out_json.read_text()), 12, 96, specs, _tiny_dataset()[0])
+
+
+def test_the_service_pfa_of_the_operating_point_is_the_config_default():
+    from replay.roc import SERVICE_PFA
+    from service.config import Config
+
+    assert SERVICE_PFA == Config().detector.pfa
