@@ -6,9 +6,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test test-fast lint demo demo-roc bench results clean fuzz thresholds
 
+# The first target run on a fresh clone installs: pip says what it collects and installs, with
+# its progress bars on a terminal (about a minute on 2 cores, most of it downloads).
 $(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
+	@echo "== bootstrapping $(VENV): python3 -m venv, pip install -e '.[test]' (first run only)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --disable-pip-version-check --progress-bar on -e '.[test]'
 	touch $(STAMP)
 
 # The SITL tier (tests/sitl: a real ArduCopter, ~4 min of flights that mostly wait on the
@@ -37,14 +40,16 @@ test-fast: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/avoid run --duration 15 --set zenoh.listen=
 
-# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR.
+# The validated scene (dense-aisle: the regime that reproduces the paper's real ranking), one
+# layout of 200 frames, labelled as the paper's labeller did; the service's default detector, the
+# paper's and OS- and CHA-CFAR scored, the ROC plotted with the service's operating points.
+# README says what it prints.
 demo-roc: $(STAMP)
-	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle \
-	    --label-mode peak --label-multipath --label-snr-db 10
-	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=9,train=10,guard=5 \
-	    --detector os:k=0.5,train=10,guard=5 --detector cha:m=0.2,train=10,guard=5 \
-	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
-	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"
+	$(BIN)/avoid sim dataset --scene dense-aisle --frames 200 --seed 1 --out demo/dense-aisle --force
+	$(BIN)/avoid roc --dataset demo/dense-aisle --detector peaks:mode=mean \
+	    --detector safa:D=9,train=10,guard=5 --detector os:k=0.7,train=10,guard=5 \
+	    --detector cha:m=0.4 --json demo/dense-aisle-roc.json --plot demo/dense-aisle-roc.png --force
+	@echo "ROC curves: demo/dense-aisle-roc.png, numbers: demo/dense-aisle-roc.json"
 
 # >= 1,000,000 random and mutated byte streams through the TI packet framer (a few minutes):
 # 1,000,000 inputs on one long stream, plus 30,000 hypothesis examples (with shrinking).
