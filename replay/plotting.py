@@ -17,3 +17,15 @@ def pyplot(need: str = "the plots need"):
     except ImportError:
         raise InputError(f"{need} matplotlib: pip install 'radar-avoid[plot]'") from None
     return plt
+
+
+def legend_below(ax, ncol: int = 1) -> None:
+    """The axes' legend under them (below the x label), so that it never covers data; the
+    figure's ``tight_layout`` then makes room for it."""
+    ax.legend(
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.14),
+        ncol=ncol,
+        fontsize="small",
+        frameon=False,
+    )

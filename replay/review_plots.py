@@ -16,7 +16,7 @@ import numpy as np
 
 from avoid.errors import InputError
 from replay.flight import Flight, RadarTrack
-from replay.plotting import pyplot
+from replay.plotting import legend_below, pyplot
 from replay.roc import plot_roc
 from replay.summary import OD_GAP_S, nearest_series
 
@@ -167,7 +167,7 @@ def plot_waterfall(flight: Flight, path) -> None:
                     zorder=3,
                     label=f"detections ({spec})",
                 )
-                ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
+                legend_below(ax)
             ax.set_ylim(y_edges[0], y_edges[-1])
             ax.set_xlim(x_edges[0], x_edges[-1])
             ax.set_xlabel("time [s from start]")
@@ -233,7 +233,7 @@ def plot_nearest(flight: Flight, summary: dict, path) -> None:
         ax.set_ylabel("distance [m]")
         ax.set_title(f"Nearest obstacle over time ({n['maps']} maps; gaps: no obstacle)")
         ax.grid(True, alpha=0.4)
-        ax.legend(loc="best", fontsize="small")
+        legend_below(ax, ncol=3)
         fig.tight_layout()
         fig.savefig(os.fspath(path), format="png")
     finally:
@@ -395,8 +395,7 @@ def plot_latency(flight: Flight, summary: dict, path) -> None:
             ax.set_ylabel("frames")
             ax.set_title("Per-frame latency")
             ax.grid(True, alpha=0.4)
-            ax.set_ylim(top=ax.get_ylim()[1] * 1.5)  # headroom: the legend above the bars
-            ax.legend(loc="upper right", fontsize="small")
+            legend_below(ax, ncol=2)
         fig.tight_layout()
         fig.savefig(os.fspath(path), format="png")
     finally:

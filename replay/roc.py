@@ -17,7 +17,7 @@ from avoid.detectors.thresholds import ThresholdError, calibrated_threshold
 from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
 from radar_driver.sim.dataset import load_dataset
-from replay.plotting import pyplot
+from replay.plotting import legend_below, pyplot
 from replay.progress import tty_progress
 from replay.reader import LogError, expand_paths, open_log, parse_frame, require_topics
 
@@ -75,7 +75,7 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
             fontsize=10,
         )
         ax.grid(True, which="both", alpha=0.4)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize="small", frameon=False)
+        legend_below(ax)
         fig.tight_layout()
         fig.savefig(os.fspath(path), format="png")
     finally:

@@ -552,3 +552,35 @@ def test_the_review_roc_marks_the_threshold_the_service_flew_with():
     assert 0.0 <= flown["operating_point"]["pd"] <= 1.0
     assert all("operating_point" not in d for d in roc["detectors"] if d["spec"] != spec)
     assert f"as flown (threshold {threshold:.4g})" in format_summary(summary_of(flight, roc))
+
+
+def test_no_legend_of_the_review_plots_covers_a_plot(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from replay.flight import read_flight
+    from replay.plotting import pyplot
+    from replay.review_plots import plot_review
+    from replay.summary import roc_of, summary_of
+
+    flight = read_flight([Path(__file__).parents[1] / "data" / "aisle-flight-8s.mcap"])
+    roc = roc_of(flight)
+    figure = pyplot().Figure
+    real_savefig = figure.savefig
+    checked = []
+
+    def spy(fig, *args, **kwargs):  # each figure as saved: every legend against every axes
+        fig.canvas.draw()
+        boxes = [ax.get_window_extent() for ax in fig.axes if ax.axison]
+        for ax in fig.axes:
+            legend = ax.get_legend()
+            if legend is not None:
+                box = legend.get_window_extent()
+                assert not any(box.overlaps(b) for b in boxes), args[0]
+                checked.append(args[0])
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(figure, "savefig", spy)
+    written = plot_review(flight, summary_of(flight, roc), tmp_path, roc=roc)
+    # Then every PNG was drawn, and the plots with a legend were checked
+    assert {p.name for p in written} >= {"waterfall.png", "nearest.png", "latency.png", "roc.png"}
+    assert len(checked) >= 4
