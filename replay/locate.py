@@ -33,7 +33,7 @@ from avoid.multipath.plan import load_plan
 from avoid.multipath.raytrace import trace_grid, trace_points
 from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 from radar_driver.sim.dataset import config_from_dict, load_dataset
-from replay.plotting import pyplot
+from replay.plotting import legend_below, pyplot
 from replay.progress import tty_progress
 from replay.reader import expand_paths, open_log, require_topics
 
@@ -173,7 +173,7 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"frame {i}: {loc.criterion} map, estimate and truth")
-    ax.legend(loc="upper left", fontsize=8)
+    legend_below(ax, ncol=3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
