@@ -199,6 +199,7 @@ class McapLogger:
         self._busy = False
         self._close_requested = False
         self._closed = False
+        self._drop_empty = False
 
         if file_name is not None and (self.directory / file_name).exists():
             raise InputError(f"{self.directory / file_name}: exists; give a new file name")
@@ -325,20 +326,32 @@ class McapLogger:
             if self._close_requested:
                 self.close()
 
-    def close(self) -> None:
+    def close(self, *, drop_empty: bool = False) -> None:
         """Finish the current file (summary, footer) and close it. Idempotent.
+
+        ``drop_empty``: when no message was written at all (a start that failed after the
+        logger opened), the files are deleted instead of kept, and ``paths`` is emptied.
 
         Safe from a signal handler: no locks; when the handler interrupts a `write`, the
         file is finished when that write returns.
         """
         if self._closed:
             return
+        self._drop_empty = self._drop_empty or drop_empty
         if self._busy:
             self._close_requested = True
             return
         self._closed = True
         self._close_requested = False
         self._finish()
+        if self._drop_empty and not any(self.messages_by_key.values()):
+            for path in self.paths:
+                try:
+                    path.unlink()
+                    log.info("removed %s: it holds no message", path)
+                except OSError:
+                    pass
+            self.paths.clear()
 
     @property
     def closed(self) -> bool:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import time
 from collections.abc import Iterable
 
@@ -38,6 +39,21 @@ class BusError(RadarAvoidError):
     """The Zenoh session could not be opened (an endpoint in use, a bad endpoint)."""
 
 
+_RUST_SOURCE = re.compile(r"\s+at\s+\S+\.rs(?::\d+)+")
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """Zenoh's error text on one line, without the `` at /path/to/file.rs:LINE:COL`` tails
+    (where in zenoh's Rust source the error was raised) and the brackets around its cause::
+
+        Can not create a new TCP listener bound to tcp/127.0.0.1:7447: 127.0.0.1:7447:
+        Address already in use (os error 98)
+    """
+    text = _RUST_SOURCE.sub("", str(exc)).replace("[", "").replace("]", "")
+    text = re.sub(r"\.{2,}", ".", " ".join(text.split()))
+    return text.rstrip(". ") or type(exc).__name__
+
+
 class Bus:
     """Publish and subscribe our messages by topic name (`avoid.topics.TOPICS`)."""
 
@@ -48,7 +64,7 @@ class Bus:
         except Exception as exc:  # noqa: BLE001 (zenoh's ZError, and others, on a bad endpoint)
             raise BusError(
                 f"zenoh: cannot open a {mode} session listening on {list(listen)}, "
-                f"connecting to {list(connect)}: {exc}"
+                f"connecting to {list(connect)}: {zenoh_reason(exc)}"
             ) from None
         self._publishers: dict[str, object] = {}
         self._subscribers: list = []

@@ -46,7 +46,7 @@ def run_cli(args) -> int:
     )
 
     stats = run(cfg, duration_s=args.duration)
-    print(f"done: {stats.line(__import__('time').time_ns())}", file=sys.stderr)
+    print("\n".join(stats.summary()), file=sys.stderr)
     return 0
 
 

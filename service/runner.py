@@ -192,7 +192,10 @@ class LatencyWindow:
 
 @dataclass
 class RunStats:
-    """What the service has done; the status line and the end summary print it."""
+    """What the service has done; the status line (`line`) and the end summary (`summary`)
+    print it. `Pipeline.step` counts the frames, detections and maps; `run` notes the stale
+    periods of the bridge (`note_stale`) and, at the end, what the link sent, the autopilot
+    it saw and the log files (`finish`)."""
 
     frames: int = 0
     detections: int = 0
@@ -200,6 +203,72 @@ class RunStats:
     latency_ns: LatencyWindow = field(default_factory=LatencyWindow)
     nearest_m: float = math.inf
     started_ns: int = 0
+    ended_ns: int | None = None  # set by `finish`
+    nominal_hz: float = math.nan  # the source's nominal frame rate
+    rate_hz: float = math.nan  # the OBSTACLE_DISTANCE rate asked (mavlink.rate_hz)
+    sent_by_type: dict[str, int] = field(default_factory=dict)  # MAVLink messages sent
+    link: str = ""  # the MAVLink connection string
+    autopilot: tuple[int, int, str] | None = None  # (sysid, compid, MAV_TYPE) seen, if any
+    stale_periods: int = 0  # periods the bridge held the radar data stale
+    stale_ns: int = 0  # their total length (an open one counted up to `finish`)
+    stale_since_ns: int | None = None
+    log_paths: list[str] = field(default_factory=list)
+    log_on: bool = False
+
+    def note_stale(self, stale: bool, now_ns: int) -> None:
+        """The bridge's stale flag at ``now_ns``: a period opens when it turns true and is
+        added to ``stale_ns`` when it turns false again."""
+        if stale and self.stale_since_ns is None:
+            self.stale_periods += 1
+            self.stale_since_ns = now_ns
+        elif not stale and self.stale_since_ns is not None:
+            self.stale_ns += now_ns - self.stale_since_ns
+            self.stale_since_ns = None
+
+    def finish(self, now_ns: int) -> None:
+        """The end of the run: an open stale period is closed at ``now_ns``."""
+        self.note_stale(False, now_ns)
+        self.ended_ns = now_ns
+
+    def summary(self) -> list[str]:
+        """The end summary of `avoid run`, after `finish`: what was sent, the frames, the
+        autopilot, the stale periods and the log files, one line each."""
+        end = self.started_ns if self.ended_ns is None else self.ended_ns
+        dt = max((end - self.started_ns) / 1e9, 1e-9)
+        fresh_s = max(dt - self.stale_ns / 1e9, 0.0)
+        n_od = self.sent_by_type.get("OBSTACLE_DISTANCE", 0)
+        od_rate = f"{n_od / fresh_s:.1f} Hz" if fresh_s > 0 else "-"
+        others = ", ".join(
+            f"{name} {n}"
+            for name, n in sorted(self.sent_by_type.items())
+            if name != "OBSTACLE_DISTANCE"
+        )
+        near = "none" if not math.isfinite(self.nearest_m) else f"{self.nearest_m:.2f} m"
+        lines = [
+            f"done: after {dt:.1f} s, frames {self.frames} ({self.frames / dt:.1f}/s delivered; "
+            f"the source's nominal rate {self.nominal_hz:.1f}/s), detections "
+            f"{self.detections}, nearest {near}, latency p50 {self.latency_ms(50):.2f} ms "
+            f"p99 {self.latency_ms(99):.2f} ms",
+            f"sent to {self.link or 'no link'}: OBSTACLE_DISTANCE {n_od} ({od_rate} over the "
+            f"{fresh_s:.1f} s the radar was fresh; asked {self.rate_hz:g} Hz)"
+            + (f"; {others}" if others else ""),
+        ]
+        if self.autopilot is None:
+            lines.append("autopilot: no autopilot heartbeat seen")
+        else:
+            sysid, compid, kind = self.autopilot
+            lines.append(f"autopilot: sysid {sysid}, compid {compid}, {kind}")
+        lines.append(
+            "radar stale: never"
+            if not self.stale_periods
+            else f"radar stale: {self.stale_periods} period"
+            f"{'s' if self.stale_periods > 1 else ''}, {self.stale_ns / 1e9:.1f} s in all"
+        )
+        if not self.log_on:
+            lines.append("log: off")
+        else:
+            lines.append("log: " + (", ".join(self.log_paths) or "none written"))
+        return lines
 
     def latency_ms(self, q: float) -> float:
         """Percentile ``q`` of the latest 10,000 frames' latencies [ms] (nan before any)."""
@@ -584,7 +653,7 @@ def run(
     monotonic_ns = clock or time.monotonic_ns
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
-    bridge = bus = logger = source = None
+    bridge = bus = logger = source = stats = None
     handler = None
     try:
         source = make_source(cfg, clock, sleep).open()
@@ -600,6 +669,11 @@ def run(
         for text in disabled:
             pipe.emit_status("runner", "warning", text)
         period = source.frame_period_s or 0.1
+        stats = pipe.stats
+        stats.nominal_hz = 1.0 / period
+        stats.rate_hz = cfg.mavlink.rate_hz
+        stats.link = bridge.status.url
+        stats.log_on = logger is not None
         frames_watch = RateWatch("radar frames", 1.0 / period)
         send_watch = RateWatch("OBSTACLE_DISTANCE", cfg.mavlink.rate_hz)
         t_end = None if duration_s is None else monotonic_ns() + int(duration_s * 1e9)
@@ -616,6 +690,7 @@ def run(
             pipe.step(min(period, 0.25 / cfg.mavlink.rate_hz))
             notifier.watchdog()
             now_ns = pipe.clock()
+            stats.note_stale(bridge.logic.stale, now_ns)
             if not (bridge.logic.fresh(now_ns) and bridge.status.connected):
                 send_watch.reset()  # not meant to send now (stale radar, link down)
             for watch, count in (
@@ -649,7 +724,10 @@ def run(
         pipe.emit_status("runner", "info", "stopped: " + pipe.stats.line(stamp()))
         if tty:
             print(file=out)
-        return pipe.stats
+        stats.finish(stamp())
+        stats.sent_by_type = dict(bridge.status.sent_by_type)
+        stats.autopilot = _autopilot_seen(bridge.status)
+        return stats
     finally:
         if source is not None:
             source.close()
@@ -660,8 +738,21 @@ def run(
         if handler is not None:
             logging.getLogger("radar_avoid").removeHandler(handler)
         if logger is not None:
-            logger.close()
+            logger.close(drop_empty=True)  # a start that failed leaves no empty file
+            if stats is not None:
+                stats.log_paths = [str(p) for p in logger.paths]
         stop.restore()
+
+
+def _autopilot_seen(status) -> tuple[int, int, str] | None:
+    """(sysid, compid, its MAV_TYPE's name) of the autopilot a link saw, or None."""
+    if status.autopilot_sysid is None:
+        return None
+    from pymavlink.dialects.v20 import common  # (pymavlink: loaded by the link already)
+
+    entry = common.enums["MAV_TYPE"].get(status.autopilot_type)
+    kind = entry.name if entry is not None else f"MAV_TYPE {status.autopilot_type}"
+    return status.autopilot_sysid, status.autopilot_compid, kind
 
 
 @dataclass(frozen=True)

@@ -142,3 +142,85 @@ def test_bad_input_one_line_exit_2(argv, match):
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and match in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_run_ends_with_a_summary_of_what_it_sent(tmp_path, capsys):
+    from avoid.cli import main
+
+    # Given a MAVLink peer's port on loopback (nobody answers: no autopilot)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        peer.bind(("127.0.0.1", 0))
+        port = peer.getsockname()[1]
+        # When a simulated flight of 40 frames runs unpaced (--duration: a hang guard)
+        argv = ["run", "--source", "sim:aisle,seed=1,frames=40,realtime=0"]
+        argv += ["--mavlink", f"udpout:127.0.0.1:{port}", "--duration", "60"]
+        argv += ["--set", "zenoh.listen=", "--set", f"log.dir={tmp_path}"]
+        assert main(argv) == 0
+    # Then its last lines say what it sent, the frames, the autopilot, stale time and the log
+    lines = capsys.readouterr().err.strip().splitlines()[-5:]
+    done, sent, autopilot, stale, log = lines
+    assert done.startswith("done: after ") and "frames 40 (" in done
+    assert "the source's nominal rate 30.0/s" in done
+    n_sent = int(sent.split("OBSTACLE_DISTANCE ")[1].split()[0])
+    assert sent.startswith(f"sent to udpout:127.0.0.1:{port}: OBSTACLE_DISTANCE ")
+    assert n_sent > 0 and "asked 15 Hz" in sent and "HEARTBEAT " in sent
+    assert autopilot == "autopilot: no autopilot heartbeat seen"
+    assert stale.startswith("radar stale: ")
+    (path,) = tmp_path.glob("*.mcap")
+    assert log == f"log: {path}"
+
+
+def test_a_start_that_fails_leaves_no_empty_log(tmp_path, capsys):
+    from avoid.cli import main
+
+    # Given a config the pipeline refuses once the log is open (an NLOS plan that is missing)
+    argv = ["run", "--source", "sim:aisle,frames=5,realtime=0", "--duration", "60"]
+    argv += ["--mavlink", "udpout:127.0.0.1:9", "--set", "zenoh.listen="]
+    argv += ["--set", f"log.dir={tmp_path}", "--set", f"nlos.plan={tmp_path / 'no-plan.toml'}"]
+    # When it starts, Then it says why in one line, exit status 2, and no log file is left
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("avoid run: error: ") and "no-plan.toml" in err[-1]
+    assert list(tmp_path.glob("*.mcap")) == []
+
+
+def test_a_busy_zenoh_port_is_one_line_without_rust_paths(tmp_path):
+    from service.bus import Bus
+
+    # Given a Zenoh session already listening on a loopback port
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    with Bus(listen=[endpoint]):
+        # When `avoid node` and `avoid run` are told to listen there too
+        node = subprocess.run(
+            [sys.executable, "-m", "avoid.cli", "node", "detector"]
+            + ["--set", f"zenoh.listen={endpoint}", "--duration", "60"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        run = subprocess.run(
+            [sys.executable, "-m", "avoid.cli", "run", "--source", "sim:aisle,frames=5"]
+            + ["--mavlink", "udpout:127.0.0.1:9", "--duration", "60"]
+            + ["--set", f"zenoh.listen={endpoint}", "--set", f"log.dir={tmp_path}"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    # Then the node refuses to start with one line naming the endpoint, no Rust source path
+    error = node.stderr.strip().splitlines()[-1]
+    assert node.returncode == 2 and "Traceback" not in node.stderr, node.stderr
+    assert error.startswith("avoid node: error: zenoh: cannot open a peer session")
+    assert f"127.0.0.1:{port}: Address already in use" in error
+    assert ".rs:" not in node.stderr
+    # and the service flies without Zenoh: one ERROR line, same words, and a log of the flight
+    assert run.returncode == 0, run.stderr
+    (line,) = [x for x in run.stderr.splitlines() if "zenoh disabled" in x]
+    assert "Address already in use" in line and ".rs:" not in line
+    (path,) = tmp_path.glob("*.mcap")
+    assert path.stat().st_size > 10_000
