@@ -152,7 +152,7 @@ def _add_service(sub) -> None:
     run.add_argument("--detector", help="detector spec (detector.spec)")
     run.set_defaults(run="service.cli:run_cli")
     node = sub.add_parser("node", help="run one node of the pipeline as its own process (Zenoh)")
-    node.add_argument("name", help="radar | detector | nlos | sectors | bridge | logger")
+    node.add_argument("name", help="radar | detector | nlos | sectors | bridge | logger | router")
     _config_args(node)
     node.set_defaults(run="service.cli:node_cli")
 

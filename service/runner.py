@@ -766,7 +766,8 @@ class Stage:
     handed them, and chains the others. A ``side_job`` stage's exceptions are counted, never
     raised, so the safety path goes on. ``idle_s``: ``update(None, now_ns)`` after that long
     without a message (a link to serve). ``drain_s``: on stop, what still arrives is taken for
-    up to that long (the logger writes what was sent before the stop).
+    up to that long (the logger writes what was sent before the stop). ``bus_mode``: the
+    Zenoh mode of its process's session whatever zenoh.mode says (the router's ``router``).
     """
 
     make: Callable[[Config], Node]
@@ -778,6 +779,7 @@ class Stage:
     idle_s: float | None = None
     drain_s: float = 0.0
     on: Callable[[Config], bool] = lambda cfg: True
+    bus_mode: str | None = None
 
 
 def make_radar(cfg: Config) -> RadarNode:
@@ -789,6 +791,23 @@ def make_log_node(cfg: Config) -> LogNode:
     if logger is None:
         raise ConfigError("avoid node logger: log.enabled is false")
     return LogNode(logger, FoxgloveViews(logger) if cfg.log.foxglove else None)
+
+
+class RouterNode(Node):
+    """The bus of a split pipeline: its process's Zenoh session is a router on zenoh.listen
+    (``bus_mode``), which routes between the nodes connected to it; the node itself does
+    nothing (each `update` waits a tenth of a second, so a stop is seen soon)."""
+
+    def update(self, message, now_ns: int):
+        time.sleep(0.1)
+
+
+def make_router(cfg: Config) -> RouterNode:
+    listen = cfg.zenoh.listen
+    if not listen:
+        raise ConfigError("avoid node router: zenoh.listen is empty: a router needs an endpoint")
+    log.info("zenoh router on %s: the nodes connect to it as clients", ", ".join(listen))
+    return RouterNode()
 
 
 #: The node table, in pipeline order: every node of the pipeline, its topics and its factory.
@@ -807,6 +826,7 @@ NODES: dict[str, Stage] = {
     ),
     "bridge": Stage(make_bridge, "obstacles", "vehicle", io=True, idle_s=0.01),
     "logger": Stage(make_log_node, "*", None, io=True, drain_s=1.0),
+    "router": Stage(make_router, None, None, io=True, bus_mode="router"),
 }
 
 
@@ -875,7 +895,7 @@ def _serve(name: str, row: Stage, node: Node, bus, alive, clock) -> None:
 
 def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
     """`avoid node NAME`: one row of the node table as its own process, over Zenoh."""
-    from service.bus import Bus  # (zenoh, imported only when the bus is on)
+    from service.bus import Bus, BusError  # (zenoh, imported only when the bus is on)
 
     if name not in NODES:
         raise ConfigError(f"unknown node {name!r}; known: {', '.join(NODES)}")
@@ -891,8 +911,18 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
     def alive() -> bool:
         return not stop.requested and (t_end is None or time.monotonic() < t_end)
 
+    z = cfg.zenoh
     try:
-        with Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode) as bus:
+        try:
+            bus = Bus(z.listen, z.connect, NODES[name].bus_mode or z.mode)
+        except BusError as exc:
+            if not z.listen or name == "router":
+                raise
+            raise BusError(
+                f"{exc}; one process listens on an endpoint: a split pipeline runs `avoid node "
+                "router` there and the nodes connect to it as clients (README, Split pipeline)"
+            ) from None
+        with bus:
             _run_stage(name, cfg, bus, alive, time.time_ns)
         return 0
     finally:

@@ -2,6 +2,7 @@
 obstacles of the in-process run on the same input: same sectors, same centimetres."""
 
 import os
+import shlex
 import socket
 import subprocess
 import sys
@@ -140,3 +141,75 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
     with open_log(logs[0]) as log:
         assert log.counts["foxglove/obstacles/scan"] == N_FRAMES
         assert log.topics["foxglove/obstacles/scan"] == "foxglove.LaserScan"
+
+
+def readme_recipe() -> list[list[str]]:
+    """The commands of README's split recipe (the block after ``<!-- split recipe -->``)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[2] / "README.md").read_text()
+    block = text.split("<!-- split recipe -->", 1)[1].split("```", 2)[1]
+    return [shlex.split(line) for line in block.splitlines() if line.startswith("avoid ")]
+
+
+def test_the_readme_recipe_gets_obstacle_distance_to_the_autopilot(tmp_path):
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    # Given README's recipe: a router, then the radar, detector, sectors and bridge nodes
+    recipe = readme_recipe()
+    assert [argv[:3] for argv in recipe] == [
+        ["avoid", "node", name] for name in ("router", "radar", "detector", "sectors", "bridge")
+    ]
+    bus_port, mav_port = free_port(), free_port()
+    # (its port 7447 made a free one, and the bridge's link a pymavlink peer's)
+    peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{mav_port}")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    env["AVOID_ZENOH_LISTEN"] = f"tcp/127.0.0.1:{bus_port}"  # the router's (its default: 7447)
+    env["AVOID_MAVLINK_URL"] = f"udpout:127.0.0.1:{mav_port}"
+    procs, errors, got = [], [], []
+    try:
+        for argv in recipe:
+            argv = [a.replace("127.0.0.1:7447", f"127.0.0.1:{bus_port}") for a in argv]
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-m", "avoid.cli", *argv[1:], "--duration", "90"],
+                    env=env,
+                    stderr=subprocess.PIPE,
+                )
+            )
+            if argv[2] == "router":  # the router first: the nodes connect to it once
+                wait_listening(bus_port, procs[0])
+        # When the radar plays the simulated flight toward the shelves, Then OBSTACLE_DISTANCE
+        # reaches the peer, with obstacles nearer than its max_distance
+        deadline = time.monotonic() + 60.0  # (a hang guard: the first comes within seconds)
+        while len(got) < 5 and time.monotonic() < deadline:
+            m = peer.recv_match(type="OBSTACLE_DISTANCE", blocking=True, timeout=0.5)
+            if m is not None:
+                got.append(m)
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                _, err = p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                _, err = p.communicate()
+            errors.append(err.decode(errors="replace")[-1500:])
+        peer.close()
+    assert len(got) == 5, f"{len(got)} OBSTACLE_DISTANCE; node stderr: {errors}"
+    assert any(min(m.distances) < m.max_distance for m in got), [m.distances for m in got]
+    assert all(p.returncode in (0, -15) for p in procs), errors
+
+
+def wait_listening(port: int, proc, timeout_s: float = 30.0) -> None:
+    """Until something accepts TCP connections on loopback ``port`` (a hang guard)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read().decode(errors="replace")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")

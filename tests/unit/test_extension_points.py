@@ -91,7 +91,7 @@ def test_every_row_of_the_node_table_is_a_node_between_two_topics():
         # Then it has the node shape and its side inputs are methods of the node
         assert isinstance(node, Node)
         assert all(callable(getattr(node, method)) for _, method in stage.side)
-    assert list(NODES) == ["radar", "detector", "nlos", "sectors", "bridge", "logger"]
+    assert list(NODES) == ["radar", "detector", "nlos", "sectors", "bridge", "logger", "router"]
 
 
 def test_the_sector_node_waits_for_its_radars_config_and_resets():
