@@ -13,7 +13,7 @@ from radar_driver.source import SourceError, make_source, range_gates
 
 def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
     """Open ``spec``, read up to ``n_frames`` frames; return (source, frames, status,
-    arrival times [s, monotonic] of the frames as read here).
+    arrival times of the frames as read here [s since the reading began, after the open]).
 
     Raises `SourceError` when the spec is bad, the source cannot be opened, or no frame at all
     arrives within ``timeout_s`` (the message carries the source's status; the exception's
@@ -25,7 +25,8 @@ def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
     frames, arrivals = [], []
     try:
         with src:
-            deadline = time.monotonic() + timeout_s
+            began = time.monotonic()
+            deadline = began + timeout_s
             while len(frames) < n_frames and not src.exhausted:
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -33,7 +34,7 @@ def probe(spec: str, n_frames: int = 10, timeout_s: float = 5.0):
                 frame = src.read_frame(min(left, 1.0))
                 if frame is not None:
                     frames.append(frame)
-                    arrivals.append(time.monotonic())
+                    arrivals.append(time.monotonic() - began)
                     deadline = time.monotonic() + timeout_s  # each frame restarts the wait
             status = src.status
     except SourceError as exc:
@@ -60,20 +61,34 @@ def _rate(times_s, what: str) -> str:
     )
 
 
+def _delivered(arrivals_s, stamped_hz: float | None) -> str:
+    """The rate the frames came at here: frames over the wall time of the reading (from its
+    start, after the open, to the last frame), and how it compares with the stamps' rate."""
+    n, wall = len(arrivals_s), float(arrivals_s[-1])
+    if wall <= 0:
+        return f"- ({n} frames at once)"
+    rate = n / wall
+    text = f"{rate:.2f} Hz as read here: {n} frames in {wall:.2f} s"
+    if stamped_hz and abs(rate - stamped_hz) > 0.05 * stamped_hz:
+        text += f", {rate / stamped_hz:.2g} x the rate on the radar's clock"
+    return text
+
+
 def summary(spec: str, frames, status, arrivals_s=None) -> str:
     """What `avoid probe` prints: the frame rate on the radar's own stamps and, with
-    ``arrivals_s``, the rate the frames were actually delivered at here."""
+    ``arrivals_s`` (s since the reading began), the rate the frames were actually delivered
+    at here (`_delivered`)."""
     cfg = frames[0].config
     lines = [f"source      {spec}", f"status      {status.state.value}"]
+    stamps_s = np.array([f.t_sample_ns for f in frames]) / 1e9
     if len(frames) > 1:
-        lines.append(
-            "frame rate  "
-            + _rate(np.array([f.t_sample_ns for f in frames]) / 1e9, "on the radar's clock")
-        )
-        if arrivals_s is not None:
-            lines.append("delivered   " + _rate(np.asarray(arrivals_s), "as read here"))
+        lines.append("frame rate  " + _rate(stamps_s, "on the radar's clock"))
     else:
         lines.append("frame rate  - (one frame)")
+    if arrivals_s is not None and len(arrivals_s):
+        period = float(np.median(np.diff(stamps_s))) if len(frames) > 1 else 0.0
+        stamped_hz = 1.0 / period if period > 0 else None
+        lines.append("delivered   " + _delivered(arrivals_s, stamped_hz))
     bins = frames[0].bins
     lines.append(
         f"range bins  {frames[0].profile.size} x {cfg.range_resolution_m * 100:.2f} cm "

@@ -66,6 +66,23 @@ def _frame_rate(tr: RadarTrack) -> float | None:
     return (len(tr.seq) - 1) / span if span > 0 else None
 
 
+def _logged_rate(tr: RadarTrack) -> float | None:
+    """The rate the frames were logged at (their log times), the rate actually delivered."""
+    if len(tr.t_s) < 2 or tr.t_s[-1] <= tr.t_s[0]:
+        return None
+    return (len(tr.t_s) - 1) / (tr.t_s[-1] - tr.t_s[0])
+
+
+def _rate_text(stamped_hz: float | None, logged_hz: float | None) -> str:
+    """The logged (delivered) rate, with the stamps' rate beside it when they differ by more
+    than 5 % (a source that could not keep up with its own clock, a replay at another speed)."""
+    if logged_hz is None or stamped_hz is None:
+        return f"{_f(logged_hz if stamped_hz is None else stamped_hz, '.1f')} Hz"
+    if abs(logged_hz - stamped_hz) <= 0.05 * stamped_hz:
+        return f"{logged_hz:.1f} Hz"
+    return f"{logged_hz:.1f} Hz as logged ({stamped_hz:.1f} Hz on the radar's stamps)"
+
+
 def _dropped(seqs: list[int]) -> tuple[int, int]:
     """(dropped frames, gaps): frames missing between consecutive seqs that go forward."""
     if len(seqs) < 2:
@@ -207,6 +224,7 @@ def summary_of(flight: Flight, roc: dict | None = None, *, roc_error: str | None
         radars[rid] = {
             "frames": len(tr.seq),
             "frame_rate_hz": _frame_rate(tr),
+            "logged_rate_hz": _logged_rate(tr),
             "dropped_frames": dropped,
             "frame_seq_gaps": gaps,
             "bins": int(tr.profiles[0].size) if tr.profiles else None,
@@ -357,7 +375,8 @@ def format_summary(s: dict) -> str:
     radar_bits = []
     for rid, r in s["radars"].items():
         radar_bits.append(
-            f"{rid}: {r['frames']} frames at {_f(r['frame_rate_hz'], '.1f')} Hz, "
+            f"{rid}: {r['frames']} frames at "
+            f"{_rate_text(r['frame_rate_hz'], r.get('logged_rate_hz'))}, "
             f"{r['dropped_frames']} dropped ({r['frame_seq_gaps']} gap(s)), "
             f"{r['bins']} bins"
         )

@@ -232,6 +232,7 @@ def test_summary_matches_what_was_written(flight):
     r = s["radars"][RID]
     assert r["dropped_frames"] == 2 and r["frame_seq_gaps"] == 1 and s["dropped_frames"] == 2
     assert r["frame_rate_hz"] == pytest.approx(59 / (61 * PERIOD_NS / 1e9))
+    assert r["logged_rate_hz"] == pytest.approx(r["frame_rate_hz"])  # logged at their stamps
     assert r["bins"] == N_BINS
     # MCAP sequence gaps: the frame topics share the frame seq gap; status 1, 2, 5
     assert s["sequence_gaps"][topics.key("frame", RID)] == {
@@ -276,6 +277,24 @@ def test_summary_matches_what_was_written(flight):
     text = format_summary(s)
     assert "60 frames" in text and "2 dropped" in text and "1.00 m" in text
     assert "STATUSTEXT" in text and DETECTOR in text
+
+
+def test_the_radar_line_says_the_logged_rate_and_the_stamps_when_they_differ(single):
+    path, _ = single
+    s = summarize([path])
+    r = s["radars"][RID]
+    # Given frames logged at their stamps' rate, Then the line gives the one rate
+    stamped = f"{r['frame_rate_hz']:.1f}"
+    assert f"frames at {stamped} Hz, " in format_summary(s)
+    # Given frames that came at a tenth of it (a source slower than its own clock), and then
+    # at 1.04 times it (within 5 %), Then the logged rate comes first, the stamps' beside it
+    r["logged_rate_hz"] = r["frame_rate_hz"] / 10
+    logged = f"{r['logged_rate_hz']:.1f}"
+    assert f"frames at {logged} Hz as logged ({stamped} Hz on the radar's stamps), " in (
+        format_summary(s)
+    )
+    r["logged_rate_hz"] = r["frame_rate_hz"] * 1.04
+    assert f"frames at {r['logged_rate_hz']:.1f} Hz, " in format_summary(s)
 
 
 def test_summary_of_one_file_equals_rotated(flight, single):

@@ -102,6 +102,33 @@ class TestProbe:
         assert set(f0) == {"seq", "t_sample_ns", "profile", "bins_re", "bins_im"}
         assert len(f0["profile"]) == 256 and np.array(f0["bins_re"]).shape == (8, 256)
 
+    def test_probe_reports_the_rate_the_frames_were_delivered_at(self):
+        from radar_driver.probe import probe, summary
+
+        # Given 4 frames of the simulator, stamped 30 Hz apart on its clock
+        spec = "sim:aisle,seed=1,frames=4,realtime=0"
+        _, frames, status, arrivals = probe(spec, 4)
+        assert len(arrivals) == 4 and all(a >= 0 for a in arrivals)
+
+        def delivered(arrivals_s):
+            (line,) = [
+                x
+                for x in summary(spec, frames, status, arrivals_s).splitlines()
+                if x.startswith("delivered")
+            ]
+            return line
+
+        # When they arrived over 1.2 s of the probe's wall time (0.3 s apart, from its start)
+        # Then the rate delivered is frames over that time, and says how it compares
+        assert delivered([0.3, 0.6, 0.9, 1.2]) == (
+            "delivered   3.33 Hz as read here: 4 frames in 1.20 s, 0.11 x the rate on the "
+            "radar's clock"
+        )
+        # and, at the stamps' rate (within 5 %), it is the rate alone
+        assert delivered([1 / 30, 2 / 30, 3 / 30, 4 / 30]) == (
+            "delivered   30.00 Hz as read here: 4 frames in 0.13 s"
+        )
+
     @pytest.mark.parametrize(
         "argv",
         [
