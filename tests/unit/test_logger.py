@@ -490,3 +490,18 @@ def test_the_quota_holds_within_one_chunk_at_every_write(tmp_path):
     # Then the directory never held more than the quota and one chunk (and a file's summary)
     assert worst <= quota + 2 * chunk, worst
     assert len(log.paths) >= 2  # it rotated to stay under the quota
+
+
+def test_drop_empty_deletes_a_file_without_messages_and_keeps_one_with(tmp_path):
+    # Given a logger that never wrote a message (a start that failed after it opened)
+    empty = McapLogger(tmp_path / "empty", fsync=False)
+    (path,) = empty.paths
+    assert path.exists()
+    # When it is closed with drop_empty, Then its file is gone and no path is left
+    empty.close(drop_empty=True)
+    assert not path.exists() and empty.paths == [] and empty.closed
+    # and a logger that wrote one keeps its file
+    kept = McapLogger(tmp_path / "kept", fsync=False)
+    kept.write("avoid/x", "Status", b"", log_time_ns=1, publish_time_ns=1, sequence=1)
+    kept.close(drop_empty=True)
+    assert [p.exists() for p in kept.paths] == [True]
