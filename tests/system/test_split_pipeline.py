@@ -24,6 +24,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def stop_all(procs) -> list[str]:
+    """SIGTERM each process, then the tail of each one's stderr (a kill after 10 s)."""
+    for p in procs:
+        p.terminate()
+    errors = []
+    for p in procs:
+        try:
+            _, err = p.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _, err = p.communicate()
+        errors.append(err.decode(errors="replace")[-2000:])
+    return errors
+
+
 def centimetres(distances_m):
     d = np.asarray(distances_m, float)
     return np.where(np.isfinite(d), np.round(d * 100), np.where(np.isnan(d), -1, -2)).astype(int)
@@ -105,16 +120,7 @@ def test_split_over_zenoh_equals_in_process(tmp_path):
                 if m is not None:
                     got.append(centimetres(m.distances_m))
         finally:
-            for p in procs:
-                p.terminate()
-            errors = []
-            for p in procs:
-                try:
-                    _, err = p.communicate(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    _, err = p.communicate()
-                errors.append(err.decode(errors="replace")[-2000:])
+            errors = stop_all(procs)
     # Then every map arrives and equals the in-process one, sector by sector, to the centimetre
     assert len(got) == N_FRAMES, f"got {len(got)} maps; node stderr: {errors}"
     for i, (a, b) in enumerate(zip(reference, got)):
@@ -188,15 +194,7 @@ def test_the_readme_recipe_gets_obstacle_distance_to_the_autopilot(tmp_path):
             if m is not None:
                 got.append(m)
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                _, err = p.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                _, err = p.communicate()
-            errors.append(err.decode(errors="replace")[-1500:])
+        errors = stop_all(procs)
         peer.close()
     assert len(got) == 5, f"{len(got)} OBSTACLE_DISTANCE; node stderr: {errors}"
     assert any(min(m.distances) < m.max_distance for m in got), [m.distances for m in got]
