@@ -150,6 +150,13 @@ def _add_service(sub) -> None:
     run.add_argument("--source", help="radar source spec (radar.source)")
     run.add_argument("--mavlink", help="pymavlink connection string (mavlink.url)")
     run.add_argument("--detector", help="detector spec (detector.spec)")
+    run.add_argument(
+        "--foxglove",
+        action="store_const",
+        const="true",
+        help="serve the live view to Foxglove on ws://127.0.0.1:8765 (foxglove.enabled; "
+        "the live extra)",
+    )
     run.set_defaults(run="service.cli:run_cli")
     node = sub.add_parser("node", help="run one node of the pipeline as its own process (Zenoh)")
     node.add_argument("name", help="radar | detector | nlos | sectors | bridge | logger | router")

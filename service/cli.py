@@ -20,6 +20,7 @@ def _config(args):
         ("source", "radar.source"),
         ("mavlink", "mavlink.url"),
         ("detector", "detector.spec"),
+        ("foxglove", "foxglove.enabled"),
     ):
         value = getattr(args, flag, None)
         if value is not None:  # given, even empty: `--mavlink ''` is refused, not ignored

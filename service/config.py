@@ -345,6 +345,32 @@ class LogSection:
 
 
 @dataclass(frozen=True)
+class FoxgloveSection:
+    """The live view for Foxglove (off by default; the live extra), on loopback.
+
+    The log's channels served over Foxglove's WebSocket protocol by foxglove-sdk."""
+
+    enabled: bool = _key(
+        False,
+        "Serve the live view (avoid run --foxglove): every channel of the "
+        "MCAP log and its Foxglove views, sent only to a connected client "
+        "that subscribed, never waited on by the safety path",
+    )
+    host: str = _key(
+        "127.0.0.1",
+        "Address to listen on: loopback only (127.0.0.0/8, localhost, ::1); "
+        "another host is refused at start",
+    )
+    port: int = _key(
+        8765,
+        "TCP port of the WebSocket server (Foxglove: Open connection, "
+        "ws://HOST:PORT); 0 = any free port, logged at start",
+        min=0,
+        max=65535,
+    )
+
+
+@dataclass(frozen=True)
 class NlosSection:
     """Around the corner (off by default): moving targets out of line of sight, located with a
     floor plan, published on avoid/nlos; near an opening they become obstacles."""
@@ -406,6 +432,7 @@ class Config:
     mavlink: MavlinkSection = field(default_factory=MavlinkSection)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     log: LogSection = field(default_factory=LogSection)
+    foxglove: FoxgloveSection = field(default_factory=FoxgloveSection)
     nlos: NlosSection = field(default_factory=NlosSection)
     service: ServiceSection = field(default_factory=ServiceSection)
 
@@ -593,6 +620,7 @@ def _cross_check(config: Config, layers: _Layers) -> None:
     from mavlink.url import (  # (the config is checked before the pipeline's imports: a bad one exits fast)
         UrlError,
         check_url,
+        is_loopback_host,
         remote_host,
     )
 
@@ -635,6 +663,12 @@ def _cross_check(config: Config, layers: _Layers) -> None:
                 name,
                 ", ".join(remote),
             )
+    if not is_loopback_host(config.foxglove.host):
+        fail(
+            "foxglove.host",
+            f"{config.foxglove.host} is not loopback: the live view serves every message "
+            "to whoever connects, so it listens on this computer only",
+        )
     _check_spec(config, layers.origin)
 
 
