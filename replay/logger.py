@@ -55,7 +55,24 @@ __all__ = [
     "McapLogHandler",
     "McapLogger",
     "METADATA_NAME",
+    "schema",
 ]
+
+
+def schema(message_type: str) -> tuple[str, bytes]:
+    """(schema name, serialized ``FileDescriptorSet``) of the channels of ``message_type``:
+    a message of `avoid.wire` (``"radar_avoid.RadarFrame"`` and the codec's descriptor set) or
+    a Foxglove view (``"foxglove.LaserScan"`` and its official schema); encoding ``"protobuf"``.
+    The log and the live view (`replay.live`) describe a channel with it.
+
+    >>> schema("ObstacleMap")[0], schema("foxglove.LaserScan")[0]
+    ('radar_avoid.ObstacleMap', 'foxglove.LaserScan')
+    """
+    if message_type in foxglove.SCHEMAS:  # a Foxglove view: its own official schema
+        return message_type, foxglove.SCHEMAS[message_type]
+    if message_type in wire.PROTO:
+        return wire.schema_name(message_type), wire.FILE_DESCRIPTOR_SET
+    raise InputError(f"unknown message type {message_type!r}")
 
 
 class McapLogger:
@@ -308,6 +325,11 @@ class McapLogger:
             if self._close_requested:
                 self.close()
 
+    def wants(self, key: str, message_type: str) -> bool:
+        """True: the log takes every message (the live view's `replay.live.LiveView.wants`
+        says whether a client subscribed; `FoxgloveViews` asks before drawing a view)."""
+        return True
+
     def flush(self) -> None:
         """End the open chunk, flush the file and (``fsync=True``) sync it to the storage.
 
@@ -434,13 +456,10 @@ class McapLogger:
     def _register(self, key: str, message_type: str) -> int:
         schema_id = self._schemas.get(message_type)
         if schema_id is None:
-            if message_type in foxglove.SCHEMAS:  # a Foxglove view: its own official schema
-                name, data = message_type, foxglove.SCHEMAS[message_type]
-            else:
-                name, data = wire.schema_name(message_type), wire.FILE_DESCRIPTOR_SET
-            schema_id = self._writer.register_schema(name, "protobuf", data)
+            name, data = schema(message_type)
+            schema_id = self._writer.register_schema(name, foxglove.ENCODING, data)
             self._schemas[message_type] = schema_id
-        channel_id = self._writer.register_channel(key, "protobuf", schema_id)
+        channel_id = self._writer.register_channel(key, foxglove.ENCODING, schema_id)
         self._channels[key] = channel_id
         return channel_id
 
@@ -541,11 +560,14 @@ class FoxgloveViews:
     frame transforms (at the first frame of a radar and every ``tf_period_s``
     of log time after, so a viewer that seeks finds one) and nothing else.
 
+    ``logger`` is an `McapLogger` or a `replay.live.LiveView`: a view is drawn only when its
+    ``wants(topic, message type)`` (always, for a log; for a subscriber, live).
+
     The native channels stay the source of truth (replay and scoring read them); these are
     for the eye.
     """
 
-    def __init__(self, logger: McapLogger, tf_period_s: float = 1.0, scene_hz: float = 10.0):
+    def __init__(self, logger, tf_period_s: float = 1.0, scene_hz: float = 10.0):
         self.logger = logger
         self.tf_period_ns = int(tf_period_s * 1e9)
         self.scene_period_ns = int(1e9 / scene_hz)  # a SceneUpdate costs ~1 ms: 10 Hz is smooth
@@ -563,25 +585,32 @@ class FoxgloveViews:
     def on_message(self, message, log_time_ns: int) -> None:
         """Take one pipeline message (RadarFrame, Detections, ObstacleMap; others ignored)."""
 
+        wants = self.logger.wants
         if isinstance(message, RadarFrame):
             new = self.configs.get(message.radar_id) != message.config
             self.configs[message.radar_id] = message.config
-            if new or self._next_tf_ns is None or log_time_ns >= self._next_tf_ns:
+            due = new or self._next_tf_ns is None or log_time_ns >= self._next_tf_ns
+            if due and wants(foxglove.TOPIC_TF, "foxglove.FrameTransform"):
                 for payload in foxglove.frame_transforms(self.configs, message.t_sample_ns):
                     self._write(foxglove.TOPIC_TF, "foxglove.FrameTransform", payload, log_time_ns)
                 self._next_tf_ns = log_time_ns + self.tf_period_ns
         elif isinstance(message, Detections):
             config = self.configs.get(message.radar_id)
             due = self._next_scene_ns.get(message.radar_id, 0)
-            if config is not None and message.t_sample_ns >= due:
+            topic = foxglove.scene_topic(message.radar_id)
+            if (
+                config is not None
+                and message.t_sample_ns >= due
+                and wants(topic, "foxglove.SceneUpdate")
+            ):
                 self._next_scene_ns[message.radar_id] = message.t_sample_ns + self.scene_period_ns
                 self._write(
-                    foxglove.scene_topic(message.radar_id),
+                    topic,
                     "foxglove.SceneUpdate",
                     foxglove.scene_update(message, config),
                     log_time_ns,
                 )
-        elif isinstance(message, ObstacleMap):
+        elif isinstance(message, ObstacleMap) and wants(foxglove.TOPIC_SCAN, "foxglove.LaserScan"):
             self._write(
                 foxglove.TOPIC_SCAN, "foxglove.LaserScan", foxglove.laser_scan(message), log_time_ns
             )
@@ -645,7 +674,8 @@ class LogNode(Node):
 
 
 class McapLogHandler(logging.Handler):
-    """Python log records -> ``foxglove/log`` (`foxglove.Log`) in an MCAP logger.
+    """Python log records -> ``foxglove/log`` (`foxglove.Log`) in an MCAP logger (or a
+    `replay.live.LiveView`, for its subscribers).
 
     Records emitted while the logger is inside a write (its own lines: a rotation's
     "closed ...", a disk error) are queued (at most `MAX_PENDING`) and written after it, never
@@ -680,6 +710,8 @@ class McapLogHandler(logging.Handler):
 
     def _write(self, record: logging.LogRecord) -> None:
         try:
+            if not self.logger.wants(foxglove.TOPIC_LOG, "foxglove.Log"):
+                return  # (a live view without a subscriber to the log lines)
             t_ns = int(record.created * 1e9)
             self._seq += 1
             payload = foxglove.log_record(

@@ -325,12 +325,16 @@ class Pipeline:
     one in this step, and each message is told first to the side inputs that name its topic,
     as the bus does between processes. ``bridge``, ``bus`` and ``logger`` are optional (None:
     no MAVLink, no Zenoh, no log), so tests and replays can run the pure chain; ``clock``
-    gives nanoseconds (default `time.time_ns`).
+    gives nanoseconds (default `time.time_ns`). ``live`` (a `replay.live.LiveView`) is served
+    the same bytes as the log, for its subscribers only.
     """
 
-    def __init__(self, cfg: Config, *, source, bridge=None, bus=None, logger=None, clock=None):
+    def __init__(
+        self, cfg: Config, *, source, bridge=None, bus=None, logger=None, live=None, clock=None
+    ):
         self.cfg = cfg
         self.logger = logger
+        self.live = live  # a replay.live.LiveView (avoid run --foxglove), or None
         self.clock = clock or time.time_ns
         self.radar = RadarNode(source, cfg)
         self.stages: list[tuple[str, Stage, Node]] = [
@@ -492,10 +496,24 @@ class Pipeline:
         publish_time_ns: int,
         sequence: int,
         log_payload: bytes | None = None,
+        live: bool = False,
     ) -> None:
-        """One message on Zenoh and in the log (``log_payload`` when the log keeps less)."""
+        """One message on Zenoh, in the log (``log_payload`` when the log keeps less) and, with
+        ``live``, to the live view's subscribers (the bytes Zenoh carries)."""
         if self.bus is not None:
             self._side("zenoh", self.bus.put, k, message_type, payload)
+        if live:
+            self._side(
+                "live view",
+                lambda: self.live.write(
+                    k,
+                    message_type,
+                    payload,
+                    log_time_ns=log_time_ns,
+                    publish_time_ns=publish_time_ns,
+                    sequence=sequence,
+                ),
+            )
         if self.logger is not None:
             self._side(
                 "log",
@@ -519,30 +537,42 @@ class Pipeline:
         self._emit("status", Status(self._status_seq, now, now, node, level, text))
 
     def _emit(self, name: str, message, radar_id: str = "radar0") -> None:
-        """Encode once; put on Zenoh and write to the log, the very same bytes."""
-        if self.bus is None and self.logger is None:
+        """Encode once; put on Zenoh, write to the log and serve to the live view, the very same
+        bytes. The live view takes them for a channel a client subscribed to, and only then
+        (with no bus and no log) is a message encoded for it; its views likewise."""
+        if self.bus is None and self.logger is None and self.live is None:
             return
-        message_type, payload = wire.encode(message)
-        log_payload = None
-        if (
-            self.logger is not None
-            and name == "frame"
-            and message.bins is not None
-            and not self.cfg.log.bins
-        ):
-            log_payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
-        t_ns = self.clock()
-        self._publish(
-            key(name, radar_id),
-            message_type,
-            payload,
-            log_time_ns=t_ns,
-            publish_time_ns=int(message.t_publish_ns),
-            sequence=int(message.seq),
-            log_payload=log_payload,
+        k = key(name, radar_id)
+        live = self.live is not None and bool(
+            self._side("live view", self.live.wants, k, type(message).__name__)
         )
+        if self.bus is not None or self.logger is not None or live:
+            message_type, payload = wire.encode(message)
+            log_payload = None
+            if (
+                self.logger is not None
+                and name == "frame"
+                and message.bins is not None
+                and not self.cfg.log.bins
+            ):
+                log_payload = wire.encode(replace(message, bins=None))[1]  # log.bins = false
+            t_ns = self.clock()
+            self._publish(
+                k,
+                message_type,
+                payload,
+                log_time_ns=t_ns,
+                publish_time_ns=int(message.t_publish_ns),
+                sequence=int(message.seq),
+                log_payload=log_payload,
+                live=live,
+            )
+        else:
+            t_ns = self.clock()
         if self.views is not None:
             self._side("foxglove views", self.views.on_message, message, t_ns)
+        if self.live is not None:
+            self._side("live view", self.live.on_message, message, t_ns)
 
 
 class _Stop:
@@ -623,6 +653,17 @@ def _bus_from(cfg: Config):
     return Bus(cfg.zenoh.listen, cfg.zenoh.connect, cfg.zenoh.mode)
 
 
+def _live_from(cfg: Config):
+    """The live view of the ``[foxglove]`` section (`replay.live.LiveView`), or None when off."""
+    if not cfg.foxglove.enabled:
+        return None
+    from replay.live import LiveView  # (foxglove-sdk, imported only when the live view is on)
+
+    live = LiveView(cfg.foxglove.host, cfg.foxglove.port)
+    log.info("live view on %s (Foxglove: Open connection, Foxglove WebSocket)", live.url)
+    return live
+
+
 def _side_job(name: str, start, disabled: list[str]):
     """``start()``, or None with an ERROR line when it fails: logging and Zenoh are side jobs,
     and the safety path (radar -> OBSTACLE_DISTANCE) never waits on them."""
@@ -653,8 +694,8 @@ def run(
     monotonic_ns = clock or time.monotonic_ns
     notifier = Notifier.from_env(watchdog_s=cfg.service.watchdog_s or None)
     stop = _Stop()
-    bridge = bus = logger = source = stats = None
-    handler = None
+    bridge = bus = logger = source = stats = live = None
+    handler = live_handler = None
     try:
         source = make_source(cfg, clock, sleep).open()
         cfg = _resolved(cfg)  # after the source: a bad source is still the one line on stderr
@@ -665,7 +706,13 @@ def run(
             logging.getLogger("radar_avoid").addHandler(handler)
         bridge = make_bridge(cfg)
         bus = _side_job("zenoh", lambda: _bus_from(cfg), disabled)
-        pipe = Pipeline(cfg, source=source, bridge=bridge, bus=bus, logger=logger, clock=stamp)
+        live = _side_job("live view", lambda: _live_from(cfg), disabled)
+        if live is not None:
+            live_handler = McapLogHandler(live)
+            logging.getLogger("radar_avoid").addHandler(live_handler)
+        pipe = Pipeline(
+            cfg, source=source, bridge=bridge, bus=bus, logger=logger, live=live, clock=stamp
+        )
         for text in disabled:
             pipe.emit_status("runner", "warning", text)
         period = source.frame_period_s or 0.1
@@ -735,6 +782,10 @@ def run(
             bridge.close()
         if bus is not None:
             bus.close()
+        if live_handler is not None:
+            logging.getLogger("radar_avoid").removeHandler(live_handler)
+        if live is not None:
+            live.close()
         if handler is not None:
             logging.getLogger("radar_avoid").removeHandler(handler)
         if logger is not None:
