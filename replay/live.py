@@ -23,10 +23,7 @@ from avoid.errors import InputError
 from replay.foxglove import ENCODING
 from replay.logger import FoxgloveViews, schema
 
-__all__ = ["LiveView", "SUBPROTOCOLS"]
-
-#: The WebSocket subprotocols the installed foxglove-sdk (0.30) accepts; a client offers one.
-SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.sdk.v1.1")
+__all__ = ["LiveView"]
 
 
 def _sdk():
