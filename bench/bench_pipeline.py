@@ -9,8 +9,15 @@
    over Zenoh on loopback: frame published -> obstacle map received.
 3. Soak: 100,000 frames at full speed (``--soak N``): resident memory at 10 % and at the end, and
    latency p99 of the first and last tenth, no frame lost.
+4. Live view: the paced run of 1 (default detector) with and without the live view
+   (`replay.live.LiveView` on a free loopback port, no client connected), in alternation in
+   this process (``--live-rounds N`` pairs): the CPU delta in % of a core. Target <= 1 %.
+   The VM's noise in that delta is near the target, so the live view's own path is timed too:
+   every `Pipeline._emit` of unpaced steps with no bus and no log (all of it is the live view's
+   work: without one it returns at once), per frame and as % of a core at 30 FPS.
 
     python bench/bench_pipeline.py [--seconds 10] [--soak 100000 (0: none)] [--no-split]
+        [--live-rounds 3 (0: none)]
 """
 
 import os
@@ -66,7 +73,7 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e6  # KiB -> MB
 
 
-def paced_run(frames, detector: str, threshold: float, seconds: float, port: int):
+def paced_run(frames, detector: str, threshold: float, seconds: float, port: int, live=None):
     cfg = load_config(
         None,
         {},
@@ -79,7 +86,7 @@ def paced_run(frames, detector: str, threshold: float, seconds: float, port: int
     )
     bridge = make_bridge(cfg)
     n = int(seconds * 30)
-    pipe = Pipeline(cfg, source=Frames(frames, True, n), bridge=bridge)
+    pipe = Pipeline(cfg, source=Frames(frames, True, n), bridge=bridge, live=live)
     for _ in range(30):  # warm-up outside the measurement
         pipe.step(0.1)
     pipe.stats.latency_ns.clear()
@@ -153,6 +160,58 @@ def split_run(frames, seconds: float):
     return np.asarray(lat), len(sent)
 
 
+def live_view_cost(frames, seconds: float, port: int, rounds: int):
+    """CPU [% of a core] and latency p99 [ms] of the paced default pipeline without and with
+    the live view (no client), ``rounds`` pairs in alternation (drift hits both alike)."""
+    from replay.live import LiveView
+
+    default = Config().detector
+    off, on = [], []
+    for _ in range(rounds):
+        lat, cpu, _ = paced_run(frames, default.spec, default.threshold, seconds, port)
+        off.append((cpu, np.percentile(lat, 99)))
+        with LiveView("127.0.0.1", 0) as live:
+            lat, cpu, _ = paced_run(
+                frames, default.spec, default.threshold, seconds, port, live=live
+            )
+            assert live.sent == 0  # nobody connected: nothing sent
+        on.append((cpu, np.percentile(lat, 99)))
+    return np.asarray(off), np.asarray(on)
+
+
+def live_emit_cost(frames, n: int = 600):
+    """Time spent in `Pipeline._emit` per frame [us] and messages per frame, over ``n``
+    unpaced steps with the live view (no client), with no bus and no log: with neither it
+    returns at once, so this is the live view's whole cost on the pipeline's thread (an upper
+    bound: the timing wrapper is counted too). The same without the live view, for reference."""
+    from replay.live import LiveView
+
+    cfg = load_config(None, {}, ["zenoh.enabled=false", "log.enabled=false"])
+    out = []
+    for live in (LiveView("127.0.0.1", 0), None):
+        pipe = Pipeline(cfg, source=Frames(frames, False, 10**9), live=live)
+        for _ in range(30):
+            pipe.step(0.1)
+        spent, calls, emit = [0], [0], pipe._emit
+
+        def timed(*args, emit=emit, spent=spent, calls=calls):
+            t0 = time.perf_counter_ns()
+            emit(*args)
+            spent[0] += time.perf_counter_ns() - t0
+            calls[0] += 1
+
+        pipe._emit = timed
+        frames0 = pipe.stats.frames
+        for _ in range(n):
+            pipe.step(0.1)
+        done = pipe.stats.frames - frames0
+        out.append((spent[0] / done / 1e3, calls[0] / done))
+        if live is not None:
+            assert live.sent == 0 and not pipe.side_errors
+            live.close()
+    return out
+
+
 def rss_now_mb() -> float:
     """Resident memory now [MB] (Linux /proc; tracemalloc would slow the loop 3x)."""
     with open("/proc/self/statm") as fh:
@@ -218,6 +277,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--soak", type=int, default=100_000)
     ap.add_argument("--no-split", action="store_true")
+    ap.add_argument("--live-rounds", type=int, default=3)
     args = ap.parse_args()
     sim = Simulator("aisle", seed=1, n_tx=2)
     frames = [sim.frame(i)[0] for i in range(90)]
@@ -254,6 +314,24 @@ def main() -> int:
             f"{us:.0f} us after {g * 1e3:.0f} ms" for (n, g), us in gap.items() if n == name
         )
         print(f"  idle-gap sensitivity, {name} (median): {cells}")
+    if args.live_rounds > 0:  # (--live-rounds 0: no live-view measurement)
+        off, on = live_view_cost(frames, args.seconds, port, args.live_rounds)
+        delta = on[:, 0] - off[:, 0]
+        live_ok = delta.mean() <= 1.0
+        ok = ok and live_ok
+        print(
+            f"  live view, no client ({args.live_rounds} pairs): CPU {off[:, 0].mean():.2f} -> "
+            f"{on[:, 0].mean():.2f} % of a core, delta {delta.mean():+.2f} (pairs "
+            f"{', '.join(f'{d:+.2f}' for d in delta)}); latency p99 {off[:, 1].mean():.3f} -> "
+            f"{on[:, 1].mean():.3f} ms; target delta <= 1 %: {'met' if live_ok else 'NOT met'}"
+        )
+    if args.live_rounds > 0:
+        (us, per_frame), (us_off, _) = live_emit_cost(frames)
+        print(
+            f"  live view path, no client: {us:.1f} us a frame in Pipeline._emit "
+            f"({per_frame:.1f} messages; {us_off:.1f} us without the live view) = "
+            f"{us * 30 / 1e4:.3f} % of a core at 30 FPS"
+        )
     if not args.no_split:
         lat, n = split_run(frames, args.seconds)
         print(
