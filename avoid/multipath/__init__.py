@@ -15,12 +15,11 @@ localize    arg-max cell (eqs. 11, 15), ambiguity map, local maxima
 Typical use::
 
     plan = load_plan("plan.toml")
-    table = trace_grid(plan)
-    paths = resolve_paths(table, RangeModel.from_radar_config(config), max_columns=3)
-    bases = build_bases(paths, memory_budget_mb=plan.memory_budget_mb)
+    model = RangeModel.from_radar_config(config, window="hann")
+    bases = plan_bases(plan, model, 1e-3)                  # M(x, y) by eqs. 18-19
     z = zero_doppler_reject(profiles)                      # complex [frames, N]
     t = mpf_statistic(bases, z).sum(axis=0)                # one block of K frames
-    lam = chi2_threshold(bases.n_paths, 1e-3, noise_var, n_frames=len(z) - 1)
+    lam = cell_threshold(bases, 1e-3, "mpf", noise_var, n_frames=len(z) - 1)
     loc = localize(t, lam, bases)
 """
 
@@ -29,13 +28,17 @@ from avoid.multipath.detect import (
     ResolvedPaths,
     bases_nbytes,
     build_bases,
+    cell_threshold,
     chi2_threshold,
+    design_path_count,
     detection_probability,
     estimate_amplitudes,
     marcum_q,
     mpf_adaptive,
     mpf_statistic,
+    noise_threshold,
     paths_from_bins,
+    plan_bases,
     resolve_paths,
     select_path_count,
     slc_statistic,
@@ -72,7 +75,9 @@ __all__ = [
     "ResolvedPaths",
     "bases_nbytes",
     "build_bases",
+    "cell_threshold",
     "chi2_threshold",
+    "design_path_count",
     "complex_noise",
     "detection_probability",
     "estimate_amplitudes",
@@ -84,7 +89,9 @@ __all__ = [
     "marcum_q",
     "mpf_adaptive",
     "mpf_statistic",
+    "noise_threshold",
     "paths_from_bins",
+    "plan_bases",
     "plan_from_dict",
     "plan_to_dict",
     "plan_to_toml",

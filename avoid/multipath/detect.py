@@ -8,12 +8,14 @@ Pipeline
    the candidate columns of R(x, y) of every cell: its strongest paths that fall in the range
    grid, at least ``min_separation_bins`` apart (the paper assumes resolved paths,
    ``|tau_i - tau_j| > 1 / B``, section IV-A).
-2. :func:`select_path_count` (eqs. 18-20): how many of them to use, M(x, y).
+2. :func:`select_path_count` (eqs. 18-20): how many of them to use, M(x, y); with the
+   plan's gains and an assumed SNR, :func:`design_path_count` (what :func:`plan_bases` uses).
 3. :func:`build_bases`: once, an orthonormal basis Q(x, y) of every cell's R(x, y) (QR), so
    that the projection of eq. 7 is ``P = Q Q^H`` and a frame costs one matrix product over all
    cells (:func:`mpf_statistic`, eq. 6); the SLC bins ``Omega(x, y)`` (eq. 12).
-4. :func:`mpf_statistic` / :func:`slc_statistic` per frame, against :func:`chi2_threshold`
-   (eqs. 8, 13); :func:`detection_probability` (eqs. 9, 14) for the theory;
+4. :func:`mpf_statistic` / :func:`slc_statistic` per frame, against :func:`cell_threshold`
+   (eqs. 8, 13 for the window's coloured noise; :func:`chi2_threshold` for white noise);
+   :func:`detection_probability` (eqs. 9, 14, white noise) for the theory;
    :mod:`avoid.multipath.localize` for the arg-max and the ambiguity map (eqs. 11, 15).
 
 Conventions (see :mod:`avoid.multipath.received` for the signal model): complex noise with
@@ -22,6 +24,13 @@ columns. Under H0, ``T / (sigma^2 / 2) ~ chi2(2 M)`` for both the MPF and the SL
 it is non-central with ``nc = 2 E / sigma^2``, ``E = ||P s||^2`` (MPF, equal to
 ``||R alpha||^2`` when the signal ``s`` lies in the model's subspace) or
 ``E = sum_{i in Omega} |s_i|^2`` (SLC).
+
+With a window (``RangeModel(window="hann")``) the noise of the bins is correlated,
+``E[z z^H] = sigma^2 C`` (:meth:`~avoid.multipath.received.RangeModel.noise_covariance`), and
+under H0 ``T / sigma^2 = sum_k mu_k E_k``, a *generalised* chi-square: independent unit
+exponentials ``E_k`` weighted by the eigenvalues ``mu_k`` of ``Q^H C Q`` (MPF) or of
+``C[Omega, Omega]`` (SLC), stored per cell in :class:`CellBases` (``mpf_noise``,
+``slc_noise``; all 1 without a window, where it is the chi-square above).
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.multipath.plan import PlanError
-from avoid.multipath.raytrace import PathTable
+from avoid.multipath.raytrace import PathTable, trace_grid
 from avoid.multipath.received import RangeModel
 from avoid.multipath.sizes import bases_nbytes
 
@@ -49,11 +58,17 @@ __all__ = [
     "estimate_amplitudes",
     "mpf_adaptive",
     "chi2_threshold",
+    "noise_threshold",
+    "cell_threshold",
+    "design_path_count",
+    "plan_bases",
+    "DESIGN_SNR_DB",
     "detection_probability",
     "marcum_q",
 ]
 
 _BUILD_BLOCK = 1024  # cells per QR batch while building the bases
+DESIGN_SNR_DB = 15.0  # SNR (eq. 21) assumed when the plan chooses M(x, y); see design_path_count
 
 
 @dataclass(frozen=True)
@@ -250,6 +265,163 @@ def chi2_threshold(m, pfa: float, noise_var: float = 1.0, n_frames: int = 1) -> 
     return np.where(dof >= 1, lam, np.inf)
 
 
+def _gamma_mixture(weights, shape: int, tol: float):
+    """Moschopoulos' series of ``Y = sum_k w_k G_k``, ``G_k ~ Gamma(shape, 1)`` independent:
+    ``Y / b ~ sum_j p_j Gamma(rho + j, 1)`` with ``b = min w``, ``rho = shape * #(w > 0)``
+    and mixture weights ``p_j >= 0`` summing to 1 (Moschopoulos 1985, Ann. Inst. Statist.
+    Math. 37). Rows are cells, each with a weight > 0. Returns (b, rho, p[C, J], rest[C]):
+    the terms until the mass left, ``rest = 1 - sum_j p_j``, is below ``tol`` (or 20000
+    terms)."""
+    w = np.asarray(weights, dtype=float)
+    pos = w > 0
+    wp = np.where(pos, w, 1.0)
+    b = np.where(pos, w, np.inf).min(axis=1)
+    ratio = np.where(pos, 1.0 - b[:, None] / wp, 0.0)  # in [0, 1)
+    c = np.exp(shape * np.sum(np.where(pos, np.log(b[:, None] / wp), 0.0), axis=1))
+    rho = shape * pos.sum(axis=1)
+    cap = 20000
+    gam = np.zeros((len(w), cap + 1))  # gamma_k at k, k >= 1
+    delta = np.zeros((len(w), cap + 1))
+    delta[:, 0] = 1.0
+    power = np.ones_like(ratio)
+    total = np.ones(len(w))  # sum of delta so far
+    k = 0
+    while k < cap and np.any(1.0 - c * total > tol):
+        k += 1
+        power = power * ratio
+        gam[:, k] = shape * power.sum(axis=1) / k
+        i = np.arange(1, k + 1)
+        delta[:, k] = np.sum(i * gam[:, 1 : k + 1] * delta[:, k - 1 :: -1][:, :k], axis=1) / k
+        total += delta[:, k]
+    mix = c[:, None] * delta[:, : k + 1]
+    return b, rho, mix, np.clip(1.0 - mix.sum(axis=1), 0.0, 1.0)
+
+
+def noise_threshold(weights, pfa: float, noise_var: float = 1.0, n_frames: int = 1):
+    """Threshold of a statistic whose H0 law is a generalised chi-square (eqs. 8, 13 with
+    coloured noise).
+
+    Under H0, ``T / sigma^2 = sum_k mu_k G_k`` with ``G_k ~ Gamma(n_frames, 1)`` independent
+    (unit exponentials for one frame) and ``mu_k`` the noise weights of a cell
+    (:class:`CellBases` ``mpf_noise`` or ``slc_noise``). The threshold solves
+    ``P(T > lambda) = P_FA``: the tail is Moschopoulos' series of gamma tails, truncated
+    where the mass left is below ``1e-6 P_FA`` and that mass counted as exceeding (so the
+    rate is at most ``P_FA (1 + 1e-6)``), solved by safeguarded Newton steps in
+    ``log lambda`` between the exact bounds ``min(mu) q`` and ``max(mu) q``,
+    ``q = gammainccinv(n_frames #mu, P_FA)``. With all weights equal to 1 (white noise) it
+    is :func:`chi2_threshold` (eqs. 8, 13).
+
+    Parameters
+    ----------
+    weights : array-like, float[..., M]
+        Noise weights per cell, 0 at padding. A cell without a positive weight gets an
+        infinite threshold (no test).
+    pfa : float
+        False-alarm probability per cell and test, in (0, 1).
+    noise_var : float, optional
+        ``sigma^2 = E|z_i|^2`` per bin (:func:`~avoid.multipath.received.estimate_noise_var`).
+    n_frames : int, optional
+        As :func:`chi2_threshold`: ``K - 1`` for the sum over the K frames of one
+        zero-Doppler block, ``noise_var`` then the variance *before* the rejection.
+
+    Returns
+    -------
+    ndarray, float[...]
+
+    Examples
+    --------
+    One Hann-windowed path: its noise weight is ``N sum w^4 / (sum w^2)^2 = 35/18``, so
+    the threshold is ``35/18`` times the white one, ``-ln(1e-3) = 6.908``:
+
+    >>> float(np.round(noise_threshold([35 / 18], 1e-3), 2))
+    13.43
+    """
+    from scipy.special import gammaincc, gammainccinv, gammaln  # NLOS only (start-up)
+
+    p = float(_check_pfa(pfa))
+    w = np.atleast_1d(np.asarray(weights, dtype=float))
+    shape_out = w.shape[:-1]
+    w = w.reshape(-1, w.shape[-1])
+    w = np.where(w > 1e-9 * np.max(w, axis=1, keepdims=True, initial=0.0), w, 0.0)
+    out = np.full(len(w), np.inf)
+    rows = np.flatnonzero((w > 0).any(axis=1))
+    if rows.size:
+        key = np.round(np.sort(w[rows], axis=1), 12)
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        b, rho, mix, rest = _gamma_mixture(uniq, int(n_frames), 1e-6 * p)
+        a = rho[:, None] + np.arange(mix.shape[1])[None, :]
+        q = gammainccinv(rho.astype(float), p)
+        lo, hi = b * q, uniq.max(axis=1) * q * (1 + 1e-9)
+        t = np.sqrt(lo * hi)
+        todo = hi > lo * (1 + 1e-9)  # equal weights: the gamma threshold itself
+        t[~todo] = b[~todo] * q[~todo]
+        for _ in range(100):
+            if not todo.any():
+                break
+            k = np.flatnonzero(todo)
+            x = t[k, None] / b[k, None]
+            sf = np.sum(mix[k] * gammaincc(a[k], x), axis=1) + rest[k]
+            log_pdf = (a[k] - 1) * np.log(x) - x - gammaln(a[k])
+            pdf = np.sum(mix[k] * np.exp(log_pdf), axis=1) / b[k]
+            g = np.log(sf) - np.log(p)
+            lo[k] = np.where(g > 0, t[k], lo[k])
+            hi[k] = np.where(g > 0, hi[k], t[k])
+            new = t[k] * np.exp(np.clip(g * sf / (t[k] * pdf), -1.0, 1.0))  # Newton, log t
+            new = np.where((new > lo[k]) & (new < hi[k]), new, np.sqrt(lo[k] * hi[k]))
+            todo[k] = np.abs(np.log(new / t[k])) > 1e-10
+            t[k] = new
+        out[rows] = t[inv.ravel()]
+    return (noise_var * out).reshape(shape_out)
+
+
+def cell_threshold(
+    bases: CellBases,
+    pfa: float,
+    method: str = "mpf",
+    noise_var: float = 1.0,
+    n_frames: int = 1,
+) -> np.ndarray:
+    """Threshold of every cell's MPF or SLC statistic that holds with the bases' window.
+
+    :func:`noise_threshold` of the cells' noise weights (``bases.mpf_noise`` or
+    ``bases.slc_noise``); equal to ``chi2_threshold(bases.n_paths, ...)`` without a window.
+    The work is per cell, not per frame: compute it once for ``noise_var = 1`` and scale by
+    each frame's :func:`~avoid.multipath.received.estimate_noise_var`.
+
+    Returns
+    -------
+    ndarray, float[C]
+        inf where the cell has no path.
+
+    Notes
+    -----
+    What this changes in the paper. Eqs. 6-8 and 12-13 assume white noise, ``E[n n^H] =
+    sigma^2 I`` (section II), so that ``T / (sigma^2 / 2) ~ chi2(2 M)``. A Hann-windowed
+    range FFT has ``E[z z^H] = sigma^2 C``, ``C`` the circulant of
+    :meth:`~avoid.multipath.received.RangeModel.noise_covariance` (lags 1, -2/3, 1/6). The
+    statistics of eqs. 6 and 12 are kept as they are (the same T-level maps, so the same
+    arg-max of eqs. 11 and 15); only the laws of eqs. 8 and 13 are replaced by the exact
+    ones, ``T / sigma^2 = sum_k mu_k E_k`` with ``mu`` the eigenvalues of ``Q^H C Q`` (MPF)
+    or ``C[Omega, Omega]`` (SLC), and the threshold by that law's quantile.
+
+    Choice: the alternative, whitening ``z`` and the columns of R(x, y) by a factor of
+    ``C`` so that eqs. 6-8 hold as written, was not taken. The periodic Hann window has
+    ``w[0] = 0``, so ``C`` is singular (rank N - 1) and its condition on the rest is
+    ``1 / sin^4(pi / N)`` (4e7 for N = 256): whitening is undoing the window, sample by
+    sample, which divides the first and last samples by ~1e-4 and so multiplies anything
+    that is not the modelled windowed white noise there (float32 rounding of the stored
+    bins, the fixed-point FFT of a real radar, leakage of a strong echo) by the same, and it
+    changes the detector (the window's sidelobe suppression is lost). The generalised
+    chi-square uses only the M x M matrices ``Q^H C Q``, which are well conditioned, and
+    costs nothing per frame. What it does not give: eqs. 9 and 14 (P_D by the Marcum Q) and
+    eq. 19 stay white-noise theory.
+    """
+    if method not in ("mpf", "slc"):
+        raise InputError(f"method must be 'mpf' or 'slc', got {method!r}")
+    weights = bases.mpf_noise if method == "mpf" else bases.slc_noise
+    return noise_threshold(weights, pfa, noise_var, n_frames)
+
+
 def marcum_q(m, a, b) -> np.ndarray:
     """Generalised Marcum Q-function ``Q_M(a, b)`` of eq. 10, as ``ncx2.sf(b^2, 2 M, a^2)``."""
     from scipy.stats import ncx2  # NLOS only: scipy.stats is ~1 s of `avoid run` start-up
@@ -390,6 +562,12 @@ class CellBases:
         ``z @ qh.reshape(N, C M)`` is ``Q^H z`` of every cell at once.
     u : ndarray, complex[C, M, M]
         The triangular factors ``U_c`` (identity at padding), for :func:`estimate_amplitudes`.
+    mpf_noise : ndarray, float64[C, M]
+        Noise weights of the MPF statistic: the eigenvalues of ``Q_c^H C Q_c`` (``C`` the
+        model's :meth:`~avoid.multipath.received.RangeModel.noise_covariance`), ascending,
+        0 at padding; all 1 without a window. See :func:`noise_threshold`.
+    slc_noise : ndarray, float64[C, M]
+        Noise weights of the SLC statistic: the eigenvalues of ``C[Omega, Omega]``.
     """
 
     model: RangeModel
@@ -401,6 +579,8 @@ class CellBases:
     slc_bins: np.ndarray
     qh: np.ndarray
     u: np.ndarray
+    mpf_noise: np.ndarray
+    slc_noise: np.ndarray
 
     @property
     def n_cells(self) -> int:
@@ -417,7 +597,17 @@ class CellBases:
         return int(
             sum(
                 getattr(self, k).nbytes
-                for k in ("cells_m", "n_paths", "bins", "gain", "slc_bins", "qh", "u")
+                for k in (
+                    "cells_m",
+                    "n_paths",
+                    "bins",
+                    "gain",
+                    "slc_bins",
+                    "qh",
+                    "u",
+                    "mpf_noise",
+                    "slc_noise",
+                )
             )
         )
 
@@ -467,7 +657,11 @@ def build_bases(
     slc = np.where(used, np.floor(np.nan_to_num(bins) + 0.5), n_bins).astype(np.int64)
     qh = np.zeros((n_bins, n_cells, width), dtype=dtype)
     u = np.zeros((n_cells, width, width), dtype=dtype)
+    mpf_noise = np.zeros((n_cells, width))
     eye = np.eye(width, dtype=bool)
+    lags = model.noise_lags()
+    white = model.window == "none"
+    spectrum = np.fft.fft(lags)  # eigenvalues of the circulant C, in the DFT basis
     for c0 in range(0, n_cells, _BUILD_BLOCK):
         sl = slice(c0, min(n_cells, c0 + _BUILD_BLOCK))
         a = model.columns(bins[sl])  # [c, M, N], zero columns at padding
@@ -478,7 +672,87 @@ def build_bases(
         r = np.where(both, r, eye[None])
         qh[:, sl, :] = np.conj(np.swapaxes(q, 0, 1))
         u[sl] = r
-    return CellBases(model, paths.cells_m, tuple(paths.shape), m_c, bins, gain, slc, qh, u)
+        if white:
+            mpf_noise[sl] = us
+        else:  # C Q by circular convolution, then the eigenvalues of Q^H C Q
+            cq = np.fft.ifft(np.fft.fft(q, axis=1) * spectrum[None, :, None], axis=1)
+            g = np.einsum("cnm,cnk->cmk", np.conj(q), cq)
+            mpf_noise[sl] = np.clip(np.linalg.eigvalsh(g), 0.0, None)
+    ext = np.append(lags, 0.0)  # padding bin N: no noise
+    idx = np.where(
+        used[:, :, None] & used[:, None, :], (slc[:, :, None] - slc[:, None, :]) % n_bins, n_bins
+    )
+    slc_noise = np.clip(np.linalg.eigvalsh(ext[idx]), 0.0, None)
+    return CellBases(
+        model,
+        paths.cells_m,
+        tuple(paths.shape),
+        m_c,
+        bins,
+        gain,
+        slc,
+        qh,
+        u,
+        mpf_noise,
+        slc_noise,
+    )
+
+
+def design_path_count(
+    paths: ResolvedPaths, pfa: float, snr_db: float = DESIGN_SNR_DB
+) -> np.ndarray:
+    """M(x, y) of every cell by the paper's model-order selection (eqs. 18-19), once per plan.
+
+    A target in cell (x, y) gives its candidate paths the amplitudes ``kappa gain_k`` of the
+    ray tracer (eq. 18 with the propagation model's losses, as the paper's Fig. 5). The
+    target's strength ``kappa`` is set per cell so that the frame SNR of eq. 21,
+    ``sum_k |kappa gain_k|^2 / sigma^2`` over the candidates, is ``snr_db``; then
+    :func:`select_path_count` keeps the M strongest candidates that maximise ``P_d^(M)``
+    (eq. 19) at ``pfa``. Equal gains give the most paths (each adds as much energy as
+    degrees of freedom); a steep fall of the gains gives fewer.
+
+    Parameters
+    ----------
+    paths : ResolvedPaths
+        Candidates, strongest first (:func:`resolve_paths`, at most ``plan.n_columns``).
+    pfa : float
+        The false-alarm rate of the detection (eq. 19's ``t_M``).
+    snr_db : float, optional
+        Assumed SNR of a target's echo (eq. 21) [dB]; default :data:`DESIGN_SNR_DB`, 15 dB,
+        the SNR of the paper's localisation study (Figs. 8-10). Per cell, so M(x, y) depends
+        on the shape of the losses, not on the range of the cell.
+
+    Returns
+    -------
+    ndarray, int32[C]
+        In ``1 .. paths.count`` (0 where a cell has no candidate).
+
+    Notes
+    -----
+    Choice: eq. 20 (the M chosen per frame from the estimated amplitudes,
+    :func:`mpf_adaptive`) is not used: it makes the false-alarm rate exceed ``pfa``. Eq. 19
+    assumes white noise and uncorrelated columns; with the Hann window the real P_D of each
+    M differs a little, the ranking of the M much less.
+    """
+    g = np.where(np.isfinite(paths.bins), np.abs(paths.gain), 0.0)
+    energy = np.sum(g**2, axis=1, keepdims=True)
+    snr = 10.0 ** (float(snr_db) / 10.0)
+    amp = g * np.sqrt(snr / np.where(energy > 0, energy, 1.0))
+    m_opt, _ = select_path_count(amp, pfa, 1.0, count=paths.count)
+    return m_opt.astype(np.int32)
+
+
+def plan_bases(plan, model: RangeModel, pfa: float, dtype=np.complex64) -> CellBases:
+    """The bases of a floor plan as the service and `avoid locate` use them.
+
+    Ray tracing (:func:`~avoid.multipath.raytrace.trace_grid`), the plan's ``n_columns``
+    strongest resolved paths per cell as candidates (:func:`resolve_paths`), M(x, y) by
+    :func:`design_path_count` at ``pfa`` and the plan's ``design_snr_db``, and
+    :func:`build_bases` within the plan's memory budget.
+    """
+    paths = resolve_paths(trace_grid(plan), model, max_columns=plan.n_columns)
+    m = design_path_count(paths, pfa, plan.design_snr_db)
+    return build_bases(paths, n_paths=m, dtype=dtype, memory_budget_mb=plan.memory_budget_mb)
 
 
 def _frames(bases: CellBases, z) -> tuple[np.ndarray, bool]:

@@ -42,7 +42,12 @@ is expected, booleans never. Sections and keys (defaults in brackets)::
     [limits]
     memory_budget_mb = 256.0            # refuse a plan whose estimated state exceeds it [256]
     n_bins = 300                        # range bins N the bases are sized for [300]
-    n_columns = 3                       # paths per cell M the bases are sized for [3]
+    n_columns = 3                       # most paths per cell M(x, y), the bases' width [3]
+
+    [detection]
+    design_snr_db = 15.0                # SNR (eq. 21) of a target for which M(x, y) is
+                                        # chosen, per cell, by eqs. 18-19 [15, the paper's
+                                        # Figs. 8-10]; see detect.design_path_count
 
     [[walls]]                           # one table per wall, any number
     start_m = [4.0, -2.0]
@@ -118,7 +123,10 @@ class Plan:
     memory_budget_mb : float
         Refuse plans whose estimated state (:func:`estimate_bytes`) exceeds this [MB = 1e6 B].
     n_bins, n_columns : int
-        Range bins N and paths per cell M the bases estimate is sized for.
+        Range bins N and the most paths per cell M(x, y) (the bases' width) the estimate is
+        sized for; each cell's M(x, y) <= n_columns is chosen by eqs. 18-19.
+    design_snr_db : float
+        SNR of a target (eq. 21) for which M(x, y) is chosen [dB].
     name : str
     """
 
@@ -135,6 +143,7 @@ class Plan:
     memory_budget_mb: float = 256.0
     n_bins: int = 300
     n_columns: int = 3
+    design_snr_db: float = 15.0
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -282,6 +291,12 @@ def _validate(plan: Plan) -> None:
         v = getattr(plan, key)
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
             raise PlanError(f"{key} must be an integer in [{lo}, {hi}], got {v!r}")
+    if isinstance(plan.design_snr_db, bool) or not (
+        isinstance(plan.design_snr_db, (int, float)) and -50.0 <= plan.design_snr_db <= 100.0
+    ):
+        raise PlanError(
+            f"detection design_snr_db must be a number in [-50, 100] dB, got {plan.design_snr_db!r}"
+        )
     if not (math.isfinite(plan.memory_budget_mb) and plan.memory_budget_mb > 0):
         raise PlanError(f"limits memory_budget_mb must be > 0, got {plan.memory_budget_mb}")
     for i, w in enumerate(plan.walls):
@@ -359,6 +374,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
     "area": {"min_m": "pair", "max_m": "pair", "step_m": "float"},
     "propagation": {"reflection_loss_db": "float", "max_bounces": "int", "max_paths": "int"},
     "limits": {"memory_budget_mb": "float", "n_bins": "int", "n_columns": "int"},
+    "detection": {"design_snr_db": "float"},
     "walls": {"start_m": "pair", "end_m": "pair", "name": "str"},
 }
 _REQUIRED = {"radar": ("position_m",), "area": ("min_m", "max_m"), "walls": ("start_m", "end_m")}
@@ -427,10 +443,10 @@ def plan_from_dict(data: dict) -> Plan:
     """
     if not isinstance(data, dict):
         raise PlanError(f"a plan must be a table, got {type(data).__name__}")
-    sections = ("radar", "area", "propagation", "limits", "walls")
+    sections = ("radar", "area", "propagation", "limits", "detection", "walls")
     top = {k: v for k, v in data.items() if k not in sections}
     top = _section(top, "", "plan")
-    for sec in ("radar", "area", "propagation", "limits"):
+    for sec in ("radar", "area", "propagation", "limits", "detection"):
         if sec in data and not isinstance(data[sec], dict):
             raise PlanError(f"[{sec}] must be a table, got {type(data[sec]).__name__}")
     radar = _section(data["radar"], "radar", "radar") if "radar" in data else None
@@ -440,6 +456,7 @@ def plan_from_dict(data: dict) -> Plan:
             raise PlanError(f"missing section [{sec}]")
     prop = _section(data.get("propagation", {}), "propagation", "propagation")
     limits = _section(data.get("limits", {}), "limits", "limits")
+    detection = _section(data.get("detection", {}), "detection", "detection")
     raw_walls = data.get("walls", [])
     if not isinstance(raw_walls, list):
         raise PlanError(
@@ -466,6 +483,7 @@ def plan_from_dict(data: dict) -> Plan:
         kwargs["fov_rad"] = math.radians(radar["fov_deg"])
     kwargs.update(prop)
     kwargs.update(limits)
+    kwargs.update(detection)
     return Plan(**kwargs)
 
 
@@ -518,6 +536,7 @@ def plan_to_dict(plan: Plan) -> dict:
             "n_bins": int(plan.n_bins),
             "n_columns": int(plan.n_columns),
         },
+        "detection": {"design_snr_db": float(plan.design_snr_db)},
         "walls": [
             {"start_m": list(w.start_m), "end_m": list(w.end_m), "name": w.name} for w in plan.walls
         ],
@@ -547,7 +566,7 @@ def plan_to_toml(plan: Plan) -> str:
     """
     d = plan_to_dict(plan)
     lines = [f"name = {_toml_value(d['name'])}", ""]
-    for sec in ("radar", "area", "propagation", "limits"):
+    for sec in ("radar", "area", "propagation", "limits", "detection"):
         lines.append(f"[{sec}]")
         lines += [f"{k} = {_toml_value(v)}" for k, v in d[sec].items()]
         lines.append("")

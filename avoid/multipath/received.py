@@ -69,8 +69,9 @@ class RangeModel:
     #: laws) or ``"hann"`` for profiles made with a periodic Hann window, as our simulator and
     #: TI's demos make them. A Hann-windowed tone is ``0.5 r_b - 0.25 r_{b-1} - 0.25 r_{b+1}``
     #: (w = 0.5 - 0.25 e^{+j theta} - 0.25 e^{-j theta}), normalised to unit norm. Its noise
-    #: is coloured (bin correlations 1, -2/3, 1/6 at lags 0, 1, 2), so thresholds from eqs. 8
-    #: and 13 are then nominal only; localisation (the arg max) is unaffected.
+    #: is coloured (bin correlations 1, -2/3, 1/6 at lags 0, 1, 2, :meth:`noise_lags`); the
+    #: thresholds of :func:`avoid.multipath.detect.cell_threshold` take that into account
+    #: (a generalised chi-square per cell), those of eqs. 8 and 13 alone would not.
     window: str = "none"
 
     def __post_init__(self) -> None:
@@ -139,6 +140,38 @@ class RangeModel:
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = np.sin(np.pi * d) / (n * np.sin(np.pi * d / n))
         return np.where(small, 1.0, ratio) * np.exp(1j * np.pi * d * (n - 1) / n)
+
+    def window_taps(self) -> np.ndarray:
+        """The fast-time window ``w[n]``, float64[N]: ones, or the periodic Hann window
+        ``0.5 - 0.5 cos(2 pi n / N)`` (the simulator's ``radar_driver.sim.signal.hann``)."""
+        n = np.arange(self.n_bins)
+        if self.window == "hann":
+            return 0.5 - 0.5 * np.cos(2.0 * np.pi * n / self.n_bins)
+        return np.ones(self.n_bins)
+
+    def noise_lags(self) -> np.ndarray:
+        """Correlation of the profile noise between bins ``d`` apart, complex128[N].
+
+        Complex white noise ``n`` in fast time becomes ``z = DFT(w n)`` in range; every
+        bin has the same variance ``sigma^2 = E|z_i|^2`` and ``E[z_i conj(z_j)] = sigma^2
+        c[(i - j) mod N]`` with ``c[d] = sum_n w[n]^2 exp(-2j pi d n / N) / sum_n w[n]^2``:
+        the covariance is the Hermitian circulant (so Toeplitz) matrix :meth:`noise_covariance`,
+        normalised to a unit diagonal. The conjugation of ``z = conj(bins)`` and the sign of
+        the DFT kernel do not change it (``w`` is real and even).
+
+        Examples
+        --------
+        >>> np.round(RangeModel(16, 1.0, window="hann").noise_lags()[:4].real, 4).tolist()
+        [1.0, -0.6667, 0.1667, 0.0]
+        """
+        w2 = self.window_taps() ** 2
+        return np.fft.fft(w2) / w2.sum()
+
+    def noise_covariance(self) -> np.ndarray:
+        """The noise covariance of a profile over ``sigma^2``, complex128[N, N]:
+        ``C[i, j] = noise_lags()[(i - j) mod N]`` (identity without a window)."""
+        n = np.arange(self.n_bins)
+        return self.noise_lags()[(n[:, None] - n[None, :]) % self.n_bins]
 
     def fast_time(self, bins, dtype=np.complex128) -> np.ndarray:
         """The unit-norm beat tones ``exp(j 2 pi b n / N) / sqrt(N)``, complex[..., N];
@@ -234,6 +267,15 @@ def estimate_noise_var(z) -> float:
 
     ``|n|^2`` is exponential with mean ``sigma^2`` for circular complex Gaussian noise, so
     its median is ``sigma^2 ln 2``; a few target bins barely move the median.
+
+    With a window the bins are correlated but each one is still circular Gaussian with the
+    same variance, so this is the per-bin variance ``sigma^2 = E|z_i|^2``: exactly the
+    ``noise_var`` that :func:`avoid.multipath.detect.cell_threshold` expects, whose noise
+    weights are those of the covariance normalised to a unit diagonal
+    (:meth:`RangeModel.noise_covariance`). Applied to a frame after a block mean was removed
+    (:func:`zero_doppler_reject`, or the sliding mean of the service's NLOS node), it measures
+    the variance after the rejection, ``(1 - 1/K)`` times the one before
+    (:func:`zero_doppler_noise_factor`): the right ``noise_var`` for that frame's statistic.
     """
     a = np.abs(np.asarray(z)) ** 2
     if a.size == 0:

@@ -50,4 +50,4 @@ def bases_nbytes(n_cells: int, n_bins: int, m: int, dtype=np.complex64) -> int:
     """Bytes of the :class:`~avoid.multipath.detect.CellBases` of ``n_cells`` cells, N = ``n_bins``, M = ``m``."""
     isz = np.dtype(dtype).itemsize
     c, n, m = int(n_cells), int(n_bins), max(int(m), 1)
-    return c * (n * m * isz + m * m * isz + m * (8 + 8 + 8) + 4 + 16)
+    return c * (n * m * isz + m * m * isz + m * (8 + 8 + 8 + 8 + 8) + 4 + 16)
