@@ -1,10 +1,13 @@
 """Benchmark of the around-the-corner detectors on the paper's Table I problem.
 
 Thai et al. 2019, Table I: N = 300 range samples, M(x, y) = 3 paths, a 40 x 40-cell area
-(here the right arm of ``t_junction_plan()``, 0.25 m cells, two bounces per leg). Timed in the
-same process, one BLAS thread, best of several repeats:
+(here the right arm of ``t_junction_plan()``, 0.25 m cells, two bounces per leg). Each cell
+uses the M(x, y) <= 3 that eqs. 18-19 choose for it (``plan_bases``, the plan's
+``design_snr_db``, P_FA 1e-3), as `avoid locate` and the service do. Timed in the same
+process, one BLAS thread, best of several repeats:
 
-- precomputation: ray tracing of the 1600 cells + QR bases (target <= 5 s);
+- precomputation: ray tracing of the 1600 cells + QR bases + the per-cell thresholds
+  (``cell_threshold``, MPF and SLC) (target <= 5 s);
 - MPF per frame with the precomputed bases, one matrix product (target <= 10 ms, state
   <= 30 MB), against the naive MPF (the baseline): an explicit N x N projection matrix per cell
   (eq. 7), applied cell by cell in a Python loop (the paper's "stacking P");
@@ -15,6 +18,10 @@ of the cells are built and timed, and the time is scaled to the whole grid (pass
 ``--naive-cells 1600`` to run all of it).
 
     python bench/bench_multipath.py [--repeats 5] [--frames 20] [--naive-cells 400]
+                                    [--window none|hann]
+
+``--window hann`` (the simulator's and the service's profiles) adds the noise weights of the
+coloured noise to the bases; ``none`` (default) is the paper's white-noise model.
 """
 
 import _common  # noqa: E402  (before numpy: one BLAS thread, the repo on sys.path)
@@ -28,10 +35,10 @@ import numpy as np  # noqa: E402
 
 from avoid.multipath import (  # noqa: E402
     RangeModel,
-    build_bases,
+    cell_threshold,
     complex_noise,
     mpf_statistic,
-    resolve_paths,
+    plan_bases,
     slc_statistic,
     t_junction_plan,
     trace_grid,
@@ -43,9 +50,12 @@ TARGET_SLC_MS = 2.0
 TARGET_PRECOMPUTE_S = 5.0
 
 
+PFA = 1e-3
+
+
 def _precompute(plan, model):
-    table = trace_grid(plan)
-    return table, build_bases(resolve_paths(table, model, max_columns=3))
+    bases = plan_bases(plan, model, PFA)  # ray tracing, paths, M(x, y), bases
+    return bases, cell_threshold(bases, PFA, "mpf"), cell_threshold(bases, PFA, "slc")
 
 
 def main() -> int:
@@ -53,17 +63,18 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--frames", type=int, default=20, help="frames per timed call")
     ap.add_argument("--naive-cells", type=int, default=400)
+    ap.add_argument("--window", choices=("none", "hann"), default="none")
     args = ap.parse_args()
     plan = t_junction_plan()
-    model = RangeModel(300, 0.1875)
+    model = RangeModel(300, 0.1875, window=args.window)
     rng = np.random.default_rng(0)
 
     t0 = time.perf_counter()
     table = trace_grid(plan)
     t_trace = time.perf_counter() - t0
     t0 = time.perf_counter()
-    bases = build_bases(resolve_paths(table, model, max_columns=3))
-    t_bases = time.perf_counter() - t0
+    bases, _, _ = _precompute(plan, model)
+    t_bases = time.perf_counter() - t0 - t_trace
     t_pre = best_time(lambda: _precompute(plan, model), max(1, args.repeats // 2))
     n_cells = bases.n_cells
     m_hist = np.bincount(bases.n_paths, minlength=4)
@@ -110,12 +121,13 @@ def main() -> int:
     state_mb = bases.nbytes / 1e6
     print(
         f"Table I problem: N = {model.n_bins}, {plan.shape[1]} x {plan.shape[0]} = {n_cells} "
-        f"cells, M(x, y) <= 3 (cells with M = 1, 2, 3: {m_hist[1]}, {m_hist[2]}, "
-        f"{m_hist[3]}), {len(plan.walls)} walls, {plan.max_bounces} bounces per leg; "
+        f"cells, M(x, y) <= 3 by eqs. 18-19 at {plan.design_snr_db:g} dB (cells with "
+        f"M = 1, 2, 3: {m_hist[1]}, {m_hist[2]}, {m_hist[3]}), window {args.window}, "
+        f"{len(plan.walls)} walls, {plan.max_bounces} bounces per leg; "
         f"one thread, best of {args.repeats}"
     )
     print(
-        f"precompute: ray tracing {t_trace:.3f} s + bases {t_bases:.3f} s; best "
+        f"precompute: ray tracing {t_trace:.3f} s + bases and thresholds {t_bases:.3f} s; best "
         f"{t_pre:.3f} s (target <= {TARGET_PRECOMPUTE_S:g} s)"
     )
     print(

@@ -7,8 +7,9 @@ the conjugate of the model's windowed columns times a path amplitude: ``z = conj
 goes through `avoid.multipath` with ``RangeModel(window="hann")``. Fixed echoes are removed
 by `zero_doppler_reject` over blocks of ``--block`` frames; the noise variance of each frame
 is estimated from its bins (`estimate_noise_var`); each frame's T-level map (MPF or SLC) is
-compared with the chi-square threshold of its cell (nominal with a windowed source, see
-`RangeModel.window`), and its local maxima are reported, strongest first.
+compared with its cell's threshold (`cell_threshold`: a generalised chi-square that holds with
+the window), and its local maxima are reported, strongest first. Each cell uses the M(x, y)
+paths that eqs. 18-19 choose for it (`plan_bases`).
 """
 
 from __future__ import annotations
@@ -21,16 +22,10 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.frames import RadarConfig
-from avoid.multipath.detect import (
-    build_bases,
-    chi2_threshold,
-    mpf_statistic,
-    resolve_paths,
-    slc_statistic,
-)
+from avoid.multipath.detect import cell_threshold, mpf_statistic, plan_bases, slc_statistic
 from avoid.multipath.localize import localize
 from avoid.multipath.plan import load_plan
-from avoid.multipath.raytrace import trace_grid, trace_points
+from avoid.multipath.raytrace import trace_points
 from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 from radar_driver.sim.dataset import config_from_dict, load_dataset
 from replay.plotting import legend_below, pyplot
@@ -89,11 +84,8 @@ def locate(
     if z.ndim != 2 or z.shape[0] < 1:
         raise InputError(f"bins must be [frames, range bins], got shape {z.shape}")
     model = RangeModel(z.shape[1], float(config.range_resolution_m), window="hann")
-    table = trace_grid(plan)
-    bases = build_bases(
-        resolve_paths(table, model, max_columns=plan.n_columns),
-        memory_budget_mb=plan.memory_budget_mb,
-    )
+    bases = plan_bases(plan, model, pfa)
+    unit = cell_threshold(bases, pfa, method)
     if block > 1:
         z = zero_doppler_reject(z, block=block)
     statistic = mpf_statistic if method == "mpf" else slc_statistic
@@ -101,7 +93,7 @@ def locate(
     out = []
     for i in range(z.shape[0]):
         noise_var = estimate_noise_var(z[i])
-        lam = chi2_threshold(bases.n_paths, pfa, noise_var=noise_var)
+        lam = unit * noise_var
         out.append(localize(t[i], lam, bases, n_peaks=n_peaks))
         if progress is not None:
             progress(i + 1, z.shape[0])

@@ -14,7 +14,13 @@ plan) becomes an obstacle at the opening's bearing and range from the radar, as 
 the radar's own frame, so the sector map treats it as any other (mount, persistence, hold).
 
 The plan's frame is the radar's world: a static or hovering radar at the plan's pose. Frames
-follow the convention of `replay.locate` (``z = conj(bins[0])``, Hann-windowed range FFT).
+follow the convention of `replay.locate` (``z = conj(bins[0])``, Hann-windowed range FFT). The
+bases use each cell's M(x, y) of eqs. 18-19 (`plan_bases`); the threshold of a cell is the
+generalised chi-square of the window's coloured noise (`cell_threshold`), computed once per
+radar config for unit noise and scaled by each frame's `estimate_noise_var`. That estimate is
+taken on the frame after the mean is removed, so it already includes the ``1 - 1/block``
+factor of the rejection; consecutive frames share their mean, so their statistics are
+correlated, which does not change the rate per frame.
 """
 
 from __future__ import annotations
@@ -26,15 +32,8 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.frames import Detection, NlosTarget, NlosTargets, RadarConfig, RadarFrame
-from avoid.multipath.detect import (
-    build_bases,
-    chi2_threshold,
-    mpf_statistic,
-    resolve_paths,
-    slc_statistic,
-)
+from avoid.multipath.detect import cell_threshold, mpf_statistic, plan_bases, slc_statistic
 from avoid.multipath.localize import localize
-from avoid.multipath.raytrace import trace_grid
 from avoid.multipath.received import RangeModel, estimate_noise_var
 from avoid.nodes import Node
 
@@ -80,6 +79,7 @@ class NlosNode(Node):
         self.confirm_m, self.confirm_n, self.gate_m = int(confirm_m), int(confirm_n), gate_m
         self.n_peaks = int(n_peaks)
         self._bases = None
+        self._unit_threshold: np.ndarray | None = None
         self._config: RadarConfig | None = None
         self._history: deque[np.ndarray] = deque(maxlen=self.block)
         self._candidates: deque[list[tuple[float, float]]] = deque(maxlen=self.confirm_n)
@@ -87,10 +87,8 @@ class NlosNode(Node):
     def _prepare(self, config: RadarConfig) -> None:
 
         model = RangeModel.from_radar_config(config, window="hann")
-        self._bases = build_bases(
-            resolve_paths(trace_grid(self.plan), model, max_columns=self.plan.n_columns),
-            memory_budget_mb=self.plan.memory_budget_mb,
-        )
+        self._bases = plan_bases(self.plan, model, self.pfa)
+        self._unit_threshold = cell_threshold(self._bases, self.pfa, self.method)
         self._config = config
         self._history.clear()
         self._candidates.clear()
@@ -115,7 +113,7 @@ class NlosNode(Node):
         noise_var = estimate_noise_var(z)
         loc = localize(
             statistic(self._bases, z),
-            chi2_threshold(self._bases.n_paths, self.pfa, noise_var=noise_var),
+            self._unit_threshold * noise_var,
             self._bases,
             n_peaks=self.n_peaks,
         )
