@@ -6,7 +6,7 @@ window and the kernel ``exp(+2j pi k n / L)`` of a negative beat tone, so a fram
 the conjugate of the model's windowed columns times a path amplitude: ``z = conj(bins[0])``
 goes through `avoid.multipath` with ``RangeModel(window="hann")``. Fixed echoes are removed
 by `zero_doppler_reject` over blocks of ``--block`` frames; the noise variance of each frame
-is estimated from its bins (`estimate_noise_var`); each frame's T-level map (MPF or SLC) is
+is estimated from the bins of its block (`estimate_noise_var`); each frame's T-level map (MPF or SLC) is
 compared with its cell's threshold (`cell_threshold`: a generalised chi-square that holds with
 the window), and its local maxima are reported, strongest first. Each cell uses the M(x, y)
 paths that eqs. 18-19 choose for it (`plan_bases`).
@@ -92,7 +92,8 @@ def locate(
     t = statistic(bases, z)  # [F, C]
     out = []
     for i in range(z.shape[0]):
-        noise_var = estimate_noise_var(z[i])
+        b0 = i - i % block if block > 1 else i  # the frame's block of the rejection
+        noise_var = estimate_noise_var(z[b0 : b0 + max(block, 1)])
         lam = unit * noise_var
         out.append(localize(t[i], lam, bases, n_peaks=n_peaks))
         if progress is not None:

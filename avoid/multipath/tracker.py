@@ -17,10 +17,12 @@ The plan's frame is the radar's world: a static or hovering radar at the plan's 
 follow the convention of `replay.locate` (``z = conj(bins[0])``, Hann-windowed range FFT). The
 bases use each cell's M(x, y) of eqs. 18-19 (`plan_bases`); the threshold of a cell is the
 generalised chi-square of the window's coloured noise (`cell_threshold`), computed once per
-radar config for unit noise and scaled by each frame's `estimate_noise_var`. That estimate is
-taken on the frame after the mean is removed, so it already includes the ``1 - 1/block``
-factor of the rejection; consecutive frames share their mean, so their statistics are
-correlated, which does not change the rate per frame.
+radar config for unit noise and scaled by `estimate_noise_var` of the block's residuals (every
+frame of the block minus the block mean: each has the variance of the newest, ``1 - 1/block``
+times that before the rejection). Pooling the block matters: one frame's estimate spreads by
+about 10 %, which raises the false-alarm rate by about 20 % at 1e-3; the block's, by 3 to 4 %
+(the Monte Carlo of ``tests/unit/test_multipath_noise.py``). Consecutive frames share their mean, so their statistics are correlated, which does not
+change the rate per frame.
 """
 
 from __future__ import annotations
@@ -108,9 +110,10 @@ class NlosNode(Node):
         if len(self._history) < self.block:
             return None
         stack = np.stack(self._history)
-        z = stack[-1] - stack.mean(axis=0)
+        residuals = stack - stack.mean(axis=0)
+        z = residuals[-1]
         statistic = mpf_statistic if self.method == "mpf" else slc_statistic
-        noise_var = estimate_noise_var(z)
+        noise_var = estimate_noise_var(residuals)  # the block's: 8x the samples of z's
         loc = localize(
             statistic(self._bases, z),
             self._unit_threshold * noise_var,

@@ -11,9 +11,10 @@ thresholds of eqs. 8 and 13 (``chi2_threshold(M, pfa, sigma^2)``, what `avoid lo
 NLOS node used before) gave 0.145 and 0.052 for the MPF, 14.5 and 52 times the asked rate (a
 Hann-windowed column collects ``35/18 = 1.94`` times the noise of a white one), and 1.60e-2 and
 2.73e-3 for the SLC (the cells with adjacent bins). With each frame's own
-``estimate_noise_var`` instead of the true variance, the new thresholds gave 1.03e-2 / 1.22e-3
-(MPF) and 1.04e-2 / 1.36e-3 (SLC): the estimate's 10 % spread, not the law, adds 20 to 40 % at
-1e-3.
+``estimate_noise_var`` instead of the true variance, the new thresholds gave 1.05e-2 / 1.18e-3
+(MPF) and 1.06e-2 / 1.22e-3 (SLC): the estimate's 10 % spread, not the law, adds about 20 % at
+1e-3. With the estimate of the block's 8 residual frames (what the node and `avoid locate` now
+use): 1.02e-2 / 1.03e-3 (MPF) and 1.02e-2 / 1.04e-3 (SLC).
 """
 
 import json
@@ -86,8 +87,11 @@ def monte_carlo():
     estimated = []
     for bases in groups:
         x = source_frames(rng, (1500, BLOCK))
-        z = x[:, -1] - x.mean(axis=1)  # the NLOS node's sliding fixed-echo rejection
-        estimated.append(np.array([estimate_noise_var(f) for f in z[:300]]))
+        residuals = x - x.mean(axis=1, keepdims=True)  # the NLOS node's fixed-echo rejection
+        z = residuals[:, -1]
+        estimated.append(
+            np.array([[estimate_noise_var(f), estimate_noise_var(r)] for f, r in zip(z, residuals)])
+        )
         for name, fn in (("mpf", mpf_statistic), ("slc", slc_statistic)):
             stats[name].append((bases, fn(bases, z)))
     return groups, var, stats, np.concatenate(estimated)
@@ -126,10 +130,27 @@ def test_white_thresholds_were_far_off_for_the_mpf(monte_carlo):
 @pytest.mark.slow
 def test_estimated_noise_variance_is_the_per_bin_variance(monte_carlo):
     # estimate_noise_var of a windowed, block-rejected frame is sigma^2 = E|z_i|^2, the
-    # noise_var of cell_threshold: unbiased within 1 % over 3600 frames, 10 % spread
+    # noise_var of cell_threshold: unbiased within 1 %, with a 10 % spread for one frame and
+    # a third of that for the block's 8 residual frames (what the node and avoid locate use)
     _, var, _, est = monte_carlo
-    assert abs(est.mean() / var - 1) < 0.01
-    assert 0.05 < est.std() / var < 0.15
+    frame, block = est[:, 0] / var, est[:, 1] / var
+    assert abs(frame.mean() - 1) < 0.01 and abs(block.mean() - 1) < 0.01
+    assert 0.07 < frame.std() < 0.13 and block.std() < 0.5 * frame.std()
+
+
+@pytest.mark.slow
+def test_rate_with_the_estimated_noise_variance(monte_carlo):
+    # thresholds scaled by the block's estimate instead of the true variance: the estimate's
+    # spread raises the rate a little (3 % MPF, 4 % SLC at 1e-3; 18 and 22 % with one frame's)
+    _, _, stats, est = monte_carlo
+    for method in ("mpf", "slc"):
+        for pfa in (1e-2, 1e-3):
+            hits = n = 0
+            for g, (bases, t) in enumerate(stats[method]):
+                noise = est[g * len(t) : (g + 1) * len(t), 1]
+                hits += int(np.sum(t > cell_threshold(bases, pfa, method) * noise[:, None]))
+                n += t.size
+            assert 0.9 < hits / n / pfa < 1.2, (method, pfa, hits / n)
 
 
 @pytest.mark.slow
@@ -244,6 +265,7 @@ def test_avoid_locate_runs_with_the_per_cell_path_count(tmp_path, capsys):
     unit = cell_threshold(bases, 1e-3, "mpf")
     z = zero_doppler_reject(np.conj(ds.bins[:, 0, :].astype(np.complex128)), block=8)
     for i, frame in enumerate(doc["frames"]):
+        noise_var = estimate_noise_var(z[i - i % 8 : i - i % 8 + 8])  # its block's bins
         for det in frame["detections"]:
             cell = plan.cell_of((det["x_m"], det["y_m"]))
-            assert det["threshold"] == pytest.approx(unit[cell] * estimate_noise_var(z[i]))
+            assert det["threshold"] == pytest.approx(unit[cell] * noise_var)
