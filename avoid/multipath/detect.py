@@ -68,6 +68,7 @@ __all__ = [
 ]
 
 _BUILD_BLOCK = 1024  # cells per QR batch while building the bases
+_QUANTILE_BLOCK = 256  # distinct weight rows per series while solving the thresholds
 DESIGN_SNR_DB = 15.0  # SNR (eq. 21) assumed when the plan chooses M(x, y); see design_path_count
 
 
@@ -268,10 +269,16 @@ def chi2_threshold(m, pfa: float, noise_var: float = 1.0, n_frames: int = 1) -> 
 def _gamma_mixture(weights, shape: int, tol: float):
     """Moschopoulos' series of ``Y = sum_k w_k G_k``, ``G_k ~ Gamma(shape, 1)`` independent:
     ``Y / b ~ sum_j p_j Gamma(rho + j, 1)`` with ``b = min w``, ``rho = shape * #(w > 0)``
-    and mixture weights ``p_j >= 0`` summing to 1 (Moschopoulos 1985, Ann. Inst. Statist.
-    Math. 37). Rows are cells, each with a weight > 0. Returns (b, rho, p[C, J], rest[C]):
-    the terms until the mass left, ``rest = 1 - sum_j p_j``, is below ``tol`` (or 20000
-    terms)."""
+    and mixture weights ``p_j = c delta_j >= 0`` summing to 1 (Moschopoulos 1985, Ann.
+    Inst. Statist. Math. 37), ``c = prod (b / w_k)^shape``. Rows are cells, each with a
+    weight > 0. Returns (b, rho, p[C, J], rest[C]): the terms until the mass left,
+    ``rest = 1 - sum_j p_j``, is below ``tol`` (or 20000 terms).
+
+    ``delta_j`` are the coefficients of ``prod_k (1 - r_k x)^-shape``, ``r_k = 1 - b / w_k``;
+    instead of Moschopoulos' O(J^2) recursion they follow from ``D P' = -shape D' P`` with
+    ``D = prod_k (1 - r_k x) = sum_m d_m x^m``: ``(j + 1) delta_{j+1} = -sum_m d_{m+1}
+    delta_{j-m} (shape (m + 1) + j - m)``, O(J M), stable (the wanted solution dominates).
+    """
     w = np.asarray(weights, dtype=float)
     pos = w > 0
     wp = np.where(pos, w, 1.0)
@@ -279,22 +286,58 @@ def _gamma_mixture(weights, shape: int, tol: float):
     ratio = np.where(pos, 1.0 - b[:, None] / wp, 0.0)  # in [0, 1)
     c = np.exp(shape * np.sum(np.where(pos, np.log(b[:, None] / wp), 0.0), axis=1))
     rho = shape * pos.sum(axis=1)
+    n_rows, m = ratio.shape
+    d = np.zeros((n_rows, m + 1))
+    d[:, 0] = 1.0
+    for k in range(m):  # D <- D (1 - r_k x)
+        d[:, 1:] = d[:, 1:] - ratio[:, k : k + 1] * d[:, :-1]
+    mm = np.arange(m)
     cap = 20000
-    gam = np.zeros((len(w), cap + 1))  # gamma_k at k, k >= 1
-    delta = np.zeros((len(w), cap + 1))
+    delta = np.zeros((n_rows, 64))  # grown by doubling
     delta[:, 0] = 1.0
-    power = np.ones_like(ratio)
-    total = np.ones(len(w))  # sum of delta so far
-    k = 0
-    while k < cap and np.any(1.0 - c * total > tol):
-        k += 1
-        power = power * ratio
-        gam[:, k] = shape * power.sum(axis=1) / k
-        i = np.arange(1, k + 1)
-        delta[:, k] = np.sum(i * gam[:, 1 : k + 1] * delta[:, k - 1 :: -1][:, :k], axis=1) / k
-        total += delta[:, k]
-    mix = c[:, None] * delta[:, : k + 1]
+    total = np.ones(n_rows)  # sum of delta so far
+    j = 0
+    while j < cap and np.any(1.0 - c * total > tol):
+        if j + 1 == delta.shape[1]:
+            delta = np.concatenate([delta, np.zeros_like(delta)], axis=1)
+        ok = j - mm >= 0
+        prev = delta[:, np.where(ok, j - mm, 0)] * ok  # delta_{j-m}, m = 0..M-1
+        coef = shape * (mm + 1) + j - mm
+        delta[:, j + 1] = -np.sum(d[:, 1:] * prev * coef, axis=1) / (j + 1)
+        total += delta[:, j + 1]
+        j += 1
+    mix = c[:, None] * delta[:, : j + 1]
     return b, rho, mix, np.clip(1.0 - mix.sum(axis=1), 0.0, 1.0)
+
+
+def _mixture_quantile(uniq: np.ndarray, shape: int, p: float) -> np.ndarray:
+    """``lambda`` with ``P(sum_k w_k G_k > lambda) = p`` for each row of weights (each with a
+    weight > 0): :func:`_gamma_mixture`, then safeguarded Newton steps in ``log lambda``."""
+    from scipy.special import gammaincc, gammainccinv, gammaln  # NLOS only (start-up)
+
+    b, rho, mix, rest = _gamma_mixture(uniq, shape, 1e-4 * p)
+    a = rho[:, None] + np.arange(mix.shape[1])[None, :]
+    q = gammainccinv(rho.astype(float), p)
+    lo, hi = b * q, uniq.max(axis=1) * q * (1 + 1e-9)
+    t = np.sqrt(lo * hi)
+    todo = hi > lo * (1 + 1e-9)  # equal weights: the gamma threshold itself
+    t[~todo] = b[~todo] * q[~todo]
+    for _ in range(100):
+        if not todo.any():
+            break
+        k = np.flatnonzero(todo)
+        x = t[k, None] / b[k, None]
+        sf = np.sum(mix[k] * gammaincc(a[k], x), axis=1) + rest[k]
+        log_pdf = (a[k] - 1) * np.log(x) - x - gammaln(a[k])
+        pdf = np.sum(mix[k] * np.exp(log_pdf), axis=1) / b[k]
+        g = np.log(sf) - np.log(p)
+        lo[k] = np.where(g > 0, t[k], lo[k])
+        hi[k] = np.where(g > 0, hi[k], t[k])
+        new = t[k] * np.exp(np.clip(g * sf / (t[k] * pdf), -1.0, 1.0))  # Newton, log t
+        new = np.where((new > lo[k]) & (new < hi[k]), new, np.sqrt(lo[k] * hi[k]))
+        todo[k] = np.abs(np.log(new / t[k])) > 1e-10
+        t[k] = new
+    return t
 
 
 def noise_threshold(weights, pfa: float, noise_var: float = 1.0, n_frames: int = 1):
@@ -305,11 +348,14 @@ def noise_threshold(weights, pfa: float, noise_var: float = 1.0, n_frames: int =
     (unit exponentials for one frame) and ``mu_k`` the noise weights of a cell
     (:class:`CellBases` ``mpf_noise`` or ``slc_noise``). The threshold solves
     ``P(T > lambda) = P_FA``: the tail is Moschopoulos' series of gamma tails, truncated
-    where the mass left is below ``1e-6 P_FA`` and that mass counted as exceeding (so the
-    rate is at most ``P_FA (1 + 1e-6)``), solved by safeguarded Newton steps in
+    where the mass left is below ``1e-4 P_FA`` and that mass counted as exceeding (so the
+    rate lies in ``[P_FA (1 - 1e-4), P_FA]``), solved by safeguarded Newton steps in
     ``log lambda`` between the exact bounds ``min(mu) q`` and ``max(mu) q``,
     ``q = gammainccinv(n_frames #mu, P_FA)``. With all weights equal to 1 (white noise) it
-    is :func:`chi2_threshold` (eqs. 8, 13).
+    is :func:`chi2_threshold` (eqs. 8, 13). The work is per distinct row of weights and
+    grows with their spread, as ``max(mu) / min(mu)`` terms: 0.05 s for the 1600 cells of
+    the Table I problem with the Hann window (spread at most 3.3), 0.6 s for a thousand rows
+    spread up to 25-fold, 6.5 s up to 250-fold.
 
     Parameters
     ----------
@@ -336,8 +382,6 @@ def noise_threshold(weights, pfa: float, noise_var: float = 1.0, n_frames: int =
     >>> float(np.round(noise_threshold([35 / 18], 1e-3), 2))
     13.43
     """
-    from scipy.special import gammaincc, gammainccinv, gammaln  # NLOS only (start-up)
-
     p = float(_check_pfa(pfa))
     w = np.atleast_1d(np.asarray(weights, dtype=float))
     shape_out = w.shape[:-1]
@@ -348,28 +392,12 @@ def noise_threshold(weights, pfa: float, noise_var: float = 1.0, n_frames: int =
     if rows.size:
         key = np.round(np.sort(w[rows], axis=1), 12)
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
-        b, rho, mix, rest = _gamma_mixture(uniq, int(n_frames), 1e-6 * p)
-        a = rho[:, None] + np.arange(mix.shape[1])[None, :]
-        q = gammainccinv(rho.astype(float), p)
-        lo, hi = b * q, uniq.max(axis=1) * q * (1 + 1e-9)
-        t = np.sqrt(lo * hi)
-        todo = hi > lo * (1 + 1e-9)  # equal weights: the gamma threshold itself
-        t[~todo] = b[~todo] * q[~todo]
-        for _ in range(100):
-            if not todo.any():
-                break
-            k = np.flatnonzero(todo)
-            x = t[k, None] / b[k, None]
-            sf = np.sum(mix[k] * gammaincc(a[k], x), axis=1) + rest[k]
-            log_pdf = (a[k] - 1) * np.log(x) - x - gammaln(a[k])
-            pdf = np.sum(mix[k] * np.exp(log_pdf), axis=1) / b[k]
-            g = np.log(sf) - np.log(p)
-            lo[k] = np.where(g > 0, t[k], lo[k])
-            hi[k] = np.where(g > 0, hi[k], t[k])
-            new = t[k] * np.exp(np.clip(g * sf / (t[k] * pdf), -1.0, 1.0))  # Newton, log t
-            new = np.where((new > lo[k]) & (new < hi[k]), new, np.sqrt(lo[k] * hi[k]))
-            todo[k] = np.abs(np.log(new / t[k])) > 1e-10
-            t[k] = new
+        t = np.concatenate(
+            [
+                _mixture_quantile(uniq[c0 : c0 + _QUANTILE_BLOCK], int(n_frames), p)
+                for c0 in range(0, len(uniq), _QUANTILE_BLOCK)
+            ]
+        )
         out[rows] = t[inv.ravel()]
     return (noise_var * out).reshape(shape_out)
 

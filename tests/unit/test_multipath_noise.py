@@ -203,7 +203,7 @@ class TestNoiseThreshold:
         a, b = 5 / 3, 1 / 3
         t = float(noise_threshold([a, b], 1e-3))
         tail = (a * np.exp(-t / a) - b * np.exp(-t / b)) / (a - b)
-        assert tail == pytest.approx(1e-3, rel=1e-8)
+        assert 1e-3 * (1 - 2e-4) < tail <= 1e-3 * (1 + 1e-9)  # truncation: at most 1e-4
 
     def test_between_the_bounds_and_vectorised(self):
         w = np.array([[0.7, 1.4, 2.3], [1.0, 2.0, 0.0], [0.0, 0.0, 0.0]])
