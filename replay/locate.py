@@ -6,8 +6,8 @@ window and the kernel ``exp(+2j pi k n / L)`` of a negative beat tone, so a fram
 the conjugate of the model's windowed columns times a path amplitude: ``z = conj(bins[0])``
 goes through `avoid.multipath` with ``RangeModel(window="hann")``. Fixed echoes are removed
 by `zero_doppler_reject` over blocks of ``--block`` frames; the noise variance of each frame
-is estimated from the bins of its block (`estimate_noise_var`); each frame's T-level map (MPF or SLC) is
-compared with its cell's threshold (`cell_threshold`: a generalised chi-square that holds with
+is estimated from the bins of its block (`estimate_noise_var`); each frame's T-level map (MPF
+or SLC) is compared with its cell's threshold (`cell_threshold`: a generalised chi-square that holds with
 the window), and its local maxima are reported, strongest first. Each cell uses the M(x, y)
 paths that eqs. 18-19 choose for it (`plan_bases`).
 """
