@@ -14,7 +14,15 @@ plan) becomes an obstacle at the opening's bearing and range from the radar, as 
 the radar's own frame, so the sector map treats it as any other (mount, persistence, hold).
 
 The plan's frame is the radar's world: a static or hovering radar at the plan's pose. Frames
-follow the convention of `replay.locate` (``z = conj(bins[0])``, Hann-windowed range FFT).
+follow the convention of `replay.locate` (``z = conj(bins[0])``, Hann-windowed range FFT). The
+bases use each cell's M(x, y) of eqs. 18-19 (`plan_bases`); the threshold of a cell is the
+generalised chi-square of the window's coloured noise (`cell_threshold`), computed once per
+radar config for unit noise and scaled by `estimate_noise_var` of the block's residuals (every
+frame of the block minus the block mean: each has the variance of the newest, ``1 - 1/block``
+times that before the rejection). Pooling the block matters: one frame's estimate spreads by
+about 10 %, which raises the false-alarm rate by about 20 % at 1e-3; the block's, by 3 to 4 %
+(the Monte Carlo of ``tests/unit/test_multipath_noise.py``). Consecutive frames share their mean, so their statistics are correlated, which does not
+change the rate per frame.
 """
 
 from __future__ import annotations
@@ -26,15 +34,8 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.frames import Detection, NlosTarget, NlosTargets, RadarConfig, RadarFrame
-from avoid.multipath.detect import (
-    build_bases,
-    chi2_threshold,
-    mpf_statistic,
-    resolve_paths,
-    slc_statistic,
-)
+from avoid.multipath.detect import cell_threshold, mpf_statistic, plan_bases, slc_statistic
 from avoid.multipath.localize import localize
-from avoid.multipath.raytrace import trace_grid
 from avoid.multipath.received import RangeModel, estimate_noise_var
 from avoid.nodes import Node
 
@@ -80,6 +81,7 @@ class NlosNode(Node):
         self.confirm_m, self.confirm_n, self.gate_m = int(confirm_m), int(confirm_n), gate_m
         self.n_peaks = int(n_peaks)
         self._bases = None
+        self._unit_threshold: np.ndarray | None = None
         self._config: RadarConfig | None = None
         self._history: deque[np.ndarray] = deque(maxlen=self.block)
         self._candidates: deque[list[tuple[float, float]]] = deque(maxlen=self.confirm_n)
@@ -87,10 +89,8 @@ class NlosNode(Node):
     def _prepare(self, config: RadarConfig) -> None:
 
         model = RangeModel.from_radar_config(config, window="hann")
-        self._bases = build_bases(
-            resolve_paths(trace_grid(self.plan), model, max_columns=self.plan.n_columns),
-            memory_budget_mb=self.plan.memory_budget_mb,
-        )
+        self._bases = plan_bases(self.plan, model, self.pfa)
+        self._unit_threshold = cell_threshold(self._bases, self.pfa, self.method)
         self._config = config
         self._history.clear()
         self._candidates.clear()
@@ -110,12 +110,13 @@ class NlosNode(Node):
         if len(self._history) < self.block:
             return None
         stack = np.stack(self._history)
-        z = stack[-1] - stack.mean(axis=0)
+        residuals = stack - stack.mean(axis=0)
+        z = residuals[-1]
         statistic = mpf_statistic if self.method == "mpf" else slc_statistic
-        noise_var = estimate_noise_var(z)
+        noise_var = estimate_noise_var(residuals)  # the block's: 8x the samples of z's
         loc = localize(
             statistic(self._bases, z),
-            chi2_threshold(self._bases.n_paths, self.pfa, noise_var=noise_var),
+            self._unit_threshold * noise_var,
             self._bases,
             n_peaks=self.n_peaks,
         )
