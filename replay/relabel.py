@@ -17,6 +17,7 @@ from mcap.stream_reader import StreamReader
 from avoid import topics, wire
 from avoid.errors import DatasetError
 from avoid.frames import Labels
+from radar_driver.sim.dataset import load_npy
 from replay.flight import _topic_radar
 from replay.logger import COMPRESSION
 from replay.reader import LogError, RecordCopy, open_log, parse_frame
@@ -32,6 +33,8 @@ def load_labels(path) -> list | dict:
     order: the dataset format) -> list of int tuples; ``.json`` ({"seq": [bins]}) -> dict of
     int seq to int tuple. `DatasetError` when it is unreadable or malformed."""
     p = Path(path)
+    if p.is_dir():
+        raise DatasetError(f"--label {p}: is a directory, not a labels file")
     if not p.is_file():
         raise DatasetError(f"--label {p}: no such file")
     if p.suffix.lower() == ".json":
@@ -55,10 +58,7 @@ def load_labels(path) -> list | dict:
             out[seq] = _bins_of(v, f"--label {p}: frame seq {k}")
         return out
     if p.suffix.lower() == ".npy":
-        try:
-            arr = np.load(p, allow_pickle=True)
-        except (OSError, ValueError, EOFError) as exc:
-            raise DatasetError(f"--label {p}: not a readable .npy array ({exc})") from None
+        arr = load_npy(p, "--label")
         if arr.ndim == 0 or (arr.ndim != 1 and arr.dtype == object) or arr.ndim > 2:
             raise DatasetError(
                 f"--label {p}: must hold one array of bins per frame, got shape {arr.shape}"

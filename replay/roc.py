@@ -15,7 +15,7 @@ import numpy as np
 from avoid import detectors, wire
 from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
-from radar_driver.sim.dataset import load_dataset
+from radar_driver.sim.dataset import load_dataset, load_npy
 from replay.plotting import pyplot
 from replay.progress import tty_progress
 from replay.reader import LogError, expand_paths, open_log, parse_frame, require_topics
@@ -61,15 +61,6 @@ def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) 
         fig.savefig(os.fspath(path), format="png")
     finally:
         plt.close(fig)
-
-
-def _load_npy(path: Path, what: str, allow_pickle: bool) -> np.ndarray:
-    if not path.is_file():
-        raise DatasetError(f"{what} file {path} does not exist")
-    try:
-        return np.load(path, allow_pickle=allow_pickle)
-    except (OSError, ValueError, EOFError) as exc:
-        raise DatasetError(f"{what} file {path} is not a readable .npy array: {exc}") from None
 
 
 def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray], dict]:
@@ -182,8 +173,8 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
     if not all(pair):
         raise InputError("give log files, --profiles P and --labels L together, or --dataset DIR")
     profiles_path, labels_path = Path(args.profiles), Path(args.labels)
-    profiles = _load_npy(profiles_path, "profiles", allow_pickle=False)
-    labels = _load_npy(labels_path, "labels", allow_pickle=True)
+    profiles = load_npy(profiles_path, "--profiles")
+    labels = load_npy(labels_path, "--labels")
     if profiles.ndim != 2 or profiles.size == 0:
         raise DatasetError(
             f"{profiles_path}: profiles must be a non-empty [frames, bins] array, "

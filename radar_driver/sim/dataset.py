@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
 from replay.progress import tty_progress
 
-__all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "run_cli"]
+__all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "load_npy", "run_cli"]
 
 FORMAT_VERSION = 1
 
@@ -204,13 +205,67 @@ def _json_default(x):
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-def _load_npy(path: Path, allow_pickle: bool = False) -> np.ndarray:
-    if not path.is_file():
-        raise DatasetError(f"{path}: missing dataset file")
+# What a pickled object array of arrays (the labels) may name: numpy's array reconstruction,
+# nothing that runs code (a .npy from elsewhere is loaded without trusting it)
+_NPY_GLOBALS = {
+    ("numpy._core.multiarray", "_reconstruct"): np.ndarray.__reduce__(np.zeros(0))[0],
+    ("numpy.core.multiarray", "_reconstruct"): np.ndarray.__reduce__(np.zeros(0))[0],
+    ("numpy", "ndarray"): np.ndarray,
+    ("numpy", "dtype"): np.dtype,
+}
+
+
+class _ArrayUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        try:
+            return _NPY_GLOBALS[(module, name)]
+        except KeyError:
+            raise pickle.UnpicklingError(f"refused pickled object {module}.{name}") from None
+
+
+def load_npy(path, what: str = "") -> np.ndarray:
+    """A ``.npy`` file as an array, loaded without ``allow_pickle``: a numeric array as
+    ``np.load`` reads it, an object array (the dataset's labels: one index array per frame)
+    through an unpickler that builds numpy arrays and plain lists and nothing else.
+
+    ``what`` prefixes the file in the error (``--labels``). `DatasetError`, one line naming the
+    file, for a missing file, a directory, a file that is no ``.npy`` (text, a bare pickle), a
+    truncated one, or an object array holding anything but arrays, lists and numbers.
+    """
+    p = Path(path)
+    name = f"{what} {p}" if what else str(p)
+    if p.is_dir():
+        raise DatasetError(f"{name}: is a directory, not a .npy file")
+    if not p.is_file():
+        raise DatasetError(f"{name}: no such file")
     try:
-        return np.load(path, allow_pickle=allow_pickle)
+        with open(p, "rb") as fh:
+            try:
+                version = np.lib.format.read_magic(fh)
+            except ValueError:
+                raise DatasetError(f"{name}: not a .npy file (no NPY header)") from None
+            fh.seek(0)
+            try:
+                return np.load(fh, allow_pickle=False)
+            except ValueError as exc:
+                if "allow_pickle" not in str(exc):
+                    raise
+            fh.seek(0)
+            np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise DatasetError(f"{name}: object array in .npy version {version}: unsupported")
+            arr = _ArrayUnpickler(fh).load()
+    except DatasetError:
+        raise
     except Exception as exc:  # noqa: BLE001 (a truncated or foreign file: one clear line)
-        raise DatasetError(f"{path}: not a readable .npy file ({exc})") from None
+        raise DatasetError(f"{name}: not a readable .npy file ({exc})") from None
+    if not isinstance(arr, np.ndarray) or arr.shape != shape or arr.dtype != dtype:
+        raise DatasetError(f"{name}: not a readable .npy file (its data is no {dtype} {shape})")
+    return arr
 
 
 def load_dataset(directory) -> Dataset:
@@ -230,7 +285,7 @@ def load_dataset(directory) -> Dataset:
     d = Path(directory)
     if not d.is_dir():
         raise DatasetError(f"{d}: dataset directory not found")
-    profiles = _load_npy(d / "profiles.npy")
+    profiles = load_npy(d / "profiles.npy")
     if profiles.ndim != 2 or profiles.dtype.kind != "f":
         raise DatasetError(
             f"{d / 'profiles.npy'}: expected a float array [frames, bins], got "
@@ -239,7 +294,7 @@ def load_dataset(directory) -> Dataset:
     if not np.all(np.isfinite(profiles)):
         raise DatasetError(f"{d / 'profiles.npy'}: contains NaN or inf")
     n_frames, n_bins = profiles.shape
-    raw = _load_npy(d / "labels.npy", allow_pickle=True)
+    raw = load_npy(d / "labels.npy")
     if raw.ndim != 1 or raw.dtype != object:
         raise DatasetError(
             f"{d / 'labels.npy'}: expected a 1-D object array of index arrays, "
@@ -266,7 +321,7 @@ def load_dataset(directory) -> Dataset:
         labels[i] = arr
     bins = None
     if (d / "bins.npy").exists():
-        bins = _load_npy(d / "bins.npy")
+        bins = load_npy(d / "bins.npy")
         if (
             bins.ndim != 3
             or bins.dtype.kind != "c"

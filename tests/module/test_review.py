@@ -448,6 +448,8 @@ def _bad_inputs(tmp_path, single):
     np.save(npy_range, arr, allow_pickle=True)
     bad_json = tmp_path / "bad.json"
     bad_json.write_text("{3: [1]")
+    npy_text = tmp_path / "text.npy"
+    npy_text.write_text("1 2 3\n")
     out = str(tmp_path / "o.mcap")
     p = str(path)
     return {
@@ -471,6 +473,10 @@ def _bad_inputs(tmp_path, single):
             f"outside 0..{N_BINS - 1}",
         ),
         "label bad json": (["review", p, "--label", str(bad_json), "--out", out], "bad JSON"),
+        "label npy of text": (
+            ["review", p, "--label", str(npy_text), "--out", out],
+            f"--label {npy_text}: not a .npy file",
+        ),
     }
 
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -270,11 +271,11 @@ def _one_error_line(capsys) -> str:
 
 # (case, message of the --profiles/--labels path, message of --dataset via load_dataset)
 BAD = [
-    ("missing", "does not exist", "not found"),
+    ("missing", "no such file", "not found"),
     ("short", "labels hold 10 frames but the profiles hold 12", "10 label arrays for 12"),
     ("range", "bin 96 is outside 0..95", "out of range"),
     ("float", "integer", "integer"),
-    ("corrupt", "not a readable .npy", "not a readable .npy"),
+    ("corrupt", "not a .npy file", "not a .npy file"),
 ]
 
 
@@ -319,6 +320,58 @@ def test_cli_bad_arguments(tmp_path, capsys, argv, message):
     assert message in _one_error_line(capsys)
 
 
+class _RunsCode:
+    """A pickled object whose loading would call a function: a .npy must never run it."""
+
+    def __reduce__(self):
+        return (exec, ("raise SystemExit('the pickle ran code')",))
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("text", "not a .npy file (no NPY header)"),
+        ("code", "refused pickled object builtins.exec"),
+        ("dict", "its data is no object"),
+        ("truncated", "not a readable .npy file"),
+        ("directory", "is a directory"),
+    ],
+)
+def test_cli_labels_npy_is_read_without_trusting_it(tmp_path, capsys, case, message):
+    profiles, labels = _tiny_dataset()
+    _write(tmp_path, profiles, labels)
+    bad = tmp_path / "bad.npy"
+    if case == "text":
+        bad.write_text("0 1 2\n3 4 5\n")
+    elif case == "code":
+        arr = np.empty(1, dtype=object)
+        arr[0] = _RunsCode()
+        np.save(bad, arr, allow_pickle=True)
+    elif case == "dict":  # an NPY header over a pickle of something else than its array
+        arr = np.empty(2, dtype=object)
+        np.save(bad, arr, allow_pickle=True)
+        head = bad.read_bytes()[:128]
+        bad.write_bytes(head + pickle.dumps({"labels": [1, 2]}))
+    elif case == "truncated":
+        np.save(bad, labels, allow_pickle=True)
+        bad.write_bytes(bad.read_bytes()[:-7])
+    else:
+        bad.mkdir()
+    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy"), "--labels", str(bad)]
+    assert main(argv + ["--detector", "ca"]) == 2
+    line = _one_error_line(capsys)
+    assert f"--labels {bad}" in line and message in line
+
+
+def test_cli_labels_npy_of_the_dataset_format_still_loads(tmp_path, capsys):
+    profiles, labels = _tiny_dataset()
+    labels[0] = [int(x) for x in labels[0]]  # a plain list among the arrays
+    _write(tmp_path, profiles, labels)
+    argv = ["roc", "--profiles", str(tmp_path / "profiles.npy")]
+    assert main(argv + ["--labels", str(tmp_path / "labels.npy"), "--detector", "ca"]) == 0
+    assert "12 frames x 96 bins" in capsys.readouterr().out
+
+
 def test_cli_missing_labels_file(tmp_path, capsys):
     profiles, _ = _tiny_dataset()
     np.save(tmp_path / "profiles.npy", profiles)
@@ -333,7 +386,7 @@ def test_cli_missing_labels_file(tmp_path, capsys):
     ]
     assert main(argv) == 2
     line = _one_error_line(capsys)
-    assert "labels file" in line and "does not exist" in line
+    assert "--labels" in line and "no such file" in line
 
 
 def test_plot_log_scale(tmp_path):
