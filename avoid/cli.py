@@ -5,9 +5,61 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 
+import avoid
 from avoid.errors import RadarAvoidError
+from replay.outputs import check_output
+
+
+def _number(text: str, kind, ok, what: str):
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return value
+
+
+# The argparse types of every numeric option: a bad number is one line naming the option
+def finite(text: str) -> float:
+    return _number(text, float, lambda v: True, "a finite number")
+
+
+def positive(text: str) -> float:
+    return _number(text, float, lambda v: v > 0, "a finite number > 0")
+
+
+def non_negative(text: str) -> float:
+    return _number(text, float, lambda v: v >= 0, "a finite number >= 0")
+
+
+def probability(text: str) -> float:
+    return _number(text, float, lambda v: 0 < v < 1, "a probability between 0 and 1 (exclusive)")
+
+
+def count(text: str) -> int:
+    return _number(text, int, lambda v: v >= 1, "an integer >= 1")
+
+
+def natural(text: str) -> int:
+    return _number(text, int, lambda v: v >= 0, "an integer >= 0")
+
+
+def _output(parser, flag: str, kind: str | None = "file", **kwargs) -> None:
+    """Add an output option, checked by `main` (`replay.outputs.check_output`) before the
+    command runs; the first one also adds ``--force``. ``kind`` None: the command's
+    ``output_kind(args)`` says whether it is a file or a directory."""
+    outputs = parser.get_default("outputs")
+    if outputs is None:
+        outputs = []
+        parser.add_argument(
+            "--force", action="store_true", help="overwrite existing outputs (default: refuse)"
+        )
+    action = parser.add_argument(flag, **kwargs)
+    parser.set_defaults(outputs=[*outputs, (action.dest, flag, kind)])
 
 
 def _add_sim(sub) -> None:
@@ -17,13 +69,15 @@ def _add_sim(sub) -> None:
         "dataset", help="write a labelled dataset (profiles, labels, bins, meta)"
     )
     ds.add_argument("--scene", required=True, help="aisle | people | corridor-corner | dense-aisle")
-    ds.add_argument("--frames", type=int, required=True, help="number of frames")
-    ds.add_argument("--seed", type=int, required=True, help="random seed of the scene and noise")
-    ds.add_argument("--out", required=True, help="output directory")
-    ds.add_argument("--snr-db", type=float, default=None, help="receiver SNR (scene default)")
+    ds.add_argument("--frames", type=count, required=True, help="number of frames")
+    ds.add_argument(
+        "--seed", type=natural, required=True, help="random seed of the scene and noise"
+    )
+    _output(ds, "--out", "dir", required=True, help="output directory (new or empty)")
+    ds.add_argument("--snr-db", type=finite, default=None, help="receiver SNR (scene default)")
     ds.add_argument(
         "--label-snr-db",
-        type=float,
+        type=finite,
         default=None,
         help="label every echo above this SNR (scene default)",
     )
@@ -44,31 +98,31 @@ def _add_sim(sub) -> None:
     )
     ds.add_argument(
         "--label-prominence-db",
-        type=float,
+        type=non_negative,
         default=None,
         help="prominence a peak needs with --label-mode peak or observed (scene "
         "default, 3 dB but for dense-aisle)",
     )
     ds.add_argument(
         "--label-level-db",
-        type=float,
+        type=finite,
         default=None,
         help="level re the profile's maximum a peak needs with --label-mode "
         "observed (scene default)",
     )
     ds.add_argument(
         "--label-jitter-db",
-        type=float,
+        type=non_negative,
         default=None,
         help="std of the labeller's judgement error with --label-mode observed (scene default)",
     )
     ds.add_argument(
-        "--frame-period-s", type=float, default=None, help="time between frames (default 1/30 s)"
+        "--frame-period-s", type=positive, default=None, help="time between frames (default 1/30 s)"
     )
-    ds.add_argument("--n-tx", type=int, default=None, help="TX antennas of the TDM-MIMO array")
+    ds.add_argument("--n-tx", type=count, default=None, help="TX antennas of the TDM-MIMO array")
     ds.add_argument(
         "--difficulty",
-        type=float,
+        type=positive,
         default=None,
         help="clutter and obstacle density of the aisle scene (default 1, the scene "
         "calibrated to the paper's clutter statistics; 2 = twice as dense)",
@@ -94,7 +148,9 @@ def _add_roc(sub) -> None:
         metavar="SPEC",
         help="detector spec, e.g. safa:D=9,train=10,guard=5 (repeatable)",
     )
-    roc.add_argument("--tolerance", type=int, default=5, help="match tolerance in bins (default 5)")
+    roc.add_argument(
+        "--tolerance", type=natural, default=5, help="match tolerance in bins (default 5)"
+    )
     roc.add_argument(
         "--level",
         choices=("bin", "obstacle"),
@@ -102,8 +158,8 @@ def _add_roc(sub) -> None:
         help="bin: the paper's protocol (default); obstacle: detected runs become "
         "obstacles, scored one to one against the labels",
     )
-    roc.add_argument("--json", metavar="OUT", help="write the ROC JSON here")
-    roc.add_argument("--plot", metavar="OUT.png", help="draw the ROC curves to a PNG")
+    _output(roc, "--json", metavar="OUT", help="write the ROC JSON here")
+    _output(roc, "--plot", metavar="OUT.png", help="draw the ROC curves to a PNG")
     roc.set_defaults(run="replay.roc:run_cli")
 
 
@@ -121,20 +177,20 @@ def _add_probe(sub) -> None:
         help="sim:SCENE | ti-uart:CLI_PORT,DATA_PORT | ti-capture:FILE | "
         "dca1000[:key=value,...] | dca1000-file:PATH,cfg=FILE",
     )
-    pr.add_argument("--frames", type=int, default=10, help="frames to read (default 10)")
+    pr.add_argument("--frames", type=count, default=10, help="frames to read (default 10)")
     pr.add_argument(
         "--timeout",
-        type=float,
+        type=positive,
         default=5.0,
         help="give up after this many seconds without a frame (default 5)",
     )
-    pr.add_argument("--json", metavar="OUT", help="write the status and the frames as JSON")
+    _output(pr, "--json", metavar="OUT", help="write the status and the frames as JSON")
     pr.set_defaults(run="radar_driver.probe:run_cli")
 
 
 def _config_args(p) -> None:
     p.add_argument("--config", help="TOML config (systemd/avoid.toml documents every key)")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--duration", type=positive, help="stop after this many seconds")
     p.add_argument(
         "--set",
         action="append",
@@ -177,13 +233,15 @@ def _add_logs(sub) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override a config key (repeatable)",
     )
-    rp.add_argument("--out", metavar="LOG2.mcap", help="write the replayed pipeline's log here")
-    rp.add_argument("--json", metavar="OUT", help="write the per-frame comparison as JSON")
+    _output(rp, "--out", metavar="LOG2.mcap", help="write the replayed pipeline's log here")
+    _output(rp, "--json", metavar="OUT", help="write the per-frame comparison as JSON")
     rp.set_defaults(run="replay.replay:run_cli")
     rv = sub.add_parser("review", help="summary and plots of a flight log; --recover, --label")
     rv.add_argument("logs", nargs="*", metavar="LOG.mcap", help="log file(s) of one flight")
-    rv.add_argument(
+    _output(
+        rv,
         "--out",
+        None,
         help="output directory of the summary and plots (default: next to "
         "the log); with --recover or --label: the output .mcap",
     )
@@ -192,7 +250,7 @@ def _add_logs(sub) -> None:
         metavar="T[,T...]",
         help="times [s from the start] of the polar sector-map plots (default: 4 evenly spaced)",
     )
-    rv.add_argument("--json", metavar="OUT", help="also write the summary as JSON")
+    _output(rv, "--json", metavar="OUT", help="also write the summary as JSON")
     rv.add_argument(
         "--recover",
         metavar="BAD.mcap",
@@ -204,7 +262,10 @@ def _add_logs(sub) -> None:
         help="copy the log into --out with a labels channel: a labels.npy (one "
         "array of bin indexes per frame, in log order) or JSON {seq: [bins]}",
     )
-    rv.set_defaults(run="replay.review:run_cli")
+    rv.set_defaults(
+        run="replay.review:run_cli",
+        output_kind=lambda args: "file" if args.recover or args.label else "dir",
+    )
 
 
 def _add_locate(sub) -> None:
@@ -222,16 +283,17 @@ def _add_locate(sub) -> None:
         default="mpf",
         help="multipath matched filter (default) or square-law combiner",
     )
-    lo.add_argument("--pfa", type=float, default=1e-3, help="false-alarm rate per cell")
+    lo.add_argument("--pfa", type=probability, default=1e-3, help="false-alarm rate per cell")
     lo.add_argument(
         "--block",
-        type=int,
+        type=count,
         default=8,
         help="frames per block of fixed-echo rejection (1: none; default 8)",
     )
-    lo.add_argument("--peaks", type=int, default=3, help="local maxima reported per frame")
-    lo.add_argument("--json", metavar="OUT", help="write the detections of every frame")
-    lo.add_argument(
+    lo.add_argument("--peaks", type=count, default=3, help="local maxima reported per frame")
+    _output(lo, "--json", metavar="OUT", help="write the detections of every frame")
+    _output(
+        lo,
         "--plot",
         metavar="OUT.png",
         help="draw the T-level map of the frame with the clearest detection",
@@ -239,8 +301,13 @@ def _add_locate(sub) -> None:
     lo.set_defaults(run="replay.locate:run_cli")
 
 
+# the options that name an input file or directory: no output may be one of them
+_INPUTS = ("config", "profiles", "labels", "dataset", "recover", "label", "plan")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="avoid", description="Radar obstacle avoidance for drones (radar-avoid).")
+    parser.add_argument("--version", action="version", version=f"avoid {avoid.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_sim(sub)
     _add_roc(sub)
@@ -253,16 +320,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    module_name, _, fn_name = args.run.partition(":")
     try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, a usage error (its line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
+    module_name, _, fn_name = args.run.partition(":")
+    command = " ".join(filter(None, (args.command, getattr(args, "sim_command", None))))
+    try:
+        inputs = [*(getattr(args, "logs", None) or [])]
+        inputs += [v for k in _INPUTS if isinstance(v := getattr(args, k, None), str)]
+        for dest, flag, kind in getattr(args, "outputs", None) or ():
+            if getattr(args, dest) is not None:  # before any work: no minutes lost on a bad path
+                kind = kind or args.output_kind(args)
+                check_output(getattr(args, dest), args.force, flag, kind, inputs)
         fn = getattr(importlib.import_module(module_name), fn_name)
         return int(fn(args) or 0)
     except RadarAvoidError as exc:
-        print(f"avoid {args.command}: error: {exc}", file=sys.stderr)
+        print(f"avoid {command}: error: {exc}", file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
-        print(f"avoid {args.command}: error: {exc.filename or exc}: no such file", file=sys.stderr)
+        print(f"avoid {command}: error: {exc.filename or exc}: no such file", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -18,6 +18,7 @@ Messages are read in file order, the order the logger wrote them: the replay rel
 from __future__ import annotations
 
 import io
+import os
 import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -418,7 +419,11 @@ class RecoverReport:
 
 
 def recover(
-    bad_path, good_path, *, progress: Callable[[int, int], None] | None = None
+    bad_path,
+    good_path,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    overwrite: bool = False,
 ) -> RecoverReport:
     """Rebuild a readable, indexed MCAP file from a truncated or damaged one.
 
@@ -431,6 +436,9 @@ def recover(
     bad_path, good_path : str or Path
         Input and output (must differ; an existing output is not overwritten).
     progress : callable(done_bytes, total_bytes), optional
+    overwrite : bool
+        Replace an existing output (``--force``): the log is rebuilt beside it and replaces it
+        only when complete.
 
     Returns
     -------
@@ -439,12 +447,13 @@ def recover(
     Raises
     ------
     LogError
-        Missing, empty or non-MCAP input; an output that exists or equals the input.
+        Missing, empty or non-MCAP input; an output that equals the input, or exists
+        without ``overwrite``.
     """
     bad, good = Path(bad_path), Path(good_path)
     if not bad.exists():
         raise LogError(f"{bad}: no such file")
-    if good.exists():
+    if good.exists() and (not overwrite or good.resolve() == bad.resolve()):
         raise LogError(f"{good}: exists; give a new file for the recovered log")
     data = bad.read_bytes()
     if not data:
@@ -452,7 +461,23 @@ def recover(
     if not data.startswith(MCAP_MAGIC):
         raise LogError(f"{bad}: not an MCAP file (bad magic), nothing to recover")
     report = RecoverReport()
-    with open(good, "xb") as out:
+    target = good.with_name(good.name + ".part") if good.exists() else good
+    try:
+        last_ok = _rebuild(data, target, report, progress)
+        if target != good:
+            os.replace(target, good)
+    except BaseException:
+        target.unlink(missing_ok=True)
+        raise
+    report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0
+    report.chunks = report.messages and _count_chunks(good)
+    return report
+
+
+def _rebuild(data: bytes, target: Path, report: RecoverReport, progress) -> int:
+    """Write the readable records of ``data`` into ``target`` (a new file); the end offset of
+    the last one read."""
+    with open(target, "xb") as out:
         copy = RecordCopy.start(out, library="radar_avoid recover")
         last_ok = len(MCAP_MAGIC)
         try:
@@ -478,9 +503,7 @@ def recover(
         except _READ_ERRORS as exc:
             report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         copy.writer.finish()
-    report.dropped_tail_bytes = max(0, len(data) - last_ok) if report.error else 0
-    report.chunks = report.messages and _count_chunks(good)
-    return report
+    return last_ok
 
 
 _READ_ERRORS = (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error, IndexError)

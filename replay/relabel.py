@@ -96,7 +96,7 @@ class _FrameRef:
     bins: int
 
 
-def add_labels(log_path, labels_path, out_path) -> dict:
+def add_labels(log_path, labels_path, out_path, *, overwrite: bool = False) -> dict:
     """Copy a log into ``out_path`` with a reviewer's labels (`load_labels`).
 
     Every record is copied: the header, schemas, channels, every message in file order with
@@ -104,7 +104,9 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     attachments. Labels channels already in the log are left out; one Labels message
     (``source="reviewer"``, the frame's seq and times) is written on
     ``avoid/radar/<id>/labels`` right after each labelled frame: every frame for a ``.npy``,
-    the frames whose seq the ``.json`` names.
+    the frames whose seq the ``.json`` names. The copy is written beside ``out_path`` and
+    renamed to it when complete; an existing ``out_path`` is refused unless ``overwrite``
+    (``--force``).
 
     Returns
     -------
@@ -119,10 +121,10 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     """
 
     src, dst = Path(log_path), Path(out_path)
-    if dst.exists():
-        raise LogError(f"--out {dst}: exists; give a new file for the labelled log")
     if dst.resolve() == src.resolve():
         raise LogError(f"--out {dst}: is the input log")
+    if dst.exists() and not overwrite:
+        raise LogError(f"--out {dst}: exists; give a new file for the labelled log")
     with open_log(src) as lg:
         frame_topics = set(lg.topics_of("RadarFrame"))
         labels_topics = set(lg.topics_of("Labels"))

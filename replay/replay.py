@@ -17,6 +17,7 @@ changed and by how much.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -112,7 +113,7 @@ def _compare(time_usec: int, ours: bytes, theirs: bytes) -> FrameDiff | None:
     )
 
 
-def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
+def replay(paths, cfg, *, out_path=None, progress=None, overwrite=False) -> ReplayReport:
     """Run the logged frames of ``paths`` through the pipeline of ``cfg``; compare.
 
     Parameters
@@ -122,8 +123,11 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
     cfg : service.config.Config
         The pipeline to replay (`config_of_log` gives the recording's).
     out_path : path, optional
-        Write the replayed pipeline's messages to this new MCAP file.
+        Write the replayed pipeline's messages to this new MCAP file (not one of ``paths``).
     progress : callable(done_frames, total_frames), optional
+    overwrite : bool
+        Replace an existing ``out_path`` (``--force``): the new log is written beside it and
+        replaces it when the replay is complete.
 
     Returns
     -------
@@ -133,14 +137,20 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
     cfg = with_threshold(cfg)  # the replayed log records the threshold used, as a run does
     paths = expand_paths(paths)
     logged = logged_obstacle_distance(paths)
+    out = part = None
+    if out_path is not None:
+        out = Path(out_path)
+        if any(out.resolve() == Path(p).resolve() for p in paths):
+            raise InputError(f"--out {out}: is a log being replayed")
+        part = out.with_name(out.name + ".part") if overwrite and out.exists() else out
     source = McapSource(SourceSpec("mcap", [str(p) for p in paths], {"speed": "0"}))
     source.open()
     logger = None
+    done = False
     try:
-        if out_path is not None:
-            out = Path(out_path)
-            log_cfg = replace(cfg, log=replace(cfg.log, enabled=True, dir=str(out.parent)))
-            logger = make_logger(log_cfg, file_name=out.name)
+        if part is not None:
+            log_cfg = replace(cfg, log=replace(cfg.log, enabled=True, dir=str(part.parent)))
+            logger = make_logger(log_cfg, file_name=part.name)
         # the injected clock: the sample stamp of the frame being processed
         pipe = Pipeline(cfg, source=source, logger=logger, clock=lambda: source.t_ns)
         encoder = BridgeLogic(bridge_params(cfg))
@@ -170,11 +180,17 @@ def replay(paths, cfg, *, out_path=None, progress=None) -> ReplayReport:
         report.frames = pipe.stats.frames
         report.not_replayed = sum(1 for t in logged if t not in made)
         report.detector_logged = _logged_detector(paths)
+        done = True
         return report
     finally:
         source.close()
         if logger is not None:
             logger.close()
+        if part != out:  # the existing --out is replaced by a complete replay only
+            if done:
+                os.replace(part, out)
+            else:
+                part.unlink(missing_ok=True)
 
 
 def _logged_detector(paths) -> str:
@@ -213,7 +229,9 @@ def run_cli(args) -> int:
     paths = expand_paths(args.logs)
     cfg = config_of_log(paths[0], args.config, args.set, args.detector)
     progress = tty_progress("replay: frames")
-    report = replay(paths, cfg, out_path=args.out, progress=progress)
+    report = replay(
+        paths, cfg, out_path=args.out, progress=progress, overwrite=bool(getattr(args, "force", 0))
+    )
     if progress is not None:
         progress.finish()
     if report.frames == 0:

@@ -49,6 +49,7 @@ def run_cli(args) -> int:
     """``avoid review``: summary + plots, ``--recover`` or ``--label`` (see the module doc)."""
     logs = list(getattr(args, "logs", None) or [])
     out = getattr(args, "out", None)
+    force = bool(getattr(args, "force", False))
     if args.recover and args.label:
         raise InputError("give --recover or --label, not both")
     if args.recover:
@@ -56,13 +57,13 @@ def run_cli(args) -> int:
             raise InputError("--recover BAD.mcap takes no other LOG argument")
         if not out:
             raise InputError("--recover needs --out GOOD.mcap (a new file)")
-        return _recover_cli(args.recover, out)
+        return _recover_cli(args.recover, out, force)
     if args.label:
         if len(logs) != 1:
             raise InputError(f"--label needs exactly one LOG.mcap, got {len(logs)}")
         if not out:
             raise InputError("--label needs --out LABELED.mcap (a new file)")
-        rep = add_labels(logs[0], args.label, out)
+        rep = add_labels(logs[0], args.label, out, overwrite=force)
         dropped = (
             f"; replaced {rep['dropped_labels_messages']} Labels messages of the log"
             if rep["dropped_labels_messages"]
@@ -100,7 +101,7 @@ def run_cli(args) -> int:
     return 0
 
 
-def _recover_cli(bad, good) -> int:
+def _recover_cli(bad, good, force: bool = False) -> int:
 
     try:
         big = Path(bad).stat().st_size >= PROGRESS_MIN_BYTES
@@ -108,7 +109,7 @@ def _recover_cli(bad, good) -> int:
         big = False  # recover says what is wrong with the file
     progress = _review_progress("recovering") if big else None
     try:
-        rep = recover(bad, good, progress=progress)
+        rep = recover(bad, good, progress=progress, overwrite=force)
     finally:
         _finish(progress)
     why = f"reading stopped at: {rep.error}" if rep.error else "the file was complete"

@@ -223,9 +223,6 @@ def format_table(result: dict) -> str:
 
 def run_cli(args) -> int:
     """``avoid roc``: load, evaluate, print the table, write the JSON and the PNG when asked."""
-    if args.tolerance < 0:
-        raise InputError(f"--tolerance must be >= 0 bins, got {args.tolerance}")
-
     for spec in args.detector:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read
     profiles, labels = load_roc_inputs(args)

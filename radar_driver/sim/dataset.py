@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pickle
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,11 +29,24 @@ from avoid.frames import Mount, RadarConfig
 from avoid.multipath.plan import Plan, plan_to_toml
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
+from replay.outputs import nearest_existing
 from replay.progress import tty_progress
 
-__all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "load_npy", "run_cli"]
+__all__ = [
+    "Dataset",
+    "config_to_dict",
+    "dataset_bytes",
+    "load_dataset",
+    "load_npy",
+    "run_cli",
+    "write_dataset",
+]
 
 FORMAT_VERSION = 1
+
+# A dataset is simulated into memory, then written: past this size, refused before any work
+DATASET_MAX_BYTES = 8 * 10**9
+LABEL_BYTES_PER_FRAME = 256  # a pickled int64 array of a few labels (~120 bytes empty)
 
 
 @dataclass(frozen=True)
@@ -118,7 +132,8 @@ def write_dataset(
     Parameters
     ----------
     out_dir : str or Path
-        Created if missing; existing dataset files are overwritten.
+        Created if missing; existing dataset files are overwritten (``avoid sim dataset``
+        refuses a non-empty one without ``--force``).
     scene : str
         A name of :data:`radar_driver.sim.scenes.SCENES`.
     n_frames, seed : int
@@ -146,11 +161,14 @@ def write_dataset(
     Raises
     ------
     InputError
-        ``n_frames < 1``, unknown scene, a bad parameter, or a difficulty the scene has no
-        knob for.
+        ``n_frames < 1``, ``seed < 0``, unknown scene, a bad parameter, a difficulty the scene
+        has no knob for, or a dataset larger than `DATASET_MAX_BYTES` or the free disk space
+        (`dataset_bytes`), refused before anything is simulated.
     """
     if int(n_frames) < 1:
         raise InputError(f"frames must be >= 1, got {n_frames}")
+    if int(seed) < 0:
+        raise InputError(f"seed must be >= 0, got {seed}")
     extra = {} if difficulty is None else {"difficulty": difficulty}
     sim = Simulator(
         make_scene(scene, seed, **extra),
@@ -163,6 +181,7 @@ def write_dataset(
         **sim_kwargs,
     )
     cfg = sim.config
+    _check_size(out_dir, n_frames, cfg)
     profiles = np.empty((n_frames, cfg.n_samples), dtype=np.float32)
     bins = np.empty((n_frames, cfg.n_virtual, cfg.n_samples), dtype=np.complex64)
     labels = np.empty(n_frames, dtype=object)
@@ -195,6 +214,28 @@ def write_dataset(
     if plan is not None:  # the floor plan of avoid locate, in the targets' coordinates
         (out / "plan.toml").write_text(plan_to_toml(plan))
     return out
+
+
+def dataset_bytes(n_frames: int, config: RadarConfig) -> int:
+    """Bytes of a dataset of ``n_frames`` of ``config`` on disk (and in memory while it is
+    simulated): the float32 profiles, the complex64 bins of every virtual antenna, the labels
+    (`LABEL_BYTES_PER_FRAME`); meta.json and the plan are small."""
+    n, v = int(config.n_samples), int(config.n_virtual)
+    return int(n_frames) * (4 * n + 8 * v * n + LABEL_BYTES_PER_FRAME)
+
+
+def _check_size(out_dir, n_frames: int, config: RadarConfig) -> None:
+    need = dataset_bytes(n_frames, config)
+    what = f"{n_frames} frames would take {need / 1e9:.1f} GB (profiles, bins, labels)"
+    if need > DATASET_MAX_BYTES:
+        raise InputError(
+            f"{what}, over the {DATASET_MAX_BYTES / 1e9:.0f} GB limit of one dataset (it is "
+            "simulated in memory); write fewer frames"
+        )
+    where = nearest_existing(out_dir)
+    free = shutil.disk_usage(where).free
+    if need > free:
+        raise InputError(f"{what}, more than the {free / 1e9:.1f} GB free on {where}")
 
 
 def _json_default(x):
@@ -350,8 +391,6 @@ def _progress():
 
 def run_cli(args) -> int:
     """``avoid sim dataset``: write a dataset; options left None take the scene defaults."""
-    if args.frames < 1:
-        raise InputError(f"--frames must be >= 1, got {args.frames}")
     extra = {}
     if getattr(args, "frame_period_s", None) is not None:
         extra["frame_period_s"] = args.frame_period_s

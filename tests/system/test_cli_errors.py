@@ -21,9 +21,7 @@ from radar_driver.sim.dataset import load_dataset, write_dataset
     ],
 )
 def test_usage_errors_are_one_line(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("avoid") and "error:" in err[0]
 

@@ -89,5 +89,5 @@ def test_load_dataset_rejects_broken_datasets(small, tmp_path):
     (small / "bins.npy").unlink()
     assert load_dataset(small).bins is None
     (small / "profiles.npy").unlink()
-    with pytest.raises(DatasetError, match="missing"):
+    with pytest.raises(DatasetError, match="no such file"):
         load_dataset(small)
