@@ -21,6 +21,7 @@ frames (a finite source, such as a capture file, ends).
 from __future__ import annotations
 
 import importlib
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
@@ -97,7 +98,11 @@ def parse_source_spec(spec: str) -> SourceSpec:
 
 
 def take_options(spec: SourceSpec, known: dict[str, type], defaults: dict | None = None) -> dict:
-    """The options of ``spec`` converted to the types of ``known``; `SourceError` otherwise."""
+    """The options of ``spec`` converted to the types of ``known``; `SourceError` otherwise.
+
+    Numbers are finite (no ``nan``, ``inf``), and an ``int`` option is a count, a seed or a
+    port: >= 0 (``frames=-5`` is refused; 0 keeps its meaning, e.g. endless). A source checks
+    its own ranges beyond that."""
     out = dict(defaults or {})
     for key, text in spec.options.items():
         if key not in known:
@@ -110,6 +115,10 @@ def take_options(spec: SourceSpec, known: dict[str, type], defaults: dict | None
                 out[key] = text.lower() in ("1", "true", "yes")
             else:
                 out[key] = kind(text)
+                if kind is float and not math.isfinite(out[key]):
+                    raise SourceError(f"{spec.kind}: option {key}={text!r} must be finite")
+                if kind is int and out[key] < 0:
+                    raise SourceError(f"{spec.kind}: option {key}={text!r} must be >= 0")
         except ValueError:
             raise SourceError(
                 f"{spec.kind}: option {key}={text!r} is not a {kind.__name__}"

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -211,7 +212,7 @@ def config_of_log(path, config_file=None, overrides=(), detector=None):
 
     overrides = list(overrides)
     if detector:
-        overrides.append(f"detector.spec={detector}")
+        overrides.append((f"--detector {shlex.quote(detector)}", f"detector.spec={detector}"))
     overrides.append("zenoh.enabled=false")
     if config_file is not None:
         return load_config(config_file, {}, overrides)

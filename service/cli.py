@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shlex
 import sys
 
 # The per-frame products are tiny: BLAS threads only add wake-up latency (milliseconds) to the
@@ -23,7 +24,7 @@ def _config(args):
     ):
         value = getattr(args, flag, None)
         if value is not None:  # given, even empty: `--mavlink ''` is refused, not ignored
-            overrides.append(f"{key}={value}")
+            overrides.append((f"--{flag} {shlex.quote(value)}", f"{key}={value}"))
     return load_config(args.config, os.environ, overrides)
 
 

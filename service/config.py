@@ -786,8 +786,10 @@ def load_config(
         The environment (``os.environ``): every ``AVOID_<SECTION>_<KEY>`` variable (upper case)
         is applied, and ``WATCHDOG_USEC`` sets ``service.watchdog_s`` unless ``WATCHDOG_PID``
         names another process.
-    overrides : list of str
-        ``section.key=value`` strings from ``--set``, applied last, in order.
+    overrides : list of str or (str, str)
+        ``section.key=value`` strings from ``--set``, applied last, in order; a pair
+        ``(origin, "section.key=value")`` names in errors the option the user typed instead
+        (``--detector bogus``, a convenience flag for ``detector.spec``).
     toml_text, origin : str, optional
         The file's text itself instead of ``path`` (the config stored in a log), and the name
         errors give it.
@@ -820,6 +822,11 @@ def load_config(
                     data = tomllib.load(fh)
         except OSError as exc:
             raise ConfigError(f"{origin}: cannot read: {exc.strerror or exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{origin}: not a UTF-8 text file (byte {exc.start}: {exc.reason}); "
+                "a config is TOML text"
+            ) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{origin}: invalid TOML: {exc}") from None
         for section, table in data.items():
@@ -855,7 +862,7 @@ def load_config(
         layers.set(origin, section, key, env[name], text=True)
 
     for item in overrides:
-        origin = f"--set {item}"
+        origin, item = item if isinstance(item, tuple) else (f"--set {item}", item)
         dotted, eq, value = item.partition("=")
         section, dot, key = dotted.strip().partition(".")
         if not eq or not dot or not section or not key:

@@ -208,13 +208,18 @@ def parse_spec(spec: str | DetectorSpec) -> DetectorSpec:
     if not isinstance(spec, str) or not spec.strip():
         raise SpecError(f"a detector spec must be a non-empty string like 'safa:D=9', got {spec!r}")
     text = spec.strip()
-    name, _, rest = text.partition(":")
+    name, colon, rest = text.partition(":")
     name = name.strip()
     family = DETECTORS.get(name)
     if family is None:
         raise SpecError(f"unknown detector {name!r}; known: {', '.join(DETECTORS)}")
     params = {key: p.default for key, p in family.params.items()}
-    for item in filter(None, (s.strip() for s in rest.split(","))):
+    items = [s.strip() for s in rest.split(",")] if colon else []
+    if colon and not any(items):
+        raise SpecError(f"{name}: nothing after ':' (give {name} alone, or {name}:KEY=VALUE)")
+    for item in items:
+        if not item:
+            raise SpecError(f"{name}: empty parameter in {text!r} (a doubled or trailing ',')")
         key, eq, value = item.partition("=")
         key = key.strip()
         if not eq:

@@ -226,7 +226,7 @@ def dataset_bytes(n_frames: int, config: RadarConfig) -> int:
 
 def _check_size(out_dir, n_frames: int, config: RadarConfig) -> None:
     need = dataset_bytes(n_frames, config)
-    what = f"{n_frames} frames would take {need / 1e9:.1f} GB (profiles, bins, labels)"
+    what = f"{n_frames} frames would take {need / 1e9:,.2f} GB (profiles, bins, labels)"
     if need > DATASET_MAX_BYTES:
         raise InputError(
             f"{what}, over the {DATASET_MAX_BYTES / 1e9:.0f} GB limit of one dataset (it is "
@@ -235,7 +235,7 @@ def _check_size(out_dir, n_frames: int, config: RadarConfig) -> None:
     where = nearest_existing(out_dir)
     free = shutil.disk_usage(where).free
     if need > free:
-        raise InputError(f"{what}, more than the {free / 1e9:.1f} GB free on {where}")
+        raise InputError(f"{what}, more than the {free / 1e9:,.2f} GB free on {where}")
 
 
 def _json_default(x):
@@ -324,6 +324,8 @@ def load_dataset(directory) -> Dataset:
         complex [frames, V, bins], or a malformed meta.json.
     """
     d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise DatasetError(f"{d}: not a directory (a dataset is a directory of .npy files)")
     if not d.is_dir():
         raise DatasetError(f"{d}: dataset directory not found")
     profiles = load_npy(d / "profiles.npy")
