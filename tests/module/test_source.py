@@ -41,6 +41,17 @@ class TestSpecs:
             take_options(parse_source_spec("sim:a,seed=q"), {"seed": int})
         with pytest.raises(SourceError, match="not a bool"):
             take_options(parse_source_spec("sim:a,realtime=maybe"), {"realtime": bool})
+        for text, match in [
+            ("frames=-5", "frames='-5' must be >= 0"),
+            ("snr_db=nan", "snr_db='nan' must be finite"),
+            ("snr_db=-inf", "must be finite"),
+        ]:
+            with pytest.raises(SourceError, match=match):
+                take_options(parse_source_spec(f"sim:a,{text}"), {"frames": int, "snr_db": float})
+        kept = take_options(
+            parse_source_spec("sim:a,frames=0,snr_db=-3"), {"frames": int, "snr_db": float}
+        )
+        assert kept == {"frames": 0, "snr_db": -3.0}  # 0 frames: endless; a negative SNR is one
 
 
 class TestSimSource:

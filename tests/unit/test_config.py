@@ -187,6 +187,17 @@ class TestErrors:
         msg = self.check("sectors.confirm_m", path)
         assert msg == f"{path}: sectors.confirm_m: expected an integer in [1, 100], got 'two'"
 
+    def test_a_file_that_is_not_utf8_text(self, tmp_path):
+        path = tmp_path / "binary.toml"
+        path.write_bytes(b"[radar]\nsource = 'sim:aisle'\n\xff\xfe")
+        msg = self.check("not a UTF-8 text file", path)
+        assert msg.startswith(f"{path}: not a UTF-8 text file (byte ")
+
+    def test_an_override_names_the_option_the_user_typed(self):
+        msg = self.check("detector.spec", overrides=[("--detector bogus", "detector.spec=bogus")])
+        assert msg.startswith("--detector bogus: detector.spec: unknown detector 'bogus'")
+        assert "--set" not in msg
+
     def test_unknown_key(self, tmp_path):
         path = write(tmp_path, "[detector]\nsector = 36\n")
         self.check(rf"^{path}: detector\.sector: unknown key; did you mean 'spec'\?", path)

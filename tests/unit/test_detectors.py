@@ -250,6 +250,10 @@ class TestRegistry:
             ("ca:train=0", "below its minimum"),
             ("ca:guard=-1", "below its minimum"),
             ("or:gamma=nan", "finite"),
+            ("safa:", "nothing after ':'"),
+            ("safa: ,", "nothing after ':'"),
+            ("safa:D=15,,train=5", "empty parameter in 'safa:D=15,,train=5'"),
+            ("safa:D=15,", "empty parameter"),
         ],
     )
     def test_bad_specs(self, bad, match):
