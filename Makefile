@@ -37,13 +37,14 @@ test-fast: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/avoid run --duration 15 --set zenoh.listen=
 
-# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR.
+# A labelled flight toward the shelves, then the paper's detector against OS- and CHA-CFAR
+# (--force: a second run replaces the demo's own outputs).
 demo-roc: $(STAMP)
-	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle \
+	$(BIN)/avoid sim dataset --scene aisle --frames 100 --seed 1 --out demo/aisle --force \
 	    --label-mode peak --label-multipath --label-snr-db 10
 	$(BIN)/avoid roc --dataset demo/aisle --detector safa:D=9,train=10,guard=5 \
 	    --detector os:k=0.5,train=10,guard=5 --detector cha:m=0.2,train=10,guard=5 \
-	    --json demo/aisle-roc.json --plot demo/aisle-roc.png
+	    --json demo/aisle-roc.json --plot demo/aisle-roc.png --force
 	@echo "ROC curves: demo/aisle-roc.png, numbers: demo/aisle-roc.json"
 
 # >= 1,000,000 random and mutated byte streams through the TI packet framer (a few minutes):
