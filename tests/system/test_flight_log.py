@@ -172,6 +172,20 @@ def test_replay_with_another_detector_reports_the_differences(flight, capsys, tm
         assert a == b
 
 
+def test_replay_out_replaces_an_existing_log_only_with_force(flight, capsys, tmp_path):
+    path, _ = flight
+    out_log = tmp_path / "replayed.mcap"
+    out_log.write_bytes(b"an earlier replay")
+    argv = ["replay", str(path), "--out", str(out_log)]
+    assert main(argv) == 2
+    assert "exists (--force to overwrite)" in capsys.readouterr().err
+    assert out_log.read_bytes() == b"an earlier replay"
+    assert main([*argv, "--force"]) == 0
+    with open_log(out_log) as log:
+        assert log.counts["avoid/radar/front/frame"] == FRAMES
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["replayed.mcap"]  # no .part left
+
+
 def test_roc_scores_a_labelled_log(flight, tmp_path, capsys):
     path, _ = flight
     out = tmp_path / "roc.json"
