@@ -17,6 +17,7 @@ from mcap.stream_reader import StreamReader
 from avoid import topics, wire
 from avoid.errors import DatasetError
 from avoid.frames import Labels
+from radar_driver.sim.dataset import load_npy
 from replay.flight import _topic_radar
 from replay.logger import COMPRESSION
 from replay.reader import LogError, RecordCopy, open_log, parse_frame
@@ -32,6 +33,8 @@ def load_labels(path) -> list | dict:
     order: the dataset format) -> list of int tuples; ``.json`` ({"seq": [bins]}) -> dict of
     int seq to int tuple. `DatasetError` when it is unreadable or malformed."""
     p = Path(path)
+    if p.is_dir():
+        raise DatasetError(f"--label {p}: is a directory, not a labels file")
     if not p.is_file():
         raise DatasetError(f"--label {p}: no such file")
     if p.suffix.lower() == ".json":
@@ -55,10 +58,7 @@ def load_labels(path) -> list | dict:
             out[seq] = _bins_of(v, f"--label {p}: frame seq {k}")
         return out
     if p.suffix.lower() == ".npy":
-        try:
-            arr = np.load(p, allow_pickle=True)
-        except (OSError, ValueError, EOFError) as exc:
-            raise DatasetError(f"--label {p}: not a readable .npy array ({exc})") from None
+        arr = load_npy(p, "--label")
         if arr.ndim == 0 or (arr.ndim != 1 and arr.dtype == object) or arr.ndim > 2:
             raise DatasetError(
                 f"--label {p}: must hold one array of bins per frame, got shape {arr.shape}"
@@ -96,7 +96,7 @@ class _FrameRef:
     bins: int
 
 
-def add_labels(log_path, labels_path, out_path) -> dict:
+def add_labels(log_path, labels_path, out_path, *, overwrite: bool = False) -> dict:
     """Copy a log into ``out_path`` with a reviewer's labels (`load_labels`).
 
     Every record is copied: the header, schemas, channels, every message in file order with
@@ -104,7 +104,9 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     attachments. Labels channels already in the log are left out; one Labels message
     (``source="reviewer"``, the frame's seq and times) is written on
     ``avoid/radar/<id>/labels`` right after each labelled frame: every frame for a ``.npy``,
-    the frames whose seq the ``.json`` names.
+    the frames whose seq the ``.json`` names. The copy is written beside ``out_path`` and
+    renamed to it when complete; an existing ``out_path`` is refused unless ``overwrite``
+    (``--force``).
 
     Returns
     -------
@@ -119,10 +121,10 @@ def add_labels(log_path, labels_path, out_path) -> dict:
     """
 
     src, dst = Path(log_path), Path(out_path)
-    if dst.exists():
-        raise LogError(f"--out {dst}: exists; give a new file for the labelled log")
     if dst.resolve() == src.resolve():
         raise LogError(f"--out {dst}: is the input log")
+    if dst.exists() and not overwrite:
+        raise LogError(f"--out {dst}: exists; give a new file for the labelled log")
     with open_log(src) as lg:
         frame_topics = set(lg.topics_of("RadarFrame"))
         labels_topics = set(lg.topics_of("Labels"))

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,11 +29,24 @@ from avoid.frames import Mount, RadarConfig
 from avoid.multipath.plan import Plan, plan_to_toml
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
+from replay.outputs import nearest_existing
 from replay.progress import tty_progress
 
-__all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "run_cli"]
+__all__ = [
+    "Dataset",
+    "config_to_dict",
+    "dataset_bytes",
+    "load_dataset",
+    "load_npy",
+    "run_cli",
+    "write_dataset",
+]
 
 FORMAT_VERSION = 1
+
+# A dataset is simulated into memory, then written: past this size, refused before any work
+DATASET_MAX_BYTES = 8 * 10**9
+LABEL_BYTES_PER_FRAME = 256  # a pickled int64 array of a few labels (~120 bytes empty)
 
 
 @dataclass(frozen=True)
@@ -117,7 +132,8 @@ def write_dataset(
     Parameters
     ----------
     out_dir : str or Path
-        Created if missing; existing dataset files are overwritten.
+        Created if missing; existing dataset files are overwritten (``avoid sim dataset``
+        refuses a non-empty one without ``--force``).
     scene : str
         A name of :data:`radar_driver.sim.scenes.SCENES`.
     n_frames, seed : int
@@ -145,11 +161,14 @@ def write_dataset(
     Raises
     ------
     InputError
-        ``n_frames < 1``, unknown scene, a bad parameter, or a difficulty the scene has no
-        knob for.
+        ``n_frames < 1``, ``seed < 0``, unknown scene, a bad parameter, a difficulty the scene
+        has no knob for, or a dataset larger than `DATASET_MAX_BYTES` or the free disk space
+        (`dataset_bytes`), refused before anything is simulated.
     """
     if int(n_frames) < 1:
         raise InputError(f"frames must be >= 1, got {n_frames}")
+    if int(seed) < 0:
+        raise InputError(f"seed must be >= 0, got {seed}")
     extra = {} if difficulty is None else {"difficulty": difficulty}
     sim = Simulator(
         make_scene(scene, seed, **extra),
@@ -162,6 +181,7 @@ def write_dataset(
         **sim_kwargs,
     )
     cfg = sim.config
+    _check_size(out_dir, n_frames, cfg)
     profiles = np.empty((n_frames, cfg.n_samples), dtype=np.float32)
     bins = np.empty((n_frames, cfg.n_virtual, cfg.n_samples), dtype=np.complex64)
     labels = np.empty(n_frames, dtype=object)
@@ -196,6 +216,28 @@ def write_dataset(
     return out
 
 
+def dataset_bytes(n_frames: int, config: RadarConfig) -> int:
+    """Bytes of a dataset of ``n_frames`` of ``config`` on disk (and in memory while it is
+    simulated): the float32 profiles, the complex64 bins of every virtual antenna, the labels
+    (`LABEL_BYTES_PER_FRAME`); meta.json and the plan are small."""
+    n, v = int(config.n_samples), int(config.n_virtual)
+    return int(n_frames) * (4 * n + 8 * v * n + LABEL_BYTES_PER_FRAME)
+
+
+def _check_size(out_dir, n_frames: int, config: RadarConfig) -> None:
+    need = dataset_bytes(n_frames, config)
+    what = f"{n_frames} frames would take {need / 1e9:,.2f} GB (profiles, bins, labels)"
+    if need > DATASET_MAX_BYTES:
+        raise InputError(
+            f"{what}, over the {DATASET_MAX_BYTES / 1e9:.0f} GB limit of one dataset (it is "
+            "simulated in memory); write fewer frames"
+        )
+    where = nearest_existing(out_dir)
+    free = shutil.disk_usage(where).free
+    if need > free:
+        raise InputError(f"{what}, more than the {free / 1e9:,.2f} GB free on {where}")
+
+
 def _json_default(x):
     if isinstance(x, np.generic):
         return x.item()
@@ -204,13 +246,67 @@ def _json_default(x):
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-def _load_npy(path: Path, allow_pickle: bool = False) -> np.ndarray:
-    if not path.is_file():
-        raise DatasetError(f"{path}: missing dataset file")
+# What a pickled object array of arrays (the labels) may name: numpy's array reconstruction,
+# nothing that runs code (a .npy from elsewhere is loaded without trusting it)
+_NPY_GLOBALS = {
+    ("numpy._core.multiarray", "_reconstruct"): np.ndarray.__reduce__(np.zeros(0))[0],
+    ("numpy.core.multiarray", "_reconstruct"): np.ndarray.__reduce__(np.zeros(0))[0],
+    ("numpy", "ndarray"): np.ndarray,
+    ("numpy", "dtype"): np.dtype,
+}
+
+
+class _ArrayUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        try:
+            return _NPY_GLOBALS[(module, name)]
+        except KeyError:
+            raise pickle.UnpicklingError(f"refused pickled object {module}.{name}") from None
+
+
+def load_npy(path, what: str = "") -> np.ndarray:
+    """A ``.npy`` file as an array, loaded without ``allow_pickle``: a numeric array as
+    ``np.load`` reads it, an object array (the dataset's labels: one index array per frame)
+    through an unpickler that builds numpy arrays and plain lists and nothing else.
+
+    ``what`` prefixes the file in the error (``--labels``). `DatasetError`, one line naming the
+    file, for a missing file, a directory, a file that is no ``.npy`` (text, a bare pickle), a
+    truncated one, or an object array holding anything but arrays, lists and numbers.
+    """
+    p = Path(path)
+    name = f"{what} {p}" if what else str(p)
+    if p.is_dir():
+        raise DatasetError(f"{name}: is a directory, not a .npy file")
+    if not p.is_file():
+        raise DatasetError(f"{name}: no such file")
     try:
-        return np.load(path, allow_pickle=allow_pickle)
+        with open(p, "rb") as fh:
+            try:
+                version = np.lib.format.read_magic(fh)
+            except ValueError:
+                raise DatasetError(f"{name}: not a .npy file (no NPY header)") from None
+            fh.seek(0)
+            try:
+                return np.load(fh, allow_pickle=False)
+            except ValueError as exc:
+                if "allow_pickle" not in str(exc):
+                    raise
+            fh.seek(0)
+            np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise DatasetError(f"{name}: object array in .npy version {version}: unsupported")
+            arr = _ArrayUnpickler(fh).load()
+    except DatasetError:
+        raise
     except Exception as exc:  # noqa: BLE001 (a truncated or foreign file: one clear line)
-        raise DatasetError(f"{path}: not a readable .npy file ({exc})") from None
+        raise DatasetError(f"{name}: not a readable .npy file ({exc})") from None
+    if not isinstance(arr, np.ndarray) or arr.shape != shape or arr.dtype != dtype:
+        raise DatasetError(f"{name}: not a readable .npy file (its data is no {dtype} {shape})")
+    return arr
 
 
 def load_dataset(directory) -> Dataset:
@@ -228,9 +324,11 @@ def load_dataset(directory) -> Dataset:
         complex [frames, V, bins], or a malformed meta.json.
     """
     d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise DatasetError(f"{d}: not a directory (a dataset is a directory of .npy files)")
     if not d.is_dir():
         raise DatasetError(f"{d}: dataset directory not found")
-    profiles = _load_npy(d / "profiles.npy")
+    profiles = load_npy(d / "profiles.npy")
     if profiles.ndim != 2 or profiles.dtype.kind != "f":
         raise DatasetError(
             f"{d / 'profiles.npy'}: expected a float array [frames, bins], got "
@@ -239,7 +337,7 @@ def load_dataset(directory) -> Dataset:
     if not np.all(np.isfinite(profiles)):
         raise DatasetError(f"{d / 'profiles.npy'}: contains NaN or inf")
     n_frames, n_bins = profiles.shape
-    raw = _load_npy(d / "labels.npy", allow_pickle=True)
+    raw = load_npy(d / "labels.npy")
     if raw.ndim != 1 or raw.dtype != object:
         raise DatasetError(
             f"{d / 'labels.npy'}: expected a 1-D object array of index arrays, "
@@ -266,7 +364,7 @@ def load_dataset(directory) -> Dataset:
         labels[i] = arr
     bins = None
     if (d / "bins.npy").exists():
-        bins = _load_npy(d / "bins.npy")
+        bins = load_npy(d / "bins.npy")
         if (
             bins.ndim != 3
             or bins.dtype.kind != "c"
@@ -295,8 +393,6 @@ def _progress():
 
 def run_cli(args) -> int:
     """``avoid sim dataset``: write a dataset; options left None take the scene defaults."""
-    if args.frames < 1:
-        raise InputError(f"--frames must be >= 1, got {args.frames}")
     extra = {}
     if getattr(args, "frame_period_s", None) is not None:
         extra["frame_period_s"] = args.frame_period_s
