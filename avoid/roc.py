@@ -40,6 +40,7 @@ __all__ = [
 ]
 
 PFA_LEVELS = (0.0025, 0.005, 0.01)
+PROGRESS_BLOCK = 256  # frames between two calls of a progress callback (a sweep does ~2000/s)
 PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
 FALSE_PER_FRAME_LEVELS = (0.1, 0.5, 1.0)
 
@@ -218,7 +219,9 @@ def choose_thresholds(scores, far_mask, n_points: int = 100) -> np.ndarray:
     return t
 
 
-def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None):
+def roc_curve(
+    scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None, progress=None
+):
     """ROC points of one detector: P_D and P_FA of section V-B of Safa et al. 2021 per threshold.
 
     A bin is detected where ``score > threshold``. P_D is the mean over the frames that have
@@ -243,6 +246,8 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
         Target number of thresholds for `choose_thresholds` (default 100).
     thresholds : array_like of float, optional
         Explicit thresholds instead of `choose_thresholds`.
+    progress : callable(done_frames, total_frames), optional
+        Called every `PROGRESS_BLOCK` frames of the sweep (`sweep_counts`).
 
     Returns
     -------
@@ -260,7 +265,7 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
         t = choose_thresholds(s, ~near, n_points)
     else:
         t = np.unique(np.asarray(thresholds, dtype=np.float64))
-    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near)
+    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near, progress)
     n_labels = np.array([lab.size for lab in labs])
     labelled = n_labels > 0
     pd = np.mean(hits[labelled] / n_labels[labelled, None], axis=0)
@@ -268,13 +273,14 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
     return [(float(a), float(b), float(c)) for a, b, c in zip(t, pd, pfa)]
 
 
-def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
+def sweep_counts(scores, labels, thresholds, tolerance: int, near=None, progress=None):
     """Matched labels and false alarms of every frame at every threshold, each int [frames, T].
 
     Equal to `match_frame` on ``np.flatnonzero(scores[f] > t)`` for every frame ``f`` and
     threshold ``t``, without the Hungarian step where it cannot matter (see `roc_curve`).
     ``scores`` float [frames, bins]; ``labels`` sorted int arrays (`check_labels`);
-    ``thresholds`` ascending.
+    ``thresholds`` ascending; ``progress(done_frames, total_frames)`` is called every
+    `PROGRESS_BLOCK` frames of the pass over the labels (most of the time of a sweep).
     """
     s = np.asarray(scores, dtype=np.float64)
     t = np.asarray(thresholds, dtype=np.float64)
@@ -287,21 +293,23 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
     # false alarms: every far bin counts at the thresholds below its score, all frames at once
     frames_far, bins_far = np.nonzero(~near)
     false_alarms = _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
-    # isolated labels: hit while the best score of their window is above the threshold
-    lone_frames, lone_bins, groups = [], [], []
+    # isolated labels: hit while the best score of their window is above the threshold;
+    # overlapping labels: matched explicitly, frame by frame
+    lone_frames, lone_bins = [], []
+    hits = np.zeros((n_frames, t.size), dtype=np.int64)
     for f, lab in enumerate(labels):
         for group in _clusters(lab, tol):
             if group.size == 1:
                 lone_frames.append(f)
                 lone_bins.append(int(group[0]))
             else:
-                groups.append((f, group))
+                hits[f] += _group_hits(s[f], group, t, tol)
+        if progress is not None and ((f + 1) % PROGRESS_BLOCK == 0 or f + 1 == n_frames):
+            progress(f + 1, n_frames)
     lone_frames = np.asarray(lone_frames, dtype=np.int64)
-    hits = _survival_counts(
+    hits += _survival_counts(
         lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)], t, n_frames
     )
-    for f, group in groups:  # overlapping labels: matched explicitly
-        hits[f] += _group_hits(s[f], group, t, tol)
     return hits, false_alarms
 
 
@@ -346,7 +354,13 @@ def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
 
 
 def obstacle_roc_curve(
-    scores, profiles, labels, tolerance: int = 5, n_points: int = 100, thresholds=None
+    scores,
+    profiles,
+    labels,
+    tolerance: int = 5,
+    n_points: int = 100,
+    thresholds=None,
+    progress=None,
 ):
     """ROC points at the level of obstacles, what the avoidance sees.
 
@@ -357,6 +371,9 @@ def obstacle_roc_curve(
     one to the labels within ``tolerance`` bins (`_cluster_matched`, exact); P_D is the mean
     over labelled frames of matched labels / labels, and every unmatched obstacle is a false
     obstacle, near a label or not.
+
+    ``progress(done_frames, total_frames)``, optional, is called after each threshold, with
+    the frames of the whole sweep done so far (each threshold passes over every frame).
 
     Returns
     -------
@@ -378,7 +395,9 @@ def obstacle_roc_curve(
     labelled = n_labels > 0
     label_lists = [lab.tolist() for lab in labs]
     out = []
-    for threshold in t.tolist():
+    for i, threshold in enumerate(t.tolist()):
+        if progress is not None and i:
+            progress(s.shape[0] * i // t.size, s.shape[0])
         peaks = cluster_peak_mask(p, s > threshold)
         rows, cols = np.nonzero(peaks)
         per_frame = np.split(cols, np.searchsorted(rows, np.arange(1, s.shape[0])))
@@ -390,6 +409,8 @@ def obstacle_roc_curve(
             false += obs.size - m
         pd = float(np.mean(hits[labelled] / n_labels[labelled]))
         out.append((float(threshold), pd, false / s.shape[0]))
+    if progress is not None:
+        progress(s.shape[0], s.shape[0])
     return out
 
 
@@ -426,6 +447,25 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
     return out
 
 
+def _score_by_blocks(profiles: np.ndarray, spec, progress) -> np.ndarray:
+    """`avoid.detectors.score` of ``profiles``, `PROGRESS_BLOCK` * 16 frames at a time when
+    ``progress(done_frames)`` is given (every detector scores each frame on its own)."""
+    n = profiles.shape[0]
+    step = 16 * PROGRESS_BLOCK
+    if progress is None or n <= step:
+        out = detectors.score(profiles, spec)
+    else:
+        first = detectors.score(profiles[:step], spec)
+        out = np.empty((n, first.shape[1]), dtype=first.dtype)
+        out[:step] = first
+        for start in range(step, n, step):
+            progress(start)
+            out[start : start + step] = detectors.score(profiles[start : start + step], spec)
+    if progress is not None:
+        progress(n)
+    return out
+
+
 def evaluate(
     profiles,
     labels,
@@ -434,6 +474,7 @@ def evaluate(
     n_points: int = 100,
     level: str = "bin",
     operating=None,
+    progress=None,
 ) -> dict:
     """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
 
@@ -456,6 +497,10 @@ def evaluate(
         One threshold per spec (None: none), the one a service flies with: that detector's
         entry gets ``"operating_point": {"threshold", "pd", "pfa"}``, the P_D and P_FA at
         exactly that threshold (bin level only). Without it the document is unchanged.
+    progress : callable(done, total, what), optional
+        Called per block of frames. Each detector passes twice over the frames, scoring them
+        then sweeping the threshold (``what`` names the detector and the pass), so ``total``
+        is 2 x detectors x frames.
 
     Returns
     -------
@@ -475,10 +520,13 @@ def evaluate(
     if len(operating) != len(parsed):
         raise InputError(f"{len(operating)} operating thresholds for {len(parsed)} specs")
     out = []
-    for spec, at in zip(parsed, operating):
-        scores = detectors.score(p, spec)
+    n_frames = p.shape[0]
+    total = 2 * len(parsed) * n_frames
+    for k, (spec, at) in enumerate(zip(parsed, operating)):
+        scored, swept = _pass_progress(progress, 2 * k * n_frames, total, spec.text)
+        scores = _score_by_blocks(p, spec, scored)
         if level == "bin":
-            points = roc_curve(scores, labels, tolerance, n_points)
+            points = roc_curve(scores, labels, tolerance, n_points, progress=swept)
             entry = {
                 "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
                 "pd_at_pfa": pd_at_pfa(points),
@@ -487,7 +535,9 @@ def evaluate(
                 ((t, d, f),) = roc_curve(scores, labels, tolerance, thresholds=[float(at)])
                 entry["operating_point"] = {"threshold": t, "pd": d, "pfa": f}
         else:
-            obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
+            obstacle_points = obstacle_roc_curve(
+                scores, p, labels, tolerance, n_points, progress=swept
+            )
             points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]
             entry = {
                 "points": [
@@ -507,3 +557,18 @@ def evaluate(
     if level == "obstacle":  # the bin-level document stays exactly DESIGN.md's
         result["level"] = level
     return result
+
+
+def _pass_progress(progress, done_before: int, total: int, spec: str):
+    """The callbacks of one detector's two passes for `evaluate`'s ``progress``: the scoring
+    ``(done_frames)`` and the sweep ``(done_frames, frames)``; (None, None) without one."""
+    if progress is None:
+        return None, None
+
+    def scored(done: int) -> None:
+        progress(done_before + done, total, f"{spec}: scoring")
+
+    def swept(done: int, frames: int) -> None:
+        progress(done_before + frames + done, total, f"{spec}: threshold sweep")
+
+    return scored, swept

@@ -27,8 +27,6 @@ __all__ = [
     "read_flight",
 ]
 
-PROGRESS_MIN_MESSAGES = 20_000  # a shorter read shows no progress line (about 2 min of flight)
-
 
 @dataclass
 class RadarTrack:
@@ -183,11 +181,7 @@ def _read(logs, progress) -> Flight:
     for lg in logs:
         for m in lg.messages():
             done += 1
-            if (
-                progress is not None
-                and total >= PROGRESS_MIN_MESSAGES
-                and (done % 2000 == 0 or done == total)
-            ):
+            if progress is not None and (done % 1000 == 0 or done == total):
                 progress(done, total)
             if m.topic.startswith("foxglove/"):
                 continue

@@ -34,7 +34,7 @@ from avoid.multipath.raytrace import trace_grid, trace_points
 from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 from radar_driver.sim.dataset import config_from_dict, load_dataset
 from replay.plotting import legend_below, pyplot
-from replay.progress import tty_progress
+from replay.progress import job_progress
 from replay.reader import expand_paths, open_log, require_topics
 
 METHODS = ("mpf", "slc")
@@ -188,19 +188,17 @@ def run_cli(args) -> int:
         raise InputError(
             f"frames of {bins.shape[1]} bins, but the radar config has {config.n_samples} samples"
         )
-    progress = tty_progress("locate: frames")
-    locs = locate(
-        bins,
-        plan,
-        config,
-        method=args.method,
-        pfa=args.pfa,
-        block=args.block,
-        n_peaks=args.peaks,
-        progress=progress,
-    )
-    if progress is not None:
-        progress.finish()
+    with job_progress("locate") as progress:
+        locs = locate(
+            bins,
+            plan,
+            config,
+            method=args.method,
+            pfa=args.pfa,
+            block=args.block,
+            n_peaks=args.peaks,
+            progress=progress,
+        )
     doc = {"method": args.method, "frames": []}
     for i, loc in enumerate(locs):
         dets = [

@@ -33,7 +33,7 @@ from mavlink.encode import (
     packet_payload,
 )
 from radar_driver.source import SourceSpec
-from replay.progress import tty_progress
+from replay.progress import job_progress
 from replay.reader import LogError, expand_paths, open_log
 from replay.source import McapSource
 from service.config import load_config, with_threshold
@@ -212,10 +212,8 @@ def run_cli(args) -> int:
 
     paths = expand_paths(args.logs)
     cfg = config_of_log(paths[0], args.config, args.set, args.detector)
-    progress = tty_progress("replay: frames")
-    report = replay(paths, cfg, out_path=args.out, progress=progress)
-    if progress is not None:
-        progress.finish()
+    with job_progress("replay") as progress:
+        report = replay(paths, cfg, out_path=args.out, progress=progress)
     if report.frames == 0:
         raise InputError(f"{paths[0]}: no frames to replay")
     same = report.same_detector and not args.set and args.config is None

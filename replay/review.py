@@ -21,24 +21,13 @@ from pathlib import Path
 
 from avoid.errors import InputError
 from replay.flight import read_flight
-from replay.progress import tty_progress
+from replay.progress import job_progress
 from replay.reader import LogError, expand_paths, recover
 from replay.relabel import add_labels
 from replay.review_plots import parse_at, plot_review
 from replay.summary import _roc_or_error, format_summary, summary_of, to_json
 
 __all__ = ["run_cli"]
-
-PROGRESS_MIN_BYTES = 64 << 20  # the recovery of a smaller file shows no progress line
-
-
-def _review_progress(what: str):
-    return tty_progress(f"review: {what}")
-
-
-def _finish(progress) -> None:
-    if progress is not None:
-        progress.finish()
 
 
 def _default_out(first: Path) -> Path:
@@ -77,11 +66,8 @@ def run_cli(args) -> int:
         raise LogError("no log files given (avoid review LOG.mcap [LOG2.mcap ...])")
     at = parse_at(args.at)
     paths = expand_paths(logs)
-    progress = _review_progress("reading")
-    try:
+    with job_progress("review: reading", unit="message") as progress:
         flight = read_flight(logs, progress=progress)  # a directory: unfinished files skipped
-    finally:
-        _finish(progress)
     roc, roc_error = _roc_or_error(flight)
     summary = summary_of(flight, roc, roc_error=roc_error)
     out_dir = Path(out) if out else _default_out(paths[0])
@@ -101,16 +87,8 @@ def run_cli(args) -> int:
 
 
 def _recover_cli(bad, good) -> int:
-
-    try:
-        big = Path(bad).stat().st_size >= PROGRESS_MIN_BYTES
-    except OSError:
-        big = False  # recover says what is wrong with the file
-    progress = _review_progress("recovering") if big else None
-    try:
+    with job_progress("review: recovering", unit="B", byte_sizes=True) as progress:
         rep = recover(bad, good, progress=progress)
-    finally:
-        _finish(progress)
     why = f"reading stopped at: {rep.error}" if rep.error else "the file was complete"
     skipped = (
         f"; skipped {rep.skipped_records} damaged record(s), {rep.skipped_bytes} "

@@ -18,7 +18,7 @@ from avoid.errors import DatasetError, InputError
 from avoid.roc import check_labels, evaluate
 from radar_driver.sim.dataset import load_dataset
 from replay.plotting import legend_below, pyplot
-from replay.progress import tty_progress
+from replay.progress import job_progress
 from replay.reader import LogError, expand_paths, open_log, parse_frame, require_topics
 
 
@@ -215,10 +215,8 @@ def load_roc_inputs(args) -> tuple[np.ndarray, list[np.ndarray]]:
         if any(pair) or args.dataset is not None:
             raise InputError("give log files, or --dataset DIR, or --profiles P --labels L")
 
-        progress = tty_progress("roc: reading logs")
-        profiles, labels, info = load_log_inputs(logs, progress)
-        if progress is not None:
-            progress.finish()
+        with job_progress("roc: reading", unit="log") as progress:
+            profiles, labels, info = load_log_inputs(logs, progress)
         print(
             f"{info['frames_labelled']} labelled frames of {info['frames_read']} in "
             f"{info['logs']} log(s)",
@@ -291,14 +289,16 @@ def run_cli(args) -> int:
         detectors.parse_spec(spec)  # an unknown detector fails before any file is read
     profiles, labels = load_roc_inputs(args)
     level = getattr(args, "level", "bin")
-    result = evaluate(
-        profiles,
-        labels,
-        args.detector,
-        args.tolerance,
-        level=level,
-        operating=service_thresholds(args.detector) if level == "bin" else None,
-    )
+    with job_progress("roc") as progress:
+        result = evaluate(
+            profiles,
+            labels,
+            args.detector,
+            args.tolerance,
+            level=level,
+            operating=service_thresholds(args.detector) if level == "bin" else None,
+            progress=progress,
+        )
     print(format_table(result))
     if level == "bin":
         print(format_operating(result, f"the calibrated threshold for pfa {SERVICE_PFA:g}"))

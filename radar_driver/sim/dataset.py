@@ -27,7 +27,7 @@ from avoid.frames import Mount, RadarConfig
 from avoid.multipath.plan import Plan, plan_to_toml
 from radar_driver.sim.scenes import make_scene
 from radar_driver.sim.simulator import Simulator
-from replay.progress import tty_progress
+from replay.progress import job_progress
 
 __all__ = ["Dataset", "config_to_dict", "write_dataset", "load_dataset", "run_cli"]
 
@@ -288,11 +288,6 @@ def load_dataset(directory) -> Dataset:
     return Dataset(profiles, labels, bins, meta)
 
 
-def _progress():
-
-    return tty_progress("sim: frames")
-
-
 def run_cli(args) -> int:
     """``avoid sim dataset``: write a dataset; options left None take the scene defaults."""
     if args.frames < 1:
@@ -300,22 +295,23 @@ def run_cli(args) -> int:
     extra = {}
     if getattr(args, "frame_period_s", None) is not None:
         extra["frame_period_s"] = args.frame_period_s
-    out = write_dataset(
-        args.out,
-        args.scene,
-        args.frames,
-        args.seed,
-        snr_db=args.snr_db,
-        label_snr_db=args.label_snr_db,
-        label_multipath=bool(args.label_multipath),
-        n_tx=args.n_tx,
-        progress=_progress(),
-        label_mode=args.label_mode,
-        label_prominence_db=args.label_prominence_db,
-        label_level_db=getattr(args, "label_level_db", None),
-        label_jitter_db=getattr(args, "label_jitter_db", None),
-        difficulty=getattr(args, "difficulty", None),
-        **extra,
-    )
+    with job_progress("sim dataset") as progress:
+        out = write_dataset(
+            args.out,
+            args.scene,
+            args.frames,
+            args.seed,
+            snr_db=args.snr_db,
+            label_snr_db=args.label_snr_db,
+            label_multipath=bool(args.label_multipath),
+            n_tx=args.n_tx,
+            progress=progress,
+            label_mode=args.label_mode,
+            label_prominence_db=args.label_prominence_db,
+            label_level_db=getattr(args, "label_level_db", None),
+            label_jitter_db=getattr(args, "label_jitter_db", None),
+            difficulty=getattr(args, "difficulty", None),
+            **extra,
+        )
     print(f"wrote {args.frames} frames of {args.scene!r} to {out}")
     return 0

@@ -8,7 +8,8 @@ frames of the calibrated ``aisle`` scene (seed ``CLUTTER_SEED``, the flight towa
 shelves) with every labelled scatterer removed, so that what is left is the floor, the point
 clutter and their wall images, never an obstacle. ``--specs`` replaces the shipped list
 (`CALIBRATED_SPECS`) and ``--add`` adds specs to the stored table; ``--check`` only reports
-whether the stored table is stale. A progress line goes to stderr.
+whether the stored table is stale. On a terminal, a progress bar goes to stderr
+(`replay.progress`: this entry point is of the I/O layer, like the dataset writer).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from avoid.detectors import thresholds as th
 from radar_driver.sim.scenes import Scatterers, make_scene
 from radar_driver.sim.simulator import Simulator
+from replay.progress import job_progress
 
 CLUTTER_FRAMES = 96
 CLUTTER_SEED = 4242
@@ -45,20 +47,6 @@ def clutter_profiles(n_frames: int = CLUTTER_FRAMES, seed: int = CLUTTER_SEED) -
         replace(scene, scatterers=clutter_only), seed=seed, frame_period_s=CLUTTER_PERIOD_S
     )
     return np.stack([np.asarray(sim.frame(i)[0].profile, np.float64) for i in range(n_frames)])
-
-
-def _progress(t0: float):
-    def show(done: int, total: int, spec: str) -> None:
-        end = "\n" if done == total else ""
-        what = f" {spec}" if spec else ""
-        print(
-            f"\rthresholds: {done}/{total} specs, {time.perf_counter() - t0:5.1f} s{what:40s}",
-            end=end,
-            file=sys.stderr,
-            flush=True,
-        )
-
-    return show
 
 
 def regenerate(specs=th.CALIBRATED_SPECS, progress=None) -> dict:
@@ -89,7 +77,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if args.add:
         table = th.load_table(args.out)
-        extra = th.calibrate_table(args.add, clutter_profiles(), progress=_progress(t0))
+        with job_progress("thresholds", unit="spec") as progress:
+            extra = th.calibrate_table(args.add, clutter_profiles(), progress=progress)
         if table["generator"] != extra["generator"]:
             print(
                 "the stored table has other generation constants: regenerate it whole",
@@ -98,7 +87,8 @@ def main(argv=None) -> int:
             return 2
         table = {**table, "entries": {**table["entries"], **extra["entries"]}}
     else:
-        table = regenerate(args.specs or th.CALIBRATED_SPECS, progress=_progress(t0))
+        with job_progress("thresholds", unit="spec") as progress:
+            table = regenerate(args.specs or th.CALIBRATED_SPECS, progress=progress)
     write_table(table, args.out)
     print(
         f"wrote {args.out}: {len(table['entries'])} specs in {time.perf_counter() - t0:.1f} s",

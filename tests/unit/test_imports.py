@@ -4,8 +4,9 @@ nothing imports the CLI.
 
 Layers, bottom up: 0 the message contract and its codec (`avoid.frames`, `avoid.errors`,
 `avoid.wire`, `avoid.topics`); 1 the pure core (the rest of `avoid`, the simulator
-`radar_driver.sim`, but for its dataset writer); 2 the nodes (`avoid.nodes`); 3 drivers and I/O
-(`radar_driver`, `radar_driver.sim.dataset`,
+`radar_driver.sim`, but for its dataset writer and threshold table); 2 the nodes
+(`avoid.nodes`); 3 drivers and I/O (`radar_driver`, `radar_driver.sim.dataset`,
+`radar_driver.sim.threshold_table`,
 `mavlink`, `replay`); 4 the wiring and the CLI (`service`, `avoid.cli`, and `replay.replay`,
 which runs the service's pipeline on a log). The most specific prefix of the table decides.
 """
@@ -25,6 +26,7 @@ LAYERS = {
     "avoid": 1,
     "radar_driver.sim": 1,
     "radar_driver.sim.dataset": 3,
+    "radar_driver.sim.threshold_table": 3,
     "avoid.nodes": 2,
     "avoid.multipath.tracker": 2,
     "radar_driver": 3,
