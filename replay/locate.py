@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,15 +34,36 @@ from avoid.multipath.plan import load_plan
 from avoid.multipath.raytrace import trace_grid, trace_points
 from avoid.multipath.received import RangeModel, estimate_noise_var, zero_doppler_reject
 from radar_driver.sim.dataset import config_from_dict, load_dataset
+from radar_driver.sim.scenes import make_scene
 from replay.plotting import legend_below, pyplot
 from replay.progress import job_progress
 from replay.reader import expand_paths, open_log, require_topics
 
 METHODS = ("mpf", "slc")
+MOVING_RADAR_M = 0.3  # a radar whose position spans more than this over the frames moves
+WITHIN_M = 0.75  # an estimate this near its target counts as located (docs/LOCATE.md)
 
 
-def frames_of(args) -> tuple[np.ndarray, object, list | None]:
-    """(bins [F, N] complex of antenna 0, RadarConfig, truth per frame or None)."""
+@dataclass(frozen=True)
+class LocateInput:
+    """The frames of `avoid locate` and what is known of where they come from.
+
+    ``bins`` complex [F, N] of antenna 0; ``config`` the radar's (None: not recorded);
+    ``truth`` the targets per frame (a dataset's meta.json) or None; ``scene`` the dataset's
+    scene name or None; ``radar_m`` float [K, 2 or 3], positions of the radar over the
+    frames (the scene's poses, or a log's vehicle states), None when unknown."""
+
+    bins: np.ndarray
+    config: RadarConfig | None
+    truth: list | None
+    scene: str | None = None
+    radar_m: np.ndarray | None = None
+    radar_from: str = ""
+
+
+def frames_of(args) -> LocateInput:
+    """The frames of ``--dataset DIR`` or of the logs, with their config, truth and radar
+    positions."""
 
     if (args.dataset is None) == (not args.logs):
         raise InputError("give either --dataset DIR or a LOG.mcap")
@@ -51,9 +73,16 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
             raise InputError(f"{args.dataset}: no bins.npy (complex range bins) to locate from")
         meta = ds.meta or {}
         config = config_from_dict(meta["radar_config"]) if "radar_config" in meta else None
-        return ds.bins[:, 0, :], config, meta.get("targets")
+        return LocateInput(
+            ds.bins[:, 0, :],
+            config,
+            meta.get("targets"),
+            scene=meta.get("scene"),
+            radar_m=_scene_radar_m(meta, ds.bins.shape[0]),
+            radar_from="the scene's radar poses",
+        )
 
-    rows, config = [], None
+    rows, config, positions = [], None, []
     for path in expand_paths(args.logs):
         with open_log(path) as log:
             for m in log.messages(require_topics(log, "RadarFrame", "avoid locate")[:1]):
@@ -65,9 +94,70 @@ def frames_of(args) -> tuple[np.ndarray, object, list | None]:
                     )
                 rows.append(frame.bins[0])
                 config = frame.config
+            for m in log.messages(log.topics_of("VehicleState")):
+                state = m.decode()
+                if state.position_ned_m is not None:
+                    positions.append(state.position_ned_m)
     if not rows:
         raise InputError("no frames in the log(s)")
-    return np.stack(rows), config, None
+    radar_m = np.asarray(positions, dtype=float) if positions else None
+    return LocateInput(
+        np.stack(rows), config, None, radar_m=radar_m, radar_from="the log's vehicle states"
+    )
+
+
+def _scene_radar_m(meta: dict, n_frames: int) -> np.ndarray | None:
+    """Radar positions [K, 3] of a dataset's scene at (up to 64 of) its frame times, or None
+    when meta.json does not name a scene the simulator knows."""
+    name, seed = meta.get("scene"), meta.get("seed")
+    if not isinstance(name, str) or not isinstance(seed, int):
+        return None
+    difficulty = (meta.get("scene_params") or {}).get("difficulty")
+    try:
+        scene = make_scene(name, seed, **({} if difficulty is None else {"difficulty": difficulty}))
+    except InputError:
+        return None
+    period = float(meta.get("frame_period_s") or 1.0 / 30.0)
+    seqs = np.unique(np.linspace(0, n_frames - 1, min(n_frames, 64)).round().astype(int))
+    return np.array([scene.radar_pose(float(i) * period).position_m for i in seqs])
+
+
+def plan_fit(plan, config, frames: LocateInput) -> list[str]:
+    """One-line warnings where the plan does not fit the data: a dataset of another scene
+    than the plan's, a radar that moves (a plan has one fixed radar position), an area that
+    reaches beyond the radar's max range. Raises `InputError` when no cell of the area is
+    within that range (nothing could be located)."""
+
+    out = []
+    if frames.scene and plan.name and frames.scene != plan.name:
+        out.append(
+            f"the dataset is of the scene {frames.scene!r} but the plan is of {plan.name!r}: "
+            "the plan does not fit the data"
+        )
+    if frames.radar_m is not None and len(frames.radar_m) > 1:
+        span = float(np.max(np.linalg.norm(frames.radar_m - frames.radar_m[0], axis=1)))
+        if span > MOVING_RADAR_M:
+            out.append(
+                f"the radar moves {span:.2f} m over the frames ({frames.radar_from}); a plan "
+                "has one fixed radar position, so the estimates are not positions in it"
+            )
+    lo, hi = np.asarray(plan.area_min_m, float), np.asarray(plan.area_max_m, float)
+    radar = np.asarray(plan.radar_xy_m, float)
+    nearest = float(np.linalg.norm(np.clip(radar, lo, hi) - radar))
+    corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
+    farthest = float(np.max(np.linalg.norm(corners - radar, axis=1)))
+    max_range = float(config.max_range_m)
+    if nearest > max_range:
+        raise InputError(
+            f"the plan's area starts {nearest:.1f} m from the radar, beyond its max range "
+            f"{max_range:.1f} m: no cell can be located"
+        )
+    if farthest > max_range:
+        out.append(
+            f"the plan's area reaches {farthest:.1f} m from the radar, beyond its max range "
+            f"{max_range:.1f} m: its far cells cannot be located"
+        )
+    return out
 
 
 def locate(
@@ -108,6 +198,24 @@ def locate(
     return out
 
 
+def locatable(truth, plan, n_frames: int) -> np.ndarray:
+    """bool [F]: the frame has a true target in the plan's area with a traced path to the
+    radar (one that can be located); all False without truth."""
+    out = np.zeros(n_frames, dtype=bool)
+    for i, targets in enumerate((truth or [])[:n_frames]):
+        out[i] = bool(_locatable_targets(targets, plan))
+    return out
+
+
+def _locatable_targets(targets, plan) -> list:
+    if plan is None or not targets:
+        return list(targets or [])
+    xy = np.array([[t["x_m"], t["y_m"]] for t in targets])
+    inside = np.all((xy >= plan.area_min_m) & (xy <= plan.area_max_m), axis=1)
+    seen = trace_points(plan, xy).count > 0
+    return [t for t, ok in zip(targets, inside & seen) if ok]
+
+
 def errors_m(locs, truth, plan=None) -> np.ndarray:
     """Distance [m] of each frame's estimate to its nearest true target; nan without one, and
     (with ``plan``) where no target is in the plan's area with a traced path to the radar:
@@ -115,15 +223,49 @@ def errors_m(locs, truth, plan=None) -> np.ndarray:
 
     out = np.full(len(locs), np.nan)
     for i, (loc, targets) in enumerate(zip(locs, truth or [])):
-        if plan is not None and targets:
-            xy = np.array([[t["x_m"], t["y_m"]] for t in targets])
-            inside = np.all((xy >= plan.area_min_m) & (xy <= plan.area_max_m), axis=1)
-            seen = trace_points(plan, xy).count > 0
-            targets = [t for t, ok in zip(targets, inside & seen) if ok]
+        targets = _locatable_targets(targets, plan)
         if loc.best is not None and targets:
             d = [np.hypot(loc.best.x_m - t["x_m"], loc.best.y_m - t["y_m"]) for t in targets]
             out[i] = min(d)
     return out
+
+
+def detected(locs) -> np.ndarray:
+    """bool [F]: the frame's best cell is over its threshold (a target is reported)."""
+    return np.array([lc.best is not None and lc.best.detected for lc in locs], dtype=bool)
+
+
+def summary_lines(locs, truth, plan) -> list[str]:
+    """The closing lines of ``avoid locate``: the frames with a target reported and, when the
+    truth is known, those with a target to locate, and the error to the truth (of the
+    detected frames, and of every frame's arg-max estimate, detected or not)."""
+
+    n = len(locs)
+    det = detected(locs)
+    if truth is None:
+        return [f"target detected in {int(det.sum())} of {n} frames (no truth to compare with)"]
+    present = locatable(truth, plan, n)
+    err = errors_m(locs, truth, plan)
+    n_present = int(present.sum())
+    lines = [
+        f"truth: a target to locate (in the plan's area, with a traced path) in {n_present} "
+        f"of {n} frames; detected in {int((det & present).sum())} of them, and in "
+        f"{int((det & ~present).sum())} of the {n - n_present} others"
+    ]
+
+    def errors(which: np.ndarray, what: str) -> str:
+        e = err[which & np.isfinite(err)]
+        if e.size == 0:
+            return f"error to the truth {what}: none (0 frames)"
+        near = int(np.sum(e <= WITHIN_M))
+        return (
+            f"error to the truth {what}: median {np.median(e):.2f} m, {near} of {e.size} "
+            f"({near / e.size:.0%}) within {WITHIN_M} m"
+        )
+
+    lines.append(errors(det & present, "of the detected frames"))
+    lines.append(errors(present, "of the best cell of every frame with a target"))
+    return lines
 
 
 def plot(locs, plan, truth, path, frame: int | None = None) -> None:
@@ -182,12 +324,15 @@ def plot(locs, plan, truth, path, frame: int | None = None) -> None:
 def run_cli(args) -> int:
 
     plan = load_plan(args.plan)
-    bins, config, truth = frames_of(args)
-    config = config or RadarConfig()
+    frames = frames_of(args)
+    bins, truth = frames.bins, frames.truth
+    config = frames.config or RadarConfig()
     if bins.shape[1] != int(config.n_samples):
         raise InputError(
             f"frames of {bins.shape[1]} bins, but the radar config has {config.n_samples} samples"
         )
+    for warning in plan_fit(plan, config, frames):
+        print(f"avoid locate: warning: {warning}", file=sys.stderr)
     with job_progress("locate") as progress:
         locs = locate(
             bins,
@@ -207,28 +352,23 @@ def run_cli(args) -> int:
         ]
         doc["frames"].append({"frame": i, "detections": dets})
     shown = min(len(locs), 10)
-    for entry in doc["frames"][:shown]:
-        best = entry["detections"][:1]
-        text = (
-            f"({best[0]['x_m']:.2f}, {best[0]['y_m']:.2f}) m, T/threshold "
-            f"{best[0]['t_level'] / best[0]['threshold']:.2f}"
-            if best
-            else "no cell"
-        )
-        print(f"frame {entry['frame']}: {text}")
+    for i, loc in enumerate(locs[:shown]):
+        best = loc.best
+        if best is None:
+            text = "no target (no cell of the plan has a path)"
+        elif best.detected:
+            ratio = best.t_level / best.threshold
+            text = f"({best.x_m:.2f}, {best.y_m:.2f}) m, T/threshold {ratio:.2f}"
+        else:
+            text = f"no target (best cell T/threshold {best.t_level / best.threshold:.2f})"
+        print(f"frame {i}: {text}")
     if len(locs) > shown:
         print(f"... {len(locs) - shown} more frames (--json OUT has them all)")
-    err = errors_m(locs, truth, plan)
-    if np.isfinite(err).any():
-        ok = err[np.isfinite(err)]
-        print(
-            f"error to the truth: median {np.median(ok):.2f} m, {np.mean(ok <= 0.75):.0%} "
-            f"of {ok.size} frames within 0.75 m (frames whose target is in the area with a "
-            f"traced path; {len(locs) - ok.size} others)"
-        )
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if args.plot:
         plot(locs, plan, truth, args.plot)
         print(f"T-level map: {args.plot}", file=sys.stderr)
+    for line in summary_lines(locs, truth, plan):
+        print(line)
     return 0
