@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 PFA_LEVELS = (0.0025, 0.005, 0.01)
-PROGRESS_BLOCK = 256  # frames between two calls of a progress callback (a sweep does ~2000/s)
+PROGRESS_FRAMES = 512  # frames per progress report (a threshold sweep does 1000-2000 frames/s)
 PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
 FALSE_PER_FRAME_LEVELS = (0.1, 0.5, 1.0)
 
@@ -169,10 +169,12 @@ def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
 def _near_mask(labels: list[np.ndarray], n_bins: int, tolerance: int) -> np.ndarray:
     """Boolean [frames, bins]: the bin lies within ``tolerance`` of some label of its frame."""
     near = np.zeros((len(labels), n_bins + 1), dtype=np.int32)
-    for f, lab in enumerate(labels):
-        if lab.size:
-            np.add.at(near[f], np.clip(lab - tolerance, 0, n_bins), 1)
-            np.add.at(near[f], np.clip(lab + tolerance + 1, 0, n_bins), -1)
+    sizes = [lab.size for lab in labels]
+    if sum(sizes):  # +1 where a label's window opens, -1 past its end, all frames at once
+        frames = np.repeat(np.arange(len(labels)), sizes)
+        lab = np.concatenate([np.asarray(x, dtype=np.int64) for x in labels])
+        np.add.at(near, (frames, np.clip(lab - tolerance, 0, n_bins)), 1)
+        np.add.at(near, (frames, np.clip(lab + tolerance + 1, 0, n_bins)), -1)
     return np.cumsum(near, axis=1)[:, :n_bins] > 0
 
 
@@ -247,7 +249,7 @@ def roc_curve(
     thresholds : array_like of float, optional
         Explicit thresholds instead of `choose_thresholds`.
     progress : callable(done_frames, total_frames), optional
-        Called every `PROGRESS_BLOCK` frames of the sweep (`sweep_counts`).
+        Called after each block of frames of the sweep (`sweep_counts`).
 
     Returns
     -------
@@ -259,6 +261,8 @@ def roc_curve(
     InputError
         Bad shapes, NaN scores, labels out of range or not integer, or no label at all.
     """
+    if progress is not None:  # the checks and the choice of thresholds: a few s per 100k frames
+        progress(0, len(scores))
     s, labs = _check_scores_labels(scores, labels, tolerance)
     near = _near_mask(labs, s.shape[1], int(tolerance))
     if thresholds is None:
@@ -279,8 +283,8 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None, progress
     Equal to `match_frame` on ``np.flatnonzero(scores[f] > t)`` for every frame ``f`` and
     threshold ``t``, without the Hungarian step where it cannot matter (see `roc_curve`).
     ``scores`` float [frames, bins]; ``labels`` sorted int arrays (`check_labels`);
-    ``thresholds`` ascending; ``progress(done_frames, total_frames)`` is called every
-    `PROGRESS_BLOCK` frames of the pass over the labels (most of the time of a sweep).
+    ``thresholds`` ascending. The frames are counted in blocks of `PROGRESS_FRAMES`;
+    ``progress(done_frames, total_frames)``, optional, is called after each block.
     """
     s = np.asarray(scores, dtype=np.float64)
     t = np.asarray(thresholds, dtype=np.float64)
@@ -288,15 +292,28 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None, progress
     n_frames, n_bins = s.shape
     if near is None:
         near = _near_mask(labels, n_bins, tol)
+    hits = np.zeros((n_frames, t.size), dtype=np.int64)
+    false_alarms = np.zeros((n_frames, t.size), dtype=np.int64)
+    step = PROGRESS_FRAMES  # every count is of one frame: blocks of frames, one at a time
+    for start in range(0, n_frames, step):
+        block = slice(start, min(start + step, n_frames))
+        _sweep_block(s[block], labels[block], t, tol, near[block], hits[block], false_alarms[block])
+        if progress is not None:
+            progress(block.stop, n_frames)
+    return hits, false_alarms
+
+
+def _sweep_block(s, labels, t, tol, near, hits, false_alarms) -> None:
+    """`sweep_counts` of a block of frames, into its rows of ``hits`` and ``false_alarms``."""
+    n_frames = s.shape[0]
     padded = np.pad(s, ((0, 0), (tol, tol)), constant_values=-np.inf)
     window_max = sliding_window_view(padded, 2 * tol + 1, axis=1).max(axis=-1)
-    # false alarms: every far bin counts at the thresholds below its score, all frames at once
+    # false alarms: every far bin counts at the thresholds below its score
     frames_far, bins_far = np.nonzero(~near)
-    false_alarms = _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
+    false_alarms += _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
     # isolated labels: hit while the best score of their window is above the threshold;
-    # overlapping labels: matched explicitly, frame by frame
+    # overlapping labels: matched explicitly
     lone_frames, lone_bins = [], []
-    hits = np.zeros((n_frames, t.size), dtype=np.int64)
     for f, lab in enumerate(labels):
         for group in _clusters(lab, tol):
             if group.size == 1:
@@ -304,13 +321,10 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None, progress
                 lone_bins.append(int(group[0]))
             else:
                 hits[f] += _group_hits(s[f], group, t, tol)
-        if progress is not None and ((f + 1) % PROGRESS_BLOCK == 0 or f + 1 == n_frames):
-            progress(f + 1, n_frames)
     lone_frames = np.asarray(lone_frames, dtype=np.int64)
     hits += _survival_counts(
         lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)], t, n_frames
     )
-    return hits, false_alarms
 
 
 def _survival_counts(
@@ -448,10 +462,10 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
 
 
 def _score_by_blocks(profiles: np.ndarray, spec, progress) -> np.ndarray:
-    """`avoid.detectors.score` of ``profiles``, `PROGRESS_BLOCK` * 16 frames at a time when
+    """`avoid.detectors.score` of ``profiles``, `PROGRESS_FRAMES` frames at a time when
     ``progress(done_frames)`` is given (every detector scores each frame on its own)."""
     n = profiles.shape[0]
-    step = 16 * PROGRESS_BLOCK
+    step = PROGRESS_FRAMES
     if progress is None or n <= step:
         out = detectors.score(profiles, spec)
     else:
@@ -498,9 +512,10 @@ def evaluate(
         entry gets ``"operating_point": {"threshold", "pd", "pfa"}``, the P_D and P_FA at
         exactly that threshold (bin level only). Without it the document is unchanged.
     progress : callable(done, total, what), optional
-        Called per block of frames. Each detector passes twice over the frames, scoring them
-        then sweeping the threshold (``what`` names the detector and the pass), so ``total``
-        is 2 x detectors x frames.
+        Called per block of `PROGRESS_FRAMES` frames. Each detector passes over the frames
+        twice, scoring them then sweeping the threshold, and a third time for its operating
+        point when it has one (``what`` names the detector and the pass): ``total`` is the
+        frames of all the passes.
 
     Returns
     -------
@@ -521,9 +536,12 @@ def evaluate(
         raise InputError(f"{len(operating)} operating thresholds for {len(parsed)} specs")
     out = []
     n_frames = p.shape[0]
-    total = 2 * len(parsed) * n_frames
+    passes = [2 + (level == "bin" and at is not None) for at in operating]
+    total = sum(passes) * n_frames
     for k, (spec, at) in enumerate(zip(parsed, operating)):
-        scored, swept = _pass_progress(progress, 2 * k * n_frames, total, spec.text)
+        scored, swept, operated = _pass_progress(
+            progress, sum(passes[:k]) * n_frames, total, spec.text
+        )
         scores = _score_by_blocks(p, spec, scored)
         if level == "bin":
             points = roc_curve(scores, labels, tolerance, n_points, progress=swept)
@@ -532,7 +550,9 @@ def evaluate(
                 "pd_at_pfa": pd_at_pfa(points),
             }
             if at is not None:
-                ((t, d, f),) = roc_curve(scores, labels, tolerance, thresholds=[float(at)])
+                ((t, d, f),) = roc_curve(
+                    scores, labels, tolerance, thresholds=[float(at)], progress=operated
+                )
                 entry["operating_point"] = {"threshold": t, "pd": d, "pfa": f}
         else:
             obstacle_points = obstacle_roc_curve(
@@ -560,10 +580,11 @@ def evaluate(
 
 
 def _pass_progress(progress, done_before: int, total: int, spec: str):
-    """The callbacks of one detector's two passes for `evaluate`'s ``progress``: the scoring
-    ``(done_frames)`` and the sweep ``(done_frames, frames)``; (None, None) without one."""
+    """The callbacks of one detector's passes over the frames for `evaluate`'s ``progress``:
+    the scoring ``(done_frames)``, the sweep and the operating point ``(done_frames,
+    frames)``; all None without one."""
     if progress is None:
-        return None, None
+        return None, None, None
 
     def scored(done: int) -> None:
         progress(done_before + done, total, f"{spec}: scoring")
@@ -571,4 +592,7 @@ def _pass_progress(progress, done_before: int, total: int, spec: str):
     def swept(done: int, frames: int) -> None:
         progress(done_before + frames + done, total, f"{spec}: threshold sweep")
 
-    return scored, swept
+    def operated(done: int, frames: int) -> None:
+        progress(done_before + 2 * frames + done, total, f"{spec}: operating point")
+
+    return scored, swept, operated

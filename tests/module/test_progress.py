@@ -17,6 +17,7 @@ import avoid.roc as roc_core
 import replay.progress
 from avoid.cli import main
 from avoid.roc import evaluate
+from replay.roc import service_thresholds
 
 SPECS = ["ca:train=8,guard=2", "peaks"]
 
@@ -72,8 +73,9 @@ def _assert_bar(text: str, total: int) -> None:
 
 def test_roc_draws_count_rate_and_eta_on_a_terminal(monkeypatch, pair, capsys):
     text = _under_a_terminal(monkeypatch, ["roc", *pair, *(f"--detector={s}" for s in SPECS)])
-    _assert_bar(text, 2 * len(SPECS) * 600)  # each detector: scoring, then the sweep
-    assert "threshold sweep" in text
+    # each detector: scoring, the sweep, and the sweep at its operating point if it has one
+    passes = sum(2 + (t is not None) for t in service_thresholds(SPECS))
+    _assert_bar(text, passes * 600)
     assert "PD@PFA" in capsys.readouterr().out  # the table is not on the bar's stream
 
 
@@ -94,20 +96,25 @@ def test_nothing_is_drawn_when_stderr_is_a_pipe(monkeypatch, pair, tmp_path, cap
 
 
 def test_evaluate_reports_per_block_of_frames_with_the_same_result(monkeypatch):
-    # Given blocks of 8 frames (128 per scoring block) and 600 frames, two detectors
-    monkeypatch.setattr(roc_core, "PROGRESS_BLOCK", 8)
+    # Given blocks of 100 frames and 600 frames, two detectors
+    monkeypatch.setattr(roc_core, "PROGRESS_FRAMES", 100)
     profiles, labels = _profiles()
     calls = []
     # When evaluate reports its progress
-    with_progress = evaluate(profiles, labels, SPECS, progress=lambda *a: calls.append(a))
+    operating = [1.5, None]
+    with_progress = evaluate(
+        profiles, labels, SPECS, operating=operating, progress=lambda *a: calls.append(a)
+    )
     # Then the calls climb to the total, many per pass, and name the pass
     done = [c[0] for c in calls]
-    assert done == sorted(done) and done[-1] == calls[-1][1] == 2 * len(SPECS) * 600
-    assert len(calls) >= 2 * len(SPECS) * (600 // 128)
+    assert done == sorted(done) and done[-1] == calls[-1][1] == (3 + 2) * 600
+    assert len(calls) >= (3 + 2) * 6
     assert {c[2] for c in calls} >= {f"{s}: scoring" for s in SPECS}
     assert any(c[2].endswith("threshold sweep") and c[0] < c[1] for c in calls)
+    assert any(c[2] == f"{SPECS[0]}: operating point" for c in calls)
     # and scoring by blocks gives the scores of one call
-    assert with_progress == evaluate(profiles, labels, SPECS)
+    assert with_progress == evaluate(profiles, labels, SPECS, operating=operating)
+    assert "operating_point" in with_progress["detectors"][0]
 
 
 def test_obstacle_level_reports_its_sweep_too():
