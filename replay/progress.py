@@ -30,6 +30,7 @@ class JobProgress:
             disable=not _is_terminal(file),
             delay=DELAY_S,
             mininterval=0.2,
+            miniters=1,  # the jobs call per block: redraw on time alone, as the rate changes
             dynamic_ncols=True,
             unit_scale=byte_sizes,
             unit_divisor=1024 if byte_sizes else 1000,
