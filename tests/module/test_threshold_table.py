@@ -32,7 +32,8 @@ def test_entry_point_adds_a_spec(tmp_path, capsys):
     out = tmp_path / "table.json"
     threshold_table.write_table(th.load_table(), out)
     assert threshold_table.main(["--out", str(out), "--add", "os:k=0.5"]) == 0
-    assert "thresholds: 1/1 specs" in capsys.readouterr().err
+    err = capsys.readouterr().err.splitlines()  # stderr is no terminal: no progress bar
+    assert len(err) == 1 and err[0].startswith(f"wrote {out}: "), err
     table = th.load_table(out)
     assert th.calibrated_threshold("os:k=0.5", 1e-3, table=table) > 1.0
     assert th.calibrated_threshold("ca", 1e-3, table=table) == th.calibrated_threshold("ca", 1e-3)
