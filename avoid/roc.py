@@ -40,6 +40,7 @@ __all__ = [
 ]
 
 PFA_LEVELS = (0.0025, 0.005, 0.01)
+PROGRESS_FRAMES = 512  # frames per progress report (a threshold sweep does 1000-2000 frames/s)
 PFA_BAND = (1e-3, 2e-2)  # the P_FA range the sweep resolves finely
 FALSE_PER_FRAME_LEVELS = (0.1, 0.5, 1.0)
 
@@ -168,10 +169,12 @@ def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
 def _near_mask(labels: list[np.ndarray], n_bins: int, tolerance: int) -> np.ndarray:
     """Boolean [frames, bins]: the bin lies within ``tolerance`` of some label of its frame."""
     near = np.zeros((len(labels), n_bins + 1), dtype=np.int32)
-    for f, lab in enumerate(labels):
-        if lab.size:
-            np.add.at(near[f], np.clip(lab - tolerance, 0, n_bins), 1)
-            np.add.at(near[f], np.clip(lab + tolerance + 1, 0, n_bins), -1)
+    sizes = [lab.size for lab in labels]
+    if sum(sizes):  # +1 where a label's window opens, -1 past its end, all frames at once
+        frames = np.repeat(np.arange(len(labels)), sizes)
+        lab = np.concatenate([np.asarray(x, dtype=np.int64) for x in labels])
+        np.add.at(near, (frames, np.clip(lab - tolerance, 0, n_bins)), 1)
+        np.add.at(near, (frames, np.clip(lab + tolerance + 1, 0, n_bins)), -1)
     return np.cumsum(near, axis=1)[:, :n_bins] > 0
 
 
@@ -218,7 +221,9 @@ def choose_thresholds(scores, far_mask, n_points: int = 100) -> np.ndarray:
     return t
 
 
-def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None):
+def roc_curve(
+    scores, labels, tolerance: int = 5, n_points: int = 100, thresholds=None, progress=None
+):
     """ROC points of one detector: P_D and P_FA of section V-B of Safa et al. 2021 per threshold.
 
     A bin is detected where ``score > threshold``. P_D is the mean over the frames that have
@@ -243,6 +248,8 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
         Target number of thresholds for `choose_thresholds` (default 100).
     thresholds : array_like of float, optional
         Explicit thresholds instead of `choose_thresholds`.
+    progress : callable(done_frames, total_frames), optional
+        Called after each block of frames of the sweep (`sweep_counts`).
 
     Returns
     -------
@@ -254,13 +261,15 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
     InputError
         Bad shapes, NaN scores, labels out of range or not integer, or no label at all.
     """
+    if progress is not None:  # the checks and the choice of thresholds: a few s per 100k frames
+        progress(0, len(scores))
     s, labs = _check_scores_labels(scores, labels, tolerance)
     near = _near_mask(labs, s.shape[1], int(tolerance))
     if thresholds is None:
         t = choose_thresholds(s, ~near, n_points)
     else:
         t = np.unique(np.asarray(thresholds, dtype=np.float64))
-    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near)
+    hits, false_alarms = sweep_counts(s, labs, t, int(tolerance), near, progress)
     n_labels = np.array([lab.size for lab in labs])
     labelled = n_labels > 0
     pd = np.mean(hits[labelled] / n_labels[labelled, None], axis=0)
@@ -268,13 +277,14 @@ def roc_curve(scores, labels, tolerance: int = 5, n_points: int = 100, threshold
     return [(float(a), float(b), float(c)) for a, b, c in zip(t, pd, pfa)]
 
 
-def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
+def sweep_counts(scores, labels, thresholds, tolerance: int, near=None, progress=None):
     """Matched labels and false alarms of every frame at every threshold, each int [frames, T].
 
     Equal to `match_frame` on ``np.flatnonzero(scores[f] > t)`` for every frame ``f`` and
     threshold ``t``, without the Hungarian step where it cannot matter (see `roc_curve`).
     ``scores`` float [frames, bins]; ``labels`` sorted int arrays (`check_labels`);
-    ``thresholds`` ascending.
+    ``thresholds`` ascending. The frames are counted in blocks of `PROGRESS_FRAMES`;
+    ``progress(done_frames, total_frames)``, optional, is called after each block.
     """
     s = np.asarray(scores, dtype=np.float64)
     t = np.asarray(thresholds, dtype=np.float64)
@@ -282,27 +292,39 @@ def sweep_counts(scores, labels, thresholds, tolerance: int, near=None):
     n_frames, n_bins = s.shape
     if near is None:
         near = _near_mask(labels, n_bins, tol)
+    hits = np.zeros((n_frames, t.size), dtype=np.int64)
+    false_alarms = np.zeros((n_frames, t.size), dtype=np.int64)
+    step = PROGRESS_FRAMES  # every count is of one frame: blocks of frames, one at a time
+    for start in range(0, n_frames, step):
+        block = slice(start, min(start + step, n_frames))
+        _sweep_block(s[block], labels[block], t, tol, near[block], hits[block], false_alarms[block])
+        if progress is not None:
+            progress(block.stop, n_frames)
+    return hits, false_alarms
+
+
+def _sweep_block(s, labels, t, tol, near, hits, false_alarms) -> None:
+    """`sweep_counts` of a block of frames, into its rows of ``hits`` and ``false_alarms``."""
+    n_frames = s.shape[0]
     padded = np.pad(s, ((0, 0), (tol, tol)), constant_values=-np.inf)
     window_max = sliding_window_view(padded, 2 * tol + 1, axis=1).max(axis=-1)
-    # false alarms: every far bin counts at the thresholds below its score, all frames at once
+    # false alarms: every far bin counts at the thresholds below its score
     frames_far, bins_far = np.nonzero(~near)
-    false_alarms = _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
-    # isolated labels: hit while the best score of their window is above the threshold
-    lone_frames, lone_bins, groups = [], [], []
+    false_alarms += _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
+    # isolated labels: hit while the best score of their window is above the threshold;
+    # overlapping labels: matched explicitly
+    lone_frames, lone_bins = [], []
     for f, lab in enumerate(labels):
         for group in _clusters(lab, tol):
             if group.size == 1:
                 lone_frames.append(f)
                 lone_bins.append(int(group[0]))
             else:
-                groups.append((f, group))
+                hits[f] += _group_hits(s[f], group, t, tol)
     lone_frames = np.asarray(lone_frames, dtype=np.int64)
-    hits = _survival_counts(
+    hits += _survival_counts(
         lone_frames, window_max[lone_frames, np.asarray(lone_bins, np.int64)], t, n_frames
     )
-    for f, group in groups:  # overlapping labels: matched explicitly
-        hits[f] += _group_hits(s[f], group, t, tol)
-    return hits, false_alarms
 
 
 def _survival_counts(
@@ -346,7 +368,13 @@ def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
 
 
 def obstacle_roc_curve(
-    scores, profiles, labels, tolerance: int = 5, n_points: int = 100, thresholds=None
+    scores,
+    profiles,
+    labels,
+    tolerance: int = 5,
+    n_points: int = 100,
+    thresholds=None,
+    progress=None,
 ):
     """ROC points at the level of obstacles, what the avoidance sees.
 
@@ -357,6 +385,9 @@ def obstacle_roc_curve(
     one to the labels within ``tolerance`` bins (`_cluster_matched`, exact); P_D is the mean
     over labelled frames of matched labels / labels, and every unmatched obstacle is a false
     obstacle, near a label or not.
+
+    ``progress(done_frames, total_frames)``, optional, is called after each threshold, with
+    the frames of the whole sweep done so far (each threshold passes over every frame).
 
     Returns
     -------
@@ -378,7 +409,9 @@ def obstacle_roc_curve(
     labelled = n_labels > 0
     label_lists = [lab.tolist() for lab in labs]
     out = []
-    for threshold in t.tolist():
+    for i, threshold in enumerate(t.tolist()):
+        if progress is not None and i:
+            progress(s.shape[0] * i // t.size, s.shape[0])
         peaks = cluster_peak_mask(p, s > threshold)
         rows, cols = np.nonzero(peaks)
         per_frame = np.split(cols, np.searchsorted(rows, np.arange(1, s.shape[0])))
@@ -390,6 +423,8 @@ def obstacle_roc_curve(
             false += obs.size - m
         pd = float(np.mean(hits[labelled] / n_labels[labelled]))
         out.append((float(threshold), pd, false / s.shape[0]))
+    if progress is not None:
+        progress(s.shape[0], s.shape[0])
     return out
 
 
@@ -426,6 +461,25 @@ def pd_at_pfa(points, levels=PFA_LEVELS) -> dict[str, float | None]:
     return out
 
 
+def _score_by_blocks(profiles: np.ndarray, spec, progress) -> np.ndarray:
+    """`avoid.detectors.score` of ``profiles``, `PROGRESS_FRAMES` frames at a time when
+    ``progress(done_frames)`` is given (every detector scores each frame on its own)."""
+    n = profiles.shape[0]
+    step = PROGRESS_FRAMES
+    if progress is None or n <= step:
+        out = detectors.score(profiles, spec)
+    else:
+        first = detectors.score(profiles[:step], spec)
+        out = np.empty((n, first.shape[1]), dtype=first.dtype)
+        out[:step] = first
+        for start in range(step, n, step):
+            progress(start)
+            out[start : start + step] = detectors.score(profiles[start : start + step], spec)
+    if progress is not None:
+        progress(n)
+    return out
+
+
 def evaluate(
     profiles,
     labels,
@@ -434,6 +488,7 @@ def evaluate(
     n_points: int = 100,
     level: str = "bin",
     operating=None,
+    progress=None,
 ) -> dict:
     """Score ``profiles`` with every detector spec and return the ROC document of ``avoid roc``.
 
@@ -456,6 +511,11 @@ def evaluate(
         One threshold per spec (None: none), the one a service flies with: that detector's
         entry gets ``"operating_point": {"threshold", "pd", "pfa"}``, the P_D and P_FA at
         exactly that threshold (bin level only). Without it the document is unchanged.
+    progress : callable(done, total, what), optional
+        Called per block of `PROGRESS_FRAMES` frames. Each detector passes over the frames
+        twice, scoring them then sweeping the threshold, and a third time for its operating
+        point when it has one (``what`` names the detector and the pass): ``total`` is the
+        frames of all the passes.
 
     Returns
     -------
@@ -475,19 +535,29 @@ def evaluate(
     if len(operating) != len(parsed):
         raise InputError(f"{len(operating)} operating thresholds for {len(parsed)} specs")
     out = []
-    for spec, at in zip(parsed, operating):
-        scores = detectors.score(p, spec)
+    n_frames = p.shape[0]
+    passes = [2 + (level == "bin" and at is not None) for at in operating]
+    total = sum(passes) * n_frames
+    for k, (spec, at) in enumerate(zip(parsed, operating)):
+        scored, swept, operated = _pass_progress(
+            progress, sum(passes[:k]) * n_frames, total, spec.text
+        )
+        scores = _score_by_blocks(p, spec, scored)
         if level == "bin":
-            points = roc_curve(scores, labels, tolerance, n_points)
+            points = roc_curve(scores, labels, tolerance, n_points, progress=swept)
             entry = {
                 "points": [{"threshold": t, "pd": d, "pfa": f} for t, d, f in points],
                 "pd_at_pfa": pd_at_pfa(points),
             }
             if at is not None:
-                ((t, d, f),) = roc_curve(scores, labels, tolerance, thresholds=[float(at)])
+                ((t, d, f),) = roc_curve(
+                    scores, labels, tolerance, thresholds=[float(at)], progress=operated
+                )
                 entry["operating_point"] = {"threshold": t, "pd": d, "pfa": f}
         else:
-            obstacle_points = obstacle_roc_curve(scores, p, labels, tolerance, n_points)
+            obstacle_points = obstacle_roc_curve(
+                scores, p, labels, tolerance, n_points, progress=swept
+            )
             points = [(t, d, fpf / p.shape[1]) for t, d, fpf in obstacle_points]
             entry = {
                 "points": [
@@ -507,3 +577,22 @@ def evaluate(
     if level == "obstacle":  # the bin-level document stays exactly DESIGN.md's
         result["level"] = level
     return result
+
+
+def _pass_progress(progress, done_before: int, total: int, spec: str):
+    """The callbacks of one detector's passes over the frames for `evaluate`'s ``progress``:
+    the scoring ``(done_frames)``, the sweep and the operating point ``(done_frames,
+    frames)``; all None without one."""
+    if progress is None:
+        return None, None, None
+
+    def scored(done: int) -> None:
+        progress(done_before + done, total, f"{spec}: scoring")
+
+    def swept(done: int, frames: int) -> None:
+        progress(done_before + frames + done, total, f"{spec}: threshold sweep")
+
+    def operated(done: int, frames: int) -> None:
+        progress(done_before + 2 * frames + done, total, f"{spec}: operating point")
+
+    return scored, swept, operated
