@@ -34,7 +34,10 @@ def _locate(capsys, plan, *args):
 
 def test_a_frame_under_the_threshold_is_no_target(corridor, tmp_path, capsys):
     js = tmp_path / "loc.json"
-    status, out, err = _locate(capsys, corridor / "plan.toml", "--dataset", corridor, "--json", js)
+    # (a lenient false-alarm rate, so that these 12 frames of seed 1 have both kinds)
+    status, out, err = _locate(
+        capsys, corridor / "plan.toml", "--dataset", corridor, "--json", js, "--pfa", "0.1"
+    )
     assert status == 0 and err == []
     frames = json.loads(js.read_text())["frames"]
     lines = [line for line in out if line.startswith("frame ")]
