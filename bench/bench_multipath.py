@@ -11,14 +11,17 @@ process, one BLAS thread, best of several repeats:
 - MPF per frame with the precomputed bases, one matrix product (target <= 10 ms, state
   <= 30 MB), against the naive MPF (the baseline): an explicit N x N projection matrix per cell
   (eq. 7), applied cell by cell in a Python loop (the paper's "stacking P");
-- SLC per frame (target <= 2 ms).
+- SLC per frame (target <= 2 ms);
+- ray tracing at 4 bounces per leg, with the pruning of wall sequences (target <= 2 s)
+  against the exhaustive search (``prune=False``, the baseline; skipped with
+  ``--no-unpruned``), once each.
 
 The naive state takes 1600 x 300 x 300 complex128 = 2.3 GB; by default only ``--naive-cells``
 of the cells are built and timed, and the time is scaled to the whole grid (pass
 ``--naive-cells 1600`` to run all of it).
 
     python bench/bench_multipath.py [--repeats 5] [--frames 20] [--naive-cells 400]
-                                    [--window none|hann]
+                                    [--window none|hann] [--no-unpruned]
 
 ``--window hann`` (the simulator's and the service's profiles) adds the noise weights of the
 coloured noise to the bases; ``none`` (default) is the paper's white-noise model.
@@ -37,8 +40,10 @@ from avoid.multipath import (  # noqa: E402
     RangeModel,
     cell_threshold,
     complex_noise,
+    leg_sequences,
     mpf_statistic,
     plan_bases,
+    reachable_sequences,
     slc_statistic,
     t_junction_plan,
     trace_grid,
@@ -48,6 +53,7 @@ TARGET_MPF_MS = 10.0
 TARGET_STATE_MB = 30.0
 TARGET_SLC_MS = 2.0
 TARGET_PRECOMPUTE_S = 5.0
+TARGET_TRACE4_S = 2.0
 
 
 PFA = 1e-3
@@ -64,6 +70,9 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=20, help="frames per timed call")
     ap.add_argument("--naive-cells", type=int, default=400)
     ap.add_argument("--window", choices=("none", "hann"), default="none")
+    ap.add_argument(
+        "--no-unpruned", action="store_true", help="skip the exhaustive 4-bounce tracing"
+    )
     args = ap.parse_args()
     plan = t_junction_plan()
     model = RangeModel(300, 0.1875, window=args.window)
@@ -150,16 +159,37 @@ def main() -> int:
     for name, t in rows:
         print(f"{name:40s} {1e3 * t:9.3f} {t_naive_full / t:9.1f}")
     print(f"naive P construction (scaled): {t_naive_build:.2f} s")
+    plan4 = t_junction_plan(max_bounces=4)
+    t0 = time.perf_counter()
+    table4 = trace_grid(plan4)
+    t_trace4 = time.perf_counter() - t0
+    n_seq = len(reachable_sequences(plan4))
+    line = (
+        f"ray tracing at 4 bounces per leg: pruned {t_trace4:.2f} s ({n_seq} of "
+        f"{len(leg_sequences(len(plan4.walls), 4))} wall sequences; target <= "
+        f"{TARGET_TRACE4_S:g} s)"
+    )
+    if not args.no_unpruned:
+        t0 = time.perf_counter()
+        full4 = trace_grid(plan4, prune=False)
+        t_full4 = time.perf_counter() - t0
+        same = np.array_equal(table4.out_walls, full4.out_walls) and np.allclose(
+            table4.length_m, full4.length_m, equal_nan=True
+        )
+        line += f", exhaustive {t_full4:.2f} s ({t_full4 / t_trace4:.1f}x), same paths: {same}"
+    print(line)
     ok = (
         1e3 * t_mpf <= TARGET_MPF_MS
         and state_mb <= TARGET_STATE_MB
         and 1e3 * t_slc <= TARGET_SLC_MS
         and t_pre <= TARGET_PRECOMPUTE_S
+        and t_trace4 <= TARGET_TRACE4_S
     )
     print(
         f"MPF {1e3 * t_mpf:.2f} ms (<= {TARGET_MPF_MS:g}), state {state_mb:.1f} MB "
         f"(<= {TARGET_STATE_MB:g}), SLC {1e3 * t_slc:.3f} ms (<= {TARGET_SLC_MS:g}), "
-        f"precompute {t_pre:.2f} s (<= {TARGET_PRECOMPUTE_S:g}): {'PASS' if ok else 'FAIL'}"
+        f"precompute {t_pre:.2f} s (<= {TARGET_PRECOMPUTE_S:g}), tracing at 4 bounces "
+        f"{t_trace4:.2f} s (<= {TARGET_TRACE4_S:g}): {'PASS' if ok else 'FAIL'}"
     )
     return 0 if ok else 1
 

@@ -54,7 +54,13 @@ from avoid.multipath.plan import (
     plan_to_toml,
     t_junction_plan,
 )
-from avoid.multipath.raytrace import PathTable, leg_sequences, trace_grid, trace_points
+from avoid.multipath.raytrace import (
+    PathTable,
+    leg_sequences,
+    reachable_sequences,
+    trace_grid,
+    trace_points,
+)
 from avoid.multipath.received import (
     RangeModel,
     complex_noise,
@@ -84,6 +90,7 @@ __all__ = [
     "estimate_bytes",
     "estimate_noise_var",
     "leg_sequences",
+    "reachable_sequences",
     "load_plan",
     "localize",
     "marcum_q",

@@ -26,6 +26,18 @@ Kept paths
     gain. This is exact: the strongest P unordered pairs only use the P + 1 strongest legs of a
     cell, so the tracer keeps those legs before pairing.
 
+Pruning of wall sequences (beam tracing)
+    Before a leg is traced for every cell, its wall sequence must be able to reach the area
+    at all (:func:`reachable_sequences`). The part of each wall the leg can reflect from is
+    an interval, the *window*: the whole first wall; on wall ``k + 1``, the points inside the
+    cone from the image ``I_k`` through the window on wall ``k`` and beyond wall ``k``'s line
+    (the image method without occlusion: every valid reflection point lies in it). A sequence
+    whose next window is empty is dropped with all its extensions; a sequence whose last
+    cone misses the area's bounding box is not traced (its extensions still may be). Both
+    tests are the exact constraints of :func:`avoid.multipath.images.leg_geometry` minus the
+    occlusion, widened by 1 um, so the pruned table equals the exhaustive one
+    (``prune=False``); the test compares them.
+
 Field of view
     A leg is dropped when its direction at the radar is more than ``plan.fov_rad / 2`` from the
     boresight ``plan.radar_yaw_rad`` (no limit with the default 360 deg).
@@ -39,13 +51,14 @@ import numpy as np
 
 from avoid.errors import InputError
 from avoid.frames import SPEED_OF_LIGHT_M_S
-from avoid.multipath.images import leg_geometry
+from avoid.multipath.images import leg_geometry, mirror_points
 from avoid.multipath.plan import Plan
 from avoid.multipath.sizes import BLOCK_CELLS, table_nbytes, trace_workspace_nbytes
 
 __all__ = [
     "PathTable",
     "leg_sequences",
+    "reachable_sequences",
     "trace_points",
     "trace_grid",
     "table_nbytes",
@@ -54,6 +67,7 @@ __all__ = [
 ]
 
 _MIN_LEG_M = 1e-6
+_BEAM_TOL_M = 1e-6  # the pruning's half-planes are widened by this much [m]
 
 
 def leg_sequences(n_walls: int, max_bounces: int) -> list[tuple[int, ...]]:
@@ -75,6 +89,112 @@ def leg_sequences(n_walls: int, max_bounces: int) -> list[tuple[int, ...]]:
         level = [s + (w,) for s in level for w in range(n_walls) if not s or s[-1] != w]
         seqs += level
     return seqs
+
+
+def _half_planes(image: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """The cone from ``image`` through the window a-b, beyond the window's line, as three
+    half-planes ``n . x >= c`` (n unit); None when the image is on the window's line (a
+    degenerate cone: no pruning)."""
+    ua, ub = a - image, b - image
+    la, lb = np.hypot(*ua), np.hypot(*ub)
+    e = b - a
+    le = np.hypot(*e)
+    if la < _BEAM_TOL_M or lb < _BEAM_TOL_M:
+        return None
+    ua, ub = ua / la, ub / lb
+    if le > _BEAM_TOL_M:
+        m = np.array([-e[1], e[0]]) / le
+        side = m @ (image - a)
+        if abs(side) < _BEAM_TOL_M:
+            return None
+    else:  # a window shrunk to a point: the line is the wall's, through the point
+        return None
+    if ua[0] * ub[1] - ua[1] * ub[0] < 0:
+        ua, ub = ub, ua
+    planes = []
+    for n in (np.array([-ua[1], ua[0]]), np.array([ub[1], -ub[0]])):
+        planes.append((n, float(n @ image)))
+    n = -np.sign(side) * m
+    planes.append((n, float(n @ a)))
+    return planes
+
+
+def _window(planes, p0: np.ndarray, p1: np.ndarray):
+    """The part (q0, q1) of the segment p0-p1 inside the half-planes (widened), or None."""
+    lo, hi = 0.0, 1.0
+    d = p1 - p0
+    for n, c in planes:
+        f0, f1 = float(n @ p0) - c + _BEAM_TOL_M, float(n @ d)
+        if abs(f1) < 1e-15:
+            if f0 < 0:
+                return None
+        elif f1 > 0:
+            lo = max(lo, -f0 / f1)
+        else:
+            hi = min(hi, -f0 / f1)
+        if lo > hi:
+            return None
+    return p0 + lo * d, p0 + hi * d
+
+
+def _meets_polygon(planes, poly: list[np.ndarray]) -> bool:
+    """Whether the convex polygon ``poly`` meets the half-planes (widened): clipping."""
+    for n, c in planes:
+        out: list[np.ndarray] = []
+        k = len(poly)
+        for i in range(k):
+            p, q = poly[i], poly[(i + 1) % k]
+            fp, fq = float(n @ p) - c + _BEAM_TOL_M, float(n @ q) - c + _BEAM_TOL_M
+            if fp >= 0:
+                out.append(p)
+            if (fp >= 0) != (fq >= 0):
+                out.append(p + fp / (fp - fq) * (q - p))
+        if not out:
+            return False
+        poly = out
+    return True
+
+
+def reachable_sequences(plan: Plan, area_min_m=None, area_max_m=None) -> list[tuple[int, ...]]:
+    """The wall sequences of :func:`leg_sequences` whose leg can reach the box
+    ``[area_min_m, area_max_m]`` (default the plan's area), in the same order (module
+    docstring, "Pruning of wall sequences").
+
+    Examples
+    --------
+    A wall along y = 2 and a box below it: the leg through the wall reaches it, but nothing
+    can reflect twice with one wall; a box above the wall (behind it) is reached by no
+    reflection.
+
+    >>> from avoid.multipath.images import Wall
+    >>> p = Plan((Wall((-10, 2), (10, 2)),), (0.0, 0.0), (3.0, -1.0), (5.0, 1.0), 2.0)
+    >>> reachable_sequences(p), reachable_sequences(p, (0.0, 3.0), (2.0, 5.0))
+    ([(), (0,)], [()])
+    """
+    lo = np.asarray(plan.area_min_m if area_min_m is None else area_min_m, dtype=float)
+    hi = np.asarray(plan.area_max_m if area_max_m is None else area_max_m, dtype=float)
+    box = [lo, np.array([hi[0], lo[1]]), hi, np.array([lo[0], hi[1]])]
+    walls = plan.wall_array()
+    radar = np.asarray(plan.radar_xy_m, dtype=float)
+    keep: set[tuple[int, ...]] = {()}
+
+    def visit(seq, image, window):
+        planes = _half_planes(image, *window)
+        if planes is None or _meets_polygon(planes, box):
+            keep.add(seq)
+        if len(seq) == plan.max_bounces:
+            return
+        for w in range(len(walls)):
+            if w == seq[-1]:
+                continue
+            nxt = (walls[w, 0], walls[w, 1]) if planes is None else _window(planes, *walls[w])
+            if nxt is not None:
+                visit(seq + (w,), mirror_points(image, walls[w, 0], walls[w, 1]), nxt)
+
+    if plan.max_bounces >= 1:
+        for w in range(len(walls)):
+            visit((w,), mirror_points(radar, walls[w, 0], walls[w, 1]), (walls[w, 0], walls[w, 1]))
+    return [s for s in leg_sequences(len(walls), plan.max_bounces) if s in keep]
 
 
 @dataclass(frozen=True)
@@ -228,7 +348,11 @@ def _trace_block(plan: Plan, targets: np.ndarray, seqs, orders, walls, k_keep, m
 
 
 def trace_points(
-    plan: Plan, points_m, max_paths: int | None = None, shape: tuple[int, ...] | None = None
+    plan: Plan,
+    points_m,
+    max_paths: int | None = None,
+    shape: tuple[int, ...] | None = None,
+    prune: bool = True,
 ) -> PathTable:
     """Round-trip specular paths between the plan's radar and arbitrary points.
 
@@ -242,6 +366,10 @@ def trace_points(
         Paths kept per point (default ``plan.max_paths``).
     shape : tuple of int, optional
         Map shape recorded in the table (default ``(C,)``).
+    prune : bool, optional
+        Trace only the wall sequences that can reach the points' bounding box
+        (:func:`reachable_sequences`; default True); False traces every sequence (the
+        exhaustive search, the same table, slower).
 
     Returns
     -------
@@ -273,7 +401,10 @@ def trace_points(
         raise InputError(f"max_paths must be >= 1, got {max_paths}")
     n = pts.shape[0]
     walls = plan.wall_array()
-    seqs = leg_sequences(len(plan.walls), plan.max_bounces)
+    if prune and n:
+        seqs = reachable_sequences(plan, pts.min(axis=0), pts.max(axis=0))
+    else:
+        seqs = leg_sequences(len(plan.walls), plan.max_bounces)
     width = max(plan.max_bounces, 1)
     seq_walls = -np.ones((len(seqs), width), dtype=np.int16)
     back_walls = -np.ones((len(seqs), width), dtype=np.int16)
@@ -320,12 +451,13 @@ def trace_points(
     )
 
 
-def trace_grid(plan: Plan) -> PathTable:
+def trace_grid(plan: Plan, prune: bool = True) -> PathTable:
     """The :class:`PathTable` of every cell centre of the plan's grid (``shape = plan.shape``).
 
     Traced in blocks of :data:`BLOCK_CELLS` cells, vectorised over the cells of a block; the
-    Python loop runs over the leg sequences (``1 + W + W (W - 1) + ...``) only. The memory
+    Python loop runs over the leg sequences that can reach the area
+    (:func:`reachable_sequences`; all ``1 + W + W (W - 1) + ...`` with ``prune=False``) only. The memory
     it takes was checked against the plan's budget when the plan was made
     (:func:`avoid.multipath.plan.estimate_bytes`).
     """
-    return trace_points(plan, plan.cell_centres_m(), shape=plan.shape)
+    return trace_points(plan, plan.cell_centres_m(), shape=plan.shape, prune=prune)

@@ -3,14 +3,23 @@
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from avoid.frames import SPEED_OF_LIGHT_M_S
-from avoid.multipath.images import Wall, mirror_points
+from avoid.multipath.images import Wall, leg_geometry, mirror_points
 from avoid.multipath.plan import Plan, estimate_bytes, t_junction_plan
-from avoid.multipath.raytrace import leg_sequences, table_nbytes, trace_grid, trace_points
+from avoid.multipath.raytrace import (
+    leg_sequences,
+    reachable_sequences,
+    table_nbytes,
+    trace_grid,
+    trace_points,
+)
+from radar_driver.sim.dataset import plan_of_scene
+from radar_driver.source import make_source
 
 LOSS = 10 ** (-3.0 / 20.0)  # 3 dB per reflection, as amplitude
 
@@ -202,3 +211,43 @@ class TestTJunction:
             n = table.count[c]
             assert t.count[k] == n
             np.testing.assert_allclose(t.length_m[k, :n], table.length_m[c, :n])
+
+
+def _corridor_corner_plan():
+    source = make_source("sim:corridor-corner,seed=11,realtime=0,frames=1").open()
+    return plan_of_scene("corridor-corner", 11, source.config)
+
+
+class TestPruning:
+    """The beam-tracing pruning of wall sequences (`reachable_sequences`) drops no path the
+    exhaustive search finds."""
+
+    @pytest.mark.parametrize("scene", ["t-junction", "corridor-corner"])
+    @pytest.mark.parametrize("bounces", [2, 3])
+    def test_pruned_table_equals_exhaustive(self, scene, bounces):
+        base = t_junction_plan() if scene == "t-junction" else _corridor_corner_plan()
+        # a coarser grid and more paths per cell than the default, so that weak paths of
+        # many bounces are in the table too
+        step = 0.5 if scene == "t-junction" else base.step_m
+        plan = replace(base, max_bounces=bounces, step_m=step, max_paths=64)
+        pruned, full = trace_grid(plan), trace_grid(plan, prune=False)
+        assert pruned.width == full.width and (full.count > 0).any()
+        for k in ("count", "n_reflections", "multiplicity", "out_walls", "back_walls"):
+            np.testing.assert_array_equal(getattr(pruned, k), getattr(full, k), err_msg=k)
+        for k in ("length_m", "gain", "departure_az_rad", "arrival_az_rad"):
+            np.testing.assert_allclose(getattr(pruned, k), getattr(full, k), rtol=1e-12, err_msg=k)
+        # and every dropped sequence has no valid leg to any cell, not just none among the
+        # strongest paths
+        kept = set(reachable_sequences(plan))
+        dropped = [s for s in leg_sequences(len(plan.walls), bounces) if s not in kept]
+        assert dropped  # the pruning does something
+        cells, radar = plan.cell_centres_m(), np.asarray(plan.radar_xy_m)
+        for s in dropped:
+            leg = leg_geometry(radar, cells, plan.wall_array(), s, check_occlusion=False)
+            assert not leg.valid.any(), s
+
+    def test_four_bounces_prune_most_sequences(self):
+        plan = t_junction_plan(max_bounces=4)
+        kept = reachable_sequences(plan)
+        assert kept[0] == () and len(kept) < len(leg_sequences(8, 4)) / 5  # 343 of 3201
+        assert all(len(s) <= 4 for s in kept)
