@@ -348,14 +348,22 @@ class FrameTiming:
 
 @dataclass(frozen=True)
 class NlosTarget:
-    """A target located out of line of sight: plan position [m], its T level and the cell's
-    threshold (`avoid.multipath.tracker`)."""
+    """A track of a target out of line of sight (`avoid.multipath.tracker`): its filtered
+    plan position [m], the T level of this frame's detection and the cell's threshold, whether
+    the track is confirmed, its id, velocity [m/s] and the standard deviations of its position
+    [m] (the constant-velocity Kalman filter's). Logs written before the track fields read
+    them as 0 (``track_id`` 0 is no track: those logs have one detection per target)."""
 
     x_m: float
     y_m: float
     t_level: float
     threshold: float
     confirmed: bool
+    track_id: int = 0
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    sigma_x_m: float = 0.0
+    sigma_y_m: float = 0.0
 
     WIRE: ClassVar[tuple[WireField, ...]] = (
         WireField(1, "x_m", "double"),
@@ -363,6 +371,11 @@ class NlosTarget:
         WireField(3, "t_level", "double"),
         WireField(4, "threshold", "double"),
         WireField(5, "confirmed", "bool"),
+        WireField(6, "track_id", "uint32"),
+        WireField(7, "vx_mps", "double"),
+        WireField(8, "vy_mps", "double"),
+        WireField(9, "sigma_x_m", "double"),
+        WireField(10, "sigma_y_m", "double"),
     )
 
 

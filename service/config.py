@@ -373,7 +373,8 @@ class FoxgloveSection:
 @dataclass(frozen=True)
 class NlosSection:
     """Around the corner (off by default): moving targets out of line of sight, located with a
-    floor plan, published on avoid/nlos; near an opening they become obstacles."""
+    floor plan and tracked (constant-velocity Kalman filter), published on avoid/nlos; a
+    confirmed track heading for an opening becomes an obstacle there."""
 
     plan: str = _key(
         "",
@@ -387,20 +388,74 @@ class NlosSection:
         1e-3, "False-alarm rate per cell of the chi-square threshold", min=1e-9, max=0.5
     )
     block_frames: int = _key(8, "Frames whose mean is removed as fixed echoes", min=2, max=256)
-    confirm_m: int = _key(3, "A target is confirmed when found in M ...", min=1, max=64)
-    confirm_n: int = _key(5, "... of the last N frames", min=1, max=64)
+    confirm_m: int = _key(
+        3, "A track is confirmed when updated by a detection in M ...", min=1, max=64
+    )
+    confirm_n: int = _key(5, "... of its last N frames", min=1, max=64)
     gate_m: float = _key(
-        1.0, "Detections of two frames this close are one target", unit="m", min=0.05, max=10.0
+        2.0,
+        "A detection farther than this from a track's predicted position never updates it",
+        unit="m",
+        min=0.05,
+        max=10.0,
+    )
+    gate_sigma: float = _key(
+        3.0,
+        "Largest Mahalanobis distance of a detection to a track's prediction (its innovation "
+        "covariance) for it to update the track",
+        min=0.5,
+        max=10.0,
+    )
+    meas_sigma_m: float = _key(
+        0.5,
+        "Localisation noise of a detection per axis, besides the cell's own (side^2 / 12 is "
+        "added): the Kalman filter's measurement noise",
+        unit="m",
+        min=0.0,
+        max=10.0,
+    )
+    accel_sigma_mps2: float = _key(
+        1.0,
+        "White-noise acceleration of the constant-velocity track model (per axis, spectral "
+        "density squared)",
+        unit="m/s^2",
+        min=0.01,
+        max=50.0,
+    )
+    init_speed_sigma_mps: float = _key(
+        1.5,
+        "Velocity standard deviation of a new track (starts at rest), per axis",
+        unit="m/s",
+        min=0.01,
+        max=50.0,
+    )
+    max_misses: int = _key(
+        3,
+        "A track is deleted after this many frames in a row without a detection",
+        min=1,
+        max=64,
     )
     openings: tuple[str, ...] = _key(
         (),
         'Openings of the plan as "x,y" [m] (doorways, '
         'junctions), a TOML list such as ["7,1"]: a confirmed '
-        "target near one is an obstacle there",
+        "track heading for one is an obstacle there",
         pattern=r"-?[0-9.]+,-?[0-9.]+",
     )
     opening_radius_m: float = _key(
-        1.5, "How near an opening a confirmed target must be", unit="m", min=0.1, max=20.0
+        1.5,
+        "How near an opening a confirmed track's predicted path must come (heading for it) "
+        "to put an obstacle there",
+        unit="m",
+        min=0.1,
+        max=20.0,
+    )
+    opening_horizon_s: float = _key(
+        1.5,
+        "How far ahead a track's path is predicted (constant velocity) for the opening rule",
+        unit="s",
+        min=0.0,
+        max=10.0,
     )
 
 

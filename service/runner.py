@@ -105,7 +105,7 @@ def make_sectors(cfg: Config) -> SectorNode:
 
 def _opening_rule(cfg: Config):
     """The opening rule of the ``[nlos]`` section (`opening_detections` with its openings,
-    radius and plan), or None when NLOS or its openings are off."""
+    radius, horizon and plan), or None when NLOS or its openings are off."""
     n = cfg.nlos
     if not (n.plan and n.openings):
         return None
@@ -124,6 +124,7 @@ def _opening_rule(cfg: Config):
         openings_m=tuple(openings),
         radius_m=n.opening_radius_m,
         plan=load_plan(n.plan),
+        horizon_s=n.opening_horizon_s,
     )
 
 
@@ -611,6 +612,11 @@ def make_nlos(cfg: Config):
         confirm_m=n.confirm_m,
         confirm_n=n.confirm_n,
         gate_m=n.gate_m,
+        meas_sigma_m=n.meas_sigma_m,
+        accel_sigma_mps2=n.accel_sigma_mps2,
+        init_speed_sigma_mps=n.init_speed_sigma_mps,
+        gate_sigma=n.gate_sigma,
+        max_misses=n.max_misses,
     )
 
 

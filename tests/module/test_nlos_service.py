@@ -1,5 +1,5 @@
 """Around the corner in the service: with a floor plan in the config, the pipeline publishes
-(and logs) the located NLOS targets on avoid/nlos, and a confirmed target near an opening
+(and logs) the tracked NLOS targets on avoid/nlos, and a confirmed track heading for an opening
 becomes an obstacle in the opening's sector, at the opening's range."""
 
 import math
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from avoid.multipath.plan import plan_to_toml
+from avoid.multipath.tracker import heading_for
 from radar_driver.sim.dataset import plan_of_scene
 from radar_driver.source import make_source
 from replay.reader import open_log
@@ -49,17 +50,32 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
     assert len(nlos) == 150 - cfg.nlos.block_frames + 1
     confirmed = [t for n in nlos for t in n.targets if t.confirmed]
     assert confirmed, "no target was ever confirmed"
-    assert all(6.0 <= t.x_m <= 8.0 and 1.0 <= t.y_m <= 10.0 for n in nlos for t in n.targets)
-    # the opening's sector carries the opening's range when a confirmed target is near it
-    near = {
+    targets = [t for n in nlos for t in n.targets]
+    # filtered positions: the located cells of the side corridor, smoothed (a filtered
+    # position may lie a little outside the area, by at most its gate)
+    assert all(5.5 <= t.x_m <= 8.5 and 0.5 <= t.y_m <= 10.5 for t in targets)
+    assert all(t.track_id > 0 and 0 < t.sigma_x_m < 2.0 and 0 < t.sigma_y_m < 2.0 for t in targets)
+    # the person walks along the side corridor (y), at most ~1.5 m/s
+    assert max(abs(t.vy_mps) for t in confirmed) > 0.3
+    assert all(math.hypot(t.vx_mps, t.vy_mps) < 3.0 for t in confirmed)
+    # the opening's sector carries the opening's range when a confirmed track heads for it;
+    # the rule (unlike the earlier "near an opening") ignores tracks walking back up the
+    # side corridor
+    heading = {
         n.seq
         for n in nlos
         if any(
-            t.confirmed and math.hypot(t.x_m - OPENING[0], t.y_m - OPENING[1]) <= 2.0
+            t.confirmed and heading_for(t, OPENING, 2.0, cfg.nlos.opening_horizon_s)
             for t in n.targets
         )
     }
-    assert near
+    leaving = [
+        t
+        for t in confirmed
+        if math.hypot(t.x_m - OPENING[0], t.y_m - OPENING[1]) <= 2.0 and t.vy_mps > 0.3
+    ]
+    assert heading and leaving
+    assert not any(heading_for(t, OPENING, 2.0, cfg.nlos.opening_horizon_s) for t in leaving)
     sector = round(math.degrees(math.atan2(OPENING[1], OPENING[0])) / 5.0)
     opening_range = math.hypot(*OPENING)
     at = [m.distances_m[sector] for m in maps]

@@ -7,7 +7,8 @@ azimuth), ObstacleMap (inf and nan distances), VehicleState (without and with al
 local position), MavlinkTx, Labels, FrameTiming, NlosTargets, Status.
 ``tests/data/golden-messages.json`` holds every field as that day's decoder read it back. Any
 change to a field number, a field's type or its meaning on the wire breaks this test: the
-contract (`avoid.frames`) may grow, never renumber.
+contract (`avoid.frames`) may grow, never renumber. A field added since (a number the golden
+log does not use) must read as protobuf's zero value: `as_written` drops it after checking.
 """
 
 import json
@@ -49,6 +50,23 @@ def plain(value):
     return value
 
 
+_ZERO = (0, 0.0, False, "", [], None)
+
+
+def as_written(have, want):
+    """``have`` (a decoded message, `plain`) restricted to the fields of ``want`` (the golden
+    file's), after asserting that every field it has beyond them reads as a zero value."""
+    if isinstance(have, dict) and isinstance(want, dict):
+        extra = {k: v for k, v in have.items() if k not in want}
+        assert all(any(v == z and type(v) is type(z) for z in _ZERO) for v in extra.values()), (
+            f"fields added since the golden log must read as zero, got {extra}"
+        )
+        return {k: as_written(have[k], want[k]) if k in have else None for k in want}
+    if isinstance(have, list) and isinstance(want, list) and len(have) == len(want):
+        return [as_written(h, w) for h, w in zip(have, want)]
+    return have
+
+
 def test_the_golden_log_of_every_message_type_reads_field_by_field():
     golden = json.loads((DATA / "golden-messages.json").read_text())
     # Given the log an earlier main wrote, When today's reader decodes every message
@@ -71,4 +89,4 @@ def test_the_golden_log_of_every_message_type_reads_field_by_field():
         "Status",
     }
     for want, have in zip(golden, got):
-        assert have == want, f"{want['type']} on {want['topic']}"
+        assert as_written(have, want) == want, f"{want['type']} on {want['topic']}"
