@@ -8,7 +8,7 @@ A dataset directory holds
 - ``meta.json``: radar config, scene name and parameters, seed, SNR, label threshold, for
   scenes with moving targets ``"targets"``: per frame a list of ``{"x_m", "y_m"}`` (floor-plan
   coordinates, the truth of ``avoid locate``), software version;
-- ``plan.toml`` for scenes with a floor plan (``corridor-corner``): its walls, the radar and
+- ``plan.toml`` for scenes with a floor plan (``corridor-corner``, ``t-junction``): its walls, the radar and
   the area the target walks in (`avoid.multipath.plan`), for ``avoid locate``.
 """
 
@@ -89,15 +89,21 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
     for `avoid locate`: its walls, the radar's start position and heading, and the area the
     targets move in (None for scenes without one)."""
 
-    # the side corridor, around the corner (the main corridor is symmetric about the radar's
-    # line, so a cell there and its mirror image have the same delays: an ambiguity no
-    # single-antenna delay method resolves)
-    areas = {"corridor-corner": ((6.0, 1.0), (8.0, 10.0))}
+    # (area min, max, cell side) [m]. corridor-corner: the side corridor, around the corner
+    # (the main corridor is symmetric about the radar's line, so a cell there and its mirror
+    # image have the same delays: an ambiguity no single-antenna delay method resolves).
+    # t-junction: the street behind the corner around the walk's out-of-sight part (x =
+    # 15.5 m, y = 12.75 to 21.75 m), 40 x 52 cells of the paper's 0.1875 m (sec. VI-C; its
+    # Table I grid is 40 x 40)
+    areas = {
+        "corridor-corner": ((6.0, 1.0), (8.0, 10.0), 0.25),
+        "t-junction": ((11.75, 12.0), (19.25, 21.75), 0.1875),
+    }
     if scene_name not in areas:
         return None
     scene = make_scene(scene_name, seed)
     pose = scene.radar_pose(0.0)
-    lo, hi = areas[scene_name]
+    lo, hi, step = areas[scene_name]
     # The simulator traces at most 2 reflections per round trip (1 + 1 or 2 + 0); a plan of 1
     # bounce per leg models the 1 + 1 and single-bounce paths and, unlike 2 per leg, no path
     # the data lack (docs/LOCATE.md measures both)
@@ -106,6 +112,7 @@ def plan_of_scene(scene_name: str, seed: int, config: RadarConfig):
         radar_xy_m=(pose.position_m[0], pose.position_m[1]),
         area_min_m=lo,
         area_max_m=hi,
+        step_m=step,
         radar_yaw_rad=float(pose.yaw_rad),
         max_bounces=1,
         n_bins=int(config.n_samples),

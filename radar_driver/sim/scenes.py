@@ -13,8 +13,12 @@ Scenes (``SCENES``):
   a ``difficulty`` knob scales its clutter and obstacle density.
 - ``people``: an empty room, static radar, two walking people, static clutter that
   zero-Doppler removal takes away (Safa et al. 2021, V-C).
-- ``corridor-corner``: a corridor with a side opening; one person walks in the side corridor,
-  mostly hidden (direct path occluded), seen through wall reflections.
+- ``corridor-corner``: a corridor with a side opening; one person paces across the side
+  corridor just past the corner, mostly hidden (direct path occluded), seen through wall
+  reflections.
+- ``t-junction``: the real-data experiment of Thai et al. 2019 (sec. VI): a radar at the end
+  of a tunnel, a pedestrian walking behind the corner of a T-junction, its radar (24 GHz,
+  800 MHz, 60 deg beam) and its walk.
 - ``dense-aisle``: the dense part of the paper's flight (the 100 profiles of sec. V-A), with
   the paper's labelling (every significant peak of the measured profile, whatever made it:
   the ``observed`` label mode); fitted to the detector ranking on the paper's real data
@@ -29,6 +33,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from avoid.errors import InputError
+from avoid.frames import RadarConfig
 from avoid.multipath.images import Wall
 
 __all__ = [
@@ -135,6 +140,13 @@ class Scene:
         Default level re the profile's maximum a peak needs in the ``observed`` mode [dB].
     label_jitter_db : float
         Default std of the labeller's judgement error in the ``observed`` mode [dB].
+    config : RadarConfig or None
+        Default radar of the scene (None = ``RadarConfig()``, Safa et al.'s Table I).
+    frame_period_s : float or None
+        Default time between frames [s] (None = 1/30 s).
+    hpbw_az_deg : float or None
+        Default azimuth 3 dB beamwidth of the radar's one-way pattern [deg] (None = the
+        simulator's 120 deg).
     """
 
     name: str
@@ -151,6 +163,9 @@ class Scene:
     label_prominence_db: float = 3.0
     label_level_db: float = -20.0
     label_jitter_db: float = 0.0
+    config: RadarConfig | None = None
+    frame_period_s: float | None = None
+    hpbw_az_deg: float | None = None
 
 
 def floor_patches(
@@ -526,12 +541,13 @@ def dense_aisle(
     )
 
 
-def _walker(rng, a, b, speed):
-    """Back-and-forth walk between points a and b (float[2]) at ``speed`` m/s."""
+def _walker(rng, a, b, speed, start_m: float | None = None):
+    """Back-and-forth walk between points a and b (float[2]) at ``speed`` m/s, starting
+    ``start_m`` along the loop a -> b -> a (default: a random point of it, from ``rng``)."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     d = np.hypot(*(b - a))
-    phase0 = rng.uniform(0, 2 * d)
+    phase0 = rng.uniform(0, 2 * d) if start_m is None else float(start_m)
 
     def at(t_s: float):
         s = (phase0 + speed * t_s) % (2 * d)
@@ -624,10 +640,16 @@ def corridor_corner(
     """A corridor (y in [-1, 1], x from -1 to 12 m) with a side corridor to the right.
 
     The side opening spans x in [6, 8] and the side corridor runs to y = 10 m. A static radar
-    at (0, 0, -height) looks down the main corridor (+x); a person walks up and down the
-    side corridor and out into the junction (y from 8 to -0.3), mostly out of sight, so the
-    direct path is often occluded while wall reflections reach the radar. Occlusion by walls
-    is checked.
+    at (0, 0, -height) looks down the main corridor (+x); a person paces back and forth
+    across the side corridor just past its mouth, from x = 6.2 to 7.8 m at y = 1.32 to
+    1.48 m (seeded ends), out of sight (the corner at (6, 1) occludes the direct path but near
+    x = 7.8 m) while wall reflections reach the radar. Occlusion by walls is checked.
+
+    Why so near the mouth: the simulator traces at most two reflections a round trip, and
+    with one reflection a leg no specular path gets from the radar through the 2 m opening
+    to a point deeper than y = 1.5 to 1.9 m (x = 6.2 to 7.9 m) and back, so a walker deeper
+    in the side corridor has no echo to locate (it walked y = 8 to -0.3 m before, and was
+    locatable on a quarter of the frames).
 
     Models the around-the-corner geometry of Thai et al. 2019 (specular wall paths, up to two
     bounces); does not model diffraction at the corner, diffuse wall scattering or furniture.
@@ -642,8 +664,8 @@ def corridor_corner(
         Wall((8.0, 1.0), (8.0, 10.0), "side-far"),
         Wall((6.0, 10.0), (8.0, 10.0), "side-end"),
     )
-    x_walk = rng.uniform(6.6, 7.4)
-    track = _walker(rng, (x_walk, 8.0), (x_walk, -0.3), walk_speed_m_s)
+    y_walk = rng.uniform(1.32, 1.48, 2)
+    track = _walker(rng, (6.2, y_walk[0]), (7.8, y_walk[1]), walk_speed_m_s)
     cpos = np.array([[11.8, rng.uniform(-0.8, 0.8), -0.5], [rng.uniform(2, 5), -0.9, -1.2]])
     clutter = Scatterers.make(cpos, 10 ** rng.uniform(-0.5, 0.5, 2), False, object_id=-2)
 
@@ -675,11 +697,132 @@ def corridor_corner(
     )
 
 
+#: The radar of Thai et al.'s experiment (sec. VI-A): IMST's 24 GHz 2-channel FMCW radar, LFM
+#: pulses of 800 MHz (0.1875 m range cells) lasting T = 8 ms, pulse repetition period 60 ms;
+#: 300 samples a pulse (N = 300, the paper's Table I), so the max range is 56.25 m; two pulses
+#: a frame (the simulator's first pulse is what ``avoid locate`` reads).
+T_JUNCTION_RADAR = RadarConfig(
+    radar_id="imst24",
+    carrier_hz=24e9,
+    slope_hz_per_s=800e6 / 8e-3,
+    sample_period_s=8e-3 / 300,
+    n_samples=300,
+    n_chirps=2,
+    chirp_period_s=60e-3,
+    n_rx=2,
+    n_tx=1,
+)
+
+#: Walls W1-W5 of the ``t-junction`` scene (our reading of the paper's Fig. 12, see
+#: :func:`t_junction`): (start, end, name).
+T_JUNCTION_WALLS = (
+    Wall((-10.0, 26.0), (30.0, 26.0), "W1 street far side"),
+    Wall((10.0, 8.0), (30.0, 8.0), "W2 street near side, right"),
+    Wall((10.0, -2.0), (10.0, 8.0), "W3 tunnel right"),
+    Wall((-10.0, 8.0), (4.0, 8.0), "W4 street near side, left"),
+    Wall((4.0, -2.0), (4.0, 8.0), "W5 tunnel left"),
+)
+T_JUNCTION_D = (15.5, 12.75)  # the walk's start D [m] (the paper)
+T_JUNCTION_C = (15.5, 24.75)  # the walk's end C [m] (the paper)
+T_JUNCTION_WALK_S = 15.0  # D to C [s] (the paper)
+
+
+def t_junction(
+    seed: int,
+    snr_db: float = 78.05,
+    person_rcs_m2: float = 0.8,
+    height_m: float = 1.2,
+    n_clutter: int = 3,
+) -> Scene:
+    """The real-data experiment of Thai et al. 2019 (sec. VI, Figs. 11-12, 16-18): a radar at
+    the end of a tunnel, a pedestrian walking behind the corner of a T-junction.
+
+    From the paper: the radar at (6.8, 0), 1.2 m above the ground (``height_m``), with a
+    60 deg horizontal aperture (``Scene.hpbw_az_deg``); the pedestrian walking from
+    D (15.5, 12.75) to C (15.5, 24.75) in 15 s (0.8 m/s; here back and forth, D -> C -> D,
+    starting at D); out of sight at the start, in sight when near C; the radar's 24 GHz
+    carrier, 800 MHz bandwidth (0.1875 m cells), 8 ms pulses repeated every 60 ms, two
+    channels, N = 300 (:data:`T_JUNCTION_RADAR`); 3 dB per wall reflection (the simulator's
+    and the plan's default); the walls W1 and W5, W1 giving the echo whose length falls as the
+    walker nears C (radar-W1-target-W1-radar) and W5 the one whose length grows
+    (radar-W5-target-W5-radar).
+
+    Our reading (the paper gives no wall coordinates, only Fig. 12's drawing): the tunnel is
+    the stem of ``avoid.multipath.plan.t_junction_plan()`` (x in [4, 10], the radar looking
+    +y along it, yaw 90 deg), open behind the radar; it opens at y = 8 m (not 10) into a
+    street whose far side W1 is at y = 26 m, 1.25 m beyond C (not 20: the walk to C must stay
+    in the street). With the corner at (10, 8) the walker is out of sight for y < 21.75 m,
+    the first 9 of the 12 m (75 % of the walk), and in sight for the last 3 m ("when the
+    target approached C, it entered the LOS area"). W2 and W4 are the street's near side
+    right and left of the tunnel, W3 the tunnel's right wall (the corner), W5 its left wall:
+    the paper names only W1 and W5, the numbers of the others are ours. The person is a torso
+    of ``person_rcs_m2`` and a head of 0.1 m^2 (as in ``corridor-corner``); ``n_clutter``
+    static reflectors (the corners of the tunnel's mouth, a point of W1 ahead) are the
+    paper's fixed echoes (Fig. 13), without wall images; ``avoid locate``'s zero-Doppler
+    rejection removes them.
+
+    SNR: the paper does not state its real data's; ``snr_db`` (the simulator's reference SNR)
+    puts the walker's echo, as ``avoid locate`` reads it (antenna 0, all its paths, the energy
+    over the range bins over the noise variance of one bin, eq. 21), at 15 dB at the position
+    of Fig. 16, (15.5, 16.2): the SNR of the paper's simulations (sec. V, Figs. 8-10). Along
+    the walk it varies with the paths' losses. A frame is 0.15 s, so 100 frames are the walk
+    D -> C.
+
+    Does not model: the walls' own returns (only point reflectors), diffraction at the corner,
+    diffuse scattering, doors and windows, the paper's Doppler processing (incoherent
+    integration over its 60 ms pulse train: here one pulse a frame is located).
+    """
+    rng = np.random.default_rng(seed)
+    walls = T_JUNCTION_WALLS
+    d = np.hypot(T_JUNCTION_C[0] - T_JUNCTION_D[0], T_JUNCTION_C[1] - T_JUNCTION_D[1])
+    speed = d / T_JUNCTION_WALK_S
+    track = _walker(rng, T_JUNCTION_D, T_JUNCTION_C, speed, start_m=0.0)
+    fixed = np.array([[10.0, 8.0, -1.0], [4.0, 8.0, -1.0], [6.8, 26.0, -1.0]])[: int(n_clutter)]
+    clutter = Scatterers.make(
+        fixed, 10 ** rng.uniform(-0.3, 0.3, len(fixed)), False, multipath=False, object_id=-2
+    )
+
+    def scat(t_s: float) -> Scatterers:
+        xy, v = track(t_s)
+        person = Scatterers.make(
+            [[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
+            [person_rcs_m2, 0.1],
+            True,
+            velocity_m_s=(v[0], v[1], 0.0),
+            object_id=0,
+        )
+        return Scatterers.concat([clutter, person])
+
+    params = dict(
+        seed=seed,
+        snr_db=snr_db,
+        person_rcs_m2=person_rcs_m2,
+        height_m=height_m,
+        n_clutter=int(n_clutter),
+    )
+    return Scene(
+        "t-junction",
+        params,
+        walls,
+        lambda t_s: RadarPose((6.8, 0.0, -height_m), yaw_rad=np.pi / 2),
+        scat,
+        snr_db=float(snr_db),
+        label_snr_db=6.0,
+        profile_mode="noncoherent",
+        zero_doppler_removal=False,
+        check_occlusion=True,
+        config=T_JUNCTION_RADAR,
+        frame_period_s=T_JUNCTION_WALK_S / 100,
+        hpbw_az_deg=60.0,
+    )
+
+
 SCENES: dict[str, Callable[..., Scene]] = {
     "aisle": aisle,
     "people": people,
     "corridor-corner": corridor_corner,
     "dense-aisle": dense_aisle,
+    "t-junction": t_junction,
 }
 
 #: Scenes with a ``difficulty`` parameter (clutter and obstacle density, 1 = calibrated).

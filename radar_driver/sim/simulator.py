@@ -255,7 +255,8 @@ class Simulator:
     seed : int
         Seeds the scene (when given by name) and the receiver noise.
     config : RadarConfig, optional
-        Defaults to ``RadarConfig()`` (Table I) with ``n_tx``.
+        Defaults to the scene's radar (``Scene.config``), else ``RadarConfig()`` (Table I),
+        with ``n_tx``.
     n_tx : int, optional
         TX antennas when ``config`` is not given (default 1).
     snr_db : float, optional
@@ -293,7 +294,8 @@ class Simulator:
     profile_mode, zero_doppler_removal : optional
         Profile processing (:func:`radar_driver.sim.signal.frame_outputs`); scene defaults.
     frame_period_s : float
-        Frame period (default 1/30 s); frame ``seq`` is sampled at ``t0_ns + seq * period``.
+        Frame period (default the scene's, else 1/30 s); frame ``seq`` is sampled at
+        ``t0_ns + seq * period``.
     max_order, reflection_loss_db : int, float
         Multipath order (0..2, default 2) and loss per wall reflection (default 3 dB).
     difficulty : float, optional
@@ -317,7 +319,7 @@ class Simulator:
         label_jitter_db: float | None = None,
         profile_mode: str | None = None,
         zero_doppler_removal: bool | None = None,
-        frame_period_s: float = 1.0 / 30.0,
+        frame_period_s: float | None = None,
         max_order: int = 2,
         reflection_loss_db: float = 3.0,
         t0_ns: int = 0,
@@ -334,6 +336,8 @@ class Simulator:
             )
         else:
             self.scene = scene
+        if config is None and self.scene.config is not None:
+            config = self.scene.config
         if config is None:
             if n_tx is not None and int(n_tx) < 1:
                 raise InputError(f"n_tx must be >= 1, got {n_tx}")
@@ -372,6 +376,8 @@ class Simulator:
         )
         if self.profile_mode == "zero-doppler":
             self.zero_doppler_removal = False
+        if frame_period_s is None:
+            frame_period_s = self.scene.frame_period_s or 1.0 / 30.0
         if not frame_period_s > 0:
             raise InputError(f"frame_period_s must be > 0, got {frame_period_s}")
         self.frame_period_s = float(frame_period_s)
@@ -383,8 +389,11 @@ class Simulator:
 
     def paths(self, t_s: float):
         """Pruned paths and their info at time ``t_s`` (see :func:`scene_paths`)."""
+        beam = {}
+        if self.scene.hpbw_az_deg is not None:  # the scene's radar has its own beam
+            beam["hpbw_az_rad"] = np.radians(float(self.scene.hpbw_az_deg))
         paths, info = scene_paths(
-            self.scene, t_s, self.config, self.max_order, self.reflection_loss_db
+            self.scene, t_s, self.config, self.max_order, self.reflection_loss_db, **beam
         )
         per_chirp_snr = np.abs(paths.amplitude) ** 2 * 10 ** (self.snr_db / 10)
         keep = (np.asarray(paths.length_m) / 2 < 0.98 * self.config.max_range_m) & (
