@@ -68,7 +68,9 @@ def _add_sim(sub) -> None:
     ds = simsub.add_parser(
         "dataset", help="write a labelled dataset (profiles, labels, bins, meta)"
     )
-    ds.add_argument("--scene", required=True, help="aisle | people | corridor-corner | dense-aisle")
+    ds.add_argument(
+        "--scene", required=True, help="aisle | people | corridor-corner | dense-aisle | t-junction"
+    )
     ds.add_argument("--frames", type=count, required=True, help="number of frames")
     ds.add_argument(
         "--seed", type=natural, required=True, help="random seed of the scene and noise"

@@ -189,7 +189,7 @@ def test_scenes_are_seeded():
 def test_unknown_scene_lists_known():
     with pytest.raises(InputError, match="aisle"):
         make_scene("warehouse", 0)
-    assert set(SCENES) == {"aisle", "people", "corridor-corner", "dense-aisle"}
+    assert set(SCENES) == {"aisle", "people", "corridor-corner", "dense-aisle", "t-junction"}
 
 
 def test_corridor_corner_runs():

@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 from avoid.cli import main
+from avoid.multipath.images import leg_geometry
 from avoid.multipath.plan import load_plan
 from avoid.multipath.raytrace import trace_points
 from radar_driver.sim.dataset import write_dataset
+from replay.locate import locatable
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +27,18 @@ def test_dataset_has_plan_and_truth(corridor):
     xs = [t[0]["x_m"] for t in meta["targets"]]
     assert all(6.0 < x < 8.0 for x in xs)
     assert plan.n_bins == 256 and plan.radar_xy_m == (0.0, 0.0)
+
+
+def test_the_walker_is_hidden_and_locatable_on_most_frames(corridor):
+    # the walker paces across the side corridor's mouth, where the simulator's echoes (at
+    # most two reflections a round trip) reach it: out of sight, in the plan's area, with a
+    # traced path (when it walked the side corridor's length, 16 of these 60 frames were)
+    plan = load_plan(corridor / "plan.toml")
+    targets = json.loads((corridor / "meta.json").read_text())["targets"]
+    xy = np.array([[t[0]["x_m"], t[0]["y_m"]] for t in targets])
+    hidden = ~leg_geometry(plan.radar_xy_m, xy, plan.walls, (), check_occlusion=True).valid
+    assert np.mean(hidden) >= 0.9
+    assert np.mean(locatable(targets, plan, len(targets))) >= 0.9
 
 
 def test_locate_writes_the_design_json_and_a_map(corridor, tmp_path, capsys):
