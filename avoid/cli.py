@@ -119,7 +119,10 @@ def _add_sim(sub) -> None:
         help="std of the labeller's judgement error with --label-mode observed (scene default)",
     )
     ds.add_argument(
-        "--frame-period-s", type=positive, default=None, help="time between frames (default 1/30 s)"
+        "--frame-period-s",
+        type=positive,
+        default=None,
+        help="time between frames (default the scene's: 1/30 s, t-junction 0.15 s)",
     )
     ds.add_argument("--n-tx", type=count, default=None, help="TX antennas of the TDM-MIMO array")
     ds.add_argument(

@@ -204,7 +204,8 @@ class RadarSource(ABC):
 
 class SimSource(RadarSource):
     """The simulator as a source: ``sim:SCENE[,seed=S,n_tx=N,snr_db=X,frames=N,realtime=1,
-    difficulty=D,fail_after_s=T]`` (``difficulty``: clutter and obstacle density of ``aisle``,
+    frame_period_s=P,difficulty=D,fail_after_s=T]`` (``frame_period_s``: default the scene's,
+    1/30 s but for ``t-junction``'s 0.15 s; ``difficulty``: clutter and obstacle density of ``aisle``,
     default 1; ``fail_after_s``: the radar goes away after T s of its time and sends nothing
     more, the source staying open with status "no data", as an unplugged radar; for
     rehearsing what the service and the autopilot do then).
@@ -238,7 +239,7 @@ class SimSource(RadarSource):
         opts = take_options(
             self.spec,
             self.OPTIONS,
-            {"seed": 0, "realtime": True, "frames": 0, "frame_period_s": 1.0 / 30.0},
+            {"seed": 0, "realtime": True, "frames": 0},
         )
         scene = self.spec.args[0]
         if scene not in SCENES:
@@ -250,7 +251,7 @@ class SimSource(RadarSource):
                 seed=opts["seed"],
                 n_tx=opts.get("n_tx"),
                 snr_db=opts.get("snr_db"),
-                frame_period_s=opts["frame_period_s"],
+                frame_period_s=opts.get("frame_period_s"),  # None: the scene's (1/30 s)
                 t0_ns=self._t0_ns,
                 difficulty=opts.get("difficulty"),
             )
@@ -271,7 +272,7 @@ class SimSource(RadarSource):
             self._scene_pose = self._sim.scene.radar_pose
             self._sim.scene.radar_pose = self._followed_pose
         self.config = self._sim.config
-        self.frame_period_s = opts["frame_period_s"]
+        self.frame_period_s = self._sim.frame_period_s
         self._status.state = SourceState.NO_DATA
 
     def _read(self, timeout_s: float | None) -> RadarFrame | None:

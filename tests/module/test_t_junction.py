@@ -21,6 +21,7 @@ from radar_driver.sim.scenes import (
 )
 from radar_driver.sim.signal import Paths, range_cube
 from radar_driver.sim.simulator import Simulator
+from radar_driver.source import make_source
 from replay.locate import locatable
 
 RADAR_XY = (6.8, 0.0)  # the paper's radar
@@ -54,6 +55,18 @@ def test_the_radar_is_the_papers():
     assert cfg.carrier_hz == 24e9 and cfg.bandwidth_hz == pytest.approx(800e6)
     assert cfg.range_resolution_m == pytest.approx(0.1875, rel=1e-3)  # c / 2B, sec. VI-A
     assert cfg.n_samples == 300 and cfg.n_rx == 2 and cfg.chirp_period_s == 60e-3
+
+
+def test_the_sim_source_takes_the_scenes_radar_and_frame_period():
+    source = make_source("sim:t-junction,realtime=0,frames=2").open()
+    try:
+        assert source.frame_period_s == pytest.approx(0.15)
+        assert source.config == T_JUNCTION_RADAR
+        other = make_source("sim:t-junction,realtime=0,frames=2,frame_period_s=0.1").open()
+        assert other.frame_period_s == pytest.approx(0.1)
+        other.close()
+    finally:
+        source.close()
 
 
 def test_the_walkers_snr_at_fig_16s_position_is_15_db():
