@@ -559,6 +559,25 @@ def _walker(rng, a, b, speed, start_m: float | None = None):
     return at
 
 
+def _walking_person(track, static: Scatterers, person_rcs_m2: float):
+    """``scatterers(t_s)`` of a scene of ``static`` scatterers and one walking person (object
+    0): a torso of ``person_rcs_m2`` 1.1 m and a head of 0.1 m^2 1.7 m above the floor, at
+    ``track(t_s)`` (position, velocity; see :func:`_walker`)."""
+
+    def scat(t_s: float) -> Scatterers:
+        xy, v = track(t_s)
+        person = Scatterers.make(
+            [[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
+            [person_rcs_m2, 0.1],
+            True,
+            velocity_m_s=(v[0], v[1], 0.0),
+            object_id=0,
+        )
+        return Scatterers.concat([static, person])
+
+    return scat
+
+
 def people(
     seed: int,
     room_x_m: float = 9.0,
@@ -669,17 +688,7 @@ def corridor_corner(
     cpos = np.array([[11.8, rng.uniform(-0.8, 0.8), -0.5], [rng.uniform(2, 5), -0.9, -1.2]])
     clutter = Scatterers.make(cpos, 10 ** rng.uniform(-0.5, 0.5, 2), False, object_id=-2)
 
-    def scat(t_s: float) -> Scatterers:
-        xy, v = track(t_s)
-        person = Scatterers.make(
-            [[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
-            [person_rcs_m2, 0.1],
-            True,
-            velocity_m_s=(v[0], v[1], 0.0),
-            object_id=0,
-        )
-        return Scatterers.concat([clutter, person])
-
+    scat = _walking_person(track, clutter, person_rcs_m2)
     params = dict(
         seed=seed, height_m=height_m, walk_speed_m_s=walk_speed_m_s, person_rcs_m2=person_rcs_m2
     )
@@ -782,17 +791,7 @@ def t_junction(
         fixed, 10 ** rng.uniform(-0.3, 0.3, len(fixed)), False, multipath=False, object_id=-2
     )
 
-    def scat(t_s: float) -> Scatterers:
-        xy, v = track(t_s)
-        person = Scatterers.make(
-            [[xy[0], xy[1], -1.1], [xy[0], xy[1], -1.7]],
-            [person_rcs_m2, 0.1],
-            True,
-            velocity_m_s=(v[0], v[1], 0.0),
-            object_id=0,
-        )
-        return Scatterers.concat([clutter, person])
-
+    scat = _walking_person(track, clutter, person_rcs_m2)
     params = dict(
         seed=seed,
         snr_db=snr_db,
