@@ -3,7 +3,8 @@ Thai et al. 2019, `avoid.multipath` and `avoid locate`).
 
     python docs/make_locate_results.py [--quick] [--out docs/figures/locate]
 
-Four studies, each with fixed seeds, each printing the numbers the doc quotes:
+Five studies, each with fixed seeds, each printing the numbers the doc quotes
+(``--only 5`` runs the fifth alone; ``--only 1,3`` the first and third):
 
 1. ``pd_vs_snr.png`` (paper Figs. 6-7): Monte Carlo P_D vs SNR at P_FA = 1e-3 of the MPF, the
    SLC, the single-path matched filter (MF) and the clairvoyant matched filter, against the
@@ -19,6 +20,10 @@ Four studies, each with fixed seeds, each printing the numbers the doc quotes:
 4. ``corridor.png`` and ``corridor-map.png``: ``avoid sim dataset --scene corridor-corner
    --frames 300 --seed 11`` then ``avoid locate`` (MPF and SLC) on it, scored on the frames
    whose truth lies in the plan's area and has at least one traced path.
+
+5. (no figure) ``avoid sim dataset --scene t-junction --frames 100`` (the paper's experiment,
+   sec. VI) for seeds 1-5 and ``avoid locate`` MPF and SLC, scored on the frames where the
+   walker is out of sight and locatable; corridor-corner ``--frames 60``, seeds 11, 1, 2.
 
 ``--quick`` cuts the Monte Carlo trial counts by 10 (a smoke test; the figures it writes are
 noisier than the doc's, so give it ``--out`` elsewhere). The full run takes about two minutes
@@ -839,6 +844,98 @@ def study_corridor(out: Path, work: Path) -> dict:
     return res
 
 
+# ------------------------------------------------------- 5. t-junction (the paper's sec. VI)
+
+
+def json_estimates(path: Path) -> np.ndarray:
+    """float [F, 2]: the best detection of every frame of an ``avoid locate --json`` file."""
+    frames = json.loads(path.read_text())["frames"]
+    return np.array(
+        [
+            [f["detections"][0]["x_m"], f["detections"][0]["y_m"]]
+            if f["detections"]
+            else [np.nan, np.nan]
+            for f in frames
+        ]
+    )
+
+
+def study_t_junction(work: Path) -> dict:
+    """``avoid sim dataset --scene t-junction --frames 100`` (the walk D -> C) for seeds 1-5 and
+    ``avoid locate`` MPF and SLC on each, scored on the frames where the walker is out of
+    sight (the ray tracer's occlusion test on the direct leg) and locatable (in the plan's
+    area with a traced path); then corridor-corner ``--frames 60`` for seeds 11, 1, 2 (the
+    summary line of ``avoid locate``)."""
+    from avoid.multipath.images import leg_geometry
+    from replay.locate import locatable
+
+    t0 = time.perf_counter()
+    res = {"tj": {}, "cc": {}}
+    hit = {(m, part): 0 for m in ("mpf", "slc") for part in ("walk", "paper")}
+    n = {"walk": 0, "paper": 0}
+    print("\n[5] t-junction, avoid sim dataset --scene t-junction --frames 100, seeds 1-5")
+    from radar_driver.sim.scenes import make_scene
+
+    snr0 = make_scene("t-junction", 0).snr_db  # the scene's default: 15 dB at (15.5, 16.2)
+    runs = [(seed, 0.0) for seed in (1, 2, 3, 4, 5)] + [(1, 5.0), (1, 30.0)]
+    for seed, more_db in runs:
+        ds = work / f"t-junction-{seed}-{more_db:g}"
+        run_avoid(
+            ["sim", "dataset", "--scene", "t-junction", "--frames", "100"]
+            + ["--seed", str(seed), "--out", str(ds), "--snr-db", f"{snr0 + more_db:g}"]
+        )
+        plan = load_plan(ds / "plan.toml")
+        targets = json.loads((ds / "meta.json").read_text())["targets"]
+        truth = np.array([[t[0]["x_m"], t[0]["y_m"]] for t in targets])
+        los = leg_geometry(plan.radar_xy_m, truth, plan.walls, (), check_occlusion=True).valid
+        hidden = locatable(targets, plan, len(targets)) & ~los
+        paper = hidden & (truth[:, 1] >= 14.6) & (truth[:, 1] <= 17.7)  # Fig. 17's stretch
+        pooled = more_db == 0.0
+        if pooled:
+            n["walk"] += int(hidden.sum())
+            n["paper"] += int(paper.sum())
+        line = f"  seed {seed}, --snr-db {snr0 + more_db:g} (default {more_db:+g} dB): "
+        line += f"{int(hidden.sum())} hidden frames in the area"
+        for m in ("mpf", "slc"):
+            out = ds / f"loc-{m}.json"
+            run_avoid(
+                ["locate", "--plan", str(ds / "plan.toml"), "--dataset", str(ds)]
+                + ["--method", m, "--json", str(out)]
+            )
+            near = np.hypot(*(json_estimates(out) - truth).T) <= WITHIN_M
+            if pooled:
+                hit[(m, "walk")] += int(np.sum(near & hidden))
+                hit[(m, "paper")] += int(np.sum(near & paper))
+            line += f"; {m.upper()} {int(np.sum(near & hidden))} within {WITHIN_M} m"
+        print(line)
+    for m in ("mpf", "slc"):
+        res["tj"][m] = {part: (hit[(m, part)], n[part]) for part in n}
+        print(
+            f"  {m.upper()}, default SNR, seeds 1-5: whole hidden walk {hit[(m, 'walk')]} of {n['walk']} "
+            f"({hit[(m, 'walk')] / n['walk']:.1%}), the paper's stretch y 14.6-17.7 m "
+            f"{hit[(m, 'paper')]} of {n['paper']} ({hit[(m, 'paper')] / n['paper']:.1%})"
+        )
+    print("  corridor-corner, avoid sim dataset --scene corridor-corner --frames 60:")
+    for seed in (11, 1, 2):
+        ds = work / f"corridor-{seed}"
+        run_avoid(
+            ["sim", "dataset", "--scene", "corridor-corner", "--frames", "60"]
+            + ["--seed", str(seed), "--out", str(ds)]
+        )
+        for m in ("mpf", "slc"):
+            text = run_avoid(
+                ["locate", "--plan", str(ds / "plan.toml"), "--dataset", str(ds), "--method", m]
+            )
+            res["cc"][(seed, m)] = text.splitlines()[-3:]
+            print(f"  seed {seed} {m.upper()}: {text.splitlines()[-1]}")
+    res["seconds"] = time.perf_counter() - t0
+    print(f"  {res['seconds']:.1f} s")
+    return res
+
+
+STUDIES = ("1", "2", "3", "4", "5")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10x fewer Monte Carlo trials")
@@ -847,15 +944,29 @@ def main(argv=None) -> int:
         default=str(ROOT / "docs" / "figures" / "locate"),
         help="figure directory (default docs/figures/locate)",
     )
+    ap.add_argument(
+        "--only",
+        default=",".join(STUDIES),
+        help="comma-separated studies to run (default all: 1,2,3,4,5); 5 writes no figure",
+    )
     args = ap.parse_args(argv)
+    only = set(args.only.split(","))
+    if not only <= set(STUDIES):
+        ap.error(f"--only: studies are {', '.join(STUDIES)}, got {args.only}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    study_pd(out, args.quick)
-    study_tradeoff(out)
-    study_trajectory(out, args.quick)
+    if "1" in only:
+        study_pd(out, args.quick)
+    if "2" in only:
+        study_tradeoff(out)
+    if "3" in only:
+        study_trajectory(out, args.quick)
     with tempfile.TemporaryDirectory(prefix="locate-results-") as tmp:
-        study_corridor(out, Path(tmp))
+        if "4" in only:
+            study_corridor(out, Path(tmp))
+        if "5" in only:
+            study_t_junction(Path(tmp))
     cpu = os.times()
     print(
         f"\nfigures in {out}; total {time.perf_counter() - t0:.0f} s wall, "
