@@ -762,8 +762,7 @@ def study_corridor(out: Path, work: Path) -> dict:
     ax_m.set_xlabel("x [m]")
     ax_m.set_ylabel("y [m]")
     ax_m.set_title(
-        "corridor-corner, seed 11: walls, radar, plan area,\nthe walker's truth "
-        "(x = 6.70 m) per frame",
+        "corridor-corner, seed 11: walls, radar, plan area,\nthe walker's truth per frame",
         fontsize=9.5,
     )
     ax_m.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
