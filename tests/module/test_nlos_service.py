@@ -55,12 +55,12 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
     # position may lie a little outside the area, by at most its gate)
     assert all(5.5 <= t.x_m <= 8.5 and 0.5 <= t.y_m <= 10.5 for t in targets)
     assert all(t.track_id > 0 and 0 < t.sigma_x_m < 2.0 and 0 < t.sigma_y_m < 2.0 for t in targets)
-    # the person walks along the side corridor (y), at most ~1.5 m/s
-    assert max(abs(t.vy_mps) for t in confirmed) > 0.3
+    # the person paces across the side corridor's mouth (x), at most ~1.5 m/s
+    assert max(abs(t.vx_mps) for t in confirmed) > 0.3
     assert all(math.hypot(t.vx_mps, t.vy_mps) < 3.0 for t in confirmed)
-    # the opening's sector carries the opening's range when a confirmed track heads for it;
-    # the rule (unlike the earlier "near an opening") ignores tracks walking back up the
-    # side corridor
+    # the opening's sector carries the opening's range when a confirmed track heads for it
+    # (a track walking away raises nothing: tests/unit/test_nlos_tracker.py; here the walker
+    # paces at the mouth itself, so every confirmed track is within the opening's radius)
     heading = {
         n.seq
         for n in nlos
@@ -69,13 +69,7 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
             for t in n.targets
         )
     }
-    leaving = [
-        t
-        for t in confirmed
-        if math.hypot(t.x_m - OPENING[0], t.y_m - OPENING[1]) <= 2.0 and t.vy_mps > 0.3
-    ]
-    assert heading and leaving
-    assert not any(heading_for(t, OPENING, 2.0, cfg.nlos.opening_horizon_s) for t in leaving)
+    assert heading
     sector = round(math.degrees(math.atan2(OPENING[1], OPENING[0])) / 5.0)
     opening_range = math.hypot(*OPENING)
     at = [m.distances_m[sector] for m in maps]
