@@ -224,3 +224,24 @@ def test_a_busy_zenoh_port_is_one_line_without_rust_paths(tmp_path):
     assert "Address already in use" in line and ".rs:" not in line
     (path,) = tmp_path.glob("*.mcap")
     assert path.stat().st_size > 10_000
+
+
+def test_output_to_a_pipe_whose_reader_has_gone_ends_quietly():
+    # Given a pipe whose read end is already closed (`avoid ... | head`, head gone)
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "avoid.cli", "probe", "sim:aisle,realtime=0", "--frames", "3"],
+            env=env,
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=60,
+        )
+    finally:
+        os.close(write_end)
+    # Then no traceback, and the shell's status of a writer killed by SIGPIPE
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    assert proc.returncode == 141
