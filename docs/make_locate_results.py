@@ -876,7 +876,11 @@ def study_t_junction(work: Path) -> dict:
     from radar_driver.sim.scenes import make_scene
 
     snr0 = make_scene("t-junction", 0).snr_db  # the scene's default: 15 dB at (15.5, 16.2)
-    runs = [(seed, 0.0) for seed in (1, 2, 3, 4, 5)] + [(1, 5.0), (1, 30.0)]
+    # the headline: seeds 1-5 at the scene's SNR; the SNR sweep (5-20 dB at Fig. 16's
+    # position): seeds 1-3 at each level
+    runs = [(seed, 0.0) for seed in (1, 2, 3, 4, 5)]
+    runs += [(seed, d) for d in (-10.0, -5.0, 5.0) for seed in (1, 2, 3)]
+    sweep = {d: {"n": 0, "mpf": 0, "slc": 0} for d in (-10.0, -5.0, 0.0, 5.0)}
     for seed, more_db in runs:
         ds = work / f"t-junction-{seed}-{more_db:g}"
         run_avoid(
@@ -905,8 +909,21 @@ def study_t_junction(work: Path) -> dict:
             if pooled:
                 hit[(m, "walk")] += int(np.sum(near & hidden))
                 hit[(m, "paper")] += int(np.sum(near & paper))
+            if seed <= 3:
+                sweep[more_db][m] += int(np.sum(near & hidden))
             line += f"; {m.upper()} {int(np.sum(near & hidden))} within {WITHIN_M} m"
+        if seed <= 3:
+            sweep[more_db]["n"] += int(hidden.sum())
         print(line)
+    print(
+        "  SNR at (15.5, 16.2) | MPF within 0.75 m | SLC within 0.75 m (seeds 1-3, hidden frames)"
+    )
+    for d, v in sweep.items():
+        print(
+            f"  {15 + d:g} dB | {v['mpf']}/{v['n']} ({v['mpf'] / v['n']:.1%}) | "
+            f"{v['slc']}/{v['n']} ({v['slc'] / v['n']:.1%})"
+        )
+    res["sweep"] = sweep
     for m in ("mpf", "slc"):
         res["tj"][m] = {part: (hit[(m, part)], n[part]) for part in n}
         print(
