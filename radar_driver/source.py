@@ -78,7 +78,8 @@ class SourceSpec:
 
 
 def parse_source_spec(spec: str) -> SourceSpec:
-    """Split ``KIND[:a,b,key=value,...]``; raise `SourceError` for an empty or unknown kind."""
+    """Split ``KIND[:a,b,key=value,...]``; raise `SourceError` for an empty or unknown kind or
+    an empty item."""
     if not isinstance(spec, str) or not spec.strip():
         raise SourceError(
             f"a source spec must be a non-empty string like 'sim:aisle', got {spec!r}"
@@ -88,7 +89,10 @@ def parse_source_spec(spec: str) -> SourceSpec:
     if kind not in SOURCE_KINDS:
         raise SourceError(f"unknown source {kind!r}; known: {', '.join(SOURCE_KINDS)}")
     args, options = [], {}
-    for item in filter(None, (s.strip() for s in rest.split(","))):
+    items = [s.strip() for s in rest.split(",")] if rest.strip() else []
+    if "" in items:
+        raise SourceError(f"source spec {text!r} has an empty item (two commas, or one at an end)")
+    for item in items:
         key, eq, value = item.partition("=")
         if eq:
             options[key.strip()] = value.strip()

@@ -825,6 +825,8 @@ class Stage:
     without a message (a link to serve). ``drain_s``: on stop, what still arrives is taken for
     up to that long (the logger writes what was sent before the stop). ``bus_mode``: the
     Zenoh mode of its process's session whatever zenoh.mode says (the router's ``router``).
+    ``threshold``: the node needs the detector's threshold resolved at start (and said in
+    one INFO line): the detector, and the logger, whose config.toml carries it.
     """
 
     make: Callable[[Config], Node]
@@ -837,6 +839,7 @@ class Stage:
     drain_s: float = 0.0
     on: Callable[[Config], bool] = lambda cfg: True
     bus_mode: str | None = None
+    threshold: bool = False
 
 
 def make_radar(cfg: Config) -> RadarNode:
@@ -873,7 +876,7 @@ def make_router(cfg: Config) -> RouterNode:
 #: to both.
 NODES: dict[str, Stage] = {
     "radar": Stage(make_radar, None, "frame", io=True),
-    "detector": Stage(make_detector, "frame", "detections"),
+    "detector": Stage(make_detector, "frame", "detections", threshold=True),
     "nlos": Stage(make_nlos, "frame", "nlos", side_job=True, on=nlos_on),
     "sectors": Stage(
         make_sectors,
@@ -882,7 +885,7 @@ NODES: dict[str, Stage] = {
         (("frame", "on_frame"), ("vehicle", "on_vehicle"), ("nlos", "on_nlos")),
     ),
     "bridge": Stage(make_bridge, "obstacles", "vehicle", io=True, idle_s=0.01),
-    "logger": Stage(make_log_node, "*", None, io=True, drain_s=1.0),
+    "logger": Stage(make_log_node, "*", None, io=True, drain_s=1.0, threshold=True),
     "router": Stage(make_router, None, None, io=True, bus_mode="router"),
 }
 
@@ -961,7 +964,8 @@ def run_node(name: str, cfg: Config, duration_s: float | None = None) -> int:
             f"avoid node {name}: off in this config (its [{name}] section turns it on, "
             "docs/CONFIG.md)"
         )
-    cfg = _resolved(cfg)
+    if NODES[name].threshold:
+        cfg = _resolved(cfg)
     stop = _Stop()
     t_end = None if duration_s is None else time.monotonic() + duration_s
 

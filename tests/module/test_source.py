@@ -27,7 +27,16 @@ class TestSpecs:
         )
         assert parse_source_spec("dca1000").args == []
 
-    @pytest.mark.parametrize("bad, match", [("", "non-empty"), ("usb:x", "unknown source 'usb'")])
+    @pytest.mark.parametrize(
+        "bad, match",
+        [
+            ("", "non-empty"),
+            ("usb:x", "unknown source 'usb'"),
+            ("sim:aisle,,seed=1", "empty item"),
+            ("sim:aisle,", "empty item"),
+            ("mcap:,a.mcap", "empty item"),
+        ],
+    )
     def test_bad(self, bad, match):
         with pytest.raises(SourceError, match=match):
             parse_source_spec(bad)

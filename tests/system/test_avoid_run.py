@@ -245,3 +245,20 @@ def test_output_to_a_pipe_whose_reader_has_gone_ends_quietly():
     # Then no traceback, and the shell's status of a writer killed by SIGPIPE
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
     assert proc.returncode == 141
+
+
+def test_a_node_that_does_not_detect_says_nothing_of_the_detector_threshold():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("AVOID_")}
+    argv = [sys.executable, "-m", "avoid.cli", "node"]
+    tail = ["--set", "zenoh.listen=", "--duration", "0.2"]
+    # Given the sector node and the detector node, each started alone for a moment
+    sectors = subprocess.run(
+        argv + ["sectors", *tail], env=env, capture_output=True, text=True, timeout=60
+    )
+    detector = subprocess.run(
+        argv + ["detector", *tail], env=env, capture_output=True, text=True, timeout=60
+    )
+    # Then only the node that scores profiles resolves and says its threshold
+    assert sectors.returncode == 0 and detector.returncode == 0, sectors.stderr + detector.stderr
+    assert "threshold" not in sectors.stderr
+    assert "threshold" in detector.stderr
