@@ -603,7 +603,6 @@ def make_nlos(cfg: Config):
     from avoid.multipath.plan import load_plan  # (NLOS, off by default)
     from avoid.multipath.tracker import NlosNode  # (NLOS, off by default)
 
-    _opening_rule(cfg)  # a bad opening is refused at start, not at the first target near it
     return NlosNode(
         load_plan(n.plan),
         method=n.method,

@@ -74,3 +74,23 @@ def test_nlos_targets_are_published_and_an_opening_becomes_an_obstacle(tmp_path)
     opening_range = math.hypot(*OPENING)
     at = [m.distances_m[sector] for m in maps]
     assert np.any(np.isclose(at, opening_range, atol=0.05))
+
+
+def test_a_bad_opening_is_refused_when_the_pipeline_starts(tmp_path):
+    from service.config import ConfigError
+
+    source = make_source("sim:corridor-corner,seed=11,realtime=0,frames=1").open()
+    plan = plan_of_scene("corridor-corner", 11, source.config)
+    (tmp_path / "plan.toml").write_text(plan_to_toml(plan))
+    # Given an opening that passes the config's pattern but is not two numbers
+    cfg = load_config(
+        None,
+        {},
+        [f"nlos.plan={tmp_path / 'plan.toml'}", 'nlos.openings=["1.2.3,4"]', "log.enabled=false"],
+    )
+    # Then the pipeline refuses it as it is made, before any frame
+    try:
+        with pytest.raises(ConfigError, match="nlos.openings"):
+            Pipeline(cfg, source=source)
+    finally:
+        source.close()
