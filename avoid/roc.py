@@ -33,6 +33,7 @@ __all__ = [
     "check_labels",
     "choose_thresholds",
     "evaluate",
+    "hit_values",
     "match_frame",
     "obstacle_roc_curve",
     "pd_at_false_per_frame",
@@ -270,12 +271,12 @@ def roc_curve(
     A bin is detected where ``score > threshold``. P_D is the mean over the frames that have
     labels of matched labels / labels (frames without labels are skipped in that mean); P_FA is
     the mean over all frames of false alarms / bins. Results equal a per-frame Hungarian
-    `match_frame` at every threshold, computed without it where it cannot matter: false alarms
-    are a survival count of the scores of the bins far from every label; an isolated label (no
-    other label within 2 * tolerance) is hit iff the highest score in its window exceeds the
-    threshold; only groups of labels with overlapping windows are matched explicitly, once per
-    distinct detection set, by a greedy pass that is exact for equal-width windows
-    (`_cluster_matched`; the tests check it against the Hungarian assignment).
+    `match_frame` at every threshold, computed without matching at any: false alarms are a
+    survival count of the scores of the bins far from every label, and matched labels one of
+    the labels' hit values (`hit_values`: an isolated label's is the highest score of its
+    window; a group of labels with overlapping windows is matched once per distinct score of
+    its bins, by a greedy pass that is exact for equal-width windows, `_cluster_matched`; the
+    tests check both against the Hungarian assignment).
 
     Parameters
     ----------
@@ -400,36 +401,67 @@ def _sweep_block(s, labels, t, tol, near, hits, false_alarms) -> None:
     # false alarms: every far bin counts at the thresholds below its score
     frames_far, bins_far = np.nonzero(~near)
     false_alarms += _survival_counts(frames_far, s[frames_far, bins_far], t, n_frames)
-    # isolated labels: hit while the best score of their window is above the threshold;
-    # overlapping labels: matched explicitly
+    # matched labels: every hit value counts at the thresholds below it
+    frames, values = hit_values(s, labels, tol)
+    hits += _survival_counts(frames, values, t, n_frames)
+
+
+def hit_values(scores, labels, tolerance: int) -> tuple[np.ndarray, np.ndarray]:
+    """The hit values of every label: frame ``f`` matches, at any threshold ``t``, as many
+    labels as it has hit values above ``t`` (the size of `match_frame` on the bins scoring
+    above ``t``).
+
+    An isolated label (no other label within 2 * tolerance) is hit while the highest score
+    of its window exceeds the threshold: its value is that score. A group of labels with
+    overlapping windows matches, at ``t``, a maximum matching of its labels to the bins
+    scoring above ``t``; as ``t`` falls the detected bins only grow, so the matching does:
+    its k-th value is the highest score ``v`` such that the bins scoring at least ``v``
+    match k labels, -inf when none does (`_group_hit_values`). So the counts at every
+    threshold are survival counts of these values, as the false alarms are of the far
+    scores; every threshold is counted without matching at it.
+
+    Parameters
+    ----------
+    scores : numpy.ndarray
+        float64 [frames, bins], no NaN.
+    labels : list of numpy.ndarray
+        Sorted int64 bin indexes per frame (`check_labels`).
+    tolerance : int
+
+    Returns
+    -------
+    frames, values : numpy.ndarray
+        int64 and float64, one per label, in the order of the concatenated labels.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = np.array([[0.0, 5.0, 0.0, 0.0, 3.0, 0.0]])
+    >>> hit_values(s, [np.array([1, 2])], 1)[1].tolist()  # bin 1 at 5 for one, 3 for both
+    [5.0, 3.0]
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    tol = int(tolerance)
     frames, lab, start, stop = _label_groups(labels, tol)
+    values = np.empty(lab.size, dtype=np.float64)
+    frame_of = np.repeat(frames, stop - start)
     lone = stop - start == 1
-    lone_frames, lone_bins = frames[lone], lab[start[lone]]
+    lone_at, lone_bins = start[lone], lab[start[lone]]
     window = np.clip(lone_bins[:, None] + np.arange(-tol, tol + 1), 0, s.shape[1] - 1)
-    window_max = s[lone_frames[:, None], window].max(axis=1, initial=-np.inf)
-    hits += _survival_counts(lone_frames, window_max, t, n_frames)
+    values[lone_at] = s[frames[lone][:, None], window].max(axis=1, initial=-np.inf)
     multi = np.flatnonzero(~lone)
     if multi.size == 0:
-        return
-    if GROUP_KERNEL is not None and s.flags.c_contiguous:
-        status = GROUP_KERNEL(
-            s,
-            n_frames,
-            s.shape[1],
-            frames[multi],
-            start[multi],
-            stop[multi],
-            lab,
-            multi.size,
-            t,
-            t.size,
-            tol,
-            hits,
-        )
+        return frame_of, values
+    if HIT_VALUES_KERNEL is not None and s.flags.c_contiguous:
+        status = HIT_VALUES_KERNEL(
+            s, s.shape[0], s.shape[1], frames[multi], start[multi], stop[multi], lab,
+            multi.size, tol, values,
+        )  # fmt: skip
         if status == 0:
-            return
+            return frame_of, values
     for g in multi.tolist():
-        hits[frames[g]] += _group_hits(s[frames[g]], lab[start[g] : stop[g]], t, tol)
+        values[start[g] : stop[g]] = _group_hit_values(s[frames[g]], lab[start[g] : stop[g]], tol)
+    return frame_of, values
 
 
 def _label_groups(labels, tol: int):
@@ -449,12 +481,11 @@ def _label_groups(labels, tol: int):
     return frame_of[start], lab, start, stop
 
 
-#: the group matching of the compiled kernels (``roc_group_hits``), the same counts as
-#: `_group_hits`; None when the optional extension was not built
-GROUP_KERNEL = kernel_function(
-    "roc_group_hits",
-    [F64_ARRAY, I64, I64, I64_ARRAY, I64_ARRAY, I64_ARRAY, I64_ARRAY, I64, F64_ARRAY, I64, I64]
-    + [I64_ARRAY],
+#: the group hit values of the compiled kernels (``roc_group_hit_values``), the same values
+#: as `_group_hit_values`; None when the optional extension was not built
+HIT_VALUES_KERNEL = kernel_function(
+    "roc_group_hit_values",
+    [F64_ARRAY, I64, I64, I64_ARRAY, I64_ARRAY, I64_ARRAY, I64_ARRAY, I64, I64, F64_ARRAY],
 )
 
 
@@ -471,31 +502,25 @@ def _survival_counts(
     return np.cumsum(counts[:, ::-1], axis=1)[:, ::-1][:, 1:]
 
 
-def _group_hits(frame_scores, group, thresholds, tol) -> np.ndarray:
-    """Matched labels of one group of overlapping labels at every threshold (ascending).
+def _group_hit_values(frame_scores, group, tol) -> np.ndarray:
+    """The hit values of one group of overlapping labels (`hit_values`), descending.
 
-    At a threshold t the detections in the group's windows are the bins scoring above t,
-    i.e. the k(t) best of them; the matching is computed once per distinct k, on small Python
-    lists (a group spans a few tens of bins), and stops growing once every label is matched.
+    The group's bins are taken in descending score, the ties of a score together, and the
+    labels matched (`_cluster_matched`) after each distinct score until all are.
     """
     n_bins = frame_scores.size
     labels = group.tolist()
     lo, hi = max(labels[0] - tol, 0), min(labels[-1] + tol, n_bins - 1)
     # consecutive labels of a group are at most 2 tol apart (`_clusters`): their windows
     # touch or overlap, so together they cover lo..hi without a hole
-    bins = list(range(lo, hi + 1))
-    vals = frame_scores[lo : hi + 1].tolist()
-    order = sorted(range(len(bins)), key=vals.__getitem__, reverse=True)  # stable on ties
-    ascending = np.sort(np.asarray(vals))
-    k = len(bins) - np.searchsorted(ascending, thresholds, side="right")
-    hits = np.zeros(thresholds.size, dtype=np.int64)
-    for kk in np.unique(k).tolist():
-        m = _cluster_matched(labels, sorted(bins[i] for i in order[:kk]), tol) if kk else 0
-        if m == len(labels):  # every label matched: so at every larger k
-            hits[k >= kk] = m
+    vals = frame_scores[lo : hi + 1]
+    out: list[float] = []
+    for v in np.unique(vals)[::-1].tolist():
+        m = _cluster_matched(labels, (lo + np.flatnonzero(vals >= v)).tolist(), tol)
+        out += [v] * (m - len(out))
+        if len(out) == len(labels):
             break
-        hits[k == kk] = m
-    return hits
+    return np.array(out + [-np.inf] * (len(labels) - len(out)), dtype=np.float64)
 
 
 def obstacle_roc_curve(

@@ -2,29 +2,35 @@
 combined into exactly the curve `avoid.roc.roc_curve` draws from all their scores at once.
 
 `roc_curve` needs every score of a detector at once: its thresholds are order statistics of
-the pooled scores (`avoid.roc.choose_thresholds`). Those order statistics come from two
-multisets of values of each part (one log), `roc_values`:
+the pooled scores (`avoid.roc.choose_thresholds`). Everything it counts at a threshold ``t`` is
+a number of values above ``t`` too. So each part (one log) gives multisets of values,
+`roc_values`:
 
 - *pooled*: its finite scores (the thresholds' quantiles and ends);
-- *far*: the finite scores of its bins farther than ``tolerance`` from every label of their
-  frame (the band of thresholds at the P_FA levels).
+- *far*: the scores of its bins farther than ``tolerance`` from every label of their frame
+  (the band of thresholds at the P_FA levels; its false alarms at ``t`` are the far scores
+  above ``t``);
+- *hits*, per number of labels L of a frame: the hit values of the labels of its frames with
+  L labels (`avoid.roc.hit_values`: a frame matches, at ``t``, as many labels as it has hit
+  values above ``t``).
 
-Once the thresholds are known, each part counts at them, as `roc_curve` counts
-(`counts_at`: `avoid.roc.sweep_counts`, the same code): its false alarms, and its matched
-labels summed over its frames with L labels, per L; integers, which add across parts. Then
-P_D(t) = (1 / frames with labels) * sum_L H_L(t) / L and P_FA(t) = F(t) / (frames * bins),
-each the correctly rounded float of its exact ratio (`avoid.roc.exact_points`, which
-`roc_curve` uses too): the same numbers to the last bit.
+Then P_D(t) = (1 / frames with labels) * sum_L H_L(t) / L, with H_L(t) the hits values of L
+above ``t``, and P_FA(t) = F(t) / (frames * bins), F(t) the far values above ``t``, each the
+correctly rounded float of its exact ratio (`avoid.roc.exact_points`, which `roc_curve` uses
+too): the same numbers to the last bit.
 
 Each multiset is summarised by a `Histogram` over buckets of the order-preserving 64-bit key
 of float64 (its first `KEY_BITS` bits: sign, exponent and 12 bits of mantissa, a relative
 width of 2^-12), which adds across parts (`PartCounts`, pass 1); its size is bounded by the
-range of the values, not by their number. An order statistic walks down from its bucket: the buckets it needs are refined (`refine`, a pass over the parts)
-12 bits at a time, or straight to the exact values (level 64, the key is the value) once they
-hold at most `LEAF` values, until every lookup ends on exact values (`Sketch`, `resolve`).
-What the driver holds is bounded by the buckets a sweep needs (a few hundred) times `LEAF`,
-whatever the number of parts. One pass per round: one round for a few logs, one or two more
-for thousands of hour-long logs.
+range of the values, not by their number. An order statistic walks down from its bucket: the
+buckets it needs are refined (`refine`, a pass over the parts) 12 bits at a time, or straight
+to the exact values (level 64, the key is the value) once they hold at most `LEAF` values,
+until every lookup ends on exact values (`Sketch`, `resolve`). What the driver holds is
+bounded by the buckets a sweep needs (a few hundred) times `LEAF`, whatever the number of
+parts. One pass per round: one round for a few logs, one or two more for thousands of
+hour-long logs. A count above ``t`` is the histogram's count of the buckets above ``t``'s,
+plus the values of ``t``'s own bucket above it, which the parts count in a last pass
+(`counts_at`): a few values of each part, whatever the number of thresholds.
 
 One step of `choose_thresholds` is not a matter of order statistics: when ties leave fewer
 than ``n_points`` thresholds, it adds evenly spaced *distinct* values. Those need the distinct
@@ -46,7 +52,7 @@ from avoid.roc import (
     _check_scores_labels,
     _near_mask,
     exact_points,
-    sweep_counts,
+    hit_values,
 )
 
 KEY_BITS = 24  # a bucket: sign, 11 exponent bits and 12 mantissa bits of the float64
@@ -104,14 +110,22 @@ class Histogram:
 
 @dataclass(frozen=True)
 class RocValues:
-    """One part's multisets (module docstring), in no order: ``pooled`` and ``far`` its
-    finite scores and those of its far bins; its frames, bins and frames with a label."""
+    """One part's multisets (module docstring), in no order: ``pooled`` its finite scores,
+    ``far`` the finite scores of its far bins and ``far_inf`` how many of those score +inf,
+    ``hits`` {L: hit values (any float, -inf for a label never hit)} of its frames with L
+    labels; its frames, bins and frames with a label."""
 
     n_frames: int
     n_bins: int
     n_labelled: int
     pooled: np.ndarray
     far: np.ndarray
+    far_inf: int
+    hits: dict
+
+    @property
+    def nbytes(self) -> int:
+        return self.pooled.nbytes + self.far.nbytes + sum(v.nbytes for v in self.hits.values())
 
 
 def _check(scores, labels, tolerance):
@@ -126,47 +140,81 @@ def roc_values(scores, labels, tolerance: int = 5) -> RocValues:
     s, labs, tol = _check(scores, labels, tolerance)
     near = _near_mask(labs, s.shape[1], tol)
     finite = np.isfinite(s)
+    every = finite.all()
+    far = s[~near]
+    frames, values = hit_values(s, labs, tol)
+    sizes = np.fromiter((lab.size for lab in labs), dtype=np.int64, count=len(labs))
+    of_frame = sizes[frames]
     return RocValues(
         s.shape[0],
         s.shape[1],
-        sum(1 for lab in labs if lab.size),
-        s[finite] if not finite.all() else s.reshape(-1),
-        s[~near & finite],
+        int(np.count_nonzero(sizes)),
+        s.reshape(-1) if every else s[finite],
+        far if every else far[np.isfinite(far)],
+        0 if every else int(np.count_nonzero(far == np.inf)),
+        {int(n): values[of_frame == n] for n in np.unique(of_frame).tolist()},
     )
 
 
-def counts_at(scores, labels, thresholds, tolerance: int = 5):
-    """A part's counts at ``thresholds`` (ascending): its false alarms, int64 [T], and its
-    matched labels summed over its frames with L labels, ``{L: int64 [T]}``
-    (`avoid.roc.sweep_counts`, as `roc_curve` counts)."""
-    s, labs, tol = _check(scores, labels, tolerance)
+def _finite(values: np.ndarray) -> np.ndarray:
+    return values if np.isfinite(values).all() else values[np.isfinite(values)]
+
+
+def _in_buckets(values: np.ndarray, level: int, buckets: np.ndarray) -> np.ndarray:
+    """The ``values`` whose bucket at ``level`` is one of ``buckets`` (uint64): a table of
+    the span of the values' buckets when it is small, else a sorted lookup."""
+    b = prefixes(values, level)
+    if b.size == 0 or buckets.size == 0:
+        return values[:0]
+    lo, hi = int(b.min()), int(b.max())
+    if hi - lo < max(1 << 22, 4 * b.size):
+        table = np.zeros(hi - lo + 1, dtype=bool)
+        inside = buckets[(buckets >= np.uint64(lo)) & (buckets <= np.uint64(hi))]
+        table[(inside - np.uint64(lo)).astype(np.int64)] = True
+        return values[table[(b - np.uint64(lo)).astype(np.int64)]]
+    u = np.unique(buckets)
+    at = np.minimum(np.searchsorted(u, b), u.size - 1)
+    return values[u[at] == b]
+
+
+def counts_at(values: RocValues, thresholds) -> dict:
+    """A part's share of the counts at ``thresholds`` that its histograms do not give: for
+    ``"far"`` and each L of ``hits``, int64 [T], its finite values in the bucket (at
+    `LEVEL0`) of each threshold that lie above it (`curve_points` adds the buckets above)."""
     t = np.asarray(thresholds, dtype=np.float64)
-    hits, false_alarms = sweep_counts(s, labs, t, tol)
-    sizes = np.array([lab.size for lab in labs], dtype=np.int64)
-    by_labels = {int(n): hits[sizes == n].sum(axis=0) for n in np.unique(sizes[sizes > 0])}
-    return false_alarms.sum(axis=0), by_labels
+    tb = prefixes(t, LEVEL0)
+    out = {}
+    for name, v in (("far", values.far), *values.hits.items()):
+        near = np.sort(_in_buckets(_finite(v), LEVEL0, tb))
+        ends = np.searchsorted(prefixes(near, LEVEL0), tb, side="right")
+        out[name] = (ends - np.searchsorted(near, t, side="right")).astype(np.int64)
+    return out
 
 
 def add_counts(a, b):
     """Two parts' `counts_at` added (None: nothing yet)."""
     if a is None:
         return b
-    fa, hits = a[0] + b[0], dict(a[1])
-    for n, h in b[1].items():
-        hits[n] = hits[n] + h if n in hits else h
-    return fa, hits
+    out = dict(a)
+    for name, c in b.items():
+        out[name] = out[name] + c if name in out else c
+    return out
 
 
 @dataclass(frozen=True)
 class PartCounts:
-    """Pass 1 of a part, or of several merged (`merge`): its sizes and the histograms of its
-    multisets."""
+    """Pass 1 of a part, or of several merged (`merge`): its sizes, the histograms of its
+    multisets (of their finite values: ``hits`` {L: Histogram}), and their +inf values
+    (``far_inf``, ``hits_inf`` {L: int})."""
 
     n_frames: int
     n_bins: int
     n_labelled: int
     pooled: Histogram
     far: Histogram
+    far_inf: int
+    hits: dict
+    hits_inf: dict
 
     @staticmethod
     def of(values: RocValues) -> PartCounts:
@@ -176,6 +224,9 @@ class PartCounts:
             values.n_labelled,
             Histogram.of_values(values.pooled),
             Histogram.of_values(values.far),
+            values.far_inf,
+            {n: Histogram.of_values(_finite(v)) for n, v in values.hits.items()},
+            {n: int(np.count_nonzero(v == np.inf)) for n, v in values.hits.items()},
         )
 
     @staticmethod
@@ -188,12 +239,16 @@ class PartCounts:
             raise InputError(
                 f"parts of different sizes ({sorted(sizes)} bins) cannot be scored together"
             )
+        ls = sorted({n for p in parts for n in p.hits})
         return PartCounts(
             sum(p.n_frames for p in parts),
             parts[0].n_bins,
             sum(p.n_labelled for p in parts),
             Histogram.merge(p.pooled for p in parts),
             Histogram.merge(p.far for p in parts),
+            sum(p.far_inf for p in parts),
+            {n: Histogram.merge(p.hits[n] for p in parts if n in p.hits) for n in ls},
+            {n: sum(p.hits_inf.get(n, 0) for p in parts) for n in ls},
         )
 
 
@@ -225,7 +280,7 @@ def refine(values: RocValues, requests) -> dict:
     for name, v in _multisets(values).items():
         got = {}
         for level, child_level, parents in requests:
-            inside = v[np.isin(prefixes(v, level), np.asarray(parents, dtype=np.uint64))]
+            inside = _in_buckets(v, level, np.asarray(parents, dtype=np.uint64))
             got[(level, child_level)] = Histogram.of_values(inside, child_level)
         out[name] = got
     return out
@@ -420,12 +475,22 @@ def filler(t: np.ndarray, distinct: np.ndarray, n_points: int = 100) -> np.ndarr
     return add_filler(t, distinct.size, distinct[filler_ranks(distinct.size, n_points)])
 
 
+def _above(hist: Histogram, infinite: int, t: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """Per threshold, the values above its bucket (at `LEVEL0`): the histogram's buckets
+    past it, and the +inf values while the threshold is below +inf."""
+    tail = np.concatenate([np.cumsum(hist.counts[::-1])[::-1], [0]]).astype(np.int64)
+    return tail[np.searchsorted(hist.keys, tb, side="right")] + infinite * (t < np.inf)
+
+
 def curve_points(counts: PartCounts, thresholds, counted) -> list[tuple]:
-    """The ROC points (threshold, P_D, P_FA) at ``thresholds`` from the parts' `counts_at`
-    added up (``counted``): `avoid.roc.exact_points`, as `roc_curve` gives them."""
+    """The ROC points (threshold, P_D, P_FA) at ``thresholds`` from the merged pass 1 and
+    the parts' `counts_at` added up (``counted``): each count the values above the
+    threshold's bucket (`_above`) plus those of its bucket above it; `avoid.roc.
+    exact_points`, as `roc_curve` gives them."""
     if counts.n_labelled == 0:
         raise InputError("no frame has a label: P_D is undefined")
-    false_alarms, hits = counted
-    return exact_points(
-        thresholds, false_alarms, hits, counts.n_labelled, counts.n_frames, counts.n_bins
-    )
+    t = np.asarray(thresholds, dtype=np.float64)
+    tb = prefixes(t, LEVEL0)
+    false_alarms = _above(counts.far, counts.far_inf, t, tb) + counted["far"]
+    hits = {n: _above(h, counts.hits_inf[n], t, tb) + counted[n] for n, h in counts.hits.items()}
+    return exact_points(t, false_alarms, hits, counts.n_labelled, counts.n_frames, counts.n_bins)

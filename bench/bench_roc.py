@@ -105,13 +105,13 @@ def baseline_log_inputs(paths):
 
 
 def baseline_roc(paths, spec):
-    kernels = roc.GROUP_KERNEL, cfar_os.KERNEL
-    roc.GROUP_KERNEL = cfar_os.KERNEL = None  # main's Python and numpy paths
+    kernels = roc.HIT_VALUES_KERNEL, cfar_os.KERNEL
+    roc.HIT_VALUES_KERNEL = cfar_os.KERNEL = None  # the Python and numpy paths
     try:
         profiles, labels = baseline_log_inputs(paths)
         return evaluate(profiles, labels, [spec], 5, operating=service_thresholds([spec]))
     finally:
-        roc.GROUP_KERNEL, cfar_os.KERNEL = kernels
+        roc.HIT_VALUES_KERNEL, cfar_os.KERNEL = kernels
 
 
 def new_roc(paths, spec):

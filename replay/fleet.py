@@ -36,6 +36,7 @@ class SerialEngine:
 
     name = "serial"
     workers = 1
+    in_process = True  # every task runs in this process (what a task keeps, the next finds)
 
     def each(self, fn, items, *args, on_result, progress=None) -> None:
         """``on_result(index, fn(item, *args))`` for every item, as each finishes."""
@@ -77,6 +78,7 @@ class DaskEngine(SerialEngine):
     task per part; results in the parts' order."""
 
     name = "dask"
+    in_process = False
 
     def __init__(
         self, address: str | None = None, workers: int | None = None, timeout_s: float = 5.0

@@ -405,6 +405,7 @@ class RocJob:
     specs: tuple
     tolerance: int
     cache: str
+    shared: bool = False  # several processes: each part's multisets on disk at once
 
 
 def _cache_path(job: RocJob, part: tuple, spec: str) -> Path:
@@ -426,54 +427,76 @@ def _read_part(part: tuple):
     return profiles, labels, info, dangling
 
 
-#: Parts' scores kept in this process between the passes of a run (least recently used
-#: first out), so that the passes after the first read neither the log nor the disk cache;
-#: bounded, so that memory stays flat whatever the number of logs.
+#: Parts' multisets (`avoid.roc_parts.RocValues`) kept in this process between the passes
+#: of a run (least recently used first out, to the run's disk cache when other processes
+#: may need them or they are dropped here), so that the passes after the first read neither
+#: the log nor the disk; bounded, so that memory stays flat whatever the number of logs.
 _MEMO: OrderedDict = OrderedDict()
 MEMO_BYTES = 256 << 20
 _memo_bytes = [0]
 
 
-def _remember(key: str, value) -> None:
-    _MEMO[key] = value
-    _memo_bytes[0] += value[0].nbytes
+def _nbytes(values) -> int:
+    return 0 if values is None else values.nbytes
+
+
+def _save(path: Path, values) -> None:
+    """A part's `RocValues` (None: no labelled frame) into the run's disk cache."""
+    if path.exists():
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.stem}.{uuid.uuid4().hex}.npz")
+    if values is None:
+        np.savez(tmp, empty=0)
+    else:
+        sizes = np.array([values.n_frames, values.n_bins, values.n_labelled, values.far_inf])
+        hits = {f"hits_{n}": v for n, v in values.hits.items()}
+        np.savez(tmp, sizes=sizes, pooled=values.pooled, far=values.far, **hits)
+    os.replace(tmp, path)
+
+
+def _load(path: Path):
+    with np.load(path) as z:
+        if "sizes" not in z.files:
+            return None
+        n_frames, n_bins, n_labelled, far_inf = (int(x) for x in z["sizes"])
+        hits = {int(k[5:]): z[k] for k in z.files if k.startswith("hits_")}
+        return rp.RocValues(n_frames, n_bins, n_labelled, z["pooled"], z["far"], far_inf, hits)
+
+
+def _remember(path: Path, values, shared: bool) -> None:
+    """Keep ``values`` in memory; what falls out goes to the disk cache unless it is there
+    (``shared``: written at once, for the other workers)."""
+    key = str(path)
+    _MEMO[key] = (path, values)
+    _memo_bytes[0] += _nbytes(values)
+    if shared:
+        _save(path, values)
     while _memo_bytes[0] > MEMO_BYTES and len(_MEMO) > 1:
-        _, old = _MEMO.popitem(last=False)
-        _memo_bytes[0] -= old[0].nbytes
+        _, (old_path, old) = _MEMO.popitem(last=False)
+        _memo_bytes[0] -= _nbytes(old)
+        _save(old_path, old)
 
 
 def _scored(part: tuple, job: RocJob, spec: str, read=None):
-    """A part's scores for ``spec`` and its labels (None, None: no labelled frame): from this
-    process's memory of the run, from the run's disk cache on this machine, or read and
-    scored (and kept in both)."""
+    """A part's multisets for ``spec`` (`avoid.roc_parts.RocValues`; None: no labelled
+    frame): from this process's memory of the run, from the run's disk cache on this
+    machine, or read and scored (and kept)."""
     path = _cache_path(job, part, spec)
     key = str(path)
     if key in _MEMO:
         _MEMO.move_to_end(key)
-        return _MEMO[key]
+        return _MEMO[key][1]
     if path.exists():
-        with np.load(path) as z:
-            if "scores" not in z.files:
-                return None, None
-            offsets = z["offsets"]
-            flat = z["labels"]
-            got = z["scores"], [flat[offsets[i] : offsets[i + 1]] for i in range(offsets.size - 1)]
-        _remember(key, got)
-        return got
-    profiles, labels, _, _ = read if read is not None else _read_part(part)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{uuid.uuid4().hex}.npz")
-    if profiles is None:
-        np.savez(tmp, empty=0)
-        os.replace(tmp, path)
-        return None, None
-    scores = detectors.score(profiles, detectors.parse_spec(spec))
-    offsets = np.concatenate([[0], np.cumsum([lab.size for lab in labels])]).astype(np.int64)
-    flat = np.concatenate(labels) if labels else np.zeros(0, np.int64)
-    np.savez(tmp, scores=scores, labels=flat, offsets=offsets)
-    os.replace(tmp, path)
-    _remember(key, (scores, labels))
-    return scores, labels
+        values = _load(path)
+    else:
+        profiles, labels, _, _ = read if read is not None else _read_part(part)
+        values = None
+        if profiles is not None:
+            scores = detectors.score(profiles, detectors.parse_spec(spec))
+            values = rp.roc_values(scores, labels, job.tolerance)
+    _remember(path, values, job.shared)
+    return values
 
 
 def _pass_counts(part: tuple, job: RocJob) -> dict:
@@ -482,12 +505,8 @@ def _pass_counts(part: tuple, job: RocJob) -> dict:
     read = _read_part(part)
     counts = {}
     for spec in job.specs:
-        scores, labels = _scored(part, job, spec, read)
-        counts[spec] = (
-            None
-            if scores is None
-            else rp.PartCounts.of(rp.roc_values(scores, labels, job.tolerance))
-        )
+        values = _scored(part, job, spec, read)
+        counts[spec] = None if values is None else rp.PartCounts.of(values)
     info = {"frames_labelled": 0, **read[2], "dangling": read[3]}
     return {"counts": counts, "info": info}
 
@@ -496,12 +515,8 @@ def _pass_refine(part: tuple, job: RocJob, requests: dict) -> dict:
     """A refinement pass: per spec the part's `avoid.roc_parts.refine` of ``requests[spec]``."""
     out = {}
     for spec, reqs in requests.items():
-        scores, labels = _scored(part, job, spec)
-        out[spec] = (
-            None
-            if scores is None
-            else rp.refine(rp.roc_values(scores, labels, job.tolerance), reqs)
-        )
+        values = _scored(part, job, spec)
+        out[spec] = None if values is None else rp.refine(values, reqs)
     return out
 
 
@@ -509,12 +524,8 @@ def _pass_distinct(part: tuple, job: RocJob, specs: list) -> dict:
     """Per spec the part's distinct finite scores (`choose_thresholds`' filler)."""
     out = {}
     for spec in specs:
-        scores, labels = _scored(part, job, spec)
-        out[spec] = (
-            None
-            if scores is None
-            else rp.distinct_values(rp.roc_values(scores, labels, job.tolerance))
-        )
+        values = _scored(part, job, spec)
+        out[spec] = None if values is None else rp.distinct_values(values)
     return out
 
 
@@ -522,16 +533,16 @@ def _pass_count_at(part: tuple, job: RocJob, thresholds: dict) -> dict:
     """The last pass: per spec the part's `avoid.roc_parts.counts_at` its thresholds."""
     out = {}
     for spec, t in thresholds.items():
-        scores, labels = _scored(part, job, spec)
-        out[spec] = None if scores is None else rp.counts_at(scores, labels, t, job.tolerance)
+        values = _scored(part, job, spec)
+        out[spec] = None if values is None else rp.counts_at(values, t)
     return out
 
 
 def _drop_cache(cache: str) -> None:
-    """The end of a run: its disk cache and its scores in this process's memory go."""
+    """The end of a run: its disk cache and its multisets in this process's memory go."""
     shutil.rmtree(Path(tempfile.gettempdir()) / cache, ignore_errors=True)
     for key in [k for k in _MEMO if cache in k]:
-        _memo_bytes[0] -= _MEMO.pop(key)[0].nbytes
+        _memo_bytes[0] -= _nbytes(_MEMO.pop(key)[1])
 
 
 def _join_dangling(parts: list[tuple], infos: list[dict]) -> list[tuple]:
@@ -570,7 +581,8 @@ def evaluate_logs(
     operating = list(operating) if operating is not None else [None] * len(texts)
     if len(operating) != len(texts):
         raise InputError(f"{len(operating)} operating thresholds for {len(texts)} specs")
-    job = RocJob(texts, int(tolerance), f"radar-avoid-roc-{uuid.uuid4().hex}")
+    cache = f"radar-avoid-roc-{uuid.uuid4().hex}"
+    job = RocJob(texts, int(tolerance), cache, shared=not engine.in_process)
     parts = [(p,) for p in fleet_files(paths)]
 
     def step(what):

@@ -8,6 +8,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #define MAX_LEVELS 256
 
@@ -222,79 +223,140 @@ int os_cfar_select(const double *x, int64_t frames, int64_t bins, int64_t train,
     return 0;
 }
 
-/* The greedy matching of one group at threshold t: each label in turn, ascending, takes the
- * leftmost free detection (a bin scoring > t) of its window [l - tol, l + tol]. */
-static int64_t group_matched(const double *row, int64_t bins, const int64_t *lab, int64_t n,
-                             double t, int64_t tol) {
-    int64_t matched = 0, j = 0;
-    for (int64_t i = 0; i < n; ++i) {
-        const int64_t l = lab[i];
-        int64_t lo = l - tol > j ? l - tol : j;
-        const int64_t hi = l + tol < bins - 1 ? l + tol : bins - 1;
-        if (lo < 0) lo = 0;
-        while (lo <= hi && !(row[lo] > t)) ++lo;
-        if (lo <= hi) {
-            ++matched;
-            j = lo + 1;
-        } else {
-            j = lo;
-        }
+/* The first set bit of det in a .. b (b + 1 when none): a bin detected in a window. */
+static inline int64_t first_detected(const uint64_t *det, int64_t a, int64_t b) {
+    if (a > b) return a;
+    int64_t word = a >> 6;
+    uint64_t bits = det[word] & (~UINT64_C(0) << (a & 63));
+    while (!bits) {
+        if (++word > b >> 6) return b + 1;
+        bits = det[word];
     }
-    return matched;
+    const int64_t at = (word << 6) + __builtin_ctzll(bits);
+    return at <= b ? at : b + 1;
 }
 
-/* Matched labels of groups of overlapping labels at every threshold (avoid/roc.py
- * _group_hits, the same counts): the greedy that is a maximum matching for windows of one
- * width (`group_matched`). scores: [frames, bins]; group g holds labels[start[g] ..
- * stop[g] - 1] (sorted) of frame frame[g]; thresholds ascending [T]; hits: [frames, T], added
- * to. The count can only fall as the threshold rises, so where it is the same at two
- * thresholds it is the same at every threshold between: the thresholds are bisected, and
- * only the ones where the count may change are matched. */
-int roc_group_hits(const double *scores, int64_t frames, int64_t bins, const int64_t *frame,
-                   const int64_t *start, const int64_t *stop, const int64_t *labels,
-                   int64_t n_groups, const double *thresholds, int64_t T, int64_t tol,
-                   int64_t *hits) {
-    /* depth-first: at most one pending interval per level, plus the current, and fewer
-     * than 64 levels for any T that fits memory */
-    int64_t stack[4 * 130];
+/* The greedy maximum matching of a group's sorted labels lab[0 .. n-1] to the detected bins
+ * of its window lo .. hi (bit b - lo of det): each label in turn, ascending, takes the
+ * leftmost free detected bin of [l - tol, l + tol] (exact for windows of one width:
+ * avoid/roc.py _cluster_matched). Its state at label i is the first bin not yet looked at,
+ * j[i] (j[n] after the last), and whether label i took a bin, took[i]. Rerun from label
+ * `first` (the state before it unchanged); once past the labels whose windows reach bin
+ * `last` (the detections changed in first's window .. last), it stops where j is again what
+ * it was: from there every choice is the same. Returns the change in matched labels. */
+static int64_t group_rematch(const uint64_t *det, int64_t lo, int64_t hi, const int64_t *lab,
+                             int64_t n, int64_t tol, int64_t *j, unsigned char *took,
+                             int64_t first, int64_t last) {
+    int64_t at = j[first], change = 0;
+    for (int64_t i = first; i < n; ++i) {
+        if (i > first && at == j[i] && lab[i] - tol > last) return change;
+        j[i] = at;
+        int64_t a = lab[i] - tol > at ? lab[i] - tol : at;
+        const int64_t b = lab[i] + tol < hi ? lab[i] + tol : hi;
+        a = first_detected(det, a - lo, b - lo) + lo;
+        const unsigned char now = a <= b;
+        change += (int64_t)now - (int64_t)took[i];
+        took[i] = now;
+        at = a + now;
+    }
+    j[n] = at;
+    return change;
+}
+
+/* order[0 .. w-1]: the indexes of v by descending value (ties in any order): a bottom-up
+ * merge sort of (key, index) pairs, the key an integer in the reverse order of the value,
+ * whose merge step picks by a mask rather than a branch (comparisons of scores are
+ * unpredictable). key, idx, key2, idx2: scratch of w each. */
+static void sort_descending(const double *v, int64_t w, int64_t *order, uint64_t *key,
+                            int64_t *idx, uint64_t *key2, int64_t *idx2) {
+    for (int64_t i = 0; i < w; ++i) {
+        uint64_t bits;
+        const double x = v[i] + 0.0; /* -0.0 as 0.0 */
+        memcpy(&bits, &x, sizeof bits);
+        /* ascending keys of ascending doubles, then flipped: descending */
+        const uint64_t up = bits >> 63 ? ~bits : bits | (UINT64_C(1) << 63);
+        key[i] = ~up;
+        idx[i] = i;
+    }
+    for (int64_t width = 1; width < w; width *= 2) {
+        for (int64_t a = 0; a < w; a += 2 * width) {
+            const int64_t mid = a + width < w ? a + width : w;
+            const int64_t end = a + 2 * width < w ? a + 2 * width : w;
+            int64_t x = a, y = mid, k = a;
+            while (x < mid && y < end) {
+                const uint64_t kx = key[x], ky = key[y];
+                const uint64_t take_x = (uint64_t)0 - (uint64_t)(kx <= ky);
+                key2[k] = (kx & take_x) | (ky & ~take_x);
+                idx2[k] = (int64_t)(((uint64_t)idx[x] & take_x) | ((uint64_t)idx[y] & ~take_x));
+                ++k;
+                x += (int64_t)(take_x & 1);
+                y += (int64_t)(~take_x & 1);
+            }
+            for (; x < mid; ++k, ++x) key2[k] = key[x], idx2[k] = idx[x];
+            for (; y < end; ++k, ++y) key2[k] = key[y], idx2[k] = idx[y];
+        }
+        uint64_t *tk = key;
+        key = key2;
+        key2 = tk;
+        int64_t *ti = idx;
+        idx = idx2;
+        idx2 = ti;
+    }
+    for (int64_t i = 0; i < w; ++i) order[i] = idx[i];
+}
+
+/* The hit values of groups of overlapping labels (avoid/roc.py _group_hit_values, the same
+ * values): group g holds labels[start[g] .. stop[g] - 1] (sorted) of frame frame[g], whose
+ * windows cover the bins lo .. hi without a hole. Its matched labels at a threshold t are a
+ * maximum matching to the bins scoring > t, which can only grow as t falls; so they are
+ * #{k : tau_k > t} with tau_k the highest score v such that the bins scoring >= v match k
+ * labels (-inf when no v does). The window's bins are added in descending score, the ties of
+ * a value together, and the matching updated after each value (`group_rematch`) until every
+ * label is matched. out[start[g] + k - 1] = tau_k. scores: [frames, bins], no NaN. */
+int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, const int64_t *frame,
+                         const int64_t *start, const int64_t *stop, const int64_t *labels,
+                         int64_t n_groups, int64_t tol, double *out) {
+    enum { MAX_WINDOW = 4096 };
+    int64_t order[MAX_WINDOW], spare[MAX_WINDOW], spare2[MAX_WINDOW], reach[MAX_WINDOW];
+    uint64_t key[MAX_WINDOW], key2[MAX_WINDOW];
+    int64_t j[MAX_WINDOW + 1];
+    uint64_t det[MAX_WINDOW / 64];
+    unsigned char took[MAX_WINDOW];
     if (tol < 0) return -1;
-    if (T <= 0) return 0;
     for (int64_t g = 0; g < n_groups; ++g) {
-        if (frame[g] < 0 || frame[g] >= frames) return -2;
+        if (frame[g] < 0 || frame[g] >= frames || stop[g] <= start[g]) return -2;
         const double *row = scores + frame[g] * bins;
         const int64_t *lab = labels + start[g];
         const int64_t n = stop[g] - start[g];
-        int64_t *out = hits + frame[g] * T;
-        const int64_t m_first = group_matched(row, bins, lab, n, thresholds[0], tol);
-        out[0] += m_first;
-        if (T == 1) continue;
-        const int64_t m_last = group_matched(row, bins, lab, n, thresholds[T - 1], tol);
-        out[T - 1] += m_last;
-        int64_t top = 0; /* intervals (lo, hi, count at lo, count at hi), ends counted */
-        stack[top++] = 0;
-        stack[top++] = T - 1;
-        stack[top++] = m_first;
-        stack[top++] = m_last;
-        while (top) {
-            const int64_t m_hi = stack[--top], m_lo = stack[--top];
-            const int64_t hi = stack[--top], lo = stack[--top];
-            if (hi - lo <= 1) continue;
-            if (m_lo == m_hi) {
-                for (int64_t k = lo + 1; k < hi; ++k) out[k] += m_lo;
-                continue;
-            }
-            const int64_t mid = lo + (hi - lo) / 2;
-            const int64_t m_mid = group_matched(row, bins, lab, n, thresholds[mid], tol);
-            out[mid] += m_mid;
-            stack[top++] = mid; /* the upper half waits, the lower half goes first */
-            stack[top++] = hi;
-            stack[top++] = m_mid;
-            stack[top++] = m_hi;
-            stack[top++] = lo;
-            stack[top++] = mid;
-            stack[top++] = m_lo;
-            stack[top++] = m_mid;
+        double *tau = out + start[g];
+        const int64_t lo = lab[0] - tol > 0 ? lab[0] - tol : 0;
+        const int64_t hi = lab[n - 1] + tol < bins - 1 ? lab[n - 1] + tol : bins - 1;
+        const int64_t w = hi - lo + 1;
+        if (w > MAX_WINDOW || n > MAX_WINDOW || lab[0] < 0 || lab[n - 1] >= bins) return -3;
+        for (int64_t i = 0; i <= (w - 1) >> 6; ++i) det[i] = 0;
+        sort_descending(row + lo, w, order, key, spare, key2, spare2);
+        /* reach[b]: the first label whose window reaches bin lo + b */
+        for (int64_t b = 0, i = 0; b < w; ++b) {
+            while (i < n - 1 && lab[i] + tol < lo + b) ++i;
+            reach[b] = i;
         }
+        for (int64_t i = 0; i < n; ++i) took[i] = 0;
+        j[0] = lo;
+        group_rematch(det, lo, hi, lab, n, tol, j, took, 0, hi);
+        int64_t matched = 0;
+        int64_t done = 0; /* tau_1 .. tau_done set */
+        for (int64_t i = 0; i < w && done < n;) {
+            const double v = row[lo + order[i]];
+            int64_t left = w, right = -1;
+            for (; i < w && row[lo + order[i]] == v; ++i) {
+                det[order[i] >> 6] |= UINT64_C(1) << (order[i] & 63);
+                if (order[i] < left) left = order[i];
+                if (order[i] > right) right = order[i];
+            }
+            matched += group_rematch(det, lo, hi, lab, n, tol, j, took, reach[left], lo + right);
+            while (done < matched) tau[done++] = v;
+        }
+        while (done < n) tau[done++] = -INFINITY;
     }
     return 0;
 }

@@ -271,8 +271,8 @@ def test_the_numpy_paths_give_what_the_kernels_give(logs, monkeypatch):
 
     profiles, labels = load_log_inputs(logs)[:2]
     with_kernels = [evaluate(profiles, labels, SPECS, TOL, level=lv) for lv in ("bin", "obstacle")]
-    assert roc.GROUP_KERNEL is not None and cfar_os.KERNEL is not None  # built here
-    monkeypatch.setattr(roc, "GROUP_KERNEL", None)
+    assert roc.HIT_VALUES_KERNEL is not None and cfar_os.KERNEL is not None  # built here
+    monkeypatch.setattr(roc, "HIT_VALUES_KERNEL", None)
     monkeypatch.setattr(cfar_os, "KERNEL", None)
     without = [evaluate(profiles, labels, SPECS, TOL, level=lv) for lv in ("bin", "obstacle")]
     assert json.dumps(with_kernels) == json.dumps(without)

@@ -17,6 +17,7 @@ from avoid.roc import (
     _cluster_matched,
     check_labels,
     evaluate,
+    hit_values,
     match_frame,
     pd_at_pfa,
     roc_curve,
@@ -118,6 +119,49 @@ def test_fast_sweep_equals_hungarian_on_random_cases():
             for j, t in enumerate(thresholds):
                 want = match_frame(np.flatnonzero(scores[f] > t), labels[f], tol)
                 assert (hits[f, j], fas[f, j]) == want
+
+
+def _dense_case(rng):
+    """Frames crowded with labels (groups of tens, as the aisle's shelves give), duplicate
+    labels, ties, and infinite scores."""
+    n_frames, n_bins = int(rng.integers(1, 4)), int(rng.integers(20, 120))
+    tol = int(rng.integers(0, 6))
+    scores = rng.integers(0, int(rng.integers(2, 30)), (n_frames, n_bins)).astype(np.float64)
+    scores[rng.random(scores.shape) < 0.05] = np.inf
+    scores[rng.random(scores.shape) < 0.05] = -np.inf
+    labels = [rng.integers(0, n_bins, int(rng.integers(0, n_bins // 2))) for _ in range(n_frames)]
+    return scores, check_labels(labels, n_frames, n_bins), tol
+
+
+def test_hit_values_count_the_hungarian_matching_at_every_threshold():
+    """Frame f matches #(hit values of f > t) labels at t: `match_frame` on the bins above t,
+    for thresholds at, between and beyond every score, -inf and +inf among them."""
+    rng = np.random.default_rng(11)
+    for _ in range(150):
+        scores, labels, tol = _dense_case(rng)
+        frames, values = hit_values(scores, labels, tol)
+        finite = np.unique(scores[np.isfinite(scores)])
+        between = (finite[:-1] + finite[1:]) / 2
+        for t in np.concatenate([finite, between, [-np.inf, np.inf, -1.0, 1e9]]).tolist():
+            for f in range(scores.shape[0]):
+                want = match_frame(np.flatnonzero(scores[f] > t), labels[f], tol)[0]
+                assert np.count_nonzero(values[frames == f] > t) == want
+
+
+def test_hit_values_kernel_equals_the_python_path(monkeypatch):
+    """The compiled group kernel and `_group_hit_values` give the same values, bit for bit,
+    in the same order."""
+    from avoid import roc
+
+    assert roc.HIT_VALUES_KERNEL is not None  # built by make's install
+    rng = np.random.default_rng(12)
+    cases = [_dense_case(rng) for _ in range(300)] + [_random_case(rng) for _ in range(300)]
+    got = [hit_values(s, labs, tol) for s, labs, tol in cases]
+    monkeypatch.setattr(roc, "HIT_VALUES_KERNEL", None)
+    for (s, labs, tol), (frames, values) in zip(cases, got):
+        want_frames, want_values = hit_values(s, labs, tol)
+        assert np.array_equal(frames, want_frames)
+        assert np.array_equal(values, want_values)
 
 
 def test_cluster_matching_equals_hungarian_on_random_sets():

@@ -39,10 +39,8 @@ def parted_curve(scores, labels, cuts, tol=5, n_points=100, thresholds=None, rou
     else:
         t = np.unique(np.asarray(thresholds, dtype=float))
     counted = None
-    lo = 0
-    for hi in [*cuts, len(scores)]:
-        counted = rp.add_counts(counted, rp.counts_at(scores[lo:hi], labels[lo:hi], t, tol))
-        lo = hi
+    for v in parts:
+        counted = rp.add_counts(counted, rp.counts_at(v, t))
     return rp.curve_points(counts, t, counted)
 
 
@@ -153,7 +151,7 @@ def test_a_part_without_labels_counts_in_pfa_only_and_no_label_at_all_is_refused
     assert counts.n_frames == 20 and counts.n_labelled == 10
     with pytest.raises(InputError, match="no frame has a label"):
         only = rp.PartCounts.of(bare)
-        rp.curve_points(only, [1.0], rp.counts_at(s[10:], [np.array([], int)] * 10, [1.0]))
+        rp.curve_points(only, [1.0], rp.counts_at(bare, [1.0]))
 
 
 @pytest.mark.parametrize(
