@@ -18,7 +18,7 @@ import sys  # noqa: E402
 import numpy as np  # noqa: E402
 
 from avoid.detectors import score  # noqa: E402
-from avoid.detectors import safa  # noqa: E402
+from avoid.detectors import cfar_os, safa  # noqa: E402
 from avoid.detectors._common import as_profiles  # noqa: E402
 
 SPECS = [
@@ -74,6 +74,13 @@ def main() -> int:
     times[fallback] = best_time(
         lambda: safa._score_paper_numpy(as_profiles(profiles), 10, 5, 9, "centroid"), args.repeats
     )
+    # OS-CFAR's compiled kernel against its numpy path (np.partition), same process, same profiles
+    os_numpy = "os:k=0.7,train=10,guard=5 (numpy path)"
+    kernel, cfar_os.KERNEL = cfar_os.KERNEL, None
+    try:
+        times[os_numpy] = best_time(lambda: score(profiles, BASELINE), args.repeats)
+    finally:
+        cfar_os.KERNEL = kernel
     if safa.PAPER_KERNEL is None:
         print("note: the C kernel is not built; 'safa' rows are the numpy fallback")
     base = times[BASELINE]
@@ -81,6 +88,8 @@ def main() -> int:
     print(f"{'detector':46s} {'s':>7s} {'profiles/s':>11s} {'vs OS':>6s}")
     for spec, t in times.items():
         print(f"{spec:46s} {t:7.3f} {args.frames / t:11.0f} {base / t:6.2f}")
+    if kernel is not None:
+        print(f"os kernel: {times[os_numpy] / base:.1f}x faster than its numpy path")
     t_safa = times[SPECS[0]]
     rate, ratio = args.frames / t_safa, base / t_safa
     ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO

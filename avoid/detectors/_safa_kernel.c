@@ -8,6 +8,8 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
 
 #define MAX_LEVELS 256
 
@@ -165,60 +167,103 @@ int peak_bases(const double *x, int64_t frames, int64_t bins, int64_t wlen, doub
     return 0;
 }
 
-/* OS-CFAR's order statistic (avoid/detectors/cfar_os.py): the r-th smallest (0-based) of the
- * 2 train training cells of every cell under test, from a sorted copy of them that slides
- * with the cell (per bin, one cell on each side is replaced by the next). The selected value is one of the
- * cells, so it equals np.partition's. x: [frames, bins + 2 half] mirrored by half = train +
- * guard (no NaN: as_profiles refuses them); out: [frames, bins]. */
-static void sorted_replace(double *a, int64_t n, double old, double v) {
-    /* a sorted, holding old: old replaced by v, a still sorted */
-    int64_t i = 0;
-    while (i < n - 1 && a[i] != old) ++i;
-    if (v > old) {
-        while (i < n - 1 && a[i + 1] < v) {
-            a[i] = a[i + 1];
-            ++i;
-        }
-    } else {
-        while (i > 0 && a[i - 1] > v) {
-            a[i] = a[i - 1];
-            --i;
-        }
+/* OS-CFAR (avoid/detectors/cfar_os.py): the score x / max(z, low) of every cell under test,
+ * z the r-th smallest (0-based) of its 2 train training cells, the same as the numpy path's
+ * np.partition (z is one of the cells) and the same division.
+ *
+ * z is carried from bin to bin with lt and le, the counts of the cells below it and up to it:
+ * it is the r-th smallest while lt <= r < le. Per bin two cells leave and two come in, which
+ * updates both counts in O(1); only when z is no longer the r-th smallest (about 2 bins in 3
+ * on range profiles) a scan of the cells moves it to the next lower or higher value. The
+ * scans have no data-dependent branch (selects and counts), unlike the insertion into a sorted
+ * copy of the cells this replaces.
+ *
+ * The cells are compared as the bit patterns of their doubles read as int64: for values >= 0
+ * (as_profiles refuses negatives and NaN) that order is the order of the values, with -0.0
+ * below +0.0, which changes no selected value but the sign of a zero (and max(z, low)
+ * erases that). x: [frames, bins], mirrored here by half = train + guard on each side (the
+ * mirror of _common.mirror_pad); out: [frames, bins]. */
+static inline int64_t os_largest_below(const int64_t *a, const int64_t *b, int64_t t,
+                                       int64_t z) {
+    int64_t m0 = INT64_MIN, m1 = INT64_MIN;
+    for (int64_t j = 0; j < t; ++j) {
+        const int64_t c0 = a[j] < z ? a[j] : INT64_MIN, c1 = b[j] < z ? b[j] : INT64_MIN;
+        m0 = c0 > m0 ? c0 : m0;
+        m1 = c1 > m1 ? c1 : m1;
     }
-    a[i] = v;
+    return m0 > m1 ? m0 : m1;
 }
 
-static void sorted_insert(double *a, int64_t *n, double v) {
-    int64_t i = *n;
-    while (i > 0 && a[i - 1] > v) {
-        a[i] = a[i - 1];
-        --i;
+static inline int64_t os_smallest_above(const int64_t *a, const int64_t *b, int64_t t,
+                                        int64_t z) {
+    int64_t m0 = INT64_MAX, m1 = INT64_MAX;
+    for (int64_t j = 0; j < t; ++j) {
+        const int64_t c0 = a[j] > z ? a[j] : INT64_MAX, c1 = b[j] > z ? b[j] : INT64_MAX;
+        m0 = c0 < m0 ? c0 : m0;
+        m1 = c1 < m1 ? c1 : m1;
     }
-    a[i] = v;
-    ++*n;
+    return m0 < m1 ? m0 : m1;
 }
 
-int os_cfar_select(const double *x, int64_t frames, int64_t bins, int64_t train, int64_t guard,
-                   int64_t r, double *out) {
+/* the cells of blocks a and b below bound (z for those below z, z + 1 for those up to z) */
+static inline int64_t os_count(const int64_t *a, const int64_t *b, int64_t t, int64_t bound) {
+    int64_t c0 = 0, c1 = 0;
+    for (int64_t j = 0; j < t; ++j) {
+        c0 += a[j] < bound;
+        c1 += b[j] < bound;
+    }
+    return c0 + c1;
+}
+
+/* z, a cell value with lt cells below it and le up to it, moved to the r-th smallest cell */
+static inline int64_t os_settle(const int64_t *a, const int64_t *b, int64_t t, int64_t r,
+                                int64_t z, int64_t *lt, int64_t *le) {
+    while (*lt > r) {
+        z = os_largest_below(a, b, t, z);
+        *le = *lt;
+        *lt = os_count(a, b, t, z);
+    }
+    while (*le <= r) {
+        z = os_smallest_above(a, b, t, z);
+        *lt = *le;
+        *le = os_count(a, b, t, z + 1);
+    }
+    return z;
+}
+
+int os_cfar_score(const double *x, int64_t frames, int64_t bins, int64_t train, int64_t guard,
+                  int64_t r, double low, double *out) {
     const int64_t half = train + guard, padded = bins + 2 * half, n = 2 * train;
     const int64_t right = train + 2 * guard + 1; /* offset of the right cells from the left */
-    double cells[4096];
-    if (train < 1 || guard < 0 || n > 4096 || r < 0 || r >= n) return -1;
+    if (train < 1 || guard < 0 || half >= bins || r < 0 || r >= n) return -1;
+    int64_t *row = malloc((size_t)padded * sizeof(int64_t));
+    if (row == NULL) return -2;
     for (int64_t f = 0; f < frames; ++f) {
-        const double *row = x + f * padded;
-        int64_t m = 0;
-        /* the CUT i sits at i + half: left cells i .. i+train-1, right i+right .. */
-        for (int64_t j = 0; j < train; ++j) {
-            sorted_insert(cells, &m, row[j]);
-            sorted_insert(cells, &m, row[right + j]);
+        const double *cut = x + f * bins;
+        double *res = out + f * bins;
+        memcpy(row + half, cut, (size_t)bins * sizeof(double));
+        for (int64_t j = 1; j <= half; ++j) {
+            row[half - j] = row[half + j];
+            row[half + bins - 1 + j] = row[half + bins - 1 - j];
         }
-        out[f * bins] = cells[r];
-        for (int64_t i = 1; i < bins; ++i) {
-            sorted_replace(cells, m, row[i - 1], row[i - 1 + train]);
-            sorted_replace(cells, m, row[i - 1 + right], row[i - 1 + right + train]);
-            out[f * bins + i] = cells[r];
+        /* the CUT i sits at i + half: left cells i .. i+train-1, right i+right .. */
+        int64_t z = row[0];
+        int64_t lt = os_count(row, row + right, train, z);
+        int64_t le = os_count(row, row + right, train, z + 1);
+        for (int64_t i = 0; i < bins; ++i) {
+            if (i > 0) {
+                const int64_t o0 = row[i - 1], o1 = row[i - 1 + right];
+                const int64_t n0 = row[i - 1 + train], n1 = row[i - 1 + right + train];
+                lt += (int64_t)(n0 < z) + (n1 < z) - (o0 < z) - (o1 < z);
+                le += (int64_t)(n0 <= z) + (n1 <= z) - (o0 <= z) - (o1 <= z);
+            }
+            z = os_settle(row + i, row + i + right, train, r, z, &lt, &le);
+            double zd;
+            memcpy(&zd, &z, sizeof zd);
+            res[i] = cut[i] / (zd > low ? zd : low);
         }
     }
+    free(row);
     return 0;
 }
 

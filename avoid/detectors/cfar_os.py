@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from avoid.detectors._common import (
+    DOUBLE,
     F64_ARRAY,
     I64,
     TINY,
@@ -14,13 +15,12 @@ from avoid.detectors._common import (
     by_chunks,
     check_window,
     kernel_function,
-    mirror_pad,
     training_cells,
 )
 
-#: the order-statistic selection of ``_safa_kernel.c`` (None when the extension was not built)
-KERNEL = kernel_function("os_cfar_select", [F64_ARRAY, I64, I64, I64, I64, I64, F64_ARRAY])
-_KERNEL_MAX_CELLS = 4096  # the kernel's stack buffer
+#: the scores of ``_safa_kernel.c`` (None when the extension was not built): the order
+#: statistic, the mirrored borders and the division in one pass over the frames
+KERNEL = kernel_function("os_cfar_score", [F64_ARRAY, I64, I64, I64, I64, I64, DOUBLE, F64_ARRAY])
 
 
 def os_rank(k: float, n_train_cells: int) -> int:
@@ -52,8 +52,10 @@ def score_os(profiles, *, train: int = 10, guard: int = 5, k: float = 0.7) -> np
     Notes
     -----
     A selection per cell, O(L N_tc): the sorting cost the paper contrasts with its O(L D)
-    detector. The compiled kernel (``os_cfar_select``) selects by quickselect, the numpy path
-    by ``np.partition``; the selected cell is the same value, so the scores are identical.
+    detector. The compiled kernel (``os_cfar_score``) carries the order statistic from bin to
+    bin and scans the cells only when it changes, the numpy path selects by ``np.partition``;
+    the selected cell is the same value and the division the same, so the scores are
+    identical to the bit.
 
     Examples
     --------
@@ -65,13 +67,13 @@ def score_os(profiles, *, train: int = 10, guard: int = 5, k: float = 0.7) -> np
     x = as_profiles(profiles)
     check_window(x.shape[1], train, guard)
     r = os_rank(k, 2 * train)
+    if KERNEL is not None:
+        x = np.ascontiguousarray(x)
+        out = np.empty_like(x)
+        if KERNEL(x, x.shape[0], x.shape[1], train, guard, r, TINY, out) == 0:
+            return out
 
     def chunk(xc):
-        if KERNEL is not None and 2 * train <= _KERNEL_MAX_CELLS:
-            z = np.empty_like(xc)
-            padded = mirror_pad(xc, train + guard)
-            if KERNEL(padded, xc.shape[0], xc.shape[1], train, guard, r, z) == 0:
-                return xc / np.maximum(z, TINY)
         cells = np.concatenate(training_cells(xc, train, guard), axis=-1)
         return xc / np.maximum(np.partition(cells, r, axis=-1)[..., r], TINY)
 

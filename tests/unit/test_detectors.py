@@ -321,3 +321,52 @@ class TestSafaImplementations:
             safa._score_numpy(x, train, guard, D, weights, norm),
             atol=1e-5,
         )
+
+
+def _os_rows(bins: int, rng: np.random.Generator) -> np.ndarray:
+    """Frames that stress the order statistic: ties from a few levels, constant rows, one bin
+    above the rest, zeros (and a -0.0), values over 600 decades, continuous noise."""
+    levels = rng.choice([0.0, 0.25, 0.5, 1.0], size=(3, bins))
+    levels[:, 0] = 1.0
+    one_high = np.full(bins, 0.5)
+    one_high[bins // 2] = 1.0
+    zeros = np.zeros(bins)
+    zeros[-1] = 1.0
+    zeros[bins // 3] = -0.0
+    wide = 10.0 ** rng.uniform(-300, 300, bins)
+    return np.vstack([levels, np.ones(bins), one_high, zeros, wide, rng.rayleigh(1.0, bins)])
+
+
+class TestOsKernel:
+    """The compiled OS-CFAR (``os_cfar_score``) against its numpy path, to the bit."""
+
+    @pytest.mark.skipif(
+        __import__("avoid.detectors.cfar_os", fromlist=["KERNEL"]).KERNEL is None,
+        reason="the optional C kernel is not built here",
+    )
+    @pytest.mark.parametrize("train", [1, 2, 10, 64])
+    @pytest.mark.parametrize("guard", [0, 5])
+    def test_kernel_equals_numpy_path_bit_for_bit(self, train, guard, monkeypatch):
+        from avoid.detectors import cfar_os
+
+        rng = np.random.default_rng(train * 10 + guard)
+        # every k of the paper, and the edges: rank 0 and rank 2 train - 1
+        ks = {0.5, 0.7, 0.9, 1e-9, 1.0}
+        assert {cfar_os.os_rank(k, 2 * train) for k in (1e-9, 1.0)} == {0, 2 * train - 1}
+        smallest = train + guard + 1  # mirrored borders need train + guard < bins
+        for bins in sorted({smallest, smallest + 1, 256, 1024}):
+            p = _os_rows(bins, rng)
+            for k in ks:
+                spec = f"os:train={train},guard={guard},k={k}"
+                fast = score(p, spec)
+                with monkeypatch.context() as m:
+                    m.setattr(cfar_os, "KERNEL", None)
+                    slow = score(p, spec)
+                np.testing.assert_array_equal(
+                    fast.view(np.uint64), slow.view(np.uint64), err_msg=f"{spec} bins={bins}"
+                )
+
+    def test_non_contiguous_input_scores_as_its_copy(self):
+        p = rayleigh_profiles(np.random.default_rng(3), 4, 64)
+        f = np.asfortranarray(p)
+        assert np.array_equal(score(f, "os:k=0.7"), score(p, "os:k=0.7"))
