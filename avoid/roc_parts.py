@@ -8,29 +8,29 @@ a number of values above ``t`` too. So each part (one log) gives multisets of va
 
 - *pooled*: its finite scores (the thresholds' quantiles and ends);
 - *far*: the scores of its bins farther than ``tolerance`` from every label of their frame
-  (the band of thresholds at the P_FA levels; its false alarms at ``t`` are the far scores
-  above ``t``);
-- *hits*, per number of labels L of a frame: the hit values of the labels of its frames with
-  L labels (`avoid.roc.hit_values`: a frame matches, at ``t``, as many labels as it has hit
-  values above ``t``).
+  (the finite ones give the band of thresholds at the P_FA levels; the false alarms at ``t``
+  are the far scores above ``t``);
+- *hits*: the hit values of its labels, each with the number of labels L of its frame
+  (`avoid.roc.hit_values`: a frame matches, at ``t``, as many labels as it has hit values
+  above ``t``).
 
-Then P_D(t) = (1 / frames with labels) * sum_L H_L(t) / L, with H_L(t) the hits values of L
-above ``t``, and P_FA(t) = F(t) / (frames * bins), F(t) the far values above ``t``, each the
+Then P_D(t) = (1 / frames with labels) * sum_L H_L(t) / L, with H_L(t) the hit values of L
+above ``t``, and P_FA(t) = F(t) / (frames * bins), F(t) the far scores above ``t``, each the
 correctly rounded float of its exact ratio (`avoid.roc.exact_points`, which `roc_curve` uses
-too): the same numbers to the last bit.
+too): the same numbers to the last bit. The far scores and the hit values are counted at the
+thresholds by each part, once they are known (`counts_at`, the last pass): integers, which
+add across parts.
 
-Each multiset is summarised by a `Histogram` over buckets of the order-preserving 64-bit key
-of float64 (its first `KEY_BITS` bits: sign, exponent and 12 bits of mantissa, a relative
-width of 2^-12), which adds across parts (`PartCounts`, pass 1); its size is bounded by the
-range of the values, not by their number. An order statistic walks down from its bucket: the
-buckets it needs are refined (`refine`, a pass over the parts) 12 bits at a time, or straight
-to the exact values (level 64, the key is the value) once they hold at most `LEAF` values,
-until every lookup ends on exact values (`Sketch`, `resolve`). What the driver holds is
-bounded by the buckets a sweep needs (a few hundred) times `LEAF`, whatever the number of
-parts. One pass per round: one round for a few logs, one or two more for thousands of
-hour-long logs. A count above ``t`` is the histogram's count of the buckets above ``t``'s,
-plus the values of ``t``'s own bucket above it, which the parts count in a last pass
-(`counts_at`): a few values of each part, whatever the number of thresholds.
+The thresholds need the order statistics of pooled and far. Each is summarised by a
+`Histogram` over buckets of the order-preserving 64-bit key of float64 (its first
+`KEY_BITS` bits: sign, exponent and 12 bits of mantissa, a relative width of 2^-12), which
+adds across parts (`PartCounts`, pass 1); its size is bounded by the range of the values, not
+by their number. An order statistic walks down from its bucket: the buckets it needs are
+refined (`refine`, a pass over the parts) 12 bits at a time, or straight to the exact values
+(level 64, the key is the value) once they hold at most `LEAF` values, until every lookup
+ends on exact values (`Sketch`, `resolve`). What the driver holds is bounded by the buckets a
+sweep needs (a few hundred) times `LEAF`, whatever the number of parts. One pass per round:
+one round for a few logs, one or two more for thousands of hour-long logs.
 
 One step of `choose_thresholds` is not a matter of order statistics: when ties leave fewer
 than ``n_points`` thresholds, it adds evenly spaced *distinct* values. Those need the distinct
@@ -51,6 +51,7 @@ from avoid.roc import (
     PFA_LEVELS,
     _check_scores_labels,
     _near_mask,
+    _survival_counts,
     exact_points,
     hit_values,
 )
@@ -111,21 +112,21 @@ class Histogram:
 @dataclass(frozen=True)
 class RocValues:
     """One part's multisets (module docstring), in no order: ``pooled`` its finite scores,
-    ``far`` the finite scores of its far bins and ``far_inf`` how many of those score +inf,
-    ``hits`` {L: hit values (any float, -inf for a label never hit)} of its frames with L
-    labels; its frames, bins and frames with a label."""
+    ``far`` the scores of its far bins (any float); ``hits`` the hit values of its labels
+    (any float, -inf for a label never hit) and ``hit_labels`` the number of labels of each
+    one's frame (int64); its frames, bins and frames with a label."""
 
     n_frames: int
     n_bins: int
     n_labelled: int
     pooled: np.ndarray
     far: np.ndarray
-    far_inf: int
-    hits: dict
+    hits: np.ndarray
+    hit_labels: np.ndarray
 
     @property
     def nbytes(self) -> int:
-        return self.pooled.nbytes + self.far.nbytes + sum(v.nbytes for v in self.hits.values())
+        return self.pooled.nbytes + self.far.nbytes + self.hits.nbytes + self.hit_labels.nbytes
 
 
 def _check(scores, labels, tolerance):
@@ -140,19 +141,16 @@ def roc_values(scores, labels, tolerance: int = 5) -> RocValues:
     s, labs, tol = _check(scores, labels, tolerance)
     near = _near_mask(labs, s.shape[1], tol)
     finite = np.isfinite(s)
-    every = finite.all()
-    far = s[~near]
     frames, values = hit_values(s, labs, tol)
     sizes = np.fromiter((lab.size for lab in labs), dtype=np.int64, count=len(labs))
-    of_frame = sizes[frames]
     return RocValues(
         s.shape[0],
         s.shape[1],
         int(np.count_nonzero(sizes)),
-        s.reshape(-1) if every else s[finite],
-        far if every else far[np.isfinite(far)],
-        0 if every else int(np.count_nonzero(far == np.inf)),
-        {int(n): values[of_frame == n] for n in np.unique(of_frame).tolist()},
+        s.reshape(-1) if finite.all() else s[finite],
+        s[~near],
+        values,
+        sizes[frames],
     )
 
 
@@ -178,16 +176,14 @@ def _in_buckets(values: np.ndarray, level: int, buckets: np.ndarray) -> np.ndarr
 
 
 def counts_at(values: RocValues, thresholds) -> dict:
-    """A part's share of the counts at ``thresholds`` that its histograms do not give: for
-    ``"far"`` and each L of ``hits``, int64 [T], its finite values in the bucket (at
-    `LEVEL0`) of each threshold that lie above it (`curve_points` adds the buckets above)."""
+    """A part's counts at ``thresholds`` (ascending): ``"far"`` its false alarms, int64 [T],
+    and for each L its matched labels summed over its frames with L labels, int64 [T]: its
+    far scores and its hit values of L above each threshold."""
     t = np.asarray(thresholds, dtype=np.float64)
-    tb = prefixes(t, LEVEL0)
-    out = {}
-    for name, v in (("far", values.far), *values.hits.items()):
-        near = np.sort(_in_buckets(_finite(v), LEVEL0, tb))
-        ends = np.searchsorted(prefixes(near, LEVEL0), tb, side="right")
-        out[name] = (ends - np.searchsorted(near, t, side="right")).astype(np.int64)
+    out = {"far": _survival_counts(np.zeros(values.far.size, np.int64), values.far, t, 1)[0]}
+    ls, group = np.unique(values.hit_labels, return_inverse=True)
+    for n, row in zip(ls.tolist(), _survival_counts(group.reshape(-1), values.hits, t, ls.size)):
+        out[int(n)] = row.astype(np.int64)
     return out
 
 
@@ -203,18 +199,14 @@ def add_counts(a, b):
 
 @dataclass(frozen=True)
 class PartCounts:
-    """Pass 1 of a part, or of several merged (`merge`): its sizes, the histograms of its
-    multisets (of their finite values: ``hits`` {L: Histogram}), and their +inf values
-    (``far_inf``, ``hits_inf`` {L: int})."""
+    """Pass 1 of a part, or of several merged (`merge`): its sizes and the histograms of its
+    finite pooled and far scores (the order statistics)."""
 
     n_frames: int
     n_bins: int
     n_labelled: int
     pooled: Histogram
     far: Histogram
-    far_inf: int
-    hits: dict
-    hits_inf: dict
 
     @staticmethod
     def of(values: RocValues) -> PartCounts:
@@ -223,10 +215,7 @@ class PartCounts:
             values.n_bins,
             values.n_labelled,
             Histogram.of_values(values.pooled),
-            Histogram.of_values(values.far),
-            values.far_inf,
-            {n: Histogram.of_values(_finite(v)) for n, v in values.hits.items()},
-            {n: int(np.count_nonzero(v == np.inf)) for n, v in values.hits.items()},
+            Histogram.of_values(_finite(values.far)),
         )
 
     @staticmethod
@@ -239,16 +228,12 @@ class PartCounts:
             raise InputError(
                 f"parts of different sizes ({sorted(sizes)} bins) cannot be scored together"
             )
-        ls = sorted({n for p in parts for n in p.hits})
         return PartCounts(
             sum(p.n_frames for p in parts),
             parts[0].n_bins,
             sum(p.n_labelled for p in parts),
             Histogram.merge(p.pooled for p in parts),
             Histogram.merge(p.far for p in parts),
-            sum(p.far_inf for p in parts),
-            {n: Histogram.merge(p.hits[n] for p in parts if n in p.hits) for n in ls},
-            {n: sum(p.hits_inf.get(n, 0) for p in parts) for n in ls},
         )
 
 
@@ -269,7 +254,7 @@ def key_values(keys) -> np.ndarray:
 
 
 def _multisets(values: RocValues) -> dict:
-    return {"pooled": values.pooled, "far": values.far}
+    return {"pooled": values.pooled, "far": _finite(values.far)}
 
 
 def refine(values: RocValues, requests) -> dict:
@@ -475,22 +460,13 @@ def filler(t: np.ndarray, distinct: np.ndarray, n_points: int = 100) -> np.ndarr
     return add_filler(t, distinct.size, distinct[filler_ranks(distinct.size, n_points)])
 
 
-def _above(hist: Histogram, infinite: int, t: np.ndarray, tb: np.ndarray) -> np.ndarray:
-    """Per threshold, the values above its bucket (at `LEVEL0`): the histogram's buckets
-    past it, and the +inf values while the threshold is below +inf."""
-    tail = np.concatenate([np.cumsum(hist.counts[::-1])[::-1], [0]]).astype(np.int64)
-    return tail[np.searchsorted(hist.keys, tb, side="right")] + infinite * (t < np.inf)
-
-
 def curve_points(counts: PartCounts, thresholds, counted) -> list[tuple]:
     """The ROC points (threshold, P_D, P_FA) at ``thresholds`` from the merged pass 1 and
-    the parts' `counts_at` added up (``counted``): each count the values above the
-    threshold's bucket (`_above`) plus those of its bucket above it; `avoid.roc.
-    exact_points`, as `roc_curve` gives them."""
+    the parts' `counts_at` added up (``counted``): `avoid.roc.exact_points`, as `roc_curve`
+    gives them."""
     if counts.n_labelled == 0:
         raise InputError("no frame has a label: P_D is undefined")
-    t = np.asarray(thresholds, dtype=np.float64)
-    tb = prefixes(t, LEVEL0)
-    false_alarms = _above(counts.far, counts.far_inf, t, tb) + counted["far"]
-    hits = {n: _above(h, counts.hits_inf[n], t, tb) + counted[n] for n, h in counts.hits.items()}
-    return exact_points(t, false_alarms, hits, counts.n_labelled, counts.n_frames, counts.n_bins)
+    hits = {n: c for n, c in counted.items() if n != "far"}
+    return exact_points(
+        thresholds, counted["far"], hits, counts.n_labelled, counts.n_frames, counts.n_bins
+    )

@@ -449,9 +449,9 @@ def _save(path: Path, values) -> None:
     if values is None:
         np.savez(tmp, empty=0)
     else:
-        sizes = np.array([values.n_frames, values.n_bins, values.n_labelled, values.far_inf])
-        hits = {f"hits_{n}": v for n, v in values.hits.items()}
-        np.savez(tmp, sizes=sizes, pooled=values.pooled, far=values.far, **hits)
+        sizes = np.array([values.n_frames, values.n_bins, values.n_labelled])
+        arrays = {k: getattr(values, k) for k in ("pooled", "far", "hits", "hit_labels")}
+        np.savez(tmp, sizes=sizes, **arrays)
     os.replace(tmp, path)
 
 
@@ -459,9 +459,9 @@ def _load(path: Path):
     with np.load(path) as z:
         if "sizes" not in z.files:
             return None
-        n_frames, n_bins, n_labelled, far_inf = (int(x) for x in z["sizes"])
-        hits = {int(k[5:]): z[k] for k in z.files if k.startswith("hits_")}
-        return rp.RocValues(n_frames, n_bins, n_labelled, z["pooled"], z["far"], far_inf, hits)
+        n_frames, n_bins, n_labelled = (int(x) for x in z["sizes"])
+        arrays = (z[k] for k in ("pooled", "far", "hits", "hit_labels"))
+        return rp.RocValues(n_frames, n_bins, n_labelled, *arrays)
 
 
 def _remember(path: Path, values, shared: bool) -> None:

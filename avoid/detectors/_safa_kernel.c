@@ -313,46 +313,48 @@ static int64_t group_rematch(const uint64_t *det, int64_t lo, int64_t hi, const 
     return change;
 }
 
-/* order[0 .. w-1]: the indexes of v by descending value (ties in any order): a bottom-up
- * merge sort of (key, index) pairs, the key an integer in the reverse order of the value,
- * whose merge step picks by a mask rather than a branch (comparisons of scores are
- * unpredictable). key, idx, key2, idx2: scratch of w each. */
+/* The key of a double in the reverse order of the values: -0.0 as 0.0 (no NaN). */
+static inline uint64_t descending_key(double x) {
+    uint64_t bits;
+    x += 0.0;
+    memcpy(&bits, &x, sizeof bits);
+    return bits >> 63 ? bits : ~(bits | (UINT64_C(1) << 63));
+}
+
+/* order[0 .. w-1]: the indexes of v by descending value (ties in any order). A counting sort
+ * on the top 16 bits of the keys (sign, exponent and 4 bits of mantissa: the scores of a
+ * window span a few decades, so its buckets hold about one value each), then an insertion
+ * sort of what is left out of order (within a bucket). key: scratch of w; count: of
+ * SORT_DIGITS + 1; spare: of w. When the keys span more digits, an insertion sort alone. */
+enum { SORT_DIGITS = 4096 };
 static void sort_descending(const double *v, int64_t w, int64_t *order, uint64_t *key,
-                            int64_t *idx, uint64_t *key2, int64_t *idx2) {
+                            int64_t *count, int64_t *spare) {
+    uint64_t low = UINT64_MAX, high = 0;
     for (int64_t i = 0; i < w; ++i) {
-        uint64_t bits;
-        const double x = v[i] + 0.0; /* -0.0 as 0.0 */
-        memcpy(&bits, &x, sizeof bits);
-        /* ascending keys of ascending doubles, then flipped: descending */
-        const uint64_t up = bits >> 63 ? ~bits : bits | (UINT64_C(1) << 63);
-        key[i] = ~up;
-        idx[i] = i;
+        key[i] = descending_key(v[i]);
+        const uint64_t d = key[i] >> 48;
+        low = d < low ? d : low;
+        high = d > high ? d : high;
     }
-    for (int64_t width = 1; width < w; width *= 2) {
-        for (int64_t a = 0; a < w; a += 2 * width) {
-            const int64_t mid = a + width < w ? a + width : w;
-            const int64_t end = a + 2 * width < w ? a + 2 * width : w;
-            int64_t x = a, y = mid, k = a;
-            while (x < mid && y < end) {
-                const uint64_t kx = key[x], ky = key[y];
-                const uint64_t take_x = (uint64_t)0 - (uint64_t)(kx <= ky);
-                key2[k] = (kx & take_x) | (ky & ~take_x);
-                idx2[k] = (int64_t)(((uint64_t)idx[x] & take_x) | ((uint64_t)idx[y] & ~take_x));
-                ++k;
-                x += (int64_t)(take_x & 1);
-                y += (int64_t)(~take_x & 1);
-            }
-            for (; x < mid; ++k, ++x) key2[k] = key[x], idx2[k] = idx[x];
-            for (; y < end; ++k, ++y) key2[k] = key[y], idx2[k] = idx[y];
+    if (w > 0 && high - low < SORT_DIGITS) {
+        const int64_t span = (int64_t)(high - low) + 1;
+        for (int64_t d = 0; d <= span; ++d) count[d] = 0;
+        for (int64_t i = 0; i < w; ++i) ++count[(key[i] >> 48) - low + 1];
+        for (int64_t d = 0; d < span; ++d) count[d + 1] += count[d];
+        for (int64_t i = 0; i < w; ++i) spare[count[(key[i] >> 48) - low]++] = i;
+    } else {
+        for (int64_t i = 0; i < w; ++i) spare[i] = i;
+    }
+    for (int64_t i = 0; i < w; ++i) {
+        const int64_t at = spare[i];
+        const uint64_t k = key[at];
+        int64_t j = i;
+        while (j > 0 && key[order[j - 1]] > k) {
+            order[j] = order[j - 1];
+            --j;
         }
-        uint64_t *tk = key;
-        key = key2;
-        key2 = tk;
-        int64_t *ti = idx;
-        idx = idx2;
-        idx2 = ti;
+        order[j] = at;
     }
-    for (int64_t i = 0; i < w; ++i) order[i] = idx[i];
 }
 
 /* The hit values of groups of overlapping labels (avoid/roc.py _group_hit_values, the same
@@ -367,8 +369,8 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
                          const int64_t *start, const int64_t *stop, const int64_t *labels,
                          int64_t n_groups, int64_t tol, double *out) {
     enum { MAX_WINDOW = 4096 };
-    int64_t order[MAX_WINDOW], spare[MAX_WINDOW], spare2[MAX_WINDOW], reach[MAX_WINDOW];
-    uint64_t key[MAX_WINDOW], key2[MAX_WINDOW];
+    int64_t order[MAX_WINDOW], spare[MAX_WINDOW], reach[MAX_WINDOW], count[SORT_DIGITS + 1];
+    uint64_t key[MAX_WINDOW];
     int64_t j[MAX_WINDOW + 1];
     uint64_t det[MAX_WINDOW / 64];
     unsigned char took[MAX_WINDOW];
@@ -384,7 +386,7 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
         const int64_t w = hi - lo + 1;
         if (w > MAX_WINDOW || n > MAX_WINDOW || lab[0] < 0 || lab[n - 1] >= bins) return -3;
         for (int64_t i = 0; i <= (w - 1) >> 6; ++i) det[i] = 0;
-        sort_descending(row + lo, w, order, key, spare, key2, spare2);
+        sort_descending(row + lo, w, order, key, count, spare);
         /* reach[b]: the first label whose window reaches bin lo + b */
         for (int64_t b = 0, i = 0; b < w; ++b) {
             while (i < n - 1 && lab[i] + tol < lo + b) ++i;

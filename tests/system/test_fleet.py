@@ -5,6 +5,7 @@ on Dask; bad fleet arguments are one line and exit status 2."""
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,6 +72,27 @@ def test_logs_apart_give_the_document_of_the_logs_together(fleet):
     assert apart == together  # thresholds, P_D and P_FA to the last bit, operating points
     assert got_info["logs"] == N_LOGS and got_info["parts"] == N_LOGS - 1  # the rotation joined
     assert got_info["frames_labelled"] == info["frames_labelled"] == together["frames"]
+
+
+def test_parts_that_fall_out_of_memory_come_back_from_the_disk(fleet, monkeypatch):
+    """With room in memory for one part's multisets, every other goes to the run's disk
+    cache as it falls out and comes back from it in the later passes: the same document,
+    and no cache left behind."""
+    import tempfile
+
+    from replay import roc as replay_roc
+
+    op = service_thresholds(SPECS)
+    whole, _ = evaluate_logs([fleet], SPECS, 5, operating=op)
+    monkeypatch.setattr(replay_roc, "MEMO_BYTES", 1)
+    saved, loaded = [], []
+    save, load = replay_roc._save, replay_roc._load
+    monkeypatch.setattr(replay_roc, "_save", lambda p, v: (saved.append(p), save(p, v)))
+    monkeypatch.setattr(replay_roc, "_load", lambda p: (loaded.append(p), load(p))[1])
+    spilled, _ = evaluate_logs([fleet], SPECS, 5, operating=op)
+    assert spilled == whole
+    assert len(set(saved)) >= (N_LOGS - 2) * len(SPECS) and len(loaded) >= len(set(saved))
+    assert not list(Path(tempfile.gettempdir()).glob(f"{saved[0].parent.name}/*"))
 
 
 def test_a_dask_cluster_gives_the_serial_document(fleet, cluster):
