@@ -181,9 +181,13 @@ def counts_at(values: RocValues, thresholds) -> dict:
     far scores and its hit values of L above each threshold."""
     t = np.asarray(thresholds, dtype=np.float64)
     out = {"far": _survival_counts(np.zeros(values.far.size, np.int64), values.far, t, 1)[0]}
-    ls, group = np.unique(values.hit_labels, return_inverse=True)
-    for n, row in zip(ls.tolist(), _survival_counts(group.reshape(-1), values.hits, t, ls.size)):
-        out[int(n)] = row.astype(np.int64)
+    sizes = values.hit_labels
+    if sizes.size:
+        present = np.bincount(sizes) > 0  # the numbers of labels, as group indexes
+        ls = np.flatnonzero(present)
+        group = (np.cumsum(present) - 1)[sizes]
+        for n, row in zip(ls.tolist(), _survival_counts(group, values.hits, t, ls.size)):
+            out[n] = row.astype(np.int64)
     return out
 
 

@@ -290,23 +290,27 @@ static inline int64_t first_detected(const uint64_t *det, int64_t a, int64_t b) 
  * of its window lo .. hi (bit b - lo of det): each label in turn, ascending, takes the
  * leftmost free detected bin of [l - tol, l + tol] (exact for windows of one width:
  * avoid/roc.py _cluster_matched). Its state at label i is the first bin not yet looked at,
- * j[i] (j[n] after the last), and whether label i took a bin, took[i]. Rerun from label
- * `first` (the state before it unchanged); once past the labels whose windows reach bin
- * `last` (the detections changed in first's window .. last), it stops where j is again what
- * it was: from there every choice is the same. Returns the change in matched labels. */
+ * j[i] (j[n] after the last), and the bin label i took, took[i] (-1: none); the bins taken
+ * rise with the labels. After bins first .. last (of the window) became detected, rerun from
+ * the first label that could choose otherwise: the labels before it are those that took a
+ * bin left of `first`, or whose windows end before it, and so choose the same (their state
+ * unchanged). It stops at a label where j is again what it was and no later label can see
+ * the new bins (j past them, or windows starting after them): from there every choice is
+ * the same. Returns the change in matched labels. */
 static int64_t group_rematch(const uint64_t *det, int64_t lo, int64_t hi, const int64_t *lab,
-                             int64_t n, int64_t tol, int64_t *j, unsigned char *took,
+                             int64_t n, int64_t tol, int64_t *j, int64_t *took, int64_t from,
                              int64_t first, int64_t last) {
-    int64_t at = j[first], change = 0;
-    for (int64_t i = first; i < n; ++i) {
-        if (i > first && at == j[i] && lab[i] - tol > last) return change;
+    while (from < n - 1 && took[from] >= 0 && took[from] < first) ++from;
+    int64_t at = j[from], change = 0;
+    for (int64_t i = from; i < n; ++i) {
+        if (at == j[i] && i > from && (at > last || lab[i] - tol > last)) return change;
         j[i] = at;
         int64_t a = lab[i] - tol > at ? lab[i] - tol : at;
         const int64_t b = lab[i] + tol < hi ? lab[i] + tol : hi;
         a = first_detected(det, a - lo, b - lo) + lo;
-        const unsigned char now = a <= b;
-        change += (int64_t)now - (int64_t)took[i];
-        took[i] = now;
+        const int64_t now = a <= b;
+        change += now - (took[i] >= 0);
+        took[i] = now ? a : -1;
         at = a + now;
     }
     j[n] = at;
@@ -373,7 +377,7 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
     uint64_t key[MAX_WINDOW];
     int64_t j[MAX_WINDOW + 1];
     uint64_t det[MAX_WINDOW / 64];
-    unsigned char took[MAX_WINDOW];
+    int64_t took[MAX_WINDOW];
     if (tol < 0) return -1;
     for (int64_t g = 0; g < n_groups; ++g) {
         if (frame[g] < 0 || frame[g] >= frames || stop[g] <= start[g]) return -2;
@@ -392,9 +396,9 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
             while (i < n - 1 && lab[i] + tol < lo + b) ++i;
             reach[b] = i;
         }
-        for (int64_t i = 0; i < n; ++i) took[i] = 0;
+        for (int64_t i = 0; i < n; ++i) took[i] = -1;
         j[0] = lo;
-        group_rematch(det, lo, hi, lab, n, tol, j, took, 0, hi);
+        group_rematch(det, lo, hi, lab, n, tol, j, took, 0, lo, hi);
         int64_t matched = 0;
         int64_t done = 0; /* tau_1 .. tau_done set */
         for (int64_t i = 0; i < w && done < n;) {
@@ -405,7 +409,8 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
                 if (order[i] < left) left = order[i];
                 if (order[i] > right) right = order[i];
             }
-            matched += group_rematch(det, lo, hi, lab, n, tol, j, took, reach[left], lo + right);
+            matched +=
+                group_rematch(det, lo, hi, lab, n, tol, j, took, reach[left], lo + left, lo + right);
             while (done < matched) tau[done++] = v;
         }
         while (done < n) tau[done++] = -INFINITY;
