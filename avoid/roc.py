@@ -489,15 +489,32 @@ HIT_VALUES_KERNEL = kernel_function(
 )
 
 
+#: the survival counts of the compiled kernels (``roc_survival_counts``), the same counts as
+#: numpy's searchsorted and bincount; None when the optional extension was not built
+SURVIVAL_KERNEL = kernel_function(
+    "roc_survival_counts", [F64_ARRAY, I64_ARRAY, I64, I64, F64_ARRAY, I64, I64_ARRAY]
+)
+
+
 def _survival_counts(
     frames: np.ndarray, values: np.ndarray, thresholds: np.ndarray, n_frames: int
 ) -> np.ndarray:
-    """int [n_frames, T]: per frame, how many ``values`` exceed each ascending threshold."""
-    below = np.searchsorted(thresholds, values, side="left")  # thresholds < value
+    """int [n_frames, T]: per frame, how many ``values`` (no NaN) exceed each ascending
+    threshold."""
     width = thresholds.size + 1
-    counts = np.bincount(frames * width + below, minlength=n_frames * width).reshape(
-        n_frames, width
-    )
+    counts = np.zeros(n_frames * width, dtype=np.int64)
+    if SURVIVAL_KERNEL is None or SURVIVAL_KERNEL(
+        np.ascontiguousarray(values, dtype=np.float64),
+        np.ascontiguousarray(frames, dtype=np.int64),
+        values.size,
+        n_frames,
+        np.ascontiguousarray(thresholds, dtype=np.float64),
+        thresholds.size,
+        counts,
+    ):
+        below = np.searchsorted(thresholds, values, side="left")  # thresholds < value
+        counts = np.bincount(frames * width + below, minlength=n_frames * width)
+    counts = counts.reshape(n_frames, width)
     # a value counts at thresholds 0 .. below-1: reverse cumulative sum over the threshold axis
     return np.cumsum(counts[:, ::-1], axis=1)[:, ::-1][:, 1:]
 

@@ -299,6 +299,7 @@ class Sketch:
 
     def __init__(self, root: Histogram):
         self.root = root
+        self.root_cum = np.cumsum(root.counts)  # the root's lookups, once
         self.layers: dict = {}  # (level, child_level) -> Histogram
         self.child_level: dict = {}  # (level, bucket) -> child_level
         self.missing: dict = {}
@@ -326,8 +327,8 @@ class Sketch:
     def at_rank(self, rank: int):
         """The value of ascending rank ``rank`` (0-based), or None (not refined yet)."""
         level, hist, r = LEVEL0, self.root, int(rank)
+        cum = self.root_cum
         while True:
-            cum = np.cumsum(hist.counts)
             i = int(np.searchsorted(cum, r, side="right"))
             r -= int(cum[i - 1]) if i else 0
             if level == 64:
@@ -335,6 +336,7 @@ class Sketch:
             level, hist = self._down(level, hist, i)
             if hist is None:
                 return None
+            cum = np.cumsum(hist.counts)
 
 
 def sketches(counts: PartCounts) -> dict:

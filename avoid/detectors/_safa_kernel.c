@@ -417,3 +417,76 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
     }
     return 0;
 }
+
+/* Survival counts (avoid/roc.py _survival_counts, the same counts): for every value i, the
+ * number of the ascending thresholds[0 .. T-1] below it, k = #(thresholds < values[i]) (numpy's
+ * searchsorted, side "left", for values without NaN), counted in counts[group[i] * (T + 1) + k]
+ * (added to).
+ *
+ * k is looked up by the value's bucket, the top 20 bits of its order key (sign, exponent, 8
+ * bits of mantissa): a table over the buckets the thresholds span gives the thresholds below
+ * the bucket and those inside it, which are compared one by one (a bucket is 1/256 of an
+ * octave: it holds few). A value in a bucket below or above every threshold's is counted
+ * below or above them all. Thresholds spanning more buckets than SURVIVAL_SPAN: a binary
+ * search per value. */
+enum { SURVIVAL_SPAN = 1 << 16 };
+
+static inline uint64_t ascending_key(double x) {
+    uint64_t bits;
+    x += 0.0; /* -0.0 as 0.0 */
+    memcpy(&bits, &x, sizeof bits);
+    return bits >> 63 ? ~bits : bits | (UINT64_C(1) << 63);
+}
+
+static inline int64_t below_count(const double *t, int64_t T, double v) {
+    int64_t base = 0, len = T;
+    while (len > 1) {
+        const int64_t half = len / 2;
+        base += (int64_t)(t[base + half - 1] < v) * half;
+        len -= half;
+    }
+    return base + (int64_t)(len == 1 && t[base] < v);
+}
+
+int roc_survival_counts(const double *values, const int64_t *group, int64_t n, int64_t n_groups,
+                        const double *thresholds, int64_t T, int64_t *counts) {
+    if (T < 0) return -1;
+    for (int64_t i = 0; i < n; ++i)
+        if (group[i] < 0 || group[i] >= n_groups) return -2;
+    if (T == 0) {
+        for (int64_t i = 0; i < n; ++i) ++counts[group[i]];
+        return 0;
+    }
+    const int shift = 44;
+    const uint64_t d_low = ascending_key(thresholds[0]) >> shift;
+    const uint64_t d_high = ascending_key(thresholds[T - 1]) >> shift;
+    if (d_high - d_low >= SURVIVAL_SPAN) {
+        for (int64_t i = 0; i < n; ++i)
+            ++counts[group[i] * (T + 1) + below_count(thresholds, T, values[i])];
+        return 0;
+    }
+    /* first[b], last[b]: the thresholds below bucket d_low - 1 + b, and up to its end; b = 0
+     * stands for every bucket below d_low, b = span + 1 for those above d_high */
+    const int64_t span = (int64_t)(d_high - d_low) + 1;
+    int32_t *first = malloc((size_t)(span + 2) * 2 * sizeof(int32_t));
+    if (first == NULL) return -3;
+    int32_t *last = first + span + 2;
+    first[0] = last[0] = 0;
+    first[span + 1] = last[span + 1] = (int32_t)T;
+    for (int64_t b = 1, k = 0; b <= span; ++b) {
+        const uint64_t d = d_low + (uint64_t)(b - 1);
+        first[b] = (int32_t)k;
+        while (k < T && (ascending_key(thresholds[k]) >> shift) <= d) ++k;
+        last[b] = (int32_t)k;
+    }
+    for (int64_t i = 0; i < n; ++i) {
+        const double v = values[i];
+        const uint64_t d = ascending_key(v) >> shift;
+        const int64_t b = d < d_low ? 0 : d > d_high ? span + 1 : (int64_t)(d - d_low) + 1;
+        int64_t k = first[b];
+        for (int64_t j = first[b]; j < last[b]; ++j) k += thresholds[j] < v;
+        ++counts[group[i] * (T + 1) + k];
+    }
+    free(first);
+    return 0;
+}

@@ -164,6 +164,35 @@ def test_hit_values_kernel_equals_the_python_path(monkeypatch):
         assert np.array_equal(values, want_values)
 
 
+@pytest.mark.parametrize("n_thresholds", [0, 1, 2, 3, 101, 150])
+def test_survival_kernel_counts_as_numpy(monkeypatch, n_thresholds):
+    """The compiled survival counts equal searchsorted + bincount: continuous and rounded
+    values, +-inf, +-0.0, tied thresholds, thresholds spanning 600 decades (the kernel's
+    binary search) or a few (its table of buckets)."""
+    from avoid import roc
+
+    assert roc.SURVIVAL_KERNEL is not None  # built by make's install
+    rng = np.random.default_rng(n_thresholds)
+    cases = []
+    for kind in ("continuous", "rounded", "wide"):
+        if kind == "rounded":
+            values = np.round(rng.normal(0.0, 1.0, 4001), 1)
+            t = np.sort(rng.choice(values, n_thresholds))
+        else:
+            values = rng.exponential(1.0, 4001)
+            t = np.sort(rng.exponential(1.0, n_thresholds))
+        values[:5] = [np.inf, -np.inf, 0.0, -0.0, 1.0]
+        if kind == "wide" and n_thresholds:
+            t[0], t[-1] = -1e300, 1e300
+        if n_thresholds > 4:
+            t[3] = t[4]
+        cases.append((rng.integers(0, 7, values.size), values, np.sort(t)))
+    got = [roc._survival_counts(g, v, t, 7) for g, v, t in cases]
+    monkeypatch.setattr(roc, "SURVIVAL_KERNEL", None)
+    for (g, v, t), counts in zip(cases, got):
+        assert np.array_equal(counts, roc._survival_counts(g, v, t, 7))
+
+
 def test_cluster_matching_equals_hungarian_on_random_sets():
     rng = np.random.default_rng(7)
     for _ in range(2000):
