@@ -41,10 +41,12 @@ data, 8 bytes each.
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 
 import numpy as np
 
+from avoid.detectors._common import F64_ARRAY, I64, kernel_function
 from avoid.errors import InputError
 from avoid.roc import (
     PFA_BAND,
@@ -159,20 +161,38 @@ def _finite(values: np.ndarray) -> np.ndarray:
 
 
 def _in_buckets(values: np.ndarray, level: int, buckets: np.ndarray) -> np.ndarray:
-    """The ``values`` whose bucket at ``level`` is one of ``buckets`` (uint64): a table of
-    the span of the values' buckets when it is small, else a sorted lookup."""
-    b = prefixes(values, level)
-    if b.size == 0 or buckets.size == 0:
+    """The ``values`` (finite) whose bucket at ``level`` is one of ``buckets`` (uint64): by
+    a table over the span of the buckets when it is small (in one pass, `IN_BUCKETS_KERNEL`,
+    where the extension is built), else a sorted lookup."""
+    u = np.unique(np.asarray(buckets, dtype=np.uint64))
+    if values.size == 0 or u.size == 0:
         return values[:0]
-    lo, hi = int(b.min()), int(b.max())
-    if hi - lo < max(1 << 22, 4 * b.size):
-        table = np.zeros(hi - lo + 1, dtype=bool)
-        inside = buckets[(buckets >= np.uint64(lo)) & (buckets <= np.uint64(hi))]
-        table[(inside - np.uint64(lo)).astype(np.int64)] = True
-        return values[table[(b - np.uint64(lo)).astype(np.int64)]]
-    u = np.unique(buckets)
+    lo, span = u[0], int(u[-1] - u[0]) + 1
+    if span <= 1 << 22:
+        table = np.zeros(span, dtype=np.uint8)
+        table[(u - lo).astype(np.int64)] = 1
+        if IN_BUCKETS_KERNEL is not None:
+            v = np.ascontiguousarray(values, dtype=np.float64)
+            out = np.empty_like(v)
+            k = IN_BUCKETS_KERNEL(v, v.size, 64 - level, int(lo), table, span, out)
+            return out[:k]
+        at = prefixes(values, level) - lo  # wraps round below lo: past the span
+        inside = at < np.uint64(span)
+        inside[inside] = table[at[inside].astype(np.int64)] == 1
+        return values[inside]
+    b = prefixes(values, level)
     at = np.minimum(np.searchsorted(u, b), u.size - 1)
     return values[u[at] == b]
+
+
+#: the bucket selection of the compiled kernels (``roc_in_buckets``), the same values as the
+#: numpy path of `_in_buckets`; None when the optional extension was not built
+IN_BUCKETS_KERNEL = kernel_function(
+    "roc_in_buckets",
+    [F64_ARRAY, I64, I64, ctypes.c_uint64, np.ctypeslib.ndpointer(np.uint8), I64, F64_ARRAY],
+)
+if IN_BUCKETS_KERNEL is not None:
+    IN_BUCKETS_KERNEL.restype = ctypes.c_int64
 
 
 def counts_at(values: RocValues, thresholds) -> dict:

@@ -490,3 +490,18 @@ int roc_survival_counts(const double *values, const int64_t *group, int64_t n, i
     free(first);
     return 0;
 }
+
+/* The values whose bucket (the top 64 - shift bits of their order key, avoid/roc_parts.py
+ * prefixes) b has lo <= b < lo + span and table[b - lo] != 0, copied to out in their order;
+ * returns how many. A select per value, no branch on the data. No NaN. */
+int64_t roc_in_buckets(const double *values, int64_t n, int64_t shift, uint64_t lo,
+                       const unsigned char *table, int64_t span, double *out) {
+    int64_t k = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        const uint64_t at = (ascending_key(values[i]) >> shift) - lo; /* wraps below lo */
+        const int64_t inside = at < (uint64_t)span ? table[at] != 0 : 0;
+        out[k] = values[i];
+        k += inside;
+    }
+    return k;
+}

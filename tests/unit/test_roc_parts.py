@@ -168,3 +168,25 @@ def test_parts_of_different_sizes_are_refused():
     b = rp.PartCounts.of(rp.roc_values(np.ones((2, 9)), [np.array([1])] * 2))
     with pytest.raises(InputError, match="different sizes"):
         rp.PartCounts.merge([a, b])
+
+
+@pytest.mark.parametrize("kind", ["continuous", "rounded", "signed zeros and huge"])
+def test_bucket_selection_kernel_and_numpy_path_take_the_values_of_the_buckets(monkeypatch, kind):
+    """`_in_buckets` (the compiled kernel and the numpy path) takes exactly the values whose
+    bucket is one of those asked for, in their order, at every level."""
+    assert rp.IN_BUCKETS_KERNEL is not None  # built by make's install
+    rng = np.random.default_rng(len(kind))
+    v = (
+        rng.exponential(1.0, 20000)
+        if kind == "continuous"
+        else np.round(rng.normal(0, 1, 20000), 1)
+    )
+    if kind == "signed zeros and huge":
+        v[:4] = [0.0, -0.0, 1e300, -1e300]
+    for level in (24, 36, 48, 64):
+        buckets = rp.prefixes(rng.choice(v, 50), level)
+        want = v[np.isin(rp.prefixes(v, level), buckets)]
+        assert np.array_equal(rp._in_buckets(v, level, buckets), want)
+        with monkeypatch.context() as m:
+            m.setattr(rp, "IN_BUCKETS_KERNEL", None)
+            assert np.array_equal(rp._in_buckets(v, level, buckets), want)
