@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoid.detectors._common import F64_ARRAY, I64, kernel_function
+from avoid.detectors._common import F64_ARRAY, I64, I64_ARRAY, kernel_function
 from avoid.errors import InputError
 from avoid.roc import (
     PFA_BAND,
@@ -74,6 +74,25 @@ def prefixes(values, level: int) -> np.ndarray:
     return order_keys(values) >> np.uint64(64 - level)
 
 
+#: the bucket range and counts of the compiled kernels (``roc_bucket_range``,
+#: ``roc_bucket_counts``), the same histogram as the numpy path; None when not built
+_U64_ARRAY = np.ctypeslib.ndpointer(np.uint64, flags="C_CONTIGUOUS")
+BUCKET_KERNELS = (
+    kernel_function("roc_bucket_range", [F64_ARRAY, I64, I64, _U64_ARRAY]),
+    kernel_function("roc_bucket_counts", [F64_ARRAY, I64, I64, ctypes.c_uint64, I64, I64_ARRAY]),
+)
+BUCKET_KERNELS = None if None in BUCKET_KERNELS else BUCKET_KERNELS
+
+#: the bucket selection of the compiled kernels (``roc_in_buckets``), the same values as the
+#: numpy path of `_in_buckets`; None when the optional extension was not built
+IN_BUCKETS_KERNEL = kernel_function(
+    "roc_in_buckets",
+    [F64_ARRAY, I64, I64, ctypes.c_uint64, np.ctypeslib.ndpointer(np.uint8), I64, F64_ARRAY],
+)
+if IN_BUCKETS_KERNEL is not None:
+    IN_BUCKETS_KERNEL.restype = ctypes.c_int64
+
+
 @dataclass(frozen=True)
 class Histogram:
     """Counts of finite values per bucket: ``keys`` uint64 ascending, unique; ``counts``
@@ -87,9 +106,20 @@ class Histogram:
         """The histogram of finite ``values`` (any order) over their buckets at ``level``
         (`prefixes`): a `numpy.bincount` over the span of their buckets when it is small (it
         is for scores of a few decades), else by sorting the buckets."""
-        b = prefixes(values, level)
-        if b.size == 0:
+        v = np.ascontiguousarray(values, dtype=np.float64)
+        if v.size == 0:
             return Histogram(np.zeros(0, np.uint64), np.zeros(0, np.int64))
+        if BUCKET_KERNELS is not None:  # the range and the counts in a pass each
+            find_range, count = BUCKET_KERNELS
+            low_high = np.zeros(2, dtype=np.uint64)
+            find_range(v, v.size, 64 - level, low_high)
+            lo, span = int(low_high[0]), int(low_high[1] - low_high[0]) + 1
+            if span < max(1 << 20, 4 * v.size):
+                counts = np.zeros(span, dtype=np.int64)
+                if count(v, v.size, 64 - level, lo, span, counts) == 0:
+                    held = np.flatnonzero(counts)
+                    return Histogram(held.astype(np.uint64) + np.uint64(lo), counts[held])
+        b = prefixes(v, level)
         lo, hi = int(b.min()), int(b.max())
         if hi - lo < max(1 << 20, 4 * b.size):
             counts = np.bincount((b - np.uint64(lo)).astype(np.int64), minlength=hi - lo + 1)
@@ -183,16 +213,6 @@ def _in_buckets(values: np.ndarray, level: int, buckets: np.ndarray) -> np.ndarr
     b = prefixes(values, level)
     at = np.minimum(np.searchsorted(u, b), u.size - 1)
     return values[u[at] == b]
-
-
-#: the bucket selection of the compiled kernels (``roc_in_buckets``), the same values as the
-#: numpy path of `_in_buckets`; None when the optional extension was not built
-IN_BUCKETS_KERNEL = kernel_function(
-    "roc_in_buckets",
-    [F64_ARRAY, I64, I64, ctypes.c_uint64, np.ctypeslib.ndpointer(np.uint8), I64, F64_ARRAY],
-)
-if IN_BUCKETS_KERNEL is not None:
-    IN_BUCKETS_KERNEL.restype = ctypes.c_int64
 
 
 def counts_at(values: RocValues, thresholds) -> dict:

@@ -505,3 +505,29 @@ int64_t roc_in_buckets(const double *values, int64_t n, int64_t shift, uint64_t 
     }
     return k;
 }
+
+/* The lowest and highest bucket (top 64 - shift bits of the order key) of n > 0 values, and
+ * (roc_bucket_counts) the count of the values in each bucket lo .. lo + span - 1, added to
+ * counts (every value's bucket must lie there). No NaN. */
+int roc_bucket_range(const double *values, int64_t n, int64_t shift, uint64_t *low_high) {
+    if (n <= 0) return -1;
+    uint64_t low = UINT64_MAX, high = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        const uint64_t b = ascending_key(values[i]) >> shift;
+        low = b < low ? b : low;
+        high = b > high ? b : high;
+    }
+    low_high[0] = low;
+    low_high[1] = high;
+    return 0;
+}
+
+int roc_bucket_counts(const double *values, int64_t n, int64_t shift, uint64_t lo, int64_t span,
+                      int64_t *counts) {
+    for (int64_t i = 0; i < n; ++i) {
+        const uint64_t at = (ascending_key(values[i]) >> shift) - lo;
+        if (at >= (uint64_t)span) return -1;
+        ++counts[at];
+    }
+    return 0;
+}

@@ -190,3 +190,24 @@ def test_bucket_selection_kernel_and_numpy_path_take_the_values_of_the_buckets(m
         with monkeypatch.context() as m:
             m.setattr(rp, "IN_BUCKETS_KERNEL", None)
             assert np.array_equal(rp._in_buckets(v, level, buckets), want)
+
+
+@pytest.mark.parametrize("kind", ["continuous", "rounded", "signed zeros and huge"])
+def test_histogram_kernels_and_numpy_path_give_one_histogram(monkeypatch, kind):
+    assert rp.BUCKET_KERNELS is not None  # built by make's install
+    rng = np.random.default_rng(len(kind) + 1)
+    v = (
+        rng.exponential(1.0, 20000)
+        if kind == "continuous"
+        else np.round(rng.normal(0, 1, 20000), 1)
+    )
+    if kind == "signed zeros and huge":
+        v[:4] = [0.0, -0.0, 1e300, -1e300]  # a span past the table: the sorted path
+    for level in (24, 36, 64):
+        got = rp.Histogram.of_values(v, level)
+        keys, counts = np.unique(rp.prefixes(v, level), return_counts=True)
+        assert np.array_equal(got.keys, keys) and np.array_equal(got.counts, counts)
+        with monkeypatch.context() as m:
+            m.setattr(rp, "BUCKET_KERNELS", None)
+            plain = rp.Histogram.of_values(v, level)
+        assert np.array_equal(plain.keys, keys) and np.array_equal(plain.counts, counts)
