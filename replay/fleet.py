@@ -36,7 +36,6 @@ class SerialEngine:
 
     name = "serial"
     workers = 1
-    in_process = True  # every task runs in this process (what a task keeps, the next finds)
 
     def each(self, fn, items, *args, on_result, progress=None) -> None:
         """``on_result(index, fn(item, *args))`` for every item, as each finishes."""
@@ -75,10 +74,11 @@ class DaskEngine(SerialEngine):
     """Tasks on a Dask cluster: ``address`` None starts a `distributed.LocalCluster` of
     ``workers`` single-threaded processes on this machine; else the scheduler at ``address``
     (``tcp://host:8786``), `InputError` when it cannot be reached within ``timeout_s``. One
-    task per part; results in the parts' order."""
+    task per item. An item goes back to the worker that last ran it (where it is still in
+    memory: `replay.roc` keeps a log's scores between passes), or to any other when that one
+    is gone or busy."""
 
     name = "dask"
-    in_process = False
 
     def __init__(
         self, address: str | None = None, workers: int | None = None, timeout_s: float = 5.0
@@ -116,17 +116,34 @@ class DaskEngine(SerialEngine):
                 f"--dask {address or 'local'}: cannot reach the scheduler: {exc}"
             ) from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        self._home: dict = {}  # item -> the address of the worker that last ran it
 
     def each(self, fn, items, *args, on_result, progress=None) -> None:
         from distributed import as_completed  # (optional: the fleet extra)
 
         items = list(items)
-        futures = self.client.map(fn, items, *[[a] * len(items) for a in args], pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
+        by_home: dict = {}
+        for i, item in enumerate(items):
+            by_home.setdefault(self._home.get(item), []).append(i)
+        futures, index = [], {}
+        for home, picks in by_home.items():
+            where = {} if home is None else {"workers": [home], "allow_other_workers": True}
+            batch = self.client.map(
+                _at_worker,
+                [fn] * len(picks),
+                [items[i] for i in picks],
+                *[[a] * len(picks) for a in args],
+                pure=False,
+                **where,
+            )
+            futures += batch
+            index.update((f.key, i) for f, i in zip(batch, picks))
         # with_results: the results come back as the tasks end, not one request each
         done_futures = as_completed(futures, with_results=True, raise_errors=True)
-        for done, (future, result) in enumerate(done_futures, start=1):
-            on_result(index[future.key], result)  # a task's error was raised above
+        for done, (future, (worker, result)) in enumerate(done_futures, start=1):
+            i = index[future.key]
+            self._home[items[i]] = worker
+            on_result(i, result)  # a task's error was raised above
             future.release()
             if progress is not None:
                 progress(done, len(futures))
@@ -138,6 +155,13 @@ class DaskEngine(SerialEngine):
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+
+def _at_worker(fn, item, *args):
+    """A Dask task: (the address of the worker it ran on, ``fn(item, *args)``)."""
+    from distributed import get_worker  # (optional: the fleet extra)
+
+    return get_worker().address, fn(item, *args)
 
 
 def engine_of(dask, workers: int | None = None) -> SerialEngine:

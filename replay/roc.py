@@ -405,7 +405,6 @@ class RocJob:
     specs: tuple
     tolerance: int
     cache: str
-    shared: bool = False  # several processes: each part's multisets on disk at once
 
 
 def _cache_path(job: RocJob, part: tuple, spec: str) -> Path:
@@ -428,9 +427,10 @@ def _read_part(part: tuple):
 
 
 #: Parts' multisets (`avoid.roc_parts.RocValues`) kept in this process between the passes
-#: of a run (least recently used first out, to the run's disk cache when other processes
-#: may need them or they are dropped here), so that the passes after the first read neither
-#: the log nor the disk; bounded, so that memory stays flat whatever the number of logs.
+#: of a run (least recently used first out, to the run's disk cache on this machine), so that
+#: the passes after the first read neither the log nor the disk (a Dask worker is given the
+#: parts it ran before, `replay.fleet.DaskEngine`); bounded, so that memory stays flat
+#: whatever the number of logs. A part in neither is read and scored again.
 _MEMO: OrderedDict = OrderedDict()
 MEMO_BYTES = 256 << 20
 _memo_bytes = [0]
@@ -464,14 +464,10 @@ def _load(path: Path):
         return rp.RocValues(n_frames, n_bins, n_labelled, *arrays)
 
 
-def _remember(path: Path, values, shared: bool) -> None:
-    """Keep ``values`` in memory; what falls out goes to the disk cache unless it is there
-    (``shared``: written at once, for the other workers)."""
-    key = str(path)
-    _MEMO[key] = (path, values)
+def _remember(path: Path, values) -> None:
+    """Keep ``values`` in memory; what falls out goes to the disk cache."""
+    _MEMO[str(path)] = (path, values)
     _memo_bytes[0] += _nbytes(values)
-    if shared:
-        _save(path, values)
     while _memo_bytes[0] > MEMO_BYTES and len(_MEMO) > 1:
         _, (old_path, old) = _MEMO.popitem(last=False)
         _memo_bytes[0] -= _nbytes(old)
@@ -495,7 +491,7 @@ def _scored(part: tuple, job: RocJob, spec: str, read=None):
         if profiles is not None:
             scores = detectors.score(profiles, detectors.parse_spec(spec))
             values = rp.roc_values(scores, labels, job.tolerance)
-    _remember(path, values, job.shared)
+    _remember(path, values)
     return values
 
 
@@ -581,8 +577,7 @@ def evaluate_logs(
     operating = list(operating) if operating is not None else [None] * len(texts)
     if len(operating) != len(texts):
         raise InputError(f"{len(operating)} operating thresholds for {len(texts)} specs")
-    cache = f"radar-avoid-roc-{uuid.uuid4().hex}"
-    job = RocJob(texts, int(tolerance), cache, shared=not engine.in_process)
+    job = RocJob(texts, int(tolerance), f"radar-avoid-roc-{uuid.uuid4().hex}")
     parts = [(p,) for p in fleet_files(paths)]
 
     def step(what):

@@ -109,6 +109,28 @@ def test_a_dask_cluster_gives_the_serial_document(fleet, cluster):
     assert seen[0] == "reading and scoring" and "counting" in seen
 
 
+def _worker_address(item):
+    import time
+
+    from distributed import get_worker
+
+    time.sleep(0.005)  # a task long enough that both workers take some
+    return get_worker().address
+
+
+def test_a_dask_item_goes_back_to_the_worker_that_ran_it(cluster):
+    """The next pass of an item runs where the last did, where its log's scores are still in
+    memory. Dask may still give a task to another worker when its own lags behind (the
+    restriction is loose, so that a lost worker loses no task): nearly all, not all."""
+    items = [(f"log{i}.mcap",) for i in range(30)]
+    with DaskEngine(cluster) as engine:
+        first, second = {}, {}
+        engine.each(_worker_address, items, on_result=first.__setitem__)
+        engine.each(_worker_address, items, on_result=second.__setitem__)
+    assert len(set(first.values())) == 2  # both workers took some
+    assert sum(first[i] == second[i] for i in range(30)) >= 27
+
+
 def test_avoid_roc_dask_writes_the_serial_json(fleet, cluster, tmp_path, capsys):
     argv = ["roc", fleet, *sum((["--detector", s] for s in SPECS), [])]
     assert _cli(capsys, *argv, "--json", tmp_path / "serial.json")[0] == 0
