@@ -437,7 +437,7 @@ def hit_values(scores, labels, tolerance: int) -> tuple[np.ndarray, np.ndarray]:
     --------
     >>> import numpy as np
     >>> s = np.array([[0.0, 5.0, 0.0, 0.0, 3.0, 0.0]])
-    >>> hit_values(s, [np.array([1, 2])], 1)[1].tolist()  # bin 1 at 5 for one, 3 for both
+    >>> hit_values(s, [np.array([1, 3])], 1)[1].tolist()  # above 3 bin 1 alone, above 0 bin 4 too
     [5.0, 3.0]
     """
     s = np.asarray(scores, dtype=np.float64)
