@@ -437,7 +437,7 @@ def hit_values(scores, labels, tolerance: int) -> tuple[np.ndarray, np.ndarray]:
     --------
     >>> import numpy as np
     >>> s = np.array([[0.0, 5.0, 0.0, 0.0, 3.0, 0.0]])
-    >>> hit_values(s, [np.array([1, 3])], 1)[1].tolist()  # above 3 bin 1 alone, above 0 bin 4 too
+    >>> hit_values(s, [np.array([1, 3])], 1)[1].tolist()  # one hit below 5, both below 3
     [5.0, 3.0]
     """
     s = np.asarray(scores, dtype=np.float64)
