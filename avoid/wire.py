@@ -279,56 +279,37 @@ class Codec:
         distinct value once); a packed float array to hold whole values; packed varints are
         left to `packed_varints`.
         """
+        sizes = np.fromiter((len(x) for x in payloads), dtype=np.int64, count=len(payloads))
+        ends = np.cumsum(sizes)
+        return self.scan_spans(message_type, b"".join(payloads), ends - sizes, ends)
+
+    def scan_spans(
+        self, message_type: str, buf, begins: np.ndarray, ends: np.ndarray, walk=None
+    ) -> tuple[np.ndarray, dict]:
+        """`scan_many` of the payloads ``buf[begins[i]:ends[i]]`` of one buffer (bytes or
+        bytearray: the decompressed chunks of a log, read in place), with the same results;
+        starts and stops are relative to each payload's begin.
+
+        ``walk`` is the field walk (`walk_fields`'s arguments and results): the numpy loop
+        of this module by default, the C one of `avoid.wire_kernel` (the same results) for
+        a reader of many payloads. The checks after it (UTF-8, nested messages, packed
+        sizes, uint32, bool) are this module's either way.
+        """
         table = self._scan_tables.get(message_type)
         if table is None:
             if message_type not in self.classes:
                 raise InputError(f"unknown message type {message_type!r}")
             table = self._scan_tables[message_type] = self._scan_table(message_type)
-        m = len(payloads)
-        sizes = np.fromiter((len(x) for x in payloads), dtype=np.int64, count=m)
-        ends = np.cumsum(sizes)
-        begins = ends - sizes
-        joined = b"".join(payloads)
-        buf = np.frombuffer(joined, dtype=np.uint8)
+        begins = np.ascontiguousarray(begins, dtype=np.int64)
+        ends = np.ascontiguousarray(ends, dtype=np.int64)
         numbers = sorted(table)
         n_slots = len(numbers)
         slot_of = np.full(max(numbers, default=0) + 2, -1, dtype=np.int64)
         slot_of[numbers] = np.arange(n_slots)
         expected = np.array([-1 if table[n][0] is None else table[n][0] for n in numbers] + [-2])
-        present = np.zeros((m, n_slots + 1), dtype=bool)  # the last column: unknown fields
-        values = np.zeros((m, n_slots + 1), dtype=np.uint64)
-        starts = np.zeros((m, n_slots + 1), dtype=np.int64)
-        stops = np.zeros((m, n_slots + 1), dtype=np.int64)
-        ok = np.ones(m, dtype=bool)
-        pos = begins.copy()
-        idx = np.flatnonzero(pos < ends)
-        while idx.size:
-            end = ends[idx]
-            key, at, good = _varints_at(buf, pos[idx], end)
-            number, wire_type = key >> np.uint64(3), (key & np.uint64(7)).astype(np.int64)
-            good &= number > 0
-            v, after, g = _varints_at(buf, at, end)
-            is_var, is_len = wire_type == 0, wire_type == 2
-            fixed = np.where(wire_type == 1, 8, np.where(wire_type == 5, 4, 0))
-            length = np.where(is_len & (v < (1 << 62)), v, 0).astype(np.int64)
-            start = np.where(is_len, after, at)
-            stop = np.where(is_var, after, np.where(is_len, after + length, at + fixed))
-            good &= (is_var | is_len | (fixed > 0)) & (stop <= end)
-            good &= ~(is_var | is_len) | (g & (~is_len | (v < (1 << 62))))
-            slot = slot_of[np.minimum(number, slot_of.size - 1).astype(np.int64)]
-            slot = np.where(slot < 0, n_slots, slot)
-            known = slot < n_slots
-            rows = idx
-            bad = known & ((wire_type != expected[slot]) | present[rows, slot])
-            ok[rows[bad | ~good]] = False
-            keep = good & known
-            r, c = rows[keep], slot[keep]
-            present[r, c] = True
-            values[r, c] = v[keep]
-            starts[r, c] = start[keep] - begins[r]
-            stops[r, c] = stop[keep] - begins[r]
-            pos[idx] = np.where(good, stop, end)
-            idx = idx[good & (stop < end)]
+        ok, present, values, starts, stops = (walk or walk_fields)(
+            buf, begins, ends, slot_of, expected, n_slots
+        )
         fields = {}
         for k, number in enumerate(numbers):
             if table[number][0] == 2:
@@ -337,7 +318,7 @@ class Codec:
                 fields[number] = (present[:, k], values[:, k].copy(), None)
         for number, (_, check) in table.items():
             if check is not None:
-                check(joined, begins, fields[number], ok)
+                check(buf, begins, fields[number], ok)
         for number in self._signed[message_type]:  # int64: two's complement
             present, values, _ = fields[number]
             fields[number] = (present, values.view(np.int64), None)
@@ -450,6 +431,58 @@ class Codec:
         return (re + 1j * im).astype(np.complex64).reshape(rows, -1)
 
 
+def walk_fields(buf, begins, ends, slot_of, expected, n_slots: int):
+    """The field walk of `Codec.scan_spans`, all payloads at once with numpy: one field of
+    every payload not yet done per step. ``buf`` bytes-like, payload i ``buf[begins[i]:
+    ends[i]]``; ``slot_of`` the slot of each field number (-1: not read, and the last entry,
+    which larger numbers take), ``expected`` the wire type of each slot (-1: a field that
+    sends the payload to `Codec.parse`), plus one entry for the unknown fields.
+
+    Returns ok (bool [m]), present (bool), values (uint64), starts and stops (int64, relative
+    to each payload's begin), each [m, n_slots + 1] (the last column: unknown fields, left
+    empty). ``ok`` is False for a payload with a field twice, a wire type that is not its
+    field's, a field number 0, a tag past 32 bits or longer than 5 bytes (protobuf refuses
+    both), a bad varint, a length past its end or a group.
+    """
+    buf = np.frombuffer(buf, dtype=np.uint8)
+    m = begins.size
+    present = np.zeros((m, n_slots + 1), dtype=bool)  # the last column: unknown fields
+    values = np.zeros((m, n_slots + 1), dtype=np.uint64)
+    starts = np.zeros((m, n_slots + 1), dtype=np.int64)
+    stops = np.zeros((m, n_slots + 1), dtype=np.int64)
+    ok = np.ones(m, dtype=bool)
+    pos = begins.copy()
+    idx = np.flatnonzero(pos < ends)
+    while idx.size:
+        end = ends[idx]
+        key, at, good = _varints_at(buf, pos[idx], end)
+        number, wire_type = key >> np.uint64(3), (key & np.uint64(7)).astype(np.int64)
+        good &= (number > 0) & (key < (1 << 32)) & (at - pos[idx] <= 5)  # protobuf's tags
+        v, after, g = _varints_at(buf, at, end)
+        is_var, is_len = wire_type == 0, wire_type == 2
+        fixed = np.where(wire_type == 1, 8, np.where(wire_type == 5, 4, 0))
+        length = np.where(is_len & (v < (1 << 62)), v, 0).astype(np.int64)
+        start = np.where(is_len, after, at)
+        stop = np.where(is_var, after, np.where(is_len, after + length, at + fixed))
+        good &= (is_var | is_len | (fixed > 0)) & (stop <= end)
+        good &= ~(is_var | is_len) | (g & (~is_len | (v < (1 << 62))))
+        slot = slot_of[np.minimum(number, slot_of.size - 1).astype(np.int64)]
+        slot = np.where(slot < 0, n_slots, slot)
+        known = slot < n_slots
+        rows = idx
+        bad = known & ((wire_type != expected[slot]) | present[rows, slot])
+        ok[rows[bad | ~good]] = False
+        keep = good & known
+        r, c = rows[keep], slot[keep]
+        present[r, c] = True
+        values[r, c] = v[keep]
+        starts[r, c] = start[keep] - begins[r]
+        stops[r, c] = stop[keep] - begins[r]
+        pos[idx] = np.where(good, stop, end)
+        idx = idx[good & (stop < end)]
+    return ok, present, values, starts, stops
+
+
 def _varints_at(buf: np.ndarray, pos: np.ndarray, ends: np.ndarray):
     """The varints starting at ``pos`` in ``buf``, each to end before its ``ends``: (uint64
     values, positions after them, valid), valid False for a varint cut short or longer than
@@ -469,13 +502,30 @@ def _varints_at(buf: np.ndarray, pos: np.ndarray, ends: np.ndarray):
 
 def _distinct_check(valid):
     """A check of `Codec.scan_many` that judges each distinct value of a length-delimited
-    field once with ``valid(bytes) -> bool``."""
+    field once with ``valid(bytes) -> bool``: the rows holding the first row's value (in a
+    log, nearly all: one radar id, one config) found at once with numpy, the others one by
+    one."""
 
     def check(joined, begins, field, ok):
         present, start, stop = field
-        verdicts: dict[bytes, bool] = {}
-        for row in np.flatnonzero(present & ok).tolist():
-            raw = joined[begins[row] + start[row] : begins[row] + stop[row]]
+        rows = np.flatnonzero(present & ok)
+        if not rows.size:
+            return
+        buf = np.frombuffer(joined, dtype=np.uint8)
+        lo, hi = begins[rows] + start[rows], begins[rows] + stop[rows]
+        first = buf[lo[0] : hi[0]]
+        same = (hi - lo) == first.size
+        picks = np.flatnonzero(same)
+        step = max(1, (1 << 20) // max(first.size, 1))  # at most 1 M bytes compared at a time
+        for k in range(0, picks.size if first.size else 0, step):
+            part = picks[k : k + step]
+            same[part] = (buf[lo[part, None] + np.arange(first.size)] == first).all(axis=1)
+        verdicts = {bytes(first): valid(bytes(first))}
+        if not verdicts[bytes(first)]:
+            ok[rows[same]] = False
+        others = ~same
+        for row, a, b in zip(rows[others].tolist(), lo[others].tolist(), hi[others].tolist()):
+            raw = bytes(buf[a:b])
             verdict = verdicts.get(raw)
             if verdict is None:
                 verdict = verdicts[raw] = valid(raw)
@@ -537,9 +587,15 @@ def packed_varints(parts) -> tuple[np.ndarray, np.ndarray] | None:
     ([4, 9, 150], [0, 2, 2, 3])
     """
     sizes = np.fromiter((len(p) for p in parts), dtype=np.int64, count=len(parts))
+    return packed_varints_joined(b"".join(parts), sizes)
+
+
+def packed_varints_joined(joined, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """`packed_varints` of the fields given joined (bytes-like) with their ``sizes``."""
+    sizes = np.asarray(sizes, dtype=np.int64)
     bounds = np.zeros(sizes.size + 1, dtype=np.int64)
     np.cumsum(sizes, out=bounds[1:])
-    buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+    buf = np.frombuffer(joined, dtype=np.uint8)
     last = buf < 0x80
     ends = np.flatnonzero(last)
     # every non-empty field ends on the last byte of a varint

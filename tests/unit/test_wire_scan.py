@@ -77,6 +77,10 @@ def test_scan_gives_up_on_cut_and_strange_payloads(payloads):
     assert wire.CODEC.scan("RadarFrame", b"\x35\x00\x00\x80\x3f") is None  # profile unpacked
     assert wire.CODEC.scan("RadarFrame", b"\x2a\x02\xff\xff") is None  # config that fails
     assert wire.CODEC.scan("RadarFrame", b"\x32\x03\x00\x00\x00") is None  # 3 bytes of floats
+    # tags protobuf refuses: past 32 bits (an unknown fixed32 field 2**29), longer than 5 bytes
+    for bad in (b"\x85\x80\x80\x80\x10\x00\x00\x00\x00", b"\x90\x80\x80\x80\x80\x00\x01"):
+        assert _protobuf("Labels", bad) is None and wire.CODEC.scan("Labels", bad) is None
+    assert wire.CODEC.scan("Labels", b"\x90\x80\x80\x80\x00\x01") == {2: 1}  # 5 bytes: fine
     with pytest.raises(InputError, match="unknown message type"):
         wire.CODEC.scan("Nope", b"")
 
