@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 
 # The first target run on a fresh clone installs: pip says what it collects and installs, with
 # its progress bars on a terminal (about a minute on 2 cores, most of it downloads).
-$(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c
+$(STAMP): pyproject.toml avoid/detectors/_safa_kernel.c avoid/_scan_kernel.c
 	@echo "== bootstrapping $(VENV): python3 -m venv, pip install -e '.[test]' (first run only)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --disable-pip-version-check --progress-bar on -e '.[test]'
