@@ -24,16 +24,32 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+import zstandard
+from fastcrc.crc32 import iso_hdlc as crc32  # zlib's CRC-32, several times faster
 from google.protobuf import descriptor_pb2
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.reader import SeekingReader, make_reader
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Message,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
+from mcap.summary import Summary
 from mcap.writer import Writer
 
-from avoid import wire
+from avoid import wire, wire_kernel
 from avoid.errors import InputError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -43,6 +59,7 @@ __all__ = [
     "FlightLog",
     "LogError",
     "LogMessage",
+    "PayloadSpans",
     "RecoverReport",
     "UnfinishedLogError",
     "expand_paths",
@@ -68,6 +85,154 @@ def parse_frame(payload: bytes, where: str):
         return wire.parse("RadarFrame", payload)
     except InputError:
         raise LogError(f"{where}: a RadarFrame payload does not parse") from None
+
+
+@dataclass(frozen=True)
+class PayloadSpans:
+    """The payloads of some channels of a log (`FlightLog.spans`), in file order, in place:
+    message i's payload is ``data[start[i]:stop[i]]``, of the channel ``channel[i]``.
+
+    Attributes
+    ----------
+    data : numpy.ndarray or bytes
+        The decompressed chunks that hold the channels, one after the other (uint8).
+    topic_of : dict of int to str
+        Channel id -> topic of the channels asked for.
+    channel, start, stop : numpy.ndarray
+        int64 [messages].
+    """
+
+    data: np.ndarray | bytes
+    topic_of: dict
+    channel: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+
+
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start and end times, size, CRC, compression's length
+
+
+def _plain_zstd_into(dctx, buf: np.ndarray, at: int, body, indexed_size: int) -> int | None:
+    """Decompress the plain zstd chunk record ``body`` into ``buf[at:at + size]`` and check
+    its CRC; its size, or None where the chunk is not plain (another compression, no CRC,
+    a size its index, its record and its zstd frame do not all say, a decompression error
+    or a CRC mismatch): the mcap library then reads it and says what is wrong."""
+    try:
+        _, _, size, crc, n = _CHUNK_HEAD.unpack_from(body, 0)
+        if n != 4 or body[32:36] != b"zstd" or crc == 0 or size != indexed_size:
+            return None
+        (length,) = struct.unpack_from("<Q", body, 36)
+        if 44 + length > len(body) or at + size > buf.size:
+            return None
+        frame = memoryview(body)[44 : 44 + length]
+        if zstandard.frame_content_size(frame) != size:
+            return None
+        out = memoryview(buf)[at : at + size]
+        reader = dctx.stream_reader(frame, read_size=length + 1)
+        got = 0
+        while got < size:
+            k = reader.readinto(out[got:])
+            if not k:
+                return None
+            got += k
+        if crc32(out) != crc:
+            return None
+    except Exception:  # noqa: BLE001 (zstd's errors, struct's): the mcap library judges
+        return None
+    return size
+
+
+_SUMMARY_RECORDS = {
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.STATISTICS: Statistics,
+    Opcode.ATTACHMENT_INDEX: AttachmentIndex,
+    Opcode.METADATA_INDEX: MetadataIndex,
+    Opcode.SUMMARY_OFFSET: SummaryOffset,
+}
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # times, offset and length, offsets' byte length
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offsets, CRC
+
+
+class _SummaryReader(SeekingReader):
+    """mcap's `SeekingReader` with a faster summary: its records read from one read of the
+    summary section, chunk indexes (most of it) with struct; the same `Summary`. A summary
+    that is not plain (a record cut short or of another kind, a footer elsewhere) is read by
+    the mcap library, which says what is wrong."""
+
+    def get_summary(self):
+        if self._summary is None:
+            try:
+                self._summary = _plain_summary(self._stream)
+            except Exception:  # noqa: BLE001 (struct's, mcap's, utf-8): the library judges
+                self._summary = None
+        return self._summary if self._summary is not None else super().get_summary()
+
+
+def _plain_summary(fh) -> Summary | None:
+    """The `Summary` of the MCAP file ``fh`` read plainly, or None (see `_SummaryReader`)."""
+    end = fh.seek(0, io.SEEK_END)
+    footer_at = end - len(MCAP_MAGIC) - _FOOTER.size
+    fh.seek(footer_at)
+    opcode, length, start, _, _ = _FOOTER.unpack(fh.read(_FOOTER.size))
+    if opcode != Opcode.FOOTER or length != _FOOTER.size - 9 or not 0 < start <= footer_at:
+        return None
+    fh.seek(start)
+    data = fh.read(footer_at - start)
+    summary = Summary()
+    off, n = 0, len(data)
+    unpack = struct.unpack_from
+    while off < n:
+        opcode, length = unpack("<BQ", data, off)
+        body = data[off + 9 : off + 9 + length]
+        if len(body) != length:
+            return None
+        off += 9 + length
+        if opcode == Opcode.CHUNK_INDEX:
+            summary.chunk_indexes.append(_chunk_index(body))
+            continue
+        kind = _SUMMARY_RECORDS.get(opcode)
+        if kind is None:
+            return None
+        record = kind.read(ReadDataStream(io.BytesIO(body)))
+        if kind is Statistics:
+            summary.statistics = record
+        elif kind is Schema:
+            summary.schemas[record.id] = record
+        elif kind is Channel:
+            summary.channels[record.id] = record
+        elif kind is AttachmentIndex:
+            summary.attachment_indexes.append(record)
+        elif kind is MetadataIndex:
+            summary.metadata_indexes.append(record)
+    return summary
+
+
+def _chunk_index(body: bytes) -> ChunkIndex:
+    """`ChunkIndex.read` of a record's ``body`` with struct; ValueError where it is not plain."""
+    start_ns, end_ns, offset, length, n = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
+    at = _CHUNK_INDEX_HEAD.size
+    if n % 10:
+        raise ValueError("message index offsets of a partial entry")
+    offsets = dict(struct.iter_unpack("<HQ", body[at : at + n]))
+    at += n
+    index_length, name_length = struct.unpack_from("<QI", body, at)
+    at += 12
+    compression = str(body[at : at + name_length], "utf-8")
+    compressed, uncompressed = struct.unpack_from("<QQ", body, at + name_length)
+    if at + name_length + 16 != len(body) or len(compression.encode()) != name_length:
+        raise ValueError("not a plain chunk index")
+    return ChunkIndex(
+        message_index_offsets=offsets,
+        chunk_start_offset=offset,
+        chunk_length=length,
+        compression=compression,
+        compressed_size=compressed,
+        message_end_time=end_ns,
+        message_index_length=index_length,
+        message_start_time=start_ns,
+        uncompressed_size=uncompressed,
+    )
 
 
 @dataclass(frozen=True)
@@ -172,7 +337,8 @@ class FlightLog:
         _check_file(self.path)
         self._fh = open(self.path, "rb")
         try:
-            self._reader = make_reader(self._fh, validate_crcs=True)
+            self._reader = _SummaryReader(self._fh, validate_crcs=True)
+            self._dctx = zstandard.ZstdDecompressor()
             summary = self._reader.get_summary()
             if summary is None:
                 raise UnfinishedLogError(
@@ -256,12 +422,34 @@ class FlightLog:
             ) from None
 
     def payloads(self, topics: Iterable[str]) -> Iterator[tuple[str, bytes]]:
-        """(topic, payload) of the messages of ``topics`` in file order: `messages` without
-        its records, for a reader of many messages of a few channels (``avoid roc``).
+        """(topic, payload) of the messages of ``topics`` in file order: the payloads of
+        `spans` as bytes.
 
-        Only the chunks that hold one of the channels are read (the chunk index says which),
-        each decompressed and checked (CRC) by the mcap library, and walked record by record;
-        a file without chunk indexes is read by `messages`.
+        Raises
+        ------
+        LogError
+            A corrupt chunk (CRC mismatch, undecodable records).
+        """
+        spans = self.spans(topics)
+        view = memoryview(spans.data)
+        for cid, a, b in zip(spans.channel.tolist(), spans.start.tolist(), spans.stop.tolist()):
+            yield spans.topic_of[cid], bytes(view[a:b])
+
+    def spans(self, topics: Iterable[str], buffer: np.ndarray | None = None) -> PayloadSpans:
+        """The payloads of the messages of ``topics``, in file order, in place in one buffer
+        (`PayloadSpans`): for a reader of many messages of a few channels (``avoid roc``),
+        without one bytes object per message.
+
+        Only the chunks that hold one of the channels are read (the chunk index says which).
+        Each is parsed here (struct), decompressed with a reused zstd context straight into
+        the buffer, checked (CRC, zlib) and walked record by record in C
+        (`avoid.wire_kernel.SpanWalker`). A chunk that is not plain there (a compression or a
+        size other than its index says, a CRC mismatch, a record that does not walk) is read
+        again by the mcap library and walked in Python, which raise what they always raised:
+        the same `LogError`. A file without chunk indexes is read by `messages`.
+
+        ``buffer``, a uint8 array, is decompressed into when it is large enough (a reader of
+        many logs reuses one: a new buffer of many megabytes costs its page faults).
 
         Raises
         ------
@@ -272,37 +460,26 @@ class FlightLog:
         summary = self._reader.get_summary()
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in wanted}
         if not summary.chunk_indexes and any(self.counts.get(t) for t in wanted):
-            for m in self.messages(sorted(wanted)):
-                yield m.topic, m.payload
-            return
-        chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        unpack = struct.unpack_from
+            return self._spans_of_messages(sorted(wanted), ids)
+        chunks = sorted(
+            (c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets.keys()),
+            key=lambda c: c.chunk_start_offset,
+        )
+        size = sum(max(0, c.uncompressed_size) for c in chunks)
+        if buffer is None or buffer.size < size:
+            try:
+                buffer = np.empty(size, dtype=np.uint8)
+            except (MemoryError, ValueError):  # sizes of a damaged index: grown as read
+                buffer = np.empty(0, dtype=np.uint8)
+        walker = wire_kernel.SpanWalker(buffer, ids)
+        at = 0
+        scratch = bytearray(min(max((c.chunk_length for c in chunks), default=0), 1 << 26))
         try:
             for index in chunks:
-                if not ids.keys() & index.message_index_offsets.keys():
-                    continue
-                self._fh.seek(index.chunk_start_offset)
-                head = self._fh.read(9)
-                opcode, length = unpack("<BQ", head)
-                if opcode != Opcode.CHUNK:
-                    raise McapError(f"no chunk at byte {index.chunk_start_offset}")
-                body = self._fh.read(length)
-                if len(body) != length:
-                    raise EOFError("a chunk runs past the end of the file")
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-                stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-                data = stream.read(size)
-                off, n = 0, len(data)
-                while off < n:
-                    opcode, length = unpack("<BQ", data, off)
-                    end = off + 9 + length
-                    if end > n:
-                        raise EOFError("a record runs past the end of its chunk")
-                    if opcode == Opcode.MESSAGE:
-                        topic = ids.get(unpack("<H", data, off + 9)[0])
-                        if topic is not None:
-                            yield topic, data[off + 31 : end]
-                    off = end
+                body = self._chunk_body(index.chunk_start_offset, scratch)
+                size = self._decompress_into(walker, at, body, index.uncompressed_size)
+                walker.walk(at, at + size)
+                at += size
         except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
             raise LogError(
                 f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
@@ -311,6 +488,52 @@ class FlightLog:
             raise LogError(
                 f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
             ) from None
+        channel, start, stop = walker.result()
+        return PayloadSpans(walker.buf, ids, channel, start, stop)
+
+    def _chunk_body(self, offset: int, scratch: bytearray | None = None):
+        """The bytes of the chunk record at ``offset``, after its opcode and length: read
+        into ``scratch`` (a view of it) when it is large enough, else new bytes."""
+        self._fh.seek(offset)
+        opcode, length = struct.unpack_from("<BQ", self._fh.read(9))
+        if opcode != Opcode.CHUNK:
+            raise McapError(f"no chunk at byte {offset}")
+        if scratch is not None and length <= len(scratch):
+            body = memoryview(scratch)[:length]
+            got = self._fh.readinto(body)
+        else:
+            body = self._fh.read(length)
+            got = len(body)
+        if got != length:
+            raise EOFError("a chunk runs past the end of the file")
+        return body
+
+    def _decompress_into(self, walker, at: int, body: bytes, indexed_size: int) -> int:
+        """Decompress the chunk record ``body`` into ``walker.buf`` at ``at``, checked (CRC);
+        its size. The plain case (zstd, the size its index and its frame say, a CRC) goes
+        straight into the buffer; any other, or a CRC mismatch, is read by the mcap library
+        (`Chunk.read`, `get_chunk_data_stream`), which raises what is wrong."""
+        size = _plain_zstd_into(self._dctx, walker.buf, at, body, indexed_size)
+        if size is None:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            stream, n = get_chunk_data_stream(chunk, validate_crc=True)
+            data = stream.read(n)
+            walker.put(at, data)
+            size = len(data)
+        return size
+
+    def _spans_of_messages(self, topics: list[str], ids: dict) -> PayloadSpans:
+        """`spans` of a file without chunk indexes, read by `messages`."""
+        channel_of = {topic: cid for cid, topic in ids.items()}
+        payloads, channels = [], []
+        for m in self.messages(topics):
+            payloads.append(m.payload)
+            channels.append(channel_of[m.topic])
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        stop = np.cumsum(sizes)
+        return PayloadSpans(
+            b"".join(payloads), ids, np.array(channels, np.int64), stop - sizes, stop
+        )
 
     def close(self) -> None:
         self._fh.close()

@@ -11,6 +11,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import uuid
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avoid import detectors, wire
+from avoid import detectors, wire, wire_kernel
 from avoid import roc_parts as rp
 from avoid.detectors.thresholds import ThresholdError, calibrated_threshold
 from avoid.errors import DatasetError, InputError
@@ -157,17 +158,23 @@ class LogFrames:
         return len(self.frame_keys)
 
 
+#: the decompressed chunks of the last log read by this thread, kept (up to this size) for the
+#: next one: a new buffer of many megabytes costs more in page faults than reading it does
+SCRATCH_BYTES = 256 << 20
+_SCRATCH = threading.local()
+
+
 def read_log_frames(path) -> LogFrames:
     """The RadarFrame profiles and the Labels of one log (`LogFrames`), in file order.
 
-    Only the chunks of those channels are read (`replay.reader.FlightLog.payloads`), and of
-    each message only its keys, its profile and its bins, from the payloads' bytes, all the
-    log's at once (`avoid.wire.Codec.scan_many`); a payload not in the plain form is parsed
-    by protobuf, which also judges a corrupt one. `LogError` for an unreadable log, a payload
-    that does not parse, or a log without a RadarFrame or a labels channel.
+    Only the chunks of those channels are read, decompressed in place into one buffer and
+    walked in C (`replay.reader.FlightLog.spans`); of each message only its keys, its profile
+    and its bins are read, from the payloads' bytes where they lie, all the log's at once
+    (`avoid.wire_kernel.scan_spans`: the field walk in C, else numpy's, the same results); a
+    payload not in the plain form is parsed by protobuf, which also judges a corrupt one.
+    `LogError` for an unreadable log, a payload that does not parse, or a log without a
+    RadarFrame or a labels channel.
     """
-    frames: list = []  # (radar, payload)
-    labels: list = []
     with open_log(path) as log:
         frame_topics = require_topics(log, "RadarFrame", "avoid roc")
         labels_topics = {t.rsplit("/", 1)[0] + "/labels" for t in frame_topics}
@@ -177,67 +184,89 @@ def read_log_frames(path) -> LogFrames:
                 "labels with: avoid review LOG --label LABELS --out LABELED.mcap"
             )
         topics = frame_topics + sorted(labels_topics & set(log.topics))
-        into = {t: (t.rsplit("/", 2)[-2], frames if t in frame_topics else labels) for t in topics}
-        for topic, payload in log.payloads(topics):
-            radar, target = into[topic]
-            target.append((topic, radar, payload))
-    frame_keys, profiles = _frames_of(path, frames)
-    label_keys, label_bins, label_offsets = _labels_of(labels)
+        spans = log.spans(topics, buffer=getattr(_SCRATCH, "buffer", None))
+    if spans.data.size <= SCRATCH_BYTES and isinstance(spans.data, np.ndarray):
+        _SCRATCH.buffer = spans.data  # nothing read from it outlives this call
+    frame_ids = [cid for cid, topic in spans.topic_of.items() if topic in frame_topics]
+    is_frame = np.isin(spans.channel, frame_ids)
+    frame_keys, profiles = _frames_of(path, spans, np.flatnonzero(is_frame))
+    label_keys, label_bins, label_offsets = _labels_of(spans, np.flatnonzero(~is_frame))
     return LogFrames(str(path), frame_keys, profiles, label_keys, label_bins, label_offsets)
 
 
-def _keys(messages, fields, ok) -> list:
+def _keys(radars: list, fields, ok) -> list:
     """(radar, seq, t_sample_ns) of every message, None where the scan gave up."""
     seq_present, seq, _ = fields[2]
     t_present, stamp, _ = fields[3]
     seqs = np.where(seq_present, seq, 0).tolist()
     stamps = np.where(t_present, stamp, 0).tolist()
-    return [
-        (m[1], q, t) if good else None for m, q, t, good in zip(messages, seqs, stamps, ok.tolist())
-    ]
+    return [(r, q, t) if good else None for r, q, t, good in zip(radars, seqs, stamps, ok.tolist())]
 
 
-def _frames_of(path, frames: list) -> tuple[list, object]:
+def _messages(spans, rows: np.ndarray) -> tuple[list, list, np.ndarray, np.ndarray]:
+    """(channel ids, radars, begins, ends) of the messages ``rows`` of `PayloadSpans`
+    ``spans``."""
+    radar_of = {cid: topic.rsplit("/", 2)[-2] for cid, topic in spans.topic_of.items()}
+    channels = spans.channel[rows].tolist()
+    return channels, [radar_of[c] for c in channels], spans.start[rows], spans.stop[rows]
+
+
+def _frames_of(path, spans, rows: np.ndarray) -> tuple[list, object]:
     """The keys and the profiles (float32 [frames, bins], or a list when they differ in
-    size) of a log's RadarFrame payloads ((topic, radar, payload))."""
-    ok, fields = wire.CODEC.scan_many("RadarFrame", [m[2] for m in frames])
-    keys = _keys(frames, fields, ok)
+    size) of a log's RadarFrame payloads, the messages ``rows`` of ``spans``."""
+    channels, radars, begins, ends = _messages(spans, rows)
+    ok, fields = wire_kernel.scan_spans("RadarFrame", spans.data, begins, ends)
+    keys = _keys(radars, fields, ok)
     present, start, stop = fields[6]
-    start, stop = np.where(present, start, 0), np.where(present, stop, 0)
-    raw = [m[2][a:b] for m, a, b in zip(frames, start.tolist(), stop.tolist())]
-    for i in np.flatnonzero(~ok).tolist():
-        topic, radar, payload = frames[i]
-        pb = parse_frame(payload, f"{path}: {topic}")
-        keys[i] = (radar, pb.seq, pb.t_sample_ns)
-        raw[i] = np.array(pb.profile, np.float32).tobytes()
-    if not raw:
+    start = begins + np.where(present, start, 0)
+    stop = begins + np.where(present, stop, 0)
+    bad = np.flatnonzero(~ok).tolist()
+    if not bad:
+        flat, sizes = wire_kernel.gather(spans.data, start, stop), stop - start
+    else:
+        view = memoryview(spans.data)
+        raw = [view[a:b] for a, b in zip(start.tolist(), stop.tolist())]
+        for i in bad:
+            payload = bytes(view[begins[i] : ends[i]])
+            pb = parse_frame(payload, f"{path}: {spans.topic_of[channels[i]]}")
+            keys[i] = (radars[i], pb.seq, pb.t_sample_ns)
+            raw[i] = np.array(pb.profile, np.float32).tobytes()
+        flat = np.frombuffer(b"".join(raw), dtype=np.uint8)
+        sizes = np.fromiter(map(len, raw), dtype=np.int64, count=len(raw))
+    if not keys:
         return keys, np.zeros((0, 0), dtype=np.float32)
-    if len({len(r) for r in raw}) == 1:
-        profiles = np.frombuffer(b"".join(raw), dtype="<f4").reshape(len(raw), -1)
-        return keys, profiles.astype(np.float32)  # native, writable
-    return keys, [np.frombuffer(r, dtype="<f4").astype(np.float32) for r in raw]
+    values = np.frombuffer(flat, dtype="<f4")
+    if (sizes == sizes[0]).all():
+        return keys, values.reshape(len(keys), -1).astype(np.float32)  # native, writable
+    bounds = np.cumsum(sizes // 4)[:-1].tolist()
+    return keys, [part.astype(np.float32) for part in np.split(values, bounds)]
 
 
-def _labels_of(labels: list) -> tuple[list, np.ndarray, np.ndarray]:
-    """The keys of a log's Labels payloads ((topic, radar, payload)), and their bins,
-    concatenated, with offsets: the packed fields decoded together
+def _labels_of(spans, rows: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
+    """The keys of a log's Labels payloads, the messages ``rows`` of ``spans``, and their
+    bins, concatenated, with offsets: the packed fields decoded together
     (`avoid.wire.packed_varints`); a message the scan gave up on, or all of them when the
     packed bytes do not decode or hold a value past uint32, decoded by protobuf
     (`avoid.wire.decode`), which names a corrupt one."""
-    ok, fields = wire.CODEC.scan_many("Labels", [m[2] for m in labels])
-    keys = _keys(labels, fields, ok)
+    _, radars, begins, ends = _messages(spans, rows)
+    ok, fields = wire_kernel.scan_spans("Labels", spans.data, begins, ends)
+    keys = _keys(radars, fields, ok)
     present, start, stop = fields[5]
-    spans = [
-        m[2][a:b] if p else b""
-        for m, a, b, p in zip(labels, start.tolist(), stop.tolist(), present.tolist())
-    ]
-    return (keys, *_label_bins(keys, [(m[1], m[2]) for m in labels], spans))
+    start = begins + np.where(present, start, 0)
+    stop = begins + np.where(present, stop, 0)
+    joined = wire_kernel.gather(spans.data, start, stop)
+    decoded = wire_kernel.packed_varints_joined(joined, stop - start)
+
+    def payload(i: int) -> bytes:
+        return bytes(memoryview(spans.data)[begins[i] : ends[i]])
+
+    return (keys, *_label_bins(keys, radars, payload, decoded))
 
 
-def _label_bins(keys: list, payloads: list, spans: list) -> tuple[np.ndarray, np.ndarray]:
-    """The bins of `_labels_of`, and its keys filled where the scan gave up (None);
-    ``payloads`` (radar, payload)."""
-    decoded = wire.packed_varints(spans)
+def _label_bins(keys: list, radars: list, payload, decoded) -> tuple[np.ndarray, np.ndarray]:
+    """The bins of `_labels_of`, and its keys filled where the scan gave up (None): from
+    ``decoded`` (`avoid.wire.packed_varints` of the messages' bins), else from protobuf of
+    ``payload(i)``, the bytes of message i."""
     if decoded is not None and (decoded[0].size == 0 or int(decoded[0].max()) < 1 << 32):
         values, offsets = decoded[0].astype(np.int64), decoded[1]
         if all(k is not None for k in keys):
@@ -247,10 +276,9 @@ def _label_bins(keys: list, payloads: list, spans: list) -> tuple[np.ndarray, np
         parts = [None] * len(keys)
     for i, key in enumerate(keys):
         if key is None or parts[i] is None:
-            radar, payload = payloads[i]
-            lab = wire.decode("Labels", payload)
+            lab = wire.decode("Labels", payload(i))
             parts[i] = np.asarray(lab.bins, np.int64)
-            keys[i] = (radar, lab.seq, lab.t_sample_ns)
+            keys[i] = (radars[i], lab.seq, lab.t_sample_ns)
     counts = np.fromiter((x.size for x in parts), dtype=np.int64, count=len(parts))
     offsets = np.zeros(len(parts) + 1, dtype=np.int64)
     np.cumsum(counts, out=offsets[1:])
