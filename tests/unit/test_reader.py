@@ -2,6 +2,8 @@
 schema of an incompatible version is refused, one that only adds fields is read; a log is a
 source that hands out frames, vehicle states and labels in the order they were logged."""
 
+from pathlib import Path
+
 import pytest
 from google.protobuf import descriptor_pb2
 from mcap.writer import Writer
@@ -209,3 +211,212 @@ def test_recover_skips_a_damaged_chunk_and_keeps_the_later_ones(tmp_path):
     lost = 200 - len(seqs)
     assert 0 < lost <= 2000 // 100 + 1 and seqs[-1] == 199
     assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+
+
+# ------------------------------------------------------------------ the fast paths of avoid roc
+
+
+def _small_log(tmp_path, monkeypatch, compression, name="log"):
+    """A log of 12 frames and their labels, and other messages, in chunks of ~40 kB."""
+    import replay.logger as logger
+
+    monkeypatch.setattr(logger, "COMPRESSION", compression)
+    sim = Simulator("aisle", seed=3)
+    with McapLogger(tmp_path / name, fsync=False, chunk_size=40_000) as log:
+        for i in range(12):
+            f = sim.frame(i)[0]
+            t = f.t_sample_ns
+            log.write(FRAME_TOPIC, *wire.encode(f), log_time_ns=t, publish_time_ns=t, sequence=i)
+            labels = Labels("front", f.seq, t, t, (i, 200 + i), "sim")
+            log.write(LABELS_TOPIC, *wire.encode(labels), log_time_ns=t, publish_time_ns=t)
+            state = VehicleState(i, t, t, 0.0, 0.01 * i, 0.0)
+            log.write("avoid/vehicle/state", *wire.encode(state), log_time_ns=t, publish_time_ns=t)
+    return log.paths[0]
+
+
+LABELS_TOPIC = "avoid/radar/front/labels"
+
+
+def _outcome(path):
+    """read_log_frames of ``path`` as plain values, or its error."""
+    from replay.roc import read_log_frames
+
+    try:
+        got = read_log_frames(path)
+    except Exception as exc:  # noqa: BLE001 (the outcome compared, whatever it is)
+        return type(exc).__name__, str(exc)
+    return (
+        got.frame_keys,
+        got.profiles.dtype.str,
+        got.profiles.shape,
+        got.profiles.tobytes(),
+        got.label_keys,
+        got.label_bins.tolist(),
+        got.label_offsets.tolist(),
+    )
+
+
+def _without_fast_paths(monkeypatch):
+    """Every C walk off, every chunk read by the mcap library, the summary by mcap's reader."""
+    import replay.reader as reader
+    from avoid import wire_kernel
+
+    for name in ("SPANS_KERNEL", "FIELDS_KERNEL", "GATHER_KERNEL", "VARINTS_KERNEL"):
+        monkeypatch.setattr(wire_kernel, name, None)
+    monkeypatch.setattr(reader, "_plain_zstd_into", lambda *a: None)
+    monkeypatch.setattr(reader, "_plain_summary", lambda fh: None)
+
+
+def _chunks(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return make_reader(fh).get_summary().chunk_indexes
+
+
+def test_the_fast_paths_read_what_the_reference_paths_read_good_logs_and_damaged(
+    tmp_path, monkeypatch
+):
+    import random
+    import struct
+    import zlib
+
+    from mcap.writer import CompressionType
+
+    # Given logs (zstd, uncompressed) and, seeded, damaged copies: bytes flipped in a chunk,
+    # in its header, in the summary; an uncompressed chunk's records damaged, its CRC right
+    rng = random.Random(11)
+    files = []
+    for compression in (CompressionType.ZSTD, CompressionType.NONE):
+        path = _small_log(tmp_path, monkeypatch, compression, name=compression.name)
+        data = path.read_bytes()
+        chunks = [(c.chunk_start_offset, c.chunk_length) for c in _chunks(path)]
+        summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]
+        files.append(path)
+        for k in range(45):
+            d = bytearray(data)
+            at, length = chunks[k % len(chunks)]
+            if k % 3 == 0:
+                d[at + rng.randrange(length)] ^= 1 << rng.randrange(8)
+            elif k % 3 == 1:
+                d[at + rng.randrange(9, 60)] = rng.randrange(256)
+            else:
+                d[summary_start + rng.randrange(len(d) - 37 - summary_start)] = rng.randrange(256)
+            if compression == CompressionType.NONE and k % 2:  # the records, CRC made right
+                name_length = struct.unpack_from("<I", data, at + 9 + 28)[0]
+                records = at + 9 + 32 + name_length + 8
+                n = struct.unpack_from("<Q", data, records - 8)[0]
+                for _ in range(2):
+                    d[records + rng.randrange(n)] = rng.randrange(256)
+                struct.pack_into("<I", d, at + 9 + 24, zlib.crc32(bytes(d[records : records + n])))
+            files.append(tmp_path / f"{compression.name}-{k}.mcap")
+            files[-1].write_bytes(bytes(d))
+    fast = [_outcome(p) for p in files]
+    with monkeypatch.context() as m:
+        _without_fast_paths(m)
+        reference = [_outcome(p) for p in files]
+    # Then each reads the same frames and labels, or fails with the same message
+    assert fast == reference
+    failed = [o for o in fast if len(o) == 2]
+    assert fast[0][1:3] == ("<f4", (12, 256)) and 10 < len(failed) < len(files) - 10
+    # (one line each, of the reader's errors: a LogError, or the codec's for a bad Labels)
+    assert {o[0] for o in failed} <= {"LogError", "InputError"}
+    assert not any("\n" in o[1] for o in failed)
+    assert sum("corrupt MCAP data" in o[1] for o in failed) > 10
+
+
+def test_a_damaged_chunk_is_a_log_error_naming_the_file(tmp_path, monkeypatch):
+    import struct
+    import zlib
+
+    from mcap.writer import CompressionType
+
+    from replay.roc import read_log_frames
+
+    path = _small_log(tmp_path, monkeypatch, CompressionType.NONE)
+    first = _chunks(path)[0].chunk_start_offset
+    name_length = struct.unpack_from("<I", path.read_bytes(), first + 9 + 28)[0]
+    records = first + 9 + 32 + name_length + 8
+
+    def damaged(name, edit):
+        d = bytearray(path.read_bytes())
+        edit(d)
+        (tmp_path / name).write_bytes(bytes(d))
+        return tmp_path / name
+
+    def crc_right(d):
+        n = struct.unpack_from("<Q", d, records - 8)[0]
+        struct.pack_into("<I", d, first + 9 + 24, zlib.crc32(bytes(d[records : records + n])))
+
+    def long_record(d):
+        struct.pack_into("<Q", d, records + 1, 1 << 40)  # the first record past the chunk
+        crc_right(d)
+
+    def flipped(d):
+        d[records + 40] ^= 0xFF
+
+    cases = {
+        "past.mcap": (long_record, "a record runs past the end of its chunk"),
+        "crc.mcap": (flipped, "CRCValidationError: crc validation failed in Chunk"),
+    }
+    for name, (edit, message) in cases.items():
+        bad = damaged(name, edit)
+        with pytest.raises(LogError) as err:
+            read_log_frames(bad)
+        assert str(err.value).startswith(f"{bad}: corrupt MCAP data") and message in str(err.value)
+        with monkeypatch.context() as m:
+            _without_fast_paths(m)
+            with pytest.raises(LogError) as again:
+                read_log_frames(bad)
+        assert str(again.value) == str(err.value)
+
+
+def test_spans_and_payloads_are_the_messages_of_the_topics_with_or_without_chunk_indexes(
+    tmp_path, monkeypatch
+):
+    from mcap.writer import CompressionType
+
+    path = _small_log(tmp_path, monkeypatch, CompressionType.ZSTD)
+    # the same messages, written without chunks (no chunk index: read by `messages`)
+    plain = tmp_path / "plain.mcap"
+    with open_log(path) as log, open(plain, "wb") as fh:
+        w = Writer(fh, use_chunking=False)
+        w.start()
+        ids = {}
+        for m in log.messages():
+            if m.topic not in ids:
+                sid = w.register_schema(
+                    wire.schema_name(m.message_type), "protobuf", wire.FILE_DESCRIPTOR_SET
+                )
+                ids[m.topic] = w.register_channel(m.topic, "protobuf", sid)
+            w.add_message(ids[m.topic], log_time=m.log_time_ns, data=m.payload, publish_time=0)
+        w.finish()
+    topics = [FRAME_TOPIC, LABELS_TOPIC]
+    for p in (path, plain):
+        with open_log(p) as log:
+            want = [(m.topic, m.payload) for m in log.messages(topics)]
+            spans = log.spans(topics)
+            got = list(log.payloads(topics))
+        assert got == want and len(want) == 24
+        view = memoryview(spans.data)
+        assert [
+            (spans.topic_of[c], bytes(view[a:b]))
+            for c, a, b in zip(spans.channel.tolist(), spans.start.tolist(), spans.stop.tolist())
+        ] == want
+
+
+def test_the_summary_read_with_struct_is_the_mcap_librarys(tmp_path, monkeypatch):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+
+    import replay.reader as reader
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    paths = [*sorted(data.glob("*.mcap")), _small_log(tmp_path, monkeypatch, CompressionType.LZ4)]
+    for path in paths:
+        with open(path, "rb") as fh:
+            fast = reader._plain_summary(fh)
+            fh.seek(0)
+            slow = make_reader(fh).get_summary()
+        assert fast is not None and len(fast.chunk_indexes) == len(slow.chunk_indexes) > 0
+        assert all(getattr(fast, k) == getattr(slow, k) for k in vars(slow))
