@@ -103,12 +103,14 @@ class SpanWalker:
 
     def __init__(self, buf, wanted, capacity: int = 1024):
         self.buf = np.frombuffer(buf, dtype=np.uint8)
+        self.memory = memoryview(self.buf)  # the buffer to write chunks into, at offsets
         self.wanted = set(wanted)
         self._address, self._view = _address(buf)
         self._table = np.zeros(1 << 16, dtype=np.uint8)
         self._table[[c for c in self.wanted if 0 <= c < 1 << 16]] = 1
-        self._grow(capacity)
+        self._table_address = self._table.ctypes.data  # (ndarray.ctypes costs microseconds)
         self.count = 0
+        self._grow(capacity)
 
     def put(self, at: int, data: bytes) -> None:
         """Write ``data`` into the buffer at ``at``, a larger buffer if it does not fit."""
@@ -116,6 +118,7 @@ class SpanWalker:
             bigger = np.empty(max(2 * self.buf.size, at + len(data)), dtype=np.uint8)
             bigger[:at] = self.buf[:at]
             self.buf = bigger
+            self.memory = memoryview(bigger)
             self._address, self._view = _address(bigger)
         self._view[at : at + len(data)] = np.frombuffer(data, dtype=np.uint8)
 
@@ -125,23 +128,23 @@ class SpanWalker:
             out[:, : self.count] = self._out[:, : self.count]
         self._out = out
         self._capacity = capacity
+        self._rows = [out.ctypes.data + k * out.strides[0] for k in range(3)]
 
     def walk(self, begin: int, end: int, kernel=True) -> None:
         """Add the spans of the chunk ``buf[begin:end]`` (``kernel`` False: the Python walk)."""
         if kernel and SPANS_KERNEL is not None and self._address:
             while True:
                 row = self.count
-                stride = self._out.strides[0]
-                base = self._out.ctypes.data + row * 8
+                channel, start, stop = self._rows
                 got = SPANS_KERNEL(
                     self._address,
                     begin,
                     end,
-                    self._table.ctypes.data,
+                    self._table_address,
                     self._capacity - row,
-                    base,
-                    base + stride,
-                    base + 2 * stride,
+                    channel + 8 * row,
+                    start + 8 * row,
+                    stop + 8 * row,
                 )
                 if got >= 0:
                     self.count += got

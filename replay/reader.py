@@ -17,6 +17,7 @@ Messages are read in file order, the order the logger wrote them: the replay rel
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 import struct
@@ -60,6 +61,7 @@ __all__ = [
     "LogError",
     "LogMessage",
     "PayloadSpans",
+    "ReadBuffers",
     "RecoverReport",
     "UnfinishedLogError",
     "expand_paths",
@@ -109,33 +111,59 @@ class PayloadSpans:
     stop: np.ndarray
 
 
-_CHUNK_HEAD = struct.Struct("<QQQII")  # start and end times, size, CRC, compression's length
+class ReadBuffers:
+    """The buffers `FlightLog.spans` reads chunks and decompresses them into, kept for the
+    next log by a reader of many (``avoid roc``): each grows to the largest asked for."""
+
+    def __init__(self) -> None:
+        self.compressed = np.empty(0, dtype=np.uint8)
+        self.decompressed = np.empty(0, dtype=np.uint8)
+
+    def take(self, name: str, size: int) -> np.ndarray:
+        """The buffer ``name``, at least ``size`` bytes (a new one if it was smaller; an
+        empty one for a size no memory holds, from a damaged index: it then grows as read)."""
+        buf = getattr(self, name)
+        if buf.size < size:
+            try:
+                buf = np.empty(size, dtype=np.uint8)
+            except (MemoryError, ValueError):
+                buf = np.empty(0, dtype=np.uint8)
+            setattr(self, name, buf)
+        return buf
+
+    @property
+    def nbytes(self) -> int:
+        return self.compressed.size + self.decompressed.size
 
 
-def _plain_zstd_into(dctx, buf: np.ndarray, at: int, body, indexed_size: int) -> int | None:
-    """Decompress the plain zstd chunk record ``body`` into ``buf[at:at + size]`` and check
+#: a zstd chunk record's body up to its data: start and end times, size, CRC, the length of
+#: the compression's name and the name, the data's length
+_ZSTD_CHUNK_HEAD = struct.Struct("<QQQII4sQ")
+
+
+def _plain_zstd_into(dctx, out: memoryview, at: int, body, indexed_size: int) -> int | None:
+    """Decompress the plain zstd chunk record ``body`` into ``out[at:at + size]`` and check
     its CRC; its size, or None where the chunk is not plain (another compression, no CRC,
     a size its index, its record and its zstd frame do not all say, a decompression error
     or a CRC mismatch): the mcap library then reads it and says what is wrong."""
     try:
-        _, _, size, crc, n = _CHUNK_HEAD.unpack_from(body, 0)
-        if n != 4 or body[32:36] != b"zstd" or crc == 0 or size != indexed_size:
+        _, _, size, crc, n, name, length = _ZSTD_CHUNK_HEAD.unpack_from(body, 0)
+        if n != 4 or name != b"zstd" or crc == 0 or size != indexed_size:
             return None
-        (length,) = struct.unpack_from("<Q", body, 36)
-        if 44 + length > len(body) or at + size > buf.size:
+        if 44 + length > len(body) or at + size > len(out):
             return None
         frame = memoryview(body)[44 : 44 + length]
         if zstandard.frame_content_size(frame) != size:
             return None
-        out = memoryview(buf)[at : at + size]
+        target = out[at : at + size]
         reader = dctx.stream_reader(frame, read_size=length + 1)
-        got = 0
+        got = reader.readinto(target)
         while got < size:
-            k = reader.readinto(out[got:])
+            k = reader.readinto(target[got:])
             if not k:
                 return None
             got += k
-        if crc32(out) != crc:
+        if crc32(target) != crc:
             return None
     except Exception:  # noqa: BLE001 (zstd's errors, struct's): the mcap library judges
         return None
@@ -184,13 +212,13 @@ def _plain_summary(fh) -> Summary | None:
     unpack = struct.unpack_from
     while off < n:
         opcode, length = unpack("<BQ", data, off)
-        body = data[off + 9 : off + 9 + length]
-        if len(body) != length:
+        if off + 9 + length > n:
             return None
         off += 9 + length
         if opcode == Opcode.CHUNK_INDEX:
-            summary.chunk_indexes.append(_chunk_index(body))
+            summary.chunk_indexes.append(_chunk_index(data, off - length, length))
             continue
+        body = data[off - length : off]
         kind = _SUMMARY_RECORDS.get(opcode)
         if kind is None:
             return None
@@ -208,31 +236,35 @@ def _plain_summary(fh) -> Summary | None:
     return summary
 
 
-def _chunk_index(body: bytes) -> ChunkIndex:
-    """`ChunkIndex.read` of a record's ``body`` with struct; ValueError where it is not plain."""
-    start_ns, end_ns, offset, length, n = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
-    at = _CHUNK_INDEX_HEAD.size
-    if n % 10:
-        raise ValueError("message index offsets of a partial entry")
-    offsets = dict(struct.iter_unpack("<HQ", body[at : at + n]))
-    at += n
-    index_length, name_length = struct.unpack_from("<QI", body, at)
-    at += 12
-    compression = str(body[at : at + name_length], "utf-8")
-    compressed, uncompressed = struct.unpack_from("<QQ", body, at + name_length)
-    if at + name_length + 16 != len(body) or len(compression.encode()) != name_length:
+def _chunk_index(data: bytes, at: int, length: int) -> ChunkIndex:
+    """`ChunkIndex.read` of the record body ``data[at:at + length]``, with one struct of its
+    layout; ValueError (or struct.error) where it is not plain."""
+    (n,) = struct.unpack_from("<I", data, at + 32)
+    (name_length,) = struct.unpack_from("<I", data, at + 36 + n + 8)
+    if n % 10 or 36 + n + 12 + name_length + 16 != length:
         raise ValueError("not a plain chunk index")
+    values = _chunk_index_layout(n // 10, name_length).unpack_from(data, at)
+    start_ns, end_ns, offset, chunk_length, _ = values[:5]
+    pairs = values[5 : 5 + 2 * (n // 10)]
+    index_length, _, name, compressed, uncompressed = values[5 + 2 * (n // 10) :]
     return ChunkIndex(
-        message_index_offsets=offsets,
+        message_index_offsets=dict(zip(pairs[::2], pairs[1::2])),
         chunk_start_offset=offset,
-        chunk_length=length,
-        compression=compression,
+        chunk_length=chunk_length,
+        compression=str(name, "utf-8"),
         compressed_size=compressed,
         message_end_time=end_ns,
         message_index_length=index_length,
         message_start_time=start_ns,
         uncompressed_size=uncompressed,
     )
+
+
+@functools.lru_cache(maxsize=64)
+def _chunk_index_layout(channels: int, name_length: int) -> struct.Struct:
+    """The struct of a chunk index of ``channels`` message index offsets and a compression
+    name of ``name_length`` bytes (a log has one or two)."""
+    return struct.Struct(f"<QQQQI{'HQ' * channels}QI{name_length}sQQ")
 
 
 @dataclass(frozen=True)
@@ -435,21 +467,23 @@ class FlightLog:
         for cid, a, b in zip(spans.channel.tolist(), spans.start.tolist(), spans.stop.tolist()):
             yield spans.topic_of[cid], bytes(view[a:b])
 
-    def spans(self, topics: Iterable[str], buffer: np.ndarray | None = None) -> PayloadSpans:
+    def spans(self, topics: Iterable[str], buffers: ReadBuffers | None = None) -> PayloadSpans:
         """The payloads of the messages of ``topics``, in file order, in place in one buffer
         (`PayloadSpans`): for a reader of many messages of a few channels (``avoid roc``),
         without one bytes object per message.
 
-        Only the chunks that hold one of the channels are read (the chunk index says which).
-        Each is parsed here (struct), decompressed with a reused zstd context straight into
-        the buffer, checked (CRC, zlib) and walked record by record in C
-        (`avoid.wire_kernel.SpanWalker`). A chunk that is not plain there (a compression or a
-        size other than its index says, a CRC mismatch, a record that does not walk) is read
-        again by the mcap library and walked in Python, which raise what they always raised:
-        the same `LogError`. A file without chunk indexes is read by `messages`.
+        Only the chunks that hold one of the channels are read (the chunk index says which),
+        in one read where they lie close together. Each is parsed here (struct),
+        decompressed with a reused zstd context straight into the buffer, checked (CRC-32,
+        fastcrc) and walked record by record in C (`avoid.wire_kernel.SpanWalker`). A chunk
+        that is not plain there (a compression or a size other than its index says, a CRC
+        mismatch, a record that does not walk) is read again by the mcap library and walked
+        in Python, which raise what they always raised: the same `LogError`. A file without
+        chunk indexes is read by `messages`.
 
-        ``buffer``, a uint8 array, is decompressed into when it is large enough (a reader of
-        many logs reuses one: a new buffer of many megabytes costs its page faults).
+        ``buffers`` (`ReadBuffers`) are read and decompressed into, a reader of many logs
+        reusing them (a new buffer of many megabytes costs its page faults); the payloads
+        are then a view of them, valid until they are used again.
 
         Raises
         ------
@@ -465,18 +499,15 @@ class FlightLog:
             (c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets.keys()),
             key=lambda c: c.chunk_start_offset,
         )
-        size = sum(max(0, c.uncompressed_size) for c in chunks)
-        if buffer is None or buffer.size < size:
-            try:
-                buffer = np.empty(size, dtype=np.uint8)
-            except (MemoryError, ValueError):  # sizes of a damaged index: grown as read
-                buffer = np.empty(0, dtype=np.uint8)
-        walker = wire_kernel.SpanWalker(buffer, ids)
+        buffers = buffers or ReadBuffers()
+        walker = wire_kernel.SpanWalker(
+            buffers.take("decompressed", sum(max(0, c.uncompressed_size) for c in chunks)), ids
+        )
         at = 0
-        scratch = bytearray(min(max((c.chunk_length for c in chunks), default=0), 1 << 26))
         try:
+            read = self._chunk_reader(chunks, buffers)
             for index in chunks:
-                body = self._chunk_body(index.chunk_start_offset, scratch)
+                body = read(index.chunk_start_offset)
                 size = self._decompress_into(walker, at, body, index.uncompressed_size)
                 walker.walk(at, at + size)
                 at += size
@@ -491,20 +522,45 @@ class FlightLog:
         channel, start, stop = walker.result()
         return PayloadSpans(walker.buf, ids, channel, start, stop)
 
-    def _chunk_body(self, offset: int, scratch: bytearray | None = None):
-        """The bytes of the chunk record at ``offset``, after its opcode and length: read
-        into ``scratch`` (a view of it) when it is large enough, else new bytes."""
+    def _chunk_reader(self, chunks: list, buffers: ReadBuffers):
+        """A function of a chunk's offset to its record's body (after opcode and length).
+
+        Chunks that lie close together (their span at most twice their lengths, as the
+        chunks of a log's main channels do) are read at once into ``buffers``, and a body is
+        a view of it; a chunk that does not lie whole in that read (an index that says
+        otherwise than the file), or chunks far apart, are read one by one (`_chunk_body`),
+        which says what is wrong."""
+        if not chunks:
+            return self._chunk_body
+        lo = chunks[0].chunk_start_offset
+        hi = max(c.chunk_start_offset + c.chunk_length for c in chunks)
+        if hi - lo > min(2 * sum(c.chunk_length for c in chunks), 1 << 30):
+            return self._chunk_body
+        raw = buffers.take("compressed", hi - lo)
+        self._fh.seek(lo)
+        got = self._fh.readinto(memoryview(raw)[: hi - lo])
+        view = memoryview(raw)
+
+        def read(offset: int):
+            off = offset - lo
+            if off + 9 <= got:
+                opcode, length = struct.unpack_from("<BQ", raw, off)
+                if opcode != Opcode.CHUNK:
+                    raise McapError(f"no chunk at byte {offset}")
+                if off + 9 + length <= got:
+                    return view[off + 9 : off + 9 + length]
+            return self._chunk_body(offset)
+
+        return read
+
+    def _chunk_body(self, offset: int) -> bytes:
+        """The bytes of the chunk record at ``offset``, after its opcode and length."""
         self._fh.seek(offset)
         opcode, length = struct.unpack_from("<BQ", self._fh.read(9))
         if opcode != Opcode.CHUNK:
             raise McapError(f"no chunk at byte {offset}")
-        if scratch is not None and length <= len(scratch):
-            body = memoryview(scratch)[:length]
-            got = self._fh.readinto(body)
-        else:
-            body = self._fh.read(length)
-            got = len(body)
-        if got != length:
+        body = self._fh.read(length)
+        if len(body) != length:
             raise EOFError("a chunk runs past the end of the file")
         return body
 
@@ -513,7 +569,7 @@ class FlightLog:
         its size. The plain case (zstd, the size its index and its frame say, a CRC) goes
         straight into the buffer; any other, or a CRC mismatch, is read by the mcap library
         (`Chunk.read`, `get_chunk_data_stream`), which raises what is wrong."""
-        size = _plain_zstd_into(self._dctx, walker.buf, at, body, indexed_size)
+        size = _plain_zstd_into(self._dctx, walker.memory, at, body, indexed_size)
         if size is None:
             chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
             stream, n = get_chunk_data_stream(chunk, validate_crc=True)

@@ -28,7 +28,14 @@ from radar_driver.sim.dataset import load_dataset, load_npy
 from replay.fleet import SerialEngine, engine_of, fleet_files, merged_distinct
 from replay.plotting import legend_below, pyplot
 from replay.progress import job_progress
-from replay.reader import LogError, expand_paths, open_log, parse_frame, require_topics
+from replay.reader import (
+    LogError,
+    ReadBuffers,
+    expand_paths,
+    open_log,
+    parse_frame,
+    require_topics,
+)
 
 
 def plot_roc(result: dict, path, log_x: bool = False, title: str | None = None) -> None:
@@ -158,8 +165,9 @@ class LogFrames:
         return len(self.frame_keys)
 
 
-#: the decompressed chunks of the last log read by this thread, kept (up to this size) for the
-#: next one: a new buffer of many megabytes costs more in page faults than reading it does
+#: the buffers of the last log read by this thread (`replay.reader.ReadBuffers`), kept up to
+#: this size for the next one: new buffers of many megabytes cost more in page faults than
+#: reading into them does
 SCRATCH_BYTES = 256 << 20
 _SCRATCH = threading.local()
 
@@ -184,13 +192,15 @@ def read_log_frames(path) -> LogFrames:
                 "labels with: avoid review LOG --label LABELS --out LABELED.mcap"
             )
         topics = frame_topics + sorted(labels_topics & set(log.topics))
-        spans = log.spans(topics, buffer=getattr(_SCRATCH, "buffer", None))
-    if spans.data.size <= SCRATCH_BYTES and isinstance(spans.data, np.ndarray):
-        _SCRATCH.buffer = spans.data  # nothing read from it outlives this call
+        buffers = getattr(_SCRATCH, "buffers", None) or ReadBuffers()
+        _SCRATCH.buffers = None  # not shared while in use
+        spans = log.spans(topics, buffers)
     frame_ids = [cid for cid, topic in spans.topic_of.items() if topic in frame_topics]
     is_frame = np.isin(spans.channel, frame_ids)
     frame_keys, profiles = _frames_of(path, spans, np.flatnonzero(is_frame))
     label_keys, label_bins, label_offsets = _labels_of(spans, np.flatnonzero(~is_frame))
+    if buffers.nbytes <= SCRATCH_BYTES:
+        _SCRATCH.buffers = buffers  # nothing read from them outlives this call
     return LogFrames(str(path), frame_keys, profiles, label_keys, label_bins, label_offsets)
 
 
