@@ -207,7 +207,7 @@ def _plain_summary(fh) -> Summary | None:
         return None
     fh.seek(start)
     data = fh.read(footer_at - start)
-    summary = Summary()
+    summary = _LazySummary(data)
     off, n = 0, len(data)
     unpack = struct.unpack_from
     while off < n:
@@ -216,7 +216,7 @@ def _plain_summary(fh) -> Summary | None:
             return None
         off += 9 + length
         if opcode == Opcode.CHUNK_INDEX:
-            summary.chunk_indexes.append(_chunk_index(data, off - length, length))
+            summary.index_records.append((off - length, length))
             continue
         body = data[off - length : off]
         kind = _SUMMARY_RECORDS.get(opcode)
@@ -233,7 +233,89 @@ def _plain_summary(fh) -> Summary | None:
             summary.attachment_indexes.append(record)
         elif kind is MetadataIndex:
             summary.metadata_indexes.append(record)
-    return summary
+    return summary if summary.check() else None
+
+
+class _LazySummary(Summary):
+    """mcap's `Summary` whose chunk indexes (most of a summary) are made when first asked
+    for, each by `_chunk_index`; `chunk_table` gives what `FlightLog.spans` needs of them,
+    as arrays, without making them. `check` (numpy, all at once) says whether each is plain,
+    as `_chunk_index` would find it, before the summary is used."""
+
+    def __init__(self, data: bytes) -> None:
+        super().__init__()
+        self.data = data
+        self.index_records: list[tuple[int, int]] = []  # (body offset in data, length)
+        self._made: list | None = None
+        self._table: tuple | None = None
+
+    @property
+    def chunk_indexes(self) -> list:
+        if self._made is None:
+            self._made = [_chunk_index(self.data, at, n) for at, n in self.index_records]
+        return self._made
+
+    @chunk_indexes.setter
+    def chunk_indexes(self, value: list) -> None:
+        self._made = value or None  # Summary() starts with an empty list: made when asked
+
+    def check(self) -> bool:
+        """Whether every chunk index is plain (and its compression's name UTF-8)."""
+        try:
+            self._table = _chunk_table(self.data, self.index_records)
+        except (ValueError, IndexError, UnicodeDecodeError):
+            return False
+        return True
+
+    def chunk_table(self, ids) -> tuple[list, list, list]:
+        """(start offsets, lengths, uncompressed sizes) of the chunks that hold one of the
+        channels ``ids``, in index order."""
+        starts, lengths, sizes, record, channel = self._table
+        holds = np.zeros(starts.size, dtype=bool)
+        holds[record[np.isin(channel, list(ids))]] = True
+        return starts[holds].tolist(), lengths[holds].tolist(), sizes[holds].tolist()
+
+
+def _chunk_table(data: bytes, records: list[tuple[int, int]]) -> tuple:
+    """The chunk indexes of ``records`` (body offset in ``data``, length) read with numpy,
+    all at once: (start offsets, lengths, uncompressed sizes, and for each of their message
+    index entries its record and channel id). ValueError where one is not plain, as
+    `_chunk_index` says (a partial entry, a length that is not its layout's, a compression
+    name that is not UTF-8)."""
+    buf = np.frombuffer(data, dtype=np.uint8)
+    at = np.array([r[0] for r in records], dtype=np.int64)
+    length = np.array([r[1] for r in records], dtype=np.int64)
+
+    def uint(offsets: np.ndarray, width: int) -> np.ndarray:
+        if offsets.size and (offsets.min() < 0 or offsets.max() + width > buf.size):
+            raise ValueError("a chunk index past the summary")
+        b = buf[offsets[:, None] + np.arange(width)].astype(np.uint64)
+        return (b << (np.uint64(8) * np.arange(width, dtype=np.uint64))).sum(axis=1)
+
+    if (length < 48).any():
+        raise ValueError("a chunk index cut short")
+    n = uint(at + 32, 4).astype(np.int64)
+    if (n % 10).any() or (36 + n + 12 > length).any():
+        raise ValueError("message index offsets of a partial entry")
+    name_length = uint(at + 36 + n + 8, 4).astype(np.int64)
+    if (36 + n + 12 + name_length + 16 != length).any():
+        raise ValueError("not a plain chunk index")
+    names = at + 36 + n + 12
+    for k in np.unique(name_length).tolist():  # each distinct name checked once
+        rows = names[name_length == k]
+        for name in np.unique(buf[rows[:, None] + np.arange(k)], axis=0):
+            str(name.tobytes(), "utf-8")
+    counts = n // 10
+    record = np.repeat(np.arange(at.size), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    entry = at[record] + 36 + 10 * (np.arange(record.size) - first)
+    return (
+        uint(at + 16, 8),
+        uint(at + 24, 8),
+        uint(names + name_length + 8, 8),
+        record,
+        uint(entry, 2),
+    )
 
 
 def _chunk_index(data: bytes, at: int, length: int) -> ChunkIndex:
@@ -493,22 +575,27 @@ class FlightLog:
         wanted = set(topics)
         summary = self._reader.get_summary()
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in wanted}
-        if not summary.chunk_indexes and any(self.counts.get(t) for t in wanted):
+        if isinstance(summary, _LazySummary):
+            starts, lengths, sizes = summary.chunk_table(ids)
+            indexed = bool(summary.index_records)
+        else:
+            held = [c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets]
+            starts = [c.chunk_start_offset for c in held]
+            lengths = [c.chunk_length for c in held]
+            sizes = [c.uncompressed_size for c in held]
+            indexed = bool(summary.chunk_indexes)
+        if not indexed and any(self.counts.get(t) for t in wanted):
             return self._spans_of_messages(sorted(wanted), ids)
-        chunks = sorted(
-            (c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets.keys()),
-            key=lambda c: c.chunk_start_offset,
-        )
+        order = sorted(range(len(starts)), key=starts.__getitem__)  # file order
+        chunks = [(starts[k], lengths[k], sizes[k]) for k in order]
         buffers = buffers or ReadBuffers()
-        walker = wire_kernel.SpanWalker(
-            buffers.take("decompressed", sum(max(0, c.uncompressed_size) for c in chunks)), ids
-        )
+        walker = wire_kernel.SpanWalker(buffers.take("decompressed", sum(sizes)), ids)
         at = 0
         try:
             read = self._chunk_reader(chunks, buffers)
-            for index in chunks:
-                body = read(index.chunk_start_offset)
-                size = self._decompress_into(walker, at, body, index.uncompressed_size)
+            for offset, _, indexed_size in chunks:
+                body = read(offset)
+                size = self._decompress_into(walker, at, body, indexed_size)
                 walker.walk(at, at + size)
                 at += size
         except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
@@ -523,7 +610,8 @@ class FlightLog:
         return PayloadSpans(walker.buf, ids, channel, start, stop)
 
     def _chunk_reader(self, chunks: list, buffers: ReadBuffers):
-        """A function of a chunk's offset to its record's body (after opcode and length).
+        """A function of a chunk's offset to its record's body (after opcode and length);
+        ``chunks`` (offset, length, uncompressed size) in file order.
 
         Chunks that lie close together (their span at most twice their lengths, as the
         chunks of a log's main channels do) are read at once into ``buffers``, and a body is
@@ -532,9 +620,9 @@ class FlightLog:
         which says what is wrong."""
         if not chunks:
             return self._chunk_body
-        lo = chunks[0].chunk_start_offset
-        hi = max(c.chunk_start_offset + c.chunk_length for c in chunks)
-        if hi - lo > min(2 * sum(c.chunk_length for c in chunks), 1 << 30):
+        lo = chunks[0][0]
+        hi = max(offset + length for offset, length, _ in chunks)
+        if hi - lo > min(2 * sum(length for _, length, _ in chunks), 1 << 30):
             return self._chunk_body
         raw = buffers.take("compressed", hi - lo)
         self._fh.seek(lo)
