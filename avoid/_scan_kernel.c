@@ -177,3 +177,26 @@ int packed_varints(const uint8_t *buf, int64_t n_fields, const int64_t *bounds, 
     offsets[n_fields] = count;
     return (int)count;
 }
+
+/* mcap_message_spans over the chunks data[begins[r]:ends[r]], r from state[0], the spans
+ * appended after the state[1] already found. Returns 0 when all are walked; else the status
+ * of the chunk r it stopped at (-1: the Python walk must judge it, -2: capacity), with
+ * state[0] = r and state[1] = the spans found before it. */
+int mcap_message_spans_many(const uint8_t *data, int64_t n_regions, const int64_t *begins,
+                            const int64_t *ends, const uint8_t *wanted, int64_t capacity,
+                            int64_t *channel, int64_t *start, int64_t *stop, int64_t *state) {
+    int64_t count = state[1];
+    for (int64_t r = state[0]; r < n_regions; ++r) {
+        const int got = mcap_message_spans(data, begins[r], ends[r], wanted, capacity - count,
+                                           channel + count, start + count, stop + count);
+        if (got < 0) {
+            state[0] = r;
+            state[1] = count;
+            return got;
+        }
+        count += got;
+    }
+    state[0] = n_regions;
+    state[1] = count;
+    return 0;
+}

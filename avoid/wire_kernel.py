@@ -35,6 +35,11 @@ _U64_ARRAY = np.ctypeslib.ndpointer(np.uint64, flags="C_CONTIGUOUS")
 SPANS_KERNEL = kernel_function(
     "mcap_message_spans", [_VOID, I64, I64, _VOID, I64, _VOID, _VOID, _VOID]
 )
+#: the same over many chunks in one call
+MANY_SPANS_KERNEL = kernel_function(
+    "mcap_message_spans_many",
+    [_VOID, I64, I64_ARRAY, I64_ARRAY, _VOID, I64, _VOID, _VOID, _VOID, I64_ARRAY],
+)
 #: the field walk of ``_scan_kernel.c`` (None when the extension was not built)
 FIELDS_KERNEL = kernel_function(
     "pb_scan_fields",
@@ -97,9 +102,9 @@ def message_spans_py(data: bytes, wanted) -> tuple[list, list, list]:
 
 
 class SpanWalker:
-    """The message spans of many chunks of one buffer, walked chunk by chunk (`walk`) into
-    growing arrays (`result`): the C walk where built, else, or where a chunk is not plain,
-    the Python one (`message_spans_py`)."""
+    """The message spans of many chunks of one buffer, walked chunk by chunk (`walk`, or
+    `walk_all` for many at once) into growing arrays (`result`): the C walk where built,
+    else, or where a chunk is not plain, the Python one (`message_spans_py`)."""
 
     def __init__(self, buf, wanted, capacity: int = 1024):
         self.buf = np.frombuffer(buf, dtype=np.uint8)
@@ -161,6 +166,37 @@ class SpanWalker:
         self._out[1, at] = np.asarray(starts, dtype=np.int64) + begin
         self._out[2, at] = np.asarray(stops, dtype=np.int64) + begin
         self.count += n
+
+    def walk_all(self, regions: list[tuple[int, int]]) -> None:
+        """`walk` of the chunks ``buf[begin:end]`` of ``regions``, in order, in one C call
+        where every chunk is plain."""
+        if MANY_SPANS_KERNEL is None or SPANS_KERNEL is None or not self._address:
+            for begin, end in regions:
+                self.walk(begin, end)
+            return
+        begins = np.array([r[0] for r in regions], dtype=np.int64)
+        ends = np.array([r[1] for r in regions], dtype=np.int64)
+        state = np.array([0, self.count], dtype=np.int64)
+        while state[0] < len(regions):
+            channel, start, stop = self._rows
+            status = MANY_SPANS_KERNEL(
+                self._address,
+                len(regions),
+                begins,
+                ends,
+                self._table_address,
+                self._capacity,
+                channel,
+                start,
+                stop,
+                state,
+            )
+            self.count = int(state[1])
+            if status == -2:
+                self._grow(2 * self._capacity)
+            elif status == -1:  # not plain: the Python walk says what is wrong
+                self.walk(int(begins[state[0]]), int(ends[state[0]]), kernel=False)
+                state[:] = state[0] + 1, self.count
 
     def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(channel ids, starts, stops) of every span so far, offsets in the buffer."""

@@ -21,7 +21,9 @@ import functools
 import io
 import os
 import struct
+import sys
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -590,14 +592,16 @@ class FlightLog:
         chunks = [(starts[k], lengths[k], sizes[k]) for k in order]
         buffers = buffers or ReadBuffers()
         walker = wire_kernel.SpanWalker(buffers.take("decompressed", sum(sizes)), ids)
-        at = 0
+        at, regions = 0, []
         try:
-            read = self._chunk_reader(chunks, buffers)
-            for offset, _, indexed_size in chunks:
-                body = read(offset)
-                size = self._decompress_into(walker, at, body, indexed_size)
-                walker.walk(at, at + size)
-                at += size
+            try:
+                read = self._chunk_reader(chunks, buffers)
+                for offset, _, indexed_size in chunks:
+                    size = self._decompress_into(walker, at, read(offset), indexed_size)
+                    regions.append((at, at + size))
+                    at += size
+            finally:  # the records of the chunks read, walked (an error there comes first)
+                walker.walk_all(regions)
         except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
             raise LogError(
                 f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
@@ -687,6 +691,28 @@ class FlightLog:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextmanager
+def reference_paths():
+    """Every fast path of the reader off while in it: the C walks (`avoid.wire_kernel`), the
+    plain zstd chunk and the struct summary; the mcap library, Python and numpy read instead,
+    with the same results. For the tests and the benchmark that compare the two (not
+    thread-safe: it swaps module globals)."""
+    module = sys.modules[__name__]
+    kernels = ("SPANS_KERNEL", "FIELDS_KERNEL", "GATHER_KERNEL", "VARINTS_KERNEL")
+    saved = [getattr(wire_kernel, k) for k in kernels]
+    plain = module._plain_zstd_into, module._plain_summary
+    try:
+        for k in kernels:
+            setattr(wire_kernel, k, None)
+        module._plain_zstd_into = lambda *args: None
+        module._plain_summary = lambda fh: None
+        yield
+    finally:
+        for k, v in zip(kernels, saved):
+            setattr(wire_kernel, k, v)
+        module._plain_zstd_into, module._plain_summary = plain
 
 
 def open_log(path) -> FlightLog:

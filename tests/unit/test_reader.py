@@ -13,7 +13,7 @@ from avoid.frames import Labels, VehicleState
 from radar_driver.sim.simulator import Simulator
 from radar_driver.source import SourceError, SourceSpec
 from replay.logger import McapLogger
-from replay.reader import LogError, open_log, recover
+from replay.reader import LogError, open_log, recover, reference_paths
 from replay.source import McapSource
 
 FRAME_TOPIC = "avoid/radar/front/frame"
@@ -256,17 +256,6 @@ def _outcome(path):
     )
 
 
-def _without_fast_paths(monkeypatch):
-    """Every C walk off, every chunk read by the mcap library, the summary by mcap's reader."""
-    import replay.reader as reader
-    from avoid import wire_kernel
-
-    for name in ("SPANS_KERNEL", "FIELDS_KERNEL", "GATHER_KERNEL", "VARINTS_KERNEL"):
-        monkeypatch.setattr(wire_kernel, name, None)
-    monkeypatch.setattr(reader, "_plain_zstd_into", lambda *a: None)
-    monkeypatch.setattr(reader, "_plain_summary", lambda fh: None)
-
-
 def _chunks(path):
     from mcap.reader import make_reader
 
@@ -312,8 +301,7 @@ def test_the_fast_paths_read_what_the_reference_paths_read_good_logs_and_damaged
             files.append(tmp_path / f"{compression.name}-{k}.mcap")
             files[-1].write_bytes(bytes(d))
     fast = [_outcome(p) for p in files]
-    with monkeypatch.context() as m:
-        _without_fast_paths(m)
+    with reference_paths():
         reference = [_outcome(p) for p in files]
     # Then each reads the same frames and labels, or fails with the same message
     assert fast == reference
@@ -364,10 +352,8 @@ def test_a_damaged_chunk_is_a_log_error_naming_the_file(tmp_path, monkeypatch):
         with pytest.raises(LogError) as err:
             read_log_frames(bad)
         assert str(err.value).startswith(f"{bad}: corrupt MCAP data") and message in str(err.value)
-        with monkeypatch.context() as m:
-            _without_fast_paths(m)
-            with pytest.raises(LogError) as again:
-                read_log_frames(bad)
+        with reference_paths(), pytest.raises(LogError) as again:
+            read_log_frames(bad)
         assert str(again.value) == str(err.value)
 
 
@@ -420,3 +406,40 @@ def test_the_summary_read_with_struct_is_the_mcap_librarys(tmp_path, monkeypatch
             slow = make_reader(fh).get_summary()
         assert fast is not None and len(fast.chunk_indexes) == len(slow.chunk_indexes) > 0
         assert all(getattr(fast, k) == getattr(slow, k) for k in vars(slow))
+        ids = {cid for cid, ch in slow.channels.items() if ch.topic.endswith("/frame")}
+        held = [c for c in slow.chunk_indexes if ids & c.message_index_offsets.keys()]
+        assert fast.chunk_table(ids) == (
+            [c.chunk_start_offset for c in held],
+            [c.chunk_length for c in held],
+            [c.uncompressed_size for c in held],
+        )
+
+
+def test_a_chunk_index_that_is_not_plain_is_read_by_the_mcap_library(tmp_path, monkeypatch):
+    import struct
+
+    from mcap.writer import CompressionType
+
+    import replay.reader as reader
+
+    path = _small_log(tmp_path, monkeypatch, CompressionType.ZSTD)
+    data = path.read_bytes()
+    at = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]  # the summary's first record
+    while data[at] != 0x08:  # to the first chunk index
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    body = at + 9
+    n = struct.unpack_from("<I", data, body + 32)[0]
+    edits = {
+        "name.mcap": (body + 36 + n + 12, b"\xff"),  # a compression name not UTF-8
+        "entry.mcap": (body + 32, struct.pack("<I", n - 1)),  # a partial entry
+    }
+    for name, (where, value) in edits.items():
+        bad = bytearray(data)
+        bad[where : where + len(value)] = value
+        (tmp_path / name).write_bytes(bytes(bad))
+        with open(tmp_path / name, "rb") as fh:
+            assert reader._plain_summary(fh) is None
+        outcome = _outcome(tmp_path / name)
+        with reference_paths():
+            assert _outcome(tmp_path / name) == outcome
+    assert "UnicodeDecodeError" in _outcome(tmp_path / "name.mcap")[1]

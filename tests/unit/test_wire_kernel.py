@@ -245,3 +245,22 @@ def test_packed_varints_and_the_gather_are_numpys_and_bytes():
         starts = np.cumsum(sizes) - sizes
         gathered = wire_kernel.gather(joined, starts[::-1], (starts + sizes)[::-1])
         assert bytes(gathered) == b"".join(parts[::-1])
+
+
+def test_walk_all_walks_the_chunks_of_walk_in_one_call_and_leaves_the_odd_one_to_python():
+    rng = np.random.default_rng(9)
+    short = struct.pack("<BQ", 0x05, 4) + b"\x01\x00\x00\x00"  # a message record cut short
+    chunks = [_records(rng, 900), b"", short + _records(rng, 30), _records(rng, 400)]
+    buf = np.frombuffer(b"".join(chunks), np.uint8)
+    bounds = np.cumsum([0] + [len(c) for c in chunks])
+    regions = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+    one_by_one = wire_kernel.SpanWalker(buf, {2, 3}, capacity=8)
+    for begin, end in regions:
+        one_by_one.walk(begin, end)
+    at_once = wire_kernel.SpanWalker(buf, {2, 3}, capacity=8)
+    at_once.walk_all(regions)
+    want = [x.tolist() for x in one_by_one.result()]
+    assert [x.tolist() for x in at_once.result()] == want and len(want[0]) > 500
+    # a chunk that does not walk raises as the Python walk does
+    with pytest.raises(EOFError, match="past the end of its chunk"):
+        wire_kernel.SpanWalker(buf, {2}).walk_all([(0, bounds[1] - 1)])
