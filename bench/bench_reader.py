@@ -1,8 +1,9 @@
 """Benchmark of the log reader of ``avoid roc``: `replay.roc.read_log_frames` alone, per log.
 
-Times it on each log (best of ``--repeats``, all the logs in one process, us a frame), with
-the breakdown of its floor: the zstd decompression of the chunks it reads, alone (a reused
-context into one buffer). Baseline in the same process: the same function with every fast
+Times it on each log (best of ``--repeats``, all the logs in one process, us a frame), its
+stages (opening the file, the chunks read into one buffer, the frames' keys and profiles, the
+labels; each the best of ``--repeats``), and its floor: the zstd decompression of the chunks it
+reads, alone (a reused context into one buffer). Baseline in the same process: the same function with every fast
 path off (the chunks decompressed and checked by the mcap library, their records walked in
 Python, the summary read by mcap's reader, the fields scanned by numpy: the reader of the
 earlier main, the same results by construction); checks that both give the same frames and
@@ -25,7 +26,14 @@ import numpy as np  # noqa: E402
 import zstandard  # noqa: E402
 from bench_roc import make_logs  # noqa: E402
 
-from replay.reader import expand_paths, open_log, reference_paths, require_topics  # noqa: E402
+from replay import roc  # noqa: E402
+from replay.reader import (  # noqa: E402
+    ReadBuffers,
+    expand_paths,
+    open_log,
+    reference_paths,
+    require_topics,
+)
 from replay.roc import read_log_frames  # noqa: E402
 
 
@@ -56,6 +64,34 @@ def zstd_alone(paths) -> float:
             dctx.stream_reader(frame, read_size=len(frame) + 1).readinto(memoryview(out)[:size])
 
     return _common.best_time(run, 3)
+
+
+def stages(paths, repeats: int) -> dict:
+    """Seconds of each stage of `read_log_frames` over ``paths``, each the best of
+    ``repeats``."""
+    best: dict[str, float] = {}
+    buffers = ReadBuffers()
+    for _ in range(repeats):
+        took = dict.fromkeys(("open", "chunks", "frames", "labels"), 0.0)
+        for path in paths:
+            t0 = time.perf_counter()
+            with open_log(path) as log:
+                t1 = time.perf_counter()
+                topics = require_topics(log, "RadarFrame", "the bench")
+                frames = set(topics)
+                topics += [t.rsplit("/", 1)[0] + "/labels" for t in topics]
+                spans = log.spans(topics, buffers)
+            t2 = time.perf_counter()
+            ids = [c for c, t in spans.topic_of.items() if t in frames]
+            is_frame = np.isin(spans.channel, ids)
+            roc._frames_of(path, spans, np.flatnonzero(is_frame))
+            t3 = time.perf_counter()
+            roc._labels_of(spans, np.flatnonzero(~is_frame))
+            t4 = time.perf_counter()
+            for key, dt in zip(took, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                took[key] += dt
+        best = {k: min(best.get(k, v), v) for k, v in took.items()}
+    return best
 
 
 def same(a, b) -> bool:
@@ -90,11 +126,14 @@ def main() -> int:
         t_new = _common.best_time(lambda: read_all(paths), args.repeats)
         n = sum(x.frames_read for x in new)
         t_zstd = zstd_alone(paths)
+        t_stages = stages(paths, args.repeats)
     ok = same(new, old)
     print(f"read_log_frames on {len(paths)} log(s), {n} frames (best of {args.repeats})")
     print(f"  reference paths {t_old * 1e6 / n:6.1f} us a frame")
     print(f"  fast paths      {t_new * 1e6 / n:6.1f} us a frame ({t_old / t_new:.1f}x)")
-    print(f"  of which zstd   {t_zstd * 1e6 / n:6.1f} us a frame (alone)")
+    for key, t in t_stages.items():
+        print(f"  stage {key:9} {t * 1e6 / n:6.1f} us a frame")
+    print(f"  zstd alone      {t_zstd * 1e6 / n:6.1f} us a frame (the floor)")
     print(f"  same frames and labels: {'yes' if ok else 'NO'}")
     return 0 if ok else 1
 
