@@ -9,6 +9,10 @@ is 1 kB, a complex [8, 256] bins array 16 kB; numpy float arrays are written fro
 
 Distances use IEEE floats, so inf (seen and free) and nan (not seen) survive the round trip
 exactly.
+
+`Codec.scan_spans` reads a few fields of many payloads from their bytes, in place in one buffer
+(``avoid roc``); its field walk is numpy's (`walk_fields`) here, and has a C twin with the same
+results (`avoid.wire_kernel`, which this layer does not import).
 """
 
 from __future__ import annotations

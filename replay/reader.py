@@ -13,6 +13,12 @@ a long job:
 
 Messages are read in file order, the order the logger wrote them: the replay relies on it
 (a vehicle state logged after frame k was applied to frame k + 1), and log times may tie.
+
+A reader of many messages of a few channels (``avoid roc``) takes `FlightLog.spans`: the
+summary read with struct and numpy, the chunks read at once, decompressed (zstd) in place into
+one reused buffer (`ReadBuffers`) and their records walked in C (`avoid.wire_kernel`); where a
+chunk or the summary is not plain, the mcap library and the Python walk read it, which give
+the same results and raise the same errors (`reference_paths` turns the fast paths off).
 """
 
 from __future__ import annotations
