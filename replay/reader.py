@@ -186,6 +186,8 @@ _SUMMARY_RECORDS = {
     Opcode.METADATA_INDEX: MetadataIndex,
     Opcode.SUMMARY_OFFSET: SummaryOffset,
 }
+#: the most bytes of chunks `FlightLog.spans` reads at once
+READ_WINDOW = 32 << 20
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # times, offset and length, offsets' byte length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offsets, CRC
 
@@ -620,34 +622,40 @@ class FlightLog:
         return PayloadSpans(walker.buf, ids, channel, start, stop)
 
     def _chunk_reader(self, chunks: list, buffers: ReadBuffers):
-        """A function of a chunk's offset to its record's body (after opcode and length);
-        ``chunks`` (offset, length, uncompressed size) in file order.
+        """A function of a chunk's offset to its record's body (after opcode and length),
+        asked in file order; ``chunks`` (offset, length, uncompressed size) in file order.
 
         Chunks that lie close together (their span at most twice their lengths, as the
-        chunks of a log's main channels do) are read at once into ``buffers``, and a body is
-        a view of it; a chunk that does not lie whole in that read (an index that says
-        otherwise than the file), or chunks far apart, are read one by one (`_chunk_body`),
-        which says what is wrong."""
+        chunks of a log's main channels do) are read many at once, in windows of up to
+        `READ_WINDOW` bytes, into ``buffers``, and a body is a view of it (valid until the
+        next call); a chunk that does not lie whole in a window (larger than one, or an
+        index that says otherwise than the file), or chunks far apart, are read one by one
+        (`_chunk_body`), which says what is wrong."""
         if not chunks:
             return self._chunk_body
-        lo = chunks[0][0]
         hi = max(offset + length for offset, length, _ in chunks)
-        if hi - lo > min(2 * sum(length for _, length, _ in chunks), 1 << 30):
+        if hi - chunks[0][0] > 2 * sum(length for _, length, _ in chunks):
             return self._chunk_body
-        raw = buffers.take("compressed", hi - lo)
-        self._fh.seek(lo)
-        got = self._fh.readinto(memoryview(raw)[: hi - lo])
+        raw = buffers.take("compressed", min(hi - chunks[0][0], READ_WINDOW))
         view = memoryview(raw)
+        window = [0, 0]  # the file offset of raw[0], the bytes read there
+
+        def whole(offset: int):
+            off = offset - window[0]
+            if off < 0 or off + 9 > window[1]:
+                return None
+            opcode, length = struct.unpack_from("<BQ", raw, off)
+            if opcode != Opcode.CHUNK:
+                raise McapError(f"no chunk at byte {offset}")
+            return view[off + 9 : off + 9 + length] if off + 9 + length <= window[1] else None
 
         def read(offset: int):
-            off = offset - lo
-            if off + 9 <= got:
-                opcode, length = struct.unpack_from("<BQ", raw, off)
-                if opcode != Opcode.CHUNK:
-                    raise McapError(f"no chunk at byte {offset}")
-                if off + 9 + length <= got:
-                    return view[off + 9 : off + 9 + length]
-            return self._chunk_body(offset)
+            body = whole(offset)
+            if body is None and window[0] != offset:  # a new window from this chunk on
+                self._fh.seek(offset)
+                window[:] = offset, self._fh.readinto(view[: max(0, min(raw.size, hi - offset))])
+                body = whole(offset)
+            return self._chunk_body(offset) if body is None else body
 
         return read
 

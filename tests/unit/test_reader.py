@@ -263,14 +263,20 @@ def _chunks(path):
         return make_reader(fh).get_summary().chunk_indexes
 
 
+@pytest.mark.parametrize("window", [None, 30_000, 70_000])
 def test_the_fast_paths_read_what_the_reference_paths_read_good_logs_and_damaged(
-    tmp_path, monkeypatch
+    tmp_path, monkeypatch, window
 ):
     import random
     import struct
     import zlib
 
     from mcap.writer import CompressionType
+
+    import replay.reader as reader
+
+    if window is not None:  # windows smaller than the file: some chunks larger than one
+        monkeypatch.setattr(reader, "READ_WINDOW", window)
 
     # Given logs (zstd, uncompressed) and, seeded, damaged copies: bytes flipped in a chunk,
     # in its header, in the summary; an uncompressed chunk's records damaged, its CRC right
