@@ -311,10 +311,14 @@ def _chunk_table(data: bytes, records: list[tuple[int, int]]) -> tuple:
     if (36 + n + 12 + name_length + 16 != length).any():
         raise ValueError("not a plain chunk index")
     names = at + 36 + n + 12
-    for k in np.unique(name_length).tolist():  # each distinct name checked once
-        rows = names[name_length == k]
-        for name in np.unique(buf[rows[:, None] + np.arange(k)], axis=0):
-            str(name.tobytes(), "utf-8")
+    if at.size:  # the first name decoded once, with the names equal to it (a log has one)
+        k = int(name_length[0])
+        first = buf[names[0] : names[0] + k]
+        same = name_length == k
+        same[same] = (buf[names[same, None] + np.arange(k)] == first).all(axis=1)
+        str(first.tobytes(), "utf-8")
+        for a, b in zip(names[~same].tolist(), (names + name_length)[~same].tolist()):
+            str(data[a:b], "utf-8")
     counts = n // 10
     record = np.repeat(np.arange(at.size), counts)
     first = np.repeat(np.cumsum(counts) - counts, counts)
