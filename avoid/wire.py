@@ -269,7 +269,7 @@ class Codec:
     def scan_many(self, message_type: str, payloads) -> tuple[np.ndarray, dict]:
         """The fields of many payloads of one type, read from their bytes, all payloads at
         once, without building protobuf objects: for a reader that takes a few fields, among
-        them large packed arrays, of many messages (`replay.roc`).
+        them large packed arrays, of many messages (`replay.roc`, through `scan_spans`).
 
         Returns ``ok`` (bool [payloads]) and, per field number of the message, ``(present,
         values, None)`` for a varint field (uint64 values; int64 for an int64 field, in two's

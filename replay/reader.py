@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 import zstandard
-from fastcrc.crc32 import iso_hdlc as crc32  # zlib's CRC-32, several times faster
 from google.protobuf import descriptor_pb2
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
@@ -60,6 +59,11 @@ from mcap.writer import Writer
 
 from avoid import wire, wire_kernel
 from avoid.errors import InputError
+
+try:  # zlib's CRC-32 (MCAP's), several times faster than zlib's own
+    from fastcrc.crc32 import iso_hdlc as crc32
+except ImportError:  # pragma: no cover - a declared dependency, zlib's the same numbers
+    from zlib import crc32
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."
@@ -551,7 +555,7 @@ class FlightLog:
 
     def payloads(self, topics: Iterable[str]) -> Iterator[tuple[str, bytes]]:
         """(topic, payload) of the messages of ``topics`` in file order: the payloads of
-        `spans` as bytes.
+        `spans` as bytes (the chunks read, and checked, before the first is given).
 
         Raises
         ------
