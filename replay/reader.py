@@ -409,6 +409,8 @@ def schema_conflicts(schema: Schema) -> list[str]:
     for fd in fds.file:
         prefix = f"{fd.package}." if fd.package else ""
         for msg in fd.message_type:
+            if not isinstance(msg.name, str):  # not UTF-8: protobuf gives bytes
+                return ["schema data do not parse (a name that is not UTF-8)"]
             if prefix + msg.name == schema.name:
                 theirs = msg
     if theirs is None:

@@ -114,6 +114,26 @@ def test_schema_of_an_incompatible_version_is_refused_an_extended_one_read(tmp_p
         open_log(tmp_path / "old.mcap")
 
 
+def test_a_schema_with_a_name_that_is_not_utf8_is_a_log_error(tmp_path):
+    # Given a schema whose message name has a byte flipped out of UTF-8 (protobuf then gives
+    # the name as bytes: the check once failed on it with a TypeError)
+    fds = descriptor_pb2.FileDescriptorSet()
+    fds.ParseFromString(wire.FILE_DESCRIPTOR_SET)
+    data = fds.SerializeToString().replace(b"RadarFrame", b"Radar\xfframe", 1)
+    path = tmp_path / "name.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        cid = w.register_channel(
+            FRAME_TOPIC, "protobuf", w.register_schema("radar_avoid.RadarFrame", "protobuf", data)
+        )
+        w.add_message(cid, log_time=1, data=b"", publish_time=1)
+        w.finish()
+    # Then it is one line naming the file
+    with pytest.raises(LogError, match="name.mcap: .*a name that is not UTF-8"):
+        open_log(path)
+
+
 def test_recover_refuses_non_mcap_and_existing_outputs(tmp_path):
     path, _ = _write_log(tmp_path)
     (tmp_path / "junk").write_bytes(b"hello")
