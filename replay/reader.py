@@ -13,28 +13,57 @@ a long job:
 
 Messages are read in file order, the order the logger wrote them: the replay relies on it
 (a vehicle state logged after frame k was applied to frame k + 1), and log times may tie.
+
+A reader of many messages of a few channels (``avoid roc``) takes `FlightLog.spans`: the
+summary read with struct and numpy, the chunks read at once, decompressed (zstd) in place into
+one reused buffer (`ReadBuffers`) and their records walked in C (`avoid.wire_kernel`); where a
+chunk or the summary is not plain, the mcap library and the Python walk read it, which give
+the same results and raise the same errors (`reference_paths` turns the fast paths off).
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 import struct
+import sys
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+import zstandard
 from google.protobuf import descriptor_pb2
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.reader import SeekingReader, make_reader
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Message,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
+from mcap.summary import Summary
 from mcap.writer import Writer
 
-from avoid import wire
+from avoid import wire, wire_kernel
 from avoid.errors import InputError
+
+try:  # zlib's CRC-32 (MCAP's), several times faster than zlib's own
+    from fastcrc.crc32 import iso_hdlc as crc32
+except ImportError:  # pragma: no cover - a declared dependency, zlib's the same numbers
+    from zlib import crc32
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OUR_PREFIX = wire.PACKAGE + "."
@@ -43,6 +72,8 @@ __all__ = [
     "FlightLog",
     "LogError",
     "LogMessage",
+    "PayloadSpans",
+    "ReadBuffers",
     "RecoverReport",
     "UnfinishedLogError",
     "expand_paths",
@@ -68,6 +99,272 @@ def parse_frame(payload: bytes, where: str):
         return wire.parse("RadarFrame", payload)
     except InputError:
         raise LogError(f"{where}: a RadarFrame payload does not parse") from None
+
+
+@dataclass(frozen=True)
+class PayloadSpans:
+    """The payloads of some channels of a log (`FlightLog.spans`), in file order, in place:
+    message i's payload is ``data[start[i]:stop[i]]``, of the channel ``channel[i]``.
+
+    Attributes
+    ----------
+    data : numpy.ndarray or bytes
+        The decompressed chunks that hold the channels, one after the other (uint8).
+    topic_of : dict of int to str
+        Channel id -> topic of the channels asked for.
+    channel, start, stop : numpy.ndarray
+        int64 [messages].
+    """
+
+    data: np.ndarray | bytes
+    topic_of: dict
+    channel: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+
+
+class ReadBuffers:
+    """The buffers `FlightLog.spans` reads chunks and decompresses them into, kept for the
+    next log by a reader of many (``avoid roc``): each grows to the largest asked for."""
+
+    def __init__(self) -> None:
+        self.compressed = np.empty(0, dtype=np.uint8)
+        self.decompressed = np.empty(0, dtype=np.uint8)
+
+    def take(self, name: str, size: int) -> np.ndarray:
+        """The buffer ``name``, at least ``size`` bytes (a new one if it was smaller; an
+        empty one for a size no memory holds, from a damaged index: it then grows as read)."""
+        buf = getattr(self, name)
+        if buf.size < size:
+            try:
+                buf = np.empty(size, dtype=np.uint8)
+            except (MemoryError, ValueError):
+                buf = np.empty(0, dtype=np.uint8)
+            setattr(self, name, buf)
+        return buf
+
+    @property
+    def nbytes(self) -> int:
+        return self.compressed.size + self.decompressed.size
+
+
+#: a zstd chunk record's body up to its data: start and end times, size, CRC, the length of
+#: the compression's name and the name, the data's length
+_ZSTD_CHUNK_HEAD = struct.Struct("<QQQII4sQ")
+
+
+def _plain_zstd_into(dctx, out: memoryview, at: int, body, indexed_size: int) -> int | None:
+    """Decompress the plain zstd chunk record ``body`` into ``out[at:at + size]`` and check
+    its CRC; its size, or None where the chunk is not plain (another compression, no CRC,
+    a size its index, its record and its zstd frame do not all say, a decompression error
+    or a CRC mismatch): the mcap library then reads it and says what is wrong."""
+    try:
+        _, _, size, crc, n, name, length = _ZSTD_CHUNK_HEAD.unpack_from(body, 0)
+        if n != 4 or name != b"zstd" or crc == 0 or size != indexed_size:
+            return None
+        if 44 + length > len(body) or at + size > len(out):
+            return None
+        frame = memoryview(body)[44 : 44 + length]
+        if zstandard.frame_content_size(frame) != size:
+            return None
+        target = out[at : at + size]
+        reader = dctx.stream_reader(frame, read_size=length + 1)
+        got = reader.readinto(target)
+        while got < size:
+            k = reader.readinto(target[got:])
+            if not k:
+                return None
+            got += k
+        if crc32(target) != crc:
+            return None
+    except Exception:  # noqa: BLE001 (zstd's errors, struct's): the mcap library judges
+        return None
+    return size
+
+
+_SUMMARY_RECORDS = {
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.STATISTICS: Statistics,
+    Opcode.ATTACHMENT_INDEX: AttachmentIndex,
+    Opcode.METADATA_INDEX: MetadataIndex,
+    Opcode.SUMMARY_OFFSET: SummaryOffset,
+}
+#: the most bytes of chunks `FlightLog.spans` reads at once
+READ_WINDOW = 32 << 20
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # times, offset and length, offsets' byte length
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offsets, CRC
+
+
+class _SummaryReader(SeekingReader):
+    """mcap's `SeekingReader` with a faster summary: its records read from one read of the
+    summary section, chunk indexes (most of it) with struct; the same `Summary`. A summary
+    that is not plain (a record cut short or of another kind, a footer elsewhere) is read by
+    the mcap library, which says what is wrong."""
+
+    def get_summary(self):
+        if self._summary is None:
+            try:
+                self._summary = _plain_summary(self._stream)
+            except Exception:  # noqa: BLE001 (struct's, mcap's, utf-8): the library judges
+                self._summary = None
+        return self._summary if self._summary is not None else super().get_summary()
+
+
+def _plain_summary(fh) -> Summary | None:
+    """The `Summary` of the MCAP file ``fh`` read plainly, or None (see `_SummaryReader`)."""
+    end = fh.seek(0, io.SEEK_END)
+    footer_at = end - len(MCAP_MAGIC) - _FOOTER.size
+    fh.seek(footer_at)
+    opcode, length, start, _, _ = _FOOTER.unpack(fh.read(_FOOTER.size))
+    if opcode != Opcode.FOOTER or length != _FOOTER.size - 9 or not 0 < start <= footer_at:
+        return None
+    fh.seek(start)
+    data = fh.read(footer_at - start)
+    summary = _LazySummary(data)
+    off, n = 0, len(data)
+    unpack = struct.unpack_from
+    while off < n:
+        opcode, length = unpack("<BQ", data, off)
+        if off + 9 + length > n:
+            return None
+        off += 9 + length
+        if opcode == Opcode.CHUNK_INDEX:
+            summary.index_records.append((off - length, length))
+            continue
+        body = data[off - length : off]
+        kind = _SUMMARY_RECORDS.get(opcode)
+        if kind is None:
+            return None
+        record = kind.read(ReadDataStream(io.BytesIO(body)))
+        if kind is Statistics:
+            summary.statistics = record
+        elif kind is Schema:
+            summary.schemas[record.id] = record
+        elif kind is Channel:
+            summary.channels[record.id] = record
+        elif kind is AttachmentIndex:
+            summary.attachment_indexes.append(record)
+        elif kind is MetadataIndex:
+            summary.metadata_indexes.append(record)
+    return summary if summary.check() else None
+
+
+class _LazySummary(Summary):
+    """mcap's `Summary` whose chunk indexes (most of a summary) are made when first asked
+    for, each by `_chunk_index`; `chunk_table` gives what `FlightLog.spans` needs of them,
+    as arrays, without making them. `check` (numpy, all at once) says whether each is plain,
+    as `_chunk_index` would find it, before the summary is used."""
+
+    def __init__(self, data: bytes) -> None:
+        super().__init__()
+        self.data = data
+        self.index_records: list[tuple[int, int]] = []  # (body offset in data, length)
+        self._made: list | None = None
+        self._table: tuple | None = None
+
+    @property
+    def chunk_indexes(self) -> list:
+        if self._made is None:
+            self._made = [_chunk_index(self.data, at, n) for at, n in self.index_records]
+        return self._made
+
+    @chunk_indexes.setter
+    def chunk_indexes(self, value: list) -> None:
+        self._made = value or None  # Summary() starts with an empty list: made when asked
+
+    def check(self) -> bool:
+        """Whether every chunk index is plain (and its compression's name UTF-8)."""
+        try:
+            self._table = _chunk_table(self.data, self.index_records)
+        except (ValueError, IndexError, UnicodeDecodeError):
+            return False
+        return True
+
+    def chunk_table(self, ids) -> tuple[list, list, list]:
+        """(start offsets, lengths, uncompressed sizes) of the chunks that hold one of the
+        channels ``ids``, in index order."""
+        starts, lengths, sizes, record, channel = self._table
+        holds = np.zeros(starts.size, dtype=bool)
+        holds[record[np.isin(channel, list(ids))]] = True
+        return starts[holds].tolist(), lengths[holds].tolist(), sizes[holds].tolist()
+
+
+def _chunk_table(data: bytes, records: list[tuple[int, int]]) -> tuple:
+    """The chunk indexes of ``records`` (body offset in ``data``, length) read with numpy,
+    all at once: (start offsets, lengths, uncompressed sizes, and for each of their message
+    index entries its record and channel id). ValueError where one is not plain, as
+    `_chunk_index` says (a partial entry, a length that is not its layout's, a compression
+    name that is not UTF-8)."""
+    buf = np.frombuffer(data, dtype=np.uint8)
+    at = np.array([r[0] for r in records], dtype=np.int64)
+    length = np.array([r[1] for r in records], dtype=np.int64)
+
+    def uint(offsets: np.ndarray, width: int) -> np.ndarray:
+        if offsets.size and (offsets.min() < 0 or offsets.max() + width > buf.size):
+            raise ValueError("a chunk index past the summary")
+        b = buf[offsets[:, None] + np.arange(width)].astype(np.uint64)
+        return (b << (np.uint64(8) * np.arange(width, dtype=np.uint64))).sum(axis=1)
+
+    if (length < 48).any():
+        raise ValueError("a chunk index cut short")
+    n = uint(at + 32, 4).astype(np.int64)
+    if (n % 10).any() or (36 + n + 12 > length).any():
+        raise ValueError("message index offsets of a partial entry")
+    name_length = uint(at + 36 + n + 8, 4).astype(np.int64)
+    if (36 + n + 12 + name_length + 16 != length).any():
+        raise ValueError("not a plain chunk index")
+    names = at + 36 + n + 12
+    if at.size:  # the first name decoded once, with the names equal to it (a log has one)
+        k = int(name_length[0])
+        first = buf[names[0] : names[0] + k]
+        same = name_length == k
+        same[same] = (buf[names[same, None] + np.arange(k)] == first).all(axis=1)
+        str(first.tobytes(), "utf-8")
+        for a, b in zip(names[~same].tolist(), (names + name_length)[~same].tolist()):
+            str(data[a:b], "utf-8")
+    counts = n // 10
+    record = np.repeat(np.arange(at.size), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    entry = at[record] + 36 + 10 * (np.arange(record.size) - first)
+    return (
+        uint(at + 16, 8),
+        uint(at + 24, 8),
+        uint(names + name_length + 8, 8),
+        record,
+        uint(entry, 2),
+    )
+
+
+def _chunk_index(data: bytes, at: int, length: int) -> ChunkIndex:
+    """`ChunkIndex.read` of the record body ``data[at:at + length]``, with one struct of its
+    layout; ValueError (or struct.error) where it is not plain."""
+    (n,) = struct.unpack_from("<I", data, at + 32)
+    (name_length,) = struct.unpack_from("<I", data, at + 36 + n + 8)
+    if n % 10 or 36 + n + 12 + name_length + 16 != length:
+        raise ValueError("not a plain chunk index")
+    values = _chunk_index_layout(n // 10, name_length).unpack_from(data, at)
+    start_ns, end_ns, offset, chunk_length, _ = values[:5]
+    pairs = values[5 : 5 + 2 * (n // 10)]
+    index_length, _, name, compressed, uncompressed = values[5 + 2 * (n // 10) :]
+    return ChunkIndex(
+        message_index_offsets=dict(zip(pairs[::2], pairs[1::2])),
+        chunk_start_offset=offset,
+        chunk_length=chunk_length,
+        compression=str(name, "utf-8"),
+        compressed_size=compressed,
+        message_end_time=end_ns,
+        message_index_length=index_length,
+        message_start_time=start_ns,
+        uncompressed_size=uncompressed,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _chunk_index_layout(channels: int, name_length: int) -> struct.Struct:
+    """The struct of a chunk index of ``channels`` message index offsets and a compression
+    name of ``name_length`` bytes (a log has one or two)."""
+    return struct.Struct(f"<QQQQI{'HQ' * channels}QI{name_length}sQQ")
 
 
 @dataclass(frozen=True)
@@ -112,6 +409,8 @@ def schema_conflicts(schema: Schema) -> list[str]:
     for fd in fds.file:
         prefix = f"{fd.package}." if fd.package else ""
         for msg in fd.message_type:
+            if not isinstance(msg.name, str):  # not UTF-8: protobuf gives bytes
+                return ["schema data do not parse (a name that is not UTF-8)"]
             if prefix + msg.name == schema.name:
                 theirs = msg
     if theirs is None:
@@ -172,7 +471,8 @@ class FlightLog:
         _check_file(self.path)
         self._fh = open(self.path, "rb")
         try:
-            self._reader = make_reader(self._fh, validate_crcs=True)
+            self._reader = _SummaryReader(self._fh, validate_crcs=True)
+            self._dctx = zstandard.ZstdDecompressor()
             summary = self._reader.get_summary()
             if summary is None:
                 raise UnfinishedLogError(
@@ -256,12 +556,36 @@ class FlightLog:
             ) from None
 
     def payloads(self, topics: Iterable[str]) -> Iterator[tuple[str, bytes]]:
-        """(topic, payload) of the messages of ``topics`` in file order: `messages` without
-        its records, for a reader of many messages of a few channels (``avoid roc``).
+        """(topic, payload) of the messages of ``topics`` in file order: the payloads of
+        `spans` as bytes (the chunks read, and checked, before the first is given).
+
+        Raises
+        ------
+        LogError
+            A corrupt chunk (CRC mismatch, undecodable records).
+        """
+        spans = self.spans(topics)
+        view = memoryview(spans.data)
+        for cid, a, b in zip(spans.channel.tolist(), spans.start.tolist(), spans.stop.tolist()):
+            yield spans.topic_of[cid], bytes(view[a:b])
+
+    def spans(self, topics: Iterable[str], buffers: ReadBuffers | None = None) -> PayloadSpans:
+        """The payloads of the messages of ``topics``, in file order, in place in one buffer
+        (`PayloadSpans`): for a reader of many messages of a few channels (``avoid roc``),
+        without one bytes object per message.
 
         Only the chunks that hold one of the channels are read (the chunk index says which),
-        each decompressed and checked (CRC) by the mcap library, and walked record by record;
-        a file without chunk indexes is read by `messages`.
+        in one read where they lie close together. Each is parsed here (struct),
+        decompressed with a reused zstd context straight into the buffer, checked (CRC-32,
+        fastcrc) and walked record by record in C (`avoid.wire_kernel.SpanWalker`). A chunk
+        that is not plain there (a compression or a size other than its index says, a CRC
+        mismatch, a record that does not walk) is read again by the mcap library and walked
+        in Python, which raise what they always raised: the same `LogError`. A file without
+        chunk indexes is read by `messages`.
+
+        ``buffers`` (`ReadBuffers`) are read and decompressed into, a reader of many logs
+        reusing them (a new buffer of many megabytes costs its page faults); the payloads
+        are then a view of them, valid until they are used again.
 
         Raises
         ------
@@ -271,38 +595,31 @@ class FlightLog:
         wanted = set(topics)
         summary = self._reader.get_summary()
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in wanted}
-        if not summary.chunk_indexes and any(self.counts.get(t) for t in wanted):
-            for m in self.messages(sorted(wanted)):
-                yield m.topic, m.payload
-            return
-        chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        unpack = struct.unpack_from
+        if isinstance(summary, _LazySummary):
+            starts, lengths, sizes = summary.chunk_table(ids)
+            indexed = bool(summary.index_records)
+        else:
+            held = [c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets]
+            starts = [c.chunk_start_offset for c in held]
+            lengths = [c.chunk_length for c in held]
+            sizes = [c.uncompressed_size for c in held]
+            indexed = bool(summary.chunk_indexes)
+        if not indexed and any(self.counts.get(t) for t in wanted):
+            return self._spans_of_messages(sorted(wanted), ids)
+        order = sorted(range(len(starts)), key=starts.__getitem__)  # file order
+        chunks = [(starts[k], lengths[k], sizes[k]) for k in order]
+        buffers = buffers or ReadBuffers()
+        walker = wire_kernel.SpanWalker(buffers.take("decompressed", sum(sizes)), ids)
+        at, regions = 0, []
         try:
-            for index in chunks:
-                if not ids.keys() & index.message_index_offsets.keys():
-                    continue
-                self._fh.seek(index.chunk_start_offset)
-                head = self._fh.read(9)
-                opcode, length = unpack("<BQ", head)
-                if opcode != Opcode.CHUNK:
-                    raise McapError(f"no chunk at byte {index.chunk_start_offset}")
-                body = self._fh.read(length)
-                if len(body) != length:
-                    raise EOFError("a chunk runs past the end of the file")
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-                stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-                data = stream.read(size)
-                off, n = 0, len(data)
-                while off < n:
-                    opcode, length = unpack("<BQ", data, off)
-                    end = off + 9 + length
-                    if end > n:
-                        raise EOFError("a record runs past the end of its chunk")
-                    if opcode == Opcode.MESSAGE:
-                        topic = ids.get(unpack("<H", data, off + 9)[0])
-                        if topic is not None:
-                            yield topic, data[off + 31 : end]
-                    off = end
+            try:
+                read = self._chunk_reader(chunks, buffers)
+                for offset, _, indexed_size in chunks:
+                    size = self._decompress_into(walker, at, read(offset), indexed_size)
+                    regions.append((at, at + size))
+                    at += size
+            finally:  # the records of the chunks read, walked (an error there comes first)
+                walker.walk_all(regions)
         except (McapError, ValueError, KeyError, EOFError, struct.error, IndexError) as exc:
             raise LogError(
                 f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
@@ -311,6 +628,84 @@ class FlightLog:
             raise LogError(
                 f"{self.path}: corrupt MCAP data ({type(exc).__name__}: {exc})"
             ) from None
+        channel, start, stop = walker.result()
+        return PayloadSpans(walker.buf, ids, channel, start, stop)
+
+    def _chunk_reader(self, chunks: list, buffers: ReadBuffers):
+        """A function of a chunk's offset to its record's body (after opcode and length),
+        asked in file order; ``chunks`` (offset, length, uncompressed size) in file order.
+
+        Chunks that lie close together (their span at most twice their lengths, as the
+        chunks of a log's main channels do) are read many at once, in windows of up to
+        `READ_WINDOW` bytes, into ``buffers``, and a body is a view of it (valid until the
+        next call); a chunk that does not lie whole in a window (larger than one, or an
+        index that says otherwise than the file), or chunks far apart, are read one by one
+        (`_chunk_body`), which says what is wrong."""
+        if not chunks:
+            return self._chunk_body
+        hi = max(offset + length for offset, length, _ in chunks)
+        if hi - chunks[0][0] > 2 * sum(length for _, length, _ in chunks):
+            return self._chunk_body
+        raw = buffers.take("compressed", min(hi - chunks[0][0], READ_WINDOW))
+        view = memoryview(raw)
+        window = [0, 0]  # the file offset of raw[0], the bytes read there
+
+        def whole(offset: int):
+            off = offset - window[0]
+            if off < 0 or off + 9 > window[1]:
+                return None
+            opcode, length = struct.unpack_from("<BQ", raw, off)
+            if opcode != Opcode.CHUNK:
+                raise McapError(f"no chunk at byte {offset}")
+            return view[off + 9 : off + 9 + length] if off + 9 + length <= window[1] else None
+
+        def read(offset: int):
+            body = whole(offset)
+            if body is None and window[0] != offset:  # a new window from this chunk on
+                self._fh.seek(offset)
+                window[:] = offset, self._fh.readinto(view[: max(0, min(raw.size, hi - offset))])
+                body = whole(offset)
+            return self._chunk_body(offset) if body is None else body
+
+        return read
+
+    def _chunk_body(self, offset: int) -> bytes:
+        """The bytes of the chunk record at ``offset``, after its opcode and length."""
+        self._fh.seek(offset)
+        opcode, length = struct.unpack_from("<BQ", self._fh.read(9))
+        if opcode != Opcode.CHUNK:
+            raise McapError(f"no chunk at byte {offset}")
+        body = self._fh.read(length)
+        if len(body) != length:
+            raise EOFError("a chunk runs past the end of the file")
+        return body
+
+    def _decompress_into(self, walker, at: int, body: bytes, indexed_size: int) -> int:
+        """Decompress the chunk record ``body`` into ``walker.buf`` at ``at``, checked (CRC);
+        its size. The plain case (zstd, the size its index and its frame say, a CRC) goes
+        straight into the buffer; any other, or a CRC mismatch, is read by the mcap library
+        (`Chunk.read`, `get_chunk_data_stream`), which raises what is wrong."""
+        size = _plain_zstd_into(self._dctx, walker.memory, at, body, indexed_size)
+        if size is None:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            stream, n = get_chunk_data_stream(chunk, validate_crc=True)
+            data = stream.read(n)
+            walker.put(at, data)
+            size = len(data)
+        return size
+
+    def _spans_of_messages(self, topics: list[str], ids: dict) -> PayloadSpans:
+        """`spans` of a file without chunk indexes, read by `messages`."""
+        channel_of = {topic: cid for cid, topic in ids.items()}
+        payloads, channels = [], []
+        for m in self.messages(topics):
+            payloads.append(m.payload)
+            channels.append(channel_of[m.topic])
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        stop = np.cumsum(sizes)
+        return PayloadSpans(
+            b"".join(payloads), ids, np.array(channels, np.int64), stop - sizes, stop
+        )
 
     def close(self) -> None:
         self._fh.close()
@@ -320,6 +715,28 @@ class FlightLog:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextmanager
+def reference_paths():
+    """Every fast path of the reader off while in it: the C walks (`avoid.wire_kernel`), the
+    plain zstd chunk and the struct summary; the mcap library, Python and numpy read instead,
+    with the same results. For the tests and the benchmark that compare the two (not
+    thread-safe: it swaps module globals)."""
+    module = sys.modules[__name__]
+    kernels = ("SPANS_KERNEL", "FIELDS_KERNEL", "GATHER_KERNEL", "VARINTS_KERNEL")
+    saved = [getattr(wire_kernel, k) for k in kernels]
+    plain = module._plain_zstd_into, module._plain_summary
+    try:
+        for k in kernels:
+            setattr(wire_kernel, k, None)
+        module._plain_zstd_into = lambda *args: None
+        module._plain_summary = lambda fh: None
+        yield
+    finally:
+        for k, v in zip(kernels, saved):
+            setattr(wire_kernel, k, v)
+        module._plain_zstd_into, module._plain_summary = plain
 
 
 def open_log(path) -> FlightLog:
