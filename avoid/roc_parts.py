@@ -130,11 +130,25 @@ class Histogram:
 
     @staticmethod
     def merge(hists) -> Histogram:
-        hists = list(hists)
-        keys = np.concatenate([h.keys for h in hists]) if hists else np.zeros(0, np.uint64)
-        counts = np.concatenate([h.counts for h in hists]) if hists else np.zeros(0, np.int64)
-        u, inverse = np.unique(keys, return_inverse=True)
-        return Histogram(u, np.bincount(inverse, weights=counts, minlength=u.size).astype(np.int64))
+        """The histograms added: by a bincount over the span of their keys when it is small,
+        else by a stable sort of their keys (ascending runs, merged) and sums of equal keys."""
+        hists = [h for h in hists if h.keys.size]
+        if not hists:
+            return Histogram(np.zeros(0, np.uint64), np.zeros(0, np.int64))
+        if len(hists) == 1:
+            return hists[0]
+        keys = np.concatenate([h.keys for h in hists])
+        counts = np.concatenate([h.counts for h in hists])
+        lo = min(int(h.keys[0]) for h in hists)
+        span = max(int(h.keys[-1]) for h in hists) - lo + 1
+        if span <= max(1 << 22, 4 * keys.size):
+            sums = np.bincount((keys - np.uint64(lo)).astype(np.int64), counts, minlength=span)
+            held = np.flatnonzero(sums)  # float64 sums of int64 counts: exact below 2^53
+            return Histogram(held.astype(np.uint64) + np.uint64(lo), sums[held].astype(np.int64))
+        order = np.argsort(keys, kind="stable")
+        keys, counts = keys[order], counts[order]
+        first = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+        return Histogram(keys[first], np.add.reduceat(counts, first))
 
     @property
     def total(self) -> int:

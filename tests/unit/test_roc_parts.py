@@ -211,3 +211,18 @@ def test_histogram_kernels_and_numpy_path_give_one_histogram(monkeypatch, kind):
             m.setattr(rp, "BUCKET_KERNELS", None)
             plain = rp.Histogram.of_values(v, level)
         assert np.array_equal(plain.keys, keys) and np.array_equal(plain.counts, counts)
+
+
+@pytest.mark.parametrize("span", [1000, 1 << 40])
+def test_histograms_merge_to_the_histogram_of_all_their_values(span):
+    """By the bincount over a small span of keys, or the sort over a wide one."""
+    rng = np.random.default_rng(span % 97)
+    parts = [np.unique(rng.integers(0, span, int(rng.integers(0, 300)))) for _ in range(7)]
+    hists = [rp.Histogram(p.astype(np.uint64), rng.integers(1, 5, p.size)) for p in parts]
+    merged = rp.Histogram.merge(hists)
+    keys = np.concatenate([h.keys for h in hists])
+    counts = np.concatenate([h.counts for h in hists])
+    want = np.unique(keys)
+    assert np.array_equal(merged.keys, want)
+    assert np.array_equal(merged.counts, [counts[keys == k].sum() for k in want])
+    assert merged.counts.dtype == np.int64 and merged.keys.dtype == np.uint64
