@@ -147,11 +147,39 @@ def _check_scores_labels(
     return s, labs
 
 
+class CheckedLabels(list):
+    """Labels `check_labels` passed: one sorted int64 array per frame, each a view of
+    ``flat`` (``flat[offsets[i]:offsets[i + 1]]`` for frame i), for ``n_bins`` bins; checked
+    again, they are returned as they are, and the counts read ``flat`` without joining the
+    frames' arrays again."""
+
+    def __init__(self, flat: np.ndarray, offsets: np.ndarray, n_bins: int):
+        super().__init__(flat[a:b] for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist()))
+        self.flat, self.offsets, self.n_bins = flat, offsets, int(n_bins)
+
+    def sizes(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+
+def _flat_labels(labels) -> tuple[np.ndarray, np.ndarray]:
+    """The labels of every frame joined, int64, and each one's frame index."""
+    if isinstance(labels, CheckedLabels):
+        return labels.flat, np.repeat(np.arange(len(labels), dtype=np.int64), labels.sizes())
+    sizes = np.fromiter((np.size(x) for x in labels), dtype=np.int64, count=len(labels))
+    if not sizes.sum():
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    flat = np.concatenate([np.asarray(x, dtype=np.int64).reshape(-1) for x in labels])
+    return flat, np.repeat(np.arange(len(labels), dtype=np.int64), sizes)
+
+
 def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
     """Check one 1-D array of integer bin indexes per frame, each in ``[0, n_bins)``.
 
-    Returns the labels as sorted int64 arrays; raises `InputError` naming the first bad frame.
+    Returns the labels as sorted int64 arrays (a `CheckedLabels`); raises `InputError`
+    naming the first bad frame.
     """
+    if isinstance(labels, CheckedLabels) and labels.n_bins == n_bins and len(labels) == n_frames:
+        return labels
     try:
         n_labels = len(labels)
     except TypeError:
@@ -173,7 +201,10 @@ def check_labels(labels, n_frames: int, n_bins: int) -> list[np.ndarray]:
             bad = a[(a < 0) | (a >= n_bins)][0]
             raise InputError(f"labels of frame {i}: bin {bad} is outside 0..{n_bins - 1}")
         out.append(np.sort(a))
-    return out
+    sizes = np.fromiter((a.size for a in out), dtype=np.int64, count=len(out))
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    flat = np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+    return CheckedLabels(flat, offsets, n_bins)
 
 
 def _check_label_arrays(labels, n_bins: int) -> list[np.ndarray] | None:
@@ -183,8 +214,10 @@ def _check_label_arrays(labels, n_bins: int) -> list[np.ndarray] | None:
     if not all(type(x) is np.ndarray and x.ndim == 1 and x.dtype.kind in "iu" for x in labels):
         return None
     sizes = np.fromiter((x.size for x in labels), dtype=np.int64, count=len(labels))
+    bounds = np.zeros(len(labels) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=bounds[1:])
     if not sizes.sum():
-        return [np.zeros(0, dtype=np.int64) for _ in labels]
+        return CheckedLabels(np.zeros(0, dtype=np.int64), bounds, n_bins)
     flat = np.concatenate(labels).astype(np.int64, copy=False)
     if flat.min() < 0 or flat.max() >= n_bins:
         return None
@@ -192,19 +225,15 @@ def _check_label_arrays(labels, n_bins: int) -> list[np.ndarray] | None:
     down = np.diff(flat) < 0
     if (down & (frame_of[1:] == frame_of[:-1])).any():  # some frame is not sorted
         flat = flat[np.lexsort((flat, frame_of))]
-    bounds = np.zeros(len(labels) + 1, dtype=np.int64)
-    np.cumsum(sizes, out=bounds[1:])
-    return [flat[a:b] for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
+    return CheckedLabels(flat, bounds, n_bins)
 
 
 def _near_mask(labels: list[np.ndarray], n_bins: int, tolerance: int) -> np.ndarray:
     """Boolean [frames, bins]: the bin lies within ``tolerance`` of some label of its frame."""
     near = np.zeros((len(labels), n_bins), dtype=bool)
-    sizes = [lab.size for lab in labels]
-    if not sum(sizes):
+    lab, frames = _flat_labels(labels)
+    if not lab.size:
         return near
-    frames = np.repeat(np.arange(len(labels)), sizes)
-    lab = np.concatenate([np.asarray(x, dtype=np.int64) for x in labels])
     width = n_bins + 1
     step = PROGRESS_FRAMES  # blocks of frames: the counts of one block at a time
     for first in range(0, len(labels), step):
@@ -468,12 +497,10 @@ def _label_groups(labels, tol: int):
     """The groups of overlapping labels (`_clusters`) of a block of frames, all at once:
     ``frames`` [groups], the concatenated sorted labels ``lab``, and each group's
     ``lab[start:stop]``."""
-    sizes = np.fromiter((x.size for x in labels), dtype=np.int64, count=len(labels))
-    if not sizes.sum():
+    lab, frame_of = _flat_labels(labels)
+    if not lab.size:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, empty, empty
-    lab = np.concatenate(labels).astype(np.int64, copy=False)
-    frame_of = np.repeat(np.arange(len(labels), dtype=np.int64), sizes)
     new = np.ones(lab.size, dtype=bool)  # a group opens at a frame's first label or a gap
     new[1:] = (frame_of[1:] != frame_of[:-1]) | (np.diff(lab) > 2 * tol)
     start = np.flatnonzero(new)

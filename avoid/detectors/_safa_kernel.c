@@ -267,22 +267,34 @@ int os_cfar_score(const double *x, int64_t frames, int64_t bins, int64_t train, 
     return 0;
 }
 
-/* The first set bit of det in a .. b (b + 1 when none): a bin detected in a window. */
+/* The first set bit of det in a .. b (b + 1 when none; a when a > b): a bin detected in a
+ * window. A window of up to 64 bins is read from the two words it lies across, shifted and
+ * masked, without a branch on the bits; det has a spare zero word past the window's last. */
+static inline int64_t count_trailing_zeros(uint64_t bits) {
+#if defined(__GNUC__) || defined(__clang__)
+    return __builtin_ctzll(bits);
+#else
+    int64_t low = 0;
+    while (!((bits >> low) & 1)) ++low;
+    return low;
+#endif
+}
+
 static inline int64_t first_detected(const uint64_t *det, int64_t a, int64_t b) {
     if (a > b) return a;
+    if (b - a < 64) {
+        const int64_t word = a >> 6, off = a & 63;
+        uint64_t bits = det[word] >> off | (det[word + 1] << 1) << (63 - off);
+        bits &= ~UINT64_C(0) >> (63 - (b - a));
+        return bits ? a + count_trailing_zeros(bits) : b + 1;
+    }
     int64_t word = a >> 6;
     uint64_t bits = det[word] & (~UINT64_C(0) << (a & 63));
     while (!bits) {
         if (++word > b >> 6) return b + 1;
         bits = det[word];
     }
-#if defined(__GNUC__) || defined(__clang__)
-    const int64_t low = __builtin_ctzll(bits);
-#else
-    int64_t low = 0;
-    while (!((bits >> low) & 1)) ++low;
-#endif
-    const int64_t at = (word << 6) + low;
+    const int64_t at = (word << 6) + count_trailing_zeros(bits);
     return at <= b ? at : b + 1;
 }
 
@@ -376,7 +388,7 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
     int64_t order[MAX_WINDOW], spare[MAX_WINDOW], reach[MAX_WINDOW], count[SORT_DIGITS + 1];
     uint64_t key[MAX_WINDOW];
     int64_t j[MAX_WINDOW + 1];
-    uint64_t det[MAX_WINDOW / 64];
+    uint64_t det[MAX_WINDOW / 64 + 1];
     int64_t took[MAX_WINDOW];
     if (tol < 0) return -1;
     for (int64_t g = 0; g < n_groups; ++g) {
@@ -389,7 +401,7 @@ int roc_group_hit_values(const double *scores, int64_t frames, int64_t bins, con
         const int64_t hi = lab[n - 1] + tol < bins - 1 ? lab[n - 1] + tol : bins - 1;
         const int64_t w = hi - lo + 1;
         if (w > MAX_WINDOW || n > MAX_WINDOW || lab[0] < 0 || lab[n - 1] >= bins) return -3;
-        for (int64_t i = 0; i <= (w - 1) >> 6; ++i) det[i] = 0;
+        for (int64_t i = 0; i <= ((w - 1) >> 6) + 1; ++i) det[i] = 0;
         sort_descending(row + lo, w, order, key, count, spare);
         /* reach[b]: the first label whose window reaches bin lo + b */
         for (int64_t b = 0, i = 0; b < w; ++b) {
