@@ -214,14 +214,23 @@ def _check_label_arrays(labels, n_bins: int) -> list[np.ndarray] | None:
     if not all(type(x) is np.ndarray and x.ndim == 1 and x.dtype.kind in "iu" for x in labels):
         return None
     sizes = np.fromiter((x.size for x in labels), dtype=np.int64, count=len(labels))
-    bounds = np.zeros(len(labels) + 1, dtype=np.int64)
+    flat = np.concatenate(labels) if sizes.sum() else np.zeros(0, dtype=np.int64)
+    return checked_flat_labels(flat, sizes, n_bins)
+
+
+def checked_flat_labels(flat, sizes, n_bins: int) -> CheckedLabels | None:
+    """`check_labels` of the labels of frames given joined: ``flat`` integer bin indexes,
+    frame i holding ``sizes[i]`` of them; None when one is out of range (the per-frame
+    checks of `check_labels` then name it)."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    bounds = np.zeros(sizes.size + 1, dtype=np.int64)
     np.cumsum(sizes, out=bounds[1:])
-    if not sizes.sum():
+    if not bounds[-1]:
         return CheckedLabels(np.zeros(0, dtype=np.int64), bounds, n_bins)
-    flat = np.concatenate(labels).astype(np.int64, copy=False)
+    flat = np.asarray(flat).astype(np.int64, copy=False)
     if flat.min() < 0 or flat.max() >= n_bins:
         return None
-    frame_of = np.repeat(np.arange(len(labels)), sizes)
+    frame_of = np.repeat(np.arange(sizes.size), sizes)
     down = np.diff(flat) < 0
     if (down & (frame_of[1:] == frame_of[:-1])).any():  # some frame is not sorted
         flat = flat[np.lexsort((flat, frame_of))]

@@ -23,7 +23,7 @@ from avoid import detectors, wire, wire_kernel
 from avoid import roc_parts as rp
 from avoid.detectors.thresholds import ThresholdError, calibrated_threshold
 from avoid.errors import DatasetError, InputError
-from avoid.roc import check_labels, evaluate, pd_at_pfa
+from avoid.roc import check_labels, checked_flat_labels, evaluate, pd_at_pfa
 from radar_driver.sim.dataset import load_dataset, load_npy
 from replay.fleet import SerialEngine, engine_of, fleet_files, merged_distinct
 from replay.plotting import legend_below, pyplot
@@ -296,38 +296,42 @@ def _label_bins(keys: list, radars: list, payload, decoded) -> tuple[np.ndarray,
     return values, offsets
 
 
-def _labelled_rows(parts) -> tuple[list, list, int]:
-    """(part, row) of the frame of every Labels message that has one, in the order of the
-    labels over the parts, its bins, and the frames read: the join of `join_log_frames`."""
+def _labelled_rows(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The join of `join_log_frames`: for every Labels message that has a frame, in the
+    order of the labels over the parts, the frame's part and row (int64 arrays), the
+    messages' bins joined and how many each holds; and the frames read."""
     where: dict = {}  # key -> (part, row): the last frame read wins
     for i, part in enumerate(parts):
-        for row, key in enumerate(part.frame_keys):
-            where[key] = (i, row)
-    picks, labs = [], []
+        where.update(zip(part.frame_keys, ((i, row) for row in range(len(part.frame_keys)))))
+    picked, flats, sizes = [], [], []
     for part in parts:
-        off = part.label_offsets
-        for j, key in enumerate(part.label_keys):
-            at = where.get(key)
-            if at is not None:
-                picks.append(at)
-                labs.append(part.label_bins[off[j] : off[j + 1]])
+        at = [where.get(key) for key in part.label_keys]
+        found = np.fromiter((a is not None for a in at), dtype=bool, count=len(at))
+        held = np.diff(part.label_offsets)
+        picked += [a for a in at if a is not None]
+        flats.append(part.label_bins[np.repeat(found, held)])
+        sizes.append(held[found])
     frames_read = sum(p.frames_read for p in parts)
-    if not picks:
+    if not picked:
         raise LogError(f"no labelled frames in {len(parts)} log(s) ({frames_read} frames read)")
-    return picks, labs, frames_read
+    where_of = np.array(picked, dtype=np.int64)
+    return where_of[:, 0], where_of[:, 1], np.concatenate(flats), np.concatenate(sizes), frames_read
 
 
-def _gather(arrays: list, picks: list) -> np.ndarray:
-    """The rows ``picks`` ((part, row)) of per-part [frames, bins] arrays (or lists of 1-D
-    arrays), stacked; `LogError` when they differ in size."""
+def _gather(arrays: list, part_of: np.ndarray, row_of: np.ndarray) -> np.ndarray:
+    """The rows (``part_of[k]``, ``row_of[k]``) of per-part [frames, bins] arrays (or lists
+    of 1-D arrays), stacked; `LogError` when they differ in size."""
     if all(isinstance(a, np.ndarray) for a in arrays) and (
         len({a.shape[1] for a in arrays if a.shape[0]}) == 1
     ):
         base = np.cumsum([0] + [a.shape[0] for a in arrays])
-        rows = np.fromiter((base[i] + r for i, r in picks), dtype=np.int64, count=len(picks))
         stacked = [a for a in arrays if a.shape[0]]
-        return (stacked[0] if len(stacked) == 1 else np.concatenate(stacked))[rows]
-    rows_list = [np.asarray(arrays[i][r]).reshape(-1) for i, r in picks]
+        return (stacked[0] if len(stacked) == 1 else np.concatenate(stacked))[
+            base[part_of] + row_of
+        ]
+    rows_list = [
+        np.asarray(arrays[i][r]).reshape(-1) for i, r in zip(part_of.tolist(), row_of.tolist())
+    ]
     sizes = {r.size for r in rows_list}
     if len(sizes) > 1:
         raise LogError(
@@ -345,12 +349,15 @@ def join_log_frames(parts) -> tuple[np.ndarray, list[np.ndarray], dict]:
     key, the last read counts. Returns what `load_log_inputs` returns, less ``logs``.
     """
     parts = list(parts)
-    picks, labs, frames_read = _labelled_rows(parts)
-    profiles = _gather([p.profiles for p in parts], picks)
+    part_of, row_of, flat, sizes, frames_read = _labelled_rows(parts)
+    profiles = _gather([p.profiles for p in parts], part_of, row_of)
+    labs = checked_flat_labels(flat, sizes, profiles.shape[1])
+    if labs is None:  # a bin out of range: the per-frame checks name it
+        labs = np.split(flat, np.cumsum(sizes)[:-1])
     return (
         profiles,
         check_labels(labs, *profiles.shape),
-        {"frames_read": frames_read, "frames_labelled": len(picks)},
+        {"frames_read": frames_read, "frames_labelled": int(part_of.size)},
     )
 
 
@@ -386,9 +393,10 @@ def join_contributions(parts, specs):
     ``scores``), the rows of the same labelled frames."""
     parts = list(parts)
     profiles, labels, info = join_log_frames([p.frames for p in parts])
-    picks, _, _ = _labelled_rows([p.frames for p in parts])
+    part_of, row_of, _, _, _ = _labelled_rows([p.frames for p in parts])
     texts = [detectors.parse_spec(spec).text for spec in specs]
-    return profiles, labels, info, [_gather([p.scores[t] for p in parts], picks) for t in texts]
+    scores = [_gather([p.scores[t] for p in parts], part_of, row_of) for t in texts]
+    return profiles, labels, info, scores
 
 
 def load_log_inputs(paths, progress=None) -> tuple[np.ndarray, list[np.ndarray], dict]:
