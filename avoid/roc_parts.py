@@ -130,21 +130,23 @@ class Histogram:
 
     @staticmethod
     def merge(hists) -> Histogram:
-        """The histograms added: by a bincount over the span of their keys when it is small,
+        """The histograms added: into counts over the span of their keys when it is small,
         else by a stable sort of their keys (ascending runs, merged) and sums of equal keys."""
         hists = [h for h in hists if h.keys.size]
         if not hists:
             return Histogram(np.zeros(0, np.uint64), np.zeros(0, np.int64))
         if len(hists) == 1:
             return hists[0]
-        keys = np.concatenate([h.keys for h in hists])
-        counts = np.concatenate([h.counts for h in hists])
         lo = min(int(h.keys[0]) for h in hists)
         span = max(int(h.keys[-1]) for h in hists) - lo + 1
-        if span <= max(1 << 22, 4 * keys.size):
-            sums = np.bincount((keys - np.uint64(lo)).astype(np.int64), counts, minlength=span)
-            held = np.flatnonzero(sums)  # float64 sums of int64 counts: exact below 2^53
-            return Histogram(held.astype(np.uint64) + np.uint64(lo), sums[held].astype(np.int64))
+        if span <= max(1 << 22, 4 * sum(h.keys.size for h in hists)):
+            sums = np.zeros(span, dtype=np.int64)
+            for h in hists:  # each histogram's keys are unique: one add per key
+                sums[(h.keys - np.uint64(lo)).astype(np.int64)] += h.counts
+            held = np.flatnonzero(sums)
+            return Histogram(held.astype(np.uint64) + np.uint64(lo), sums[held])
+        keys = np.concatenate([h.keys for h in hists])
+        counts = np.concatenate([h.counts for h in hists])
         order = np.argsort(keys, kind="stable")
         keys, counts = keys[order], counts[order]
         first = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
@@ -160,7 +162,7 @@ class RocValues:
     """One part's multisets (module docstring), in no order: ``pooled`` its finite scores,
     ``far`` the scores of its far bins (any float); ``hits`` the hit values of its labels
     (any float, -inf for a label never hit) and ``hit_labels`` the number of labels of each
-    one's frame (int64); its frames, bins and frames with a label."""
+    one's frame (int32); its frames, bins and frames with a label."""
 
     n_frames: int
     n_bins: int
@@ -196,7 +198,7 @@ def roc_values(scores, labels, tolerance: int = 5) -> RocValues:
         s.reshape(-1) if finite.all() else s[finite],
         s[~near],
         values,
-        sizes[frames],
+        sizes[frames].astype(np.int32),
     )
 
 

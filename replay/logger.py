@@ -31,17 +31,16 @@ from avoid.frames import Detections, ObstacleMap, RadarFrame
 from avoid.nodes import Node
 from replay import foxglove
 
-try:  # the compression the installed extras allow, best first
-    import zstandard  # noqa: F401
-
-    COMPRESSION = CompressionType.ZSTD
-except ImportError:  # pragma: no cover - depends on the environment
-    try:
-        import lz4.frame  # noqa: F401
-
-        COMPRESSION = CompressionType.LZ4
-    except ImportError:
-        COMPRESSION = CompressionType.NONE
+#: the chunk compressions a log may have (``log.compression``): lz4 decompresses about 4x
+#: faster than zstd (reading a log for ``avoid roc`` is mostly that) and compresses about 8x
+#: faster on the companion computer, for about 10 % more bytes (docs/BENCHMARKS.md)
+COMPRESSIONS = {
+    "lz4": CompressionType.LZ4,
+    "zstd": CompressionType.ZSTD,
+    "none": CompressionType.NONE,
+}
+#: the default: lz4 (the mcap library installs both lz4 and zstandard)
+COMPRESSION = CompressionType.LZ4
 
 log = logging.getLogger("radar_avoid.logger")
 
@@ -50,6 +49,7 @@ _STAMP = "%Y%m%dT%H%M%SZ"
 
 __all__ = [
     "COMPRESSION",
+    "COMPRESSIONS",
     "FoxgloveViews",
     "LogNode",
     "McapLogHandler",
@@ -112,6 +112,8 @@ class McapLogger:
     file_name : str, optional
         The exact name of the first file (``avoid replay --out LOG2.mcap``) instead of
         ``<prefix>-<stamp>-<n>.mcap``; it must not exist. Later files are named as usual.
+    compression : str, optional
+        The chunks' compression, one of `COMPRESSIONS` (``log.compression``; default lz4).
 
     Attributes
     ----------
@@ -163,6 +165,7 @@ class McapLogger:
         fsync: bool = True,
         retry_s: float = 10.0,
         file_name: str | None = None,
+        compression: str | None = None,
     ):
         if not re.fullmatch(r"[A-Za-z0-9_.]+", prefix):
             raise InputError(f"MCAP file prefix must be letters, digits, '_' or '.': {prefix!r}")
@@ -175,6 +178,11 @@ class McapLogger:
         ):
             if not value > 0:
                 raise InputError(f"{name} must be > 0, got {value}")
+        if compression is not None and compression not in COMPRESSIONS:
+            raise InputError(
+                f"unknown MCAP compression {compression!r}; known: {', '.join(COMPRESSIONS)}"
+            )
+        self.compression = COMPRESSION if compression is None else COMPRESSIONS[compression]
         if max_total_bytes is not None and not max_total_bytes > 0:
             raise InputError(f"max_total_bytes must be > 0 or None, got {max_total_bytes}")
         self.directory = Path(directory)
@@ -418,7 +426,7 @@ class McapLogger:
                 continue
         self.path = path
         self.paths.append(path)
-        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=COMPRESSION)
+        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=self.compression)
         self._channels.clear()
         self._schemas.clear()
         self._opened_ns = self._last_flush_ns = now_ns

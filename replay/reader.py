@@ -15,8 +15,8 @@ Messages are read in file order, the order the logger wrote them: the replay rel
 (a vehicle state logged after frame k was applied to frame k + 1), and log times may tie.
 
 A reader of many messages of a few channels (``avoid roc``) takes `FlightLog.spans`: the
-summary read with struct and numpy, the chunks read at once, decompressed (zstd) in place into
-one reused buffer (`ReadBuffers`) and their records walked in C (`avoid.wire_kernel`); where a
+summary read with struct and numpy, the chunks read at once, decompressed (lz4, zstd) into one
+reused buffer (`ReadBuffers`) and their records walked in C (`avoid.wire_kernel`); where a
 chunk or the summary is not plain, the mcap library and the Python walk read it, which give
 the same results and raise the same errors (`reference_paths` turns the fast paths off).
 """
@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import lz4.frame
 import zstandard
 from google.protobuf import descriptor_pb2
 from mcap.data_stream import ReadDataStream
@@ -148,36 +149,49 @@ class ReadBuffers:
         return self.compressed.size + self.decompressed.size
 
 
-#: a zstd chunk record's body up to its data: start and end times, size, CRC, the length of
-#: the compression's name and the name, the data's length
-_ZSTD_CHUNK_HEAD = struct.Struct("<QQQII4sQ")
+#: a chunk record's body up to its compression's name: start and end times, size, CRC, the
+#: length of the name; then the name, the data's length and the data
+_CHUNK_HEAD = struct.Struct("<QQQII")
+_DATA_LENGTH = struct.Struct("<Q")
 
 
-def _plain_zstd_into(dctx, out: memoryview, at: int, body, indexed_size: int) -> int | None:
-    """Decompress the plain zstd chunk record ``body`` into ``out[at:at + size]`` and check
-    its CRC; its size, or None where the chunk is not plain (another compression, no CRC,
-    a size its index, its record and its zstd frame do not all say, a decompression error
-    or a CRC mismatch): the mcap library then reads it and says what is wrong."""
+def _plain_chunk_into(dctx, out: memoryview, at: int, body, indexed_size: int) -> int | None:
+    """Decompress the plain chunk record ``body`` (zstd with a reused context straight into
+    ``out[at:at + size]``, lz4, or none) and check its CRC; its size, or None where the chunk
+    is not plain (another compression, no CRC, a size its index, its record and its data do
+    not all say, a decompression error or a CRC mismatch): the mcap library then reads it
+    and says what is wrong."""
     try:
-        _, _, size, crc, n, name, length = _ZSTD_CHUNK_HEAD.unpack_from(body, 0)
-        if n != 4 or name != b"zstd" or crc == 0 or size != indexed_size:
+        _, _, size, crc, n = _CHUNK_HEAD.unpack_from(body, 0)
+        name = bytes(body[32 : 32 + n])
+        (length,) = _DATA_LENGTH.unpack_from(body, 32 + n)
+        begin = 40 + n
+        if crc == 0 or size != indexed_size or begin + length > len(body) or at + size > len(out):
             return None
-        if 44 + length > len(body) or at + size > len(out):
-            return None
-        frame = memoryview(body)[44 : 44 + length]
-        if zstandard.frame_content_size(frame) != size:
-            return None
+        data = memoryview(body)[begin : begin + length]
         target = out[at : at + size]
-        reader = dctx.stream_reader(frame, read_size=length + 1)
-        got = reader.readinto(target)
-        while got < size:
-            k = reader.readinto(target[got:])
-            if not k:
+        if name == b"zstd":
+            if zstandard.frame_content_size(data) != size:
                 return None
-            got += k
+            reader = dctx.stream_reader(data, read_size=length + 1)
+            got = reader.readinto(target)
+            while got < size:
+                k = reader.readinto(target[got:])
+                if not k:
+                    return None
+                got += k
+        elif name == b"lz4":
+            raw = lz4.frame.decompress(data)
+            if len(raw) != size:
+                return None
+            target[:] = raw
+        elif name == b"" and length == size:
+            target[:] = data
+        else:
+            return None
         if crc32(target) != crc:
             return None
-    except Exception:  # noqa: BLE001 (zstd's errors, struct's): the mcap library judges
+    except Exception:  # noqa: BLE001 (zstd's, lz4's and struct's errors): mcap judges
         return None
     return size
 
@@ -685,7 +699,7 @@ class FlightLog:
         its size. The plain case (zstd, the size its index and its frame say, a CRC) goes
         straight into the buffer; any other, or a CRC mismatch, is read by the mcap library
         (`Chunk.read`, `get_chunk_data_stream`), which raises what is wrong."""
-        size = _plain_zstd_into(self._dctx, walker.memory, at, body, indexed_size)
+        size = _plain_chunk_into(self._dctx, walker.memory, at, body, indexed_size)
         if size is None:
             chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
             stream, n = get_chunk_data_stream(chunk, validate_crc=True)
@@ -726,17 +740,17 @@ def reference_paths():
     module = sys.modules[__name__]
     kernels = ("SPANS_KERNEL", "FIELDS_KERNEL", "GATHER_KERNEL", "VARINTS_KERNEL")
     saved = [getattr(wire_kernel, k) for k in kernels]
-    plain = module._plain_zstd_into, module._plain_summary
+    plain = module._plain_chunk_into, module._plain_summary
     try:
         for k in kernels:
             setattr(wire_kernel, k, None)
-        module._plain_zstd_into = lambda *args: None
+        module._plain_chunk_into = lambda *args: None
         module._plain_summary = lambda fh: None
         yield
     finally:
         for k, v in zip(kernels, saved):
             setattr(wire_kernel, k, v)
-        module._plain_zstd_into, module._plain_summary = plain
+        module._plain_chunk_into, module._plain_summary = plain
 
 
 def open_log(path) -> FlightLog:

@@ -456,7 +456,7 @@ class RocJob:
 def _cache_path(job: RocJob, part: tuple, spec: str) -> Path:
     stat = [(str(Path(p).resolve()), os.stat(p).st_size, os.stat(p).st_mtime_ns) for p in part]
     key = hashlib.sha1(repr((stat, spec, job.tolerance)).encode()).hexdigest()
-    return Path(tempfile.gettempdir()) / job.cache / f"{key}.npz"
+    return Path(tempfile.gettempdir()) / job.cache / key
 
 
 def _read_part(part: tuple):
@@ -486,28 +486,29 @@ def _nbytes(values) -> int:
     return 0 if values is None else values.nbytes
 
 
+_ARRAYS = ("pooled", "far", "hits", "hit_labels")
+
+
 def _save(path: Path, values) -> None:
-    """A part's `RocValues` (None: no labelled frame) into the run's disk cache."""
+    """A part's `RocValues` (None: no labelled frame) into the run's disk cache: a directory
+    of raw ``.npy`` files (no zip, no checksum: the run writes and reads them)."""
     if path.exists():
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{uuid.uuid4().hex}.npz")
-    if values is None:
-        np.savez(tmp, empty=0)
-    else:
-        sizes = np.array([values.n_frames, values.n_bins, values.n_labelled])
-        arrays = {k: getattr(values, k) for k in ("pooled", "far", "hits", "hit_labels")}
-        np.savez(tmp, sizes=sizes, **arrays)
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex}")
+    tmp.mkdir(parents=True)
+    if values is not None:
+        np.save(tmp / "sizes.npy", np.array([values.n_frames, values.n_bins, values.n_labelled]))
+        for name in _ARRAYS:
+            np.save(tmp / f"{name}.npy", getattr(values, name))
     os.replace(tmp, path)
 
 
 def _load(path: Path):
-    with np.load(path) as z:
-        if "sizes" not in z.files:
-            return None
-        n_frames, n_bins, n_labelled = (int(x) for x in z["sizes"])
-        arrays = (z[k] for k in ("pooled", "far", "hits", "hit_labels"))
-        return rp.RocValues(n_frames, n_bins, n_labelled, *arrays)
+    if not (path / "sizes.npy").exists():
+        return None
+    n_frames, n_bins, n_labelled = (int(x) for x in np.load(path / "sizes.npy"))
+    arrays = (np.load(path / f"{name}.npy") for name in _ARRAYS)
+    return rp.RocValues(n_frames, n_bins, n_labelled, *arrays)
 
 
 def _remember(path: Path, values) -> None:
@@ -520,13 +521,17 @@ def _remember(path: Path, values) -> None:
         _save(old_path, old)
 
 
-def _scored(part: tuple, job: RocJob, spec: str, read=None):
+def _scored(part: tuple, job: RocJob, spec: str, read=None, last: bool = False):
     """A part's multisets for ``spec`` (`avoid.roc_parts.RocValues`; None: no labelled
     frame): from this process's memory of the run, from the run's disk cache on this
-    machine, or read and scored (and kept)."""
+    machine, or read and scored (and kept, unless it is their ``last`` use)."""
     path = _cache_path(job, part, spec)
     key = str(path)
     if key in _MEMO:
+        if last:
+            _, values = _MEMO.pop(key)
+            _memo_bytes[0] -= _nbytes(values)
+            return values
         _MEMO.move_to_end(key)
         return _MEMO[key][1]
     if path.exists():
@@ -537,7 +542,8 @@ def _scored(part: tuple, job: RocJob, spec: str, read=None):
         if profiles is not None:
             scores = detectors.score(profiles, detectors.parse_spec(spec))
             values = rp.roc_values(scores, labels, job.tolerance)
-    _remember(path, values)
+    if not last:
+        _remember(path, values)
     return values
 
 
@@ -572,10 +578,11 @@ def _pass_distinct(part: tuple, job: RocJob, specs: list) -> dict:
 
 
 def _pass_count_at(part: tuple, job: RocJob, thresholds: dict) -> dict:
-    """The last pass: per spec the part's `avoid.roc_parts.counts_at` its thresholds."""
+    """The last pass: per spec the part's `avoid.roc_parts.counts_at` its thresholds (its
+    multisets then leave this process's memory)."""
     out = {}
     for spec, t in thresholds.items():
-        values = _scored(part, job, spec)
+        values = _scored(part, job, spec, last=True)
         out[spec] = None if values is None else rp.counts_at(values, t)
     return out
 

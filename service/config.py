@@ -312,6 +312,12 @@ class LogSection:
     chunk_kib: int = _key(
         128, "MCAP chunk size: a kill -9 loses at most the open chunk", unit="KiB", min=4, max=65536
     )
+    compression: str = _key(
+        "lz4",
+        "MCAP chunk compression: lz4 reads back about 4x faster than zstd (avoid roc over "
+        "many logs) and costs the companion computer about 8x less, for about 10 % more bytes",
+        choices=("lz4", "zstd", "none"),
+    )
     flush_interval_s: float = _key(
         1.0,
         "End the open chunk, flush and fsync at least this often; "

@@ -641,6 +641,7 @@ def make_logger(cfg: Config, file_name: str | None = None, clock=None):
         },
         attachments=[("config.toml", "application/toml", toml)],
         chunk_size=lg.chunk_kib * 1024,
+        compression=lg.compression,
         flush_interval_s=lg.flush_interval_s,
         rotate_bytes=lg.rotate_mb * 1_000_000,
         rotate_s=lg.rotate_min * 60.0,

@@ -298,11 +298,11 @@ def test_the_fast_paths_read_what_the_reference_paths_read_good_logs_and_damaged
     if window is not None:  # windows smaller than the file: some chunks larger than one
         monkeypatch.setattr(reader, "READ_WINDOW", window)
 
-    # Given logs (zstd, uncompressed) and, seeded, damaged copies: bytes flipped in a chunk,
+    # Given logs (lz4, zstd, uncompressed) and, seeded, damaged copies: bytes flipped in a chunk,
     # in its header, in the summary; an uncompressed chunk's records damaged, its CRC right
     rng = random.Random(11)
     files = []
-    for compression in (CompressionType.ZSTD, CompressionType.NONE):
+    for compression in (CompressionType.LZ4, CompressionType.ZSTD, CompressionType.NONE):
         path = _small_log(tmp_path, monkeypatch, compression, name=compression.name)
         data = path.read_bytes()
         chunks = [(c.chunk_start_offset, c.chunk_length) for c in _chunks(path)]
