@@ -33,8 +33,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import lz4.frame
+import numpy as np
 import zstandard
 from google.protobuf import descriptor_pb2
 from mcap.data_stream import ReadDataStream
