@@ -33,7 +33,7 @@ from replay import foxglove
 
 #: the chunk compressions a log may have (``log.compression``): lz4 decompresses about 4x
 #: faster than zstd (reading a log for ``avoid roc`` is mostly that) and compresses about 8x
-#: faster on the companion computer, for about 10 % more bytes (docs/BENCHMARKS.md)
+#: faster on the companion computer, for about 7 % more bytes (docs/BENCHMARKS.md)
 COMPRESSIONS = {
     "lz4": CompressionType.LZ4,
     "zstd": CompressionType.ZSTD,

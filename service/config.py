@@ -315,7 +315,7 @@ class LogSection:
     compression: str = _key(
         "lz4",
         "MCAP chunk compression: lz4 reads back about 4x faster than zstd (avoid roc over "
-        "many logs) and costs the companion computer about 8x less, for about 10 % more bytes",
+        "many logs) and costs the companion computer about 8x less, for about 7 % more bytes",
         choices=("lz4", "zstd", "none"),
     )
     flush_interval_s: float = _key(
