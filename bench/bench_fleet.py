@@ -184,7 +184,8 @@ def main() -> int:
     else:
         with tempfile.TemporaryDirectory() as tmp:
             ok = bench_workers(make_flights(Path(tmp), args.make_logs, 1142), args.repeats)
-    bench_scale([int(n) for n in args.sizes.split(",")], args.small_frames)
+    if args.sizes:  # "" skips part 2
+        bench_scale([int(n) for n in args.sizes.split(",")], args.small_frames)
     return 0 if ok else 1
 
 
