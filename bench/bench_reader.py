@@ -2,8 +2,8 @@
 
 Times it on each log (best of ``--repeats``, all the logs in one process, us a frame), its
 stages (opening the file, the chunks read into one buffer, the frames' keys and profiles, the
-labels; each the best of ``--repeats``), and its floor: the zstd decompression of the chunks it
-reads, alone (a reused context into one buffer). Baseline in the same process: the same function with every fast
+labels; each the best of ``--repeats``), and its floor: the decompression (lz4 or zstd, as the
+logs have it) of the chunks it reads, alone (into one buffer). Baseline in the same process: the same function with every fast
 path off (the chunks decompressed and checked by the mcap library, their records walked in
 Python, the summary read by mcap's reader, the fields scanned by numpy: the reader of the
 earlier main, the same results by construction); checks that both give the same frames and
@@ -23,6 +23,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+import lz4.frame  # noqa: E402
 import zstandard  # noqa: E402
 from bench_roc import make_logs  # noqa: E402
 
@@ -41,8 +42,9 @@ def read_all(paths):
     return [read_log_frames(p) for p in paths]
 
 
-def zstd_alone(paths) -> float:
-    """Seconds to decompress the zstd chunks ``read_log_frames`` reads, alone, best of 3."""
+def decompression_alone(paths) -> float:
+    """Seconds to decompress the chunks ``read_log_frames`` reads (lz4 or zstd, as the logs
+    have them), alone, best of 3."""
     bodies = []
     for p in paths:
         with open_log(p) as log:
@@ -51,17 +53,23 @@ def zstd_alone(paths) -> float:
             summary = log._reader.get_summary()
             ids = {c for c, ch in summary.channels.items() if ch.topic in topics}
             for c in summary.chunk_indexes:
-                if ids & c.message_index_offsets.keys() and c.compression == "zstd":
+                if ids & c.message_index_offsets.keys() and c.compression in ("zstd", "lz4"):
                     log._fh.seek(c.chunk_start_offset + 9)
                     body = log._fh.read(c.chunk_length - 9)
-                    (length,) = struct.unpack_from("<Q", body, 36)
-                    bodies.append((memoryview(body)[44 : 44 + length], c.uncompressed_size))
-    out = np.empty(max((s for _, s in bodies), default=0), dtype=np.uint8)
+                    n = len(c.compression)
+                    (length,) = struct.unpack_from("<Q", body, 32 + n)
+                    data = memoryview(body)[40 + n : 40 + n + length]
+                    bodies.append((c.compression, data, c.uncompressed_size))
+    out = np.empty(max((s for _, _, s in bodies), default=0), dtype=np.uint8)
     dctx = zstandard.ZstdDecompressor()
 
     def run():
-        for frame, size in bodies:
-            dctx.stream_reader(frame, read_size=len(frame) + 1).readinto(memoryview(out)[:size])
+        for compression, data, size in bodies:
+            if compression == "zstd":
+                reader = dctx.stream_reader(data, read_size=len(data) + 1)
+                reader.readinto(memoryview(out)[:size])
+            else:
+                memoryview(out)[:size] = lz4.frame.decompress(data)
 
     return _common.best_time(run, 3)
 
@@ -125,7 +133,7 @@ def main() -> int:
             t_old = _common.best_time(lambda: read_all(paths), max(1, args.repeats // 2))
         t_new = _common.best_time(lambda: read_all(paths), args.repeats)
         n = sum(x.frames_read for x in new)
-        t_zstd = zstd_alone(paths)
+        t_zstd = decompression_alone(paths)
         t_stages = stages(paths, args.repeats)
     ok = same(new, old)
     print(f"read_log_frames on {len(paths)} log(s), {n} frames (best of {args.repeats})")
@@ -133,7 +141,7 @@ def main() -> int:
     print(f"  fast paths      {t_new * 1e6 / n:6.1f} us a frame ({t_old / t_new:.1f}x)")
     for key, t in t_stages.items():
         print(f"  stage {key:9} {t * 1e6 / n:6.1f} us a frame")
-    print(f"  zstd alone      {t_zstd * 1e6 / n:6.1f} us a frame (the floor)")
+    print(f"  decompression   {t_zstd * 1e6 / n:6.1f} us a frame (the floor)")
     print(f"  same frames and labels: {'yes' if ok else 'NO'}")
     return 0 if ok else 1
 
