@@ -44,6 +44,9 @@ COMPRESSION = CompressionType.LZ4
 
 log = logging.getLogger("radar_avoid.logger")
 
+#: how long a due rotation waits for the next RadarFrame at most [s]
+ROTATE_WAIT_S = 1.0
+
 METADATA_NAME = "radar_avoid"
 _STAMP = "%Y%m%dT%H%M%SZ"
 
@@ -91,9 +94,12 @@ class McapLogger:
         At the first `write` at least this long after the last flush, the open chunk is ended
         early, the file flushed and (``fsync=True``) synced to the storage [s].
     rotate_bytes : int
-        A new file starts once the current one reaches this size [B].
+        A new file starts at the first RadarFrame once the current one reaches this size [B]
+        (so that a frame and its labels share a file); at any message a sixteenth (at least a
+        chunk) past it.
     rotate_s : float
-        A new file starts once the current one is this old [s].
+        A new file starts at the first RadarFrame once the current one is this old [s]; at
+        any message `ROTATE_WAIT_S` past it.
     metadata : dict of str to str, optional
         Added to the ``"radar_avoid"`` metadata record (with ``version``) of every file.
     attachments : list of (name, media_type, data), optional
@@ -290,14 +296,7 @@ class McapLogger:
                 if now_ns < self._next_open_ns or not self._try_open():
                     self.dropped_messages += 1
                     return
-            elif (
-                now_ns - self._opened_ns >= self.rotate_ns
-                or self._file.tell() >= self.rotate_bytes
-                or (
-                    self.max_total_bytes is not None
-                    and self._file.tell() >= self.max_total_bytes - self.chunk_size
-                )
-            ):
+            elif self._rotation_due(now_ns, message_type):
                 self._rotate()
                 if self._writer is None:
                     self.dropped_messages += 1
@@ -332,6 +331,22 @@ class McapLogger:
             self._busy = False
             if self._close_requested:
                 self.close()
+
+    def _rotation_due(self, now_ns: int, message_type: str) -> bool:
+        """Whether this message opens a new file: once the file is old or large enough, at
+        the next RadarFrame, so that a frame and what follows it (its detections, labels,
+        timing) share a file and are scored together (`replay.roc`); at any message once it
+        is `ROTATE_WAIT_S` older or a sixteenth larger than that (no frames), or near the
+        quota."""
+        age_ns, size = now_ns - self._opened_ns, self._file.tell()
+        if self.max_total_bytes is not None and size >= self.max_total_bytes - self.chunk_size:
+            return True
+        if age_ns >= self.rotate_ns + ROTATE_WAIT_S * 1e9:
+            return True
+        if size >= self.rotate_bytes + max(self.chunk_size, self.rotate_bytes // 16):
+            return True
+        due = age_ns >= self.rotate_ns or size >= self.rotate_bytes
+        return due and message_type == "RadarFrame"
 
     def wants(self, key: str, message_type: str) -> bool:
         """True: the log takes every message (the live view's `replay.live.LiveView.wants`

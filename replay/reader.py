@@ -206,6 +206,8 @@ _SUMMARY_RECORDS = {
 }
 #: the most bytes of chunks `FlightLog.spans` reads at once
 READ_WINDOW = 32 << 20
+#: the most decompressed bytes of chunks `FlightLog.span_windows` holds at once
+DECOMPRESSED_WINDOW = 64 << 20
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # times, offset and length, offsets' byte length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offsets, CRC
 
@@ -583,6 +585,51 @@ class FlightLog:
         for cid, a, b in zip(spans.channel.tolist(), spans.start.tolist(), spans.stop.tolist()):
             yield spans.topic_of[cid], bytes(view[a:b])
 
+    def span_windows(
+        self,
+        topics: Iterable[str],
+        buffers: ReadBuffers | None = None,
+        window_bytes: int | None = None,
+    ) -> Iterator[PayloadSpans]:
+        """`spans` a window at a time: the chunks of ``topics`` in file order, in runs of at
+        most ``window_bytes`` decompressed (`DECOMPRESSED_WINDOW` by default; a chunk larger
+        than that alone), each run's `PayloadSpans` valid until the next is asked for: the
+        memory of a reader of a log of any size is bounded by the window."""
+        limit = DECOMPRESSED_WINDOW if window_bytes is None else int(window_bytes)
+        wanted, ids, chunks = self._chunks_of(topics)
+        if chunks is None:
+            yield self._spans_of_messages(sorted(wanted), ids)
+            return
+        buffers = buffers or ReadBuffers()
+        run: list = []
+        for chunk in chunks:
+            if run and sum(c[2] for c in run) + chunk[2] > limit:
+                yield self._spans_of_chunks(run, ids, buffers)
+                run = []
+            run.append(chunk)
+        if run or not chunks:
+            yield self._spans_of_chunks(run, ids, buffers)
+
+    def _chunks_of(self, topics: Iterable[str]):
+        """(the topics, {channel id: topic} of theirs, their chunks (offset, length, size) in
+        file order, or None for a file without chunk indexes that holds some of them)."""
+        wanted = set(topics)
+        summary = self._reader.get_summary()
+        ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in wanted}
+        if isinstance(summary, _LazySummary):
+            starts, lengths, sizes = summary.chunk_table(ids)
+            indexed = bool(summary.index_records)
+        else:
+            held = [c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets]
+            starts = [c.chunk_start_offset for c in held]
+            lengths = [c.chunk_length for c in held]
+            sizes = [c.uncompressed_size for c in held]
+            indexed = bool(summary.chunk_indexes)
+        if not indexed and any(self.counts.get(t) for t in wanted):
+            return wanted, ids, None
+        order = sorted(range(len(starts)), key=starts.__getitem__)  # file order
+        return wanted, ids, [(starts[k], lengths[k], sizes[k]) for k in order]
+
     def spans(self, topics: Iterable[str], buffers: ReadBuffers | None = None) -> PayloadSpans:
         """The payloads of the messages of ``topics``, in file order, in place in one buffer
         (`PayloadSpans`): for a reader of many messages of a few channels (``avoid roc``),
@@ -606,23 +653,14 @@ class FlightLog:
         LogError
             A corrupt chunk (CRC mismatch, undecodable records).
         """
-        wanted = set(topics)
-        summary = self._reader.get_summary()
-        ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in wanted}
-        if isinstance(summary, _LazySummary):
-            starts, lengths, sizes = summary.chunk_table(ids)
-            indexed = bool(summary.index_records)
-        else:
-            held = [c for c in summary.chunk_indexes if ids.keys() & c.message_index_offsets]
-            starts = [c.chunk_start_offset for c in held]
-            lengths = [c.chunk_length for c in held]
-            sizes = [c.uncompressed_size for c in held]
-            indexed = bool(summary.chunk_indexes)
-        if not indexed and any(self.counts.get(t) for t in wanted):
+        wanted, ids, chunks = self._chunks_of(topics)
+        if chunks is None:
             return self._spans_of_messages(sorted(wanted), ids)
-        order = sorted(range(len(starts)), key=starts.__getitem__)  # file order
-        chunks = [(starts[k], lengths[k], sizes[k]) for k in order]
-        buffers = buffers or ReadBuffers()
+        return self._spans_of_chunks(chunks, ids, buffers or ReadBuffers())
+
+    def _spans_of_chunks(self, chunks: list, ids: dict, buffers: ReadBuffers) -> PayloadSpans:
+        """`spans` of ``chunks`` (offset, length, size; file order) of the channels ``ids``."""
+        sizes = [size for _, _, size in chunks]
         walker = wire_kernel.SpanWalker(buffers.take("decompressed", sum(sizes)), ids)
         at, regions = 0, []
         try:

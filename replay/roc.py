@@ -175,8 +175,9 @@ _SCRATCH = threading.local()
 def read_log_frames(path) -> LogFrames:
     """The RadarFrame profiles and the Labels of one log (`LogFrames`), in file order.
 
-    Only the chunks of those channels are read, decompressed in place into one buffer and
-    walked in C (`replay.reader.FlightLog.spans`); of each message only its keys, its profile
+    Only the chunks of those channels are read, a window of them at a time (whatever the size
+    of the log), decompressed into one buffer and walked in C (`replay.reader.FlightLog.
+    span_windows`); of each message only its keys, its profile
     and its bins are read, from the payloads' bytes where they lie, all the log's at once
     (`avoid.wire_kernel.scan_spans`: the field walk in C, else numpy's, the same results); a
     payload not in the plain form is parsed by protobuf, which also judges a corrupt one.
@@ -194,14 +195,41 @@ def read_log_frames(path) -> LogFrames:
         topics = frame_topics + sorted(labels_topics & set(log.topics))
         buffers = getattr(_SCRATCH, "buffers", None) or ReadBuffers()
         _SCRATCH.buffers = None  # not shared while in use
-        spans = log.spans(topics, buffers)
-    frame_ids = [cid for cid, topic in spans.topic_of.items() if topic in frame_topics]
-    is_frame = np.isin(spans.channel, frame_ids)
-    frame_keys, profiles = _frames_of(path, spans, np.flatnonzero(is_frame))
-    label_keys, label_bins, label_offsets = _labels_of(spans, np.flatnonzero(~is_frame))
+        frames, labels = [], []
+        for spans in log.span_windows(topics, buffers):  # what a window gives is copied out
+            frame_ids = [cid for cid, topic in spans.topic_of.items() if topic in frame_topics]
+            is_frame = np.isin(spans.channel, frame_ids)
+            frames.append(_frames_of(path, spans, np.flatnonzero(is_frame)))
+            labels.append(_labels_of(spans, np.flatnonzero(~is_frame)))
     if buffers.nbytes <= SCRATCH_BYTES:
         _SCRATCH.buffers = buffers  # nothing read from them outlives this call
+    frame_keys, profiles = _joined_frames(frames)
+    label_keys, label_bins, label_offsets = _joined_labels(labels)
     return LogFrames(str(path), frame_keys, profiles, label_keys, label_bins, label_offsets)
+
+
+def _joined_frames(windows: list) -> tuple[list, object]:
+    """The keys and profiles of `_frames_of` of a log's windows, one after the other."""
+    if len(windows) == 1:
+        return windows[0]
+    keys = [k for w_keys, _ in windows for k in w_keys]
+    arrays = [p for _, p in windows if len(p)]
+    if not arrays:
+        return keys, np.zeros((0, 0), dtype=np.float32)
+    if all(isinstance(p, np.ndarray) for p in arrays) and len({p.shape[1] for p in arrays}) == 1:
+        return keys, np.concatenate(arrays)
+    return keys, [np.asarray(row) for p in arrays for row in p]
+
+
+def _joined_labels(windows: list) -> tuple[list, np.ndarray, np.ndarray]:
+    """The keys, bins and offsets of `_labels_of` of a log's windows, one after the other."""
+    if len(windows) == 1:
+        return windows[0]
+    keys = [k for w_keys, _, _ in windows for k in w_keys]
+    bins = np.concatenate([b for _, b, _ in windows])
+    shifts = np.cumsum([0] + [o[-1] for _, _, o in windows[:-1]])
+    offsets = np.concatenate([[0]] + [o[1:] + shift for (_, _, o), shift in zip(windows, shifts)])
+    return keys, bins, offsets.astype(np.int64)
 
 
 def _keys(radars: list, fields, ok) -> list:

@@ -235,6 +235,29 @@ def test_rotation_by_size_gives_complete_files(tmp_path):
     assert total == len(msgs) and seqs == list(range(300))
 
 
+def test_a_rotation_opens_the_new_file_with_a_frame(tmp_path):
+    """By size and by age, each new file starts with a RadarFrame: a frame and the messages
+    that follow it (its detections, labels) share a file, so a log's files are scored apart
+    (avoid roc); with no frame the rotation waits at most a sixteenth of the size."""
+    clock = FakeClock()
+    with McapLogger(
+        tmp_path, chunk_size=16 * 1024, rotate_bytes=64 * 1024, clock=clock, fsync=False
+    ) as log:
+        write_all(log, messages(120), clock, dt_s=0.01)
+    assert len(log.paths) >= 4
+    for path in log.paths[1:]:
+        with open(path, "rb") as f:
+            _, channel, _ = next(make_reader(f).iter_messages(log_time_order=False))
+        assert channel.topic == topics.key("frame")
+    no_frames = [m for m in messages(120) if m[0] != topics.key("frame")]
+    with McapLogger(
+        tmp_path / "no-frames", chunk_size=4096, rotate_bytes=16 * 1024, fsync=False
+    ) as log:
+        write_all(log, no_frames)
+    assert len(log.paths) >= 2  # at 16 KiB + a chunk, and a chunk of overshoot
+    assert all(p.stat().st_size < 16 * 1024 + 2 * 4096 + 20_000 for p in log.paths)
+
+
 def test_rotation_by_time(tmp_path):
     clock = FakeClock()
     with McapLogger(tmp_path, rotate_s=10.0, clock=clock, fsync=False) as log:

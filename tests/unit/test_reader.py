@@ -283,6 +283,25 @@ def _chunks(path):
         return make_reader(fh).get_summary().chunk_indexes
 
 
+def test_a_log_read_a_window_at_a_time_gives_what_it_gives_whole(tmp_path, monkeypatch):
+    """Windows of decompressed chunks (one chunk each, a few, the whole log) give the same
+    frames and labels: the memory of reading a log is the window's, whatever its size."""
+    from mcap.writer import CompressionType
+
+    import replay.reader as reader
+
+    path = _small_log(tmp_path, monkeypatch, CompressionType.LZ4)
+    whole = _outcome(path)
+    topics = [FRAME_TOPIC, LABELS_TOPIC]
+    for window in (1, 100_000):
+        monkeypatch.setattr(reader, "DECOMPRESSED_WINDOW", window)
+        with reader.open_log(path) as log:
+            n_windows = sum(1 for _ in log.span_windows(topics))
+        n_chunks = len(_chunks(path))
+        assert n_windows == n_chunks if window == 1 else 1 < n_windows < n_chunks
+        assert _outcome(path) == whole
+
+
 @pytest.mark.parametrize("window", [None, 30_000, 70_000])
 def test_the_fast_paths_read_what_the_reference_paths_read_good_logs_and_damaged(
     tmp_path, monkeypatch, window
