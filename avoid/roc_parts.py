@@ -299,10 +299,11 @@ class PartCounts:
 
 #: Levels of the histograms: the bits of the order key a bucket keeps. Pass 1 is at
 #: `LEVEL0`; a bucket is refined `STEP` bits at a time, or straight to 64 (exact values) once
-#: it holds at most `LEAF` values.
+#: it holds at most `LEAF` values (an hour of flight's order statistics in one round; the
+#: driver holds at most the few hundred buckets a sweep asks for times `LEAF` values).
 LEVEL0 = KEY_BITS
 STEP = 12
-LEAF = 4096
+LEAF = 16384
 
 _EMPTY = Histogram(np.zeros(0, np.uint64), np.zeros(0, np.int64))
 
