@@ -575,16 +575,27 @@ def _scored(part: tuple, job: RocJob, spec: str, read=None, last: bool = False):
     return values
 
 
+#: The info of the parts pass 1 read in this process (`_pass_counts`), by their cache path,
+#: so that pass 1 over parts joined after a rotation reads only the parts it joined
+_INFO: dict = {}
+
+
 def _pass_counts(part: tuple, job: RocJob) -> dict:
     """Pass 1 of a part: per spec its `avoid.roc_parts.PartCounts` (None: no labelled frame),
-    and its info (frames read and labelled, Labels naming a frame it lacks)."""
-    read = _read_part(part)
+    and its info (frames read and labelled, Labels naming a frame it lacks). A part already
+    read in this run, whose multisets are still in memory or in the disk cache, is not
+    read again."""
+    info_key = str(_cache_path(job, part, "info"))
+    paths = [_cache_path(job, part, spec) for spec in job.specs]
+    read = None
+    if info_key not in _INFO or not all(str(p) in _MEMO or p.exists() for p in paths):
+        read = _read_part(part)
+        _INFO[info_key] = {"frames_labelled": 0, **read[2], "dangling": read[3]}
     counts = {}
     for spec in job.specs:
         values = _scored(part, job, spec, read)
         counts[spec] = None if values is None else rp.PartCounts.of(values)
-    info = {"frames_labelled": 0, **read[2], "dangling": read[3]}
-    return {"counts": counts, "info": info}
+    return {"counts": counts, "info": _INFO[info_key]}
 
 
 def _pass_refine(part: tuple, job: RocJob, requests: dict) -> dict:
@@ -620,6 +631,8 @@ def _drop_cache(cache: str) -> None:
     shutil.rmtree(Path(tempfile.gettempdir()) / cache, ignore_errors=True)
     for key in [k for k in _MEMO if cache in k]:
         _memo_bytes[0] -= _nbytes(_MEMO.pop(key)[1])
+    for key in [k for k in _INFO if cache in k]:
+        del _INFO[key]
 
 
 def _join_dangling(parts: list[tuple], infos: list[dict]) -> list[tuple]:

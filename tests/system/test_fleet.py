@@ -74,6 +74,20 @@ def test_logs_apart_give_the_document_of_the_logs_together(fleet):
     assert got_info["frames_labelled"] == info["frames_labelled"] == together["frames"]
 
 
+def test_after_a_rotation_only_the_joined_files_are_read_again(fleet, monkeypatch):
+    """The two files of the rotated flight are joined and read again; the other logs, read
+    once, are not."""
+    from replay import roc as replay_roc
+
+    reads = []
+    read = replay_roc._read_part
+    monkeypatch.setattr(replay_roc, "_read_part", lambda part: (reads.append(part), read(part))[1])
+    _, info = evaluate_logs([fleet], SPECS, 5, operating=service_thresholds(SPECS))
+    assert info["parts"] == N_LOGS - 1
+    joined = [p for p in reads if len(p) == 2]
+    assert len(joined) == 1 and len(reads) == N_LOGS + 1
+
+
 def test_parts_that_fall_out_of_memory_come_back_from_the_disk(fleet, monkeypatch):
     """With room in memory for one part's multisets, every other goes to the run's disk
     cache as it falls out and comes back from it in the later passes: the same document,
