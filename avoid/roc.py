@@ -592,8 +592,10 @@ def obstacle_roc_curve(
     detected bins (`avoid.obstacles.cluster_peak_mask`; the beamformer's split of one range
     into several azimuths is left out, as labels are range bins). Obstacles are matched one to
     one to the labels within ``tolerance`` bins (`_cluster_matched`, exact); P_D is the mean
-    over labelled frames of matched labels / labels, and every unmatched obstacle is a false
-    obstacle, near a label or not.
+    over labelled frames of matched labels / labels (the correctly rounded float of its exact
+    ratio, as `exact_points` gives it: the same whatever the order of the frames, or the parts
+    they were counted in), and every unmatched obstacle is a false obstacle, near a label or
+    not.
 
     ``progress(done_frames, total_frames)``, optional, is called after each threshold, with
     the frames of the whole sweep done so far (each threshold passes over every frame).
@@ -614,27 +616,43 @@ def obstacle_roc_curve(
         t = choose_thresholds(s, ~near, n_points)
     else:
         t = np.unique(np.asarray(thresholds, dtype=np.float64))
-    n_labels = np.array([lab.size for lab in labs])
-    labelled = n_labels > 0
-    label_lists = [lab.tolist() for lab in labs]
-    out = []
+    hits, false = obstacle_counts(s, p, labs, t, tol, progress)
+    n_labelled = sum(1 for lab in labs if lab.size)
+    return obstacle_points(t, hits, false, n_labelled, s.shape[0])
+
+
+def obstacle_counts(scores, profiles, labels, thresholds, tolerance: int, progress=None):
+    """The counts of `obstacle_roc_curve` at ``thresholds`` (ascending), integers that add
+    over frames: the matched labels summed over the frames with L labels, ``{L: int64 [T]}``,
+    and the false obstacles of all frames, int64 [T]. ``scores`` and ``profiles`` float64
+    [frames, bins], ``labels`` checked (`check_labels`)."""
+    s, p = scores, profiles
+    t = np.asarray(thresholds, dtype=np.float64)
+    tol = int(tolerance)
+    sizes = np.array([lab.size for lab in labels], dtype=np.int64)
+    label_lists = [lab.tolist() for lab in labels]
+    hits = np.zeros((s.shape[0], t.size), dtype=np.int64)
+    false = np.zeros(t.size, dtype=np.int64)
     for i, threshold in enumerate(t.tolist()):
         if progress is not None and i:
             progress(s.shape[0] * i // t.size, s.shape[0])
         peaks = cluster_peak_mask(p, s > threshold)
         rows, cols = np.nonzero(peaks)
         per_frame = np.split(cols, np.searchsorted(rows, np.arange(1, s.shape[0])))
-        hits = np.zeros(s.shape[0])
-        false = 0
         for f, (lab, obs) in enumerate(zip(label_lists, per_frame)):
             m = _cluster_matched(lab, obs, tol) if lab and obs.size else 0
-            hits[f] = m
-            false += obs.size - m
-        pd = float(np.mean(hits[labelled] / n_labels[labelled]))
-        out.append((float(threshold), pd, false / s.shape[0]))
+            hits[f, i] = m
+            false[i] += obs.size - m
     if progress is not None:
         progress(s.shape[0], s.shape[0])
-    return out
+    by_labels = {int(n): hits[sizes == n].sum(axis=0) for n in np.unique(sizes[sizes > 0])}
+    return by_labels, false
+
+
+def obstacle_points(t, hits_by_labels, false, n_labelled: int, n_frames: int) -> list[tuple]:
+    """(threshold, P_D, false obstacles per frame) from `obstacle_counts` (of all frames, or
+    added over parts): `exact_points` with one bin a frame."""
+    return exact_points(t, false, hits_by_labels, n_labelled, n_frames, 1)
 
 
 def pd_at_false_per_frame(points, levels=FALSE_PER_FRAME_LEVELS) -> dict[str, float | None]:

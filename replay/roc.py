@@ -23,7 +23,15 @@ from avoid import detectors, wire, wire_kernel
 from avoid import roc_parts as rp
 from avoid.detectors.thresholds import ThresholdError, calibrated_threshold
 from avoid.errors import DatasetError, InputError
-from avoid.roc import check_labels, checked_flat_labels, evaluate, pd_at_pfa
+from avoid.roc import (
+    check_labels,
+    checked_flat_labels,
+    evaluate,
+    obstacle_counts,
+    obstacle_points,
+    pd_at_false_per_frame,
+    pd_at_pfa,
+)
 from radar_driver.sim.dataset import load_dataset, load_npy
 from replay.fleet import SerialEngine, engine_of, fleet_files, merged_distinct
 from replay.plotting import legend_below, pyplot
@@ -655,11 +663,14 @@ def evaluate_logs(
     operating=None,
     engine=None,
     progress=None,
+    level: str = "bin",
 ) -> tuple[dict, dict]:
-    """The ``avoid roc`` document (bin level, with ``operating`` points as `evaluate`) of the
-    labelled frames of the logs ``paths``, each log scored apart (`avoid.roc_parts`) by
-    ``engine`` (`replay.fleet`; serial by default), so that memory does not grow with the
-    logs: `evaluate`'s thresholds exactly, its P_D and P_FA to rounding (1e-15).
+    """The ``avoid roc`` document (with ``operating`` points as `evaluate`, at the bin
+    level) of the labelled frames of the logs ``paths``, each log scored apart
+    (`avoid.roc_parts`) by ``engine`` (`replay.fleet`; serial by default), so that memory
+    does not grow with the logs: `evaluate`'s document exactly, at the ``level`` of bins or
+    of obstacles (whose counting pass reads each log again: `avoid.roc.obstacle_counts` needs
+    its profiles).
 
     Passes over the logs: read and score (each log's scores cached on its worker's disk for
     the run), a round or two refining the buckets of the order statistics, the distinct
@@ -667,7 +678,11 @@ def evaluate_logs(
     log whose Labels name frames it lacks is joined with the log before it. Returns (the
     document, info: logs, parts, frames read and labelled); ``progress(done, total, what)``."""
     engine = engine or SerialEngine()
+    if level not in ("bin", "obstacle"):
+        raise InputError(f"level must be 'bin' or 'obstacle', got {level!r}")
     texts = tuple(detectors.parse_spec(s).text for s in specs)
+    if level == "obstacle" and operating is not None and any(a is not None for a in operating):
+        raise InputError("operating points are scored at the bin level")
     operating = list(operating) if operating is not None else [None] * len(texts)
     if len(operating) != len(texts):
         raise InputError(f"{len(operating)} operating thresholds for {len(texts)} specs")
@@ -702,10 +717,14 @@ def evaluate_logs(
             s: np.union1d(thresholds[s], [] if at_of[s] is None else [float(at_of[s])])
             for s in texts
         }
-        counted = _add_up(engine, parts, job, counted_at, step("counting"))
+        count = _pass_count_at if level == "bin" else _pass_obstacle_count_at
+        counted = _add_up(engine, parts, job, counted_at, step("counting"), count)
         out = []
         for spec in texts:
             t_all = counted_at[spec]
+            if level == "obstacle":
+                out.append(_obstacle_entry(spec, merged[spec], t_all, counted[spec]))
+                continue
             points = rp.curve_points(merged[spec], t_all, counted[spec])
             by_t = {p[0]: p for p in points}
             curve = [by_t[float(t)] for t in thresholds[spec]]
@@ -729,6 +748,8 @@ def evaluate_logs(
         "tolerance": int(tolerance),
         "detectors": out,
     }
+    if level == "obstacle":  # as `evaluate` marks it
+        doc["level"] = level
     info = {
         "logs": sum(len(p) for p in parts),
         "parts": len(parts),
@@ -788,8 +809,9 @@ def _gather_refined(engine, parts, job, requests: dict, progress, batch: int = 2
     return total
 
 
-def _add_up(engine, parts, job, thresholds: dict, progress) -> dict:
-    """The counting pass: per spec the parts' `counts_at` added up as they arrive."""
+def _add_up(engine, parts, job, thresholds: dict, progress, count=None) -> dict:
+    """The counting pass (``count``: `_pass_count_at` by default): per spec the parts'
+    counts at ``thresholds`` added up as they arrive."""
     total: dict = {spec: None for spec in thresholds}
 
     def take(_, result):
@@ -797,8 +819,47 @@ def _add_up(engine, parts, job, thresholds: dict, progress) -> dict:
             if got is not None:
                 total[spec] = rp.add_counts(total[spec], got)
 
-    engine.each(_pass_count_at, parts, job, thresholds, on_result=take, progress=progress)
+    count = count or _pass_count_at
+    engine.each(count, parts, job, thresholds, on_result=take, progress=progress)
     return total
+
+
+def _pass_obstacle_count_at(part: tuple, job: RocJob, thresholds: dict) -> dict:
+    """The last pass at the level of obstacles: per spec the part's `avoid.roc.
+    obstacle_counts` at its thresholds (``"false"``: false obstacles, and {L: matched
+    labels}), from its log read and scored again."""
+    profiles, labels, _, _ = _read_part(part)
+    out = {}
+    for spec, t in thresholds.items():
+        if profiles is None:
+            out[spec] = None
+            continue
+        _scored(part, job, spec, last=True)  # its multisets leave this process's memory
+        scores = detectors.score(profiles, detectors.parse_spec(spec))
+        hits, false = obstacle_counts(
+            scores, np.asarray(profiles, dtype=np.float64), labels, t, job.tolerance
+        )
+        out[spec] = {"false": false, **hits}
+    return out
+
+
+def _obstacle_entry(spec: str, counts, thresholds, counted: dict) -> dict:
+    """A detector's entry of the obstacle-level document, as `avoid.roc.evaluate` makes it,
+    from the merged pass 1 and the parts' `obstacle_counts` added up."""
+    if counts.n_labelled == 0:
+        raise InputError("no frame has a label: P_D is undefined")
+    hits = {n: c for n, c in counted.items() if n != "false"}
+    points = obstacle_points(thresholds, hits, counted["false"], counts.n_labelled, counts.n_frames)
+    return {
+        "spec": spec,
+        "name": detectors.parse_spec(spec).name,
+        "points": [
+            {"threshold": t, "pd": d, "pfa": fpf / counts.n_bins, "false_per_frame": fpf}
+            for t, d, fpf in points
+        ],
+        "pd_at_pfa": pd_at_pfa([(t, d, fpf / counts.n_bins) for t, d, fpf in points]),
+        "pd_at_false_per_frame": pd_at_false_per_frame(points),
+    }
 
 
 def _fill(engine, parts, job, specs, thresholds, n_points, progress) -> None:
@@ -913,7 +974,7 @@ def run_cli(args) -> int:
     logs = getattr(args, "logs", None) or []
     dask = getattr(args, "dask", None)
     operating = service_thresholds(args.detector) if level == "bin" else None
-    if logs and level == "bin":  # in parts: memory flat in the logs; on Dask with --dask
+    if logs:  # in parts: memory flat in the logs; on Dask with --dask
         if args.profiles is not None or args.labels is not None or args.dataset is not None:
             raise InputError("give log files, or --dataset DIR, or --profiles P --labels L")
         with engine_of(dask, getattr(args, "workers", None)) as engine:
@@ -925,6 +986,7 @@ def run_cli(args) -> int:
                     operating=operating,
                     engine=engine,
                     progress=progress,
+                    level=level,
                 )
             workers = f" on {engine.workers} Dask workers" if dask is not None else ""
         print(
@@ -933,8 +995,6 @@ def run_cli(args) -> int:
             file=sys.stderr,
         )
     else:
-        if dask is not None and level != "bin":
-            raise InputError("--dask scores at the bin level; --level obstacle runs without it")
         if dask is not None:
             raise InputError("--dask scores flight logs: give LOG.mcap files or folders")
         profiles, labels = load_roc_inputs(args)

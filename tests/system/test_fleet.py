@@ -109,6 +109,16 @@ def test_parts_that_fall_out_of_memory_come_back_from_the_disk(fleet, monkeypatc
     assert not list(Path(tempfile.gettempdir()).glob(f"{saved[0].parent.name}/*"))
 
 
+def test_obstacles_scored_apart_give_the_document_of_the_logs_together(fleet, cluster):
+    """At the level of obstacles too, in this process and on Dask: the same document."""
+    profiles, labels, _ = load_log_inputs(sorted(fleet.rglob("*.mcap")))
+    together = evaluate(profiles, labels, SPECS[:2], 5, level="obstacle")
+    apart, _ = evaluate_logs([fleet], SPECS[:2], 5, level="obstacle")
+    assert apart == together and together["level"] == "obstacle"
+    with DaskEngine(cluster) as engine:
+        assert evaluate_logs([fleet], SPECS[:2], 5, level="obstacle", engine=engine)[0] == apart
+
+
 def test_a_dask_cluster_gives_the_serial_document(fleet, cluster):
     op = service_thresholds(SPECS)
     serial, _ = evaluate_logs([fleet], SPECS, 5, operating=op)
@@ -193,7 +203,6 @@ def test_replay_each_finds_no_regression_the_same_on_dask(flights, cluster, tmp_
     "argv, says",
     [
         (["roc", "--dataset", "{d}", "--detector", "os", "--dask"], "--dask scores flight logs"),
-        (["roc", "{d}", "--detector", "os", "--level", "obstacle", "--dask"], "bin level"),
         (["review", "{d}", "--dask"], "give it with --each"),
         (["review", "{d}", "--each", "--at", "1"], "--out and --at are for one flight"),
         (["replay", "{d}", "--each", "--out", "{d}/x.mcap"], "--out is for one"),

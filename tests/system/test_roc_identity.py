@@ -100,7 +100,8 @@ def reference_obstacle_points(scores, profiles, labels):
             m = match_frame(obstacles, lab, TOL)[0] if lab.size and obstacles.size else 0
             hits[f] = m
             false += obstacles.size - m
-        out.append((threshold, float(np.mean(hits[n > 0] / n[n > 0])), false / n_frames))
+        pd = sum(Fraction(int(h), int(k)) for h, k in zip(hits[n > 0], n[n > 0]))
+        out.append((threshold, float(pd / int(np.count_nonzero(n))), false / n_frames))
     return out
 
 
