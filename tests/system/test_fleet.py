@@ -110,13 +110,16 @@ def test_parts_that_fall_out_of_memory_come_back_from_the_disk(fleet, monkeypatc
 
 
 def test_obstacles_scored_apart_give_the_document_of_the_logs_together(fleet, cluster):
-    """At the level of obstacles too, in this process and on Dask: the same document."""
-    profiles, labels, _ = load_log_inputs(sorted(fleet.rglob("*.mcap")))
+    """At the level of obstacles too, in this process and on Dask: the same document (two
+    flights, one of them rotated: the obstacles' sweep is a pass over the frames a
+    threshold)."""
+    dirs = [fleet / "flight0", fleet / "rotated"]
+    profiles, labels, _ = load_log_inputs(sorted(p for d in dirs for p in d.rglob("*.mcap")))
     together = evaluate(profiles, labels, SPECS[:2], 5, level="obstacle")
-    apart, _ = evaluate_logs([fleet], SPECS[:2], 5, level="obstacle")
-    assert apart == together and together["level"] == "obstacle"
+    apart, info = evaluate_logs(dirs, SPECS[:2], 5, level="obstacle")
+    assert apart == together and together["level"] == "obstacle" and info["parts"] == 4
     with DaskEngine(cluster) as engine:
-        assert evaluate_logs([fleet], SPECS[:2], 5, level="obstacle", engine=engine)[0] == apart
+        assert evaluate_logs(dirs, SPECS[:2], 5, level="obstacle", engine=engine)[0] == apart
 
 
 def test_a_dask_cluster_gives_the_serial_document(fleet, cluster):
