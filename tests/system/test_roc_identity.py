@@ -223,12 +223,22 @@ def _cli_json(tmp_path, argv, level="bin", name="roc"):
     return out.read_text()
 
 
+_REFERENCES: dict = {}  # level -> the reference document of the module's logs (slow)
+
+
+def _reference(logs, level):
+    if level not in _REFERENCES:
+        profiles, labels = reference_inputs(logs)
+        _REFERENCES[level] = reference_document(profiles, labels, SPECS, level)
+    return _REFERENCES[level]
+
+
 @pytest.mark.parametrize("level", ["bin", "obstacle"])
 def test_logs_give_the_reference_document_byte_for_byte(logs, tmp_path, level):
     profiles, labels = reference_inputs(logs)
     assert profiles.shape == (16 + 46 + 41, N_BINS)  # the rotated frame and the empty labels in
     got = _cli_json(tmp_path, [str(p) for p in logs], level)
-    assert got == reference_document(profiles, labels, SPECS, level)
+    assert got == _reference(logs, level)
 
 
 @pytest.mark.parametrize("level", ["bin", "obstacle"])
@@ -238,7 +248,7 @@ def test_dataset_and_the_pair_give_the_reference_document(logs, tmp_path, level)
     obj = np.empty(len(labels), dtype=object)
     obj[:] = labels
     np.save(tmp_path / "labels.npy", obj, allow_pickle=True)
-    want = reference_document(profiles, labels, SPECS, level)
+    want = _reference(logs, level)
     pair = ["--profiles", str(tmp_path / "profiles.npy"), "--labels", str(tmp_path / "labels.npy")]
     assert _cli_json(tmp_path, pair, level) == want
     assert _cli_json(tmp_path, ["--dataset", str(tmp_path)], level, "dataset") == want
