@@ -353,18 +353,18 @@ def roc_curve(
     return _points(t, hits, false_alarms, labs, s.shape[1])
 
 
+def _by_labels(hits: np.ndarray, labs) -> dict:
+    """Per-frame counts [frames, T] summed over the frames with L labels, ``{L: [T]}`` (the
+    integers `exact_points` takes)."""
+    sizes = np.array([lab.size for lab in labs], dtype=np.int64)
+    return {int(n): hits[sizes == n].sum(axis=0) for n in np.unique(sizes[sizes > 0])}
+
+
 def _points(t, hits, false_alarms, labs, n_bins: int) -> list[tuple[float, float, float]]:
     """(threshold, P_D, P_FA) per column of the [frames, T] counts of `sweep_counts`."""
-    n_labels = np.array([lab.size for lab in labs])
-    by_labels = {int(n): hits[n_labels == n].sum(axis=0) for n in np.unique(n_labels[n_labels > 0])}
-    return exact_points(
-        t,
-        false_alarms.sum(axis=0),
-        by_labels,
-        int(np.count_nonzero(n_labels)),
-        *hits.shape[:1],
-        n_bins,
-    )
+    n_labelled = sum(1 for lab in labs if lab.size)
+    by_labels = _by_labels(hits, labs)
+    return exact_points(t, false_alarms.sum(axis=0), by_labels, n_labelled, hits.shape[0], n_bins)
 
 
 def exact_points(t, false_alarms, hits_by_labels, n_labelled, n_frames, n_bins) -> list[tuple]:
@@ -629,7 +629,6 @@ def obstacle_counts(scores, profiles, labels, thresholds, tolerance: int, progre
     s, p = scores, profiles
     t = np.asarray(thresholds, dtype=np.float64)
     tol = int(tolerance)
-    sizes = np.array([lab.size for lab in labels], dtype=np.int64)
     label_lists = [lab.tolist() for lab in labels]
     hits = np.zeros((s.shape[0], t.size), dtype=np.int64)
     false = np.zeros(t.size, dtype=np.int64)
@@ -645,8 +644,7 @@ def obstacle_counts(scores, profiles, labels, thresholds, tolerance: int, progre
             false[i] += obs.size - m
     if progress is not None:
         progress(s.shape[0], s.shape[0])
-    by_labels = {int(n): hits[sizes == n].sum(axis=0) for n in np.unique(sizes[sizes > 0])}
-    return by_labels, false
+    return _by_labels(hits, labels), false
 
 
 def obstacle_points(t, hits_by_labels, false, n_labelled: int, n_frames: int) -> list[tuple]:
