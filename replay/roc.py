@@ -257,15 +257,23 @@ def _messages(spans, rows: np.ndarray) -> tuple[list, list, np.ndarray, np.ndarr
     return channels, [radar_of[c] for c in channels], spans.start[rows], spans.stop[rows]
 
 
+def _scanned(spans, rows: np.ndarray, message_type: str, number: int):
+    """The messages ``rows`` of ``spans``, of ``message_type``, scanned from their bytes
+    (`avoid.wire_kernel.scan_spans`): (their channels, radars, payload begins and ends, ok,
+    keys (None where the scan gave up), and the byte range of field ``number`` in
+    ``spans.data``, empty where it is absent)."""
+    channels, radars, begins, ends = _messages(spans, rows)
+    ok, fields = wire_kernel.scan_spans(message_type, spans.data, begins, ends)
+    present, start, stop = fields[number]
+    start = begins + np.where(present, start, 0)
+    stop = begins + np.where(present, stop, 0)
+    return channels, radars, begins, ends, ok, _keys(radars, fields, ok), start, stop
+
+
 def _frames_of(path, spans, rows: np.ndarray) -> tuple[list, object]:
     """The keys and the profiles (float32 [frames, bins], or a list when they differ in
     size) of a log's RadarFrame payloads, the messages ``rows`` of ``spans``."""
-    channels, radars, begins, ends = _messages(spans, rows)
-    ok, fields = wire_kernel.scan_spans("RadarFrame", spans.data, begins, ends)
-    keys = _keys(radars, fields, ok)
-    present, start, stop = fields[6]
-    start = begins + np.where(present, start, 0)
-    stop = begins + np.where(present, stop, 0)
+    channels, radars, begins, ends, ok, keys, start, stop = _scanned(spans, rows, "RadarFrame", 6)
     bad = np.flatnonzero(~ok).tolist()
     if not bad:
         flat, sizes = wire_kernel.gather(spans.data, start, stop), stop - start
@@ -294,12 +302,7 @@ def _labels_of(spans, rows: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
     (`avoid.wire.packed_varints`); a message the scan gave up on, or all of them when the
     packed bytes do not decode or hold a value past uint32, decoded by protobuf
     (`avoid.wire.decode`), which names a corrupt one."""
-    _, radars, begins, ends = _messages(spans, rows)
-    ok, fields = wire_kernel.scan_spans("Labels", spans.data, begins, ends)
-    keys = _keys(radars, fields, ok)
-    present, start, stop = fields[5]
-    start = begins + np.where(present, start, 0)
-    stop = begins + np.where(present, stop, 0)
+    _, radars, begins, ends, _, keys, start, stop = _scanned(spans, rows, "Labels", 5)
     joined = wire_kernel.gather(spans.data, start, stop)
     decoded = wire_kernel.packed_varints_joined(joined, stop - start)
 
