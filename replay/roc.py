@@ -560,6 +560,12 @@ def _remember(path: Path, values) -> None:
         _save(old_path, old)
 
 
+def _forget(path) -> None:
+    """A part's multisets out of this process's memory (not read from the disk to go)."""
+    _, values = _MEMO.pop(str(path), (None, None))
+    _memo_bytes[0] -= _nbytes(values)
+
+
 def _scored(part: tuple, job: RocJob, spec: str, read=None, last: bool = False):
     """A part's multisets for ``spec`` (`avoid.roc_parts.RocValues`; None: no labelled
     frame): from this process's memory of the run, from the run's disk cache on this
@@ -567,12 +573,12 @@ def _scored(part: tuple, job: RocJob, spec: str, read=None, last: bool = False):
     path = _cache_path(job, part, spec)
     key = str(path)
     if key in _MEMO:
+        values = _MEMO[key][1]
         if last:
-            _, values = _MEMO.pop(key)
-            _memo_bytes[0] -= _nbytes(values)
-            return values
-        _MEMO.move_to_end(key)
-        return _MEMO[key][1]
+            _forget(path)
+        else:
+            _MEMO.move_to_end(key)
+        return values
     if path.exists():
         values = _load(path)
     else:
@@ -641,7 +647,7 @@ def _drop_cache(cache: str) -> None:
     """The end of a run: its disk cache and its multisets in this process's memory go."""
     shutil.rmtree(Path(tempfile.gettempdir()) / cache, ignore_errors=True)
     for key in [k for k in _MEMO if cache in k]:
-        _memo_bytes[0] -= _nbytes(_MEMO.pop(key)[1])
+        _forget(key)
     for key in [k for k in _INFO if cache in k]:
         del _INFO[key]
 
@@ -837,7 +843,7 @@ def _pass_obstacle_count_at(part: tuple, job: RocJob, thresholds: dict) -> dict:
         if profiles is None:
             out[spec] = None
             continue
-        _scored(part, job, spec, last=True)  # its multisets leave this process's memory
+        _forget(_cache_path(job, part, spec))  # its multisets are not needed any more
         scores = detectors.score(profiles, detectors.parse_spec(spec))
         hits, false = obstacle_counts(
             scores, np.asarray(profiles, dtype=np.float64), labels, t, job.tolerance
